@@ -1,0 +1,400 @@
+"""YAML -> pydantic models for the platform config, worlds and missions.
+
+Every error names the file, the line and the field, e.g.
+`missions/x.yaml:12: timeouts_s.survey: Input should be greater than 0`.
+Unknown keys are rejected so that a misspelt key never silently falls back to a default.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path as FsPath
+from typing import Annotated, Any, Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+PositiveFloat = Annotated[float, Field(gt=0)]
+NonNegFloat = Annotated[float, Field(ge=0)]
+Vec2 = tuple[float, float]
+Vec3 = tuple[float, float, float]
+
+PROJECT_ROOT = FsPath(__file__).resolve().parent.parent
+
+
+class ConfigError(Exception):
+    """A config, world or mission file is wrong; `str()` is one line per problem, with file:line."""
+
+    def __init__(self, path: FsPath | str, problems: list[str]):
+        self.path = str(path)
+        self.problems = problems
+        super().__init__("\n".join(problems))
+
+
+class Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+# --- platform config (config/default.yaml) -------------------------------------------------------
+
+
+class Rates(Strict):
+    control_hz: Annotated[float, Field(ge=20, le=50)] = 50.0
+    perception_hz: Annotated[float, Field(ge=1, le=30)] = 15.0
+    physics_hz: Annotated[float, Field(ge=100, le=2000)] = 500.0
+
+    @model_validator(mode="after")
+    def _physics_multiple_of_control(self) -> Rates:
+        ratio = self.physics_hz / self.control_hz
+        if abs(ratio - round(ratio)) > 1e-9:
+            raise ValueError(
+                f"physics_hz ({self.physics_hz:g}) must be a whole multiple of control_hz ({self.control_hz:g})"
+            )
+        return self
+
+
+class DepthNoise(Strict):
+    """Depth noise sigma = base_m + quadratic_per_m * z**2 (stereo depth error grows with range squared)."""
+
+    base_m: NonNegFloat = 0.002
+    quadratic_per_m: NonNegFloat = 0.004
+
+
+class CameraMount(Strict):
+    offset_m: Vec3 = (0.05, 0.0, 0.02)  # body FLU
+    pitch_down_deg: Annotated[float, Field(ge=-10, le=60)] = 15.0
+
+
+class CameraConfig(Strict):
+    """A RealSense D435-like RGB-D camera, depth aligned to colour."""
+
+    type: Literal["sim", "realsense"] = "sim"
+    width: Annotated[int, Field(ge=64, le=1280)] = 320
+    height: Annotated[int, Field(ge=48, le=720)] = 240
+    fovy_deg: Annotated[float, Field(gt=10, lt=120)] = 58.0  # D435 depth vertical FOV
+    depth_range_m: Vec2 = (0.1, 6.0)  # D435 min-Z is about 0.1 m at low resolution
+    depth_noise: DepthNoise = DepthNoise()
+    mount: CameraMount = CameraMount()
+
+
+class BatteryConfig(Strict):
+    endurance_s: PositiveFloat = 600.0  # flight time on a full pack at hover
+    initial_frac: Annotated[float, Field(gt=0, le=1)] = 1.0
+
+
+class VehicleConfig(Strict):
+    mass_kg: PositiveFloat = 1.0
+    arm_length_m: PositiveFloat = 0.12
+    body_radius_m: PositiveFloat = 0.2  # frame plus propellers, for clearance and collision margins
+    max_thrust_per_motor_n: PositiveFloat = 6.0
+    max_speed_m_s: PositiveFloat = 1.5
+    max_tilt_deg: Annotated[float, Field(gt=0, le=45)] = 25.0
+    battery: BatteryConfig = BatteryConfig()
+
+
+class CaptureZone(Strict):
+    """Where an object's centre must be, in the gripper frame, when the fingers close."""
+
+    forward_m: Vec2 = (-0.035, 0.035)
+    lateral_m: PositiveFloat = 0.03
+    vertical_m: PositiveFloat = 0.04
+
+
+class GripperConfig(Strict):
+    offset_m: Vec3 = (0.24, 0.0, -0.06)  # grasp point in body FLU
+    max_opening_m: PositiveFloat = 0.14
+    finger_length_m: PositiveFloat = 0.07
+    close_time_s: PositiveFloat = 0.4
+    capture_zone: CaptureZone = CaptureZone()
+
+
+class DetectorConfig(Strict):
+    type: Literal["oracle"] = "oracle"
+    box_noise_px: NonNegFloat = 1.5
+    miss_rate: Annotated[float, Field(ge=0, le=1)] = 0.05
+    false_positive_rate: Annotated[float, Field(ge=0, le=1)] = 0.02
+
+
+class PoseEstimatorConfig(Strict):
+    type: Literal["sim"] = "sim"
+    noise_px: NonNegFloat = 1.0
+    noise_world_m: NonNegFloat = 0.01
+
+
+class GraspPolicyConfig(Strict):
+    type: Literal["geometric"] = "geometric"
+
+
+class PerceptionConfig(Strict):
+    detector: DetectorConfig = DetectorConfig()
+    pose_estimator: PoseEstimatorConfig = PoseEstimatorConfig()
+    grasp_policy: GraspPolicyConfig = GraspPolicyConfig()
+
+
+class PlatformConfig(Strict):
+    backend: Literal["sim"] = "sim"
+    world: str = "worlds/lab.yaml"  # relative to this config file's folder
+    log_dir: str = "logs"
+    rates: Rates = Rates()
+    camera: CameraConfig = CameraConfig()
+    vehicle: VehicleConfig = VehicleConfig()
+    gripper: GripperConfig = GripperConfig()
+    perception: PerceptionConfig = PerceptionConfig()
+
+
+# --- worlds (config/worlds/*.yaml) ----------------------------------------------------------------
+
+
+class ObjectSpec(Strict):
+    name: str
+    category: str
+    color: str | None = None
+    synonyms: tuple[str, ...] = ()
+    shape: Literal["cylinder", "box", "sphere"] = "cylinder"
+    size_m: tuple[float, ...] = Field(min_length=1, max_length=3)  # cylinder (r, h); box (x, y, z); sphere (r,)
+    mass_kg: PositiveFloat = 0.1
+    rgba: tuple[float, float, float, float] = (0.5, 0.5, 0.5, 1.0)
+    graspable: bool = True
+
+    @model_validator(mode="after")
+    def _size_matches_shape(self) -> ObjectSpec:
+        need = {"cylinder": 2, "box": 3, "sphere": 1}[self.shape]
+        if len(self.size_m) != need:
+            raise ValueError(f"a {self.shape} needs {need} size_m values, got {len(self.size_m)}")
+        if any(s <= 0 for s in self.size_m):
+            raise ValueError("size_m values must be positive")
+        return self
+
+    @property
+    def height_m(self) -> float:
+        return {"cylinder": self.size_m[-1], "box": self.size_m[-1], "sphere": 2 * self.size_m[0]}[self.shape]
+
+    @property
+    def footprint_radius_m(self) -> float:
+        if self.shape == "box":
+            return 0.5 * (self.size_m[0] ** 2 + self.size_m[1] ** 2) ** 0.5
+        return self.size_m[0]
+
+
+class TableSpec(Strict):
+    center_m: Vec2 = (0.0, 0.0)
+    size_m: Vec2 = (1.6, 0.9)
+    height_m: PositiveFloat = 0.75
+    edge_band_m: PositiveFloat = 0.18  # objects are placed within this band along the long edges
+
+
+class PersonSpec(Strict):
+    height_m: Annotated[float, Field(ge=1.4, le=2.1)] = 1.75
+    body_radius_m: PositiveFloat = 0.25
+    distance_from_table_m: PositiveFloat = 2.0
+    distance_jitter_m: NonNegFloat = 0.2
+    yaw_deg: float | None = None  # None: a random heading from the seed
+    reach_m: PositiveFloat = 0.65  # shoulder to fingertips
+
+
+class RoomSpec(Strict):
+    size_m: Vec2 = (6.0, 6.0)
+    height_m: PositiveFloat = 3.0
+
+
+class WorldSpec(Strict):
+    room: RoomSpec = RoomSpec()
+    home_m: Vec2 = (-2.0, -2.0)
+    table: TableSpec = TableSpec()
+    objects: list[ObjectSpec] = Field(min_length=1)
+    person: PersonSpec = PersonSpec()
+    places: dict[str, Vec2] = {}
+
+    @model_validator(mode="after")
+    def _unique_names(self) -> WorldSpec:
+        names = [o.name for o in self.objects]
+        dupes = sorted({n for n in names if names.count(n) > 1})
+        if dupes:
+            raise ValueError(f"object names must be unique: {', '.join(dupes)}")
+        return self
+
+
+# --- missions (missions/*.yaml) --------------------------------------------------------------------
+
+PHASES = (
+    "preflight", "takeoff", "survey", "locate", "plan", "approach", "grasp", "deliver", "handover",
+    "return", "land",
+)  # fmt: skip
+
+
+class Altitudes(Strict):
+    takeoff_m: Annotated[float, Field(gt=0.3, le=2.8)] = 1.5
+    survey_m: Annotated[float, Field(gt=0.3, le=2.8)] = 1.7
+    transit_m: Annotated[float, Field(gt=0.3, le=2.8)] = 1.3
+
+
+class Speeds(Strict):
+    cruise_m_s: PositiveFloat = 0.6
+    approach_m_s: PositiveFloat = 0.25
+    survey_yaw_rate_rad_s: PositiveFloat = 0.6
+    climb_m_s: PositiveFloat = 0.5
+
+
+class HandoverSpec(Strict):
+    distance_m: Annotated[float, Field(ge=0.4, le=1.2)] = 0.7
+    chest_height_m: Annotated[float, Field(ge=0.8, le=1.6)] = 1.15
+    release_reach_m: PositiveFloat = 0.1  # the wrist this close to the object releases it
+    on_timeout: Literal["keep_and_return", "set_down"] = "keep_and_return"
+
+
+class SafetySpec(Strict):
+    clearance_m: PositiveFloat = 1.0  # horizontal distance, drone centre to the person's axis
+    plan_margin_m: NonNegFloat = 0.15  # planned on top of the clearance, for tracking error
+    geofence_margin_m: NonNegFloat = 0.4
+    table_margin_m: NonNegFloat = 0.3
+    battery_reserve_frac: Annotated[float, Field(ge=0, lt=1)] = 0.25
+    link_timeout_s: PositiveFloat = 1.0
+    detection_stale_s: PositiveFloat = 1.5
+    failsafe: Literal["return", "land"] = "return"
+
+
+class Retries(Strict):
+    grasp: Annotated[int, Field(ge=0, le=10)] = 3
+    reacquire: Annotated[int, Field(ge=0, le=10)] = 2
+    resurvey: Annotated[int, Field(ge=0, le=5)] = 1
+
+
+class Timeouts(Strict):
+    preflight: PositiveFloat = 5.0
+    takeoff: PositiveFloat = 15.0
+    survey: PositiveFloat = 40.0
+    locate: PositiveFloat = 5.0
+    plan: PositiveFloat = 5.0
+    approach: PositiveFloat = 40.0
+    grasp: PositiveFloat = 20.0
+    deliver: PositiveFloat = 45.0
+    handover: PositiveFloat = 30.0
+    handover_release: PositiveFloat = 8.0
+    reacquire: PositiveFloat = 6.0
+    back_off: PositiveFloat = 8.0
+    return_: PositiveFloat = Field(45.0, alias="return")
+    land: PositiveFloat = 20.0
+
+    model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=True)
+
+    def for_state(self, state: str) -> float:
+        """The timeout of a state or its phase (`approach_align` falls back to `approach`)."""
+        names = [state, *[state.rsplit("_", i)[0] for i in range(1, state.count("_") + 1)]]
+        for name in names:
+            key = "return_" if name == "return" else name
+            if key in type(self).model_fields:
+                return float(getattr(self, key))
+        raise KeyError(f"no timeout for state {state!r}")
+
+
+class MissionSpec(Strict):
+    name: str
+    description: str = ""
+    task: Literal["fetch_to_person", "fetch_to_place", "survey"] = "fetch_to_person"
+    place: str | None = None  # for fetch_to_place when the prompt names none
+    phases: list[Literal[PHASES]] = list(PHASES)  # type: ignore[valid-type]
+    altitudes: Altitudes = Altitudes()
+    speeds: Speeds = Speeds()
+    handover: HandoverSpec = HandoverSpec()
+    safety: SafetySpec = SafetySpec()
+    retries: Retries = Retries()
+    timeouts_s: Timeouts = Timeouts()
+    survey_views: Annotated[int, Field(ge=1, le=8)] = 2
+    max_mission_s: PositiveFloat = 300.0
+
+    @model_validator(mode="after")
+    def _phases_in_order(self) -> MissionSpec:
+        order = [PHASES.index(p) for p in self.phases]
+        if order != sorted(order) or len(set(order)) != len(order):
+            raise ValueError(f"phases must be a subset of {list(PHASES)} in that order, each once")
+        for must in ("takeoff", "land"):
+            if must not in self.phases:
+                raise ValueError(f"phases must include {must!r}")
+        if self.task != "survey":
+            missing = [p for p in ("survey", "locate", "plan", "approach", "grasp") if p not in self.phases]
+            if missing:
+                raise ValueError(f"a {self.task} mission needs the phases {missing}")
+        if self.task == "fetch_to_person" and "handover" not in self.phases:
+            raise ValueError("a fetch_to_person mission needs the 'handover' phase")
+        return self
+
+
+# --- loading with file:line errors -------------------------------------------------------------------
+
+
+def _line_index(node: yaml.Node, prefix: tuple = ()) -> dict[tuple, int]:
+    """Map every key path in a composed YAML tree to its 1-based line (keys point at the key's line)."""
+    lines = {prefix: node.start_mark.line + 1}
+    if isinstance(node, yaml.MappingNode):
+        for key_node, value_node in node.value:
+            path = (*prefix, key_node.value)
+            lines.update(_line_index(value_node, path))
+            lines[path] = key_node.start_mark.line + 1
+    elif isinstance(node, yaml.SequenceNode):
+        for i, item in enumerate(node.value):
+            lines.update(_line_index(item, (*prefix, i)))
+    return lines
+
+
+def _line_for(lines: dict[tuple, int], loc: tuple) -> int:
+    loc = tuple(str(p) if not isinstance(p, int) else p for p in loc)
+    while loc and loc not in lines:
+        loc = loc[:-1]
+    return lines.get(loc, 1)
+
+
+def load_yaml_model(path: FsPath | str, model: type[BaseModel]) -> Any:
+    """Read `path` into `model`; raise ConfigError with file:line: field: message for every problem."""
+    path = FsPath(path)
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        raise ConfigError(path, [f"{path}: file not found"]) from None
+    except OSError as exc:
+        raise ConfigError(path, [f"{path}: cannot read: {exc.strerror}"]) from None
+    try:
+        node = yaml.compose(text, Loader=yaml.SafeLoader)
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        line = f":{mark.line + 1}" if mark else ""
+        problem = getattr(exc, "problem", None) or str(exc)
+        raise ConfigError(path, [f"{path}{line}: not valid YAML: {problem}"]) from None
+    if not isinstance(data, dict):
+        raise ConfigError(path, [f"{path}:1: expected a mapping of keys at the top level"])
+    lines = _line_index(node) if node is not None else {}
+    try:
+        return model.model_validate(data)
+    except ValidationError as exc:
+        problems = []
+        for err in exc.errors():
+            loc = tuple(p for p in err["loc"] if not (isinstance(p, str) and p.startswith("function-")))
+            # Literal-list items carry a 'literal[...]' tag in the loc; keep only real keys/indices.
+            loc = tuple(p for p in loc if not (isinstance(p, str) and p.startswith("literal[")))
+            field = ".".join(str(p) for p in loc) or "(top level)"
+            msg = err["msg"]
+            if err["type"] == "extra_forbidden":
+                msg = "unknown key (misspelt?)"
+            problems.append(f"{path}:{_line_for(lines, loc)}: {field}: {msg}")
+        raise ConfigError(path, problems) from None
+
+
+def default_config_path() -> FsPath:
+    return PROJECT_ROOT / "config" / "default.yaml"
+
+
+def load_platform(path: FsPath | str | None = None) -> tuple[PlatformConfig, FsPath]:
+    path = FsPath(path) if path else default_config_path()
+    return load_yaml_model(path, PlatformConfig), path
+
+
+def load_world(platform: PlatformConfig, platform_path: FsPath, override: FsPath | str | None = None) -> WorldSpec:
+    path = FsPath(override) if override else (platform_path.parent / platform.world)
+    return load_yaml_model(path, WorldSpec)
+
+
+def load_mission(path: FsPath | str) -> MissionSpec:
+    return load_yaml_model(path, MissionSpec)
+
+
+def default_mission_path() -> FsPath:
+    return PROJECT_ROOT / "missions" / "fetch_and_handover.yaml"
