@@ -1,0 +1,128 @@
+"""A*: optimal against an exhaustive Dijkstra, paths that never touch an occupied cell."""
+
+import heapq
+import math
+
+import numpy as np
+import pytest
+
+from dronevla_cli.planning.astar import astar, path_cost
+from dronevla_cli.planning.grid import OccupancyGrid
+
+MOVES = [(dx, dy) for dx in (-1, 0, 1) for dy in (-1, 0, 1) if (dx, dy) != (0, 0)]
+
+
+def dijkstra_cost(occ: np.ndarray, start, goal) -> float | None:
+    """Independent reference: plain Dijkstra, same move rules (no corner cutting), dict-based."""
+    nx, ny = occ.shape
+
+    def free(c):
+        return 0 <= c[0] < nx and 0 <= c[1] < ny and not occ[c]
+
+    if not free(start) or not free(goal):
+        return None
+    dist = {start: 0.0}
+    heap = [(0.0, start)]
+    done = set()
+    while heap:
+        d, c = heapq.heappop(heap)
+        if c in done:
+            continue
+        if c == goal:
+            return d
+        done.add(c)
+        for dx, dy in MOVES:
+            n = (c[0] + dx, c[1] + dy)
+            if not free(n):
+                continue
+            if dx and dy and not (free((c[0] + dx, c[1])) and free((c[0], c[1] + dy))):
+                continue
+            nd = d + (math.sqrt(2.0) if dx and dy else 1.0)
+            if nd < dist.get(n, math.inf):
+                dist[n] = nd
+                heapq.heappush(heap, (nd, n))
+    return None
+
+
+def assert_valid_path(occ: np.ndarray, path, start, goal):
+    assert path[0] == tuple(start) and path[-1] == tuple(goal)
+    for c in path:
+        assert not occ[c], f"path cell {c} is occupied"
+    for (ax, ay), (bx, by) in zip(path[:-1], path[1:]):
+        dx, dy = bx - ax, by - ay
+        assert max(abs(dx), abs(dy)) == 1, "consecutive cells must be 8-neighbours"
+        if dx and dy:  # no corner cutting
+            assert not occ[ax + dx, ay] and not occ[ax, ay + dy]
+
+
+def test_matches_dijkstra_on_random_grids():
+    rng = np.random.default_rng(20240611)
+    n_none = n_found = 0
+    for _ in range(80):
+        nx, ny = rng.integers(4, 16, size=2)
+        occ = rng.random((nx, ny)) < rng.uniform(0.0, 0.5)
+        free = np.argwhere(~occ)
+        if len(free) < 2:
+            continue
+        start, goal = (tuple(int(v) for v in free[k]) for k in rng.choice(len(free), 2, replace=False))
+        path = astar(occ, start, goal)
+        ref = dijkstra_cost(occ, start, goal)
+        if ref is None:
+            assert path is None
+            n_none += 1
+            continue
+        assert path is not None
+        assert_valid_path(occ, path, start, goal)
+        assert path_cost(path) == pytest.approx(ref, abs=1e-9)
+        n_found += 1
+    assert n_found >= 50 and n_none >= 3  # both outcomes really exercised
+
+
+def test_matches_dijkstra_on_room_with_obstacles():
+    grid = OccupancyGrid((0.0, 3.0, 0.0, 3.0), 0.1)
+    grid.add_border(0.1)
+    grid.add_circle((1.5, 1.6), 0.5)
+    grid.add_rectangle((0.7, 0.8), (0.6, 0.3), 0.4, 0.05)
+    start, goal = grid.world_to_cell((0.3, 0.3)), grid.world_to_cell((2.6, 2.7))
+    path = astar(grid.occ, start, goal)
+    assert_valid_path(grid.occ, path, start, goal)
+    assert path_cost(path) == pytest.approx(dijkstra_cost(grid.occ, start, goal), abs=1e-9)
+    # Every segment between consecutive cell centres passes only through free cells.
+    pts = grid.cells_to_world(path)
+    assert all(grid.segment_is_free(p, q) for p, q in zip(pts[:-1], pts[1:]))
+
+
+def test_unit_and_diagonal_costs():
+    occ = np.zeros((6, 6), dtype=bool)
+    assert path_cost(astar(occ, (0, 0), (5, 0))) == pytest.approx(5.0)
+    assert path_cost(astar(occ, (0, 0), (5, 5))) == pytest.approx(5 * math.sqrt(2))
+    assert path_cost(astar(occ, (0, 0), (5, 2))) == pytest.approx(3 + 2 * math.sqrt(2))
+    assert astar(occ, (2, 3), (2, 3)) == [(2, 3)]
+    assert path_cost([(2, 3)]) == 0.0
+
+
+def test_no_corner_cutting():
+    occ = np.zeros((2, 2), dtype=bool)
+    occ[1, 0] = occ[0, 1] = True
+    assert astar(occ, (0, 0), (1, 1)) is None
+    occ[0, 1] = False  # one side open: still no diagonal past the occupied corner, go round
+    assert astar(occ, (0, 0), (1, 1)) == [(0, 0), (0, 1), (1, 1)]
+
+
+def test_blocked_or_walled_off_returns_none():
+    occ = np.zeros((7, 7), dtype=bool)
+    occ[3, :] = True  # a full wall
+    assert astar(occ, (0, 0), (6, 6)) is None
+    occ[3, 3] = False
+    path = astar(occ, (0, 0), (6, 6))
+    assert (3, 3) in path
+    assert astar(occ, (3, 0), (6, 6)) is None  # start occupied
+    assert astar(occ, (0, 0), (3, 6)) is None  # goal occupied
+
+
+def test_cells_outside_the_grid_raise():
+    occ = np.zeros((3, 3), dtype=bool)
+    with pytest.raises(ValueError, match="start"):
+        astar(occ, (-1, 0), (2, 2))
+    with pytest.raises(ValueError, match="goal"):
+        astar(occ, (0, 0), (3, 2))
