@@ -1,0 +1,162 @@
+"""Human orientation, the handover pose (paper, "Human-Centric Handover Controller"), sim pose estimator.
+
+    >>> import numpy as np
+    >>> facing = human_yaw_from_shoulders(np.array([0.0, 0.2, 1.4]), np.array([0.0, -0.2, 1.4]))
+    >>> p, drone_yaw = handover_pose(np.array([1.0, 2.0]), facing, 0.7, 1.2)
+    >>> p.round(3).tolist(), round(drone_yaw, 3)
+    ([1.7, 2.0, 1.2], 3.142)
+
+Angles are ENU yaw: 0 = east (+x), counter-clockwise positive, in (-pi, pi].
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from dronevla_cli.geometry import invert_transform, transform_points, wrap_angle
+from dronevla_cli.perception.localize import project
+from dronevla_cli.types import LANDMARK_INDEX, POSE_LANDMARKS, Frame, HumanPose
+
+_TORSO = ("left_shoulder", "right_shoulder", "left_hip", "right_hip")
+
+
+def human_yaw_from_shoulders(p_left_shoulder: ArrayLike, p_right_shoulder: ArrayLike) -> float:
+    """The person's FACING yaw (rad, ENU) from the world positions of their shoulders.
+
+    The paper computes v_torso = p_right - p_left and theta = atan2(v_y, v_x): that is the
+    direction of the shoulder line, pointing to the person's right. "The perpendicular direction to
+    the torso indicates the person's facing direction": their right is their facing direction
+    turned clockwise by 90 deg, so facing = theta + pi/2. Example: a person facing +x (east) has
+    the left shoulder at +y, v = (0, -w), theta = -pi/2 and facing 0. "Left" and "right" are the
+    person's own (anatomical), as MediaPipe labels them. Height (z) is ignored.
+    """
+    v = np.asarray(p_right_shoulder, dtype=float) - np.asarray(p_left_shoulder, dtype=float)
+    theta = math.atan2(v[1], v[0])
+    return float(wrap_angle(theta + 0.5 * math.pi))
+
+
+def human_yaw(pose: HumanPose, threshold: float = 0.5) -> float | None:
+    """Facing yaw (rad, ENU) of a pose from its shoulder line, averaged with the hip line if visible.
+
+    The hips steady the estimate when the person turns their shoulders (reaching out for the
+    object). Returns None when neither pair is fully visible.
+    """
+    lines = []
+    for left, right in (("left_shoulder", "right_shoulder"), ("left_hip", "right_hip")):
+        if pose.visible(left, threshold) and pose.visible(right, threshold):
+            v = pose.world(right) - pose.world(left)
+            norm = math.hypot(v[0], v[1])
+            if norm > 1e-6:
+                lines.append(v[:2] / norm)
+    if not lines:
+        return None
+    v_mean = np.mean(lines, axis=0)
+    return float(wrap_angle(math.atan2(v_mean[1], v_mean[0]) + 0.5 * math.pi))
+
+
+def handover_pose(
+    p_human_xy: ArrayLike,
+    facing_yaw: float,
+    distance_m: float,
+    chest_height_m: float,
+    ground_z_m: float = 0.0,
+) -> tuple[np.ndarray, float]:
+    """Handover position (3,) in the world and the drone's yaw for it.
+
+    The paper's p_handover = p_human + d [cos(theta + pi), sin(theta + pi), 0] + [0, 0, h_chest]
+    puts the drone in FRONT of the person and FACING them only if theta there is the drone's
+    heading, which is the person's facing turned around: drone_yaw = facing + pi. The point is
+    therefore at `distance_m` along the person's facing direction, at `chest_height_m` above the
+    ground (`ground_z_m`, the floor's world z). Only x, y of `p_human_xy` are used.
+    """
+    p = np.asarray(p_human_xy, dtype=float)
+    drone_yaw = float(wrap_angle(facing_yaw + math.pi))
+    heading = drone_yaw + math.pi  # == facing_yaw: the paper's (theta + pi)
+    p_handover = np.array(
+        [
+            p[0] + distance_m * math.cos(heading),
+            p[1] + distance_m * math.sin(heading),
+            ground_z_m + chest_height_m,
+        ]
+    )
+    return p_handover, drone_yaw
+
+
+def torso_center(pose: HumanPose, threshold: float = 0.5) -> tuple[np.ndarray, np.ndarray] | None:
+    """(p_world (3,), px (2,)): mean of the visible shoulders and hips; None if none is visible."""
+    idx = [LANDMARK_INDEX[n] for n in _TORSO if pose.visible(n, threshold)]
+    if not idx:
+        return None
+    px = pose.keypoints_px[idx]
+    px = px[np.all(np.isfinite(px), axis=1)]
+    center_px = px.mean(axis=0) if len(px) else np.full(2, np.nan)
+    return pose.keypoints_world[idx].mean(axis=0), center_px
+
+
+class SimPoseEstimator:
+    """`PoseEstimator` for the simulator: the simulated person's true skeleton, seen by the camera.
+
+    `keypoints_source()` returns the 33 world keypoints (MediaPipe order, `types.POSE_LANDMARKS`)
+    or None when there is no person. A keypoint is visible (1.0, else `hidden_visibility`) when it
+    is in front of the camera, inside the image and not occluded: the rendered depth at its pixel
+    is not more than `occlusion_tol_m` nearer than the keypoint (joints lie inside the body, a few
+    cm behind the skin the camera sees, hence the tolerance), and the pixel shows the person when
+    `frame.person_mask` is given. Pixel and world noise are Gaussian, from `rng`.
+    """
+
+    def __init__(
+        self,
+        keypoints_source: Callable[[], np.ndarray | None],
+        rng: np.random.Generator,
+        noise_px: float = 1.0,
+        noise_world_m: float = 0.01,
+        occlusion_tol_m: float = 0.15,
+        min_visible: int = 5,
+        hidden_visibility: float = 0.1,
+    ) -> None:
+        self.keypoints_source = keypoints_source
+        self.rng = rng
+        self.noise_px = noise_px
+        self.noise_world_m = noise_world_m
+        self.occlusion_tol_m = occlusion_tol_m
+        self.min_visible = min_visible
+        self.hidden_visibility = hidden_visibility
+
+    def estimate(self, frame: Frame) -> list[HumanPose]:
+        """The person as seen in `frame`, or [] when fewer than `min_visible` keypoints are visible."""
+        kp = self.keypoints_source()
+        if kp is None:
+            return []
+        p_world = np.asarray(kp, dtype=float).reshape(len(POSE_LANDMARKS), 3)
+        p_cam = transform_points(invert_transform(frame.T_world_cam), p_world)
+        uv = project(p_cam, frame.intrinsics)  # NaN behind the camera
+        visible = self._visible(frame, p_cam, uv)
+        if int(visible.sum()) < self.min_visible:
+            return []
+        n = len(p_world)
+        uv_noisy = uv + self.rng.normal(0.0, self.noise_px, (n, 2))
+        world_noisy = p_world + self.rng.normal(0.0, self.noise_world_m, (n, 3))
+        visibility = np.where(visible, 1.0, self.hidden_visibility)
+        return [HumanPose(frame.t, keypoints_px=uv_noisy, keypoints_world=world_noisy, visibility=visibility)]
+
+    def _visible(self, frame: Frame, p_cam: np.ndarray, uv: np.ndarray) -> np.ndarray:
+        h, w = frame.depth_m.shape[:2]
+        z = p_cam[:, 2]
+        in_front = z > 1e-3
+        uv_safe = np.where(np.isfinite(uv), uv, -1.0)
+        ui = np.rint(uv_safe[:, 0]).astype(np.int64)
+        vi = np.rint(uv_safe[:, 1]).astype(np.int64)
+        inside = in_front & (ui >= 0) & (ui < w) & (vi >= 0) & (vi < h)
+        ui_c, vi_c = np.clip(ui, 0, w - 1), np.clip(vi, 0, h - 1)
+        d = np.asarray(frame.depth_m[vi_c, ui_c], dtype=float)
+        # No depth measurement at the pixel is no evidence of an occluder.
+        depth_valid = np.isfinite(d) & (d > 0.0)
+        not_occluded = ~depth_valid | (d >= z - self.occlusion_tol_m)
+        visible = inside & not_occluded
+        if frame.person_mask is not None:
+            visible &= np.asarray(frame.person_mask, dtype=bool)[vi_c, ui_c]
+        return visible
