@@ -1,0 +1,322 @@
+"""MCAP mission recorder: one file per mission, written as the mission runs.
+
+    from dronevla_cli.record.recorder import McapRecorder
+    with McapRecorder("logs/mission.mcap", {"prompt": "bring me the red cup", "seed": 0}) as rec:
+        rec.log("/mission/state", {"state": "takeoff", "event": "armed"}, t=0.5)
+        rec.log_pose("/vehicle/pose", p_world=[0.0, 0.0, 1.0], q_wxyz=[1.0, 0.0, 0.0, 0.0], t=0.5)
+
+The file is written by foxglove-sdk (so Foxglove opens it) in small zstd chunks, and a chunk is also
+closed at least every `flush_interval_s` of wall-clock time: a run killed with SIGKILL leaves a file
+that `dronevla_cli.record.reader.read_log` reads up to about its last second (see NOTES.md, MCAP).
+
+Encodings, also stored in the file so that a reader needs nothing else:
+- JSON topics: schemaless JSON objects; numpy arrays and scalars become lists and numbers,
+  non-finite floats become null.
+- Images: `foxglove.CompressedImage` (protobuf), JPEG of the RGB image.
+- Depth: `foxglove.CompressedImage` with format "png": a 16-bit single-channel PNG in millimetres
+  (0 = no return), decimated by taking every `decimate`-th pixel; the channel's metadata carries
+  `dronevla.encoding = depth_mm_u16_png`, `depth_scale_m = 0.001` and `decimate`.
+- Poses: `foxglove.PoseInFrame` (protobuf; quaternion stored x, y, z, w).
+- Metadata: an MCAP metadata record named `dronevla.mission` (string values for Foxglove's panel plus
+  `metadata_json`, the exact dict) and the same dict as a JSON message on `/meta` at t = 0.
+
+Log times are `start_epoch_ns + t * 1e9`, where `t` is mission (sim) time in seconds and
+`start_epoch_ns` is the wall-clock time at creation, recorded in the metadata.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import json
+import math
+import time
+from pathlib import Path
+from types import TracebackType
+from typing import Any
+
+import cv2
+import foxglove
+import numpy as np
+from foxglove.channels import CompressedImageChannel, PoseInFrameChannel
+from foxglove.mcap import MCAPCompression, MCAPWriteOptions
+from foxglove.messages import CompressedImage, Pose, PoseInFrame, Quaternion, Timestamp, Vector3
+
+FORMAT = "dronevla-mcap/1"
+METADATA_NAME = "dronevla.mission"
+META_TOPIC = "/meta"
+DEPTH_ENCODING = "depth_mm_u16_png"
+DEPTH_SCALE_M = 0.001
+# Small chunks so that a killed run loses at most one unfinished chunk (NOTES.md, MCAP).
+CHUNK_SIZE = 32 * 1024
+
+# Fast zlib level with the "sub" filter: measured 1-3 ms for 320x240 depth, half of the default's.
+_PNG_PARAMS = [cv2.IMWRITE_PNG_COMPRESSION, 1, cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_SUB]
+# Any JSON object; the title names the schema in Foxglove's topic list.
+_JSON_SCHEMA = {"type": "object", "title": "dronevla.JsonMessage"}
+_KIND_JSON = "json"
+_KIND_IMAGE = "image"
+_KIND_DEPTH = "depth"
+_KIND_POSE = "pose"
+
+
+class RecorderError(RuntimeError):
+    """A recorder used wrongly: closed, a topic reused with another kind of message, bad input."""
+
+
+class McapRecorder:
+    """Writes one mission's MCAP log while the mission runs.
+
+    `path` must not exist yet. `metadata` (prompt, seed, backend, mission file, config snapshot...)
+    must be JSON-serialisable (numpy values are converted). `flush_interval_s` bounds, in wall-clock
+    seconds, how much a killed run can lose; None leaves chunking to `chunk_size` alone.
+    """
+
+    def __init__(
+        self,
+        path: str | Path,
+        metadata: dict[str, Any],
+        *,
+        chunk_size: int = CHUNK_SIZE,
+        flush_interval_s: float | None = 1.0,
+    ) -> None:
+        self._path = Path(path)
+        if self._path.exists():
+            raise FileExistsError(f"{self._path}: mission log already exists; refusing to overwrite it")
+        self._path.parent.mkdir(parents=True, exist_ok=True)
+        self._start_epoch_ns = time.time_ns()
+        # Converted before the file exists, so that bad metadata leaves no file behind.
+        self.metadata: dict[str, Any] = {
+            **_to_json_value(metadata),
+            "format": FORMAT,
+            "start_epoch_ns": self._start_epoch_ns,
+        }
+        record = {k: v if isinstance(v, str) else _dumps(v).decode() for k, v in self.metadata.items()}
+        record["metadata_json"] = _dumps(self.metadata).decode()
+        self._flush_interval_s = flush_interval_s
+        self._last_flush = time.monotonic()
+        # A private context keeps two recorders in one process from sharing channels.
+        self._context = foxglove.Context()
+        options = MCAPWriteOptions(
+            compression=MCAPCompression.Zstd,
+            chunk_size=chunk_size,
+            # Measured: multithreaded zstd is slower on 32 KiB chunks (11 vs 10 us per JSON message).
+            compression_threads=0,
+        )
+        try:
+            self._writer: Any = foxglove.open_mcap(self._path, context=self._context, writer_options=options)
+        except FileExistsError as e:  # created by someone else since the check above
+            raise FileExistsError(
+                f"{self._path}: mission log already exists; refusing to overwrite it"
+            ) from e
+        self._channels: dict[str, tuple[str, Any]] = {}
+        self._depth_decimate: dict[str, int] = {}
+        self._writer.write_metadata(METADATA_NAME, record)
+        self.log(META_TOPIC, self.metadata, t=0.0)
+
+    @property
+    def path(self) -> Path:
+        """The MCAP file being written."""
+        return self._path
+
+    @property
+    def start_epoch_ns(self) -> int:
+        """Wall-clock time (ns since the epoch) that mission time t = 0 maps to."""
+        return self._start_epoch_ns
+
+    @property
+    def closed(self) -> bool:
+        return self._writer is None
+
+    def log(self, topic: str, message: dict[str, Any], t: float) -> None:
+        """Logs a JSON object on `topic` at mission time `t` (s)."""
+        channel = self._channel(topic, _KIND_JSON)
+        # The raw channel takes bytes directly, skipping foxglove.Channel.log's type dispatch (~1.5 us).
+        channel.base.log(_dumps(message, topic), self._log_time(t), None)
+        self._maybe_flush()
+
+    def log_image(
+        self, topic: str, rgb: np.ndarray, t: float, frame_id: str = "camera", quality: int = 80
+    ) -> None:
+        """Logs an (H, W, 3) uint8 RGB image as a JPEG `foxglove.CompressedImage`."""
+        if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
+            raise RecorderError(
+                f"{topic}: expected an (H, W, 3) uint8 RGB image, got {rgb.shape} {rgb.dtype}"
+            )
+        ok, jpeg = cv2.imencode(
+            ".jpg", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, int(quality)]
+        )
+        if not ok:
+            raise RecorderError(f"{topic}: JPEG encoding failed for an image of shape {rgb.shape}")
+        self._log_compressed(topic, _KIND_IMAGE, jpeg.tobytes(), "jpeg", frame_id, t)
+
+    def log_depth(
+        self, topic: str, depth_m: np.ndarray, t: float, frame_id: str = "camera", decimate: int = 2
+    ) -> None:
+        """Logs an (H, W) depth image in metres as a 16-bit millimetre PNG, every `decimate`-th pixel.
+
+        Non-finite and non-positive depths become 0 (no return); depths beyond 65.535 m saturate.
+        """
+        if depth_m.ndim != 2:
+            raise RecorderError(
+                f"{topic}: expected an (H, W) depth image in metres, got shape {depth_m.shape}"
+            )
+        decimate = int(decimate)
+        if decimate < 1:
+            raise RecorderError(f"{topic}: decimate must be >= 1, got {decimate}")
+        known = self._depth_decimate.setdefault(topic, decimate)
+        if known != decimate:
+            # The reader needs one decimation per topic to scale intrinsics.
+            raise RecorderError(f"{topic}: decimate changed from {known} to {decimate}; keep it per topic")
+        d = np.asarray(depth_m[::decimate, ::decimate], dtype=np.float32)
+        mm = np.nan_to_num(d * np.float32(1.0 / DEPTH_SCALE_M), nan=0.0, posinf=0.0, neginf=0.0)
+        mm = np.clip(np.rint(mm), 0, 65535).astype(np.uint16)
+        ok, png = cv2.imencode(".png", mm, _PNG_PARAMS)
+        if not ok:
+            raise RecorderError(f"{topic}: PNG encoding failed for a depth image of shape {depth_m.shape}")
+        self._log_compressed(topic, _KIND_DEPTH, png.tobytes(), "png", frame_id, t)
+
+    def log_pose(self, topic: str, p_world: Any, q_wxyz: Any, t: float, frame_id: str = "world") -> None:
+        """Logs a pose (position in m, unit quaternion w, x, y, z) as `foxglove.PoseInFrame`."""
+        px, py, pz = (float(v) for v in p_world)
+        qw, qx, qy, qz = (float(v) for v in q_wxyz)
+        log_time = self._log_time(t)
+        msg = PoseInFrame(
+            timestamp=_timestamp(log_time),
+            frame_id=frame_id,
+            pose=Pose(
+                position=Vector3(x=px, y=py, z=pz),
+                # foxglove.Quaternion is x, y, z, w; ours is w, x, y, z.
+                orientation=Quaternion(x=qx, y=qy, z=qz, w=qw),
+            ),
+        )
+        self._channel(topic, _KIND_POSE).log(msg, log_time=log_time)
+        self._maybe_flush()
+
+    def flush(self) -> None:
+        """Closes the current chunk and writes it to the file."""
+        if self._writer is not None:
+            self._writer.flush()
+            self._last_flush = time.monotonic()
+
+    def close(self) -> None:
+        """Finishes the file (summary, footer). Idempotent."""
+        if self._writer is None:
+            return
+        writer, self._writer = self._writer, None
+        writer.close()
+        self._channels.clear()
+
+    def __enter__(self) -> McapRecorder:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+    def _log_time(self, t: float) -> int:
+        if not math.isfinite(t):
+            raise RecorderError(f"mission time must be finite, got {t}")
+        return self._start_epoch_ns + round(t * 1e9)
+
+    def _log_compressed(self, topic: str, kind: str, data: bytes, fmt: str, frame_id: str, t: float) -> None:
+        log_time = self._log_time(t)
+        msg = CompressedImage(timestamp=_timestamp(log_time), frame_id=frame_id, data=data, format=fmt)
+        self._channel(topic, kind).log(msg, log_time=log_time)
+        self._maybe_flush()
+
+    def _channel(self, topic: str, kind: str) -> Any:
+        if self._writer is None:
+            raise RecorderError(f"{self._path}: recorder is closed; cannot log on {topic}")
+        entry = self._channels.get(topic)
+        if entry is not None:
+            if entry[0] != kind:
+                raise RecorderError(f"{topic}: already used for {entry[0]} messages, cannot log {kind} on it")
+            return entry[1]
+        ctx = self._context
+        if kind == _KIND_JSON:
+            channel: Any = foxglove.Channel(topic, schema=_JSON_SCHEMA, context=ctx)
+        elif kind == _KIND_IMAGE:
+            channel = CompressedImageChannel(topic, context=ctx)
+        elif kind == _KIND_DEPTH:
+            meta = {
+                "dronevla.encoding": DEPTH_ENCODING,
+                "depth_scale_m": repr(DEPTH_SCALE_M),
+                "decimate": str(self._depth_decimate[topic]),
+            }
+            channel = CompressedImageChannel(topic, metadata=meta, context=ctx)
+        else:
+            channel = PoseInFrameChannel(topic, context=ctx)
+        self._channels[topic] = (kind, channel)
+        return channel
+
+    def _maybe_flush(self) -> None:
+        if (
+            self._flush_interval_s is not None
+            and time.monotonic() - self._last_flush >= self._flush_interval_s
+        ):
+            self.flush()
+
+
+def _timestamp(log_time_ns: int) -> Timestamp:
+    sec, nsec = divmod(log_time_ns, 1_000_000_000)
+    return Timestamp(sec, nsec)
+
+
+def _dumps(message: Any, topic: str = "metadata") -> bytes:
+    """Compact JSON bytes; numpy and other non-JSON values take the slow path only when present."""
+    try:
+        return json.dumps(message, separators=(",", ":"), allow_nan=False, default=_json_default).encode()
+    except (TypeError, ValueError):
+        pass
+    try:
+        return json.dumps(_to_json_value(message), separators=(",", ":"), allow_nan=False).encode()
+    except (TypeError, ValueError) as e:
+        raise RecorderError(f"{topic}: message is not JSON-serialisable: {e}") from e
+
+
+def _json_default(o: Any) -> Any:
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, np.generic):
+        return o.item()
+    raise TypeError(f"{type(o).__name__} is not JSON-serialisable")
+
+
+def _to_json_value(o: Any) -> Any:
+    """Converts to plain JSON values: numpy, tuples, sets, Paths, Enums, dataclasses; NaN/inf to None."""
+    if isinstance(o, float):
+        return o if math.isfinite(o) else None
+    if o is None or isinstance(o, str | bool | int):
+        return o
+    if isinstance(o, dict):
+        return {_json_key(k): _to_json_value(v) for k, v in o.items()}
+    if isinstance(o, list | tuple | set | frozenset):
+        return [_to_json_value(v) for v in o]
+    if isinstance(o, np.ndarray | np.generic):
+        return _to_json_value(o.tolist())
+    if isinstance(o, enum.Enum):
+        return _to_json_value(o.value)
+    if isinstance(o, Path):
+        return str(o)
+    if dataclasses.is_dataclass(o) and not isinstance(o, type):
+        return {f.name: _to_json_value(getattr(o, f.name)) for f in dataclasses.fields(o)}
+    raise TypeError(f"{type(o).__name__} is not JSON-serialisable")
+
+
+def _json_key(k: Any) -> str:
+    if isinstance(k, str):
+        return k
+    if isinstance(k, np.generic):
+        k = k.item()
+    if isinstance(k, enum.Enum):
+        k = k.value
+    if isinstance(k, str):
+        return k
+    if isinstance(k, int | float | bool) or k is None:
+        return json.dumps(k)  # the same spelling json.dumps gives such keys natively
+    raise TypeError(f"dict key of type {type(k).__name__} is not JSON-serialisable")
