@@ -1,0 +1,240 @@
+"""The drone's simulated RGB-D camera: colour, metric depth (with stereo-like noise) and segmentation.
+
+    cam = SimCamera(model, data, platform.camera, world.objects, rng=np.random.default_rng(1))
+    frame = cam.render(t)          # types.Frame: rgb, depth_m, intrinsics, T_world_cam, segmentation, ...
+
+The caller keeps the kinematics in `data` current (Simulation.render does): the image, and the camera
+pose `T_world_cam` stored with it, are those of `data` at the call.
+
+Conventions, each checked by tests/sim/test_simulation.py against a projected known point:
+- Intrinsics: fx = fy = (H / 2) / tan(fovy / 2); cx = (W - 1) / 2, cy = (H - 1) / 2, pixel centres at
+  integer coordinates (OpenCV's), so u = fx * x / z + cx, v = fy * y / z + cy in the optical frame.
+- `T_world_cam` maps optical-frame points (x right, y down, z forward) to the world. MuJoCo's camera
+  looks along its -z with y up, so the optical frame is MuJoCo's rotated by pi about its x axis.
+- Depth is MuJoCo's linearised depth buffer: distance along the optical axis (z), not along the ray.
+  Noise sigma = base_m + quadratic_per_m * z^2; quantised to 1 mm like a D435; readings outside
+  `depth_range_m` are 0 (invalid).
+- Segmentation holds, per pixel, the index into `world.objects` of the object seen there, or -1;
+  `person_mask` is True where the person is seen.
+
+A frame is two GL passes through MuJoCo's public rendering API (mjv_updateScene, mjr_render,
+mjr_readPixels): lit colour read together with its depth buffer, then segmentation ids. mujoco.Renderer
+needs a pass of its own for depth; with it a 320x240 frame took about 20 ms on a 2-core machine's
+software GL, against about 12 ms in two passes.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Sequence
+
+from dronevla_cli.sim.gl import RenderBackendError, ensure_gl_backend
+
+ensure_gl_backend()  # MuJoCo reads MUJOCO_GL once, on import
+
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+
+from dronevla_cli.config import CameraConfig, ObjectSpec  # noqa: E402
+from dronevla_cli.sim.mjcf import CAMERA, object_body  # noqa: E402
+from dronevla_cli.types import CameraIntrinsics, Frame, ObjectInfo  # noqa: E402
+
+_OBJ_GEOM = int(mujoco.mjtObj.mjOBJ_GEOM)  # a plain int: comparing an array with the enum is slow
+# Optical axes expressed in MuJoCo camera axes: x stays, y and z flip.
+_MJCAM_FROM_OPTICAL = np.diag([1.0, -1.0, -1.0])
+
+
+class SimCamera:
+    """One offscreen GL context bound to the camera `camera_name`, reused for every frame."""
+
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        data: mujoco.MjData,
+        config: CameraConfig,
+        objects: Sequence[ObjectSpec],
+        rng: np.random.Generator,
+        camera_name: str = CAMERA,
+    ):
+        self._model = model
+        self._data = data
+        self._config = config
+        self._rng = rng
+        self._cam_id = model.camera(camera_name).id
+        w, h = config.width, config.height
+        if w > model.vis.global_.offwidth or h > model.vis.global_.offheight:
+            raise ValueError(f"camera {w}x{h} exceeds the model's offscreen buffer")
+        try:
+            self._gl = mujoco.GLContext(w, h)
+            self._gl.make_current()
+            self._ctx = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_150)
+        except Exception as exc:  # any failure here means "no usable GL"
+            raise RenderBackendError(
+                f"cannot create an offscreen GL context with MUJOCO_GL="
+                f"{os.environ.get('MUJOCO_GL', '(unset)')}: {exc}; headless, set MUJOCO_GL=egl before mujoco "
+                "is first imported (see dronevla_cli.sim.gl)"
+            ) from exc
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._ctx)
+        self._ctx.readDepthMap = mujoco.mjtDepthMap.mjDEPTH_ZEROFAR
+        self._scene = mujoco.MjvScene(model, maxgeom=max(1000, 4 * model.ngeom))
+        self._option = mujoco.MjvOption()
+        self._mjv_cam = mujoco.MjvCamera()
+        self._mjv_cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
+        self._mjv_cam.fixedcamid = self._cam_id
+        self._rect = mujoco.MjrRect(0, 0, w, h)
+        self._rgb_buf = np.empty((h, w, 3), dtype=np.uint8)
+        self._depth_buf = np.empty((h, w), dtype=np.float32)
+        self._seg_buf = np.empty((h, w, 3), dtype=np.uint8)
+        # The reversed-Z depth buffer -> metres, as mujoco.Renderer converts it.
+        extent = model.stat.extent
+        near, far = model.vis.map.znear * extent, model.vis.map.zfar * extent
+        self._depth_c = 0.5 * (far + near) / (far - near) - 0.5
+        self._depth_d = far * near / (far - near)
+
+        f = 0.5 * h / math.tan(0.5 * math.radians(float(model.cam_fovy[self._cam_id])))
+        self.intrinsics = CameraIntrinsics(width=w, height=h, fx=f, fy=f, cx=0.5 * (w - 1), cy=0.5 * (h - 1))
+        self.objects = tuple(
+            ObjectInfo(name=o.name, category=o.category, color=o.color, synonyms=tuple(o.synonyms))
+            for o in objects
+        )
+        # Per geom id: the index into `objects` (-1: none) and whether it is the person.
+        self._geom_object = np.full(model.ngeom, -1, dtype=np.int32)
+        for i, spec in enumerate(objects):
+            self._geom_object[model.geom(object_body(spec.name)).id] = i
+        self._geom_person = np.array(
+            [(model.geom(g).name or "").startswith("person_") for g in range(model.ngeom)], dtype=bool
+        )
+        # The vehicle's own parts (gripper, frame) seen by its camera: their depth is removed, as a
+        # robot self-filter does with a calibrated mask, so that the fingers in front of an object
+        # are never taken for the object's surface.
+        self._geom_self = np.array(
+            [(model.geom(g).name or "").startswith("drone_") for g in range(model.ngeom)], dtype=bool
+        )
+        self.self_mask: np.ndarray | None = None
+        self._noise_pool: np.ndarray | None = None
+        self._closed = False
+
+    def close(self) -> None:
+        if not self._closed:
+            self._closed = True
+            self._ctx.free()
+            self._gl.free()
+
+    # --- single passes (also what the benchmark times) -----------------------------------------------
+
+    def update_scene(self) -> None:
+        """Take the geometry and camera pose from `data`; the passes below then draw it."""
+        mujoco.mjv_updateScene(
+            self._model,
+            self._data,
+            self._option,
+            None,
+            self._mjv_cam,
+            mujoco.mjtCatBit.mjCAT_ALL,
+            self._scene,
+        )
+
+    def _draw(self, segmentation: bool) -> None:
+        self._gl.make_current()
+        flags = self._scene.flags
+        flags[mujoco.mjtRndFlag.mjRND_SEGMENT] = segmentation
+        flags[mujoco.mjtRndFlag.mjRND_IDCOLOR] = segmentation
+        try:
+            mujoco.mjr_render(self._rect, self._scene, self._ctx)
+        finally:
+            flags[mujoco.mjtRndFlag.mjRND_SEGMENT] = False
+            flags[mujoco.mjtRndFlag.mjRND_IDCOLOR] = False
+
+    def render_color_depth(self, *, rgb: bool = True, depth: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        """One lit pass: (H, W, 3) uint8 colour and (H, W) float32 depth in metres (noisy, 0 = invalid)."""
+        self._draw(segmentation=False)
+        mujoco.mjr_readPixels(
+            self._rgb_buf if rgb else None, self._depth_buf if depth else None, self._rect, self._ctx
+        )
+        # GL's rows start at the bottom.
+        colour = np.ascontiguousarray(self._rgb_buf[::-1]) if rgb else np.empty((0, 0, 3), np.uint8)
+        z = self._depth_to_metres(self._depth_buf[::-1]) if depth else np.empty((0, 0), np.float32)
+        return colour, z
+
+    def render_rgb(self) -> np.ndarray:
+        return self.render_color_depth(depth=False)[0]
+
+    def render_depth(self) -> np.ndarray:
+        return self.render_color_depth(rgb=False)[1]
+
+    def _depth_to_metres(self, buffer: np.ndarray, noise: bool = True) -> np.ndarray:
+        # float32 is plenty here: the buffer's own resolution is about 0.05 mm at 6 m.
+        z = np.float32(self._depth_d) / (buffer + np.float32(self._depth_c))
+        if noise:
+            dn = self._config.depth_noise
+            sigma = np.float32(dn.base_m) + np.float32(dn.quadratic_per_m) * z * z
+            z += sigma * self._unit_noise(z.shape)
+        z = np.round(z * np.float32(1000.0)) * np.float32(0.001)
+        lo, hi = self._config.depth_range_m
+        z[(z < lo) | (z > hi)] = 0.0
+        return z
+
+    def _unit_noise(self, shape: tuple[int, int]) -> np.ndarray:
+        """Standard-normal noise per pixel: a seeded draw from a pool (a fresh draw costs ~2 ms a frame)."""
+        if self._noise_pool is None or self._noise_pool.shape[1:] != shape:
+            self._noise_pool = self._rng.standard_normal((4, *shape), dtype=np.float32)
+        k = int(self._rng.integers(4))
+        dy, dx = int(self._rng.integers(shape[0])), int(self._rng.integers(shape[1]))
+        return np.roll(self._noise_pool[k], (dy, dx), axis=(0, 1))
+
+    def render_segmentation(self) -> tuple[np.ndarray, np.ndarray]:
+        """(object index per pixel, -1 elsewhere; int32) and the person mask (bool), both (H, W)."""
+        self._draw(segmentation=True)
+        mujoco.mjr_readPixels(self._seg_buf, None, self._rect, self._ctx)
+        scene = self._scene
+        n = scene.ngeom
+        # The colour of a pixel is the segid + 1 of the geom drawn there (0: background), 24 bits over RGB.
+        if n < 255:
+            segid = self._seg_buf[::-1, :, 0]  # the other channels are zero
+        else:
+            ids = self._seg_buf[::-1].astype(np.int32)
+            segid = np.minimum(ids[..., 0] + (ids[..., 1] << 8) + (ids[..., 2] << 16), n)
+        to_object = np.full(max(n + 1, 256), -1, dtype=np.int32)
+        to_person = np.zeros(max(n + 1, 256), dtype=bool)
+        to_self = np.zeros(max(n + 1, 256), dtype=bool)
+        for i in range(n):
+            g = scene.geoms[i]
+            if g.objtype == _OBJ_GEOM and g.segid >= 0:
+                to_object[g.segid + 1] = self._geom_object[g.objid]
+                to_person[g.segid + 1] = self._geom_person[g.objid]
+                to_self[g.segid + 1] = self._geom_self[g.objid]
+        self.self_mask = to_self[segid]
+        return to_object[segid], to_person[segid]
+
+    def T_world_cam(self) -> np.ndarray:  # noqa: N802 - transform naming convention
+        """4x4 pose of the optical frame in the world, from `data`'s current kinematics."""
+        T = np.eye(4)  # noqa: N806
+        T[:3, :3] = self._data.cam_xmat[self._cam_id].reshape(3, 3) @ _MJCAM_FROM_OPTICAL
+        T[:3, 3] = self._data.cam_xpos[self._cam_id]
+        return T
+
+    # --- one frame ---------------------------------------------------------------------------------------
+
+    def render(self, t: float, segmentation: bool = True) -> Frame:
+        """A Frame (RGB, depth, and unless told not to segmentation and person mask) stamped `t`."""
+        self.update_scene()
+        rgb, depth = self.render_color_depth()
+        person_mask = None
+        if segmentation:
+            segmentation, person_mask = self.render_segmentation()
+        else:
+            segmentation = None
+        if self.self_mask is None:
+            self.render_segmentation()  # the self mask is fixed in the image: learn it once
+        depth[self.self_mask] = 0.0
+        return Frame(
+            t=t,
+            rgb=rgb,
+            depth_m=depth,
+            intrinsics=self.intrinsics,
+            T_world_cam=self.T_world_cam(),
+            segmentation=segmentation,
+            objects=self.objects,
+            person_mask=person_mask,
+        )

@@ -1,0 +1,317 @@
+"""A PX4-offboard-like cascaded flight controller for the simulated quadrotor.
+
+    from dronevla_cli.config import PlatformConfig
+    from dronevla_cli.sim.controller import CascadedController
+    from dronevla_cli.sim.mjcf import DroneGeometry
+    cfg = PlatformConfig()
+    geometry = DroneGeometry.from_config(cfg.vehicle, cfg.gripper, cfg.camera)
+    ctl = CascadedController(cfg.vehicle, geometry, dt=0.002)
+    ctl.set_position_setpoint(Setpoint(p_world=np.array([0.0, 0.0, 1.5]), yaw_rad=0.0))
+    f_fl, f_fr, f_rl, f_rr = ctl.update(p, v, q, w_body)   # newtons, one call per physics step
+
+position -> velocity (P, with velocity feed-forward; speed limited) -> acceleration (PID: the integral
+carries a grasped object's weight, with anti-windup) -> thrust vector (tilt limited) -> attitude (tilt
+first, then yaw) -> body rates (PID) -> torques -> mixer (roll and pitch before yaw, then clipped to the
+motors' range). The whole cascade runs every physics step on plain floats: the drone really tilts to
+accelerate, and the camera tilts with it.
+
+State in: position (m, world ENU), velocity (m/s, world), attitude quaternion (w, x, y, z) world<-body and
+angular velocity (rad/s, body FLU) - exactly what MuJoCo's free joint holds.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from dronevla_cli.config import VehicleConfig
+from dronevla_cli.sim.mjcf import YAW_MOMENT_PER_N, DroneGeometry
+from dronevla_cli.types import Setpoint
+
+GRAVITY_M_S2 = 9.81
+
+
+@dataclass(frozen=True)
+class ControllerGains:
+    """Loop gains: position 1/s; velocity 1/s (P), 1/s^2 (I); attitude 1/s; rate 1/s (P), 1/s^2 (I)."""
+
+    pos_p_xy: float = 2.2
+    pos_p_z: float = 2.5
+    vel_p_xy: float = 5.0
+    vel_i_xy: float = 3.0
+    vel_p_z: float = 6.0
+    vel_i_z: float = 8.0
+    vel_i_limit_m_s2: float = 3.0  # the most the velocity integrators may add
+    vel_i_band_m_s: float = 0.15  # the velocity integrators run only while the error is below this
+    att_p_rp: float = 10.0
+    att_p_yaw: float = 3.0
+    rate_p_rp: float = 30.0
+    rate_i_rp: float = 60.0
+    rate_d_rp: float = 0.3
+    rate_p_yaw: float = 10.0
+    rate_i_yaw: float = 3.0
+    # rad/s^2 (times the inertia) the rate integrators may add: enough for a 0.15 kg object held 0.24 m ahead.
+    rate_i_limit: float = 50.0
+    rate_i_error_clip_rad_s: float = 0.5
+    max_rate_rp_rad_s: float = 4.0
+    max_yaw_rate_rad_s: float = 1.5
+    max_climb_m_s: float = 1.0
+    max_descent_m_s: float = 0.8
+    max_accel_ff_m_s2: float = 2.0
+    min_thrust_frac: float = 0.25  # of hover, so a descent never turns the vehicle into free fall
+    idle_thrust_frac: float = 0.05  # of a motor's maximum, while armed on the ground
+
+
+class CascadedController:
+    """Turns a position or velocity setpoint into four motor thrusts, one `update` per physics step.
+
+    Modes: "off" (motors stopped), "idle" (armed on the ground, motors at idle), "position" (a Setpoint:
+    position, feed-forward velocity, yaw) and "velocity" (velocity and yaw rate).
+    """
+
+    def __init__(
+        self,
+        vehicle: VehicleConfig,
+        geometry: DroneGeometry,
+        dt: float,
+        gains: ControllerGains | None = None,
+    ):
+        self.gains = gains or ControllerGains()
+        self.dt = float(dt)
+        self.mass_kg = float(vehicle.mass_kg)
+        self.inertia = tuple(float(v) for v in geometry.inertia)
+        self.max_motor_n = float(vehicle.max_thrust_per_motor_n)
+        self.max_speed_m_s = float(vehicle.max_speed_m_s)
+        self.tan_max_tilt = math.tan(math.radians(vehicle.max_tilt_deg))
+        self.max_collective_n = 4.0 * self.max_motor_n * 0.9
+        # Mixer: f_i = T/4 + tau_x * mx_i + tau_y * my_i + tau_z * mz_i (a symmetric X frame).
+        r2 = sum(x * x for x, _ in geometry.rotor_xy)  # sum of x^2 = sum of y^2 for an X frame
+        self._mx = tuple(y / r2 for _, y in geometry.rotor_xy)
+        self._my = tuple(-x / r2 for x, _ in geometry.rotor_xy)
+        self._mz = tuple(s / (4.0 * YAW_MOMENT_PER_N) for s in geometry.rotor_yaw_sign)
+        self.mode = "off"
+        self._t = 0.0  # time of this controller's own steps, for the acceleration feed-forward
+        self._sp_t = 0.0
+        self._a_ff = (0.0, 0.0, 0.0)
+        self._a_ff_until = 0.0
+        self._p_sp = (0.0, 0.0, 0.0)
+        self._v_ff = (0.0, 0.0, 0.0)
+        self._v_sp = (0.0, 0.0, 0.0)
+        self._yaw_sp = 0.0
+        self._yaw_rate_sp = 0.0
+        self.reset()
+
+    # --- commands ---------------------------------------------------------------------------------
+
+    def reset(self) -> None:
+        """Zero the integrators and the derivative memory (on arming, on teleport)."""
+        self._vi = [0.0, 0.0, 0.0]
+        self._ri = [0.0, 0.0, 0.0]
+        self._w_prev = (0.0, 0.0, 0.0)
+        self.last_thrust_n = 0.0
+        self.last_tilt_sp_rad = 0.0
+        self.last_motors_n = (0.0, 0.0, 0.0, 0.0)
+
+    def set_off(self) -> None:
+        self.mode = "off"
+        self.reset()
+
+    def set_idle(self) -> None:
+        self.mode = "idle"
+        self.reset()
+
+    def set_position_setpoint(self, sp: Setpoint) -> None:
+        """Hold or track `sp` (position, feed-forward velocity, yaw)."""
+        if self.mode in ("off", "idle"):
+            self.reset()
+        p, v = sp.p_world, sp.v_world
+        v_new = (float(v[0]), float(v[1]), float(v[2]))
+        # Acceleration feed-forward from the feed-forward velocity's change since the last setpoint
+        # (clipped): without it the vehicle lags a speeding-up or braking setpoint by a/(Kp Kv).
+        since = self._t - self._sp_t
+        if self.mode == "position" and since > 0.5 * self.dt:
+            lim = self.gains.max_accel_ff_m_s2
+            self._a_ff = tuple(
+                min(max((n - o) / since, -lim), lim) for n, o in zip(v_new, self._v_ff, strict=True)
+            )
+            self._a_ff_until = self._t + 1.5 * since
+        elif self.mode != "position":
+            self._a_ff = (0.0, 0.0, 0.0)
+        self._sp_t = self._t
+        self._p_sp = (float(p[0]), float(p[1]), float(p[2]))
+        self._v_ff = v_new
+        self._yaw_sp = float(sp.yaw_rad)
+        self._yaw_rate_sp = 0.0
+        self.mode = "position"
+
+    def set_velocity_setpoint(
+        self, v_world: np.ndarray | tuple, yaw_rate_rad_s: float, yaw_rad: float
+    ) -> None:
+        """Track a world velocity, turning at `yaw_rate_rad_s` from the current heading `yaw_rad`."""
+        if self.mode in ("off", "idle"):
+            self.reset()
+        if self.mode != "velocity":
+            self._yaw_sp = float(yaw_rad)
+        self._v_sp = (float(v_world[0]), float(v_world[1]), float(v_world[2]))
+        self._yaw_rate_sp = float(yaw_rate_rad_s)
+        self.mode = "velocity"
+
+    @property
+    def position_setpoint(self) -> tuple[float, float, float]:
+        return self._p_sp
+
+    @property
+    def yaw_setpoint(self) -> float:
+        return self._yaw_sp
+
+    # --- the loop ---------------------------------------------------------------------------------
+
+    def update(
+        self, p: tuple | list, v: tuple | list, q: tuple | list, w: tuple | list
+    ) -> tuple[float, float, float, float]:
+        """One control step; returns the four motor thrusts (N) in ROTORS order (fl, fr, rl, rr)."""
+        mode = self.mode
+        if mode == "off":
+            self.last_motors_n = (0.0, 0.0, 0.0, 0.0)
+            return self.last_motors_n
+        if mode == "idle":
+            f = self.gains.idle_thrust_frac * self.max_motor_n
+            self.last_motors_n = (f, f, f, f)
+            return self.last_motors_n
+        g = self.gains
+        dt = self.dt
+        self._t += dt
+        qw, qx, qy, qz = q
+        r00 = 1.0 - 2.0 * (qy * qy + qz * qz)
+        r01 = 2.0 * (qx * qy - qw * qz)
+        r02 = 2.0 * (qx * qz + qw * qy)
+        r10 = 2.0 * (qx * qy + qw * qz)
+        r11 = 1.0 - 2.0 * (qx * qx + qz * qz)
+        r12 = 2.0 * (qy * qz - qw * qx)
+        r20 = 2.0 * (qx * qz - qw * qy)
+        r21 = 2.0 * (qy * qz + qw * qx)
+        r22 = 1.0 - 2.0 * (qx * qx + qy * qy)
+        yaw = math.atan2(r10, r00)
+
+        # Position -> velocity.
+        if mode == "position":
+            ps, vf = self._p_sp, self._v_ff
+            vcx = vf[0] + g.pos_p_xy * (ps[0] - p[0])
+            vcy = vf[1] + g.pos_p_xy * (ps[1] - p[1])
+            vcz = vf[2] + g.pos_p_z * (ps[2] - p[2])
+        else:
+            vcx, vcy, vcz = self._v_sp
+            self._yaw_sp = math.remainder(self._yaw_sp + self._yaw_rate_sp * dt, math.tau)
+        vh = math.hypot(vcx, vcy)
+        if vh > self.max_speed_m_s:
+            s = self.max_speed_m_s / vh
+            vcx *= s
+            vcy *= s
+        vcz = min(max(vcz, -g.max_descent_m_s), g.max_climb_m_s)
+
+        # Velocity -> acceleration (PI; the integral is clamped and frozen while the tilt saturates).
+        evx, evy, evz = vcx - v[0], vcy - v[1], vcz - v[2]
+        vi = self._vi
+        ax = g.vel_p_xy * evx + vi[0]
+        ay = g.vel_p_xy * evy + vi[1]
+        az = g.vel_p_z * evz + vi[2]
+        if mode == "position" and self._t <= self._a_ff_until:
+            af = self._a_ff
+            ax += af[0]
+            ay += af[1]
+            az += af[2]
+
+        # Acceleration -> thrust vector, tilt limited with vertical priority.
+        tz = max(az + GRAVITY_M_S2, g.min_thrust_frac * GRAVITY_M_S2)
+        tz = min(tz, self.max_collective_n / self.mass_kg)
+        th = math.hypot(ax, ay)
+        th_max = tz * self.tan_max_tilt
+        saturated = th > th_max
+        if saturated:
+            s = th_max / th
+            ax *= s
+            ay *= s
+        # Integrate only near steady state: a carried load or a CoM offset is learnt, while the large
+        # errors of an accelerating or braking transient do not wind the integrators up.
+        lim, band = g.vel_i_limit_m_s2, g.vel_i_band_m_s
+        if not saturated and abs(evx) < band and abs(evy) < band:
+            vi[0] = min(max(vi[0] + g.vel_i_xy * evx * dt, -lim), lim)
+            vi[1] = min(max(vi[1] + g.vel_i_xy * evy * dt, -lim), lim)
+        if abs(evz) < band:
+            vi[2] = min(max(vi[2] + g.vel_i_z * evz * dt, -lim), lim)
+        norm = math.sqrt(ax * ax + ay * ay + tz * tz)
+        zdx, zdy, zdz = ax / norm, ay / norm, tz / norm
+        # Collective thrust: the thrust vector's component along the current body z.
+        thrust = self.mass_kg * (ax * r02 + ay * r12 + tz * r22)
+        thrust = min(max(thrust, 0.0), self.max_collective_n)
+        self.last_thrust_n = thrust
+        self.last_tilt_sp_rad = math.acos(min(zdz, 1.0))
+
+        # Attitude: tilt the body z onto the desired z, then turn to the desired yaw.
+        bx = r00 * zdx + r10 * zdy + r20 * zdz  # desired z in the body frame
+        by = r01 * zdx + r11 * zdy + r21 * zdz
+        bz = r02 * zdx + r12 * zdy + r22 * zdz
+        ex, ey = -by, bx  # e3 x z_d: the rotation axis times sin(angle)
+        sin_a = math.hypot(ex, ey)
+        if sin_a > 1e-9:
+            k = math.atan2(sin_a, bz) / sin_a
+            ex *= k
+            ey *= k
+        eyaw = math.remainder(self._yaw_sp - yaw, math.tau)
+        mr = g.max_rate_rp_rad_s
+        wdx = min(max(g.att_p_rp * ex, -mr), mr)
+        wdy = min(max(g.att_p_rp * ey, -mr), mr)
+        my = g.max_yaw_rate_rad_s
+        wdz = min(max(g.att_p_yaw * eyaw + self._yaw_rate_sp, -my), my)
+
+        # Rates -> torques (PID on rate, D on measurement, plus the gyroscopic term).
+        wx, wy, wz = w
+        ri = self._ri
+        ewx, ewy, ewz = wdx - wx, wdy - wy, wdz - wz
+        wpx, wpy, _ = self._w_prev
+        jx, jy, jz = self.inertia
+        ax_cmd = g.rate_p_rp * ewx + ri[0] - g.rate_d_rp * (wx - wpx) / dt
+        ay_cmd = g.rate_p_rp * ewy + ri[1] - g.rate_d_rp * (wy - wpy) / dt
+        az_cmd = g.rate_p_yaw * ewz + ri[2]
+        rl, ec = g.rate_i_limit, g.rate_i_error_clip_rad_s
+        ri[0] = min(max(ri[0] + g.rate_i_rp * min(max(ewx, -ec), ec) * dt, -rl), rl)
+        ri[1] = min(max(ri[1] + g.rate_i_rp * min(max(ewy, -ec), ec) * dt, -rl), rl)
+        ri[2] = min(max(ri[2] + g.rate_i_yaw * min(max(ewz, -ec), ec) * dt, -rl), rl)
+        self._w_prev = (wx, wy, wz)
+        tau_x = jx * ax_cmd + (jz - jy) * wy * wz
+        tau_y = jy * ay_cmd + (jx - jz) * wx * wz
+        tau_z = jz * az_cmd + (jy - jx) * wx * wy
+        return self._mix(thrust, tau_x, tau_y, tau_z)
+
+    def _mix(
+        self, thrust: float, tau_x: float, tau_y: float, tau_z: float
+    ) -> tuple[float, float, float, float]:
+        """Motor thrusts for a collective and torques: roll and pitch first, then as much yaw as fits."""
+        fmax = self.max_motor_n
+        base = 0.25 * thrust
+        mx, my, mz = self._mx, self._my, self._mz
+        rp = [tau_x * mx[i] + tau_y * my[i] for i in range(4)]
+        lo, hi = min(rp), max(rp)
+        if hi - lo > fmax:  # not even roll and pitch fit: scale them down
+            s = fmax / (hi - lo)
+            rp = [r * s for r in rp]
+            lo, hi = lo * s, hi * s
+        # Keep roll and pitch authority by moving the collective (thrust gives way to attitude).
+        if base + hi > fmax:
+            base = fmax - hi
+        if base + lo < 0.0:
+            base = -lo
+        f = [base + r for r in rp]
+        yaw = [tau_z * mz[i] for i in range(4)]
+        scale = 1.0
+        for i in range(4):
+            if yaw[i] > 0.0 and f[i] + yaw[i] > fmax:
+                scale = min(scale, (fmax - f[i]) / yaw[i])
+            elif yaw[i] < 0.0 and f[i] + yaw[i] < 0.0:
+                scale = min(scale, -f[i] / yaw[i])
+        scale = max(scale, 0.0)
+        out = tuple(min(max(f[i] + scale * yaw[i], 0.0), fmax) for i in range(4))
+        self.last_motors_n = out  # type: ignore[assignment]
+        return out  # type: ignore[return-value]

@@ -1,0 +1,283 @@
+"""The Vehicle backed by the in-process MuJoCo simulation, with a small autopilot of its own.
+
+    sim = Simulation(platform, world, seed=7)
+    clock = SimClock(sim)
+    with SimVehicle(sim) as vehicle:
+        vehicle.arm(); vehicle.takeoff(1.5)
+        while vehicle.telemetry().p_world[2] < 1.45:
+            clock.sleep_until(clock.now() + 0.02)
+
+Modes (Telemetry.mode, ArduPilot-like names):
+- "TAKEOFF" climbs at `climb_m_s` to the takeoff altitude above where the vehicle stands (like PX4's
+  takeoff mode, targets are not taken until it is up), then switches to
+- "GUIDED", which follows targets;
+- "LAND" descends at `land_speed_m_s` where it is and disarms once landed for `landed_disarm_s`;
+- "RTL" flies home at the current altitude at `rtl_speed_m_s`, then lands;
+- "HOLD" brakes and hovers after `offboard_timeout_s` without targets while the link is lost; the next
+  target after the link is back re-engages GUIDED.
+Targets are ignored in TAKEOFF, LAND and RTL and while disarmed (the returned `accepted` is False).
+
+Fault injection: `inject_link_loss(start_t, duration_s)`: inside the window no target reaches the
+autopilot, commands (arm, land, gripper, ...) raise VehicleError("timeout", ...), and telemetry() keeps
+returning the last state received before the loss, its `link_age_s` growing.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from dronevla_cli.sim.simulation import Simulation
+from dronevla_cli.types import GripperCommand, Setpoint, Telemetry
+from dronevla_cli.vehicle.base import Geofence, Vehicle, VehicleError
+
+
+class _Ramp:
+    """A straight move from p0 to p1 at a constant speed: the setpoint and its feed-forward at time t."""
+
+    def __init__(self, p0: np.ndarray, p1: np.ndarray, speed_m_s: float, t0: float, yaw_rad: float):
+        self.p0, self.p1 = np.array(p0, dtype=float), np.array(p1, dtype=float)
+        self.t0, self.yaw_rad = t0, yaw_rad
+        length = float(np.linalg.norm(self.p1 - self.p0))
+        self.duration = length / speed_m_s if length > 1e-9 else 0.0
+        self.v = (self.p1 - self.p0) / self.duration if self.duration > 0 else np.zeros(3)
+
+    def done(self, t: float) -> bool:
+        return t >= self.t0 + self.duration
+
+    def setpoint(self, t: float) -> Setpoint:
+        if self.done(t):
+            return Setpoint(p_world=self.p1.copy(), yaw_rad=self.yaw_rad)
+        return Setpoint(p_world=self.p0 + self.v * (t - self.t0), yaw_rad=self.yaw_rad, v_world=self.v.copy())
+
+
+class SimVehicle(Vehicle):
+    """A Vehicle on a Simulation; its autopilot runs at the sim's control rate (a tick callback)."""
+
+    def __init__(
+        self,
+        sim: Simulation,
+        geofence: Geofence | tuple[float, float, float, float, float] | None = None,
+        *,
+        climb_m_s: float = 0.5,
+        land_speed_m_s: float = 0.4,
+        rtl_speed_m_s: float = 0.8,
+        landed_disarm_s: float = 0.5,
+        offboard_timeout_s: float = 1.0,
+        brake_m_s2: float = 3.0,
+        geofence_margin_m: float = 0.4,
+    ):
+        self.sim = sim
+        self.geofence = (
+            Geofence.of(geofence)
+            if geofence is not None
+            else Geofence.from_room(sim.world.room, geofence_margin_m)
+        )
+        self.climb_m_s = climb_m_s
+        self.land_speed_m_s = land_speed_m_s
+        self.rtl_speed_m_s = rtl_speed_m_s
+        self.landed_disarm_s = landed_disarm_s
+        self.offboard_timeout_s = offboard_timeout_s
+        self.brake_m_s2 = brake_m_s2
+        self._connected = False
+        self._mode = "GUIDED"
+        self._ramp: _Ramp | None = None
+        self._landed_since: float | None = None
+        self._link_loss: tuple[float, float] | None = None
+        self._frozen: Telemetry | None = None
+        self._last_target_t = 0.0
+        sim.add_tick_callback(self._tick)
+
+    # --- link --------------------------------------------------------------------------------------------
+
+    @property
+    def is_connected(self) -> bool:
+        return self._connected
+
+    def connect(self) -> None:
+        self._connected = True
+
+    def close(self) -> None:
+        self._connected = False
+
+    def inject_link_loss(self, start_t: float, duration_s: float) -> None:
+        """Lose the link from sim time `start_t` for `duration_s` (see the module docstring)."""
+        self._link_loss = (float(start_t), float(start_t) + float(duration_s))
+
+    def _link_down(self) -> bool:
+        if self._link_loss is None:
+            return False
+        t0, t1 = self._link_loss
+        return t0 <= self.sim.t < t1
+
+    def _command(self, where: str) -> None:
+        if not self._connected:
+            raise VehicleError("not connected", where)
+        if self._link_down():
+            raise VehicleError("timeout", where, "no acknowledgement: the link is down")
+
+    # --- commands ----------------------------------------------------------------------------------------
+
+    def arm(self) -> None:
+        self._command("arm()")
+        if self.sim.battery_frac <= 0.0:
+            raise VehicleError("denied", "arm()", "battery empty")
+        if not self.sim.motors_enabled:
+            self.sim.motors_enabled = True
+            self._mode = "GUIDED"
+            self._ramp = None
+            self._landed_since = None
+
+    def disarm(self) -> None:
+        self._command("disarm()")
+        if self.sim.motors_enabled and not self.sim.drone_state().landed:
+            raise VehicleError("denied", "disarm()", "in flight")
+        self.sim.motors_enabled = False
+
+    def takeoff(self, alt_m: float) -> None:
+        self._command("takeoff()")
+        if not self.sim.motors_enabled:
+            raise VehicleError("denied", "takeoff()", "not armed")
+        s = self.sim.drone_state()
+        target, _ = self.geofence.clamp(np.array([s.p_world[0], s.p_world[1], alt_m]))
+        self._mode = "TAKEOFF"
+        self._start_ramp(target, self.climb_m_s, s.yaw_rad)
+
+    def _send_position_target(self, sp: Setpoint) -> bool:
+        if not self._connected:
+            raise VehicleError("not connected", "set_position_target()")
+        if not self._follows_targets():
+            return False
+        if not self._link_down():
+            self._mode = "GUIDED"
+            self._ramp = None
+            self._last_target_t = self.sim.t
+            self.sim.set_position_setpoint(sp)
+        return True
+
+    def _send_velocity_target(self, v_world: np.ndarray, yaw_rate_rad_s: float) -> bool:
+        if not self._connected:
+            raise VehicleError("not connected", "set_velocity_target()")
+        if not self._follows_targets():
+            return False
+        if not self._link_down():
+            self._mode = "GUIDED"
+            self._ramp = None
+            self._last_target_t = self.sim.t
+            self.sim.set_velocity_setpoint(v_world, yaw_rate_rad_s)
+        return True
+
+    def _follows_targets(self) -> bool:
+        return self.sim.motors_enabled and self._mode in ("GUIDED", "HOLD")
+
+    def hold(self) -> None:
+        self._command("hold()")
+        self._hold_here()
+
+    def land(self) -> None:
+        self._command("land()")
+        self._begin_land()
+
+    def return_home(self) -> None:
+        self._command("return_home()")
+        s = self.sim.drone_state()
+        hx, hy = self.sim.layout.home_m
+        target, _ = self.geofence.clamp(np.array([hx, hy, s.p_world[2]]))
+        self._mode = "RTL"
+        self._start_ramp(target, self.rtl_speed_m_s, s.yaw_rad)
+
+    def gripper(self, command: GripperCommand) -> None:
+        self._command("gripper()")
+        self.sim.set_gripper(GripperCommand(command) == GripperCommand.CLOSE)
+
+    # --- state -------------------------------------------------------------------------------------------
+
+    def telemetry(self) -> Telemetry:
+        if self._link_down():
+            if self._frozen is None:
+                self._frozen = self._fresh_telemetry()
+            frozen = self._frozen
+            return Telemetry(
+                t=frozen.t,
+                p_world=frozen.p_world,
+                v_world=frozen.v_world,
+                q_world_body=frozen.q_world_body,
+                yaw_rad=frozen.yaw_rad,
+                armed=frozen.armed,
+                mode=frozen.mode,
+                landed=frozen.landed,
+                battery_frac=frozen.battery_frac,
+                link_age_s=self.sim.t - frozen.t,
+                gripper_closed=frozen.gripper_closed,
+                holding_object=frozen.holding_object,
+            )
+        self._frozen = None
+        return self._fresh_telemetry()
+
+    def _fresh_telemetry(self) -> Telemetry:
+        s = self.sim.drone_state()
+        return Telemetry(
+            t=s.t,
+            p_world=s.p_world,
+            v_world=s.v_world,
+            q_world_body=s.q_world_body,
+            yaw_rad=s.yaw_rad,
+            armed=self.sim.motors_enabled,
+            mode=self._mode,
+            landed=s.landed,
+            battery_frac=self.sim.battery_frac,
+            link_age_s=0.0,
+            gripper_closed=self.sim.gripper_closed,
+            holding_object=self.sim.held_object(),
+        )
+
+    @property
+    def mode(self) -> str:
+        return self._mode
+
+    # --- the autopilot (one call per control tick) -------------------------------------------------------
+
+    def _start_ramp(self, target: np.ndarray, speed_m_s: float, yaw_rad: float) -> None:
+        p = self.sim.drone_state().p_world
+        self._ramp = _Ramp(p, target, speed_m_s, self.sim.t, yaw_rad)
+        self.sim.set_position_setpoint(self._ramp.setpoint(self.sim.t))
+
+    def _hold_here(self) -> None:
+        """Brake and hover: hold where the vehicle comes to rest, braking at `brake_m_s2`."""
+        s = self.sim.drone_state()
+        self._ramp = None
+        stop = s.p_world + s.v_world * (float(np.linalg.norm(s.v_world)) / (2.0 * self.brake_m_s2))
+        self.sim.set_position_setpoint(Setpoint(p_world=self.geofence.clamp(stop)[0], yaw_rad=s.yaw_rad))
+
+    def _begin_land(self) -> None:
+        s = self.sim.drone_state()
+        self._mode = "LAND"
+        self._landed_since = None
+        # Aim a little below the floor so the legs settle; the landed check then disarms.
+        ground = np.array([s.p_world[0], s.p_world[1], -self.sim.geometry.leg_bottom_z - 0.3])
+        self._start_ramp(ground, self.land_speed_m_s, s.yaw_rad)
+
+    def _tick(self, t: float) -> None:
+        if self._link_down():
+            if self._frozen is None:
+                self._frozen = self._fresh_telemetry()
+            if self._mode == "GUIDED" and t - self._last_target_t >= self.offboard_timeout_s:
+                self._mode = "HOLD"
+                self._hold_here()
+        if not self.sim.motors_enabled:
+            return
+        if self._ramp is not None:
+            self.sim.set_position_setpoint(self._ramp.setpoint(t))
+            if self._mode == "RTL" and self._ramp.done(t):
+                self._begin_land()
+            elif self._mode == "TAKEOFF" and self._ramp.done(t):
+                self._mode = "GUIDED"  # at altitude: hover there and take targets
+                self._ramp = None
+        if self._mode == "LAND":
+            if self.sim.drone_state().landed:
+                if self._landed_since is None:
+                    self._landed_since = t
+                if t - self._landed_since >= self.landed_disarm_s:
+                    self.sim.motors_enabled = False
+                    self._ramp = None
+            else:
+                self._landed_since = None

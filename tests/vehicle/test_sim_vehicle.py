@@ -1,0 +1,173 @@
+"""SimVehicle: the Vehicle interface on the MuJoCo simulation, its autopilot modes and fault injection."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from dronevla_cli.clock import Clock, SimClock, WallClock
+from dronevla_cli.config import PROJECT_ROOT, PlatformConfig, WorldSpec, load_yaml_model
+from dronevla_cli.sim.simulation import Simulation
+from dronevla_cli.types import GripperCommand
+from dronevla_cli.vehicle.base import Geofence, Vehicle, VehicleError
+from dronevla_cli.vehicle.sim_vehicle import SimVehicle
+
+FENCE = (-2.6, 2.6, -2.6, 2.6, 2.6)
+
+
+@pytest.fixture(scope="module")
+def world() -> WorldSpec:
+    return load_yaml_model(PROJECT_ROOT / "config" / "worlds" / "lab.yaml", WorldSpec)
+
+
+@pytest.fixture
+def sim(world):
+    with Simulation(PlatformConfig(), world, seed=5) as s:
+        yield s
+
+
+@pytest.fixture
+def vehicle(sim):
+    with SimVehicle(sim, geofence=FENCE) as v:
+        yield v
+
+
+def wait(clock: Clock, until, timeout_s: float) -> bool:
+    t_end = clock.now() + timeout_s
+    while clock.now() < t_end:
+        if until():
+            return True
+        clock.sleep_until(clock.now() + 0.02)
+    return until()
+
+
+def airborne(vehicle: Vehicle, clock: Clock, alt_m: float = 1.5) -> None:
+    vehicle.arm()
+    vehicle.takeoff(alt_m)
+    assert wait(clock, lambda: vehicle.telemetry().p_world[2] > alt_m - 0.03, timeout_s=10.0)
+    clock.sleep_until(clock.now() + 1.0)
+
+
+def test_is_a_vehicle_and_a_context_manager(sim):
+    v = SimVehicle(sim)
+    assert isinstance(v, Vehicle) and not v.is_connected
+    with v:
+        assert v.is_connected
+    assert not v.is_connected
+    assert v.geofence == Geofence(-2.6, 2.6, -2.6, 2.6, 2.6)  # the room less 0.4 m by default
+    with pytest.raises(VehicleError, match="not connected"):
+        v.arm()
+
+
+def test_arm_and_takeoff(sim, vehicle):
+    clock = SimClock(sim)
+    tel = vehicle.telemetry()
+    assert tel.landed and not tel.armed and tel.mode == "GUIDED" and tel.link_age_s == 0.0
+    with pytest.raises(VehicleError) as err:
+        vehicle.takeoff(1.5)
+    assert err.value.result == "denied" and err.value.where == "takeoff()"
+    vehicle.arm()
+    vehicle.takeoff(1.5)
+    assert vehicle.telemetry().mode == "TAKEOFF"
+    ignored = vehicle.set_position_target(vehicle.telemetry().p_world, 0.0)  # a hold on the ground
+    assert not ignored.accepted
+    assert wait(clock, lambda: vehicle.telemetry().mode == "GUIDED", timeout_s=10.0)
+    clock.sleep_until(clock.now() + 1.0)
+    tel = vehicle.telemetry()
+    assert tel.armed and not tel.landed
+    assert np.linalg.norm(tel.p_world - [*sim.layout.home_m, 1.5]) < 0.05
+    with pytest.raises(VehicleError, match="in flight"):
+        vehicle.disarm()
+
+
+def test_position_targets_are_clamped_into_the_geofence(sim, vehicle):
+    clock = SimClock(sim)
+    airborne(vehicle, clock)
+    inside = vehicle.set_position_target(np.array([-1.0, -1.0, 1.5]), 0.0)
+    assert not inside.clamped and inside.accepted
+    assert np.array_equal(inside.setpoint.p_world, [-1.0, -1.0, 1.5])
+
+    sent = vehicle.set_position_target(np.array([9.0, -1.0, 5.0]), 0.0, v_world=np.array([0.5, 0.0, 0.5]))
+    assert sent.clamped
+    assert np.array_equal(sent.setpoint.p_world, [2.6, -1.0, 2.6])
+    assert np.array_equal(sent.setpoint.v_world, [0.0, 0.0, 0.0])  # no feed-forward through the fence
+    low = vehicle.set_position_target(np.array([0.0, 0.0, 0.0]), 0.0)
+    assert low.clamped and low.setpoint.p_world[2] == pytest.approx(0.2)
+
+    vehicle.set_position_target(np.array([9.0, -1.0, 1.5]), 0.0)
+    clock.sleep_until(clock.now() + 8.0)
+    assert vehicle.geofence.contains(vehicle.telemetry().p_world)
+    assert vehicle.telemetry().p_world[0] == pytest.approx(2.6, abs=0.05)
+    v = vehicle.set_velocity_target(np.array([1.0, 0.2, 0.0]), 0.0)
+    assert v.clamped and v.v_world[0] == 0.0 and v.v_world[1] == pytest.approx(0.2)
+
+
+def test_land_descends_and_disarms(sim, vehicle):
+    clock = SimClock(sim)
+    airborne(vehicle, clock)
+    vehicle.land()
+    assert vehicle.telemetry().mode == "LAND"
+    assert not vehicle.set_position_target(np.array([0.0, 0.0, 1.5]), 0.0).accepted  # LAND ignores targets
+    assert wait(clock, lambda: not vehicle.telemetry().armed, timeout_s=10.0)
+    tel = vehicle.telemetry()
+    assert tel.landed and tel.mode == "LAND"
+    assert np.linalg.norm(tel.p_world[:2] - sim.layout.home_m) < 0.1
+    assert not sim.collisions
+
+
+def test_return_home_flies_back_and_lands(sim, vehicle):
+    clock = SimClock(sim)
+    airborne(vehicle, clock, 1.2)
+    vehicle.set_position_target(np.array([-0.8, -2.2, 1.2]), 0.0)
+    clock.sleep_until(clock.now() + 3.0)
+    vehicle.return_home()
+    assert vehicle.telemetry().mode == "RTL"
+    assert wait(clock, lambda: not vehicle.telemetry().armed, timeout_s=15.0)
+    tel = vehicle.telemetry()
+    assert np.linalg.norm(tel.p_world[:2] - sim.layout.home_m) < 0.1 and tel.landed
+
+
+def test_link_loss_window(sim, vehicle):
+    clock = SimClock(sim)
+    airborne(vehicle, clock)
+    t0 = clock.now()
+    vehicle.inject_link_loss(t0 + 0.2, 2.0)
+    here = vehicle.telemetry().p_world.copy()
+    clock.sleep_until(t0 + 0.5)
+    ages = []
+    while clock.now() < t0 + 1.9:
+        vehicle.set_position_target(here + [1.0, 0.0, 0.0], 0.0)  # never arrives
+        ages.append(vehicle.telemetry().link_age_s)
+        clock.sleep_until(clock.now() + 0.1)
+    assert ages[0] > 0.25 and np.all(np.diff(ages) > 0)
+    with pytest.raises(VehicleError) as err:
+        vehicle.land()
+    assert err.value.result == "timeout"
+    # The autopilot held its position (after its offboard timeout) instead of following.
+    assert np.linalg.norm(sim.drone_state().p_world - here) < 0.05
+    clock.sleep_until(t0 + 2.3)
+    tel = vehicle.telemetry()
+    assert tel.link_age_s == 0.0 and tel.mode == "HOLD"
+    vehicle.set_position_target(here + [1.0, 0.0, 0.0], 0.0)
+    assert vehicle.telemetry().mode == "GUIDED"
+    clock.sleep_until(clock.now() + 3.0)
+    assert np.linalg.norm(vehicle.telemetry().p_world - (here + [1.0, 0.0, 0.0])) < 0.05
+
+
+def test_gripper_command(sim, vehicle):
+    clock = SimClock(sim)
+    vehicle.gripper(GripperCommand.CLOSE)
+    clock.sleep_until(clock.now() + 0.6)
+    assert vehicle.telemetry().gripper_closed
+    vehicle.gripper(GripperCommand.OPEN)
+    assert not vehicle.telemetry().gripper_closed
+
+
+def test_clocks(sim):
+    clock = SimClock(sim)
+    assert isinstance(clock, Clock) and isinstance(WallClock(), Clock)
+    clock.sleep_until(0.5)
+    assert clock.now() == pytest.approx(0.5)
+    wall = WallClock()
+    wall.sleep_until(wall.now() + 0.01)
+    assert wall.now() >= 0.01
