@@ -6,7 +6,7 @@ log_dir: logs
 rates:
   control_hz: 50             # mission loop and setpoint stream (20-50 Hz)
   perception_hz: 15          # camera frames while a phase needs perception (the paper's 15-20 Hz)
-  physics_hz: 500            # must be a whole multiple of control_hz
+  physics_hz: 250            # must be a whole multiple of control_hz (PX4 runs its rate loop at 250 Hz+)
 camera:                      # RealSense D435-like RGB-D, depth aligned to colour
   type: sim
   width: 320

@@ -40,7 +40,7 @@ class Strict(BaseModel):
 class Rates(Strict):
     control_hz: Annotated[float, Field(ge=20, le=50)] = 50.0
     perception_hz: Annotated[float, Field(ge=1, le=30)] = 15.0
-    physics_hz: Annotated[float, Field(ge=100, le=2000)] = 500.0
+    physics_hz: Annotated[float, Field(ge=100, le=2000)] = 250.0
 
     @model_validator(mode="after")
     def _physics_multiple_of_control(self) -> Rates:
@@ -271,6 +271,8 @@ class Timeouts(Strict):
     handover_release: PositiveFloat = 8.0
     reacquire: PositiveFloat = 6.0
     back_off: PositiveFloat = 8.0
+    hold: PositiveFloat = 10.0  # link degraded: hover this long before treating the link as lost
+    failsafe: PositiveFloat = 30.0
     return_: PositiveFloat = Field(45.0, alias="return")
     land: PositiveFloat = 20.0
 

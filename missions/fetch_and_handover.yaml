@@ -33,6 +33,8 @@ timeouts_s:
   handover_release: 8
   reacquire: 6
   back_off: 8
+  hold: 10
+  failsafe: 30
   return: 45
   land: 20
 survey_views: 2

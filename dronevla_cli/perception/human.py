@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 
+import cv2
 import numpy as np
 from numpy.typing import ArrayLike
 
@@ -117,7 +118,9 @@ class SimPoseEstimator:
         occlusion_tol_m: float = 0.15,
         min_visible: int = 5,
         hidden_visibility: float = 0.1,
+        mask_radius_px: int = 4,
     ) -> None:
+        self.mask_radius_px = mask_radius_px
         self.keypoints_source = keypoints_source
         self.rng = rng
         self.noise_px = noise_px
@@ -158,5 +161,10 @@ class SimPoseEstimator:
         not_occluded = ~depth_valid | (d >= z - self.occlusion_tol_m)
         visible = inside & not_occluded
         if frame.person_mask is not None:
-            visible &= np.asarray(frame.person_mask, dtype=bool)[vi_c, ui_c]
+            # A joint counts as seen when some of the person shows right around it (a wrist half hidden
+            # behind the cup it takes is still found, as a learned estimator finds it from the arm).
+            r = self.mask_radius_px
+            mask = np.asarray(frame.person_mask, dtype=np.uint8)
+            near = cv2.dilate(mask, np.ones((2 * r + 1, 2 * r + 1), np.uint8)) if r > 0 else mask
+            visible &= near[vi_c, ui_c].astype(bool)
         return visible

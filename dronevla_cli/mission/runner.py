@@ -1,0 +1,497 @@
+"""The mission loop: the one place that wires vehicle, camera, perception, planner, machine and log.
+
+One loop at the control rate: read telemetry and (when the state needs it and a frame is due) a
+camera frame; run the safety guards and the state timeout; tick the state's behaviour; send the
+setpoint; record; sleep until the next tick on the mission Clock (sim time in a dry-run).
+"""
+
+from __future__ import annotations
+
+import math
+import signal
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from datetime import datetime
+from pathlib import Path as FsPath
+from typing import Any
+
+import numpy as np
+
+from dronevla_cli.config import MissionSpec, PlatformConfig, WorldSpec
+from dronevla_cli.geometry import camera_mount_transform, wrap_angle
+from dronevla_cli.mission.context import MissionContext, TableGeometry
+from dronevla_cli.mission.guards import check_guards, timeout_event
+from dronevla_cli.mission.phases import Phases
+from dronevla_cli.mission.states import RESUMABLE, TERMINAL_STATES, MissionModel, build_machine
+from dronevla_cli.perception.human import handover_pose
+from dronevla_cli.record.metrics import MetricsTracker
+from dronevla_cli.types import Path, Task, TaskKind
+from dronevla_cli.vehicle.base import VehicleError
+
+# Which states need camera frames: at the perception rate, or at a slower rate that only watches
+# for people (transit legs). Other states render nothing: the sim is faster for it.
+FULL_PERCEPTION = {"survey_scan", "approach_align", "grasp_servo", "grasp_close", "grasp_verify", "reacquire",
+                   "handover_align", "handover_present", "handover_release"}  # fmt: skip
+WATCH_PERCEPTION = {"survey_move", "approach_transit", "deliver_lift", "deliver_transit", "deliver_place",
+                    "handover_retreat", "return_transit", "back_off", "hold", "failsafe"}  # fmt: skip
+DETECT_TARGET = {"survey_scan", "approach_align", "grasp_servo", "grasp_close", "grasp_verify", "reacquire"}
+WATCH_HZ = 5.0
+TRANSIT_LEGS = {"approach_transit": "home_to_object", "deliver_transit": None, "return_transit": "to_home"}
+TRUTH_HZ = 10.0
+
+
+@dataclass
+class RunResult:
+    """What `dronevla run` reports."""
+
+    outcome: str
+    reason: str
+    success: bool
+    seed: int
+    prompt: str
+    target: str | None
+    sim_time_s: float
+    wall_time_s: float
+    log: str
+    metrics: dict
+    final_state: str
+    seen: list[str] = field(default_factory=list)
+    events: int = 0
+
+    @property
+    def realtime_factor(self) -> float:
+        return self.sim_time_s / self.wall_time_s if self.wall_time_s > 0 else math.inf
+
+    def as_dict(self) -> dict:
+        return {
+            "outcome": self.outcome,
+            "success": self.success,
+            "reason": self.reason,
+            "seed": self.seed,
+            "prompt": self.prompt,
+            "target": self.target,
+            "sim_time_s": round(self.sim_time_s, 3),
+            "wall_time_s": round(self.wall_time_s, 3),
+            "realtime_factor": round(self.realtime_factor, 2),
+            "log": self.log,
+            "final_state": self.final_state,
+            "seen": self.seen,
+            "metrics": self.metrics,
+        }
+
+
+class Interrupts:
+    """Ctrl-C handling: the first is an abort (return and land), the second lands where it is."""
+
+    def __init__(self) -> None:
+        self.count = 0
+        self.handled = 0
+        self._previous: Any = None
+
+    def install(self) -> None:
+        self._previous = signal.signal(signal.SIGINT, self._handler)
+
+    def restore(self) -> None:
+        if self._previous is not None:
+            signal.signal(signal.SIGINT, self._previous)
+
+    def _handler(self, signum, frame) -> None:  # noqa: ARG002
+        self.count += 1
+
+    def pending(self) -> str | None:
+        if self.count > self.handled:
+            self.handled = self.count
+            return "abort" if self.handled == 1 else "land_now"
+        return None
+
+
+@dataclass
+class SimBackend:
+    """The in-process MuJoCo world and everything built on it for one seeded mission."""
+
+    sim: Any
+    vehicle: Any
+    clock: Any
+    camera: Any
+    detector: Any
+    pose_estimator: Any
+    actor: Any
+
+
+def build_sim_backend(platform: PlatformConfig, world: WorldSpec, mission: MissionSpec, seed: int) -> SimBackend:
+    """Construct the simulation, its vehicle, clock, camera, detector and pose estimator."""
+    from dronevla_cli.clock import SimClock
+    from dronevla_cli.perception.human import SimPoseEstimator
+    from dronevla_cli.perception.oracle import OracleDetector
+    from dronevla_cli.sim.actors import HandoverActor
+    from dronevla_cli.sim.simulation import Simulation
+    from dronevla_cli.vehicle.sim_vehicle import SimVehicle
+
+    sim = Simulation(platform, world, seed, handover_reach_m=mission.handover.release_reach_m)
+    rngs = np.random.default_rng([seed, 1]).spawn(2)
+    det_cfg = platform.perception.detector
+    detector = OracleDetector(rngs[0], box_noise_px=det_cfg.box_noise_px, miss_rate=det_cfg.miss_rate,
+                              false_positive_rate=det_cfg.false_positive_rate)  # fmt: skip
+    pose_cfg = platform.perception.pose_estimator
+    pose = SimPoseEstimator(sim.person_keypoints_world, rngs[1], noise_px=pose_cfg.noise_px,
+                            noise_world_m=pose_cfg.noise_world_m)  # fmt: skip
+    half = np.array(world.room.size_m) / 2 - mission.safety.geofence_margin_m
+    geofence = (-half[0], half[0], -half[1], half[1], world.room.height_m - 0.5)
+    vehicle = SimVehicle(sim, geofence=geofence)
+    return SimBackend(sim, vehicle, SimClock(sim), sim, detector, pose, HandoverActor(sim, mission.handover))
+
+
+def default_log_path(log_dir: FsPath, mission: MissionSpec, seed: int) -> FsPath:
+    stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
+    path = log_dir / f"{stamp}_{mission.name}_seed{seed}.mcap"
+    k = 1
+    while path.exists():
+        path = log_dir / f"{stamp}_{mission.name}_seed{seed}_{k}.mcap"
+        k += 1
+    return path
+
+
+class MissionRunner:
+    """Runs one mission on a backend, recording everything to one MCAP file."""
+
+    def __init__(
+        self,
+        platform: PlatformConfig,
+        world: WorldSpec,
+        mission: MissionSpec,
+        task: Task,
+        seed: int,
+        backend: SimBackend,
+        recorder: Any,
+        metadata: dict | None = None,
+        on_status: Callable[[dict], None] | None = None,
+        hooks: list[Callable[[MissionRunner], None]] | None = None,
+    ):
+        from dronevla_cli.planning.planner import GridPlanner
+        from dronevla_cli.vla.geometric import GeometricGraspPolicy
+
+        self.platform, self.world, self.mission, self.task, self.seed = platform, world, mission, task, seed
+        self.backend = backend
+        self.recorder = recorder
+        self.on_status = on_status
+        self.hooks = hooks or []
+        self.metrics = MetricsTracker()
+        self.model = MissionModel(RESUMABLE)
+        self.machine = build_machine(mission, self.model)
+        mount = platform.camera.mount
+        T_body_cam = camera_mount_transform(mount.offset_m, math.radians(mount.pitch_down_deg))  # noqa: N806
+        self.ctx = MissionContext(
+            mission=mission, platform=platform, world=world, task=task, vehicle=backend.vehicle,
+            detector=backend.detector, pose_estimator=backend.pose_estimator,
+            grasp_policy=GeometricGraspPolicy(platform.gripper, T_body_cam), planner=GridPlanner(),
+            T_body_cam=T_body_cam, log_event=self.log_event, log_path=self.log_path,
+            table=TableGeometry.from_world(world), model=self.model,
+        )  # fmt: skip
+        self.phases = Phases(self.ctx)
+        self.interrupts = Interrupts()
+        self.events: list[dict] = []
+        self.last_event: str = ""
+        self._last_command: Any = None
+        self._frames = 0
+        self._next_frame_t = 0.0
+        self._next_truth_t = 0.0
+        self._ignored: set[tuple[str, str]] = set()
+        self._collisions_seen = 0
+        self._state = self.model.state
+        self._triggers: dict[str, set[str]] = {}
+
+    # ---- recording -----------------------------------------------------------------------------
+
+    def log_event(self, kind: str, **details: Any) -> None:
+        msg = {"kind": kind, "state": self.model.state, **details}
+        self.events.append({"t": self.ctx.t, **msg})
+        self.last_event = kind
+        self.recorder.log("/mission/event", msg, self.ctx.t)
+
+    def log_path(self, path: Path) -> None:
+        self.recorder.log("/planning/path", {"leg": path.leg, "waypoints": path.waypoints, "length_m": path.length_m},
+                          self.ctx.t)  # fmt: skip
+
+    # ---- the loop -------------------------------------------------------------------------------
+
+    def fire(self, event: str, source: str, **details: Any) -> bool:
+        state = self.model.state
+        if event not in self.triggers(state):
+            if (state, event) not in self._ignored:
+                self._ignored.add((state, event))
+                self.log_event("ignored_event", event=event, source=source)
+            return False
+        if event in ("person_too_close", "link_degraded"):
+            self.model.resume_state = state if state in RESUMABLE else None
+        self.model.trigger(event)
+        new = self.model.state
+        self.recorder.log("/mission/state", {"from": state, "to": new, "event": event, "source": source,
+                                             **details}, self.ctx.t)  # fmt: skip
+        self.last_event = f"{event} ({source})"
+        if event in ("clear", "link_restored"):
+            self.model.resume_state = None
+        self._enter(new)
+        return True
+
+    def triggers(self, state: str) -> set[str]:
+        """The events `state` accepts (cached: the machine's structure never changes during a run)."""
+        if state not in self._triggers:
+            self._triggers[state] = set(self.machine.get_triggers(state))
+        return self._triggers[state]
+
+    def _enter(self, state: str) -> None:
+        ctx = self.ctx
+        ctx.state_t0 = ctx.t
+        ctx.scratch = {}
+        self._state = state
+        enter = getattr(self.phases, f"enter_{state}", None)
+        if enter is not None:
+            self._call_phase(enter, state)
+
+    def _call_phase(self, fn: Callable[[], str | None], state: str) -> str | None:
+        """Run a phase callback; a command the vehicle refused is logged, and the guards and state
+        timeouts deal with what follows (e.g. a link that stays down)."""
+        try:
+            return fn()
+        except VehicleError as exc:
+            self.log_event("vehicle_error", result=exc.result, where=exc.where, detail=str(exc))
+            return "abort" if state == "preflight" else None
+
+    def _perceive(self, state: str) -> None:
+        ctx = self.ctx
+        ctx.frame = None
+        ctx.detections = []
+        if state in FULL_PERCEPTION:
+            period = 1.0 / self.platform.rates.perception_hz
+        elif state in WATCH_PERCEPTION:
+            period = 1.0 / WATCH_HZ
+        else:
+            return
+        if ctx.t + 1e-9 < self._next_frame_t:
+            return
+        self._next_frame_t = ctx.t + period
+        # Watching for people needs no segmentation: the sim skips that render pass.
+        frame = self.backend.camera.render(segmentation=state in FULL_PERCEPTION)
+        ctx.frame = frame
+        self._frames += 1
+        query = ctx.task.target_query
+        dets = []
+        if state in DETECT_TARGET and query:
+            dets = ctx.detector.detect(frame, [query])
+        if state == "survey_scan":
+            inventory = ctx.detector.detect(frame, [])
+            ctx.wm.add_detections(frame, inventory, None)
+        if state in DETECT_TARGET and dets:
+            if ctx.wm.target_label is None:
+                ctx.wm.add_detections(frame, dets, query)
+            else:
+                # Near the target, fuse only its own views: they refine the grasp pose.
+                mine = [d for d in dets if d.label == ctx.wm.target_label]
+                ctx.wm.add_detections(frame, mine, query)
+                ctx.wm.update_target(frame, dets)
+        ctx.detections = dets
+        poses = ctx.pose_estimator.estimate(frame)
+        ctx.wm.add_person(poses)
+        rec = self.recorder
+        rec.log_image("/camera/rgb", frame.rgb, frame.t)
+        if self._frames % 3 == 1:
+            rec.log_depth("/camera/depth", frame.depth_m, frame.t, decimate=2)
+        rec.log("/perception/detections", {"detections": [
+            {"box_xyxy": d.box_xyxy, "score": d.score, "label": d.label, "query": d.query} for d in dets]},
+            frame.t)  # fmt: skip
+        if poses:
+            p = poses[0]
+            est = ctx.wm.person
+            rec.log("/perception/human", {
+                "keypoints_world": p.keypoints_world, "keypoints_px": p.keypoints_px, "visibility": p.visibility,
+                "estimate_xy": None if est is None else est.p_xy,
+                "facing_yaw": None if est is None else est.facing_yaw}, frame.t)  # fmt: skip
+
+    def _send(self) -> None:
+        ctx = self.ctx
+        if ctx.velocity_cmd is not None:
+            v, yaw_rate = ctx.velocity_cmd
+            self.backend.vehicle.set_velocity_target(np.asarray(v, dtype=float), float(yaw_rate))
+            self._last_command = ("velocity", np.asarray(v, dtype=float), float(yaw_rate))
+            self.recorder.log("/vehicle/setpoint", {"mode": "velocity", "v_world": v, "yaw_rate": yaw_rate}, ctx.t)
+            return
+        sp = ctx.setpoint
+        if sp is None:
+            # A tick that changed state set nothing: hold where we are rather than stop streaming.
+            if self._last_command is None or self._last_command[0] == "velocity":
+                ctx.hold_here()
+                sp = ctx.setpoint
+            else:
+                sp = self._last_command[1]
+        sent = self.backend.vehicle.set_position_target(sp.p_world, sp.yaw_rad, sp.v_world)
+        clamped = bool(getattr(sent, "clamped", False))
+        sp_sent = getattr(sent, "setpoint", sp)
+        if clamped:
+            self.metrics.clamps += 1
+            self.log_event("setpoint_clamped", requested=sp.p_world, sent=sp_sent.p_world)
+        self._last_command = ("position", sp_sent)
+        self.recorder.log("/vehicle/setpoint", {"mode": "position", "p_world": sp_sent.p_world,
+                                                "v_world": sp_sent.v_world, "yaw": sp_sent.yaw_rad,
+                                                "clamped": clamped}, ctx.t)  # fmt: skip
+
+    def _record_tick(self, state: str) -> None:
+        ctx, tel, sim = self.ctx, self.ctx.tel, self.backend.sim
+        self.recorder.log_pose("/vehicle/pose", tel.p_world, tel.q_world_body, ctx.t)
+        self.recorder.log("/vehicle/telemetry", {
+            "p_world": tel.p_world, "v_world": tel.v_world, "yaw": tel.yaw_rad, "armed": tel.armed,
+            "mode": tel.mode, "landed": tel.landed, "battery_frac": tel.battery_frac, "link_age_s": tel.link_age_s,
+            "gripper_closed": tel.gripper_closed, "state": state}, ctx.t)  # fmt: skip
+        # Ground truth from the simulator: for metrics and replay only, never for decisions.
+        person_xy = np.asarray(sim.person_position(), dtype=float)
+        if not tel.landed:
+            self.metrics.clearance(tel.p_world, person_xy, in_handover=state.startswith("handover_"))
+        leg = ctx.active_leg
+        if state in TRANSIT_LEGS and leg is not None:
+            self.metrics.track(leg[0], np.asarray(tel.p_world), leg[1])
+        if ctx.t + 1e-9 >= self._next_truth_t:
+            self._next_truth_t = ctx.t + 1.0 / TRUTH_HZ
+            self.recorder.log("/truth/person", {"p_xy": person_xy, "yaw": sim.person_yaw(),
+                                                "keypoints_world": sim.person_keypoints_world()}, ctx.t)  # fmt: skip
+            if self._frames % 5 == 0:
+                self.recorder.log("/truth/objects", {"objects": {n: sim.object_position(n) for n in sim.object_names},
+                                                     "held": sim.held_object()}, ctx.t)  # fmt: skip
+        collisions = sim.collisions
+        for c in collisions[self._collisions_seen :]:
+            self.log_event("collision", **(c if isinstance(c, dict) else vars(c)))
+        self._collisions_seen = len(collisions)
+        self.metrics.collisions = len(collisions)
+
+    def status(self) -> dict:
+        ctx, tel = self.ctx, self.ctx.tel
+        return {
+            "state": self.model.state, "t": ctx.t, "p_world": None if tel is None else tel.p_world,
+            "target": ctx.wm.target_label, "target_p": ctx.wm.target_position(),
+            "person_distance_m": ctx.person_distance() if tel is not None else math.inf,
+            "link_age_s": None if tel is None else tel.link_age_s,
+            "battery_frac": None if tel is None else tel.battery_frac, "last_event": self.last_event,
+            "gripper_closed": None if tel is None else tel.gripper_closed,
+        }  # fmt: skip
+
+    def run(self) -> RunResult:
+        """Fly the mission to a terminal state (or the mission's time limit) and report."""
+        ctx, clock, vehicle = self.ctx, self.backend.clock, self.backend.vehicle
+        dt = 1.0 / self.platform.rates.control_hz
+        wall0 = time.perf_counter()
+        status_every = max(1, int(self.platform.rates.control_hz / 10))
+        self.interrupts.install()
+        try:
+            vehicle.connect()
+            ctx.t = clock.now()
+            ctx.tel = vehicle.telemetry()
+            self.recorder.log("/truth/objects", {"objects": {n: self.backend.sim.object_position(n)
+                                                             for n in self.backend.sim.object_names}}, ctx.t)  # fmt: skip
+            self.recorder.log("/mission/state", {"from": None, "to": self.model.state, "event": "start"}, ctx.t)
+            self._enter(self.model.state)
+            tick = 0
+            hard_stop = self.mission.max_mission_s + 60.0
+            while self.model.state not in TERMINAL_STATES:
+                ctx.t = clock.now()
+                ctx.tel = vehicle.telemetry()
+                ctx.setpoint = None
+                ctx.velocity_cmd = None
+                state = self.model.state
+                for hook in self.hooks:
+                    hook(self)
+                self.backend.actor.update(ctx.t)
+                self._perceive(state)
+                fired = False
+                pending = self.interrupts.pending()
+                if pending:
+                    self.log_event("interrupt", action=pending)
+                    fired = self.fire(pending, "operator")
+                if not fired and ctx.t > self.mission.max_mission_s and state not in ("land",):
+                    self.model.reason = self.model.reason or f"mission time limit {self.mission.max_mission_s:g} s"
+                    fired = self.fire("land_now", "mission_timeout")
+                if not fired and ctx.t > hard_stop:
+                    fired = self.fire("fail", "mission_timeout")
+                if not fired:
+                    guard = check_guards(ctx, self.triggers(state))
+                    if guard is not None:
+                        self.log_event("guard", event=guard[0], **guard[1])
+                        fired = self.fire(guard[0], "guard", **guard[1])
+                if not fired:
+                    event = timeout_event(ctx, state)
+                    if event is not None:
+                        limit = self.mission.timeouts_s.for_state(state)
+                        self.log_event("timeout", timeout_s=limit, fires=event)
+                        if not self.model.reason and event in ("abort", "land_now", "fail"):
+                            self.model.reason = f"state {state} timed out after {limit:g} s"
+                        fired = self.fire(event, "timeout")
+                if not fired:
+                    tick_fn = getattr(self.phases, f"tick_{state}", None)
+                    event = self._call_phase(tick_fn, state) if tick_fn is not None else None
+                    if event is not None:
+                        self.fire(event, "phase")
+                if self.model.state not in TERMINAL_STATES:
+                    self._send()
+                self._record_tick(state)
+                self.capture_truth()
+                if self.on_status is not None and tick % status_every == 0:
+                    self.on_status(self.status())
+                tick += 1
+                clock.sleep_until(ctx.t + dt)
+        finally:
+            self.interrupts.restore()
+        return self._finish(time.perf_counter() - wall0)
+
+    def _finish(self, wall_s: float) -> RunResult:
+        ctx, sim = self.ctx, self.backend.sim
+        model = self.model
+        outcome = model.outcome or ("delivered" if model.state == "done" else "aborted")
+        if model.state == "done" and outcome in ("aborted", None):
+            outcome = "delivered"
+        label = ctx.wm.target_label
+        if ctx.target_estimate_at_locate is not None and label is not None:
+            truth = self._truth_at_locate if self._truth_at_locate is not None else np.asarray(sim.object_position(label))
+            self.metrics.localization_error_m = float(np.linalg.norm(ctx.target_estimate_at_locate - truth))
+        if ctx.released_at is not None:
+            h = self.mission.handover
+            p_ideal, yaw_ideal = handover_pose(self._person_truth_at_release[0], self._person_truth_at_release[1],
+                                               h.distance_m, h.chest_height_m)  # fmt: skip
+            self.metrics.handover_error_m = float(np.linalg.norm(ctx.released_at["p_world"] - p_ideal))
+            self.metrics.handover_yaw_error_deg = float(
+                abs(math.degrees(wrap_angle(ctx.released_at["yaw"] - yaw_ideal))))
+        self.metrics.grasp_attempts = ctx.grasp_attempts
+        metrics = self.metrics.as_dict()
+        success = model.state == "done" and outcome in ("delivered", "surveyed")
+        result = RunResult(
+            outcome=outcome, reason=model.reason, success=success, seed=self.seed, prompt=self.task.prompt,
+            target=label, sim_time_s=ctx.t, wall_time_s=wall_s, log=str(self.recorder.path), metrics=metrics,
+            final_state=model.state, seen=ctx.wm.seen_summary(), events=len(self.events),
+        )  # fmt: skip
+        self.recorder.log("/metrics", metrics, ctx.t)
+        self.recorder.log("/mission/summary", result.as_dict(), ctx.t)
+        return result
+
+    # Ground truth captured at the moments the metrics refer to (set by the hooks below).
+    _truth_at_locate: np.ndarray | None = None
+    _person_truth_at_release: tuple[np.ndarray, float] | None = None
+
+    def capture_truth(self) -> None:
+        """Remember the target's true position at locate and the person's at release."""
+        sim, ctx = self.backend.sim, self.ctx
+        if self.model.state == "plan" and self._truth_at_locate is None and ctx.wm.target_label:
+            self._truth_at_locate = np.asarray(sim.object_position(ctx.wm.target_label), dtype=float)
+        if ctx.released_at is not None and self._person_truth_at_release is None:
+            self._person_truth_at_release = (np.asarray(sim.person_position(), dtype=float), float(sim.person_yaw()))
+
+
+DEFAULT_MISSIONS = {
+    TaskKind.FETCH_TO_PERSON: "fetch_and_handover.yaml",
+    TaskKind.FETCH_TO_PLACE: "fetch_to_dropzone.yaml",
+    TaskKind.SURVEY: "survey.yaml",
+}
+
+
+def task_allowed(mission: MissionSpec, task: Task) -> str | None:
+    """Why `task` cannot run under `mission`, or None if it can."""
+    if mission.task != task.kind.value:
+        return (f"the prompt asks for a {task.kind.value} task but mission {mission.name!r} is a {mission.task} "
+                f"mission; use missions/{DEFAULT_MISSIONS[task.kind]} (or leave --mission out)")
+    return None

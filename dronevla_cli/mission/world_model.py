@@ -1,0 +1,120 @@
+"""What the mission believes about the world: fused object positions, the person, the target.
+
+Fed only by perception outputs (detections, human poses) and telemetry; never by the simulator's
+ground truth, so the same mission logic runs unchanged on a real vehicle.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from dronevla_cli.geometry import wrap_angle
+from dronevla_cli.perception.human import human_yaw, torso_center
+from dronevla_cli.perception.localize import ObjectFuser, robust_box_depth
+from dronevla_cli.types import Detection, Frame, HumanPose
+
+
+def box_half_width_m(frame: Frame, det: Detection) -> float:
+    """Half the box's width in metres at its depth: a radius estimate for aiming at the centre."""
+    depth = robust_box_depth(frame.depth_m, det.box_xyxy)
+    if depth is None:
+        return 0.0
+    x0, _, x1, _ = det.box_xyxy
+    return float(np.clip(0.5 * (x1 - x0) * depth / frame.intrinsics.fx, 0.0, 0.08))
+
+
+@dataclass
+class PersonEstimate:
+    """Smoothed position (xy, the body axis) and facing yaw of the person."""
+
+    p_xy: np.ndarray
+    facing_yaw: float | None
+    t: float
+    n_views: int = 1
+    pose: HumanPose | None = None
+
+
+@dataclass
+class WorldModel:
+    """Beliefs the mission acts on; updated from each processed frame."""
+
+    objects: ObjectFuser = field(default_factory=ObjectFuser)
+    seen_scores: dict[str, float] = field(default_factory=dict)  # label -> best score
+    seen_descriptions: dict[str, str] = field(default_factory=dict)  # label -> e.g. "red cup"
+    target_hits: dict[str, int] = field(default_factory=dict)  # label -> detections answering the target query
+    target_label: str | None = None
+    target_last_seen_t: float = -math.inf
+    target_detection: Detection | None = None
+    target_frame: Frame | None = None
+    person: PersonEstimate | None = None
+    person_alpha: float = 0.3  # smoothing of the person's position between views
+
+    def add_detections(self, frame: Frame, detections: list[Detection], target_query: str | None) -> None:
+        for det in detections:
+            offset = box_half_width_m(frame, det)
+            if not self.objects.add_detection(frame, det, surface_offset_m=offset):
+                continue
+            self.seen_scores[det.label] = max(self.seen_scores.get(det.label, 0.0), det.score)
+            if target_query is not None and det.query == target_query:
+                self.target_hits[det.label] = self.target_hits.get(det.label, 0) + 1
+            else:
+                self.seen_descriptions.setdefault(det.label, det.query)
+
+    def update_target(self, frame: Frame, detections: list[Detection]) -> Detection | None:
+        """The detection of the chosen target in this frame (best score), refreshing last-seen time."""
+        if self.target_label is None:
+            return None
+        mine = [d for d in detections if d.label == self.target_label]
+        if not mine:
+            return None
+        best = max(mine, key=lambda d: d.score)
+        self.target_last_seen_t = frame.t
+        self.target_detection = best
+        self.target_frame = frame
+        return best
+
+    def choose_target(self, min_views: int = 2) -> str | None:
+        """The label seen most often as an answer to the target query (ties: higher score)."""
+        candidates = [(n, self.seen_scores.get(lbl, 0.0), lbl) for lbl, n in self.target_hits.items() if n >= min_views]
+        if not candidates:
+            return None
+        return max(candidates)[2]
+
+    def target_position(self) -> np.ndarray | None:
+        if self.target_label is None:
+            return None
+        est = self.objects.estimate(self.target_label)
+        return None if est is None else est[0]
+
+    def add_person(self, poses: list[HumanPose]) -> None:
+        if not poses:
+            return
+        pose = poses[0]
+        centre = torso_center(pose)
+        if centre is None:
+            # Too close to see the torso (at the handover): keep the pose for its hands, not its position.
+            if self.person is not None:
+                self.person.pose = pose
+            return
+        p_xy = centre[0][:2]
+        yaw = human_yaw(pose)
+        if self.person is None:
+            self.person = PersonEstimate(p_xy=p_xy.copy(), facing_yaw=yaw, t=pose.t, pose=pose)
+            return
+        a = self.person_alpha
+        est = self.person
+        est.p_xy = (1 - a) * est.p_xy + a * p_xy
+        if yaw is not None:
+            est.facing_yaw = yaw if est.facing_yaw is None else float(
+                wrap_angle(est.facing_yaw + a * wrap_angle(yaw - est.facing_yaw)))
+        est.t = pose.t
+        est.n_views += 1
+        est.pose = pose
+
+    def seen_summary(self) -> list[str]:
+        """What was seen, as human-readable names, most confident first."""
+        labels = sorted(self.objects.labels(), key=lambda lbl: -self.seen_scores.get(lbl, 0.0))
+        return [self.seen_descriptions.get(lbl, lbl.replace("_", " ")) for lbl in labels]

@@ -1,0 +1,84 @@
+"""The command line as a user meets it: exit codes, messages, JSON on stdout."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+from dronevla_cli.cli import app
+from dronevla_cli.config import PROJECT_ROOT
+
+runner = CliRunner()
+
+
+def test_module_help_runs_in_a_subprocess_without_heavy_imports():
+    code = ("import sys, runpy; sys.argv=['dronevla','--help']\n"
+            "try:\n    runpy.run_module('dronevla_cli', run_name='__main__')\nexcept SystemExit as e:\n"
+            "    assert e.code == 0\nassert 'mujoco' not in sys.modules and 'torch' not in sys.modules\n")  # fmt: skip
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, cwd=PROJECT_ROOT)
+    assert out.returncode == 0, out.stderr
+    assert "run" in out.stdout and "missions" in out.stdout
+
+
+def test_version():
+    r = runner.invoke(app, ["--version"])
+    assert r.exit_code == 0 and "dronevla" in r.stdout
+
+
+def test_validate_reports_every_problem_with_file_line_and_field(tmp_path: Path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("name: bad\nspeeds:\n  cruise_m_s: fast\nretries:\n  grsap: 2\ntimeouts_s:\n  land: -1\n")
+    r = runner.invoke(app, ["missions", "validate", str(bad), str(PROJECT_ROOT / "missions" / "survey.yaml")])
+    assert r.exit_code == 2
+    err = r.stderr
+    assert f"{bad}:3: speeds.cruise_m_s" in err
+    assert f"{bad}:5: retries.grsap: unknown key" in err
+    assert f"{bad}:7: timeouts_s.land: Input should be greater than 0" in err
+    assert "survey.yaml: mission 'survey'" in r.stdout
+
+
+def test_validate_shipped_missions_ok():
+    files = [str(p) for p in sorted((PROJECT_ROOT / "missions").glob("*.yaml"))]
+    r = runner.invoke(app, ["missions", "validate", *files])
+    assert r.exit_code == 0 and r.stdout.count("is valid") == len(files)
+
+
+def test_show_graph_is_mermaid():
+    r = runner.invoke(app, ["missions", "show", str(PROJECT_ROOT / "missions" / "fetch_and_handover.yaml"), "--graph"])
+    assert r.exit_code == 0
+    assert "stateDiagram-v2" in r.stdout and "handover_present" in r.stdout and "reacquire" in r.stdout
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["run", "dance a little"], "cannot understand the prompt"),
+        (["run", "bring me the red cup", "--backend", "px4"], "backend 'px4' is not available"),
+        (["run", "bring me the red cup", "--mission", "missions/survey.yaml"], "survey mission"),
+        (["run", "bring me the red cup", "--mission", "nope.yaml"], "file not found"),
+    ],
+)
+def test_run_usage_errors_exit_2_with_one_clear_message(args, message, tmp_path):
+    r = runner.invoke(app, [*args, "--log-dir", str(tmp_path)])
+    assert r.exit_code == 2, r.output
+    assert message in r.stderr
+    assert "Traceback" not in r.output
+    assert not list(tmp_path.iterdir())  # nothing half-written
+
+
+def test_run_json_unknown_object_exits_1_with_only_json_on_stdout(tmp_path):
+    r = runner.invoke(app, ["run", "bring me the unicorn", "--seed", "2", "--json", "--log-dir", str(tmp_path)])
+    assert r.exit_code == 1
+    data = json.loads(r.stdout)  # exactly one JSON object, nothing else
+    assert data["outcome"] == "not_found" and data["success"] is False
+    for key in ("seed", "prompt", "target", "sim_time_s", "wall_time_s", "realtime_factor", "log", "metrics"):
+        assert key in data
+    for key in ("tracking_error_max_m", "tracking_error_mean_m", "tracking_error_rmse_m", "localization_error_m",
+                "min_human_clearance_m", "handover_error_m", "collisions", "grasp_attempts"):  # fmt: skip
+        assert key in data["metrics"]
+    assert data["metrics"]["grasp_attempts"] == 0
+    assert "red cup" in data["reason"]
+    assert Path(data["log"]).exists()

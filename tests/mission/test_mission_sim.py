@@ -1,0 +1,234 @@
+"""Whole missions in a real MuJoCo world, with faults injected through per-tick hooks.
+
+Each test flies a real seeded mission (real physics, rendering, perception, planner, machine and
+MCAP log); a hook changes the world or a component at a chosen moment, as a fault would.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from dronevla_cli.config import PROJECT_ROOT
+from dronevla_cli.mission.launch import launch
+from dronevla_cli.record.reader import read_log
+
+pytestmark = pytest.mark.timeout(240)
+
+
+@pytest.fixture(scope="module")
+def quick_mission(tmp_path_factory) -> Path:
+    """The default mission with a single survey view: the same logic, 15 s less to simulate."""
+    data = yaml.safe_load((PROJECT_ROOT / "missions" / "fetch_and_handover.yaml").read_text())
+    data["survey_views"] = 1
+    path = tmp_path_factory.mktemp("missions") / "quick.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def _states(log_path: str) -> list[str]:
+    return [m["to"] for _, m in read_log(log_path).json("/mission/state")]
+
+
+def _events(log_path: str) -> list[dict]:
+    return [m for _, m in read_log(log_path).json("/mission/event")]
+
+
+class OnceInState:
+    """A hook that runs `action(runner)` once, `delay_s` after the mission first enters `state`."""
+
+    def __init__(self, state: str, action, delay_s: float = 0.0):
+        self.state, self.action, self.delay_s = state, action, delay_s
+        self.t_enter: float | None = None
+        self.done = False
+
+    def __call__(self, runner) -> None:
+        if self.done:
+            return
+        if self.t_enter is None and runner.model.state == self.state:
+            self.t_enter = runner.ctx.t
+        if self.t_enter is not None and runner.ctx.t >= self.t_enter + self.delay_s:
+            self.action(runner)
+            self.done = True
+
+
+def test_full_mission_delivers_lands_and_logs_everything(tmp_path):
+    r = launch("bring me the red cup", seed=0, log_dir=tmp_path)
+    assert r.outcome == "delivered" and r.success and r.final_state == "done"
+    m = r.metrics
+    assert m["collisions"] == 0 and m["grasp_attempts"] >= 1
+    assert m["min_human_clearance_m"] >= 1.0
+    assert m["tracking_error_max_m"] <= 0.164 and m["tracking_error_rmse_m"] <= 0.084
+    assert m["localization_error_m"] < 0.05
+    assert m["handover_error_m"] < 0.1
+    assert r.target == "red_cup"
+    log = read_log(r.log)
+    assert not log.truncated
+    states = [msg["to"] for _, msg in log.json("/mission/state")]
+    for phase in ("takeoff", "survey_scan", "locate", "plan", "approach_transit", "approach_align", "grasp_servo",
+                  "grasp_close", "grasp_verify", "deliver_transit", "handover_align", "handover_present",
+                  "handover_release", "handover_retreat", "return_transit", "land", "done"):  # fmt: skip
+        assert phase in states
+    for topic in ("/camera/rgb", "/camera/depth", "/vehicle/pose", "/vehicle/setpoint", "/planning/path",
+                  "/perception/detections", "/perception/human", "/truth/person", "/truth/objects", "/metrics"):  # fmt: skip
+        assert log.messages.get(topic), topic
+    legs = {msg["leg"] for _, msg in log.json("/planning/path")}
+    assert {"home_to_object", "object_to_person", "to_home"} <= legs
+    # Frames only while a phase needs them: far fewer than control ticks.
+    assert len(log.messages["/camera/rgb"]) < 0.5 * len(log.messages["/vehicle/pose"])
+    assert r.sim_time_s > 0 and r.realtime_factor > 1.0
+
+
+def test_unknown_object_lists_what_was_seen_and_never_grasps(tmp_path, quick_mission):
+    r = launch("bring me the unicorn", seed=1, log_dir=tmp_path, mission_path=quick_mission)
+    assert r.outcome == "not_found" and not r.success and r.final_state == "aborted"
+    assert r.metrics["grasp_attempts"] == 0
+    assert "red cup" in r.seen and "screwdriver" in " ".join(r.seen)
+    assert "unicorn" in r.reason and "red cup" in r.reason
+    states = _states(r.log)
+    assert "grasp_close" not in states and states[-2:] == ["land", "aborted"]
+
+
+def test_same_seed_same_mission_step_for_step(tmp_path):
+    a = launch("survey the table", seed=3, log_dir=tmp_path / "a")
+    b = launch("survey the table", seed=3, log_dir=tmp_path / "b")
+    pa = [p for _, p, _ in read_log(a.log).poses("/vehicle/pose")]
+    pb = [p for _, p, _ in read_log(b.log).poses("/vehicle/pose")]
+    assert len(pa) == len(pb) and np.array_equal(np.array(pa), np.array(pb))
+    assert a.outcome == b.outcome == "surveyed" and a.seen == b.seen
+
+
+class DropDetections:
+    """Wraps a detector: no detections at all while active (the target is lost)."""
+
+    def __init__(self, inner):
+        self.inner = inner
+        self.until = -1.0
+        self.now = 0.0
+
+    def detect(self, frame, queries):
+        return [] if frame.t < self.until else self.inner.detect(frame, queries)
+
+
+def test_lost_detection_reacquires_and_still_delivers(tmp_path, quick_mission):
+    def lose(runner):
+        wrapper = DropDetections(runner.ctx.detector)
+        wrapper.until = runner.ctx.t + 2.5
+        runner.ctx.detector = wrapper
+
+    r = launch("bring me the red cup", seed=0, log_dir=tmp_path, mission_path=quick_mission,
+               hooks=[OnceInState("approach_align", lose, delay_s=0.3)])  # fmt: skip
+    states = _states(r.log)
+    assert "reacquire" in states
+    i = states.index("reacquire")
+    assert states[i - 1] in ("approach_align", "grasp_servo") and states[i + 1] == "approach_align"
+    assert r.outcome == "delivered" and r.metrics["collisions"] == 0
+
+
+def test_lost_target_for_good_resurveys_then_aborts_safely(tmp_path, quick_mission):
+    def lose_forever(runner):
+        wrapper = DropDetections(runner.ctx.detector)
+        wrapper.until = 1e9
+        runner.ctx.detector = wrapper
+
+    r = launch("bring me the red cup", seed=0, log_dir=tmp_path, mission_path=quick_mission,
+               hooks=[OnceInState("approach_align", lose_forever, delay_s=0.3)])  # fmt: skip
+    states = _states(r.log)
+    assert states.count("reacquire") >= 1 and "survey_scan" in states[states.index("reacquire"):]
+    assert r.outcome in ("aborted", "not_found") and r.final_state == "aborted"
+    assert states[-2:] == ["land", "aborted"] and r.metrics["grasp_attempts"] == 0
+
+
+def test_missed_grasp_backs_off_retries_and_delivers(tmp_path, quick_mission):
+    def nudge(runner):
+        sim = runner.backend.sim
+        label = runner.ctx.wm.target_label
+        n = runner.ctx.approach_normal
+        # Push the cup 6 cm further into the table just as the fingers close: the close comes too early.
+        p = sim.object_position(label) - np.array([n[0], n[1], 0.0]) * 0.06
+        sim.place_object(label, p)
+
+    r = launch("bring me the red cup", seed=0, log_dir=tmp_path, mission_path=quick_mission,
+               hooks=[OnceInState("grasp_close", nudge)])  # fmt: skip
+    states = _states(r.log)
+    assert "grasp_back_off" in states
+    assert r.metrics["grasp_attempts"] >= 2
+    assert r.outcome == "delivered" and r.metrics["collisions"] == 0
+    verify = [e for e in _events(r.log) if e["kind"] == "grasp_verify"]
+    assert verify[0]["held"] is False and verify[-1]["held"] is True
+
+
+def test_person_stepping_closer_makes_the_drone_back_off(tmp_path, quick_mission):
+    def step_closer(runner):
+        sim, ctx = runner.backend.sim, runner.ctx
+        p = ctx.p[:2]
+        person = np.asarray(sim.person_position())
+        d = p - person
+        # The person walks to 0.8 m in front of the drone.
+        ahead = np.array([np.cos(ctx.yaw), np.sin(ctx.yaw)])
+        sim.move_person(p + ahead * 0.8 if np.linalg.norm(d) > 0 else person)
+
+    r = launch("bring me the red cup", seed=0, log_dir=tmp_path, mission_path=quick_mission,
+               hooks=[OnceInState("deliver_transit", step_closer, delay_s=3.0)])  # fmt: skip
+    states = _states(r.log)
+    assert "back_off" in states
+    guard = [e for e in _events(r.log) if e["kind"] == "guard" and e["event"] == "person_too_close"]
+    assert guard and guard[0]["distance_m"] < 1.0
+    i = states.index("back_off")
+    assert states[i + 1] == "deliver_transit"  # resumed (and replanned) after backing off
+    assert r.metrics["collisions"] == 0
+    assert r.final_state in ("done", "aborted") and states[-2] == "land"
+
+
+def test_low_battery_returns_and_lands(tmp_path, quick_mission):
+    r = launch("bring me the red cup", seed=0, log_dir=tmp_path, mission_path=quick_mission,
+               hooks=[OnceInState("approach_transit", lambda rn: rn.backend.sim.set_battery_frac(0.2), 1.0)])
+    states = _states(r.log)
+    i = states.index("approach_transit")
+    assert states[i + 1 : i + 2] == ["return_transit"]
+    assert r.outcome == "aborted" and states[-2:] == ["land", "aborted"]
+    assert r.metrics["grasp_attempts"] == 0
+
+
+def test_no_hand_keeps_the_object_and_returns(tmp_path, quick_mission):
+    def unwilling(runner):
+        runner.backend.actor.willing = False
+
+    r = launch("bring me the red cup", seed=0, log_dir=tmp_path, mission_path=quick_mission,
+               hooks=[OnceInState("preflight", unwilling)])  # fmt: skip
+    assert r.outcome == "aborted" and "no hand" in r.reason
+    states = _states(r.log)
+    assert "handover_present" in states and "handover_release" not in states
+    assert states[-2:] == ["land", "aborted"]
+    assert r.metrics["collisions"] == 0
+
+
+def test_ctrl_c_aborts_to_return_and_a_second_lands_now(tmp_path, quick_mission):
+    def press(runner):
+        runner.interrupts.count += 1
+
+    r = launch("bring me the red cup", seed=0, log_dir=tmp_path, mission_path=quick_mission,
+               hooks=[OnceInState("approach_transit", press, 1.0), OnceInState("return_transit", press, 1.0)])
+    states = _states(r.log)
+    i = states.index("approach_transit")
+    assert states[i + 1] == "return_transit"
+    assert states[states.index("return_transit") + 1] == "land"
+    assert r.outcome == "aborted" and r.final_state == "aborted"
+    kinds = [e for e in _events(r.log) if e["kind"] == "interrupt"]
+    assert [k["action"] for k in kinds] == ["abort", "land_now"]
+
+
+def test_link_loss_holds_then_resumes(tmp_path, quick_mission):
+    def drop(runner):
+        runner.backend.vehicle.inject_link_loss(runner.ctx.t, 0.8)
+
+    r = launch("bring me the red cup", seed=0, log_dir=tmp_path, mission_path=quick_mission,
+               hooks=[OnceInState("approach_transit", drop, 2.0)])  # fmt: skip
+    states = _states(r.log)
+    assert "hold" in states
+    i = states.index("hold")
+    assert states[i + 1] == "approach_transit"
+    assert r.outcome == "delivered"

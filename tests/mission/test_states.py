@@ -1,0 +1,154 @@
+"""The mission machine as data: phases from the mission file, every transition and recovery reachable."""
+
+import pytest
+
+from dronevla_cli.config import PROJECT_ROOT, load_mission
+from dronevla_cli.mission.states import MissionModel, build_machine, build_machine_spec, mermaid_diagram
+
+
+def _machine(name="fetch_and_handover"):
+    mission = load_mission(PROJECT_ROOT / "missions" / f"{name}.yaml")
+    model = MissionModel()
+    machine = build_machine(mission, model)
+    return mission, model, machine
+
+
+def _walk(model, events):
+    for e in events:
+        model.trigger(e)
+    return model.state
+
+
+# preflight -> takeoff -> survey_scan, survey done -> locate, then `next` through every remaining leaf.
+HAPPY = ["next", "next", "surveyed"] + ["next"] * 14
+
+
+def test_happy_path_visits_every_phase_in_order():
+    mission, model, _ = _machine()
+    visited = [model.state]
+    for e in HAPPY:
+        model.trigger(e)
+        visited.append(model.state)
+    phases = [s.split("_")[0] for s in visited]
+    order = [p for i, p in enumerate(phases) if i == 0 or p != phases[i - 1]]
+    assert order == mission.phases
+    assert model.state == "land"
+    model.delivered = True
+    model.trigger("landed")
+    assert model.state == "done"
+
+
+def test_landing_without_delivery_ends_aborted():
+    _, model, _ = _machine()
+    _walk(model, ["next", "next"])
+    model.trigger("abort")
+    assert model.state == "return_transit" and model.outcome == "aborted"
+    _walk(model, ["next", "landed"])
+    assert model.state == "aborted"
+
+
+def test_lost_target_reacquire_then_resurvey():
+    _, model, _ = _machine()
+    _walk(model, ["next", "next", "next", "surveyed", "next", "next", "next"])
+    assert model.state == "approach_align"
+    model.trigger("target_lost")
+    assert model.state == "reacquire"
+    model.trigger("reacquired")
+    assert model.state == "approach_align"
+    _walk(model, ["next", "target_lost", "resurvey"])
+    assert model.state == "survey_scan"
+
+
+def test_missed_grasp_backs_off_and_retries_or_gives_up():
+    _, model, _ = _machine()
+    _walk(model, ["next", "next", "next", "surveyed", "next", "next", "next", "next", "next", "next"])
+    assert model.state == "grasp_verify"
+    model.trigger("grasp_missed")
+    assert model.state == "grasp_back_off"
+    model.trigger("retry")
+    assert model.state == "approach_align"
+    _walk(model, ["next", "next", "grasp_missed", "give_up"])
+    assert model.state == "return_transit" and model.outcome == "aborted"
+
+
+def test_person_too_close_backs_off_and_resumes_the_interrupted_state():
+    _, model, machine = _machine()
+    _walk(model, ["next", "next", "next", "surveyed", "next", "next"])
+    assert model.state == "approach_transit"
+    model.resume_state = "approach_transit"
+    model.trigger("person_too_close")
+    assert model.state == "back_off"
+    model.trigger("clear")
+    assert model.state == "approach_transit"
+    # Inside the handover the drone is meant to be close: the guard does not apply there.
+    assert "person_too_close" not in machine.get_triggers("handover_present")
+
+
+def test_battery_low_link_loss_and_operator_interrupts():
+    _, model, machine = _machine()
+    _walk(model, ["next", "next", "next", "surveyed", "next", "next"])
+    model.trigger("battery_low")
+    assert model.state == "return_transit" and model.outcome == "aborted"
+    model.trigger("link_lost")
+    assert model.state == "failsafe"
+    model.trigger("next")
+    assert model.state == "return_transit"
+    model.trigger("land_now")
+    assert model.state == "land"
+    assert "abort" in machine.get_triggers("preflight")
+
+
+def test_handover_timeout_retreats_with_the_object():
+    _, model, _ = _machine()
+    _walk(model, HAPPY[:13])  # up to handover_present
+    assert model.state == "handover_present"
+    model.trigger("no_hand")
+    assert model.state == "handover_retreat" and model.outcome == "aborted"
+    assert "no hand" in model.reason
+
+
+def test_object_not_found_returns_home():
+    _, model, _ = _machine()
+    _walk(model, ["next", "next", "next", "surveyed"])
+    assert model.state == "locate"
+    model.trigger("not_found")
+    assert model.state == "return_transit" and model.outcome == "not_found"
+
+
+@pytest.mark.parametrize("name", ["fetch_and_handover", "fetch_to_dropzone", "survey"])
+def test_every_state_is_reachable_and_can_end(name):
+    mission = load_mission(PROJECT_ROOT / "missions" / f"{name}.yaml")
+    spec = build_machine_spec(mission)
+    edges: dict[str, set[str]] = {}
+    for t in spec.transitions:
+        sources = t["source"] if isinstance(t["source"], list) else [t["source"]]
+        for s in sources:
+            edges.setdefault(s, set()).add(t["dest"])
+    seen, todo = {"preflight"}, ["preflight"]
+    while todo:
+        for d in edges.get(todo.pop(), ()):
+            if d not in seen:
+                seen.add(d)
+                todo.append(d)
+    assert set(spec.leaves) <= seen
+    assert {"done", "aborted"} <= seen
+    # Every non-terminal state has a way out.
+    for s in spec.leaves:
+        assert edges.get(s), f"{s} has no outgoing transition"
+
+
+def test_survey_mission_has_no_grasp_and_mermaid_draws():
+    mission = load_mission(PROJECT_ROOT / "missions" / "survey.yaml")
+    assert not any(s.startswith("grasp") for s in build_machine_spec(mission).leaves)
+    text = mermaid_diagram(mission)
+    assert text.lstrip("-\n ").startswith("State Machine") or "stateDiagram-v2" in text
+    assert "survey_scan" in text and "return_transit" in text
+
+
+@pytest.mark.parametrize("name", ["fetch_and_handover", "fetch_to_dropzone", "survey"])
+def test_every_state_has_a_timeout(name):
+    from dronevla_cli.mission.states import RECOVERY_STATES
+
+    mission = load_mission(PROJECT_ROOT / "missions" / f"{name}.yaml")
+    for state in [*build_machine_spec(mission).leaves, *RECOVERY_STATES]:
+        assert mission.timeouts_s.for_state(state) > 0
