@@ -114,7 +114,8 @@ class WorldModel:
         est.n_views += 1
         est.pose = pose
 
-    def seen_summary(self) -> list[str]:
-        """What was seen, as human-readable names, most confident first."""
-        labels = sorted(self.objects.labels(), key=lambda lbl: -self.seen_scores.get(lbl, 0.0))
+    def seen_summary(self, min_views: int = 2) -> list[str]:
+        """What was seen in at least `min_views` frames (one-off false positives drop out), most confident first."""
+        labels = [lbl for lbl in self.objects.labels() if self.objects.estimate(lbl)[1] >= min_views]
+        labels = sorted(labels, key=lambda lbl: -self.seen_scores.get(lbl, 0.0))
         return [self.seen_descriptions.get(lbl, lbl.replace("_", " ")) for lbl in labels]

@@ -243,6 +243,8 @@ class Simulation:
 
         self.object_names: tuple[str, ...] = tuple(o.name for o in world.objects)
         self._graspable = {o.name for o in world.objects if o.graspable}
+        self._obj_half_extents = {o.name: 0.5 * np.asarray(o.size_m, dtype=float) for o in world.objects
+                                  if o.shape == "box"}  # fmt: skip
         self._obj_body = {n: m.body(object_body(n)).id for n in self.object_names}
         self._obj_qadr = {n: int(m.joint(object_body(n)).qposadr[0]) for n in self.object_names}
         self._obj_vadr = {n: int(m.joint(object_body(n)).dofadr[0]) for n in self.object_names}
@@ -522,11 +524,25 @@ class Simulation:
             self._try_grasp()
 
     def _capture_offset(self, name: str) -> np.ndarray:
-        """The object's centre in the gripper frame (m)."""
+        """Where the object is, for the capture zone, in the gripper frame (m).
+
+        For a round object it is its centre. An object deeper (along the gripper's forward axis) than
+        it is wide is held wherever the fingers close across it, short of its ends: its forward offset
+        is measured to the nearest point of its core, the part at least half its width from either end.
+        """
         self._sync()
         d = self.data
         R = d.site_xmat[self._grasp_site].reshape(3, 3)  # noqa: N806
-        return R.T @ (d.xpos[self._obj_body[name]] - d.site_xpos[self._grasp_site])
+        body = self._obj_body[name]
+        offset = R.T @ (d.xpos[body] - d.site_xpos[self._grasp_site])
+        half = self._obj_half_extents.get(name)
+        if half is not None:
+            R_go = R.T @ d.xmat[body].reshape(3, 3)  # noqa: N806
+            depth = float(np.abs(R_go[0]) @ half)
+            width = float(np.abs(R_go[1]) @ half)
+            core = max(0.0, depth - width)
+            offset[0] = math.copysign(max(0.0, abs(offset[0]) - core), offset[0])
+        return offset
 
     def capture_zone_contains(self, name: str) -> bool:
         """Whether `name`'s centre is inside the gripper's capture zone right now (ground truth)."""
