@@ -250,6 +250,8 @@ class Phases:
     def tick_survey_move(self) -> str | None:
         ctx = self.ctx
         goal = ctx.scratch["goal"]
+        if goal is None:  # no viewpoint clear of the person: scan from here
+            return "next_view"
         face = _yaw_to(goal, np.array(ctx.world.table.center_m))
         event = self.follow("survey", goal, final_yaw=face)
         return "next_view" if event == "next" else event
@@ -357,7 +359,7 @@ class Phases:
         geo = self.grasp_geometry()
         if geo is None:
             return "target_lost"
-        _, n, yaw = geo
+        p_grasp, n, yaw = geo
         forward = -np.array([n[0], n[1], 0.0])
         det, frame = ctx.wm.target_detection, ctx.wm.target_frame
         if ctx.frame is not None and frame is ctx.frame and det is not None:
@@ -384,11 +386,29 @@ class Phases:
             ctx.hold_here(yaw)
             return None
         v_fwd = forward * float(np.clip(0.8 * along, -0.05, 0.5 * ctx.mission.speeds.approach_m_s))
-        ctx.velocity_cmd = (v_fwd + ctx.scratch["v_align"], 0.0)
+        v_align = self._corridor(ctx.scratch["v_align"], ctx.p - p_grasp, forward)
+        ctx.velocity_cmd = (v_fwd + v_align, 0.0)
         if along < -0.06:  # went past the object without the policy agreeing: back off and retry
             ctx.log_event("grasp_overshoot", along_m=round(along, 3))
             return "grasp_missed"
         return None
+
+    @staticmethod
+    def _corridor(v: np.ndarray, offset: np.ndarray, forward: np.ndarray,
+                  lateral_m: float = 0.05, vertical_m: float = 0.04) -> np.ndarray:  # fmt: skip
+        """Keep image-based corrections inside a corridor around the planned grasp line.
+
+        IBVS trusts the image; a partly hidden or misdetected target can ask for a dive into the
+        table. Outside the corridor, any component that would take the drone further out is dropped.
+        """
+        v = v.copy()
+        side = np.array([-forward[1], forward[0], 0.0])
+        e_side = float(np.dot(offset, side))
+        if abs(e_side) > lateral_m and np.sign(np.dot(v, side)) == np.sign(e_side):
+            v -= side * float(np.dot(v, side))
+        if abs(offset[2]) > vertical_m and np.sign(v[2]) == np.sign(offset[2]):
+            v[2] = 0.0
+        return v
 
     @property
     def T_cam_gripper(self) -> np.ndarray:  # noqa: N802
@@ -623,9 +643,11 @@ class Phases:
         ctx = self.ctx
         ctx.reacquire_count += 1
         ctx.log_event("reacquire", attempt=ctx.reacquire_count)
-        ctx.scratch["p"] = ctx.p.copy()
+        # Back out to the pre-grasp pose (clear of the table and its objects) and scan from there.
+        pre = self.pre_grasp()
+        ctx.scratch["p"] = pre[0] if pre is not None else ctx.p.copy()
         p_obj = self.target_xyz()
-        ctx.scratch["yaw_c"] = _yaw_to(ctx.p, p_obj) if p_obj is not None else ctx.yaw
+        ctx.scratch["yaw_c"] = _yaw_to(ctx.scratch["p"], p_obj) if p_obj is not None else ctx.yaw
         ctx.scratch["hits"] = 0
 
     def tick_reacquire(self) -> str | None:

@@ -428,7 +428,9 @@ class MissionRunner:
                     event = self._call_phase(tick_fn, state) if tick_fn is not None else None
                     if event is not None:
                         self.fire(event, "phase")
-                if self.model.state not in TERMINAL_STATES:
+                # On the ground before take-off and while landing, the autopilot flies its own mode.
+                idle = ctx.setpoint is None and ctx.velocity_cmd is None and state in ("preflight", "takeoff", "land")
+                if self.model.state not in TERMINAL_STATES and not idle:
                     self._send()
                 self._record_tick(state)
                 self.capture_truth()

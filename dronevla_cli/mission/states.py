@@ -84,7 +84,8 @@ def build_machine_spec(mission: MissionSpec) -> MachineSpec:
     ret = "return_transit" if "return" in mission.phases else "land"
     if "locate" in mission.phases:
         t.append({"trigger": "not_found", "source": "locate", "dest": ret, "before": "mark_not_found"})
-        t.append({"trigger": "resurvey", "source": ["locate", "reacquire"], "dest": "survey_scan"})
+        # A resurvey first flies to a fresh viewpoint clear of the table, then scans from there.
+        t.append({"trigger": "resurvey", "source": ["locate", "reacquire"], "dest": "survey_move"})
     if "approach" in mission.phases:
         lose_from = ["approach_align", "grasp_servo"]
         t.append({"trigger": "target_lost", "source": lose_from, "dest": "reacquire"})

@@ -13,7 +13,7 @@ Rules (all drawn from the one `rng`, so a seed gives one layout):
 
 Objects
 - Every object stands upright on the table top (its centre at table height + half its height).
-- Objects go in one row along each of the table's two long edges, so that a drone hovering just
+- Graspable objects go in one row along each of the table's two long edges, so that a drone hovering just
   outside the table, facing it, reaches one with a gripper 0.24 m ahead of its centre: an object's
   centre is between `table.edge_band_m` - 0.05 m and `table.edge_band_m` in from its edge (further only
   when the object is so deep that it would overhang the edge; then it sits just clear of it). Keeping
@@ -23,6 +23,8 @@ Objects
   the objects keep at least `object_gap_m` between their footprints (room for the open fingers beside
   the one being grasped) and the rest of the edge's length is split at random between the gaps; the
   depth from the edge is jittered as above.
+- Objects that cannot be grasped (the plant, the bowl) stand along the table's long centre line, out
+  of the way of the open fingers.
 - Footprints are circles of `ObjectSpec.footprint_radius_m` (any yaw fits), so no two objects overlap.
 - A box is turned so that its narrower horizontal side runs along the edge (a gripper coming from
   outside the table closes across it), then jittered by up to `box_yaw_jitter_deg`; round objects get a
@@ -77,8 +79,8 @@ class PlacedObject:
     name: str
     p_world: tuple[float, float, float]
     yaw_rad: float
-    edge: str  # "south", "north", "west" or "east": the long edge it stands along
-    approach_yaw_rad: float  # the heading of a drone outside that edge facing the table
+    edge: str  # "south", "north", "west" or "east": the long edge it stands along; "middle" if not graspable
+    approach_yaw_rad: float | None  # the heading of a drone outside that edge facing the table (None: middle)
 
 
 @dataclass(frozen=True)
@@ -151,7 +153,10 @@ def _place_objects(
 
     rows: list[list[int]] = [[], []]
     used = [0.0, 0.0]
-    for i in rng.permutation(len(specs)).tolist():
+    order = rng.permutation(len(specs)).tolist()
+    # What cannot be grasped stands in the middle of the table, out of the open fingers' way.
+    interior = [i for i in order if not specs[i].graspable]
+    for i in [i for i in order if specs[i].graspable]:
         need = [used[k] + width[i] + (object_gap_m if rows[k] else 0.0) for k in (0, 1)]
         k = 0 if need[0] - usable[0] < need[1] - usable[1] else 1
         rows[k].append(i)
@@ -197,7 +202,39 @@ def _place_objects(
                 approach_yaw_rad=approach_yaw,
             )
             s += 0.5 * width[i] + object_gap_m + (shares[j + 1] if j + 1 < len(row) else 0.0)
+    placed.update(_place_interior(world, rng, interior))
     return tuple(placed[i] for i in range(len(specs)))
+
+
+def _place_interior(world: WorldSpec, rng: np.random.Generator, idx: list[int]) -> dict[int, PlacedObject]:
+    """Non-graspable objects spread along the table's long centre line, jittered a little."""
+    if not idx:
+        return {}
+    specs = world.objects
+    cx, cy = world.table.center_m
+    sx, sy = world.table.size_m
+    along = np.array([1.0, 0.0]) if sx >= sy else np.array([0.0, 1.0])
+    across = np.array([-along[1], along[0]])
+    length = max(sx, sy) - 2.0 * _EDGE_END_MARGIN_M
+    slot = length / len(idx)
+    free_across = 0.5 * min(sx, sy) - world.table.edge_band_m - 0.05
+    out = {}
+    for k, i in enumerate(idx):
+        spec = specs[i]
+        r = spec.footprint_radius_m
+        if 2 * r > slot or r > free_across:
+            raise LayoutError(f"no room in the middle of the table for {spec.name!r} ({2 * r:.2f} m wide)")
+        s = -0.5 * length + (k + 0.5) * slot + float(rng.uniform(-1, 1)) * 0.5 * (slot - 2 * r)
+        t = float(rng.uniform(-1, 1)) * max(0.0, free_across - r)
+        xy = np.array([cx, cy]) + s * along + t * across
+        out[i] = PlacedObject(
+            name=spec.name,
+            p_world=(float(xy[0]), float(xy[1]), world.table.height_m + 0.5 * spec.height_m),
+            yaw_rad=float(rng.uniform(-math.pi, math.pi)),
+            edge="middle",
+            approach_yaw_rad=None,
+        )
+    return out
 
 
 def _heading_ok(
@@ -265,7 +302,7 @@ def sample_layout(
     handover_distance_m: float = 0.7,
     geofence_margin_m: float = 0.4,
     *,
-    object_gap_m: float = 0.06,
+    object_gap_m: float = 0.085,
     box_yaw_jitter_deg: float = 10.0,
 ) -> SceneLayout:
     """Draw a layout of `world` from `rng` under the rules in this module's docstring."""

@@ -82,3 +82,58 @@ def test_run_json_unknown_object_exits_1_with_only_json_on_stdout(tmp_path):
     assert data["metrics"]["grasp_attempts"] == 0
     assert "red cup" in data["reason"]
     assert Path(data["log"]).exists()
+
+
+def _start_run(tmp_path: Path, *extra: str) -> subprocess.Popen:
+    cmd = [sys.executable, "-m", "dronevla_cli", "run", "bring me the red cup", "--seed", "0", "--json",
+           "--log-dir", str(tmp_path), *extra]  # fmt: skip
+    return subprocess.Popen(cmd, cwd=PROJECT_ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def _wait_for_log(tmp_path: Path, min_bytes: int, timeout_s: float = 60.0) -> Path:
+    import time
+
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        logs = list(tmp_path.glob("*.mcap"))
+        if logs and logs[0].stat().st_size >= min_bytes:
+            return logs[0]
+        time.sleep(0.1)
+    raise AssertionError(f"no mission log of {min_bytes} bytes within {timeout_s} s")
+
+
+def test_sigkill_mid_mission_leaves_a_readable_log(tmp_path):
+    import signal
+
+    from dronevla_cli.record.reader import read_log
+
+    proc = _start_run(tmp_path)
+    try:
+        log_path = _wait_for_log(tmp_path, 600_000)
+        proc.send_signal(signal.SIGKILL)
+        proc.communicate(timeout=30)
+    finally:
+        proc.kill()
+    log = read_log(log_path)
+    assert log.truncated and log.error
+    assert log.metadata["prompt"] == "bring me the red cup"
+    poses = log.messages["/vehicle/pose"]
+    assert len(poses) > 100 and log.messages.get("/camera/rgb")
+    states = [m["to"] for _, m in log.json("/mission/state")]
+    assert states[0] == "preflight" and "survey_scan" in states
+
+
+def test_ctrl_c_during_a_run_returns_and_lands(tmp_path):
+    import signal
+
+    proc = _start_run(tmp_path)
+    try:
+        _wait_for_log(tmp_path, 300_000)
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=120)
+    finally:
+        proc.kill()
+    assert proc.returncode == 1, err
+    data = json.loads(out)
+    assert data["outcome"] == "aborted" and data["final_state"] == "aborted"
+    assert data["metrics"]["collisions"] == 0

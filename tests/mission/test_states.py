@@ -56,6 +56,8 @@ def test_lost_target_reacquire_then_resurvey():
     model.trigger("reacquired")
     assert model.state == "approach_align"
     _walk(model, ["next", "target_lost", "resurvey"])
+    assert model.state == "survey_move"  # to a fresh viewpoint, then scan
+    model.trigger("next_view")
     assert model.state == "survey_scan"
 
 

@@ -14,6 +14,7 @@ def test_seen_needs_two_views_and_target_is_the_most_frequent_answer():
     wm.objects.add("background", np.array([1.0, 1.0, 0.8]), 2.0)  # a one-off false positive
     wm.target_hits["background"] = 1
     wm.seen_scores.update({"red_cup": 0.9, "background": 0.4})
+    wm.seen_descriptions.update({"red_cup": "red cup"})  # the inventory saw the cup, not the false positive
     assert wm.seen_summary() == ["red cup"]
     assert wm.choose_target() == "red_cup"
     assert WorldModel().choose_target() is None

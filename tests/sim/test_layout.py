@@ -48,6 +48,12 @@ def test_rules_hold(world, seed):
         spec = specs[placed.name]
         x, y, z = placed.p_world
         assert z == pytest.approx(table.height_m + 0.5 * spec.height_m)  # upright on the top
+        if not spec.graspable:
+            # Out of the way in the middle of the table, clear of the edge rows.
+            assert placed.edge == "middle"
+            assert abs(x - table.center_m[0]) + spec.footprint_radius_m <= 0.5 * table.size_m[0]
+            assert 0.5 * table.size_m[1] - abs(y - table.center_m[1]) >= table.edge_band_m + 0.05
+            continue
         # Inside the table, and within the band of a long edge (or just clear of it if deeper than the band).
         depth_from_edge = 0.5 * table.size_m[1] - abs(y - table.center_m[1])
         assert abs(x - table.center_m[0]) + spec.footprint_radius_m <= 0.5 * table.size_m[0]
@@ -64,6 +70,10 @@ def test_rules_hold(world, seed):
         for b in layout.objects[i + 1 :]:
             gap = math.dist(a.p_world[:2], b.p_world[:2])
             assert gap >= specs[a.name].footprint_radius_m + specs[b.name].footprint_radius_m
+            if a.edge == b.edge != "middle":
+                # Room beside a grasped object for the open fingers: its neighbours' footprints stay
+                # at least the layout's gap away.
+                assert gap >= specs[a.name].footprint_radius_m + specs[b.name].footprint_radius_m + 0.085 - 1e-9
 
     px, py = layout.person_xy
     r = math.dist(layout.person_xy, table.center_m)
