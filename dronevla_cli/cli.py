@@ -26,6 +26,8 @@ app = typer.Typer(
 )
 missions_app = typer.Typer(rich_markup_mode="rich", no_args_is_help=True, help="Check and inspect mission files.")
 app.add_typer(missions_app, name="missions")
+logs_app = typer.Typer(rich_markup_mode="rich", no_args_is_help=True, help="Find recorded mission logs.")
+app.add_typer(logs_app, name="logs")
 
 err = Console(stderr=True, soft_wrap=True)
 
@@ -142,6 +144,119 @@ def missions_show(
     from dronevla_cli.ui import print_mission
 
     print_mission(Console(), m)
+
+
+@app.command()
+def replay(
+    log: Annotated[Path, typer.Argument(help="A mission log (.mcap) written by `dronevla run`.")],
+    as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object (the run's keys and more).")] = False,
+    plot: Annotated[Path | None, typer.Option(help="Write the top view and 3D view (PNG) here.")] = None,
+    video: Annotated[Path | None, typer.Option(help="Write the onboard camera with overlays (MP4) here.")] = None,
+    reprocess: Annotated[bool, typer.Option("--reprocess", help="Re-run perception on the logged frames.")] = False,
+    detector: Annotated[str, typer.Option(help="Detector for --reprocess: oracle.")] = "oracle",
+    policy: Annotated[str, typer.Option(help="Grasp policy for --reprocess: geometric.")] = "geometric",
+) -> None:
+    """Explain a recorded mission from its log alone: timeline, faults and recoveries, metrics, figures.
+
+    A log cut short (a killed run) is reported up to where it ends. Exit code 2 when the file is
+    missing, not MCAP, not a dronevla log, or from a newer dronevla.
+    """
+    from dronevla_cli.record.replay import ReplayError, analyse, as_json as analysis_json, open_log
+
+    try:
+        mission_log = open_log(log)
+    except ReplayError as exc:
+        _fail_usage(str(exc))
+        return
+    analysis = analyse(mission_log)
+    out = analysis_json(analysis)
+    if plot is not None:
+        from dronevla_cli.record.plot import plot_log
+
+        out["plot"] = str(plot_log(mission_log, plot))
+        err.print(f"wrote {out['plot']}", highlight=False)
+    if video is not None:
+        from dronevla_cli.record.video import write_video
+
+        with _progress("video") as bar:
+            path, n = write_video(mission_log, video, progress=bar)
+        out["video"] = str(path)
+        err.print(f"wrote {path} ({n} camera frames)", highlight=False)
+    if reprocess:
+        from dronevla_cli.record.reprocess import ReprocessError, reprocess_detector, reprocess_policy
+
+        try:
+            with _progress(f"detector {detector}") as bar:
+                det_report = reprocess_detector(mission_log, detector, progress=bar)
+            pol_report = None
+            if mission_log.messages.get("/grasp/decision"):
+                with _progress(f"grasp policy {policy}") as bar:
+                    pol_report = reprocess_policy(mission_log, policy, progress=bar)
+        except ReprocessError as exc:
+            _fail_usage(str(exc))
+            return
+        out["reprocess"] = [r.as_dict() for r in (det_report, pol_report) if r is not None]
+    if as_json:
+        sys.stdout.write(json.dumps(out, default=_json_default) + "\n")
+        return
+    from dronevla_cli.record.report import print_replay, print_reprocess
+
+    console = Console()
+    print_replay(console, analysis)
+    for r in out.get("reprocess", []):
+        print_reprocess(console, r)
+
+
+class _progress:
+    """A rich progress bar on stderr for long replay work; `bar(done, total)` updates it."""
+
+    def __init__(self, what: str):
+        from rich.progress import Progress
+
+        self._progress = Progress(console=err, transient=True)
+        self._what = what
+        self._task = None
+
+    def __enter__(self):
+        self._progress.__enter__()
+        self._task = self._progress.add_task(self._what, total=None)
+        return self
+
+    def __call__(self, done: int, total: int) -> None:
+        self._progress.update(self._task, completed=done, total=total)
+
+    def __exit__(self, *exc) -> None:
+        self._progress.__exit__(*exc)
+
+
+@logs_app.command("list")
+def logs_list(
+    folder: Annotated[Path, typer.Option("--dir", help="Folder of mission logs.")] = Path("logs"),
+    as_json: Annotated[bool, typer.Option("--json", help="Print a JSON list.")] = False,
+) -> None:
+    """One row per recorded mission: date, prompt, outcome, duration, size, path; broken files say why."""
+    from dronevla_cli.record.catalog import list_logs
+
+    if not folder.is_dir():
+        _fail_usage(f"{folder}: no such folder")
+    entries = list_logs(folder)
+    if as_json:
+        sys.stdout.write(json.dumps([e.as_dict() for e in entries]) + "\n")
+        return
+    from rich.table import Table
+
+    t = Table(header_style="bold")
+    for col in ("date", "prompt", "outcome", "duration", "size"):
+        t.add_column(col)
+    t.add_column("path", no_wrap=True)
+    for e in entries:
+        outcome = e.outcome if e.status == "ok" else f"[red]{e.status}[/]: {escape(e.reason)}"
+        dur = "-" if e.duration_s is None else f"{e.duration_s:.1f} s"
+        t.add_row(e.date, escape(e.prompt), outcome, dur, f"{e.size_bytes / 1e6:.1f} MB", str(e.path))
+    # Piped output keeps whole rows (paths unbroken) rather than wrapping at 80 columns.
+    Console(width=None if sys.stdout.isatty() else 400).print(t)
+    if not entries:
+        err.print(f"no mission logs in {folder}")
 
 
 def main() -> None:

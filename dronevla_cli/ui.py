@@ -60,8 +60,6 @@ def print_summary(console: Console, result) -> None:
     r = result.as_dict()
     colour = "green" if r["success"] else "yellow" if r["outcome"] != "failed" else "red"
     console.print(f"[bold {colour}]{r['outcome'].upper()}[/]  {r['reason']}".rstrip(), highlight=False)
-    if r["outcome"] == "not_found":
-        console.print("seen in the survey: " + (", ".join(r["seen"]) or "nothing"), highlight=False)
     t = Table(show_header=True, header_style="bold")
     t.add_column("")
     t.add_column("value", justify="right")

@@ -69,6 +69,7 @@ class MissionContext:
     T_body_cam: np.ndarray  # noqa: N815
     log_event: Callable[..., None]
     log_path: Callable[[Path], None]
+    log_message: Callable[[str, dict], None]  # (topic, message): record on a topic of its own
     wm: WorldModel = field(default_factory=WorldModel)
     table: TableGeometry | None = None
     home_xy: np.ndarray = field(default_factory=lambda: np.zeros(2))

@@ -76,7 +76,7 @@ def launch(
         raise LaunchError(str(exc)) from None
     log_path = default_log_path(out_dir, mission, seed)
     metadata = _metadata(prompt, task, seed, backend, mission_path, platform, world, mission)
-    with McapRecorder(log_path, metadata) as recorder:
+    with sim_backend.sim, McapRecorder(log_path, metadata) as recorder:  # frees the GL context at the end
         panel = None
         if live and console is not None and console.is_terminal:
             from dronevla_cli.ui import LivePanel

@@ -282,7 +282,7 @@ class Phases:
         ctx.wm.target_label = label
         est = ctx.wm.objects.estimate(label)
         ctx.target_estimate_at_locate = est[0].copy()
-        ctx.log_event("target_located", label=label, query=ctx.task.target_query, p_world=est[0].round(3).tolist(),
+        ctx.log_event("target_located", label=label, query=ctx.task.target_query, p_world=est[0],
                       views=est[1], sigma_m=round(est[2], 4))  # fmt: skip
         return "next"
 
@@ -364,6 +364,10 @@ class Phases:
         det, frame = ctx.wm.target_detection, ctx.wm.target_frame
         if ctx.frame is not None and frame is ctx.frame and det is not None:
             action = ctx.grasp_policy.act(frame, ctx.task.target_query or "", detection=det)
+            ctx.log_message("/grasp/decision", {"frame_t": frame.t, "command": action.command.value,
+                                                "confidence": action.confidence, "reason": action.reason,
+                                                "box_xyxy": det.box_xyxy, "label": det.label,
+                                                "score": det.score, "query": det.query})  # fmt: skip
             if action.command == GripperCommand.CLOSE:
                 ctx.log_event("grasp_decision", command="close", confidence=round(action.confidence, 3),
                               reason=action.reason)  # fmt: skip
@@ -591,7 +595,7 @@ class Phases:
         ctx = self.ctx
         ctx.vehicle.gripper(GripperCommand.OPEN)
         ctx.released_at = {"t": ctx.t, "p_world": ctx.p.copy(), "yaw": ctx.yaw}
-        ctx.log_event("released", where="person", p_world=ctx.p.round(3).tolist())
+        ctx.log_event("released", where="person", p_world=ctx.p.copy(), yaw=ctx.yaw)
 
     def tick_handover_release(self) -> str | None:
         ctx = self.ctx

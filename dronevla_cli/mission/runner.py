@@ -19,13 +19,12 @@ from typing import Any
 import numpy as np
 
 from dronevla_cli.config import MissionSpec, PlatformConfig, WorldSpec
-from dronevla_cli.geometry import camera_mount_transform, wrap_angle
+from dronevla_cli.geometry import camera_mount_transform
 from dronevla_cli.mission.context import MissionContext, TableGeometry
 from dronevla_cli.mission.guards import check_guards, timeout_event
 from dronevla_cli.mission.phases import Phases
 from dronevla_cli.mission.states import RESUMABLE, TERMINAL_STATES, MissionModel, build_machine
-from dronevla_cli.perception.human import handover_pose
-from dronevla_cli.record.metrics import MetricsTracker
+from dronevla_cli.record import metrics as M
 from dronevla_cli.types import Path, Task, TaskKind
 from dronevla_cli.vehicle.base import VehicleError
 
@@ -129,9 +128,10 @@ def build_sim_backend(platform: PlatformConfig, world: WorldSpec, mission: Missi
     from dronevla_cli.vehicle.sim_vehicle import SimVehicle
 
     sim = Simulation(platform, world, seed, handover_reach_m=mission.handover.release_reach_m)
-    rngs = np.random.default_rng([seed, 1]).spawn(2)
+    rngs = np.random.default_rng([seed, 1]).spawn(2)  # [1]: the pose estimator's noise
     det_cfg = platform.perception.detector
-    detector = OracleDetector(rngs[0], box_noise_px=det_cfg.box_noise_px, miss_rate=det_cfg.miss_rate,
+    # Seeded per frame (not one stream): `dronevla replay --reprocess` can re-run it on logged frames.
+    detector = OracleDetector(seed=seed, box_noise_px=det_cfg.box_noise_px, miss_rate=det_cfg.miss_rate,
                               false_positive_rate=det_cfg.false_positive_rate)  # fmt: skip
     pose_cfg = platform.perception.pose_estimator
     pose = SimPoseEstimator(sim.person_keypoints_world, rngs[1], noise_px=pose_cfg.noise_px,
@@ -176,7 +176,7 @@ class MissionRunner:
         self.recorder = recorder
         self.on_status = on_status
         self.hooks = hooks or []
-        self.metrics = MetricsTracker()
+        self.metrics = M.MissionMetrics.for_mission(mission.model_dump(mode="json"))
         self.model = MissionModel(RESUMABLE)
         self.machine = build_machine(mission, self.model)
         mount = platform.camera.mount
@@ -185,7 +185,7 @@ class MissionRunner:
             mission=mission, platform=platform, world=world, task=task, vehicle=backend.vehicle,
             detector=backend.detector, pose_estimator=backend.pose_estimator,
             grasp_policy=GeometricGraspPolicy(platform.gripper, T_body_cam), planner=GridPlanner(),
-            T_body_cam=T_body_cam, log_event=self.log_event, log_path=self.log_path,
+            T_body_cam=T_body_cam, log_event=self.log_event, log_path=self.log_path, log_message=self._log,
             table=TableGeometry.from_world(world), model=self.model,
         )  # fmt: skip
         self.phases = Phases(self.ctx)
@@ -200,18 +200,24 @@ class MissionRunner:
         self._collisions_seen = 0
         self._state = self.model.state
         self._triggers: dict[str, set[str]] = {}
+        self._truth_target_logged = False
+        self._truth_handover_logged = False
 
     # ---- recording -----------------------------------------------------------------------------
+
+    def _log(self, topic: str, msg: dict) -> None:
+        """Record a message and let the metrics see exactly what the log holds."""
+        self.recorder.log(topic, msg, self.ctx.t)
+        self.metrics.on_message(topic, msg)
 
     def log_event(self, kind: str, **details: Any) -> None:
         msg = {"kind": kind, "state": self.model.state, **details}
         self.events.append({"t": self.ctx.t, **msg})
         self.last_event = kind
-        self.recorder.log("/mission/event", msg, self.ctx.t)
+        self._log(M.EVENT, msg)
 
     def log_path(self, path: Path) -> None:
-        self.recorder.log("/planning/path", {"leg": path.leg, "waypoints": path.waypoints, "length_m": path.length_m},
-                          self.ctx.t)  # fmt: skip
+        self._log(M.PATH, {"leg": path.leg, "waypoints": path.waypoints, "length_m": path.length_m})
 
     # ---- the loop -------------------------------------------------------------------------------
 
@@ -276,11 +282,14 @@ class MissionRunner:
         ctx.frame = frame
         self._frames += 1
         query = ctx.task.target_query
+        calls: list[tuple[list[str], list]] = []
         dets = []
         if state in DETECT_TARGET and query:
             dets = ctx.detector.detect(frame, [query])
+            calls.append(([query], dets))
         if state == "survey_scan":
             inventory = ctx.detector.detect(frame, [])
+            calls.append(([], inventory))
             ctx.wm.add_detections(frame, inventory, None)
         if state in DETECT_TARGET and dets:
             if ctx.wm.target_label is None:
@@ -293,13 +302,28 @@ class MissionRunner:
         ctx.detections = dets
         poses = ctx.pose_estimator.estimate(frame)
         ctx.wm.add_person(poses)
-        rec = self.recorder
+        self._record_frame(state, frame, calls, poses)
+
+    def _record_frame(self, state: str, frame, calls, poses) -> None:
+        rec, ctx = self.recorder, self.ctx
         rec.log_image("/camera/rgb", frame.rgb, frame.t)
+        k = frame.intrinsics
+        rec.log("/camera/info", {"width": k.width, "height": k.height, "fx": k.fx, "fy": k.fy, "cx": k.cx, "cy": k.cy,
+                                 "T_world_cam": frame.T_world_cam}, frame.t)  # fmt: skip
         if self._frames % 3 == 1:
             rec.log_depth("/camera/depth", frame.depth_m, frame.t, decimate=2)
-        rec.log("/perception/detections", {"detections": [
-            {"box_xyxy": d.box_xyxy, "score": d.score, "label": d.label, "query": d.query} for d in dets]},
-            frame.t)  # fmt: skip
+        if state == "grasp_servo":
+            # Full-resolution depth wherever the grasp policy decides: enough to re-run it on the log.
+            rec.log_depth("/camera/depth_grasp", frame.depth_m, frame.t, decimate=1)
+        if frame.segmentation is not None:
+            rec.log_labels("/truth/segmentation", frame.segmentation + 1, frame.t)  # 0: no object
+
+        def det_json(d):
+            return {"box_xyxy": d.box_xyxy, "score": d.score, "label": d.label, "query": d.query}
+
+        rec.log("/perception/detections", {
+            "detections": [det_json(d) for _, ds in calls for d in ds],
+            "calls": [{"queries": q, "detections": [det_json(d) for d in ds]} for q, ds in calls]}, frame.t)  # fmt: skip
         if poses:
             p = poses[0]
             est = ctx.wm.person
@@ -328,7 +352,6 @@ class MissionRunner:
         clamped = bool(getattr(sent, "clamped", False))
         sp_sent = getattr(sent, "setpoint", sp)
         if clamped:
-            self.metrics.clamps += 1
             self.log_event("setpoint_clamped", requested=sp.p_world, sent=sp_sent.p_world)
         self._last_command = ("position", sp_sent)
         self.recorder.log("/vehicle/setpoint", {"mode": "position", "p_world": sp_sent.p_world,
@@ -338,21 +361,19 @@ class MissionRunner:
     def _record_tick(self, state: str) -> None:
         ctx, tel, sim = self.ctx, self.ctx.tel, self.backend.sim
         self.recorder.log_pose("/vehicle/pose", tel.p_world, tel.q_world_body, ctx.t)
-        self.recorder.log("/vehicle/telemetry", {
+        leg = ctx.active_leg[0] if state in TRANSIT_LEGS and ctx.active_leg is not None else None
+        telemetry = {
             "p_world": tel.p_world, "v_world": tel.v_world, "yaw": tel.yaw_rad, "armed": tel.armed,
             "mode": tel.mode, "landed": tel.landed, "battery_frac": tel.battery_frac, "link_age_s": tel.link_age_s,
-            "gripper_closed": tel.gripper_closed, "state": state}, ctx.t)  # fmt: skip
+            "gripper_closed": tel.gripper_closed, "state": state, "leg": leg}  # fmt: skip
+        self.recorder.log(M.TELEMETRY, telemetry, ctx.t)
         # Ground truth from the simulator: for metrics and replay only, never for decisions.
-        person_xy = np.asarray(sim.person_position(), dtype=float)
-        if not tel.landed:
-            self.metrics.clearance(tel.p_world, person_xy, in_handover=state.startswith("handover_"))
-        leg = ctx.active_leg
-        if state in TRANSIT_LEGS and leg is not None:
-            self.metrics.track(leg[0], np.asarray(tel.p_world), leg[1])
+        person = {"p_xy": np.asarray(sim.person_position(), dtype=float), "yaw": float(sim.person_yaw())}
+        self.recorder.log(M.TRUTH_PERSON, person, ctx.t)
+        self.metrics.on_tick(telemetry, person)
         if ctx.t + 1e-9 >= self._next_truth_t:
             self._next_truth_t = ctx.t + 1.0 / TRUTH_HZ
-            self.recorder.log("/truth/person", {"p_xy": person_xy, "yaw": sim.person_yaw(),
-                                                "keypoints_world": sim.person_keypoints_world()}, ctx.t)  # fmt: skip
+            self.recorder.log("/truth/person_keypoints", {"keypoints_world": sim.person_keypoints_world()}, ctx.t)
             if self._frames % 5 == 0:
                 self.recorder.log("/truth/objects", {"objects": {n: sim.object_position(n) for n in sim.object_names},
                                                      "held": sim.held_object()}, ctx.t)  # fmt: skip
@@ -360,7 +381,6 @@ class MissionRunner:
         for c in collisions[self._collisions_seen :]:
             self.log_event("collision", **(c if isinstance(c, dict) else vars(c)))
         self._collisions_seen = len(collisions)
-        self.metrics.collisions = len(collisions)
 
     def status(self) -> dict:
         ctx, tel = self.ctx, self.ctx.tel
@@ -443,45 +463,36 @@ class MissionRunner:
         return self._finish(time.perf_counter() - wall0)
 
     def _finish(self, wall_s: float) -> RunResult:
-        ctx, sim = self.ctx, self.backend.sim
-        model = self.model
+        ctx, model = self.ctx, self.model
         outcome = model.outcome or ("delivered" if model.state == "done" else "aborted")
         if model.state == "done" and outcome in ("aborted", None):
             outcome = "delivered"
-        label = ctx.wm.target_label
-        if ctx.target_estimate_at_locate is not None and label is not None:
-            truth = self._truth_at_locate if self._truth_at_locate is not None else np.asarray(sim.object_position(label))
-            self.metrics.localization_error_m = float(np.linalg.norm(ctx.target_estimate_at_locate - truth))
-        if ctx.released_at is not None:
-            h = self.mission.handover
-            p_ideal, yaw_ideal = handover_pose(self._person_truth_at_release[0], self._person_truth_at_release[1],
-                                               h.distance_m, h.chest_height_m)  # fmt: skip
-            self.metrics.handover_error_m = float(np.linalg.norm(ctx.released_at["p_world"] - p_ideal))
-            self.metrics.handover_yaw_error_deg = float(
-                abs(math.degrees(wrap_angle(ctx.released_at["yaw"] - yaw_ideal))))
-        self.metrics.grasp_attempts = ctx.grasp_attempts
         metrics = self.metrics.as_dict()
         success = model.state == "done" and outcome in ("delivered", "surveyed")
         result = RunResult(
             outcome=outcome, reason=model.reason, success=success, seed=self.seed, prompt=self.task.prompt,
-            target=label, sim_time_s=ctx.t, wall_time_s=wall_s, log=str(self.recorder.path), metrics=metrics,
-            final_state=model.state, seen=ctx.wm.seen_summary(), events=len(self.events),
+            target=ctx.wm.target_label, sim_time_s=ctx.t, wall_time_s=wall_s, log=str(self.recorder.path),
+            metrics=metrics, final_state=model.state, seen=ctx.wm.seen_summary(), events=len(self.events),
         )  # fmt: skip
         self.recorder.log("/metrics", metrics, ctx.t)
         self.recorder.log("/mission/summary", result.as_dict(), ctx.t)
         return result
 
-    # Ground truth captured at the moments the metrics refer to (set by the hooks below).
-    _truth_at_locate: np.ndarray | None = None
-    _person_truth_at_release: tuple[np.ndarray, float] | None = None
-
     def capture_truth(self) -> None:
-        """Remember the target's true position at locate and the person's at release."""
+        """Log the ground truth the metrics compare against: the target when located, the person at release."""
         sim, ctx = self.backend.sim, self.ctx
-        if self.model.state == "plan" and self._truth_at_locate is None and ctx.wm.target_label:
-            self._truth_at_locate = np.asarray(sim.object_position(ctx.wm.target_label), dtype=float)
-        if ctx.released_at is not None and self._person_truth_at_release is None:
-            self._person_truth_at_release = (np.asarray(sim.person_position(), dtype=float), float(sim.person_yaw()))
+        label = ctx.wm.target_label
+        if not self._truth_target_logged and ctx.target_estimate_at_locate is not None and label:
+            self._truth_target_logged = True
+            if label not in sim.object_names:  # the mission took a false positive for the target
+                self._log(M.TRUTH_TARGET, {"label": label, "p_world": None, "exists": False})
+                return
+            self._log(M.TRUTH_TARGET, {"label": ctx.wm.target_label,
+                                       "p_world": np.asarray(sim.object_position(ctx.wm.target_label), dtype=float)})
+        if ctx.released_at is not None and not self._truth_handover_logged:
+            self._truth_handover_logged = True
+            self._log(M.TRUTH_HANDOVER, {"p_xy": np.asarray(sim.person_position(), dtype=float),
+                                         "yaw": float(sim.person_yaw())})  # fmt: skip
 
 
 DEFAULT_MISSIONS = {

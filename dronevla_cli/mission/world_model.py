@@ -51,6 +51,7 @@ class WorldModel:
     target_frame: Frame | None = None
     person: PersonEstimate | None = None
     person_alpha: float = 0.3  # smoothing of the person's position between views
+    min_target_score: float = 0.5  # Grounding DINO's usual box threshold is 0.35-0.5
 
     def add_detections(self, frame: Frame, detections: list[Detection], target_query: str | None) -> None:
         for det in detections:
@@ -59,7 +60,10 @@ class WorldModel:
                 continue
             self.seen_scores[det.label] = max(self.seen_scores.get(det.label, 0.0), det.score)
             if target_query is not None and det.query == target_query:
-                self.target_hits[det.label] = self.target_hits.get(det.label, 0) + 1
+                # Weak boxes are an open-vocabulary detector's typical false positives: they refine a
+                # position but do not count as evidence that this is the object asked for.
+                if det.score >= self.min_target_score:
+                    self.target_hits[det.label] = self.target_hits.get(det.label, 0) + 1
             else:
                 self.seen_descriptions.setdefault(det.label, det.query)
 
@@ -76,7 +80,7 @@ class WorldModel:
         self.target_frame = frame
         return best
 
-    def choose_target(self, min_views: int = 2) -> str | None:
+    def choose_target(self, min_views: int = 3) -> str | None:
         """The label seen most often as an answer to the target query (ties: higher score)."""
         candidates = [(n, self.seen_scores.get(lbl, 0.0), lbl) for lbl, n in self.target_hits.items() if n >= min_views]
         if not candidates:

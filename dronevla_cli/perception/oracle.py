@@ -16,6 +16,7 @@ gets x0 = 10, x1 = 20, so the box centre is where the pinhole model puts the obj
 from __future__ import annotations
 
 import re
+import zlib
 from functools import lru_cache
 
 import numpy as np
@@ -136,15 +137,22 @@ class OracleDetector:
 
     def __init__(
         self,
-        rng: np.random.Generator,
+        rng: np.random.Generator | None = None,
         box_noise_px: float = 1.5,
         miss_rate: float = 0.05,
         false_positive_rate: float = 0.02,
         min_pixels: int = 30,
         score_range: tuple[float, float] = (0.6, 0.95),
         false_positive_score_range: tuple[float, float] = (0.3, 0.55),
+        seed: int | None = None,
     ) -> None:
+        if (rng is None) == (seed is None):
+            raise ValueError("give the OracleDetector either an rng or a seed")
         self.rng = rng
+        # With a seed, each call draws from a generator keyed by (seed, frame time, queries): a frame's
+        # detections then do not depend on what ran before, so re-running the detector on a logged
+        # frame reproduces exactly what the mission saw.
+        self.seed = seed
         self.box_noise_px = box_noise_px
         self.miss_rate = miss_rate
         self.false_positive_rate = false_positive_rate
@@ -162,6 +170,9 @@ class OracleDetector:
             raise ValueError(
                 "OracleDetector needs frame.segmentation (simulator frames); use a real detector"
             )
+        if self.seed is not None:
+            key = zlib.crc32("\x1f".join(queries).encode())
+            self.rng = np.random.default_rng([self.seed, int(round(frame.t * 1e6)), key])
         h, w = frame.segmentation.shape
         objects = frame.objects
         counts, boxes = visible_extents(frame.segmentation, len(objects))

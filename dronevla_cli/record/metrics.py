@@ -1,8 +1,14 @@
-"""Mission metrics, computed from the same series the log records (so replay can recompute them).
+"""Mission metrics, computed from the messages the mission log records, and only from them.
+
+The runner feeds `MissionMetrics` the very messages it logs, at the moment it logs them; replay
+feeds it the same messages read back from the file. JSON round-trips floats exactly, so both give
+the same numbers.
 
 Tracking error is the distance from the drone to the planned polyline of the leg it is flying,
 sampled at the control rate over the transit legs only: the paper's figures (max 0.164 m, mean
-0.070 m, RMSE 0.084 m) are for the home->object and object->human trajectories.
+0.070 m, RMSE 0.084 m) are for the home->object and object->human trajectories (and we add the
+return leg). Clearance is the horizontal distance from the drone to the person's axis, from the
+simulator's ground truth, outside the handover phase (inside it, reported separately).
 """
 
 from __future__ import annotations
@@ -14,10 +20,19 @@ import numpy as np
 
 PAPER_TRACKING_M = {"max": 0.164, "mean": 0.070, "rmse": 0.084}
 
+# Topics the metrics read.
+TELEMETRY = "/vehicle/telemetry"  # per control tick: p_world, state, leg (the transit leg being flown), landed
+TRUTH_PERSON = "/truth/person"  # per control tick: p_xy, yaw
+PATH = "/planning/path"  # leg, waypoints
+EVENT = "/mission/event"  # kind: collision, gripper, setpoint_clamped, target_located, released
+TRUTH_TARGET = "/truth/target"  # the target's true position when the mission located it
+TRUTH_HANDOVER = "/truth/handover"  # the person's true position and heading at the release
+
 
 def distance_to_polyline(p: np.ndarray, waypoints: np.ndarray) -> float:
     """Shortest distance (m) from point p (3,) to the polyline through `waypoints` (N, 3)."""
     pts = np.asarray(waypoints, dtype=float)
+    p = np.asarray(p, dtype=float)
     if len(pts) == 1:
         return float(np.linalg.norm(p - pts[0]))
     a, b = pts[:-1], pts[1:]
@@ -28,58 +43,105 @@ def distance_to_polyline(p: np.ndarray, waypoints: np.ndarray) -> float:
     return float(np.min(np.linalg.norm(closest - p, axis=1)))
 
 
-def error_stats(errors: list[float] | np.ndarray) -> dict[str, float | None]:
+def error_stats(errors: list[float] | np.ndarray) -> dict[str, float | int | None]:
     e = np.asarray(errors, dtype=float)
     if e.size == 0:
         return {"max": None, "mean": None, "rmse": None, "n": 0}
     return {"max": float(e.max()), "mean": float(e.mean()), "rmse": float(math.sqrt(np.mean(e * e))), "n": int(e.size)}
 
 
-@dataclass
-class MetricsTracker:
-    """Accumulates the metrics of `dronevla run --json` while a mission runs."""
+def handover_target(person_xy, facing_yaw: float, distance_m: float, chest_height_m: float) -> tuple[np.ndarray, float]:
+    """The paper's handover pose for a person (same formula as perception.human.handover_pose)."""
+    from dronevla_cli.perception.human import handover_pose
 
+    return handover_pose(np.asarray(person_xy, dtype=float), float(facing_yaw), distance_m, chest_height_m)
+
+
+@dataclass
+class MissionMetrics:
+    """The metrics of `dronevla run --json`, accumulated from log messages."""
+
+    handover_distance_m: float = 0.7
+    chest_height_m: float = 1.15
     tracking: dict[str, list[float]] = field(default_factory=dict)  # leg -> errors
-    min_clearance_m: float = math.inf  # outside the handover
+    min_clearance_m: float = math.inf
     min_clearance_handover_m: float = math.inf
-    localization_error_m: float | None = None
-    handover_error_m: float | None = None
-    handover_yaw_error_deg: float | None = None
     collisions: int = 0
     grasp_attempts: int = 0
     clamps: int = 0
+    _paths: dict[str, np.ndarray] = field(default_factory=dict)
+    _target_estimate: np.ndarray | None = None
+    _target_truth: np.ndarray | None = None
+    _release: dict | None = None
+    _person_at_release: dict | None = None
 
-    def track(self, leg: str, p_world: np.ndarray, waypoints: np.ndarray) -> float:
-        err = distance_to_polyline(p_world, waypoints)
-        self.tracking.setdefault(leg, []).append(err)
-        return err
+    @classmethod
+    def for_mission(cls, mission: dict) -> MissionMetrics:
+        """From a mission spec as logged (its `handover` section sets the ideal handover pose)."""
+        h = (mission or {}).get("handover", {})
+        return cls(handover_distance_m=float(h.get("distance_m", 0.7)), chest_height_m=float(h.get("chest_height_m", 1.15)))
 
-    def clearance(self, p_world: np.ndarray, person_xy: np.ndarray, in_handover: bool) -> float:
-        d = float(np.hypot(*(np.asarray(p_world[:2]) - np.asarray(person_xy[:2]))))
-        if in_handover:
-            self.min_clearance_handover_m = min(self.min_clearance_handover_m, d)
-        else:
-            self.min_clearance_m = min(self.min_clearance_m, d)
-        return d
+    def on_message(self, topic: str, msg: dict) -> None:
+        """Take one non-tick message (paths, events, truth snapshots)."""
+        if topic == PATH:
+            self._paths[msg["leg"]] = np.asarray(msg["waypoints"], dtype=float)
+        elif topic == EVENT:
+            kind = msg.get("kind")
+            if kind == "collision":
+                self.collisions += 1
+            elif kind == "gripper" and msg.get("command") == "close":
+                self.grasp_attempts += 1
+            elif kind == "setpoint_clamped":
+                self.clamps += 1
+            elif kind == "target_located":
+                self._target_estimate = np.asarray(msg["p_world"], dtype=float)
+            elif kind == "released" and msg.get("where") == "person":
+                self._release = msg
+        elif topic == TRUTH_TARGET and msg.get("p_world") is not None:
+            self._target_truth = np.asarray(msg["p_world"], dtype=float)
+        elif topic == TRUTH_HANDOVER:
+            self._person_at_release = msg
+
+    def on_tick(self, telemetry: dict, person_truth: dict | None) -> None:
+        """One control tick: the vehicle's telemetry (with the mission's state and leg) and the person's truth."""
+        p = np.asarray(telemetry["p_world"], dtype=float)
+        leg = telemetry.get("leg")
+        if leg is not None and leg in self._paths:
+            self.tracking.setdefault(leg, []).append(distance_to_polyline(p, self._paths[leg]))
+        if person_truth is not None and not telemetry.get("landed", False):
+            d = float(math.hypot(p[0] - person_truth["p_xy"][0], p[1] - person_truth["p_xy"][1]))
+            if str(telemetry.get("state", "")).startswith("handover_"):
+                self.min_clearance_handover_m = min(self.min_clearance_handover_m, d)
+            else:
+                self.min_clearance_m = min(self.min_clearance_m, d)
 
     def as_dict(self) -> dict:
-        all_errors = [e for errs in self.tracking.values() for e in errs]
-        overall = error_stats(all_errors)
+        overall = error_stats([e for errs in self.tracking.values() for e in errs])
 
         def finite(x: float) -> float | None:
             return None if x is None or not math.isfinite(x) else float(x)
 
+        loc = None
+        if self._target_estimate is not None and self._target_truth is not None:
+            loc = float(np.linalg.norm(self._target_estimate - self._target_truth))
+        handover, handover_yaw = None, None
+        if self._release is not None and self._person_at_release is not None:
+            ideal, yaw_ideal = handover_target(self._person_at_release["p_xy"], self._person_at_release["yaw"],
+                                               self.handover_distance_m, self.chest_height_m)  # fmt: skip
+            handover = float(np.linalg.norm(np.asarray(self._release["p_world"], dtype=float) - ideal))
+            dyaw = float(self._release["yaw"]) - yaw_ideal
+            handover_yaw = abs(math.degrees(math.atan2(math.sin(dyaw), math.cos(dyaw))))
         return {
             "tracking_error_max_m": overall["max"],
             "tracking_error_mean_m": overall["mean"],
             "tracking_error_rmse_m": overall["rmse"],
             "tracking_samples": overall["n"],
             "tracking_by_leg": {leg: error_stats(errs) for leg, errs in self.tracking.items()},
-            "localization_error_m": self.localization_error_m,
+            "localization_error_m": loc,
             "min_human_clearance_m": finite(self.min_clearance_m),
             "min_human_clearance_handover_m": finite(self.min_clearance_handover_m),
-            "handover_error_m": self.handover_error_m,
-            "handover_yaw_error_deg": self.handover_yaw_error_deg,
+            "handover_error_m": handover,
+            "handover_yaw_error_deg": handover_yaw,
             "collisions": self.collisions,
             "grasp_attempts": self.grasp_attempts,
             "setpoint_clamps": self.clamps,

@@ -29,6 +29,7 @@ from mcap.stream_reader import StreamReader
 METADATA_NAME = "dronevla.mission"
 META_TOPIC = "/meta"
 DEPTH_ENCODING = "depth_mm_u16_png"
+LABELS_ENCODING = "labels_u16_png"
 _MAGIC = b"\x89MCAP0\r\n"
 _UNFINISHED = 2**64 - 1
 
@@ -69,10 +70,15 @@ class ImageMessage:
         return self.encoding == DEPTH_ENCODING
 
     def decode(self) -> np.ndarray:
-        """RGB (H, W, 3) uint8 for colour images; float32 metres (0 = no return) for depth."""
+        """RGB (H, W, 3) uint8 for colour images; float32 metres (0 = no return) for depth; int32 labels."""
         import cv2  # only replay that shows images pays for importing OpenCV
 
         buf = np.frombuffer(self.data, dtype=np.uint8)
+        if self.encoding == LABELS_ENCODING:
+            labels = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED)
+            if labels is None or labels.ndim != 2:
+                raise ValueError(f"label image is not a single-channel {self.format}")
+            return labels.astype(np.int32)
         if self.is_depth:
             mm = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED)
             if mm is None or mm.dtype != np.uint16 or mm.ndim != 2:

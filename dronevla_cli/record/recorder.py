@@ -46,6 +46,7 @@ FORMAT = "dronevla-mcap/1"
 METADATA_NAME = "dronevla.mission"
 META_TOPIC = "/meta"
 DEPTH_ENCODING = "depth_mm_u16_png"
+LABELS_ENCODING = "labels_u16_png"  # a per-pixel integer label image (e.g. segmentation), lossless
 DEPTH_SCALE_M = 0.001
 # Small chunks so that a killed run loses at most one unfinished chunk (NOTES.md, MCAP).
 CHUNK_SIZE = 32 * 1024
@@ -57,6 +58,7 @@ _JSON_SCHEMA = {"type": "object", "title": "dronevla.JsonMessage"}
 _KIND_JSON = "json"
 _KIND_IMAGE = "image"
 _KIND_DEPTH = "depth"
+_KIND_LABELS = "labels"
 _KIND_POSE = "pose"
 
 
@@ -176,6 +178,15 @@ class McapRecorder:
             raise RecorderError(f"{topic}: PNG encoding failed for a depth image of shape {depth_m.shape}")
         self._log_compressed(topic, _KIND_DEPTH, png.tobytes(), "png", frame_id, t)
 
+    def log_labels(self, topic: str, labels: np.ndarray, t: float, frame_id: str = "camera") -> None:
+        """Logs an (H, W) integer label image (0..65535) as a lossless 16-bit PNG."""
+        if labels.ndim != 2:
+            raise RecorderError(f"{topic}: expected an (H, W) label image, got shape {labels.shape}")
+        ok, png = cv2.imencode(".png", np.clip(labels, 0, 65535).astype(np.uint16), _PNG_PARAMS)
+        if not ok:
+            raise RecorderError(f"{topic}: PNG encoding failed for a label image of shape {labels.shape}")
+        self._log_compressed(topic, _KIND_LABELS, png.tobytes(), "png", frame_id, t)
+
     def log_pose(self, topic: str, p_world: Any, q_wxyz: Any, t: float, frame_id: str = "world") -> None:
         """Logs a pose (position in m, unit quaternion w, x, y, z) as `foxglove.PoseInFrame`."""
         px, py, pz = (float(v) for v in p_world)
@@ -249,6 +260,8 @@ class McapRecorder:
                 "decimate": str(self._depth_decimate[topic]),
             }
             channel = CompressedImageChannel(topic, metadata=meta, context=ctx)
+        elif kind == _KIND_LABELS:
+            channel = CompressedImageChannel(topic, metadata={"dronevla.encoding": LABELS_ENCODING}, context=ctx)
         else:
             channel = PoseInFrameChannel(topic, context=ctx)
         self._channels[topic] = (kind, channel)

@@ -1,0 +1,181 @@
+"""Re-run a Detector or a GraspPolicy over a log's frames and compare with what the mission logged.
+
+    >>> # report = reprocess_detector(open_log("logs/<mission>.mcap"), "oracle")
+
+A new detector or grasp policy can so be checked against old flights. The sim oracle detector is
+seeded per frame, so re-running it on a dry-run's frames with the config the log records must
+reproduce every detection exactly; any other detector is compared by label and box overlap.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from dronevla_cli.record.reader import MissionLog
+from dronevla_cli.types import CameraIntrinsics, Detection, Frame, ObjectInfo
+
+DETECTORS = ("oracle",)
+POLICIES = ("geometric",)
+UNAVAILABLE = {
+    "grounding-dino": "Grounding DINO is not part of this build yet (no weights can be loaded here)",
+    "tinyvla": "the TinyVLA grasp policy is not part of this build yet",
+}
+
+
+class ReprocessError(Exception):
+    """The log or the named component cannot be reprocessed (one clear line)."""
+
+
+@dataclass
+class Difference:
+    t: float
+    what: str
+    logged: object
+    reprocessed: object
+
+
+@dataclass
+class ReprocessReport:
+    component: str
+    compared: int = 0
+    agreed: int = 0
+    differences: list[Difference] = field(default_factory=list)
+
+    @property
+    def agreement(self) -> float | None:
+        return None if self.compared == 0 else self.agreed / self.compared
+
+    def as_dict(self) -> dict:
+        return {"component": self.component, "compared": self.compared, "agreed": self.agreed,
+                "agreement": self.agreement,
+                "differences": [{"t": d.t, "what": d.what, "logged": d.logged, "reprocessed": d.reprocessed}
+                                for d in self.differences]}  # fmt: skip
+
+
+def _key(t: float) -> int:
+    """Times to the microsecond: log times are nanosecond integers, times inside messages floats."""
+    return int(round(t * 1e6))
+
+
+def _by_t(msgs) -> dict[int, object]:
+    return {_key(t): m for t, m in msgs}
+
+
+def _intrinsics(info: dict) -> CameraIntrinsics:
+    return CameraIntrinsics(int(info["width"]), int(info["height"]), info["fx"], info["fy"], info["cx"], info["cy"])
+
+
+def _objects(log: MissionLog) -> tuple[ObjectInfo, ...]:
+    world = log.metadata.get("world", {})
+    return tuple(ObjectInfo(o["name"], o["category"], o.get("color"), tuple(o.get("synonyms", ())))
+                 for o in world.get("objects", []))  # fmt: skip
+
+
+def _same(a: list[dict], b: list[Detection], tol_px: float = 1e-6) -> bool:
+    if len(a) != len(b):
+        return False
+    for x, y in zip(a, b, strict=True):
+        if x["label"] != y.label or x["query"] != y.query or abs(x["score"] - y.score) > 1e-9:
+            return False
+        if max(abs(p - q) for p, q in zip(x["box_xyxy"], y.box_xyxy, strict=True)) > tol_px:
+            return False
+    return True
+
+
+def _build_detector(log: MissionLog, name: str):
+    if name in UNAVAILABLE:
+        raise ReprocessError(UNAVAILABLE[name])
+    if name not in DETECTORS:
+        raise ReprocessError(f"unknown detector {name!r}; available: {', '.join(DETECTORS)}")
+    from dronevla_cli.perception.oracle import OracleDetector
+
+    cfg = log.metadata.get("platform", {}).get("perception", {}).get("detector", {})
+    seed = log.metadata.get("seed")
+    if seed is None:
+        raise ReprocessError(f"{log.path}: the log records no seed, so the oracle cannot be re-seeded")
+    return OracleDetector(seed=int(seed), box_noise_px=cfg.get("box_noise_px", 1.5), miss_rate=cfg.get("miss_rate", 0.05),
+                          false_positive_rate=cfg.get("false_positive_rate", 0.02))  # fmt: skip
+
+
+def reprocess_detector(log: MissionLog, name: str = "oracle", progress=None) -> ReprocessReport:
+    """Run detector `name` on every logged frame the mission ran detection on, with the same queries."""
+    detector = _build_detector(log, name)
+    seg = _by_t(log.messages.get("/truth/segmentation", []))
+    info = _by_t(log.messages.get("/camera/info", []))
+    rgb = _by_t(log.messages.get("/camera/rgb", []))
+    logged = [(t, m) for t, m in log.messages.get("/perception/detections", []) if m.get("calls")]
+    if not logged:
+        raise ReprocessError(f"{log.path}: no logged detections to compare with")
+    objects = _objects(log)
+    report = ReprocessReport(component=f"detector {name}")
+    for k, (t_log, msg) in enumerate(logged):
+        t = _key(t_log)
+        if t not in seg or t not in info:
+            report.differences.append(Difference(t_log, "frame not in the log (segmentation or camera info missing)",
+                                                 None, None))  # fmt: skip
+            report.compared += 1
+            continue
+        labels = seg[t].decode()
+        cam = info[t]
+        image = rgb[t].decode() if t in rgb else np.zeros((cam["height"], cam["width"], 3), np.uint8)
+        frame = Frame(t=t_log, rgb=image, depth_m=np.zeros(labels.shape, np.float32), intrinsics=_intrinsics(cam),
+                      T_world_cam=np.asarray(cam["T_world_cam"]), segmentation=labels - 1, objects=objects)  # fmt: skip
+        agree = True
+        for call in msg["calls"]:
+            again = detector.detect(frame, list(call["queries"]))
+            if not _same(call["detections"], again):
+                agree = False
+                report.differences.append(Difference(
+                    t_log, f"queries {call['queries']}", [d["label"] for d in call["detections"]],
+                    [d.label for d in again]))  # fmt: skip
+        report.compared += 1
+        report.agreed += int(agree)
+        if progress is not None:
+            progress(k + 1, len(logged))
+    return report
+
+
+def reprocess_policy(log: MissionLog, name: str = "geometric", progress=None) -> ReprocessReport:
+    """Run grasp policy `name` on every frame where the mission's policy decided, with the same target box."""
+    if name in UNAVAILABLE:
+        raise ReprocessError(UNAVAILABLE[name])
+    if name not in POLICIES:
+        raise ReprocessError(f"unknown grasp policy {name!r}; available: {', '.join(POLICIES)}")
+    from dronevla_cli.config import PlatformConfig
+    from dronevla_cli.geometry import camera_mount_transform
+    from dronevla_cli.vla.geometric import GeometricGraspPolicy
+
+    platform = PlatformConfig.model_validate(log.metadata.get("platform", {}))
+    mount = platform.camera.mount
+    policy = GeometricGraspPolicy(platform.gripper, camera_mount_transform(mount.offset_m,
+                                                                           math.radians(mount.pitch_down_deg)))
+    depth = _by_t(log.messages.get("/camera/depth_grasp", []))
+    info = _by_t(log.messages.get("/camera/info", []))
+    decisions = log.messages.get("/grasp/decision", [])
+    if not decisions:
+        raise ReprocessError(f"{log.path}: the mission made no grasp decisions to compare with")
+    report = ReprocessReport(component=f"grasp policy {name}")
+    for k, (_, d) in enumerate(decisions):
+        t_frame = d["frame_t"]
+        t = _key(t_frame)
+        report.compared += 1
+        if t not in depth or t not in info:
+            report.differences.append(Difference(t_frame, "frame not in the log (depth or camera info missing)",
+                                                 None, None))  # fmt: skip
+            continue
+        z = depth[t].decode()
+        cam = info[t]
+        frame = Frame(t=t_frame, rgb=np.zeros((*z.shape, 3), np.uint8), depth_m=z, intrinsics=_intrinsics(cam),
+                      T_world_cam=np.asarray(cam["T_world_cam"]))  # fmt: skip
+        det = Detection(tuple(d["box_xyxy"]), d["score"], d["label"], d["query"])
+        action = policy.act(frame, d["query"], detection=det)
+        if action.command.value == d["command"]:
+            report.agreed += 1
+        else:
+            report.differences.append(Difference(t_frame, "gripper command", d["command"], action.command.value))
+        if progress is not None:
+            progress(k + 1, len(decisions))
+    return report
