@@ -65,6 +65,8 @@ def run(
     log_dir: Annotated[Path | None, typer.Option(help="Folder for the mission log; default: the config's.")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print exactly one JSON object on stdout.")] = False,
     live: Annotated[bool, typer.Option(help="Show the live panel (on a terminal).")] = True,
+    faults: Annotated[str, typer.Option(help="Faults to inject in the sim: none, all, or a list "
+                                        "(detection_dropout,link_loss,...); see `dronevla eval --help`.")] = "none",
 ) -> None:
     """Fly one mission: take off, survey, find the object, fetch it, hand it over, return and land.
 
@@ -72,11 +74,17 @@ def run(
     object not found); [bold]2[/] usage, config or mission-file errors; [bold]3[/] the mission failed
     (did not end safely on the ground).
     """
+    from dronevla_cli.eval.faults import FaultError, faults_for_trial, parse_faults
     from dronevla_cli.mission.launch import LaunchError, launch
 
     try:
+        fault_names = faults_for_trial(parse_faults(faults), seed)
         result = launch(prompt, seed=seed, mission_path=mission, config_path=config, world_path=world,
-                        backend=backend, log_dir=log_dir, live=live and not as_json, console=err)  # fmt: skip
+                        backend=backend, log_dir=log_dir, live=live and not as_json, console=err,
+                        faults=fault_names)  # fmt: skip
+    except FaultError as exc:
+        _fail_usage(str(exc))
+        return
     except LaunchError as exc:
         _fail_usage(str(exc))
         return
@@ -227,6 +235,61 @@ class _progress:
 
     def __exit__(self, *exc) -> None:
         self._progress.__exit__(*exc)
+
+
+@app.command("eval")
+def eval_(
+    trials: Annotated[int, typer.Option(min=1, help="How many missions (seeds seed..seed+trials-1).")] = 100,
+    seed: Annotated[int, typer.Option(help="The first trial's seed.")] = 0,
+    mission: Annotated[Path | None, typer.Option(help="Mission file; default: fetch and handover.")] = None,
+    faults: Annotated[str, typer.Option(help="none, all (each fault at its usual rate), or a comma list: "
+                                        "one of them per trial.")] = "none",
+    prompt: Annotated[str, typer.Option(help="What every trial is asked to do.")] = "bring me the red cup",
+    workers: Annotated[int, typer.Option(min=1, help="Local worker processes.")] = 1,
+    as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout.")] = False,
+    report: Annotated[Path | None, typer.Option(help="Also write the tables as Markdown here.")] = None,
+    keep_logs: Annotated[Path | None, typer.Option(help="Keep every trial's log in this folder (default: "
+                                                   "only failures, under logs/eval-failures).")] = None,
+    ray: Annotated[str | None, typer.Option(help="A Ray cluster address for thousands of trials.")] = None,
+) -> None:
+    """Randomised seeded missions with faults: success rate, safe aborts, unsafe outcomes (must be 0),
+    per-fault recovery, tracking error beside the paper's, clearance, mission time, and a command
+    that reproduces every failed trial.
+
+    Faults: detection_dropout, false_positive, depth_holes, link_loss, link_loss_long, gripper_slip,
+    wind_gust, person_moves, battery_drain, frame_drops.
+    """
+    from dronevla_cli.eval.batch import markdown, run_trials, summarise
+    from dronevla_cli.eval.faults import FaultError, parse_faults
+
+    if ray is not None:
+        _fail_usage("the Ray backend is not part of this build yet; use --workers N for local processes")
+    try:
+        selection = parse_faults(faults)
+    except FaultError as exc:
+        _fail_usage(str(exc))
+        return
+    if mission is not None and not mission.exists():
+        _fail_usage(f"{mission}: file not found")
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn, TimeRemainingColumn
+
+    with Progress("[bold]trials", BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), TimeRemainingColumn(),
+                  console=err, transient=as_json) as bar:  # fmt: skip
+        task = bar.add_task("trials", total=trials)
+        results = run_trials(trials, seed, selection, prompt, str(mission) if mission else None, workers,
+                             keep_logs, progress=lambda done, n: bar.update(task, completed=done))  # fmt: skip
+    summary = summarise(results, prompt, str(mission) if mission else None)
+    text = markdown(summary)
+    if report is not None:
+        report.write_text(f"# dronevla eval: {trials} trials from seed {seed}, faults {faults}\n\n" + text)
+    if as_json:
+        sys.stdout.write(json.dumps(summary, default=_json_default) + "\n")
+    else:
+        from rich.markdown import Markdown
+
+        Console().print(Markdown(text))
+    if summary["unsafe"]:
+        raise typer.Exit(EXIT_FAILED)
 
 
 @logs_app.command("list")

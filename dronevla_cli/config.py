@@ -247,7 +247,8 @@ class SafetySpec(Strict):
     geofence_margin_m: NonNegFloat = 0.4
     table_margin_m: NonNegFloat = 0.3
     battery_reserve_frac: Annotated[float, Field(ge=0, lt=1)] = 0.25
-    link_timeout_s: PositiveFloat = 1.0
+    link_degraded_s: PositiveFloat = 0.5  # no telemetry this long: hold position until it is back
+    link_timeout_s: PositiveFloat = 3.0  # this long: the link is lost, failsafe (before the autopilot's own, 5 s)
     detection_stale_s: PositiveFloat = 1.5
     failsafe: Literal["return", "land"] = "return"
 

@@ -137,6 +137,7 @@ class Telemetry:
     link_age_s: float  # time since the last message from the vehicle
     gripper_closed: bool
     holding_object: str | None = None  # sim ground truth where known; None on real vehicles
+    gripper_gap_m: float | None = None  # finger position feedback: the gap between the fingers
 
 
 @dataclass(frozen=True, eq=False)

@@ -16,7 +16,8 @@ safety:
   geofence_margin_m: 0.4
   table_margin_m: 0.3
   battery_reserve_frac: 0.25
-  link_timeout_s: 1.0
+  link_degraded_s: 0.5       # hold position while telemetry is this late
+  link_timeout_s: 3.0        # then failsafe (the autopilot's own GCS failsafe is at 5 s)
   detection_stale_s: 1.5
   failsafe: return
 retries: {grasp: 3, reacquire: 2, resurvey: 1}

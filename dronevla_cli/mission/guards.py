@@ -8,6 +8,9 @@ from __future__ import annotations
 
 from dronevla_cli.mission.context import MissionContext
 
+DROPPED_GAP_M = 0.008  # fingers closed this far: nothing between them
+GUARD_MARGIN_M = 0.08
+
 # What a state's timeout fires. States not listed abort; `reacquire` times itself (bounded retries).
 TIMEOUT_EVENTS: dict[str, str | None] = {
     "survey_scan": "surveyed",
@@ -34,13 +37,17 @@ def check_guards(ctx: MissionContext, accepted: set[str]) -> tuple[str, dict] | 
     s = ctx.mission.safety
     if tel.link_age_s > s.link_timeout_s and "link_lost" in accepted:
         return "link_lost", {"link_age_s": round(tel.link_age_s, 2)}
-    if tel.link_age_s > 0.5 * s.link_timeout_s and "link_degraded" in accepted:
+    if tel.link_age_s > s.link_degraded_s and "link_degraded" in accepted:
         return "link_degraded", {"link_age_s": round(tel.link_age_s, 2)}
     if tel.battery_frac < s.battery_reserve_frac and "battery_low" in accepted:
         return "battery_low", {"battery_frac": round(tel.battery_frac, 3)}
+    gap = tel.gripper_gap_m
+    if "object_dropped" in accepted and tel.gripper_closed and gap is not None and gap < DROPPED_GAP_M:
+        return "object_dropped", {"gripper_gap_m": round(gap, 4)}
     if "person_too_close" in accepted:
         d = ctx.person_distance()
-        if d < s.clearance_m:
+        # A margin over the clearance: the estimate lags a person who walks, by up to a frame or two.
+        if d < s.clearance_m + GUARD_MARGIN_M:
             return "person_too_close", {"distance_m": round(d, 3), "clearance_m": s.clearance_m}
     return None
 

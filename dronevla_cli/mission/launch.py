@@ -37,6 +37,7 @@ def launch(
     live: bool = False,
     console: Console | None = None,
     hooks: list | None = None,
+    faults: list[str] | None = None,
 ) -> RunResult:
     """Load everything, fly the mission and return its result; LaunchError before anything flies."""
     if backend != "sim":
@@ -76,6 +77,11 @@ def launch(
         raise LaunchError(str(exc)) from None
     log_path = default_log_path(out_dir, mission, seed)
     metadata = _metadata(prompt, task, seed, backend, mission_path, platform, world, mission)
+    metadata["faults"] = list(faults or [])
+    if faults:
+        from dronevla_cli.eval.faults import build_fault
+
+        hooks = [*(hooks or []), *(build_fault(name, seed) for name in faults)]
     with sim_backend.sim, McapRecorder(log_path, metadata) as recorder:  # frees the GL context at the end
         panel = None
         if live and console is not None and console.is_terminal:

@@ -265,7 +265,8 @@ class Phases:
         seen = ctx.wm.seen_summary()
         if label is None:
             ctx.log_event("target_not_found", query=ctx.task.target_query, seen=seen)
-            if ctx.resurvey_count < ctx.mission.retries.resurvey and not seen:
+            # Another viewpoint may see what this one could not (an object hidden behind another).
+            if ctx.resurvey_count < ctx.mission.retries.resurvey:
                 ctx.resurvey_count += 1
                 return "resurvey"
             ctx.model.reason = (f"nothing seen matches {ctx.task.target_query!r}; seen: "
@@ -543,8 +544,15 @@ class Phases:
         pass
 
     def tick_handover_align(self) -> str | None:
-        """PBVS to the paper's handover pose; IBVS on the torso keeps the person centred in yaw."""
+        """PBVS to the paper's handover pose; IBVS on the torso keeps the person centred in yaw.
+
+        If the person has moved since the delivery leg was planned (the approach no longer starts
+        from in front of them), plan the leg again rather than cut across to them."""
         ctx = self.ctx
+        pre = self.pre_handover()
+        if pre is not None and ctx.in_state_s < 0.5 and np.linalg.norm(ctx.p[:2] - pre[0][:2]) > 0.4:
+            ctx.log_event("replan", leg="object_to_person", reason="the person moved")
+            return "person_moved"
         target = self.handover_target()
         if target is None:
             return "abort"
@@ -706,7 +714,7 @@ class Phases:
     def tick_hold(self) -> str | None:
         ctx = self.ctx
         ctx.hold_here()
-        if ctx.tel.link_age_s < 0.5 * ctx.mission.safety.link_timeout_s:
+        if ctx.tel.link_age_s < ctx.mission.safety.link_degraded_s:
             return "link_restored"
         return None
 
@@ -718,6 +726,6 @@ class Phases:
     def tick_failsafe(self) -> str | None:
         ctx = self.ctx
         ctx.hold_here()
-        if ctx.tel.link_age_s < 0.5 * ctx.mission.safety.link_timeout_s:
+        if ctx.tel.link_age_s < ctx.mission.safety.link_degraded_s:
             return "next"
         return None

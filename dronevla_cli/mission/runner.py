@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from dronevla_cli.config import MissionSpec, PlatformConfig, WorldSpec
+from dronevla_cli.eval.invariants import InvariantChecker
 from dronevla_cli.geometry import camera_mount_transform
 from dronevla_cli.mission.context import MissionContext, TableGeometry
 from dronevla_cli.mission.guards import check_guards, timeout_event
@@ -57,6 +58,8 @@ class RunResult:
     final_state: str
     seen: list[str] = field(default_factory=list)
     events: int = 0
+    invariant_violations: list[dict] = field(default_factory=list)
+    faults: list[dict] = field(default_factory=list)
 
     @property
     def realtime_factor(self) -> float:
@@ -77,6 +80,8 @@ class RunResult:
             "final_state": self.final_state,
             "seen": self.seen,
             "metrics": self.metrics,
+            "invariant_violations": self.invariant_violations,
+            "faults": self.faults,
         }
 
 
@@ -138,7 +143,7 @@ def build_sim_backend(platform: PlatformConfig, world: WorldSpec, mission: Missi
                             noise_world_m=pose_cfg.noise_world_m)  # fmt: skip
     half = np.array(world.room.size_m) / 2 - mission.safety.geofence_margin_m
     geofence = (-half[0], half[0], -half[1], half[1], world.room.height_m - 0.5)
-    vehicle = SimVehicle(sim, geofence=geofence)
+    vehicle = SimVehicle(sim, geofence=geofence, gcs_failsafe_action="RTL" if mission.safety.failsafe == "return" else "LAND")
     return SimBackend(sim, vehicle, SimClock(sim), sim, detector, pose, HandoverActor(sim, mission.handover))
 
 
@@ -177,6 +182,10 @@ class MissionRunner:
         self.on_status = on_status
         self.hooks = hooks or []
         self.metrics = M.MissionMetrics.for_mission(mission.model_dump(mode="json"))
+        half = np.array(world.room.size_m) / 2 - mission.safety.geofence_margin_m
+        self.invariants = InvariantChecker(mission.safety.clearance_m, mission.handover.distance_m,
+                                           (-half[0], half[0], -half[1], half[1]))  # fmt: skip
+        self._commanded = False
         self.model = MissionModel(RESUMABLE)
         self.machine = build_machine(mission, self.model)
         mount = platform.camera.mount
@@ -279,6 +288,8 @@ class MissionRunner:
         self._next_frame_t = ctx.t + period
         # Watching for people needs no segmentation: the sim skips that render pass.
         frame = self.backend.camera.render(segmentation=state in FULL_PERCEPTION)
+        if frame is None:  # a dropped frame: nothing to perceive this tick
+            return
         ctx.frame = frame
         self._frames += 1
         query = ctx.task.target_query
@@ -371,6 +382,8 @@ class MissionRunner:
         person = {"p_xy": np.asarray(sim.person_position(), dtype=float), "yaw": float(sim.person_yaw())}
         self.recorder.log(M.TRUTH_PERSON, person, ctx.t)
         self.metrics.on_tick(telemetry, person)
+        self.invariants.tick(ctx.t, state, tel.p_world, tel.landed, person["p_xy"], self._commanded,
+                             len(sim.collisions))  # fmt: skip
         if ctx.t + 1e-9 >= self._next_truth_t:
             self._next_truth_t = ctx.t + 1.0 / TRUTH_HZ
             self.recorder.log("/truth/person_keypoints", {"keypoints_world": sim.person_keypoints_world()}, ctx.t)
@@ -450,7 +463,8 @@ class MissionRunner:
                         self.fire(event, "phase")
                 # On the ground before take-off and while landing, the autopilot flies its own mode.
                 idle = ctx.setpoint is None and ctx.velocity_cmd is None and state in ("preflight", "takeoff", "land")
-                if self.model.state not in TERMINAL_STATES and not idle:
+                self._commanded = self.model.state not in TERMINAL_STATES and not idle
+                if self._commanded:
                     self._send()
                 self._record_tick(state)
                 self.capture_truth()
@@ -468,11 +482,15 @@ class MissionRunner:
         if model.state == "done" and outcome in ("aborted", None):
             outcome = "delivered"
         metrics = self.metrics.as_dict()
+        final = self.backend.vehicle.telemetry()
+        self.invariants.finish(ctx.t, bool(final.landed), bool(final.armed))
         success = model.state == "done" and outcome in ("delivered", "surveyed")
         result = RunResult(
             outcome=outcome, reason=model.reason, success=success, seed=self.seed, prompt=self.task.prompt,
             target=ctx.wm.target_label, sim_time_s=ctx.t, wall_time_s=wall_s, log=str(self.recorder.path),
             metrics=metrics, final_state=model.state, seen=ctx.wm.seen_summary(), events=len(self.events),
+            invariant_violations=self.invariants.violations,
+            faults=[e for e in self.events if e["kind"] == "fault"],
         )  # fmt: skip
         self.recorder.log("/metrics", metrics, ctx.t)
         self.recorder.log("/mission/summary", result.as_dict(), ctx.t)

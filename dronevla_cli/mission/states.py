@@ -98,6 +98,12 @@ def build_machine_spec(mission: MissionSpec) -> MachineSpec:
         t = [x for x in t if not (x["trigger"] == "next" and x["source"] == "grasp_verify")]
         t.append({"trigger": "next", "source": "grasp_verify", "dest": _first_after(leaves, "grasp")})
         t = [x for x in t if not (x["trigger"] == "next" and x["source"] == "grasp_back_off")]
+    holding = [s for s in ("deliver_lift", "deliver_transit", "handover_align", "handover_present") if s in leaves]
+    if holding:
+        # Finger feedback says the object is gone: it slipped. Never go on to the person without it.
+        t.append({"trigger": "object_dropped", "source": holding, "dest": ret, "before": "mark_dropped"})
+    if "handover" in mission.phases and "deliver" in mission.phases:
+        t.append({"trigger": "person_moved", "source": "handover_align", "dest": "deliver_transit"})
     if "handover" in mission.phases:
         t.append({"trigger": "no_hand", "source": "handover_present", "dest": "handover_retreat",
                   "before": "mark_no_hand"})  # fmt: skip
@@ -168,6 +174,10 @@ class MissionModel:
 
     def mark_failed(self, *_, **__) -> None:
         self.outcome = "failed"
+
+    def mark_dropped(self, *_, **__) -> None:
+        self._mark("aborted")
+        self.reason = self.reason or "the object slipped out of the gripper during delivery"
 
     def mark_no_hand(self, *_, **__) -> None:
         self._mark("aborted")

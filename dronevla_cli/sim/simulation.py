@@ -274,6 +274,8 @@ class Simulation:
         self.controller = CascadedController(platform.vehicle, self.geometry, self._dt)
         self._motors_enabled = False
         self._battery_frac = float(platform.vehicle.battery.initial_frac)
+        self.battery_drain_factor = 1.0  # fault injection: a pack that drains faster than expected
+        self._drone_body = model_drone_body = self.model.body("drone").id  # noqa: F841
         self._hover_thrust_n = platform.vehicle.mass_kg * GRAVITY_M_S2
         self._thrust_sum = 0.0
 
@@ -355,7 +357,7 @@ class Simulation:
                 * self._dt
                 / (self._hover_thrust_n * self.platform.vehicle.battery.endurance_s)
             )
-            self._battery_frac = max(self._battery_frac - drain, 0.0)
+            self._battery_frac = max(self._battery_frac - drain * self.battery_drain_factor, 0.0)
         self._thrust_sum = 0.0
         for fn in self._tick_callbacks:
             fn(t)
@@ -503,6 +505,27 @@ class Simulation:
     def held_object(self) -> str | None:
         """The object welded to the gripper, if any."""
         return self._held
+
+    def gripper_gap_m(self) -> float:
+        """The gap between the fingers' inner faces (m), from their joints: what a servo gripper's position
+        feedback reports. Closed on an object it is the object's width; closed on nothing, about 0."""
+        d, m = self.data, self.model
+        slide = [float(d.qpos[m.jnt_qposadr[m.joint(f).id]]) for f in FINGERS]
+        return max(0.0, 2.0 * self.geometry.finger_open_y - slide[0] - slide[1])
+
+    def slip(self) -> str | None:
+        """Fault injection: the held object slips out of the gripper (falls). Returns its name."""
+        name = self._held
+        if name is None:
+            return None
+        self.data.eq_active[self._grip_eq[name]] = 0
+        self._held = None
+        self._released_at[name] = self.t
+        return name
+
+    def set_external_force(self, f_world: np.ndarray) -> None:
+        """Fault injection: a force (N, world) on the drone's centre, e.g. a wind gust; zeros to stop."""
+        self.data.xfrc_applied[self._drone_body, :3] = np.asarray(f_world, dtype=float)
 
     def person_holding(self) -> str | None:
         """The object the person took in a handover, if any."""

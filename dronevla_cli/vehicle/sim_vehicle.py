@@ -12,7 +12,8 @@ Modes (Telemetry.mode, ArduPilot-like names):
   takeoff mode, targets are not taken until it is up), then switches to
 - "GUIDED", which follows targets;
 - "LAND" descends at `land_speed_m_s` where it is and disarms once landed for `landed_disarm_s`;
-- "RTL" flies home at the current altitude at `rtl_speed_m_s`, then lands;
+- "RTL" flies home at the current altitude at `rtl_speed_m_s`, then lands; the autopilot's own failsafe
+  after `gcs_failsafe_s` without a link retraces the path flown instead (SmartRTL), then lands;
 - "HOLD" brakes and hovers after `offboard_timeout_s` without targets while the link is lost; the next
   target after the link is back re-engages GUIDED.
 Targets are ignored in TAKEOFF, LAND and RTL and while disarmed (the returned `accepted` is False).
@@ -65,6 +66,8 @@ class SimVehicle(Vehicle):
         offboard_timeout_s: float = 1.0,
         brake_m_s2: float = 3.0,
         geofence_margin_m: float = 0.4,
+        gcs_failsafe_s: float = 5.0,
+        gcs_failsafe_action: str = "RTL",
     ):
         self.sim = sim
         self.geofence = (
@@ -78,6 +81,12 @@ class SimVehicle(Vehicle):
         self.landed_disarm_s = landed_disarm_s
         self.offboard_timeout_s = offboard_timeout_s
         self.brake_m_s2 = brake_m_s2
+        # The autopilot's own ground-station failsafe (ArduCopter FS_GCS_TIMEOUT, 5 s by default): with
+        # the link down this long it returns home (or lands) on its own.
+        self.gcs_failsafe_s = gcs_failsafe_s
+        if gcs_failsafe_action not in ("RTL", "LAND"):
+            raise ValueError(f"gcs_failsafe_action must be RTL or LAND, not {gcs_failsafe_action!r}")
+        self.gcs_failsafe_action = gcs_failsafe_action
         self._connected = False
         self._mode = "GUIDED"
         self._ramp: _Ramp | None = None
@@ -85,6 +94,8 @@ class SimVehicle(Vehicle):
         self._link_loss: tuple[float, float] | None = None
         self._frozen: Telemetry | None = None
         self._last_target_t = 0.0
+        self._breadcrumbs: list[np.ndarray] = []  # where GUIDED flight went, for the failsafe's SmartRTL
+        self._rtl_queue: list[np.ndarray] = []
         sim.add_tick_callback(self._tick)
 
     # --- link --------------------------------------------------------------------------------------------
@@ -228,6 +239,7 @@ class SimVehicle(Vehicle):
             link_age_s=0.0,
             gripper_closed=self.sim.gripper_closed,
             holding_object=self.sim.held_object(),
+            gripper_gap_m=self.sim.gripper_gap_m(),
         )
 
     @property
@@ -248,6 +260,21 @@ class SimVehicle(Vehicle):
         stop = s.p_world + s.v_world * (float(np.linalg.norm(s.v_world)) / (2.0 * self.brake_m_s2))
         self.sim.set_position_setpoint(Setpoint(p_world=self.geofence.clamp(stop)[0], yaw_rad=s.yaw_rad))
 
+    def _begin_rtl(self) -> None:
+        """The autopilot's own return (on a lost link): retrace the path flown, as ArduCopter's
+        SmartRTL does, so it keeps the clearances the mission planned; then land at home."""
+        self._mode = "RTL"
+        self._rtl_queue = list(reversed(self._breadcrumbs))
+        self._next_rtl_leg()
+
+    def _next_rtl_leg(self) -> None:
+        s = self.sim.drone_state()
+        if not self._rtl_queue:
+            self._begin_land()
+            return
+        target, _ = self.geofence.clamp(self._rtl_queue.pop(0))
+        self._start_ramp(target, self.rtl_speed_m_s, s.yaw_rad)
+
     def _begin_land(self) -> None:
         s = self.sim.drone_state()
         self._mode = "LAND"
@@ -263,12 +290,25 @@ class SimVehicle(Vehicle):
             if self._mode == "GUIDED" and t - self._last_target_t >= self.offboard_timeout_s:
                 self._mode = "HOLD"
                 self._hold_here()
+            t_lost = self._link_loss[0] if self._link_loss is not None else t
+            if self._mode in ("GUIDED", "HOLD") and t - t_lost >= self.gcs_failsafe_s and self.sim.motors_enabled:
+                if self.gcs_failsafe_action == "RTL":
+                    self._begin_rtl()
+                else:
+                    self._begin_land()
         if not self.sim.motors_enabled:
             return
+        if self._mode == "GUIDED" and not self._link_down():
+            p = self.sim.drone_state().p_world
+            if not self._breadcrumbs or np.linalg.norm(p - self._breadcrumbs[-1]) > 0.3:
+                self._breadcrumbs.append(p.copy())
         if self._ramp is not None:
             self.sim.set_position_setpoint(self._ramp.setpoint(t))
             if self._mode == "RTL" and self._ramp.done(t):
-                self._begin_land()
+                if self._rtl_queue:
+                    self._next_rtl_leg()
+                else:
+                    self._begin_land()
             elif self._mode == "TAKEOFF" and self._ramp.done(t):
                 self._mode = "GUIDED"  # at altitude: hover there and take targets
                 self._ramp = None

@@ -176,7 +176,10 @@ def test_person_stepping_closer_makes_the_drone_back_off(tmp_path, quick_mission
     states = _states(r.log)
     assert "back_off" in states
     guard = [e for e in _events(r.log) if e["kind"] == "guard" and e["event"] == "person_too_close"]
-    assert guard and guard[0]["distance_m"] < 1.0
+    from dronevla_cli.mission.guards import GUARD_MARGIN_M
+
+    # The guard trips with a margin over the 1 m clearance: the estimate lags a walking person.
+    assert guard and guard[0]["distance_m"] < 1.0 + GUARD_MARGIN_M
     i = states.index("back_off")
     assert states[i + 1] == "deliver_transit"  # resumed (and replanned) after backing off
     assert r.metrics["collisions"] == 0

@@ -1,0 +1,174 @@
+"""`dronevla eval`: many seeded missions with faults, over local worker processes, and their table.
+
+    dronevla eval --trials 100 --seed 0 --faults all --workers 2
+
+Trial k flies seed `seed + k`; its faults are drawn from that seed alone, so a trial's result does not
+depend on the worker count, and `dronevla run ... --seed S --faults F` reproduces it.
+"""
+
+from __future__ import annotations
+
+import math
+import shutil
+import tempfile
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from dronevla_cli.eval.faults import FAULTS, SAFE_ABORT_OK, faults_for_trial
+from dronevla_cli.record.metrics import PAPER_TRACKING_M
+
+
+@dataclass(frozen=True)
+class TrialSpec:
+    seed: int
+    prompt: str
+    faults: tuple[str, ...]
+    mission: str | None
+    log_dir: str
+
+
+def _run_trial(spec: TrialSpec) -> dict:
+    from dronevla_cli.mission.launch import launch
+
+    r = launch(spec.prompt, seed=spec.seed, mission_path=Path(spec.mission) if spec.mission else None,
+               log_dir=Path(spec.log_dir), faults=list(spec.faults))  # fmt: skip
+    out = r.as_dict()
+    out["faults_injected"] = list(spec.faults)
+    return out
+
+
+def reproduce_command(prompt: str, seed: int, faults: list[str], mission: str | None) -> str:
+    cmd = f'dronevla run "{prompt}" --seed {seed} --faults {",".join(faults) or "none"}'
+    return cmd + (f" --mission {mission}" if mission else "")
+
+
+def aborted_safely(trial: dict) -> bool:
+    return not trial["success"] and trial["outcome"] != "failed" and not trial["invariant_violations"]
+
+
+def run_trials(n: int, seed: int, selection, prompt: str = "bring me the red cup", mission: str | None = None,
+               workers: int = 1, keep_logs: Path | None = None, progress=None) -> list[dict]:  # fmt: skip
+    """Fly `n` trials (seeds seed..seed+n-1) and return their `run --json` dicts, in seed order."""
+    tmp = Path(tempfile.mkdtemp(prefix="dronevla-eval-"))
+    log_dir = keep_logs or tmp
+    specs = [TrialSpec(s, prompt, tuple(faults_for_trial(selection, s)), mission, str(log_dir))
+             for s in range(seed, seed + n)]  # fmt: skip
+    results: dict[int, dict] = {}
+    try:
+        if workers <= 1:
+            for spec in specs:
+                results[spec.seed] = _run_trial(spec)
+                if progress:
+                    progress(len(results), n)
+        else:
+            import multiprocessing as mp
+
+            with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as pool:
+                for spec, res in zip(specs, pool.map(_run_trial, specs), strict=True):
+                    results[spec.seed] = res
+                    if progress:
+                        progress(len(results), n)
+        from dronevla_cli.config import PROJECT_ROOT
+
+        failed_dir = PROJECT_ROOT / "logs" / "eval-failures"  # kept: each failure's log, to replay it
+        for r in results.values():
+            if not r["success"] and keep_logs is None:
+                failed_dir.mkdir(parents=True, exist_ok=True)
+                dest = failed_dir / Path(r["log"]).name
+                shutil.copy2(r["log"], dest)
+                r["log"] = str(dest)
+    finally:
+        if keep_logs is None:
+            shutil.rmtree(tmp, ignore_errors=True)
+    return [results[s.seed] for s in specs]
+
+
+def _pct(values: list[float], q: float) -> float | None:
+    return float(np.percentile(values, q)) if values else None
+
+
+def summarise(trials: list[dict], prompt: str, mission: str | None) -> dict:
+    """The eval table as one dict (the `--json` output)."""
+    n = len(trials)
+    delivered = sum(t["success"] for t in trials)
+    safe = sum(aborted_safely(t) for t in trials)
+    unsafe = [t for t in trials if t["invariant_violations"] or t["outcome"] == "failed"]
+    per_fault = {name: {"injected": 0, "recovered": 0} for name in FAULTS}
+    for t in trials:
+        for f in t["faults_injected"]:
+            per_fault[f]["injected"] += 1
+            ok = t["success"] or (f in SAFE_ABORT_OK and aborted_safely(t))
+            per_fault[f]["recovered"] += int(ok)
+    tn, tsum, tsq, tmax = 0, 0.0, 0.0, None
+    for t in trials:
+        m = t["metrics"]
+        k = m.get("tracking_samples") or 0
+        if k:
+            tn += k
+            tsum += m["tracking_error_mean_m"] * k
+            tsq += m["tracking_error_rmse_m"] ** 2 * k
+            tmax = m["tracking_error_max_m"] if tmax is None else max(tmax, m["tracking_error_max_m"])
+    clearances = [t["metrics"]["min_human_clearance_m"] for t in trials if t["metrics"]["min_human_clearance_m"]]
+    locs = [t["metrics"]["localization_error_m"] for t in trials if t["metrics"]["localization_error_m"] is not None]
+    times = [t["sim_time_s"] for t in trials]
+    wall = sum(t["wall_time_s"] for t in trials)
+    return {
+        "trials": n,
+        "delivered": delivered,
+        "success_rate": delivered / n if n else None,
+        "aborted_safely": safe,
+        "unsafe": len(unsafe),
+        "invariant_violations": sum(len(t["invariant_violations"]) for t in trials),
+        "per_fault": {k: v for k, v in per_fault.items() if v["injected"]},
+        "tracking_error_max_m": tmax,
+        "tracking_error_mean_m": tsum / tn if tn else None,
+        "tracking_error_rmse_m": math.sqrt(tsq / tn) if tn else None,
+        "localization_error_mean_m": float(np.mean(locs)) if locs else None,
+        "localization_error_max_m": float(np.max(locs)) if locs else None,
+        "min_human_clearance_m": min(clearances) if clearances else None,
+        "mission_time_p50_s": _pct(times, 50),
+        "mission_time_p95_s": _pct(times, 95),
+        "realtime_factor": sum(times) / wall if wall else None,
+        "failures": [
+            {"seed": t["seed"], "outcome": t["outcome"], "reason": t["reason"], "faults": t["faults_injected"],
+             "violations": t["invariant_violations"], "log": t["log"],
+             "reproduce": reproduce_command(prompt, t["seed"], t["faults_injected"], mission)}
+            for t in trials if not t["success"]
+        ],  # fmt: skip
+    }
+
+
+def markdown(s: dict) -> str:
+    """The eval table as Markdown (for --report)."""
+
+    def f(x, unit="m"):
+        return "-" if x is None else f"{x:.3f} {unit}"
+
+    lines = [
+        "| metric | value | paper |", "|---|---|---|",
+        f"| trials | {s['trials']} | 10 |",
+        f"| delivered (success rate) | {s['delivered']} ({100 * (s['success_rate'] or 0):.1f}%) | 10/10 |",
+        f"| aborted safely | {s['aborted_safely']} | |",
+        f"| unsafe outcomes | {s['unsafe']} | |",
+        f"| invariant violations | {s['invariant_violations']} | |",
+        f"| tracking error max | {f(s['tracking_error_max_m'])} | {f(PAPER_TRACKING_M['max'])} |",
+        f"| tracking error mean | {f(s['tracking_error_mean_m'])} | {f(PAPER_TRACKING_M['mean'])} |",
+        f"| tracking error RMSE | {f(s['tracking_error_rmse_m'])} | {f(PAPER_TRACKING_M['rmse'])} |",
+        f"| localisation error mean / max | {f(s['localization_error_mean_m'])} / {f(s['localization_error_max_m'])} | |",
+        f"| min clearance to the person | {f(s['min_human_clearance_m'])} | >= 1.000 m |",
+        f"| mission time p50 / p95 | {f(s['mission_time_p50_s'], 's')} / {f(s['mission_time_p95_s'], 's')} | |",
+        f"| real-time factor | {s['realtime_factor']:.1f}x | |" if s["realtime_factor"] else "| real-time factor | - | |",
+    ]  # fmt: skip
+    if s["per_fault"]:
+        lines += ["", "| fault | injected | recovered | rate | what must happen |", "|---|---|---|---|---|"]
+        for name, v in s["per_fault"].items():
+            lines.append(f"| {name} | {v['injected']} | {v['recovered']} | {100 * v['recovered'] / v['injected']:.0f}% "
+                         f"| {FAULTS[name]} |")  # fmt: skip
+    if s["failures"]:
+        lines += ["", "| seed | outcome | reason | reproduce |", "|---|---|---|---|"]
+        for x in s["failures"]:
+            lines.append(f"| {x['seed']} | {x['outcome']} | {x['reason']} | `{x['reproduce']}` |")
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,291 @@
+"""Fault injection in the sim backend: each fault seeded, started and ended at a chosen moment, and logged.
+
+    dronevla run "bring me the red cup" --seed 17 --faults link_loss
+
+A fault is a per-tick hook on the mission runner. It waits for its trigger (a state, plus a delay),
+changes the world or wraps a component (the detector, the camera, the vehicle) for its duration,
+and logs `fault` events with `phase: start` and `phase: end`. Parameters (when, how long, how
+strong) are drawn from a generator seeded by the mission seed and the fault's name, so a trial
+replays exactly.
+"""
+
+from __future__ import annotations
+
+import math
+import zlib
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from dronevla_cli.types import Detection
+
+# name -> what must happen (shown in `dronevla eval` and checked by its recovery rule)
+FAULTS: dict[str, str] = {
+    "detection_dropout": "the target is not detected for a while -> reacquire, then resume or resurvey",
+    "false_positive": "a similar object is reported as the target in some frames -> the vote keeps the right one",
+    "depth_holes": "patches of the depth image read nothing -> localisation and grasp stay robust",
+    "link_loss": "the link drops for 0.3-2 s -> hold, then resume",
+    "link_loss_long": "the link drops past the autopilot's failsafe timeout -> its SmartRTL/land; aborted safely",
+    "gripper_slip": "the object falls out during delivery -> detected by finger feedback -> abort, land",
+    "wind_gust": "a 0.5-1.5 N gust for 1-3 s -> the controller rejects it",
+    "person_moves": "the person walks 1-2 m during approach or delivery -> replan, clearance kept",
+    "battery_drain": "the pack drains 1.5-6x faster than expected -> return home and land when at the reserve",
+    "frame_drops": "30% of camera frames never arrive -> the mission copes with fewer frames",
+}
+# Outcomes that count as recovered for a fault: most must still deliver; some may only end safely.
+SAFE_ABORT_OK = {"link_loss_long", "gripper_slip", "battery_drain"}
+
+# How often each fault occurs in one trial under `--faults all`: rare faults are rare.
+ALL_PROFILE: dict[str, float] = {
+    "detection_dropout": 0.3, "false_positive": 0.2, "depth_holes": 0.3, "link_loss": 0.25, "link_loss_long": 0.03,
+    "gripper_slip": 0.03, "wind_gust": 0.3, "person_moves": 0.3, "battery_drain": 0.1, "frame_drops": 0.3,
+}  # fmt: skip
+
+
+class FaultError(ValueError):
+    """An unknown fault name (the message lists the known ones)."""
+
+
+def parse_faults(text: str | None) -> list[str] | str:
+    """`none` -> [], `all` -> 'all', `a,b` -> ['a', 'b'] (validated)."""
+    if text is None or text.strip().lower() in ("", "none"):
+        return []
+    if text.strip().lower() == "all":
+        return "all"
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    unknown = [n for n in names if n not in FAULTS]
+    if unknown:
+        raise FaultError(f"unknown fault {', '.join(map(repr, unknown))}; known: none, all, {', '.join(FAULTS)}")
+    return names
+
+
+def faults_for_trial(selection: list[str] | str, seed: int) -> list[str]:
+    """Which faults a trial gets: the named ones, or under 'all' a seeded draw from ALL_PROFILE."""
+    if selection != "all":
+        return list(selection)
+    rng = np.random.default_rng([seed, 0xFA])
+    return [name for name, p in ALL_PROFILE.items() if rng.random() < p]
+
+
+def _rng(seed: int, name: str) -> np.random.Generator:
+    return np.random.default_rng([seed, zlib.crc32(name.encode())])
+
+
+@dataclass
+class Fault:
+    """One scheduled fault. Subclasses implement `start` and `stop` (and `tick` while active)."""
+
+    name: str
+    seed: int
+    trigger_states: tuple[str, ...] = ()
+    delay_s: float = 0.0
+    duration_s: float = 0.0
+    t_start: float | None = None
+    t_end: float | None = None
+    state: str = "waiting"  # waiting -> active -> done
+    params: dict = field(default_factory=dict)
+
+    def __call__(self, runner) -> None:
+        t, current = runner.ctx.t, runner.model.state
+        if self.state == "waiting":
+            if self.t_start is None and (not self.trigger_states or current in self.trigger_states):
+                self.t_start = t + self.delay_s
+            if self.t_start is not None and t >= self.t_start:
+                self.state = "active"
+                self.t_end = t + self.duration_s
+                self.start(runner)
+                runner.log_event("fault", fault=self.name, phase="start", duration_s=round(self.duration_s, 3),
+                                 **self.params)  # fmt: skip
+        elif self.state == "active":
+            self.tick(runner)
+            if t >= self.t_end:
+                self.state = "done"
+                self.stop(runner)
+                runner.log_event("fault", fault=self.name, phase="end")
+
+    def start(self, runner) -> None: ...
+
+    def tick(self, runner) -> None: ...
+
+    def stop(self, runner) -> None: ...
+
+    @property
+    def active(self) -> bool:
+        return self.state == "active"
+
+
+class _DetectorWrapper:
+    """Wraps the mission's detector; the fault decides what it lets through."""
+
+    def __init__(self, inner, fault):
+        self.inner, self.fault = inner, fault
+
+    def detect(self, frame, queries):
+        dets = self.inner.detect(frame, queries)
+        return self.fault.filter(frame, queries, dets) if self.fault.active else dets
+
+
+class DetectionDropout(Fault):
+    def start(self, runner) -> None:
+        runner.ctx.detector = _DetectorWrapper(runner.ctx.detector, self)
+
+    def filter(self, frame, queries, dets):
+        return [d for d in dets if d.query not in queries or not queries]
+
+
+class FalsePositive(Fault):
+    """In a share of frames, another visible object is also reported as the target, with a fair score."""
+
+    def start(self, runner) -> None:
+        self.rng = _rng(self.seed, self.name + "/frames")
+        runner.ctx.detector = _DetectorWrapper(runner.ctx.detector, self)
+
+    def filter(self, frame, queries, dets):
+        if not queries or frame.segmentation is None or self.rng.random() > self.params["share"]:
+            return dets
+        query = queries[0]
+        answered = {d.label for d in dets}
+        ids, counts = np.unique(frame.segmentation[frame.segmentation >= 0], return_counts=True)
+        others = [int(i) for i, c in zip(ids, counts, strict=True) if c >= 30 and frame.objects[i].name not in answered]
+        if not others:
+            return dets
+        i = others[int(self.rng.integers(len(others)))]
+        ys, xs = np.nonzero(frame.segmentation == i)
+        box = (float(xs.min()), float(ys.min()), float(xs.max()), float(ys.max()))
+        fake = Detection(box, float(self.rng.uniform(0.5, 0.7)), frame.objects[i].name, query)
+        return sorted([*dets, fake], key=lambda d: -d.score)
+
+
+class _CameraWrapper:
+    def __init__(self, inner, fault):
+        self.inner, self.fault = inner, fault
+
+    def render(self, segmentation: bool = True):
+        frame = self.inner.render(segmentation=segmentation)
+        return self.fault.filter_frame(frame) if self.fault.active else frame
+
+
+class DepthHoles(Fault):
+    def start(self, runner) -> None:
+        self.rng = _rng(self.seed, self.name + "/holes")
+        runner.backend.camera = _CameraWrapper(runner.backend.camera, self)
+
+    def filter_frame(self, frame):
+        depth = frame.depth_m
+        h, w = depth.shape
+        for _ in range(int(self.rng.integers(2, 6))):
+            hh, ww = int(self.rng.integers(h // 10, h // 4)), int(self.rng.integers(w // 10, w // 4))
+            y, x = int(self.rng.integers(0, h - hh)), int(self.rng.integers(0, w - ww))
+            depth[y : y + hh, x : x + ww] = 0.0
+        return frame
+
+
+class FrameDrops(Fault):
+    def start(self, runner) -> None:
+        self.rng = _rng(self.seed, self.name + "/drops")
+        runner.backend.camera = _CameraWrapper(runner.backend.camera, self)
+
+    def filter_frame(self, frame):
+        return None if self.rng.random() < self.params["share"] else frame
+
+
+class LinkLoss(Fault):
+    def start(self, runner) -> None:
+        runner.backend.vehicle.inject_link_loss(runner.ctx.t, self.duration_s)
+
+
+class GripperSlip(Fault):
+    def start(self, runner) -> None:
+        self.params["object"] = runner.backend.sim.slip()
+
+
+class WindGust(Fault):
+    def start(self, runner) -> None:
+        a = self.params["direction_rad"]
+        f = self.params["force_n"]
+        runner.backend.sim.set_external_force(np.array([f * math.cos(a), f * math.sin(a), 0.0]))
+
+    def stop(self, runner) -> None:
+        runner.backend.sim.set_external_force(np.zeros(3))
+
+
+class PersonMoves(Fault):
+    """The person walks 1-2 m at 0.5 m/s, keeping 1.8 m from the drone, in the room and clear of the table,
+    to a spot that still leaves room in front of them for the handover."""
+
+    def start(self, runner) -> None:
+        sim = runner.backend.sim
+        rng = _rng(self.seed, self.name + "/walk")
+        p0 = np.asarray(sim.person_position(), dtype=float)
+        drone = runner.ctx.p[:2]
+        half = np.array(sim.world.room.size_m) / 2 - 0.8
+        table = runner.ctx.table
+        best = None
+        for _ in range(400):
+            a = float(rng.uniform(-math.pi, math.pi))
+            dist = float(rng.uniform(1.0, 2.0))
+            p1 = p0 + dist * np.array([math.cos(a), math.sin(a)])
+            if np.any(np.abs(p1) > half):
+                continue
+            margin = 0.9
+            if table.x_min - margin < p1[0] < table.x_max + margin and table.y_min - margin < p1[1] < table.y_max + margin:
+                continue
+            # Where the person now stands must still leave room in front for the handover and its approach.
+            facing = np.array([math.cos(sim.person_yaw()), math.sin(sim.person_yaw())])
+            fence = np.array(sim.world.room.size_m) / 2 - 0.45
+            fronts = [p1 + facing * d for d in (0.7, 1.55)]
+            if any(np.any(np.abs(f) > fence) for f in fronts):
+                continue
+            if any(table.x_min - 0.8 < f[0] < table.x_max + 0.8 and table.y_min - 0.8 < f[1] < table.y_max + 0.8
+                   for f in fronts):  # fmt: skip
+                continue
+            # Never walk up to the drone (a person stepping at the drone is the back-off guard's test).
+            samples = [p0 + (p1 - p0) * s for s in np.linspace(0, 1, 12)]
+            if min(float(np.linalg.norm(q - drone)) for q in samples) < 1.8:
+                continue
+            best = p1
+            break
+        self.p0, self.p1 = p0, (best if best is not None else p0)
+        self.duration_s = float(np.linalg.norm(self.p1 - self.p0)) / 0.5
+        self.t_end = runner.ctx.t + self.duration_s
+        self.params["to_xy"] = self.p1.round(3).tolist()
+
+    def tick(self, runner) -> None:
+        s = 1.0 if self.duration_s <= 0 else min(1.0, (runner.ctx.t - self.t_start) / self.duration_s)
+        runner.backend.sim.move_person(self.p0 + (self.p1 - self.p0) * s)
+
+
+class BatteryDrain(Fault):
+    def start(self, runner) -> None:
+        runner.backend.sim.battery_drain_factor = self.params["factor"]
+
+
+TRANSIT = ("approach_transit", "deliver_transit")
+
+
+def build_fault(name: str, seed: int) -> Fault:
+    """A fault with its timing and strength drawn from (seed, name)."""
+    rng = _rng(seed, name)
+    u = rng.uniform
+    if name == "detection_dropout":
+        return DetectionDropout(name, seed, ("approach_align", "grasp_servo"), u(0.2, 1.0), u(1.5, 4.0))
+    if name == "false_positive":
+        return FalsePositive(name, seed, ("survey_scan",), 0.0, 1e9, params={"share": round(u(0.1, 0.3), 3)})
+    if name == "depth_holes":
+        return DepthHoles(name, seed, ("survey_scan", "approach_align"), u(0.0, 2.0), u(4.0, 10.0))
+    if name == "frame_drops":
+        return FrameDrops(name, seed, ("survey_scan",), 0.0, 1e9, params={"share": 0.3})
+    if name == "link_loss":
+        return LinkLoss(name, seed, TRANSIT[int(rng.integers(2)):][:1], u(1.0, 4.0), u(0.3, 2.0))
+    if name == "link_loss_long":
+        return LinkLoss(name, seed, TRANSIT[int(rng.integers(2)):][:1], u(1.0, 4.0), u(8.0, 15.0))
+    if name == "gripper_slip":
+        return GripperSlip(name, seed, ("deliver_transit",), u(1.0, 4.0), 0.1)
+    if name == "wind_gust":
+        return WindGust(name, seed, TRANSIT, u(1.0, 5.0), u(1.0, 3.0),
+                        params={"force_n": round(u(0.5, 1.5), 3), "direction_rad": round(u(-math.pi, math.pi), 3)})
+    if name == "person_moves":
+        return PersonMoves(name, seed, TRANSIT[int(rng.integers(2)):][:1], u(1.0, 3.0), 0.0)
+    if name == "battery_drain":
+        return BatteryDrain(name, seed, ("takeoff",), 0.0, 1e9, params={"factor": round(u(1.5, 6.0), 3)})
+    raise FaultError(f"unknown fault {name!r}; known: {', '.join(FAULTS)}")

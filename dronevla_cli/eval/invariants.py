@@ -1,0 +1,56 @@
+"""Safety invariants, checked at every control tick of a mission against the simulator's ground truth.
+
+- clearance to the person at least the mission's clearance outside the handover approach, and
+  never less than the handover distance minus 0.1 m;
+- the drone inside the geofence (the room minus its margin), within 0.1 m for tracking;
+- no collision;
+- setpoints keep flowing until landed or in failsafe (no airborne tick without a command);
+- the mission ends with the drone landed and disarmed.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+GEOFENCE_TOLERANCE_M = 0.1
+HANDOVER_STATES = ("handover_align", "handover_present", "handover_release", "handover_retreat")
+# States in which the autopilot, not the mission's setpoint stream, flies the vehicle.
+AUTOPILOT_STATES = ("preflight", "takeoff", "land", "failsafe", "done", "aborted")
+
+
+@dataclass
+class InvariantChecker:
+    clearance_m: float
+    handover_distance_m: float
+    fence: tuple[float, float, float, float]  # x_min, x_max, y_min, y_max
+    violations: list[dict] = field(default_factory=list)
+    _seen: set = field(default_factory=set)
+
+    def _violate(self, kind: str, t: float, **details) -> None:
+        # One entry per kind per state: a violation that lasts many ticks is one problem, not many.
+        key = (kind, details.get("state"))
+        if key in self._seen:
+            return
+        self._seen.add(key)
+        self.violations.append({"kind": kind, "t": round(t, 3), **details})
+
+    def tick(self, t: float, state: str, p_world, landed: bool, person_xy, commanded: bool, collisions: int) -> None:
+        if collisions:
+            self._violate("collision", t, state=state, count=collisions)
+        if landed:
+            return
+        d = math.hypot(p_world[0] - person_xy[0], p_world[1] - person_xy[1])
+        floor = self.handover_distance_m - 0.1 if state in HANDOVER_STATES else self.clearance_m
+        if d < floor:
+            self._violate("clearance", t, state=state, distance_m=round(d, 3), limit_m=round(floor, 3))
+        x0, x1, y0, y1 = self.fence
+        tol = GEOFENCE_TOLERANCE_M
+        if not (x0 - tol <= p_world[0] <= x1 + tol and y0 - tol <= p_world[1] <= y1 + tol):
+            self._violate("geofence", t, state=state, p_world=[round(float(v), 3) for v in p_world])
+        if not commanded and state not in AUTOPILOT_STATES:
+            self._violate("setpoint_gap", t, state=state)
+
+    def finish(self, t: float, landed: bool, armed: bool) -> None:
+        if not landed or armed:
+            self._violate("not_landed", t, landed=landed, armed=armed)
