@@ -111,7 +111,20 @@ class MissionContext:
         self.setpoint = Setpoint(self.scratch["hold_p"].copy(), self.scratch["hold_yaw"])
 
     def person_distance(self, p_xy: np.ndarray | None = None) -> float:
-        if self.wm.person is None:
-            return math.inf
+        """Distance (m) from `p_xy` (default: the drone) to the person: the nearer of the smoothed
+        estimate and the latest observation, so that a person who steps closer counts at once."""
         p_xy = self.p[:2] if p_xy is None else p_xy
-        return float(np.hypot(*(p_xy - self.wm.person.p_xy)))
+        where = self.person_xy_nearest(p_xy)
+        return math.inf if where is None else float(np.hypot(*(p_xy - where)))
+
+    def person_xy_nearest(self, p_xy: np.ndarray | None = None) -> np.ndarray | None:
+        """The person's position to keep clear of: the smoothed estimate or, if nearer, the latest view."""
+        person = self.wm.person
+        if person is None:
+            return None
+        p_xy = self.p[:2] if p_xy is None else p_xy
+        best = person.p_xy
+        if person.last_xy is not None and self.t - person.last_t < 1.0:
+            if np.hypot(*(p_xy - person.last_xy)) < np.hypot(*(p_xy - best)):
+                best = person.last_xy
+        return best

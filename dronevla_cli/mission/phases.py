@@ -694,10 +694,10 @@ class Phases:
     def tick_back_off(self) -> str | None:
         """Move straight away from the person until the clearance plus margin is restored."""
         ctx = self.ctx
-        person = ctx.wm.person
-        if person is None:
+        where = ctx.person_xy_nearest()
+        if where is None:
             return "clear"
-        away = ctx.p[:2] - person.p_xy
+        away = ctx.p[:2] - where
         dist = float(np.linalg.norm(away))
         want = ctx.mission.safety.clearance_m + ctx.mission.safety.plan_margin_m + 0.1
         if dist >= want:

@@ -35,6 +35,8 @@ class PersonEstimate:
     t: float
     n_views: int = 1
     pose: HumanPose | None = None
+    last_xy: np.ndarray | None = None  # the latest observation, unsmoothed: what the safety guard uses
+    last_t: float = -math.inf
 
 
 @dataclass
@@ -106,8 +108,10 @@ class WorldModel:
         p_xy = centre[0][:2]
         yaw = human_yaw(pose)
         if self.person is None:
-            self.person = PersonEstimate(p_xy=p_xy.copy(), facing_yaw=yaw, t=pose.t, pose=pose)
+            self.person = PersonEstimate(p_xy=p_xy.copy(), facing_yaw=yaw, t=pose.t, pose=pose,
+                                         last_xy=p_xy.copy(), last_t=pose.t)  # fmt: skip
             return
+        self.person.last_xy, self.person.last_t = p_xy.copy(), pose.t
         a = self.person_alpha
         est = self.person
         est.p_xy = (1 - a) * est.p_xy + a * p_xy
