@@ -43,8 +43,10 @@ def main() -> int:
     log_dir = Path(args.log_dir) if args.log_dir else Path(tempfile.mkdtemp(prefix="dronevla-bench-"))
     rows, pooled_n, pooled_sum, pooled_sq, pooled_max = [], 0, 0.0, 0.0, 0.0
     t0 = time.perf_counter()
-    print(f'| seed | outcome | sim s | wall s | RTF | track max m | track mean m | track RMSE m | loc err m '
-          f'| min clearance m | handover err m | collisions | grasps |')
+    print(
+        "| seed | outcome | sim s | wall s | RTF | track max m | track mean m | track RMSE m | loc err m "
+        "| min clearance m | handover err m | collisions | grasps |"
+    )
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for seed in _seeds(args.seeds):
         r = launch(args.prompt, seed=seed, log_dir=log_dir)
@@ -56,15 +58,20 @@ def main() -> int:
             pooled_sq += m["tracking_error_rmse_m"] ** 2 * n
             pooled_max = max(pooled_max, m["tracking_error_max_m"])
         rows.append(r)
-        print(f"| {seed} | {r.outcome} | {r.sim_time_s:.1f} | {r.wall_time_s:.1f} | {r.realtime_factor:.1f} "
-              f"| {_f(m['tracking_error_max_m'])} | {_f(m['tracking_error_mean_m'])} | {_f(m['tracking_error_rmse_m'])} "
-              f"| {_f(m['localization_error_m'])} | {_f(m['min_human_clearance_m'])} | {_f(m['handover_error_m'])} "
-              f"| {m['collisions']} | {m['grasp_attempts']} |", flush=True)
+        print(
+            f"| {seed} | {r.outcome} | {r.sim_time_s:.1f} | {r.wall_time_s:.1f} | {r.realtime_factor:.1f} "
+            f"| {_f(m['tracking_error_max_m'])} | {_f(m['tracking_error_mean_m'])} | {_f(m['tracking_error_rmse_m'])} "
+            f"| {_f(m['localization_error_m'])} | {_f(m['min_human_clearance_m'])} | {_f(m['handover_error_m'])} "
+            f"| {m['collisions']} | {m['grasp_attempts']} |",
+            flush=True,
+        )
     ok = sum(r.success for r in rows)
     print()
-    print(f"delivered and landed: {ok}/{len(rows)}; no collision: {sum(r.metrics['collisions'] == 0 for r in rows)}"
-          f"/{len(rows)}; min clearance >= 1.0 m: "
-          f"{sum((r.metrics['min_human_clearance_m'] or 0) >= 1.0 for r in rows)}/{len(rows)}")
+    print(
+        f"delivered and landed: {ok}/{len(rows)}; no collision: {sum(r.metrics['collisions'] == 0 for r in rows)}"
+        f"/{len(rows)}; min clearance >= 1.0 m: "
+        f"{sum((r.metrics['min_human_clearance_m'] or 0) >= 1.0 for r in rows)}/{len(rows)}"
+    )
     if pooled_n:
         mean, rmse = pooled_sum / pooled_n, math.sqrt(pooled_sq / pooled_n)
         print()
@@ -75,9 +82,11 @@ def main() -> int:
             print(f"| {name} | {ours:.3f} m | {paper:.3f} m | {ours / paper:.2f} |")
     rtf = sum(r.sim_time_s for r in rows) / sum(r.wall_time_s for r in rows)
     print()
-    print(f"real-time factor over all runs: {rtf:.1f}x (sim {sum(r.sim_time_s for r in rows):.0f} s in "
-          f"{sum(r.wall_time_s for r in rows):.0f} s wall); total bench time {time.perf_counter() - t0:.0f} s; "
-          f"logs in {log_dir}")
+    print(
+        f"real-time factor over all runs: {rtf:.1f}x (sim {sum(r.sim_time_s for r in rows):.0f} s in "
+        f"{sum(r.wall_time_s for r in rows):.0f} s wall); total bench time {time.perf_counter() - t0:.0f} s; "
+        f"logs in {log_dir}"
+    )
     return 0 if ok == len(rows) else 1
 
 

@@ -1,9 +1,9 @@
 """The `dronevla` command line: thin; it parses, loads config and calls one function of a component.
 
-    dronevla run "bring me the red cup"
-    dronevla run "bring me the red cup" --seed 7 --json
-    dronevla missions validate missions/fetch_and_handover.yaml
-    dronevla missions show missions/fetch_and_handover.yaml --graph
+dronevla run "bring me the red cup"
+dronevla run "bring me the red cup" --seed 7 --json
+dronevla missions validate missions/fetch_and_handover.yaml
+dronevla missions show missions/fetch_and_handover.yaml --graph
 """
 
 from __future__ import annotations
@@ -24,7 +24,9 @@ app = typer.Typer(
     no_args_is_help=True,
     help="Language-commanded aerial manipulation: fetch an object named in plain language and hand it over.",
 )
-missions_app = typer.Typer(rich_markup_mode="rich", no_args_is_help=True, help="Check and inspect mission files.")
+missions_app = typer.Typer(
+    rich_markup_mode="rich", no_args_is_help=True, help="Check and inspect mission files."
+)
 app.add_typer(missions_app, name="missions")
 logs_app = typer.Typer(rich_markup_mode="rich", no_args_is_help=True, help="Find recorded mission logs.")
 app.add_typer(logs_app, name="logs")
@@ -42,7 +44,9 @@ def _version(value: bool) -> None:
 
 @app.callback()
 def _main(
-    version: Annotated[bool, typer.Option("--version", callback=_version, is_eager=True, help="Show the version.")] = False,
+    version: Annotated[
+        bool, typer.Option("--version", callback=_version, is_eager=True, help="Show the version.")
+    ] = False,
 ) -> None:
     """dronevla: dry-run in MuJoCo, fly over MAVLink, explain afterwards."""
 
@@ -59,14 +63,23 @@ def run(
     mission: Annotated[
         Path | None, typer.Option(help="Mission file; default: chosen from the prompt (missions/*.yaml).")
     ] = None,
-    config: Annotated[Path | None, typer.Option(help="Platform config; default: config/default.yaml.")] = None,
+    config: Annotated[
+        Path | None, typer.Option(help="Platform config; default: config/default.yaml.")
+    ] = None,
     world: Annotated[Path | None, typer.Option(help="World file; default: the config's world.")] = None,
     backend: Annotated[str, typer.Option(help="Where to fly: 'sim' (the built-in MuJoCo dry-run).")] = "sim",
-    log_dir: Annotated[Path | None, typer.Option(help="Folder for the mission log; default: the config's.")] = None,
+    log_dir: Annotated[
+        Path | None, typer.Option(help="Folder for the mission log; default: the config's.")
+    ] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print exactly one JSON object on stdout.")] = False,
     live: Annotated[bool, typer.Option(help="Show the live panel (on a terminal).")] = True,
-    faults: Annotated[str, typer.Option(help="Faults to inject in the sim: none, all, or a list "
-                                        "(detection_dropout,link_loss,...); see `dronevla eval --help`.")] = "none",
+    faults: Annotated[
+        str,
+        typer.Option(
+            help="Faults to inject in the sim: none, all, or a list "
+            "(detection_dropout,link_loss,...); see `dronevla eval --help`."
+        ),
+    ] = "none",
 ) -> None:
     """Fly one mission: take off, survey, find the object, fetch it, hand it over, return and land.
 
@@ -133,7 +146,9 @@ def missions_validate(
 @missions_app.command("show")
 def missions_show(
     file: Annotated[Path, typer.Argument(help="Mission file.")],
-    graph: Annotated[bool, typer.Option("--graph", help="Print the state machine as a Mermaid diagram.")] = False,
+    graph: Annotated[
+        bool, typer.Option("--graph", help="Print the state machine as a Mermaid diagram.")
+    ] = False,
 ) -> None:
     """Show a mission: phases, limits, retries and timeouts, or its state diagram (--graph)."""
     from dronevla_cli.config import ConfigError, load_mission
@@ -157,10 +172,16 @@ def missions_show(
 @app.command()
 def replay(
     log: Annotated[Path, typer.Argument(help="A mission log (.mcap) written by `dronevla run`.")],
-    as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object (the run's keys and more).")] = False,
+    as_json: Annotated[
+        bool, typer.Option("--json", help="Print one JSON object (the run's keys and more).")
+    ] = False,
     plot: Annotated[Path | None, typer.Option(help="Write the top view and 3D view (PNG) here.")] = None,
-    video: Annotated[Path | None, typer.Option(help="Write the onboard camera with overlays (MP4) here.")] = None,
-    reprocess: Annotated[bool, typer.Option("--reprocess", help="Re-run perception on the logged frames.")] = False,
+    video: Annotated[
+        Path | None, typer.Option(help="Write the onboard camera with overlays (MP4) here.")
+    ] = None,
+    reprocess: Annotated[
+        bool, typer.Option("--reprocess", help="Re-run perception on the logged frames.")
+    ] = False,
     detector: Annotated[str, typer.Option(help="Detector for --reprocess: oracle.")] = "oracle",
     policy: Annotated[str, typer.Option(help="Grasp policy for --reprocess: geometric.")] = "geometric",
 ) -> None:
@@ -169,7 +190,8 @@ def replay(
     A log cut short (a killed run) is reported up to where it ends. Exit code 2 when the file is
     missing, not MCAP, not a dronevla log, or from a newer dronevla.
     """
-    from dronevla_cli.record.replay import ReplayError, analyse, as_json as analysis_json, open_log
+    from dronevla_cli.record.replay import ReplayError, analyse, open_log
+    from dronevla_cli.record.replay import as_json as analysis_json
 
     try:
         mission_log = open_log(log)
@@ -186,7 +208,7 @@ def replay(
     if video is not None:
         from dronevla_cli.record.video import write_video
 
-        with _progress("video") as bar:
+        with _Progress("video") as bar:
             path, n = write_video(mission_log, video, progress=bar)
         out["video"] = str(path)
         err.print(f"wrote {path} ({n} camera frames)", highlight=False)
@@ -194,11 +216,11 @@ def replay(
         from dronevla_cli.record.reprocess import ReprocessError, reprocess_detector, reprocess_policy
 
         try:
-            with _progress(f"detector {detector}") as bar:
+            with _Progress(f"detector {detector}") as bar:
                 det_report = reprocess_detector(mission_log, detector, progress=bar)
             pol_report = None
             if mission_log.messages.get("/grasp/decision"):
-                with _progress(f"grasp policy {policy}") as bar:
+                with _Progress(f"grasp policy {policy}") as bar:
                     pol_report = reprocess_policy(mission_log, policy, progress=bar)
         except ReprocessError as exc:
             _fail_usage(str(exc))
@@ -215,7 +237,7 @@ def replay(
         print_reprocess(console, r)
 
 
-class _progress:
+class _Progress:
     """A rich progress bar on stderr for long replay work; `bar(done, total)` updates it."""
 
     def __init__(self, what: str):
@@ -242,14 +264,22 @@ def eval_(
     trials: Annotated[int, typer.Option(min=1, help="How many missions (seeds seed..seed+trials-1).")] = 100,
     seed: Annotated[int, typer.Option(help="The first trial's seed.")] = 0,
     mission: Annotated[Path | None, typer.Option(help="Mission file; default: fetch and handover.")] = None,
-    faults: Annotated[str, typer.Option(help="none, all (each fault at its usual rate), or a comma list: "
-                                        "one of them per trial.")] = "none",
+    faults: Annotated[
+        str,
+        typer.Option(
+            help="none, all (each fault at its usual rate), or a comma list: one of them per trial."
+        ),
+    ] = "none",
     prompt: Annotated[str, typer.Option(help="What every trial is asked to do.")] = "bring me the red cup",
     workers: Annotated[int, typer.Option(min=1, help="Local worker processes.")] = 1,
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout.")] = False,
     report: Annotated[Path | None, typer.Option(help="Also write the tables as Markdown here.")] = None,
-    keep_logs: Annotated[Path | None, typer.Option(help="Keep every trial's log in this folder (default: "
-                                                   "only failures, under logs/eval-failures).")] = None,
+    keep_logs: Annotated[
+        Path | None,
+        typer.Option(
+            help="Keep every trial's log in this folder (default: only failures, under logs/eval-failures)."
+        ),
+    ] = None,
     ray: Annotated[str | None, typer.Option(help="A Ray cluster address for thousands of trials.")] = None,
 ) -> None:
     """Randomised seeded missions with faults: success rate, safe aborts, unsafe outcomes (must be 0),

@@ -150,7 +150,9 @@ class ObjectSpec(Strict):
     color: str | None = None
     synonyms: tuple[str, ...] = ()
     shape: Literal["cylinder", "box", "sphere"] = "cylinder"
-    size_m: tuple[float, ...] = Field(min_length=1, max_length=3)  # cylinder (r, h); box (x, y, z); sphere (r,)
+    size_m: tuple[float, ...] = Field(
+        min_length=1, max_length=3
+    )  # cylinder (r, h); box (x, y, z); sphere (r,)
     mass_kg: PositiveFloat = 0.1
     rgba: tuple[float, float, float, float] = (0.5, 0.5, 0.5, 1.0)
     graspable: bool = True
@@ -248,7 +250,9 @@ class SafetySpec(Strict):
     table_margin_m: NonNegFloat = 0.3
     battery_reserve_frac: Annotated[float, Field(ge=0, lt=1)] = 0.25
     link_degraded_s: PositiveFloat = 0.5  # no telemetry this long: hold position until it is back
-    link_timeout_s: PositiveFloat = 3.0  # this long: the link is lost, failsafe (before the autopilot's own, 5 s)
+    link_timeout_s: PositiveFloat = (
+        3.0  # this long: the link is lost, failsafe (before the autopilot's own, 5 s)
+    )
     detection_stale_s: PositiveFloat = 1.5
     failsafe: Literal["return", "land"] = "return"
 
@@ -390,7 +394,9 @@ def load_platform(path: FsPath | str | None = None) -> tuple[PlatformConfig, FsP
     return load_yaml_model(path, PlatformConfig), path
 
 
-def load_world(platform: PlatformConfig, platform_path: FsPath, override: FsPath | str | None = None) -> WorldSpec:
+def load_world(
+    platform: PlatformConfig, platform_path: FsPath, override: FsPath | str | None = None
+) -> WorldSpec:
     path = FsPath(override) if override else (platform_path.parent / platform.world)
     return load_yaml_model(path, WorldSpec)
 

@@ -7,7 +7,7 @@ frame optical (x right, y down, z forward). Arrays are numpy float64 unless name
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from enum import Enum
+from enum import StrEnum
 
 import numpy as np
 
@@ -107,7 +107,7 @@ class HumanPose:
         return bool(self.visibility[LANDMARK_INDEX[name]] >= threshold)
 
 
-class GripperCommand(str, Enum):
+class GripperCommand(StrEnum):
     OPEN = "open"
     CLOSE = "close"
 
@@ -162,7 +162,7 @@ class Path:
         return float(np.sum(np.linalg.norm(np.diff(self.waypoints, axis=0), axis=1)))
 
 
-class TaskKind(str, Enum):
+class TaskKind(StrEnum):
     FETCH_TO_PERSON = "fetch_to_person"
     FETCH_TO_PLACE = "fetch_to_place"
     SURVEY = "survey"

@@ -48,9 +48,13 @@ class LivePanel:
         d = s["person_distance_m"]
         t.add_row("person", "not seen yet" if d == float("inf") else f"{d:.2f} m away")
         link = s["link_age_s"]
-        t.add_row("link", "-" if link is None else ("ok" if link < 0.5 else f"{link:.1f} s since last message"))
+        t.add_row(
+            "link", "-" if link is None else ("ok" if link < 0.5 else f"{link:.1f} s since last message")
+        )
         t.add_row("battery", "-" if s["battery_frac"] is None else f"{s['battery_frac']:.0%}")
-        t.add_row("gripper", "-" if s["gripper_closed"] is None else ("closed" if s["gripper_closed"] else "open"))
+        t.add_row(
+            "gripper", "-" if s["gripper_closed"] is None else ("closed" if s["gripper_closed"] else "open")
+        )
         t.add_row("last event", s["last_event"] or "-")
         self._live.update(t)
 

@@ -33,7 +33,9 @@ def test_shipped_files_load():
 
 def test_misspelt_key_wrong_type_negative_timeout_each_reported_with_line(tmp_path: Path):
     f = tmp_path / "m.yaml"
-    f.write_text("name: m\naltitudes:\n  survey_m: high\nsafety:\n  clearence_m: 1.0\ntimeouts_s:\n  grasp: -3\n")
+    f.write_text(
+        "name: m\naltitudes:\n  survey_m: high\nsafety:\n  clearence_m: 1.0\ntimeouts_s:\n  grasp: -3\n"
+    )
     with pytest.raises(ConfigError) as exc:
         load_mission(f)
     problems = exc.value.problems

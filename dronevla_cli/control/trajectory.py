@@ -45,8 +45,14 @@ def _profile_duration(length_m: float, v_max: float, a_max: float) -> float:
 class PathFollower:
     """Setpoints along `path` from `t0`: position, feed-forward velocity, heading along the segment."""
 
-    def __init__(self, path: Path, t0: float, speed_m_s: float, accel_m_s2: float = 0.6,
-                 final_yaw_rad: float | None = None):
+    def __init__(
+        self,
+        path: Path,
+        t0: float,
+        speed_m_s: float,
+        accel_m_s2: float = 0.6,
+        final_yaw_rad: float | None = None,
+    ):
         self.path = path
         self.t0 = t0
         self.speed = speed_m_s

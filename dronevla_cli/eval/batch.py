@@ -111,8 +111,14 @@ def summarise(trials: list[dict], prompt: str, mission: str | None) -> dict:
             tsum += m["tracking_error_mean_m"] * k
             tsq += m["tracking_error_rmse_m"] ** 2 * k
             tmax = m["tracking_error_max_m"] if tmax is None else max(tmax, m["tracking_error_max_m"])
-    clearances = [t["metrics"]["min_human_clearance_m"] for t in trials if t["metrics"]["min_human_clearance_m"]]
-    locs = [t["metrics"]["localization_error_m"] for t in trials if t["metrics"]["localization_error_m"] is not None]
+    clearances = [
+        t["metrics"]["min_human_clearance_m"] for t in trials if t["metrics"]["min_human_clearance_m"]
+    ]
+    locs = [
+        t["metrics"]["localization_error_m"]
+        for t in trials
+        if t["metrics"]["localization_error_m"] is not None
+    ]
     times = [t["sim_time_s"] for t in trials]
     wall = sum(t["wall_time_s"] for t in trials)
     return {
@@ -133,10 +139,17 @@ def summarise(trials: list[dict], prompt: str, mission: str | None) -> dict:
         "mission_time_p95_s": _pct(times, 95),
         "realtime_factor": sum(times) / wall if wall else None,
         "failures": [
-            {"seed": t["seed"], "outcome": t["outcome"], "reason": t["reason"], "faults": t["faults_injected"],
-             "violations": t["invariant_violations"], "log": t["log"],
-             "reproduce": reproduce_command(prompt, t["seed"], t["faults_injected"], mission)}
-            for t in trials if not t["success"]
+            {
+                "seed": t["seed"],
+                "outcome": t["outcome"],
+                "reason": t["reason"],
+                "faults": t["faults_injected"],
+                "violations": t["invariant_violations"],
+                "log": t["log"],
+                "reproduce": reproduce_command(prompt, t["seed"], t["faults_injected"], mission),
+            }
+            for t in trials
+            if not t["success"]
         ],  # fmt: skip
     }
 

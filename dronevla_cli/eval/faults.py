@@ -55,7 +55,9 @@ def parse_faults(text: str | None) -> list[str] | str:
     names = [n.strip() for n in text.split(",") if n.strip()]
     unknown = [n for n in names if n not in FAULTS]
     if unknown:
-        raise FaultError(f"unknown fault {', '.join(map(repr, unknown))}; known: none, all, {', '.join(FAULTS)}")
+        raise FaultError(
+            f"unknown fault {', '.join(map(repr, unknown))}; known: none, all, {', '.join(FAULTS)}"
+        )
     return names
 
 
@@ -146,7 +148,11 @@ class FalsePositive(Fault):
         query = queries[0]
         answered = {d.label for d in dets}
         ids, counts = np.unique(frame.segmentation[frame.segmentation >= 0], return_counts=True)
-        others = [int(i) for i, c in zip(ids, counts, strict=True) if c >= 30 and frame.objects[i].name not in answered]
+        others = [
+            int(i)
+            for i, c in zip(ids, counts, strict=True)
+            if c >= 30 and frame.objects[i].name not in answered
+        ]
         if not others:
             return dets
         i = others[int(self.rng.integers(len(others)))]
@@ -228,7 +234,10 @@ class PersonMoves(Fault):
             if np.any(np.abs(p1) > half):
                 continue
             margin = 0.9
-            if table.x_min - margin < p1[0] < table.x_max + margin and table.y_min - margin < p1[1] < table.y_max + margin:
+            if (
+                table.x_min - margin < p1[0] < table.x_max + margin
+                and table.y_min - margin < p1[1] < table.y_max + margin
+            ):
                 continue
             # Where the person now stands must still leave room in front for the handover and its approach.
             facing = np.array([math.cos(sim.person_yaw()), math.sin(sim.person_yaw())])
@@ -276,16 +285,22 @@ def build_fault(name: str, seed: int) -> Fault:
     if name == "frame_drops":
         return FrameDrops(name, seed, ("survey_scan",), 0.0, 1e9, params={"share": 0.3})
     if name == "link_loss":
-        return LinkLoss(name, seed, TRANSIT[int(rng.integers(2)):][:1], u(1.0, 4.0), u(0.3, 2.0))
+        return LinkLoss(name, seed, TRANSIT[int(rng.integers(2)) :][:1], u(1.0, 4.0), u(0.3, 2.0))
     if name == "link_loss_long":
-        return LinkLoss(name, seed, TRANSIT[int(rng.integers(2)):][:1], u(1.0, 4.0), u(8.0, 15.0))
+        return LinkLoss(name, seed, TRANSIT[int(rng.integers(2)) :][:1], u(1.0, 4.0), u(8.0, 15.0))
     if name == "gripper_slip":
         return GripperSlip(name, seed, ("deliver_transit",), u(1.0, 4.0), 0.1)
     if name == "wind_gust":
-        return WindGust(name, seed, TRANSIT, u(1.0, 5.0), u(1.0, 3.0),
-                        params={"force_n": round(u(0.5, 1.5), 3), "direction_rad": round(u(-math.pi, math.pi), 3)})
+        return WindGust(
+            name,
+            seed,
+            TRANSIT,
+            u(1.0, 5.0),
+            u(1.0, 3.0),
+            params={"force_n": round(u(0.5, 1.5), 3), "direction_rad": round(u(-math.pi, math.pi), 3)},
+        )
     if name == "person_moves":
-        return PersonMoves(name, seed, TRANSIT[int(rng.integers(2)):][:1], u(1.0, 3.0), 0.0)
+        return PersonMoves(name, seed, TRANSIT[int(rng.integers(2)) :][:1], u(1.0, 3.0), 0.0)
     if name == "battery_drain":
         return BatteryDrain(name, seed, ("takeoff",), 0.0, 1e9, params={"factor": round(u(1.5, 6.0), 3)})
     raise FaultError(f"unknown fault {name!r}; known: {', '.join(FAULTS)}")

@@ -35,7 +35,9 @@ class InvariantChecker:
         self._seen.add(key)
         self.violations.append({"kind": kind, "t": round(t, 3), **details})
 
-    def tick(self, t: float, state: str, p_world, landed: bool, person_xy, commanded: bool, collisions: int) -> None:
+    def tick(
+        self, t: float, state: str, p_world, landed: bool, person_xy, commanded: bool, collisions: int
+    ) -> None:
         if collisions:
             self._violate("collision", t, state=state, count=collisions)
         if landed:

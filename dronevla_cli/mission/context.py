@@ -124,7 +124,7 @@ class MissionContext:
             return None
         p_xy = self.p[:2] if p_xy is None else p_xy
         best = person.p_xy
-        if person.last_xy is not None and self.t - person.last_t < 1.0:
-            if np.hypot(*(p_xy - person.last_xy)) < np.hypot(*(p_xy - best)):
-                best = person.last_xy
+        fresh = person.last_xy is not None and self.t - person.last_t < 1.0
+        if fresh and np.hypot(*(p_xy - person.last_xy)) < np.hypot(*(p_xy - best)):
+            best = person.last_xy
         return best

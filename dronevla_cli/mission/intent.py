@@ -1,7 +1,7 @@
 """Rule-based intent parsing: the operator's prompt -> a Task (target query, recipient or place).
 
-    >>> parse_prompt("bring me the red cup").target_query
-    'red cup'
+>>> parse_prompt("bring me the red cup").target_query
+'red cup'
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """Set up and fly one mission from what the user typed: config, world, mission file, prompt, backend, log.
 
-    >>> # result = launch("bring me the red cup", seed=7)
+>>> # result = launch("bring me the red cup", seed=7)
 """
 
 from __future__ import annotations
@@ -11,7 +11,14 @@ from rich.console import Console
 
 from dronevla_cli.config import PROJECT_ROOT, ConfigError, load_mission, load_platform, load_world
 from dronevla_cli.mission.intent import IntentError, parse_prompt
-from dronevla_cli.mission.runner import DEFAULT_MISSIONS, MissionRunner, RunResult, build_sim_backend, default_log_path, task_allowed
+from dronevla_cli.mission.runner import (
+    DEFAULT_MISSIONS,
+    MissionRunner,
+    RunResult,
+    build_sim_backend,
+    default_log_path,
+    task_allowed,
+)
 
 
 class LaunchError(Exception):
@@ -41,7 +48,9 @@ def launch(
 ) -> RunResult:
     """Load everything, fly the mission and return its result; LaunchError before anything flies."""
     if backend != "sim":
-        raise LaunchError(f"backend {backend!r} is not available yet; the built-in MuJoCo simulation is 'sim'")
+        raise LaunchError(
+            f"backend {backend!r} is not available yet; the built-in MuJoCo simulation is 'sim'"
+        )
     try:
         platform, platform_file = load_platform(config_path)
         world = load_world(platform, platform_file, world_path)
@@ -66,7 +75,15 @@ def launch(
     from dronevla_cli.record.recorder import McapRecorder
     from dronevla_cli.sim.gl import RenderBackendError
 
-    out_dir = Path(log_dir) if log_dir is not None else (PROJECT_ROOT / platform.log_dir if not Path(platform.log_dir).is_absolute() else Path(platform.log_dir))
+    out_dir = (
+        Path(log_dir)
+        if log_dir is not None
+        else (
+            PROJECT_ROOT / platform.log_dir
+            if not Path(platform.log_dir).is_absolute()
+            else Path(platform.log_dir)
+        )
+    )
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:

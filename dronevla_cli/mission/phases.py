@@ -15,9 +15,9 @@ from dronevla_cli.control.pbvs import pbvs_velocity
 from dronevla_cli.control.trajectory import PathFollower
 from dronevla_cli.geometry import quat_to_rotmat, transform_points, wrap_angle
 from dronevla_cli.mission.context import MissionContext
+from dronevla_cli.mission.world_model import box_half_width_m
 from dronevla_cli.perception.human import handover_pose, torso_center
 from dronevla_cli.perception.localize import deproject, robust_box_depth
-from dronevla_cli.mission.world_model import box_half_width_m
 from dronevla_cli.planning.planner import PlanningError, build_room_grid
 from dronevla_cli.types import GripperCommand, Path, Setpoint, TaskKind
 
@@ -32,7 +32,9 @@ def _yaw_to(p_from: np.ndarray, p_to: np.ndarray) -> float:
     return math.atan2(d[1], d[0])
 
 
-def _settled(ctx: MissionContext, p_goal: np.ndarray, yaw_goal: float | None, tol_m: float = POS_TOL_M) -> bool:
+def _settled(
+    ctx: MissionContext, p_goal: np.ndarray, yaw_goal: float | None, tol_m: float = POS_TOL_M
+) -> bool:
     ok = np.linalg.norm(ctx.p - p_goal) < tol_m and np.linalg.norm(ctx.tel.v_world) < 0.12
     if yaw_goal is not None:
         ok = ok and abs(wrap_angle(ctx.yaw - yaw_goal)) < YAW_TOL_RAD
@@ -57,7 +59,9 @@ class Phases:
             people.append((ctx.wm.person.p_xy, m.clearance_m + m.plan_margin_m))
         t = ctx.world.table
         inflate = m.table_margin_m + ctx.platform.vehicle.body_radius_m
-        return build_room_grid(bounds, 0.05, m.geofence_margin_m, (t.center_m, t.size_m, 0.0, inflate), people)
+        return build_room_grid(
+            bounds, 0.05, m.geofence_margin_m, (t.center_m, t.size_m, 0.0, inflate), people
+        )
 
     def plan_leg(self, leg: str, goal_xy: np.ndarray, final_yaw: float | None = None) -> PathFollower | None:
         """Plan from here to `goal_xy` at transit altitude and start following it; None if impossible."""
@@ -71,7 +75,11 @@ class Phases:
             ctx.log_event("planning_failed", leg=leg, reason=str(exc))
             return None
         # The planned polyline starts at transit altitude; begin it from where the drone is.
-        wps = np.vstack([ctx.p, path.waypoints]) if np.linalg.norm(ctx.p - path.waypoints[0]) > 0.02 else path.waypoints
+        wps = (
+            np.vstack([ctx.p, path.waypoints])
+            if np.linalg.norm(ctx.p - path.waypoints[0]) > 0.02
+            else path.waypoints
+        )
         path = Path(leg=leg, waypoints=wps, cost_m=path.cost_m)
         ctx.log_path(path)
         ctx.scratch["person_at_plan"] = None if ctx.wm.person is None else ctx.wm.person.p_xy.copy()
@@ -116,7 +124,10 @@ class Phases:
             chosen = edges[0][1]
             for _, normal in edges[:2]:
                 p_pre = p_obj[:2] + normal * (ctx.platform.gripper.offset_m[0] + GRASP_STANDOFF_M)
-                if ctx.person_distance(p_pre) > ctx.mission.safety.clearance_m + ctx.mission.safety.plan_margin_m:
+                if (
+                    ctx.person_distance(p_pre)
+                    > ctx.mission.safety.clearance_m + ctx.mission.safety.plan_margin_m
+                ):
                     chosen = normal
                     break
             ctx.approach_normal = chosen
@@ -217,8 +228,11 @@ class Phases:
             ctx.survey_view += 1
             if ctx.survey_view < ctx.mission.survey_views and self.next_view_xy() is not None:
                 return "next"
-            ctx.log_event("survey_done", seen=ctx.wm.seen_summary(),
-                          person=None if ctx.wm.person is None else ctx.wm.person.p_xy.round(2).tolist())
+            ctx.log_event(
+                "survey_done",
+                seen=ctx.wm.seen_summary(),
+                person=None if ctx.wm.person is None else ctx.wm.person.p_xy.round(2).tolist(),
+            )
             if ctx.task.kind == TaskKind.SURVEY:
                 ctx.model.delivered = True
                 ctx.model.outcome = "surveyed"
@@ -236,7 +250,10 @@ class Phases:
             p = c + 1.9 * np.array([math.cos(a), math.sin(a)])
             if np.any(np.abs(p) > half):
                 continue
-            if ctx.person_distance(p) < ctx.mission.safety.clearance_m + ctx.mission.safety.plan_margin_m + 0.3:
+            if (
+                ctx.person_distance(p)
+                < ctx.mission.safety.clearance_m + ctx.mission.safety.plan_margin_m + 0.3
+            ):
                 continue
             spread = float(np.linalg.norm(p - ctx.home_xy))
             candidates.append((spread, p))
@@ -383,8 +400,16 @@ class Phases:
                           frame.intrinsics.fy * p_star_cam[1] / p_star_cam[2] + frame.intrinsics.cy)  # fmt: skip
                 depth = robust_box_depth(frame.depth_m, det.box_xyxy)
                 if depth is not None:
-                    v_ibvs, _ = ibvs_velocity([det.center_px], [s_star], [depth], frame.intrinsics,
-                                              frame.T_world_cam, gain=0.8, max_speed_m_s=0.12, use_yaw=False)
+                    v_ibvs, _ = ibvs_velocity(
+                        [det.center_px],
+                        [s_star],
+                        [depth],
+                        frame.intrinsics,
+                        frame.T_world_cam,
+                        gain=0.8,
+                        max_speed_m_s=0.12,
+                        use_yaw=False,
+                    )
                     ctx.scratch["v_align"] = v_ibvs - forward * float(np.dot(v_ibvs, forward))
         along = ctx.scratch.get("along_m")
         if along is None:
@@ -472,7 +497,11 @@ class Phases:
         ctx = self.ctx
         ctx.grasp_failures += 1
         ctx.vehicle.gripper(GripperCommand.OPEN)
-        ctx.log_event("grasp_missed", attempt=ctx.grasp_attempts, retries_left=ctx.mission.retries.grasp - ctx.grasp_failures)
+        ctx.log_event(
+            "grasp_missed",
+            attempt=ctx.grasp_attempts,
+            retries_left=ctx.mission.retries.grasp - ctx.grasp_failures,
+        )
         pre = self.pre_grasp()
         ctx.scratch["goal"] = (pre[0] + np.array([0, 0, 0.1])) if pre else ctx.p + np.array([0, 0, 0.2])
         ctx.scratch["yaw"] = pre[1] if pre else ctx.yaw
@@ -637,7 +666,11 @@ class Phases:
 
     def tick_land(self) -> str | None:
         ctx = self.ctx
-        if not ctx.tel.landed and ctx.tel.mode != "LAND" and ctx.in_state_s - ctx.scratch.get("asked_t", 0.0) > 1.0:
+        if (
+            not ctx.tel.landed
+            and ctx.tel.mode != "LAND"
+            and ctx.in_state_s - ctx.scratch.get("asked_t", 0.0) > 1.0
+        ):
             ctx.scratch["asked_t"] = ctx.in_state_s
             ctx.vehicle.land()  # the first request was lost (link down): ask again
         if ctx.tel.landed and not ctx.tel.armed:

@@ -25,7 +25,7 @@ from dronevla_cli.mission.context import MissionContext, TableGeometry
 from dronevla_cli.mission.guards import check_guards, timeout_event
 from dronevla_cli.mission.phases import Phases
 from dronevla_cli.mission.states import RESUMABLE, TERMINAL_STATES, MissionModel, build_machine
-from dronevla_cli.record import metrics as M
+from dronevla_cli.record import metrics as log_metrics
 from dronevla_cli.types import Path, Task, TaskKind
 from dronevla_cli.vehicle.base import VehicleError
 
@@ -123,7 +123,9 @@ class SimBackend:
     actor: Any
 
 
-def build_sim_backend(platform: PlatformConfig, world: WorldSpec, mission: MissionSpec, seed: int) -> SimBackend:
+def build_sim_backend(
+    platform: PlatformConfig, world: WorldSpec, mission: MissionSpec, seed: int
+) -> SimBackend:
     """Construct the simulation, its vehicle, clock, camera, detector and pose estimator."""
     from dronevla_cli.clock import SimClock
     from dronevla_cli.perception.human import SimPoseEstimator
@@ -143,7 +145,9 @@ def build_sim_backend(platform: PlatformConfig, world: WorldSpec, mission: Missi
                             noise_world_m=pose_cfg.noise_world_m)  # fmt: skip
     half = np.array(world.room.size_m) / 2 - mission.safety.geofence_margin_m
     geofence = (-half[0], half[0], -half[1], half[1], world.room.height_m - 0.5)
-    vehicle = SimVehicle(sim, geofence=geofence, gcs_failsafe_action="RTL" if mission.safety.failsafe == "return" else "LAND")
+    vehicle = SimVehicle(
+        sim, geofence=geofence, gcs_failsafe_action="RTL" if mission.safety.failsafe == "return" else "LAND"
+    )
     return SimBackend(sim, vehicle, SimClock(sim), sim, detector, pose, HandoverActor(sim, mission.handover))
 
 
@@ -181,7 +185,7 @@ class MissionRunner:
         self.recorder = recorder
         self.on_status = on_status
         self.hooks = hooks or []
-        self.metrics = M.MissionMetrics.for_mission(mission.model_dump(mode="json"))
+        self.metrics = log_metrics.MissionMetrics.for_mission(mission.model_dump(mode="json"))
         half = np.array(world.room.size_m) / 2 - mission.safety.geofence_margin_m
         self.invariants = InvariantChecker(mission.safety.clearance_m, mission.handover.distance_m,
                                            (-half[0], half[0], -half[1], half[1]))  # fmt: skip
@@ -223,10 +227,10 @@ class MissionRunner:
         msg = {"kind": kind, "state": self.model.state, **details}
         self.events.append({"t": self.ctx.t, **msg})
         self.last_event = kind
-        self._log(M.EVENT, msg)
+        self._log(log_metrics.EVENT, msg)
 
     def log_path(self, path: Path) -> None:
-        self._log(M.PATH, {"leg": path.leg, "waypoints": path.waypoints, "length_m": path.length_m})
+        self._log(log_metrics.PATH, {"leg": path.leg, "waypoints": path.waypoints, "length_m": path.length_m})
 
     # ---- the loop -------------------------------------------------------------------------------
 
@@ -349,7 +353,9 @@ class MissionRunner:
             v, yaw_rate = ctx.velocity_cmd
             self.backend.vehicle.set_velocity_target(np.asarray(v, dtype=float), float(yaw_rate))
             self._last_command = ("velocity", np.asarray(v, dtype=float), float(yaw_rate))
-            self.recorder.log("/vehicle/setpoint", {"mode": "velocity", "v_world": v, "yaw_rate": yaw_rate}, ctx.t)
+            self.recorder.log(
+                "/vehicle/setpoint", {"mode": "velocity", "v_world": v, "yaw_rate": yaw_rate}, ctx.t
+            )
             return
         sp = ctx.setpoint
         if sp is None:
@@ -377,16 +383,18 @@ class MissionRunner:
             "p_world": tel.p_world, "v_world": tel.v_world, "yaw": tel.yaw_rad, "armed": tel.armed,
             "mode": tel.mode, "landed": tel.landed, "battery_frac": tel.battery_frac, "link_age_s": tel.link_age_s,
             "gripper_closed": tel.gripper_closed, "state": state, "leg": leg}  # fmt: skip
-        self.recorder.log(M.TELEMETRY, telemetry, ctx.t)
+        self.recorder.log(log_metrics.TELEMETRY, telemetry, ctx.t)
         # Ground truth from the simulator: for metrics and replay only, never for decisions.
         person = {"p_xy": np.asarray(sim.person_position(), dtype=float), "yaw": float(sim.person_yaw())}
-        self.recorder.log(M.TRUTH_PERSON, person, ctx.t)
+        self.recorder.log(log_metrics.TRUTH_PERSON, person, ctx.t)
         self.metrics.on_tick(telemetry, person)
         self.invariants.tick(ctx.t, state, tel.p_world, tel.landed, person["p_xy"], self._commanded,
                              len(sim.collisions))  # fmt: skip
         if ctx.t + 1e-9 >= self._next_truth_t:
             self._next_truth_t = ctx.t + 1.0 / TRUTH_HZ
-            self.recorder.log("/truth/person_keypoints", {"keypoints_world": sim.person_keypoints_world()}, ctx.t)
+            self.recorder.log(
+                "/truth/person_keypoints", {"keypoints_world": sim.person_keypoints_world()}, ctx.t
+            )
             if self._frames % 5 == 0:
                 self.recorder.log("/truth/objects", {"objects": {n: sim.object_position(n) for n in sim.object_names},
                                                      "held": sim.held_object()}, ctx.t)  # fmt: skip
@@ -419,7 +427,9 @@ class MissionRunner:
             ctx.tel = vehicle.telemetry()
             self.recorder.log("/truth/objects", {"objects": {n: self.backend.sim.object_position(n)
                                                              for n in self.backend.sim.object_names}}, ctx.t)  # fmt: skip
-            self.recorder.log("/mission/state", {"from": None, "to": self.model.state, "event": "start"}, ctx.t)
+            self.recorder.log(
+                "/mission/state", {"from": None, "to": self.model.state, "event": "start"}, ctx.t
+            )
             self._enter(self.model.state)
             tick = 0
             hard_stop = self.mission.max_mission_s + 60.0
@@ -439,7 +449,9 @@ class MissionRunner:
                     self.log_event("interrupt", action=pending)
                     fired = self.fire(pending, "operator")
                 if not fired and ctx.t > self.mission.max_mission_s and state not in ("land",):
-                    self.model.reason = self.model.reason or f"mission time limit {self.mission.max_mission_s:g} s"
+                    self.model.reason = (
+                        self.model.reason or f"mission time limit {self.mission.max_mission_s:g} s"
+                    )
                     fired = self.fire("land_now", "mission_timeout")
                 if not fired and ctx.t > hard_stop:
                     fired = self.fire("fail", "mission_timeout")
@@ -462,7 +474,11 @@ class MissionRunner:
                     if event is not None:
                         self.fire(event, "phase")
                 # On the ground before take-off and while landing, the autopilot flies its own mode.
-                idle = ctx.setpoint is None and ctx.velocity_cmd is None and state in ("preflight", "takeoff", "land")
+                idle = (
+                    ctx.setpoint is None
+                    and ctx.velocity_cmd is None
+                    and state in ("preflight", "takeoff", "land")
+                )
                 self._commanded = self.model.state not in TERMINAL_STATES and not idle
                 if self._commanded:
                     self._send()
@@ -503,13 +519,18 @@ class MissionRunner:
         if not self._truth_target_logged and ctx.target_estimate_at_locate is not None and label:
             self._truth_target_logged = True
             if label not in sim.object_names:  # the mission took a false positive for the target
-                self._log(M.TRUTH_TARGET, {"label": label, "p_world": None, "exists": False})
+                self._log(log_metrics.TRUTH_TARGET, {"label": label, "p_world": None, "exists": False})
                 return
-            self._log(M.TRUTH_TARGET, {"label": ctx.wm.target_label,
-                                       "p_world": np.asarray(sim.object_position(ctx.wm.target_label), dtype=float)})
+            self._log(
+                log_metrics.TRUTH_TARGET,
+                {
+                    "label": ctx.wm.target_label,
+                    "p_world": np.asarray(sim.object_position(ctx.wm.target_label), dtype=float),
+                },
+            )
         if ctx.released_at is not None and not self._truth_handover_logged:
             self._truth_handover_logged = True
-            self._log(M.TRUTH_HANDOVER, {"p_xy": np.asarray(sim.person_position(), dtype=float),
+            self._log(log_metrics.TRUTH_HANDOVER, {"p_xy": np.asarray(sim.person_position(), dtype=float),
                                          "yaw": float(sim.person_yaw())})  # fmt: skip
 
 
@@ -523,6 +544,8 @@ DEFAULT_MISSIONS = {
 def task_allowed(mission: MissionSpec, task: Task) -> str | None:
     """Why `task` cannot run under `mission`, or None if it can."""
     if mission.task != task.kind.value:
-        return (f"the prompt asks for a {task.kind.value} task but mission {mission.name!r} is a {mission.task} "
-                f"mission; use missions/{DEFAULT_MISSIONS[task.kind]} (or leave --mission out)")
+        return (
+            f"the prompt asks for a {task.kind.value} task but mission {mission.name!r} is a {mission.task} "
+            f"mission; use missions/{DEFAULT_MISSIONS[task.kind]} (or leave --mission out)"
+        )
     return None

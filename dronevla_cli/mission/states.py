@@ -91,14 +91,18 @@ def build_machine_spec(mission: MissionSpec) -> MachineSpec:
         t.append({"trigger": "target_lost", "source": lose_from, "dest": "reacquire"})
         t.append({"trigger": "reacquired", "source": "reacquire", "dest": "approach_align"})
     if "grasp" in mission.phases:
-        t.append({"trigger": "grasp_missed", "source": ["grasp_close", "grasp_verify"], "dest": "grasp_back_off"})
+        t.append(
+            {"trigger": "grasp_missed", "source": ["grasp_close", "grasp_verify"], "dest": "grasp_back_off"}
+        )
         t.append({"trigger": "retry", "source": "grasp_back_off", "dest": "approach_align"})
         t.append({"trigger": "give_up", "source": "grasp_back_off", "dest": ret, "before": "mark_aborted"})
         # `next` out of grasp_verify skips the back-off (it only runs after a miss).
         t = [x for x in t if not (x["trigger"] == "next" and x["source"] == "grasp_verify")]
         t.append({"trigger": "next", "source": "grasp_verify", "dest": _first_after(leaves, "grasp")})
         t = [x for x in t if not (x["trigger"] == "next" and x["source"] == "grasp_back_off")]
-    holding = [s for s in ("deliver_lift", "deliver_transit", "handover_align", "handover_present") if s in leaves]
+    holding = [
+        s for s in ("deliver_lift", "deliver_transit", "handover_align", "handover_present") if s in leaves
+    ]
     if holding:
         # Finger feedback says the object is gone: it slipped. Never go on to the person without it.
         t.append({"trigger": "object_dropped", "source": holding, "dest": ret, "before": "mark_dropped"})
@@ -112,7 +116,9 @@ def build_machine_spec(mission: MissionSpec) -> MachineSpec:
     t.append({"trigger": "person_too_close", "source": exposed, "dest": "back_off"})
     for dest in [s for s in RESUMABLE if s in leaves]:
         t.append({"trigger": "clear", "source": "back_off", "dest": dest, "conditions": f"resume_is_{dest}"})
-        t.append({"trigger": "link_restored", "source": "hold", "dest": dest, "conditions": f"resume_is_{dest}"})
+        t.append(
+            {"trigger": "link_restored", "source": "hold", "dest": dest, "conditions": f"resume_is_{dest}"}
+        )
     t.append({"trigger": "clear", "source": "back_off", "dest": ret, "unless": "has_resume"})
     t.append({"trigger": "link_restored", "source": "hold", "dest": ret, "unless": "has_resume"})
     no_return = ("return_transit", "land")
@@ -122,23 +128,40 @@ def build_machine_spec(mission: MissionSpec) -> MachineSpec:
               "dest": "hold"})  # fmt: skip
     t.append({"trigger": "link_lost", "source": [*airborne, "back_off", "hold", "reacquire"], "dest": "failsafe",
               "before": "mark_aborted"})  # fmt: skip
-    t.append({"trigger": "next", "source": "failsafe", "dest": ret if mission.safety.failsafe == "return" else "land"})
+    t.append(
+        {
+            "trigger": "next",
+            "source": "failsafe",
+            "dest": ret if mission.safety.failsafe == "return" else "land",
+        }
+    )
     t.append({"trigger": "abort", "source": "preflight", "dest": "aborted", "before": "mark_aborted"})
     t.append({"trigger": "abort", "source": "takeoff", "dest": "land", "before": "mark_aborted"})
     t.append({"trigger": "abort", "source": [s for s in airborne if s not in (*no_return, "takeoff")]
               + list(RECOVERY_STATES), "dest": ret, "before": "mark_aborted"})  # fmt: skip
     if ret != "land":
         t.append({"trigger": "abort", "source": "return_transit", "dest": "land", "before": "mark_aborted"})
-    t.append({"trigger": "land_now", "source": [*airborne, *RECOVERY_STATES], "dest": "land", "before": "mark_aborted"})
+    t.append(
+        {
+            "trigger": "land_now",
+            "source": [*airborne, *RECOVERY_STATES],
+            "dest": "land",
+            "before": "mark_aborted",
+        }
+    )
     t.append({"trigger": "landed", "source": "land", "dest": "done", "conditions": "succeeded"})
     t.append({"trigger": "landed", "source": "land", "dest": "aborted", "unless": "succeeded"})
-    t.append({"trigger": "fail", "source": [*leaves, *RECOVERY_STATES], "dest": "aborted", "before": "mark_failed"})
+    t.append(
+        {"trigger": "fail", "source": [*leaves, *RECOVERY_STATES], "dest": "aborted", "before": "mark_failed"}
+    )
     return MachineSpec(states=states, transitions=t, leaves=leaves, airborne=airborne)
 
 
 def _first_after(leaves: list[str], phase: str) -> str:
     rest = [s for s in leaves if not (s == phase or s.startswith(phase + "_"))]
-    after = [s for s in rest if leaves.index(s) > max(i for i, s2 in enumerate(leaves) if s2.startswith(phase))]
+    after = [
+        s for s in rest if leaves.index(s) > max(i for i, s2 in enumerate(leaves) if s2.startswith(phase))
+    ]
     return after[0] if after else "land"
 
 

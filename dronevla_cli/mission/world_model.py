@@ -46,7 +46,9 @@ class WorldModel:
     objects: ObjectFuser = field(default_factory=ObjectFuser)
     seen_scores: dict[str, float] = field(default_factory=dict)  # label -> best score
     seen_descriptions: dict[str, str] = field(default_factory=dict)  # label -> e.g. "red cup"
-    target_hits: dict[str, int] = field(default_factory=dict)  # label -> detections answering the target query
+    target_hits: dict[str, int] = field(
+        default_factory=dict
+    )  # label -> detections answering the target query
     target_label: str | None = None
     target_last_seen_t: float = -math.inf
     target_detection: Detection | None = None
@@ -84,7 +86,9 @@ class WorldModel:
 
     def choose_target(self, min_views: int = 3) -> str | None:
         """The label seen most often as an answer to the target query (ties: higher score)."""
-        candidates = [(n, self.seen_scores.get(lbl, 0.0), lbl) for lbl, n in self.target_hits.items() if n >= min_views]
+        candidates = [
+            (n, self.seen_scores.get(lbl, 0.0), lbl) for lbl, n in self.target_hits.items() if n >= min_views
+        ]
         if not candidates:
             return None
         return max(candidates)[2]
@@ -116,8 +120,11 @@ class WorldModel:
         est = self.person
         est.p_xy = (1 - a) * est.p_xy + a * p_xy
         if yaw is not None:
-            est.facing_yaw = yaw if est.facing_yaw is None else float(
-                wrap_angle(est.facing_yaw + a * wrap_angle(yaw - est.facing_yaw)))
+            est.facing_yaw = (
+                yaw
+                if est.facing_yaw is None
+                else float(wrap_angle(est.facing_yaw + a * wrap_angle(yaw - est.facing_yaw)))
+            )
         est.t = pose.t
         est.n_views += 1
         est.pose = pose

@@ -202,7 +202,7 @@ def _remaining_if_free(
     rest = _dedupe(rest)
     if len(rest) < 2:  # already at the goal: let plan() decide what a one-point leg looks like
         return None
-    for p, q in zip(rest[:-1], rest[1:]):
+    for p, q in zip(rest[:-1], rest[1:], strict=False):
         if not grid.segment_is_free(p, q):
             return None
     waypoints = np.column_stack([rest, np.full(len(rest), float(altitude_m))])
@@ -218,7 +218,7 @@ def path_to_setpoints(path: Path, yaw_rad: float | None = None) -> list[Setpoint
     """
     wp = np.asarray(path.waypoints, dtype=float)
     out: list[Setpoint] = []
-    for p, q in zip(wp[:-1], wp[1:]):
+    for p, q in zip(wp[:-1], wp[1:], strict=False):
         heading = math.atan2(q[1] - p[1], q[0] - p[0]) if yaw_rad is None else float(yaw_rad)
         out.append(Setpoint(p_world=q.copy(), yaw_rad=heading))
     return out

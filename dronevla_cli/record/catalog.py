@@ -25,8 +25,16 @@ class LogEntry:
     reason: str = ""
 
     def as_dict(self) -> dict:
-        return {"path": str(self.path), "size_bytes": self.size_bytes, "date": self.date, "prompt": self.prompt,
-                "outcome": self.outcome, "duration_s": self.duration_s, "status": self.status, "reason": self.reason}
+        return {
+            "path": str(self.path),
+            "size_bytes": self.size_bytes,
+            "date": self.date,
+            "prompt": self.prompt,
+            "outcome": self.outcome,
+            "duration_s": self.duration_s,
+            "status": self.status,
+            "reason": self.reason,
+        }
 
 
 def _entry(path: Path) -> LogEntry:
@@ -50,7 +58,9 @@ def _entry(path: Path) -> LogEntry:
     start = meta.get("start_epoch_ns")
     date = datetime.fromtimestamp(start / 1e9, tz=UTC).strftime("%Y-%m-%d %H:%M") if start else mtime
     if not str(meta.get("format", "")).startswith("dronevla-mcap/"):
-        return LogEntry(path, size, date, "", "-", None, "broken", "an MCAP file, but not a dronevla mission log")
+        return LogEntry(
+            path, size, date, "", "-", None, "broken", "an MCAP file, but not a dronevla mission log"
+        )
     duration = summary.get("sim_time_s") if summary else None
     if duration is None and stats is not None and stats.message_count:
         duration = (stats.message_end_time - stats.message_start_time) / 1e9

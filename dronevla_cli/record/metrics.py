@@ -21,7 +21,9 @@ import numpy as np
 PAPER_TRACKING_M = {"max": 0.164, "mean": 0.070, "rmse": 0.084}
 
 # Topics the metrics read.
-TELEMETRY = "/vehicle/telemetry"  # per control tick: p_world, state, leg (the transit leg being flown), landed
+TELEMETRY = (
+    "/vehicle/telemetry"  # per control tick: p_world, state, leg (the transit leg being flown), landed
+)
 TRUTH_PERSON = "/truth/person"  # per control tick: p_xy, yaw
 PATH = "/planning/path"  # leg, waypoints
 EVENT = "/mission/event"  # kind: collision, gripper, setpoint_clamped, target_located, released
@@ -47,10 +49,17 @@ def error_stats(errors: list[float] | np.ndarray) -> dict[str, float | int | Non
     e = np.asarray(errors, dtype=float)
     if e.size == 0:
         return {"max": None, "mean": None, "rmse": None, "n": 0}
-    return {"max": float(e.max()), "mean": float(e.mean()), "rmse": float(math.sqrt(np.mean(e * e))), "n": int(e.size)}
+    return {
+        "max": float(e.max()),
+        "mean": float(e.mean()),
+        "rmse": float(math.sqrt(np.mean(e * e))),
+        "n": int(e.size),
+    }
 
 
-def handover_target(person_xy, facing_yaw: float, distance_m: float, chest_height_m: float) -> tuple[np.ndarray, float]:
+def handover_target(
+    person_xy, facing_yaw: float, distance_m: float, chest_height_m: float
+) -> tuple[np.ndarray, float]:
     """The paper's handover pose for a person (same formula as perception.human.handover_pose)."""
     from dronevla_cli.perception.human import handover_pose
 
@@ -79,7 +88,10 @@ class MissionMetrics:
     def for_mission(cls, mission: dict) -> MissionMetrics:
         """From a mission spec as logged (its `handover` section sets the ideal handover pose)."""
         h = (mission or {}).get("handover", {})
-        return cls(handover_distance_m=float(h.get("distance_m", 0.7)), chest_height_m=float(h.get("chest_height_m", 1.15)))
+        return cls(
+            handover_distance_m=float(h.get("distance_m", 0.7)),
+            chest_height_m=float(h.get("chest_height_m", 1.15)),
+        )
 
     def on_message(self, topic: str, msg: dict) -> None:
         """Take one non-tick message (paths, events, truth snapshots)."""

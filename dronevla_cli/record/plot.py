@@ -29,7 +29,10 @@ def plot_log(log: MissionLog, out: str | Path) -> Path:
     clearance = mission.get("safety", {}).get("clearance_m", 1.0)
     poses = log.poses("/vehicle/pose") if log.messages.get("/vehicle/pose") else []
     traj = np.array([p for _, p, _ in poses]) if poses else np.zeros((0, 3))
-    paths = [(t, m["leg"], np.asarray(m["waypoints"], dtype=float)) for t, m in log.messages.get("/planning/path", [])]
+    paths = [
+        (t, m["leg"], np.asarray(m["waypoints"], dtype=float))
+        for t, m in log.messages.get("/planning/path", [])
+    ]
     persons = log.messages.get("/truth/person", [])
     objects = log.messages.get("/truth/objects", [])
     released = [m for _, m in log.messages.get("/mission/event", []) if m.get("kind") == "released"]
@@ -41,16 +44,22 @@ def plot_log(log: MissionLog, out: str | Path) -> Path:
     ax.add_patch(Rectangle((-hx, -hy), room[0], room[1], fill=False, lw=2, color="k"))
     if table:
         (cx, cy), (sx, sy) = table["center_m"], table["size_m"]
-        ax.add_patch(Rectangle((cx - sx / 2, cy - sy / 2), sx, sy, color="burlywood", alpha=0.6, label="table"))
+        ax.add_patch(
+            Rectangle((cx - sx / 2, cy - sy / 2), sx, sy, color="burlywood", alpha=0.6, label="table")
+        )
         _table_3d(ax3, cx, cy, sx, sy, table.get("height_m", 0.75))
     if objects:
-        for name, p in objects[0][1]["objects"].items():
+        for p in objects[0][1]["objects"].values():
             ax.plot(p[0], p[1], "o", ms=3, color="saddlebrown")
     if persons:
         p0, yaw = np.asarray(persons[0][1]["p_xy"]), persons[0][1]["yaw"]
         body = person_spec.get("body_radius_m", 0.25)
         ax.add_patch(Circle(p0, body, color="tab:red", alpha=0.5, label="person (body radius)"))
-        ax.add_patch(Circle(p0, clearance, fill=False, ls="--", color="tab:red", label=f"safety margin ({clearance:g} m)"))
+        ax.add_patch(
+            Circle(
+                p0, clearance, fill=False, ls="--", color="tab:red", label=f"safety margin ({clearance:g} m)"
+            )
+        )
         ax.arrow(p0[0], p0[1], 0.4 * np.cos(yaw), 0.4 * np.sin(yaw), width=0.02, color="tab:red")
         _cylinder_3d(ax3, p0, body, person_spec.get("height_m", 1.75), "tab:red")
         _cylinder_3d(ax3, p0, clearance, 0.05, "tab:red", alpha=0.15)

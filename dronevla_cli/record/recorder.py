@@ -261,7 +261,9 @@ class McapRecorder:
             }
             channel = CompressedImageChannel(topic, metadata=meta, context=ctx)
         elif kind == _KIND_LABELS:
-            channel = CompressedImageChannel(topic, metadata={"dronevla.encoding": LABELS_ENCODING}, context=ctx)
+            channel = CompressedImageChannel(
+                topic, metadata={"dronevla.encoding": LABELS_ENCODING}, context=ctx
+            )
         else:
             channel = PoseInFrameChannel(topic, context=ctx)
         self._channels[topic] = (kind, channel)

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from dronevla_cli.record import metrics as M
+from dronevla_cli.record import metrics as log_metrics
 from dronevla_cli.record.reader import LogError, MissionLog, read_log
 
 FORMAT_PREFIX = "dronevla-mcap/"
@@ -33,14 +33,18 @@ def open_log(path: str | Path) -> MissionLog:
     if not path.exists():
         raise ReplayError(f"{path}: no such file")
     if path.is_dir():
-        raise ReplayError(f"{path}: is a folder; give a .mcap file (or use `dronevla logs list --dir {path}`)")
+        raise ReplayError(
+            f"{path}: is a folder; give a .mcap file (or use `dronevla logs list --dir {path}`)"
+        )
     try:
         log = read_log(path)
     except LogError as exc:
         raise ReplayError(str(exc)) from None
     fmt = str(log.metadata.get("format", ""))
     if not fmt.startswith(FORMAT_PREFIX):
-        raise ReplayError(f"{path}: an MCAP file, but not a dronevla mission log (no '{FORMAT_PREFIX}N' format tag)")
+        raise ReplayError(
+            f"{path}: an MCAP file, but not a dronevla mission log (no '{FORMAT_PREFIX}N' format tag)"
+        )
     try:
         version = int(fmt[len(FORMAT_PREFIX) :])
     except ValueError:
@@ -57,16 +61,16 @@ def _msgs(log: MissionLog, topic: str) -> list[tuple[float, Any]]:
 
 def metrics_from_log(log: MissionLog) -> dict:
     """The metrics of `dronevla run --json`, recomputed from the log alone."""
-    m = M.MissionMetrics.for_mission(log.metadata.get("mission", {}))
-    truth_by_t = {t: msg for t, msg in _msgs(log, M.TRUTH_PERSON)}
+    m = log_metrics.MissionMetrics.for_mission(log.metadata.get("mission", {}))
+    truth_by_t = {t: msg for t, msg in _msgs(log, log_metrics.TRUTH_PERSON)}
     # Non-tick messages logged at a tick's time were logged before that tick's telemetry.
     timeline: list[tuple[float, int, str, Any]] = []
-    for topic in (M.PATH, M.EVENT, M.TRUTH_TARGET, M.TRUTH_HANDOVER):
+    for topic in (log_metrics.PATH, log_metrics.EVENT, log_metrics.TRUTH_TARGET, log_metrics.TRUTH_HANDOVER):
         timeline += [(t, 0, topic, msg) for t, msg in _msgs(log, topic)]
-    timeline += [(t, 1, M.TELEMETRY, msg) for t, msg in _msgs(log, M.TELEMETRY)]
+    timeline += [(t, 1, log_metrics.TELEMETRY, msg) for t, msg in _msgs(log, log_metrics.TELEMETRY)]
     timeline.sort(key=lambda x: (x[0], x[1]))
     for t, _, topic, msg in timeline:
-        if topic == M.TELEMETRY:
+        if topic == log_metrics.TELEMETRY:
             m.on_tick(msg, truth_by_t.get(t))
         else:
             m.on_message(topic, msg)
@@ -120,7 +124,7 @@ def analyse(log: MissionLog) -> Analysis:
     """Summarise a log: the run's JSON keys (outcome, metrics, ...), a state timeline, faults."""
     meta = log.metadata
     timeline = state_timeline(log)
-    events = [{"t": t, **msg} for t, msg in _msgs(log, M.EVENT)]
+    events = [{"t": t, **msg} for t, msg in _msgs(log, log_metrics.EVENT)]
     faults = [e for e in events if e.get("kind") in FAULT_KINDS]
     recorded = _msgs(log, "/mission/summary")
     summary_rec = recorded[-1][1] if recorded else {}
@@ -130,11 +134,16 @@ def analyse(log: MissionLog) -> Analysis:
     if summary_rec:
         outcome, reason = summary_rec.get("outcome"), summary_rec.get("reason", "")
     elif log.truncated:
-        outcome, reason = "incomplete", f"the log ends at t = {end_t:.1f} s in state {final_state} ({log.error})"
+        outcome, reason = (
+            "incomplete",
+            f"the log ends at t = {end_t:.1f} s in state {final_state} ({log.error})",
+        )
     else:
         outcome, reason = "unknown", "the log has no mission summary"
     target = next((e.get("label") for e in events if e.get("kind") == "target_located"), None)
-    seen = next((e.get("seen") for e in reversed(events) if e.get("kind") in ("survey_done", "target_not_found")), [])
+    seen = next(
+        (e.get("seen") for e in reversed(events) if e.get("kind") in ("survey_done", "target_not_found")), []
+    )
     phase_times: dict[str, float] = {}
     for span in timeline:
         phase = span.state.split("_")[0] if span.state not in ("back_off",) else span.state

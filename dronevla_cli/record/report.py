@@ -16,19 +16,26 @@ def _m(x, unit: str = "m") -> str:
 def print_replay(console: Console, a: Analysis) -> None:
     h, s, m = a.header, a.summary, a.summary["metrics"]
     colour = "green" if s["success"] else "red" if s["outcome"] in ("failed", "incomplete") else "yellow"
-    console.print(f'[bold]"{h["prompt"]}"[/]  seed {h["seed"]}  backend {h["backend"]}  {h["start_time"]}', highlight=False)
+    console.print(
+        f'[bold]"{h["prompt"]}"[/]  seed {h["seed"]}  backend {h["backend"]}  {h["start_time"]}',
+        highlight=False,
+    )
     console.print(f"mission file {h['mission_file']}", highlight=False)
     console.print(f"[bold {colour}]{s['outcome'].upper()}[/] after {h['duration_s']:.1f} s  {s['reason']}".rstrip(),
                   highlight=False)  # fmt: skip
     if a.truncated:
-        console.print(f"[bold red]truncated log[/]: read up to t = {a.end_t:.2f} s; {a.error}", highlight=False)
+        console.print(
+            f"[bold red]truncated log[/]: read up to t = {a.end_t:.2f} s; {a.error}", highlight=False
+        )
 
     tl = Table(title="state timeline", header_style="bold")
     for col, just in (("t enter", "right"), ("state", "left"), ("duration", "right"), ("ended by", "left")):
         tl.add_column(col, justify=just)
     for span in a.timeline:
         dur = "-" if span.duration_s is None else f"{span.duration_s:.2f} s"
-        tl.add_row(f"{span.t_enter:.2f}", span.state, dur, span.ended_by or ("(log ends)" if a.truncated else ""))
+        tl.add_row(
+            f"{span.t_enter:.2f}", span.state, dur, span.ended_by or ("(log ends)" if a.truncated else "")
+        )
     console.print(tl)
 
     if a.faults:
@@ -52,7 +59,9 @@ def print_replay(console: Console, a: Analysis) -> None:
     mt.add_row("tracking error mean", _m(m["tracking_error_mean_m"]), _m(PAPER_TRACKING_M["mean"]))
     mt.add_row("tracking error RMSE", _m(m["tracking_error_rmse_m"]), _m(PAPER_TRACKING_M["rmse"]))
     for leg, st in m["tracking_by_leg"].items():
-        mt.add_row(f"  {leg} (max / mean / RMSE)", f"{_m(st['max'])} / {_m(st['mean'])} / {_m(st['rmse'])}", "")
+        mt.add_row(
+            f"  {leg} (max / mean / RMSE)", f"{_m(st['max'])} / {_m(st['mean'])} / {_m(st['rmse'])}", ""
+        )
     mt.add_row("object localisation error", _m(m["localization_error_m"]), "")
     mt.add_row("min clearance to person (outside handover)", _m(m["min_human_clearance_m"]), ">= 1.000 m")
     mt.add_row("min clearance during handover", _m(m["min_human_clearance_handover_m"]), "")

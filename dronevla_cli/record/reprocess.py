@@ -65,7 +65,9 @@ def _by_t(msgs) -> dict[int, object]:
 
 
 def _intrinsics(info: dict) -> CameraIntrinsics:
-    return CameraIntrinsics(int(info["width"]), int(info["height"]), info["fx"], info["fy"], info["cx"], info["cy"])
+    return CameraIntrinsics(
+        int(info["width"]), int(info["height"]), info["fx"], info["fy"], info["cx"], info["cy"]
+    )
 
 
 def _objects(log: MissionLog) -> tuple[ObjectInfo, ...]:
@@ -150,8 +152,9 @@ def reprocess_policy(log: MissionLog, name: str = "geometric", progress=None) ->
 
     platform = PlatformConfig.model_validate(log.metadata.get("platform", {}))
     mount = platform.camera.mount
-    policy = GeometricGraspPolicy(platform.gripper, camera_mount_transform(mount.offset_m,
-                                                                           math.radians(mount.pitch_down_deg)))
+    policy = GeometricGraspPolicy(
+        platform.gripper, camera_mount_transform(mount.offset_m, math.radians(mount.pitch_down_deg))
+    )
     depth = _by_t(log.messages.get("/camera/depth_grasp", []))
     info = _by_t(log.messages.get("/camera/info", []))
     decisions = log.messages.get("/grasp/decision", [])
@@ -175,7 +178,9 @@ def reprocess_policy(log: MissionLog, name: str = "geometric", progress=None) ->
         if action.command.value == d["command"]:
             report.agreed += 1
         else:
-            report.differences.append(Difference(t_frame, "gripper command", d["command"], action.command.value))
+            report.differences.append(
+                Difference(t_frame, "gripper command", d["command"], action.command.value)
+            )
         if progress is not None:
             progress(k + 1, len(decisions))
     return report

@@ -70,4 +70,6 @@ def _overlay(img: np.ndarray, t: float, state, tel, dets, target) -> None:
     lines = [f"t {t:6.2f} s  {state or ''}", f"gripper {gripper}"]
     cv2.rectangle(img, (0, 0), (img.shape[1], 30), (0, 0, 0), -1)
     for i, text in enumerate(lines):
-        cv2.putText(img, text, (4, 12 + 13 * i), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (255, 255, 255), 1, cv2.LINE_AA)
+        cv2.putText(
+            img, text, (4, 12 + 13 * i), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (255, 255, 255), 1, cv2.LINE_AA
+        )

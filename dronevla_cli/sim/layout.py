@@ -60,7 +60,9 @@ PERSON_HOME_MIN_M = 1.5
 PERSON_PLACE_MIN_M = 1.0
 PERSON_TABLE_EXTRA_M = 0.3
 HANDOVER_TABLE_MIN_M = 0.8
-PRE_HANDOVER_EXTRA_M = 0.5  # the mission's pre-handover point: clearance + plan margin (0.15) + 0.3, and a bit
+PRE_HANDOVER_EXTRA_M = (
+    0.5  # the mission's pre-handover point: clearance + plan margin (0.15) + 0.3, and a bit
+)
 _EDGE_END_MARGIN_M = 0.04  # keep objects off the table's corners
 _EDGE_INNER_CLEARANCE_M = 0.015  # an object's footprint stays this far inside the edge
 _ROW_DEPTH_JITTER_M = 0.05  # how far in front of the band's inner line an object may stand

@@ -291,7 +291,11 @@ class SimVehicle(Vehicle):
                 self._mode = "HOLD"
                 self._hold_here()
             t_lost = self._link_loss[0] if self._link_loss is not None else t
-            if self._mode in ("GUIDED", "HOLD") and t - t_lost >= self.gcs_failsafe_s and self.sim.motors_enabled:
+            if (
+                self._mode in ("GUIDED", "HOLD")
+                and t - t_lost >= self.gcs_failsafe_s
+                and self.sim.motors_enabled
+            ):
                 if self.gcs_failsafe_action == "RTL":
                     self._begin_rtl()
                 else:

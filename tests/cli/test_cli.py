@@ -18,7 +18,9 @@ def test_module_help_runs_in_a_subprocess_without_heavy_imports():
     code = ("import sys, runpy; sys.argv=['dronevla','--help']\n"
             "try:\n    runpy.run_module('dronevla_cli', run_name='__main__')\nexcept SystemExit as e:\n"
             "    assert e.code == 0\nassert 'mujoco' not in sys.modules and 'torch' not in sys.modules\n")  # fmt: skip
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, cwd=PROJECT_ROOT)
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=60, cwd=PROJECT_ROOT
+    )
     assert out.returncode == 0, out.stderr
     assert "run" in out.stdout and "missions" in out.stdout
 
@@ -47,7 +49,9 @@ def test_validate_shipped_missions_ok():
 
 
 def test_show_graph_is_mermaid():
-    r = runner.invoke(app, ["missions", "show", str(PROJECT_ROOT / "missions" / "fetch_and_handover.yaml"), "--graph"])
+    r = runner.invoke(
+        app, ["missions", "show", str(PROJECT_ROOT / "missions" / "fetch_and_handover.yaml"), "--graph"]
+    )
     assert r.exit_code == 0
     assert "stateDiagram-v2" in r.stdout and "handover_present" in r.stdout and "reacquire" in r.stdout
 
@@ -70,7 +74,9 @@ def test_run_usage_errors_exit_2_with_one_clear_message(args, message, tmp_path)
 
 
 def test_run_json_unknown_object_exits_1_with_only_json_on_stdout(tmp_path):
-    r = runner.invoke(app, ["run", "bring me the unicorn", "--seed", "2", "--json", "--log-dir", str(tmp_path)])
+    r = runner.invoke(
+        app, ["run", "bring me the unicorn", "--seed", "2", "--json", "--log-dir", str(tmp_path)]
+    )
     assert r.exit_code == 1
     data = json.loads(r.stdout)  # exactly one JSON object, nothing else
     assert data["outcome"] == "not_found" and data["success"] is False

@@ -3,14 +3,11 @@
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import pytest
-import yaml
 from typer.testing import CliRunner
 
 from dronevla_cli.cli import app
-from dronevla_cli.config import PROJECT_ROOT
 from dronevla_cli.eval.batch import run_trials, summarise
 from dronevla_cli.eval.faults import FAULTS, FaultError, build_fault, faults_for_trial, parse_faults
 from dronevla_cli.mission.launch import launch
@@ -19,17 +16,10 @@ from dronevla_cli.record.reader import read_log
 pytestmark = pytest.mark.timeout(300)
 
 
-@pytest.fixture(scope="module")
-def quick(tmp_path_factory) -> Path:
-    data = yaml.safe_load((PROJECT_ROOT / "missions" / "fetch_and_handover.yaml").read_text())
-    data["survey_views"] = 1
-    path = tmp_path_factory.mktemp("m") / "quick.yaml"
-    path.write_text(yaml.safe_dump(data))
-    return path
-
-
-def _fly(tmp_path, quick, fault, seed=3):
-    r = launch("bring me the red cup", seed=seed, log_dir=tmp_path, mission_path=quick, faults=[fault])
+def _fly(tmp_path, quick_mission, fault, seed=3):
+    r = launch(
+        "bring me the red cup", seed=seed, log_dir=tmp_path, mission_path=quick_mission, faults=[fault]
+    )
     log = read_log(r.log)
     states = [m["to"] for _, m in log.json("/mission/state")]
     events = [m for _, m in log.json("/mission/event")]
@@ -40,43 +30,43 @@ def _fly(tmp_path, quick, fault, seed=3):
     return r, states, events
 
 
-def test_detection_dropout_reacquires_then_resumes(tmp_path, quick):
-    r, states, _ = _fly(tmp_path, quick, "detection_dropout")
+def test_detection_dropout_reacquires_then_resumes(tmp_path, quick_mission):
+    r, states, _ = _fly(tmp_path, quick_mission, "detection_dropout")
     i = states.index("reacquire")
     assert states[i + 1] in ("approach_align", "survey_move") and r.success
 
 
-def test_false_positive_keeps_the_right_target(tmp_path, quick):
-    r, _, events = _fly(tmp_path, quick, "false_positive")
+def test_false_positive_keeps_the_right_target(tmp_path, quick_mission):
+    r, _, events = _fly(tmp_path, quick_mission, "false_positive")
     assert r.success and r.target == "red_cup"
     assert any(e["kind"] == "target_located" and e["label"] == "red_cup" for e in events)
 
 
-def test_depth_holes_still_deliver(tmp_path, quick):
-    r, _, _ = _fly(tmp_path, quick, "depth_holes")
+def test_depth_holes_still_deliver(tmp_path, quick_mission):
+    r, _, _ = _fly(tmp_path, quick_mission, "depth_holes")
     assert r.success and r.metrics["localization_error_m"] < 0.05
 
 
-def test_frame_drops_still_deliver(tmp_path, quick):
-    r, _, _ = _fly(tmp_path, quick, "frame_drops")
+def test_frame_drops_still_deliver(tmp_path, quick_mission):
+    r, _, _ = _fly(tmp_path, quick_mission, "frame_drops")
     assert r.success
 
 
-def test_short_link_loss_holds_then_resumes(tmp_path, quick):
-    r, states, _ = _fly(tmp_path, quick, "link_loss")
+def test_short_link_loss_holds_then_resumes(tmp_path, quick_mission):
+    r, states, _ = _fly(tmp_path, quick_mission, "link_loss")
     i = states.index("hold")
     assert states[i + 1] in ("approach_transit", "deliver_transit") and "failsafe" not in states and r.success
 
 
-def test_long_link_loss_fails_safe_and_ends_aborted(tmp_path, quick):
-    r, states, events = _fly(tmp_path, quick, "link_loss_long")
+def test_long_link_loss_fails_safe_and_ends_aborted(tmp_path, quick_mission):
+    r, states, events = _fly(tmp_path, quick_mission, "link_loss_long")
     assert "hold" in states and "failsafe" in states
     assert r.outcome == "aborted" and r.final_state == "aborted"
     assert r.metrics["collisions"] == 0
 
 
-def test_gripper_slip_is_detected_and_the_mission_aborts_safely(tmp_path, quick):
-    r, states, events = _fly(tmp_path, quick, "gripper_slip")
+def test_gripper_slip_is_detected_and_the_mission_aborts_safely(tmp_path, quick_mission):
+    r, states, events = _fly(tmp_path, quick_mission, "gripper_slip")
     guard = [e for e in events if e["kind"] == "guard" and e["event"] == "object_dropped"]
     assert guard and guard[0]["gripper_gap_m"] < 0.008
     i = states.index("deliver_transit")
@@ -84,17 +74,19 @@ def test_gripper_slip_is_detected_and_the_mission_aborts_safely(tmp_path, quick)
     assert r.outcome == "aborted" and "slipped" in r.reason
 
 
-def test_wind_gust_is_rejected(tmp_path, quick):
-    r, _, _ = _fly(tmp_path, quick, "wind_gust")
+def test_wind_gust_is_rejected(tmp_path, quick_mission):
+    r, _, _ = _fly(tmp_path, quick_mission, "wind_gust")
     assert r.success and r.metrics["tracking_error_max_m"] < 0.3
 
 
 @pytest.mark.parametrize("seed", [3, 4])
-def test_person_moves_and_the_path_is_replanned_with_clearance_kept(tmp_path, quick, seed):
-    r, _, events = _fly(tmp_path, quick, "person_moves", seed=seed)
+def test_person_moves_and_the_path_is_replanned_with_clearance_kept(tmp_path, quick_mission, seed):
+    r, _, events = _fly(tmp_path, quick_mission, "person_moves", seed=seed)
     log = read_log(r.log)
     start = next(t for t, m in log.json("/mission/event") if m["kind"] == "fault" and m["phase"] == "start")
-    moved_to = next(m["to_xy"] for _, m in log.json("/mission/event") if m["kind"] == "fault" and "to_xy" in m)
+    moved_to = next(
+        m["to_xy"] for _, m in log.json("/mission/event") if m["kind"] == "fault" and "to_xy" in m
+    )
     # A path planned after the walk began: a replan of the leg in flight, or the next leg planned afresh.
     later = [m["leg"] for t, m in log.json("/planning/path") if t > start]
     assert "object_to_person" in later
@@ -105,11 +97,11 @@ def test_person_moves_and_the_path_is_replanned_with_clearance_kept(tmp_path, qu
     assert r.metrics["handover_error_m"] < 0.1
 
 
-def test_fast_battery_drain_returns_home_and_lands(tmp_path, quick):
+def test_fast_battery_drain_returns_home_and_lands(tmp_path, quick_mission):
     # Seed 6 draws a drain factor high enough to reach the reserve during the mission.
     fault = build_fault("battery_drain", 6)
     assert fault.params["factor"] > 4.0
-    r, states, events = _fly(tmp_path, quick, "battery_drain", seed=6)
+    r, states, events = _fly(tmp_path, quick_mission, "battery_drain", seed=6)
     guard = [e for e in events if e["kind"] == "guard" and e["event"] == "battery_low"]
     assert guard and states[states.index("return_transit") - 1] != "handover_retreat" or r.success
     assert r.final_state in ("done", "aborted") and not r.invariant_violations
@@ -124,27 +116,64 @@ def test_fault_names_and_the_all_profile():
     assert drawn == [faults_for_trial("all", s) for s in range(200)]  # seeded
     assert {f for d in drawn for f in d} == set(FAULTS)
     assert build_fault("link_loss", 4).duration_s == build_fault("link_loss", 4).duration_s
-    assert 0.3 <= build_fault("link_loss", 4).duration_s <= 2.0 < 8.0 <= build_fault("link_loss_long", 4).duration_s
+    assert (
+        0.3
+        <= build_fault("link_loss", 4).duration_s
+        <= 2.0
+        < 8.0
+        <= build_fault("link_loss_long", 4).duration_s
+    )
 
 
-def test_eval_results_do_not_depend_on_the_worker_count(tmp_path, quick):
-    one = run_trials(2, 10, ["wind_gust"], mission=str(quick), workers=1, keep_logs=tmp_path / "a")
-    two = run_trials(2, 10, ["wind_gust"], mission=str(quick), workers=2, keep_logs=tmp_path / "b")
+def test_eval_results_do_not_depend_on_the_worker_count(tmp_path, quick_mission):
+    one = run_trials(2, 10, ["wind_gust"], mission=str(quick_mission), workers=1, keep_logs=tmp_path / "a")
+    two = run_trials(2, 10, ["wind_gust"], mission=str(quick_mission), workers=2, keep_logs=tmp_path / "b")
     strip = [{k: v for k, v in t.items() if k not in ("wall_time_s", "realtime_factor", "log")} for t in one]
-    assert strip == [{k: v for k, v in t.items() if k not in ("wall_time_s", "realtime_factor", "log")} for t in two]
-    s = summarise(one, "bring me the red cup", str(quick))
+    assert strip == [
+        {k: v for k, v in t.items() if k not in ("wall_time_s", "realtime_factor", "log")} for t in two
+    ]
+    s = summarise(one, "bring me the red cup", str(quick_mission))
     assert s["trials"] == 2 and s["per_fault"]["wind_gust"]["injected"] == 2 and s["unsafe"] == 0
 
 
-def test_eval_cli_json_and_usage_errors(tmp_path, quick):
+def test_eval_cli_json_and_usage_errors(tmp_path, quick_mission):
     runner = CliRunner()
-    r = runner.invoke(app, ["eval", "--trials", "1", "--seed", "3", "--mission", str(quick), "--json",
-                            "--report", str(tmp_path / "r.md"), "--keep-logs", str(tmp_path / "logs")])
+    r = runner.invoke(
+        app,
+        [
+            "eval",
+            "--trials",
+            "1",
+            "--seed",
+            "3",
+            "--mission",
+            str(quick_mission),
+            "--json",
+            "--report",
+            str(tmp_path / "r.md"),
+            "--keep-logs",
+            str(tmp_path / "logs"),
+        ],
+    )
     assert r.exit_code == 0, r.output
     s = json.loads(r.stdout)
-    for key in ("trials", "delivered", "success_rate", "aborted_safely", "unsafe", "invariant_violations",
-                "per_fault", "tracking_error_max_m", "tracking_error_mean_m", "tracking_error_rmse_m",
-                "min_human_clearance_m", "mission_time_p50_s", "mission_time_p95_s", "realtime_factor", "failures"):
+    for key in (
+        "trials",
+        "delivered",
+        "success_rate",
+        "aborted_safely",
+        "unsafe",
+        "invariant_violations",
+        "per_fault",
+        "tracking_error_max_m",
+        "tracking_error_mean_m",
+        "tracking_error_rmse_m",
+        "min_human_clearance_m",
+        "mission_time_p50_s",
+        "mission_time_p95_s",
+        "realtime_factor",
+        "failures",
+    ):
         assert key in s
     assert "| trials | 1 |" in (tmp_path / "r.md").read_text()
     assert runner.invoke(app, ["eval", "--faults", "gremlins"]).exit_code == 2

@@ -6,27 +6,13 @@ MCAP log); a hook changes the world or a component at a chosen moment, as a faul
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
-import yaml
 
-from dronevla_cli.config import PROJECT_ROOT
 from dronevla_cli.mission.launch import launch
 from dronevla_cli.record.reader import read_log
 
 pytestmark = pytest.mark.timeout(240)
-
-
-@pytest.fixture(scope="module")
-def quick_mission(tmp_path_factory) -> Path:
-    """The default mission with a single survey view: the same logic, 15 s less to simulate."""
-    data = yaml.safe_load((PROJECT_ROOT / "missions" / "fetch_and_handover.yaml").read_text())
-    data["survey_views"] = 1
-    path = tmp_path_factory.mktemp("missions") / "quick.yaml"
-    path.write_text(yaml.safe_dump(data))
-    return path
 
 
 def _states(log_path: str) -> list[str]:
@@ -137,7 +123,7 @@ def test_lost_target_for_good_resurveys_then_aborts_safely(tmp_path, quick_missi
     r = launch("bring me the red cup", seed=0, log_dir=tmp_path, mission_path=quick_mission,
                hooks=[OnceInState("approach_align", lose_forever, delay_s=0.3)])  # fmt: skip
     states = _states(r.log)
-    assert states.count("reacquire") >= 1 and "survey_scan" in states[states.index("reacquire"):]
+    assert states.count("reacquire") >= 1 and "survey_scan" in states[states.index("reacquire") :]
     assert r.outcome in ("aborted", "not_found") and r.final_state == "aborted"
     assert states[-2:] == ["land", "aborted"] and r.metrics["grasp_attempts"] == 0
 
@@ -187,8 +173,13 @@ def test_person_stepping_closer_makes_the_drone_back_off(tmp_path, quick_mission
 
 
 def test_low_battery_returns_and_lands(tmp_path, quick_mission):
-    r = launch("bring me the red cup", seed=0, log_dir=tmp_path, mission_path=quick_mission,
-               hooks=[OnceInState("approach_transit", lambda rn: rn.backend.sim.set_battery_frac(0.2), 1.0)])
+    r = launch(
+        "bring me the red cup",
+        seed=0,
+        log_dir=tmp_path,
+        mission_path=quick_mission,
+        hooks=[OnceInState("approach_transit", lambda rn: rn.backend.sim.set_battery_frac(0.2), 1.0)],
+    )
     states = _states(r.log)
     i = states.index("approach_transit")
     assert states[i + 1 : i + 2] == ["return_transit"]
@@ -213,8 +204,13 @@ def test_ctrl_c_aborts_to_return_and_a_second_lands_now(tmp_path, quick_mission)
     def press(runner):
         runner.interrupts.count += 1
 
-    r = launch("bring me the red cup", seed=0, log_dir=tmp_path, mission_path=quick_mission,
-               hooks=[OnceInState("approach_transit", press, 1.0), OnceInState("return_transit", press, 1.0)])
+    r = launch(
+        "bring me the red cup",
+        seed=0,
+        log_dir=tmp_path,
+        mission_path=quick_mission,
+        hooks=[OnceInState("approach_transit", press, 1.0), OnceInState("return_transit", press, 1.0)],
+    )
     states = _states(r.log)
     i = states.index("approach_transit")
     assert states[i + 1] == "return_transit"

@@ -48,7 +48,7 @@ def assert_valid_path(occ: np.ndarray, path, start, goal):
     assert path[0] == tuple(start) and path[-1] == tuple(goal)
     for c in path:
         assert not occ[c], f"path cell {c} is occupied"
-    for (ax, ay), (bx, by) in zip(path[:-1], path[1:]):
+    for (ax, ay), (bx, by) in zip(path[:-1], path[1:], strict=False):
         dx, dy = bx - ax, by - ay
         assert max(abs(dx), abs(dy)) == 1, "consecutive cells must be 8-neighbours"
         if dx and dy:  # no corner cutting
@@ -89,7 +89,7 @@ def test_matches_dijkstra_on_room_with_obstacles():
     assert path_cost(path) == pytest.approx(dijkstra_cost(grid.occ, start, goal), abs=1e-9)
     # Every segment between consecutive cell centres passes only through free cells.
     pts = grid.cells_to_world(path)
-    assert all(grid.segment_is_free(p, q) for p, q in zip(pts[:-1], pts[1:]))
+    assert all(grid.segment_is_free(p, q) for p, q in zip(pts[:-1], pts[1:], strict=False))
 
 
 def test_unit_and_diagonal_costs():

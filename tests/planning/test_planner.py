@@ -19,7 +19,7 @@ PERSON = ((1.5, 1.0), 0.75)  # centre, body radius + safety margin
 def dense_points(polyline_xy: np.ndarray, step_m: float) -> np.ndarray:
     """Points every <= step_m along a polyline (independent of the grid's own traversal)."""
     out = [polyline_xy[:1]]
-    for p, q in zip(polyline_xy[:-1], polyline_xy[1:]):
+    for p, q in zip(polyline_xy[:-1], polyline_xy[1:], strict=False):
         n = max(2, int(math.ceil(np.linalg.norm(q - p) / step_m)) + 1)
         out.append(p + np.linspace(0.0, 1.0, n)[:, None] * (q - p))
     return np.vstack(out)
@@ -96,7 +96,7 @@ def test_smoothing_never_cuts_through_obstacles():
         np.testing.assert_allclose(smooth[0], pts[0])
         np.testing.assert_allclose(smooth[-1], pts[-1])
         assert len(smooth) <= len(pts)
-        for p, q in zip(smooth[:-1], smooth[1:]):
+        for p, q in zip(smooth[:-1], smooth[1:], strict=False):
             assert sampled_cells_free(grid, np.array([p, q])), (k, p, q)
         checked += 1
     assert checked >= 30

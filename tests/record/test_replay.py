@@ -7,13 +7,10 @@ import math
 from pathlib import Path
 
 import cv2
-import numpy as np
 import pytest
-import yaml
 from typer.testing import CliRunner
 
 from dronevla_cli.cli import app
-from dronevla_cli.config import PROJECT_ROOT
 from dronevla_cli.record import recorder as recorder_module
 from dronevla_cli.record.catalog import list_logs
 from dronevla_cli.record.recorder import McapRecorder
@@ -69,14 +66,10 @@ def test_metrics_on_a_synthetic_log_have_the_known_answers(tmp_path):
 
 
 @pytest.fixture(scope="module")
-def mission_run(tmp_path_factory):
+def mission_run(tmp_path_factory, quick_mission):
     """One real dry-run (single survey view to keep it short) and its `run --json` output."""
     tmp = tmp_path_factory.mktemp("replay")
-    data = yaml.safe_load((PROJECT_ROOT / "missions" / "fetch_and_handover.yaml").read_text())
-    data["survey_views"] = 1
-    mission = tmp / "quick.yaml"
-    mission.write_text(yaml.safe_dump(data))
-    r = runner.invoke(app, ["run", "bring me the red cup", "--seed", "0", "--json", "--mission", str(mission),
+    r = runner.invoke(app, ["run", "bring me the red cup", "--seed", "0", "--json", "--mission", str(quick_mission),
                             "--log-dir", str(tmp / "logs")])  # fmt: skip
     assert r.exit_code == 0, r.output
     return json.loads(r.stdout)

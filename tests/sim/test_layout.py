@@ -73,7 +73,9 @@ def test_rules_hold(world, seed):
             if a.edge == b.edge != "middle":
                 # Room beside a grasped object for the open fingers: its neighbours' footprints stay
                 # at least the layout's gap away.
-                assert gap >= specs[a.name].footprint_radius_m + specs[b.name].footprint_radius_m + 0.085 - 1e-9
+                assert (
+                    gap >= specs[a.name].footprint_radius_m + specs[b.name].footprint_radius_m + 0.085 - 1e-9
+                )
 
     px, py = layout.person_xy
     r = math.dist(layout.person_xy, table.center_m)

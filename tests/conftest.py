@@ -1,0 +1,18 @@
+"""Shared fixtures."""
+
+from pathlib import Path
+
+import pytest
+import yaml
+
+from dronevla_cli.config import PROJECT_ROOT
+
+
+@pytest.fixture(scope="session")
+def quick_mission(tmp_path_factory) -> Path:
+    """The default mission with a single survey view: the same logic, about 15 s less to simulate."""
+    data = yaml.safe_load((PROJECT_ROOT / "missions" / "fetch_and_handover.yaml").read_text())
+    data["survey_views"] = 1
+    path = tmp_path_factory.mktemp("missions") / "quick.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
