@@ -187,7 +187,7 @@ class TableSpec(Strict):
 class PersonSpec(Strict):
     height_m: Annotated[float, Field(ge=1.4, le=2.1)] = 1.75
     body_radius_m: PositiveFloat = 0.25
-    distance_from_table_m: PositiveFloat = 2.0
+    distance_from_table_m: PositiveFloat = 2.0  # from the table's edge
     distance_jitter_m: NonNegFloat = 0.2
     yaw_deg: float | None = None  # None: a random heading from the seed
     reach_m: PositiveFloat = 0.65  # shoulder to fingertips

@@ -42,14 +42,15 @@ class TableGeometry:
         return cls(cx - sx / 2, cx + sx / 2, cy - sy / 2, cy + sy / 2, world.table.height_m)
 
     def nearest_edges(self, p_xy: np.ndarray) -> list[tuple[float, np.ndarray]]:
-        """(distance inside from the edge, outward normal) of each edge, nearest first."""
+        """(distance inside from the edge, outward normal) of the two long edges, nearest first.
+
+        Objects are fetched across a long edge only: across a short one, near a corner, the drone
+        would hover alongside the row of objects on the long edge and brush them with its rotors."""
         x, y = float(p_xy[0]), float(p_xy[1])
-        edges = [
-            (x - self.x_min, np.array([-1.0, 0.0])),
-            (self.x_max - x, np.array([1.0, 0.0])),
-            (y - self.y_min, np.array([0.0, -1.0])),
-            (self.y_max - y, np.array([0.0, 1.0])),
-        ]
+        if self.x_max - self.x_min >= self.y_max - self.y_min:
+            edges = [(y - self.y_min, np.array([0.0, -1.0])), (self.y_max - y, np.array([0.0, 1.0]))]
+        else:
+            edges = [(x - self.x_min, np.array([-1.0, 0.0])), (self.x_max - x, np.array([1.0, 0.0]))]
         return sorted(edges, key=lambda e: e[0])
 
 

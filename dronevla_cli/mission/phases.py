@@ -119,18 +119,8 @@ class Phases:
         if p_obj is None or ctx.table is None:
             return None
         if ctx.approach_normal is None:
-            # Approach across the nearest table edge whose grasp pose keeps clear of the person.
-            edges = ctx.table.nearest_edges(p_obj[:2])
-            chosen = edges[0][1]
-            for _, normal in edges[:2]:
-                p_pre = p_obj[:2] + normal * (ctx.platform.gripper.offset_m[0] + GRASP_STANDOFF_M)
-                if (
-                    ctx.person_distance(p_pre)
-                    > ctx.mission.safety.clearance_m + ctx.mission.safety.plan_margin_m
-                ):
-                    chosen = normal
-                    break
-            ctx.approach_normal = chosen
+            # Across the nearer long edge: the other one is out of the gripper's reach.
+            ctx.approach_normal = ctx.table.nearest_edges(p_obj[:2])[0][1]
         n = ctx.approach_normal
         g = ctx.platform.gripper.offset_m
         p_grasp = np.array([p_obj[0] + n[0] * g[0], p_obj[1] + n[1] * g[0], p_obj[2] - g[2]])

@@ -34,8 +34,9 @@ Home
 - The drone starts on the floor at `world.home_m`, facing the table centre (`home_yaw_rad`).
 
 Person
-- The person's axis stands `person.distance_from_table_m` +- `distance_jitter_m` (uniform) from the
-  table centre at a uniformly random bearing, inside the room shrunk by 0.6 m, at least 1.5 m from home,
+- The person's axis stands `person.distance_from_table_m` +- `distance_jitter_m` from the table's
+  edge (the paper: "a designated handover location approximately 2 m from the table"), drawn
+  uniformly over the room where that holds, inside the room shrunk by 0.6 m, at least 1.5 m from home,
   at least `body_radius_m` + 0.3 m from the table and at least 1.0 m from every named place.
 - The heading (`person_yaw_rad`, the direction the person faces: their front is (cos, sin) of it) is
   `person.yaw_deg` when given, else uniform. A heading is rejected when the handover point
@@ -55,7 +56,7 @@ import numpy as np
 
 from dronevla_cli.config import ObjectSpec, WorldSpec
 
-PERSON_ROOM_MARGIN_M = 0.6
+PERSON_ROOM_MARGIN_M = 0.45  # a person may stand this close to a wall
 PERSON_HOME_MIN_M = 1.5
 PERSON_PLACE_MIN_M = 1.0
 PERSON_TABLE_EXTRA_M = 0.3
@@ -66,7 +67,7 @@ PRE_HANDOVER_EXTRA_M = (
 _EDGE_END_MARGIN_M = 0.04  # keep objects off the table's corners
 _EDGE_INNER_CLEARANCE_M = 0.015  # an object's footprint stays this far inside the edge
 _ROW_DEPTH_JITTER_M = 0.05  # how far in front of the band's inner line an object may stand
-_POSITION_TRIES = 200
+_POSITION_TRIES = 4000
 _HEADING_TRIES = 64
 
 
@@ -261,13 +262,13 @@ def _place_person(
     person = world.person
     table = world.table
     distances = (handover_distance_m, clearance_m + PRE_HANDOVER_EXTRA_M)
+    half = np.array(world.room.size_m) / 2 - PERSON_ROOM_MARGIN_M
+    lo = person.distance_from_table_m - person.distance_jitter_m
+    hi = person.distance_from_table_m + person.distance_jitter_m
     for _ in range(_POSITION_TRIES):
-        bearing = float(rng.uniform(-math.pi, math.pi))
-        r = person.distance_from_table_m + float(
-            rng.uniform(-person.distance_jitter_m, person.distance_jitter_m)
-        )
-        xy = (table.center_m[0] + r * math.cos(bearing), table.center_m[1] + r * math.sin(bearing))
-        if not _inside_room(xy, world.room.size_m, PERSON_ROOM_MARGIN_M):
+        # Uniform over the room, kept when it is the right distance from the table's edge.
+        xy = (float(rng.uniform(-half[0], half[0])), float(rng.uniform(-half[1], half[1])))
+        if not lo <= distance_to_rectangle(xy, table.center_m, table.size_m) <= hi:
             continue
         if math.dist(xy, world.home_m) < PERSON_HOME_MIN_M:
             continue

@@ -78,7 +78,7 @@ def test_rules_hold(world, seed):
                 )
 
     px, py = layout.person_xy
-    r = math.dist(layout.person_xy, table.center_m)
+    r = distance_to_rectangle(layout.person_xy, table.center_m, table.size_m)
     person = world.person
     assert abs(r - person.distance_from_table_m) <= person.distance_jitter_m + 1e-9
     assert abs(px) <= 0.5 * world.room.size_m[0] - PERSON_ROOM_MARGIN_M
