@@ -224,7 +224,7 @@ class PersonMoves(Fault):
         rng = _rng(self.seed, self.name + "/walk")
         p0 = np.asarray(sim.person_position(), dtype=float)
         drone = runner.ctx.p[:2]
-        half = np.array(sim.world.room.size_m) / 2 - 0.8
+        half = np.array(sim.world.room.size_m) / 2 - 0.6
         table = runner.ctx.table
         best = None
         for _ in range(400):
@@ -239,29 +239,42 @@ class PersonMoves(Fault):
                 and table.y_min - margin < p1[1] < table.y_max + margin
             ):
                 continue
-            # Where the person now stands must still leave room in front for the handover and its approach.
-            facing = np.array([math.cos(sim.person_yaw()), math.sin(sim.person_yaw())])
-            fence = np.array(sim.world.room.size_m) / 2 - 0.45
+            # Where the person now stands must still leave room in front for the handover and its
+            # approach: they may turn as they walk (their own heading first).
+            # Never walk up to the drone (a person stepping at the drone is the back-off guard's test).
+            samples = [p0 + (p1 - p0) * s for s in np.linspace(0, 1, 12)]
+            if min(float(np.linalg.norm(q - drone)) for q in samples) < 1.8:
+                continue
+            yaw = self._heading_with_room(sim, table, p1, rng)
+            if yaw is None:
+                continue
+            best = (p1, yaw)
+            break
+        self.yaw1 = best[1] if best is not None else None
+        self.p0, self.p1 = p0, (best[0] if best is not None else p0)
+        self.duration_s = float(np.linalg.norm(self.p1 - self.p0)) / 0.5
+        self.t_end = runner.ctx.t + self.duration_s
+        self.params["to_xy"] = self.p1.round(3).tolist()
+
+    @staticmethod
+    def _heading_with_room(sim, table, p1: np.ndarray, rng: np.random.Generator) -> float | None:
+        fence = np.array(sim.world.room.size_m) / 2 - 0.45
+        yaws = [sim.person_yaw(), *rng.uniform(-math.pi, math.pi, 16).tolist()]
+        for yaw in yaws:
+            facing = np.array([math.cos(yaw), math.sin(yaw)])
             fronts = [p1 + facing * d for d in (0.7, 1.55)]
             if any(np.any(np.abs(f) > fence) for f in fronts):
                 continue
             if any(table.x_min - 0.8 < f[0] < table.x_max + 0.8 and table.y_min - 0.8 < f[1] < table.y_max + 0.8
                    for f in fronts):  # fmt: skip
                 continue
-            # Never walk up to the drone (a person stepping at the drone is the back-off guard's test).
-            samples = [p0 + (p1 - p0) * s for s in np.linspace(0, 1, 12)]
-            if min(float(np.linalg.norm(q - drone)) for q in samples) < 1.8:
-                continue
-            best = p1
-            break
-        self.p0, self.p1 = p0, (best if best is not None else p0)
-        self.duration_s = float(np.linalg.norm(self.p1 - self.p0)) / 0.5
-        self.t_end = runner.ctx.t + self.duration_s
-        self.params["to_xy"] = self.p1.round(3).tolist()
+            return float(yaw)
+        return None
 
     def tick(self, runner) -> None:
         s = 1.0 if self.duration_s <= 0 else min(1.0, (runner.ctx.t - self.t_start) / self.duration_s)
-        runner.backend.sim.move_person(self.p0 + (self.p1 - self.p0) * s)
+        yaw = self.yaw1 if s >= 1.0 else None  # turns to face the new way as they arrive
+        runner.backend.sim.move_person(self.p0 + (self.p1 - self.p0) * s, yaw)
 
 
 class BatteryDrain(Fault):

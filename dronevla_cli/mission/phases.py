@@ -94,9 +94,12 @@ class Phases:
         if follower is not None and ctx.wm.person is not None:
             at_plan = ctx.scratch.get("person_at_plan")
             moved = at_plan is None or float(np.linalg.norm(ctx.wm.person.p_xy - at_plan)) > 0.3
-        if follower is None or moved:
-            if moved:
-                ctx.log_event("replan", leg=leg, reason="the person moved")
+        # The goal itself can move (the person turned, so the point in front of them did).
+        goal_moved = follower is not None and float(np.linalg.norm(ctx.scratch["goal_at_plan"] - goal_xy)) > 0.3
+        if follower is None or moved or goal_moved:
+            if moved or goal_moved:
+                ctx.log_event("replan", leg=leg, reason="the person moved" if moved else "the goal moved")
+            ctx.scratch["goal_at_plan"] = np.asarray(goal_xy, dtype=float).copy()
             follower = self.plan_leg(leg, goal_xy, final_yaw)
             if follower is None:
                 return "abort"
@@ -405,6 +408,11 @@ class Phases:
         if along is None:
             ctx.hold_here(yaw)
             return None
+        # Whatever the image says, never creep past the grasp pose the map and the fused estimate give.
+        past = float(np.dot(ctx.p - p_grasp, forward))
+        if past > 0.04:
+            ctx.log_event("grasp_overshoot", past_grasp_pose_m=round(past, 3))
+            return "grasp_missed"
         v_fwd = forward * float(np.clip(0.8 * along, -0.05, 0.5 * ctx.mission.speeds.approach_m_s))
         v_align = self._corridor(ctx.scratch["v_align"], ctx.p - p_grasp, forward)
         ctx.velocity_cmd = (v_fwd + v_align, 0.0)

@@ -462,6 +462,8 @@ class MissionRunner:
                         fired = self.fire(guard[0], "guard", **guard[1])
                 if not fired:
                     event = timeout_event(ctx, state)
+                    if event is not None and event not in self.triggers(state):
+                        event = "abort"  # a timeout must always end the state
                     if event is not None:
                         limit = self.mission.timeouts_s.for_state(state)
                         self.log_event("timeout", timeout_s=limit, fires=event)

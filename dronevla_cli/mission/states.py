@@ -92,7 +92,7 @@ def build_machine_spec(mission: MissionSpec) -> MachineSpec:
         t.append({"trigger": "reacquired", "source": "reacquire", "dest": "approach_align"})
     if "grasp" in mission.phases:
         t.append(
-            {"trigger": "grasp_missed", "source": ["grasp_close", "grasp_verify"], "dest": "grasp_back_off"}
+            {"trigger": "grasp_missed", "source": ["grasp_servo", "grasp_close", "grasp_verify"], "dest": "grasp_back_off"}
         )
         t.append({"trigger": "retry", "source": "grasp_back_off", "dest": "approach_align"})
         t.append({"trigger": "give_up", "source": "grasp_back_off", "dest": ret, "before": "mark_aborted"})

@@ -68,6 +68,8 @@ _EDGE_END_MARGIN_M = 0.04  # keep objects off the table's corners
 _EDGE_INNER_CLEARANCE_M = 0.015  # an object's footprint stays this far inside the edge
 _ROW_DEPTH_JITTER_M = 0.05  # how far in front of the band's inner line an object may stand
 _POSITION_TRIES = 4000
+_TALL_M = 0.15  # objects this tall reach the rotors' height when a neighbour is grasped
+_TALL_PAD_M = 0.06
 _HEADING_TRIES = 64
 
 
@@ -152,7 +154,9 @@ def _place_objects(
     specs = world.objects
     edges = _edges(world)
     usable = [length - 2.0 * _EDGE_END_MARGIN_M for (_, _, _, _, length) in edges]
-    width = [2.0 * s.footprint_radius_m for s in specs]
+    # A tall object is given extra room on both sides: the rotors pass over short neighbours of the
+    # object being grasped, but would strike a tall one standing close.
+    width = [2.0 * s.footprint_radius_m + (2 * _TALL_PAD_M if s.height_m >= _TALL_M else 0.0) for s in specs]
 
     rows: list[list[int]] = [[], []]
     used = [0.0, 0.0]
