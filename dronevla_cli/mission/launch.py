@@ -105,7 +105,7 @@ def launch(
             from dronevla_cli.ui import LivePanel
 
             panel = LivePanel(console, prompt, seed)
-        runner = MissionRunner(platform, world, mission, task, seed, sim_backend, recorder, metadata,
+        runner = MissionRunner(platform, world, mission, task, seed, sim_backend, recorder,
                                on_status=panel.update if panel else None, hooks=hooks)  # fmt: skip
         if panel:
             with panel:

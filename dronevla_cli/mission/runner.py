@@ -173,7 +173,6 @@ class MissionRunner:
         seed: int,
         backend: SimBackend,
         recorder: Any,
-        metadata: dict | None = None,
         on_status: Callable[[dict], None] | None = None,
         hooks: list[Callable[[MissionRunner], None]] | None = None,
     ):
@@ -211,7 +210,6 @@ class MissionRunner:
         self._next_truth_t = 0.0
         self._ignored: set[tuple[str, str]] = set()
         self._collisions_seen = 0
-        self._state = self.model.state
         self._triggers: dict[str, set[str]] = {}
         self._truth_target_logged = False
         self._truth_handover_logged = False
@@ -263,7 +261,6 @@ class MissionRunner:
         ctx = self.ctx
         ctx.state_t0 = ctx.t
         ctx.scratch = {}
-        self._state = state
         enter = getattr(self.phases, f"enter_{state}", None)
         if enter is not None:
             self._call_phase(enter, state)

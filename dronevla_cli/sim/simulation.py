@@ -275,7 +275,7 @@ class Simulation:
         self._motors_enabled = False
         self._battery_frac = float(platform.vehicle.battery.initial_frac)
         self.battery_drain_factor = 1.0  # fault injection: a pack that drains faster than expected
-        self._drone_body = model_drone_body = self.model.body("drone").id  # noqa: F841
+        self._drone_body = self.model.body("drone").id
         self._hover_thrust_n = platform.vehicle.mass_kg * GRAVITY_M_S2
         self._thrust_sum = 0.0
 
