@@ -106,8 +106,10 @@ class Phases:
             ctx.scratch["follower"] = follower
         ctx.setpoint = follower.setpoint(ctx.t)
         if follower.finished(ctx.t):
+            # Settle on the pose the plan ends in: the goal's yaw keeps drifting with the person's
+            # estimated facing, and chasing it here would never settle (the alignment phase does).
             end = follower.path.waypoints[-1]
-            if _settled(ctx, end, final_yaw, tol_m=0.08):
+            if _settled(ctx, end, follower.final_yaw, tol_m=0.08):
                 ctx.active_leg = None
                 return "next"
         return None

@@ -79,15 +79,9 @@ def test_wind_gust_is_rejected(tmp_path, quick_mission):
     assert r.success and r.metrics["tracking_error_max_m"] < 0.3
 
 
-@pytest.mark.parametrize(
-    "seed",
-    [
-        pytest.param(3, marks=pytest.mark.xfail(strict=True, reason=(
-            "known bug: after the person walks 2 m west the replanned delivery leg ends short of the "
-            "pre-handover point and deliver_transit times out (the mission aborts safely)"))),  # fmt: skip
-        4,
-    ],
-)
+# Seed 3: the person walks 2 m west, and their estimated facing keeps drifting while the delivery leg
+# ends; the leg must settle on its planned pose (it once chased the drifting yaw until it timed out).
+@pytest.mark.parametrize("seed", [3, 4])
 def test_person_moves_and_the_path_is_replanned_with_clearance_kept(tmp_path, quick_mission, seed):
     r, _, events = _fly(tmp_path, quick_mission, "person_moves", seed=seed)
     log = read_log(r.log)
