@@ -280,7 +280,13 @@ def eval_(
             help="Keep every trial's log in this folder (default: only failures, under logs/eval-failures)."
         ),
     ] = None,
-    ray: Annotated[str | None, typer.Option(help="A Ray cluster address for thousands of trials.")] = None,
+    ray: Annotated[
+        str | None,
+        typer.Option(
+            help="Run the trials on a Ray cluster instead of local processes: auto, ray://HOST:10001, or "
+            "local (start one here). Needs the [ray] extra, and dronevla installed on every node."
+        ),
+    ] = None,
 ) -> None:
     """Randomised seeded missions with faults: success rate, safe aborts, unsafe outcomes (must be 0),
     per-fault recovery, tracking error beside the paper's, clearance, mission time, and a command
@@ -289,11 +295,9 @@ def eval_(
     Faults: detection_dropout, false_positive, depth_holes, link_loss, link_loss_long, gripper_slip,
     wind_gust, person_moves, battery_drain, frame_drops.
     """
-    from dronevla_cli.eval.batch import markdown, run_trials, summarise
+    from dronevla_cli.eval.batch import RayBackendError, markdown, run_trials, summarise
     from dronevla_cli.eval.faults import FaultError, parse_faults
 
-    if ray is not None:
-        _fail_usage("the Ray backend is not part of this build yet; use --workers N for local processes")
     try:
         selection = parse_faults(faults)
     except FaultError as exc:
@@ -306,8 +310,14 @@ def eval_(
     with Progress("[bold]trials", BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), TimeRemainingColumn(),
                   console=err, transient=as_json) as bar:  # fmt: skip
         task = bar.add_task("trials", total=trials)
-        results = run_trials(trials, seed, selection, prompt, str(mission) if mission else None, workers,
-                             keep_logs, progress=lambda done, n: bar.update(task, completed=done))  # fmt: skip
+        try:
+            results = run_trials(trials, seed, selection, prompt, str(mission) if mission else None, workers,
+                                 keep_logs, progress=lambda done, n: bar.update(task, completed=done),
+                                 ray_address=ray)  # fmt: skip
+        except RayBackendError as exc:
+            bar.stop()
+            _fail_usage(str(exc))
+            return
     summary = summarise(results, prompt, str(mission) if mission else None)
     text = markdown(summary)
     if report is not None:

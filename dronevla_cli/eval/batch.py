@@ -3,7 +3,11 @@
     dronevla eval --trials 100 --seed 0 --faults all --workers 2
 
 Trial k flies seed `seed + k`; its faults are drawn from that seed alone, so a trial's result does not
-depend on the worker count, and `dronevla run ... --seed S --faults F` reproduces it.
+depend on the worker count (or on Ray), and `dronevla run ... --seed S --faults F` reproduces it.
+
+For thousands of trials, `--ray ADDRESS` hands the trials to a Ray cluster (`pip install
+'dronevla[ray]'`; dronevla must be installed on every node): Ray schedules one trial per CPU, and the
+logs of failed trials travel back with their results.
 """
 
 from __future__ import annotations
@@ -40,6 +44,62 @@ def _run_trial(spec: TrialSpec) -> dict:
     return out
 
 
+# Waits on a Ray cluster: a trial that returns nothing for this long is reported, never waited on for ever.
+RAY_TRIAL_TIMEOUT_S = 1800.0
+
+
+class RayBackendError(RuntimeError):
+    """Ray is not installed or the cluster cannot be reached."""
+
+
+def _run_trial_on_node(spec: TrialSpec, ship_every_log: bool) -> dict:
+    """A Ray task: fly the trial in a node-local folder; its log comes back as bytes when it failed
+    (or always, when the caller keeps every log)."""
+    node_dir = Path(tempfile.mkdtemp(prefix="dronevla-ray-"))
+    try:
+        out = _run_trial(TrialSpec(spec.seed, spec.prompt, spec.faults, spec.mission, str(node_dir)))
+        if ship_every_log or not out["success"]:
+            out["log_bytes"] = Path(out["log"]).read_bytes()
+        return out
+    finally:
+        shutil.rmtree(node_dir, ignore_errors=True)
+
+
+def _run_on_ray(specs: list[TrialSpec], address: str, results: dict[int, dict], progress, log_dir: Path,
+                ship_every_log: bool) -> None:  # fmt: skip
+    try:
+        import ray
+    except ImportError as exc:
+        raise RayBackendError("the Ray backend needs Ray: pip install 'dronevla[ray]'") from exc
+    started_here = not ray.is_initialized()
+    if started_here:
+        try:
+            ray.init(address=address, include_dashboard=False, log_to_driver=False, configure_logging=False)
+        except (ConnectionError, RuntimeError, ValueError) as exc:
+            raise RayBackendError(f"cannot reach the Ray cluster at {address!r}: {exc}") from exc
+    try:
+        task = ray.remote(num_cpus=1, max_retries=0)(_run_trial_on_node)
+        pending = {task.remote(spec, ship_every_log): spec for spec in specs}
+        while pending:
+            done, _ = ray.wait(list(pending), num_returns=1, timeout=RAY_TRIAL_TIMEOUT_S)
+            if not done:
+                waiting = sorted(s.seed for s in pending.values())
+                raise RayBackendError(f"no trial finished in {RAY_TRIAL_TIMEOUT_S:.0f} s; seeds waiting: {waiting}")
+            for ref in done:
+                spec = pending.pop(ref)
+                res = ray.get(ref, timeout=60)
+                blob = res.pop("log_bytes", None)
+                res["log"] = str(log_dir / Path(res["log"]).name)
+                if blob is not None:
+                    Path(res["log"]).write_bytes(blob)
+                results[spec.seed] = res
+                if progress:
+                    progress(len(results), len(specs))
+    finally:
+        if started_here:
+            ray.shutdown()
+
+
 def reproduce_command(prompt: str, seed: int, faults: list[str], mission: str | None) -> str:
     cmd = f'dronevla run "{prompt}" --seed {seed} --faults {",".join(faults) or "none"}'
     return cmd + (f" --mission {mission}" if mission else "")
@@ -50,15 +110,23 @@ def aborted_safely(trial: dict) -> bool:
 
 
 def run_trials(n: int, seed: int, selection, prompt: str = "bring me the red cup", mission: str | None = None,
-               workers: int = 1, keep_logs: Path | None = None, progress=None) -> list[dict]:  # fmt: skip
-    """Fly `n` trials (seeds seed..seed+n-1) and return their `run --json` dicts, in seed order."""
+               workers: int = 1, keep_logs: Path | None = None, progress=None,
+               ray_address: str | None = None) -> list[dict]:  # fmt: skip
+    """Fly `n` trials (seeds seed..seed+n-1) and return their `run --json` dicts, in seed order.
+
+    `workers` local processes, or a Ray cluster at `ray_address` ("auto", "ray://host:10001", or
+    "local" to start one on this machine). From Ray, failed trials' logs come back, and every log when
+    `keep_logs` is given."""
     tmp = Path(tempfile.mkdtemp(prefix="dronevla-eval-"))
     log_dir = keep_logs or tmp
     specs = [TrialSpec(s, prompt, tuple(faults_for_trial(selection, s)), mission, str(log_dir))
              for s in range(seed, seed + n)]  # fmt: skip
     results: dict[int, dict] = {}
     try:
-        if workers <= 1:
+        if ray_address is not None:
+            log_dir.mkdir(parents=True, exist_ok=True)
+            _run_on_ray(specs, ray_address, results, progress, log_dir, ship_every_log=keep_logs is not None)
+        elif workers <= 1:
             for spec in specs:
                 results[spec.seed] = _run_trial(spec)
                 if progress:
@@ -75,7 +143,7 @@ def run_trials(n: int, seed: int, selection, prompt: str = "bring me the red cup
 
         failed_dir = PROJECT_ROOT / "logs" / "eval-failures"  # kept: each failure's log, to replay it
         for r in results.values():
-            if not r["success"] and keep_logs is None:
+            if not r["success"] and keep_logs is None and Path(r["log"]).exists():
                 failed_dir.mkdir(parents=True, exist_ok=True)
                 dest = failed_dir / Path(r["log"]).name
                 shutil.copy2(r["log"], dest)

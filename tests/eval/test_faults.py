@@ -138,6 +138,26 @@ def test_eval_results_do_not_depend_on_the_worker_count(tmp_path, quick_mission)
     assert s["trials"] == 2 and s["per_fault"]["wind_gust"]["injected"] == 2 and s["unsafe"] == 0
 
 
+def test_eval_on_a_local_ray_cluster_matches_local_processes(tmp_path, quick_mission):
+    pytest.importorskip("ray", reason="the [ray] extra is not installed")
+    local = run_trials(1, 10, ["wind_gust"], mission=str(quick_mission), keep_logs=tmp_path / "a")
+    on_ray = run_trials(1, 10, ["wind_gust"], mission=str(quick_mission), keep_logs=tmp_path / "r",
+                        ray_address="local")  # fmt: skip
+    drop = ("wall_time_s", "realtime_factor", "log")
+    assert [{k: v for k, v in t.items() if k not in drop} for t in on_ray] == [
+        {k: v for k, v in t.items() if k not in drop} for t in local
+    ]
+    # The log came back from the Ray worker and is a whole, readable mission log.
+    assert read_log(on_ray[0]["log"]).json("/mission/state")[-1][1]["to"] == local[0]["final_state"]
+
+
+def test_eval_with_a_bad_ray_address_is_a_usage_error(quick_mission):
+    pytest.importorskip("ray", reason="the [ray] extra is not installed")
+    r = CliRunner().invoke(app, ["eval", "--trials", "1", "--mission", str(quick_mission),
+                                 "--ray", "not-an-address"])  # fmt: skip
+    assert r.exit_code == 2 and "cannot reach the Ray cluster at 'not-an-address'" in r.output
+
+
 def test_eval_cli_json_and_usage_errors(tmp_path, quick_mission):
     runner = CliRunner()
     r = runner.invoke(
