@@ -35,11 +35,29 @@ class TrialSpec:
 
 
 def _run_trial(spec: TrialSpec) -> dict:
+    """One trial's `run --json` dict; a trial that raises is reported as `crashed`, not lost with the batch."""
+    import time
+    import traceback
+
     from dronevla_cli.mission.launch import launch
 
-    r = launch(spec.prompt, seed=spec.seed, mission_path=Path(spec.mission) if spec.mission else None,
-               log_dir=Path(spec.log_dir), faults=list(spec.faults))  # fmt: skip
-    out = r.as_dict()
+    t0 = time.monotonic()
+    try:
+        r = launch(spec.prompt, seed=spec.seed, mission_path=Path(spec.mission) if spec.mission else None,
+                   log_dir=Path(spec.log_dir), faults=list(spec.faults))  # fmt: skip
+        out = r.as_dict()
+    except Exception as exc:  # noqa: BLE001 - a bug in one trial must not discard the others' results
+        d = Path(spec.log_dir)
+        logs = sorted([*d.glob(f"*_seed{spec.seed}.mcap"), *d.glob(f"*_seed{spec.seed}_*.mcap")],
+                      key=lambda p: p.stat().st_mtime)  # fmt: skip
+        out = {
+            "outcome": "crashed", "success": False, "reason": f"{type(exc).__name__}: {exc}",
+            "seed": spec.seed, "prompt": spec.prompt, "target": None, "sim_time_s": 0.0,
+            "wall_time_s": round(time.monotonic() - t0, 3), "realtime_factor": 0.0,
+            "log": str(logs[-1]) if logs else "", "final_state": "crashed", "seen": [],
+            "metrics": {"tracking_samples": 0, "min_human_clearance_m": None, "localization_error_m": None},
+            "invariant_violations": [], "faults": [], "traceback": traceback.format_exc(),
+        }  # fmt: skip
     out["faults_injected"] = list(spec.faults)
     return out
 
@@ -106,7 +124,8 @@ def reproduce_command(prompt: str, seed: int, faults: list[str], mission: str | 
 
 
 def aborted_safely(trial: dict) -> bool:
-    return not trial["success"] and trial["outcome"] != "failed" and not trial["invariant_violations"]
+    return (not trial["success"] and trial["outcome"] not in ("failed", "crashed")
+            and not trial["invariant_violations"])  # fmt: skip
 
 
 def run_trials(n: int, seed: int, selection, prompt: str = "bring me the red cup", mission: str | None = None,
@@ -143,7 +162,7 @@ def run_trials(n: int, seed: int, selection, prompt: str = "bring me the red cup
 
         failed_dir = PROJECT_ROOT / "logs" / "eval-failures"  # kept: each failure's log, to replay it
         for r in results.values():
-            if not r["success"] and keep_logs is None and Path(r["log"]).exists():
+            if not r["success"] and keep_logs is None and r["log"] and Path(r["log"]).exists():
                 failed_dir.mkdir(parents=True, exist_ok=True)
                 dest = failed_dir / Path(r["log"]).name
                 shutil.copy2(r["log"], dest)
@@ -163,11 +182,11 @@ def summarise(trials: list[dict], prompt: str, mission: str | None) -> dict:
     n = len(trials)
     delivered = sum(t["success"] for t in trials)
     safe = sum(aborted_safely(t) for t in trials)
-    unsafe = [t for t in trials if t["invariant_violations"] or t["outcome"] == "failed"]
+    unsafe = [t for t in trials if t["invariant_violations"] or t["outcome"] in ("failed", "crashed")]
     per_fault = {name: {"injected": 0, "recovered": 0} for name in FAULTS}
     for t in trials:
         for f in t["faults_injected"]:
-            per_fault[f]["injected"] += 1
+            per_fault.setdefault(f, {"injected": 0, "recovered": 0})["injected"] += 1
             ok = t["success"] or (f in SAFE_ABORT_OK and aborted_safely(t))
             per_fault[f]["recovered"] += int(ok)
     tn, tsum, tsq, tmax = 0, 0.0, 0.0, None
@@ -247,7 +266,7 @@ def markdown(s: dict) -> str:
         lines += ["", "| fault | injected | recovered | rate | what must happen |", "|---|---|---|---|---|"]
         for name, v in s["per_fault"].items():
             lines.append(f"| {name} | {v['injected']} | {v['recovered']} | {100 * v['recovered'] / v['injected']:.0f}% "
-                         f"| {FAULTS[name]} |")  # fmt: skip
+                         f"| {FAULTS.get(name, '?')} |")  # fmt: skip
     if s["failures"]:
         lines += ["", "| seed | outcome | reason | reproduce |", "|---|---|---|---|"]
         for x in s["failures"]:

@@ -168,7 +168,8 @@ class _CameraWrapper:
 
     def render(self, segmentation: bool = True):
         frame = self.inner.render(segmentation=segmentation)
-        return self.fault.filter_frame(frame) if self.fault.active else frame
+        # An inner wrapper (frame drops) may have dropped the frame already.
+        return self.fault.filter_frame(frame) if self.fault.active and frame is not None else frame
 
 
 class DepthHoles(Fault):

@@ -74,6 +74,22 @@ def test_gripper_slip_is_detected_and_the_mission_aborts_safely(tmp_path, quick_
     assert r.outcome == "aborted" and "slipped" in r.reason
 
 
+def test_dropped_frames_and_depth_holes_together_still_deliver(tmp_path, quick_mission):
+    # The two camera faults wrap the camera in turn; a frame the inner one dropped reaches the outer as None.
+    r = launch("bring me the red cup", seed=3, log_dir=tmp_path, mission_path=quick_mission,
+               faults=["frame_drops", "depth_holes"])  # fmt: skip
+    assert r.success and not r.invariant_violations
+
+
+def test_a_trial_that_raises_is_reported_as_crashed_and_unsafe(tmp_path):
+    from dronevla_cli.eval.batch import TrialSpec, _run_trial
+
+    out = _run_trial(TrialSpec(3, "bring me the red cup", ("gremlins",), None, str(tmp_path)))
+    assert out["outcome"] == "crashed" and "gremlins" in out["reason"] and "Traceback" in out["traceback"]
+    s = summarise([out], "bring me the red cup", None)
+    assert s["unsafe"] == 1 and s["aborted_safely"] == 0 and s["failures"][0]["outcome"] == "crashed"
+
+
 def test_wind_gust_is_rejected(tmp_path, quick_mission):
     r, _, _ = _fly(tmp_path, quick_mission, "wind_gust")
     assert r.success and r.metrics["tracking_error_max_m"] < 0.3
