@@ -32,6 +32,9 @@ def _yaw_to(p_from: np.ndarray, p_to: np.ndarray) -> float:
     return math.atan2(d[1], d[0])
 
 
+HAND_KEYPOINTS = tuple(f"{side}_{part}" for side in ("left", "right") for part in ("wrist", "index", "pinky", "thumb"))
+
+
 def _settled(
     ctx: MissionContext, p_goal: np.ndarray, yaw_goal: float | None, tol_m: float = POS_TOL_M
 ) -> bool:
@@ -609,7 +612,10 @@ class Phases:
         self.ctx.log_event("presenting", p_world=self.ctx.p.round(3).tolist())
 
     def tick_handover_present(self) -> str | None:
-        """Hold the handover pose; release when the person's wrist reaches the object."""
+        """Hold the handover pose; release when the person's hand reaches the object.
+
+        The hand is its wrist or finger keypoints (MediaPipe's index, pinky, thumb): a hand closing on
+        the object often hides the wrist behind it while the fingers around it stay in view."""
         ctx = self.ctx
         target = self.handover_target()
         if target is None:
@@ -618,11 +624,11 @@ class Phases:
         person = ctx.wm.person
         if person is not None and person.pose is not None and ctx.t - person.pose.t < 0.5:
             p_obj = self.held_object_world()
-            for wrist in ("left_wrist", "right_wrist"):
-                if person.pose.visible(wrist):
-                    d = float(np.linalg.norm(person.pose.world(wrist) - p_obj))
+            for keypoint in HAND_KEYPOINTS:
+                if person.pose.visible(keypoint):
+                    d = float(np.linalg.norm(person.pose.world(keypoint) - p_obj))
                     if d <= ctx.mission.handover.release_reach_m + 0.05:
-                        ctx.log_event("hand_at_object", wrist=wrist, distance_m=round(d, 3))
+                        ctx.log_event("hand_at_object", keypoint=keypoint, distance_m=round(d, 3))
                         return "next"
         if ctx.in_state_s > ctx.mission.timeouts_s.handover_release:
             return "no_hand"
