@@ -32,7 +32,9 @@ def _yaw_to(p_from: np.ndarray, p_to: np.ndarray) -> float:
     return math.atan2(d[1], d[0])
 
 
-HAND_KEYPOINTS = tuple(f"{side}_{part}" for side in ("left", "right") for part in ("wrist", "index", "pinky", "thumb"))
+HAND_KEYPOINTS = tuple(
+    f"{side}_{part}" for side in ("left", "right") for part in ("wrist", "index", "pinky", "thumb")
+)
 
 
 def _settled(
