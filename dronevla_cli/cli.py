@@ -17,7 +17,7 @@ import typer
 from rich.console import Console
 from rich.markup import escape
 
-from dronevla_cli import __version__
+from dronevla_cli import __version__, intent_cli
 
 app = typer.Typer(
     rich_markup_mode="rich",
@@ -80,6 +80,9 @@ def run(
             "(detection_dropout,link_loss,...); see `dronevla eval --help`."
         ),
     ] = "none",
+    yes: Annotated[
+        bool, typer.Option("--yes", help="Never ask which object was meant: take the best match.")
+    ] = False,
 ) -> None:
     """Fly one mission: take off, survey, find the object, fetch it, hand it over, return and land.
 
@@ -88,13 +91,14 @@ def run(
     (did not end safely on the ground).
     """
     from dronevla_cli.eval.faults import FaultError, faults_for_trial, parse_faults
+    from dronevla_cli.intent_cli import interactive, terminal_chooser
     from dronevla_cli.mission.launch import LaunchError, launch
 
     try:
         fault_names = faults_for_trial(parse_faults(faults), seed)
         result = launch(prompt, seed=seed, mission_path=mission, config_path=config, world_path=world,
                         backend=backend, log_dir=log_dir, live=live and not as_json, console=err,
-                        faults=fault_names)  # fmt: skip
+                        faults=fault_names, choose=terminal_chooser(err) if interactive(err, yes, as_json) else None)  # fmt: skip
     except FaultError as exc:
         _fail_usage(str(exc))
         return
@@ -350,6 +354,9 @@ def logs_list(
     Console(width=None if sys.stdout.isatty() else 400).print(t)
     if not entries:
         err.print(f"no mission logs in {folder}")
+
+
+app.command("intent")(intent_cli.intent)
 
 
 def main() -> None:

@@ -92,6 +92,7 @@ class MissionContext:
     target_estimate_at_locate: np.ndarray | None = None
     approach_normal: np.ndarray | None = None  # outward normal of the table edge the grasp approaches across
     model: Any = None  # the MissionModel the machine drives (outcome, reason, resume state)
+    queue: Any = None  # a TaskQueue when the prompt asks for more than one named object (task_queue.py)
 
     @property
     def in_state_s(self) -> float:

@@ -11,6 +11,7 @@ from rich.console import Console
 
 from dronevla_cli.config import PROJECT_ROOT, ConfigError, load_mission, load_platform, load_world
 from dronevla_cli.mission.intent import IntentError, parse_prompt
+from dronevla_cli.mission.intent_plan import plan_tasks
 from dronevla_cli.mission.runner import (
     DEFAULT_MISSIONS,
     MissionRunner,
@@ -45,6 +46,7 @@ def launch(
     console: Console | None = None,
     hooks: list | None = None,
     faults: list[str] | None = None,
+    choose=None,
 ) -> RunResult:
     """Load everything, fly the mission and return its result; LaunchError before anything flies."""
     if backend != "sim":
@@ -54,7 +56,8 @@ def launch(
     try:
         platform, platform_file = load_platform(config_path)
         world = load_world(platform, platform_file, world_path)
-        task = parse_prompt(prompt, tuple(world.places))
+        planned = plan_tasks(prompt, world, console)
+        task = parse_prompt(prompt, tuple(world.places)) if planned is None else planned.first_task
         if mission_path is None:
             mission_path = PROJECT_ROOT / "missions" / DEFAULT_MISSIONS[task.kind]
         mission = load_mission(mission_path)
@@ -95,6 +98,12 @@ def launch(
     log_path = default_log_path(out_dir, mission, seed)
     metadata = _metadata(prompt, task, seed, backend, mission_path, platform, world, mission)
     metadata["faults"] = list(faults or [])
+    queue = None
+    if planned is not None:
+        from dronevla_cli.mission.task_queue import TaskQueue
+
+        metadata["intent"] = {"requests": [r.as_dict() for r in planned.plan.requests]}
+        queue = TaskQueue(planned.plan, planned.matcher)
     if faults:
         from dronevla_cli.eval.faults import build_fault
 
@@ -105,9 +114,26 @@ def launch(
             from dronevla_cli.ui import LivePanel
 
             panel = LivePanel(console, prompt, seed)
+        if queue is not None and choose is not None:
+            queue.choose = _paused(panel, choose)
         runner = MissionRunner(platform, world, mission, task, seed, sim_backend, recorder,
-                               on_status=panel.update if panel else None, hooks=hooks)  # fmt: skip
+                               on_status=panel.update if panel else None, hooks=hooks, queue=queue)  # fmt: skip
         if panel:
             with panel:
                 return runner.run()
         return runner.run()
+
+
+def _paused(panel, choose):
+    """The chooser with the live panel stopped while the user answers (else it redraws over the prompt)."""
+    if panel is None:
+        return choose
+
+    def ask(request, candidates):
+        panel._live.stop()
+        try:
+            return choose(request, candidates)
+        finally:
+            panel._live.start()
+
+    return ask

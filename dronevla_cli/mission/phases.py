@@ -271,17 +271,26 @@ class Phases:
 
     def tick_locate(self) -> str | None:
         ctx = self.ctx
-        label = ctx.wm.choose_target()
+        queue = ctx.queue
+        label = queue.locate(ctx) if queue is not None else ctx.wm.choose_target()
         seen = ctx.wm.seen_summary()
         if label is None:
-            ctx.log_event("target_not_found", query=ctx.task.target_query, seen=seen)
+            query = ctx.task.target_query if queue is None else queue.current.request.phrase
+            ctx.log_event("target_not_found", query=query, seen=seen)
             # Another viewpoint may see what this one could not (an object hidden behind another).
             if ctx.resurvey_count < ctx.mission.retries.resurvey:
                 ctx.resurvey_count += 1
                 return "resurvey"
+            if queue is not None:
+                ctx.model.reason = ctx.model.reason or queue.current.resolution.reason
+                if queue.finish_current(ctx, "not_found"):
+                    return None  # locate the next task on the next tick
+                return "not_found" if not ctx.model.delivered else "abort"
             ctx.model.reason = (f"nothing seen matches {ctx.task.target_query!r}; seen: "
                                 + (", ".join(seen) if seen else "nothing"))  # fmt: skip
             return "not_found"
+        if queue is not None:
+            ctx.task = queue.task_for(ctx, label)
         needs_person = ctx.task.kind == TaskKind.FETCH_TO_PERSON
         if needs_person and (ctx.wm.person is None or ctx.wm.person.facing_yaw is None):
             ctx.log_event("person_not_found")
@@ -564,7 +573,7 @@ class Phases:
         if ctx.t - s["released"] > 0.8 and _settled(ctx, climb, None, tol_m=0.1):
             ctx.model.delivered = True
             ctx.model.outcome = ctx.model.outcome or "delivered"
-            return "next"
+            return self.after_delivery()
         return None
 
     def enter_handover_align(self) -> None:
@@ -651,7 +660,22 @@ class Phases:
         ctx = self.ctx
         goal = ctx.scratch["goal"]
         ctx.velocity_cmd = pbvs_velocity(ctx.p, ctx.yaw, goal, ctx.scratch["yaw"], max_speed_m_s=0.3)
-        return "next" if _settled(ctx, goal, None, tol_m=0.1) else None
+        if not _settled(ctx, goal, None, tol_m=0.1):
+            return None
+        return self.after_delivery()
+
+    def after_delivery(self) -> str:
+        """`next_task` when the queue has another object and this one was released, else `next`."""
+        ctx = self.ctx
+        queue = ctx.queue
+        if queue is None:
+            return "next"
+        t0 = queue.current.t_start if queue.current is not None else None
+        released = ctx.released_at is not None and t0 is not None and ctx.released_at["t"] >= t0
+        if ctx.task.kind == TaskKind.FETCH_TO_PLACE:
+            released = True  # deliver_place only ends after opening the gripper at the place
+        more = queue.finish_current(ctx, "delivered" if released else "aborted")
+        return "next_task" if more and released else "next"
 
     def enter_return_transit(self) -> None:
         pass

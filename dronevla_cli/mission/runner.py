@@ -60,6 +60,7 @@ class RunResult:
     events: int = 0
     invariant_violations: list[dict] = field(default_factory=list)
     faults: list[dict] = field(default_factory=list)
+    tasks: list[dict] | None = None  # per-task outcomes, in flight order, when the prompt made a task queue
 
     @property
     def realtime_factor(self) -> float:
@@ -82,7 +83,7 @@ class RunResult:
             "metrics": self.metrics,
             "invariant_violations": self.invariant_violations,
             "faults": self.faults,
-        }
+        } | ({} if self.tasks is None else {"tasks": self.tasks})
 
 
 class Interrupts:
@@ -175,6 +176,7 @@ class MissionRunner:
         recorder: Any,
         on_status: Callable[[dict], None] | None = None,
         hooks: list[Callable[[MissionRunner], None]] | None = None,
+        queue: Any = None,
     ):
         from dronevla_cli.planning.planner import GridPlanner
         from dronevla_cli.vla.geometric import GeometricGraspPolicy
@@ -198,7 +200,7 @@ class MissionRunner:
             detector=backend.detector, pose_estimator=backend.pose_estimator,
             grasp_policy=GeometricGraspPolicy(platform.gripper, T_body_cam), planner=GridPlanner(),
             T_body_cam=T_body_cam, log_event=self.log_event, log_path=self.log_path, log_message=self._log,
-            table=TableGeometry.from_world(world), model=self.model,
+            table=TableGeometry.from_world(world), model=self.model, queue=queue,
         )  # fmt: skip
         self.phases = Phases(self.ctx)
         self.interrupts = Interrupts()
@@ -427,6 +429,8 @@ class MissionRunner:
             self.recorder.log(
                 "/mission/state", {"from": None, "to": self.model.state, "event": "start"}, ctx.t
             )
+            if ctx.queue is not None:
+                ctx.queue.log_queue(ctx)
             self._enter(self.model.state)
             tick = 0
             hard_stop = self.mission.max_mission_s + 60.0
@@ -500,12 +504,19 @@ class MissionRunner:
         final = self.backend.vehicle.telemetry()
         self.invariants.finish(ctx.t, bool(final.landed), bool(final.armed))
         success = model.state == "done" and outcome in ("delivered", "surveyed")
+        tasks = None
+        if ctx.queue is not None:
+            ctx.queue.close_open(ctx.t, "aborted" if model.outcome != "not_found" else "not_found")
+            tasks = ctx.queue.summary()
+            if outcome == "delivered" and not ctx.queue.all_delivered:
+                outcome, success = "partial", False
+                model.reason = model.reason or "not every task was delivered"
         result = RunResult(
             outcome=outcome, reason=model.reason, success=success, seed=self.seed, prompt=self.task.prompt,
             target=ctx.wm.target_label, sim_time_s=ctx.t, wall_time_s=wall_s, log=str(self.recorder.path),
             metrics=metrics, final_state=model.state, seen=ctx.wm.seen_summary(), events=len(self.events),
             invariant_violations=self.invariants.violations,
-            faults=[e for e in self.events if e["kind"] == "fault"],
+            faults=[e for e in self.events if e["kind"] == "fault"], tasks=tasks,
         )  # fmt: skip
         self.recorder.log("/metrics", metrics, ctx.t)
         self.recorder.log("/mission/summary", result.as_dict(), ctx.t)

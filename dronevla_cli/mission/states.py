@@ -86,6 +86,10 @@ def build_machine_spec(mission: MissionSpec) -> MachineSpec:
         t.append({"trigger": "not_found", "source": "locate", "dest": ret, "before": "mark_not_found"})
         # A resurvey first flies to a fresh viewpoint clear of the table, then scans from there.
         t.append({"trigger": "resurvey", "source": ["locate", "reacquire"], "dest": "survey_move"})
+        # A task queue: after a delivery, locate the next object instead of returning (one per leg).
+        done_with_one = [s for s in ("handover_retreat", "deliver_place") if s in leaves]
+        if done_with_one:
+            t.append({"trigger": "next_task", "source": done_with_one, "dest": "locate"})
     if "approach" in mission.phases:
         lose_from = ["approach_align", "grasp_servo"]
         t.append({"trigger": "target_lost", "source": lose_from, "dest": "reacquire"})

@@ -1,0 +1,129 @@
+"""`dronevla intent`: show the task queue a prompt makes, without flying.
+
+dronevla intent "bring me something to drink" --world config/worlds/lab.yaml --seed 3
+dronevla intent "bring me the red cup and then the apple" --json
+
+No survey runs: the objects "seen" are every object of the world's layout for that seed (what a
+survey that missed nothing would report), and the person stands where the seed puts them.
+"""
+
+from __future__ import annotations
+
+import json
+import select
+import sys
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+from rich.markup import escape
+
+CHOICE_TIMEOUT_S = 60.0
+
+
+def terminal_chooser(console: Console, timeout_s: float = CHOICE_TIMEOUT_S):
+    """A Chooser that asks on the terminal with a numbered list; no answer in `timeout_s` takes the best."""
+
+    def choose(request, candidates) -> int:
+        console.print(f"[bold]{escape(request.clause)!s}[/]: {len(candidates)} objects fit about as well:")
+        for k, c in enumerate(candidates, 1):
+            console.print(f"  {k}. {escape(c.description)} ({c.label}): {escape(c.why)}", highlight=False)
+        while True:
+            console.print(f"which one? [1-{len(candidates)}, Enter = 1, {timeout_s:g} s] ", end="")
+            ready, _, _ = select.select([sys.stdin], [], [], timeout_s)
+            if not ready:
+                console.print("\nno answer: taking 1", highlight=False)
+                return 0
+            answer = sys.stdin.readline().strip()
+            if not answer:
+                return 0
+            if answer.isdigit() and 1 <= int(answer) <= len(candidates):
+                return int(answer) - 1
+            console.print(f"please type a number from 1 to {len(candidates)}")
+
+    return choose
+
+
+def interactive(console: Console, yes: bool, as_json: bool) -> bool:
+    """Whether to ask the user about ambiguous matches: a terminal on both ends, and not --yes / --json."""
+    return not yes and not as_json and console.is_terminal and sys.stdin.isatty()
+
+
+def intent(
+    prompt: Annotated[str, typer.Argument(help='What the person says, e.g. "bring me something to drink".')],
+    world: Annotated[Path | None, typer.Option(help="World file; default: the config's world.")] = None,
+    seed: Annotated[int, typer.Option(help="The layout seed: where objects and the person are.")] = 0,
+    config: Annotated[Path | None, typer.Option(help="Platform config; default: config/default.yaml.")] = None,
+    yes: Annotated[bool, typer.Option("--yes", help="Never ask: take the best match, list the others.")] = False,
+    as_json: Annotated[bool, typer.Option("--json", help="Print exactly one JSON object on stdout.")] = False,
+) -> None:
+    """Parse a prompt into its prioritised task queue and match each task to an object, without flying.
+
+    Exit codes: [bold]0[/] every task matched an object; [bold]1[/] some task matched nothing (the
+    objects seen are listed); [bold]2[/] usage, config or prompt errors.
+    """
+    import numpy as np
+
+    from dronevla_cli.config import ConfigError, load_platform, load_world
+    from dronevla_cli.mission.intent import IntentError
+    from dronevla_cli.mission.intent_queue import parse_queue
+    from dronevla_cli.mission.intent_resolve import Scene, needs_matcher, resolve_queue, seen_from_layout
+    from dronevla_cli.mission.intent_semantic import shared_matcher, unavailable_reason
+    from dronevla_cli.sim.layout import LayoutError, sample_layout
+
+    err = Console(stderr=True, soft_wrap=True)
+    try:
+        platform, platform_file = load_platform(config)
+        world_spec = load_world(platform, platform_file, world)
+        plan = parse_queue(prompt, tuple(world_spec.places))
+        # The same layout stream the simulator draws from this seed (Simulation: the first of three).
+        layout = sample_layout(world_spec, np.random.default_rng(seed).spawn(3)[0])
+    except ConfigError as exc:
+        err.print(f"[bold red]error:[/] {escape(chr(10).join(exc.problems))}", highlight=False)
+        raise typer.Exit(2) from None
+    except (IntentError, LayoutError) as exc:
+        err.print(f"[bold red]error:[/] {escape(str(exc))}", highlight=False)
+        raise typer.Exit(2) from None
+    seen = seen_from_layout(world_spec, layout)
+    scene = Scene(tuple(layout.person_xy), tuple(world_spec.table.center_m))
+    matcher, note = None, None
+    if needs_matcher(plan, world_spec):
+        note = unavailable_reason()
+        matcher = None if note else shared_matcher()
+    chooser = terminal_chooser(err) if interactive(err, yes, as_json) else None
+    resolutions = resolve_queue(plan, seen, scene, matcher, chooser)
+    found = all(r.label is not None for r in resolutions)
+    out = {
+        "prompt": prompt, "seed": seed, "world": str(world or platform.world),
+        "seen_from": f"the world's seeded layout (seed {seed}): every object, as if the survey had seen them all",
+        "person_xy": [round(v, 3) for v in layout.person_xy],
+        "queue": [r.as_dict() for r in resolutions],
+        "matcher": None if matcher is None else {"model": "all-MiniLM-L6-v2", "load_s": matcher.load_s},
+    }  # fmt: skip
+    if note:
+        out["note"] = note
+    if as_json:
+        sys.stdout.write(json.dumps(out) + "\n")
+    else:
+        _print_queue(Console(), out)
+    raise typer.Exit(0 if found else 1)
+
+
+def _print_queue(console: Console, out: dict) -> None:
+    from rich.table import Table
+
+    console.print(f"[bold]{escape(out['prompt'])}[/]  (seen: {escape(out['seen_from'])})", highlight=False)
+    t = Table(header_style="bold")
+    for col in ("#", "request", "qualifier", "object", "how", "why", "alternatives"):
+        t.add_column(col)
+    for r in out["queue"]:
+        q = r["qualifier"]
+        qual = "-" if q is None else q["kind"] + (f" {q['anchor']}" if q.get("anchor") else "")
+        obj = r["label"] or "[red]not found[/]"
+        why = f"{r['reason']}\npriority: {r['why_priority']}"
+        t.add_row(str(r["priority"]), escape(r["clause"]), qual, obj, r["method"], escape(why),
+                  ", ".join(r["alternatives"]) or "-")  # fmt: skip
+    console.print(t)
+    if out.get("note"):
+        console.print(f"[yellow]note:[/] {escape(out['note'])}", highlight=False)

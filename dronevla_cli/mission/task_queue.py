@@ -1,0 +1,128 @@
+"""The mission's task queue: one object per flight leg, worked through in priority order.
+
+The runner holds one `TaskQueue` when the prompt needs more than the vertical slice's single named
+target (several objects, a spatial qualifier, or a request that names no object). The machine is the
+same: `locate` resolves the current request against what the survey saw, the fetch phases fly it,
+and after a completed hand-over (or put-down) `next_task` re-enters `locate` for the next request
+instead of returning home. Every decision is logged: the queue with its priorities at take-off,
+each resolution with its ranked candidates, each task's outcome.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+from dronevla_cli.mission.intent_queue import IntentPlan, TaskRequest
+from dronevla_cli.mission.intent_resolve import Chooser, Resolution, Scene, resolve_request, seen_from_world_model
+from dronevla_cli.types import Task
+
+
+@dataclass
+class TaskRecord:
+    """One request and what became of it."""
+
+    request: TaskRequest
+    resolution: Resolution | None = None
+    outcome: str = "pending"  # pending / active / delivered / not_found / aborted
+    t_start: float | None = None
+    t_end: float | None = None
+
+    def as_dict(self) -> dict:
+        d = {"priority": self.request.priority, "request": self.request.clause, "target": None,
+             "outcome": self.outcome, "why_priority": self.request.why_priority}  # fmt: skip
+        if self.resolution is not None:
+            d.update(target=self.resolution.label, method=self.resolution.method, reason=self.resolution.reason,
+                     alternatives=self.resolution.alternatives)  # fmt: skip
+        if self.t_start is not None and self.t_end is not None:
+            d["duration_s"] = round(self.t_end - self.t_start, 2)
+        return d
+
+
+@dataclass
+class TaskQueue:
+    """The requests of one prompt and which one the mission is working on."""
+
+    plan: IntentPlan
+    matcher: Any = None  # SemanticMatcher, or None when semantic matching is off
+    choose: Chooser | None = None
+    records: list[TaskRecord] = field(default_factory=list)
+    index: int = 0
+
+    def __post_init__(self) -> None:
+        self.records = [TaskRecord(r) for r in self.plan.requests]
+
+    @property
+    def current(self) -> TaskRecord | None:
+        return self.records[self.index] if self.index < len(self.records) else None
+
+    def taken(self) -> frozenset[str]:
+        return frozenset(r.resolution.label for r in self.records[: self.index]
+                         if r.resolution is not None and r.outcome == "delivered")  # fmt: skip
+
+    def locate(self, ctx) -> str | None:
+        """Resolve the current request against the survey's inventory; its label, or None (reason logged)."""
+        rec = self.current
+        if rec is None:
+            return None
+        if rec.t_start is None:
+            rec.t_start = ctx.t
+        rec.outcome = "active"
+        seen = seen_from_world_model(ctx.wm, ctx.world)
+        person = None if ctx.wm.person is None else tuple(float(v) for v in ctx.wm.person.p_xy)
+        scene = Scene(person, tuple(ctx.world.table.center_m), viewer_xy=tuple(float(v) for v in ctx.p[:2]))
+        res = resolve_request(rec.request, seen, scene, self.matcher, self.choose, self.taken())
+        rec.resolution = res
+        ctx.log_event("task_resolved", **res.as_dict())
+        return res.label
+
+    def task_for(self, ctx, label: str) -> Task:
+        """The Task the fetch phases fly for the current request: detector query = the object's description."""
+        req = self.current.request
+        description = ctx.wm.seen_descriptions.get(label, label.replace("_", " "))
+        return Task(req.kind, description, place=req.place or ctx.mission.place, prompt=self.plan.prompt)
+
+    def finish_current(self, ctx, outcome: str) -> bool:
+        """Close the current task; True when another one follows (the mission goes on to it)."""
+        rec = self.current
+        if rec is None:
+            return False
+        rec.outcome, rec.t_end = outcome, ctx.t
+        ctx.log_event("task_finished", priority=rec.request.priority, outcome=outcome,
+                      target=None if rec.resolution is None else rec.resolution.label)  # fmt: skip
+        self.index += 1
+        if self.current is None:
+            return False
+        _reset_target(ctx)
+        return True
+
+    def close_open(self, t: float, outcome: str) -> None:
+        """At the end of the mission: the active task gets `outcome`, the untouched ones 'not_started'."""
+        for rec in self.records:
+            if rec.outcome == "active":
+                rec.outcome, rec.t_end = outcome, t
+            elif rec.outcome == "pending":
+                rec.outcome = "not_started"
+
+    @property
+    def all_delivered(self) -> bool:
+        return all(r.outcome == "delivered" for r in self.records)
+
+    def summary(self) -> list[dict]:
+        return [r.as_dict() for r in self.records]
+
+    def log_queue(self, ctx) -> None:
+        ctx.log_event("task_queue", tasks=[r.as_dict() for r in self.plan.requests])
+
+
+def _reset_target(ctx) -> None:
+    """Forget the delivered target so `locate` and the fetch phases start afresh for the next object."""
+    wm = ctx.wm
+    wm.target_label, wm.target_detection, wm.target_frame = None, None, None
+    wm.target_last_seen_t = -math.inf
+    wm.target_hits.clear()
+    ctx.grasp_failures = 0
+    ctx.reacquire_count = 0
+    ctx.approach_normal = None
+    ctx.task = replace(ctx.task, target_query=None)
