@@ -96,9 +96,10 @@ def run(
 
     try:
         fault_names = faults_for_trial(parse_faults(faults), seed)
+        choose = terminal_chooser(err) if interactive(err, yes, as_json) else None
         result = launch(prompt, seed=seed, mission_path=mission, config_path=config, world_path=world,
                         backend=backend, log_dir=log_dir, live=live and not as_json, console=err,
-                        faults=fault_names, choose=terminal_chooser(err) if interactive(err, yes, as_json) else None)  # fmt: skip
+                        faults=fault_names, choose=choose)  # fmt: skip
     except FaultError as exc:
         _fail_usage(str(exc))
         return

@@ -54,8 +54,12 @@ def intent(
     prompt: Annotated[str, typer.Argument(help='What the person says, e.g. "bring me something to drink".')],
     world: Annotated[Path | None, typer.Option(help="World file; default: the config's world.")] = None,
     seed: Annotated[int, typer.Option(help="The layout seed: where objects and the person are.")] = 0,
-    config: Annotated[Path | None, typer.Option(help="Platform config; default: config/default.yaml.")] = None,
-    yes: Annotated[bool, typer.Option("--yes", help="Never ask: take the best match, list the others.")] = False,
+    config: Annotated[
+        Path | None, typer.Option(help="Platform config; default: config/default.yaml.")
+    ] = None,
+    yes: Annotated[
+        bool, typer.Option("--yes", help="Never ask: take the best match, list the others.")
+    ] = False,
     as_json: Annotated[bool, typer.Option("--json", help="Print exactly one JSON object on stdout.")] = False,
 ) -> None:
     """Parse a prompt into its prioritised task queue and match each task to an object, without flying.
@@ -95,12 +99,14 @@ def intent(
     resolutions = resolve_queue(plan, seen, scene, matcher, chooser)
     found = all(r.label is not None for r in resolutions)
     out = {
-        "prompt": prompt, "seed": seed, "world": str(world or platform.world),
-        "seen_from": f"the world's seeded layout (seed {seed}): every object, as if the survey had seen them all",
+        "prompt": prompt,
+        "seed": seed,
+        "world": str(world or platform.world),
+        "seen_from": f"the world's seeded layout (seed {seed}): every object, as if a survey saw them all",
         "person_xy": [round(v, 3) for v in layout.person_xy],
         "queue": [r.as_dict() for r in resolutions],
         "matcher": None if matcher is None else {"model": "all-MiniLM-L6-v2", "load_s": matcher.load_s},
-    }  # fmt: skip
+    }
     if note:
         out["note"] = note
     if as_json:
@@ -122,8 +128,15 @@ def _print_queue(console: Console, out: dict) -> None:
         qual = "-" if q is None else q["kind"] + (f" {q['anchor']}" if q.get("anchor") else "")
         obj = r["label"] or "[red]not found[/]"
         why = f"{r['reason']}\npriority: {r['why_priority']}"
-        t.add_row(str(r["priority"]), escape(r["clause"]), qual, obj, r["method"], escape(why),
-                  ", ".join(r["alternatives"]) or "-")  # fmt: skip
+        t.add_row(
+            str(r["priority"]),
+            escape(r["clause"]),
+            qual,
+            obj,
+            r["method"],
+            escape(why),
+            ", ".join(r["alternatives"]) or "-",
+        )
     console.print(t)
     if out.get("note"):
         console.print(f"[yellow]note:[/] {escape(out['note'])}", highlight=False)

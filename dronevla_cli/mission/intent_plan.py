@@ -17,7 +17,7 @@ from typing import Any
 from dronevla_cli.config import WorldSpec
 from dronevla_cli.mission.intent import EXAMPLES, IntentError
 from dronevla_cli.mission.intent_queue import IntentPlan, parse_queue
-from dronevla_cli.mission.intent_resolve import SeenObject, Scene, catalogue, needs_matcher, resolve_request
+from dronevla_cli.mission.intent_resolve import Scene, SeenObject, catalogue, needs_matcher, resolve_request
 from dronevla_cli.mission.intent_semantic import shared_matcher, unavailable_reason
 from dronevla_cli.types import Task, TaskKind
 
@@ -44,19 +44,24 @@ def plan_tasks(prompt: str, world: WorldSpec, console=None) -> Planned | None:
     if len(kinds) > 1:
         raise IntentError(
             "one prompt can fetch several objects for one kind of task, not "
-            + " and ".join(sorted(k.value for k in kinds)) + "; give them as separate runs"
-        )  # fmt: skip
+            + " and ".join(sorted(k.value for k in kinds))
+            + "; give them as separate runs"
+        )
     matcher = None
     if semantic:
         why_not = unavailable_reason()
         unread = [r for r in plan.requests if not r.rule_parsed]
         if why_not and unread:
-            raise IntentError(f"cannot understand the prompt {prompt!r} without the semantic matcher ({why_not}); "
-                              "try e.g. " + " / ".join(f'"{e}"' for e in EXAMPLES))  # fmt: skip
+            raise IntentError(
+                f"cannot understand the prompt {prompt!r} without the semantic matcher ({why_not}); "
+                "try e.g. " + " / ".join(f'"{e}"' for e in EXAMPLES)
+            )
         if not why_not:
             matcher = shared_matcher()
             if console is not None and not matcher.loaded:
-                console.print("loading the semantic intent model (all-MiniLM-L6-v2, offline) ...", highlight=False)
+                console.print(
+                    "loading the semantic intent model (all-MiniLM-L6-v2, offline) ...", highlight=False
+                )
             matcher.load()
         _check_meaningful(plan, world, matcher)
     first = plan.requests[0]
@@ -65,8 +70,10 @@ def plan_tasks(prompt: str, world: WorldSpec, console=None) -> Planned | None:
 
 def _check_meaningful(plan: IntentPlan, world: WorldSpec, matcher) -> None:
     """Refuse clauses the grammar could not read that match no object the world knows of."""
-    known = [SeenObject(label, label.replace("_", " "), (0.0, 0.0, 0.0), info, graspable)
-             for label, (info, graspable) in catalogue(world).items()]  # fmt: skip
+    known = [
+        SeenObject(label, label.replace("_", " "), (0.0, 0.0, 0.0), info, graspable)
+        for label, (info, graspable) in catalogue(world).items()
+    ]
     scene = Scene(None, tuple(world.table.center_m))
     for req in plan.requests:
         if req.rule_parsed:

@@ -30,11 +30,15 @@ _SPLIT = re.compile(
     r"\s*[,;]\s*(?:and\s+)?(?:then\s+)?|\s+(?:and\s+then|and\s+after\s+that|and\s+also|and|then|after\s+that"
     r"|afterwards|followed\s+by|as\s+well\s+as|plus)\s+"
 )
-_LEAD = re.compile(r"^(?:(?:but|and|also|then|next|after\s+that|afterwards)\s+)*"
-                   r"(?P<order>first(?:\s+of\s+all)?|firstly|before\s+that|finally|lastly|last)?[\s,]*")  # fmt: skip
+_LEAD = re.compile(
+    r"^(?:(?:but|and|also|then|next|after\s+that|afterwards)\s+)*"
+    r"(?P<order>first(?:\s+of\s+all)?|firstly|before\s+that|finally|lastly|last)?[\s,]*"
+)
 _TRAIL_FIRST = re.compile(r"\s+(?:first|first\s+of\s+all|before\s+anything\s+else)$")
 _VERB_HEAD = re.compile(rf"^(?P<head>{_TO_PERSON_VERBS}(?:\s+{_RECIPIENT})?)\s+")
-_PERSON_ANCHOR = re.compile(r"^(?:me|us|myself|the\s+person|the\s+human|the\s+user|the\s+operator|him|her|them)$")
+_PERSON_ANCHOR = re.compile(
+    r"^(?:me|us|myself|the\s+person|the\s+human|the\s+user|the\s+operator|him|her|them)$"
+)
 _NEAR = re.compile(
     r"^(?P<noun>.*?)\s*\b(?:(?:that|which)(?:\s+is|'s)\s+|standing\s+)?(?:right\s+)?"
     r"(?P<rel>next\s+to|beside|besides|near(?:\s+to)?|by|close\s+to|closest\s+to|nearest\s+to"
@@ -110,8 +114,12 @@ def _qualify(obj: str) -> tuple[str, Qualifier | None]:
             return noun, Qualifier(kind)
         if not rel.startswith(("farthest", "furthest")):
             return noun, Qualifier("next_to", anchor)
-    for pattern, kind in ((_LEFT, "leftmost"), (_RIGHT, "rightmost"), (_CLOSEST, "closest_to_person"),
-                          (_FARTHEST, "farthest_from_person")):  # fmt: skip
+    for pattern, kind in (
+        (_LEFT, "leftmost"),
+        (_RIGHT, "rightmost"),
+        (_CLOSEST, "closest_to_person"),
+        (_FARTHEST, "farthest_from_person"),
+    ):
         if pattern.search(obj):
             noun = re.sub(r"\s+", " ", pattern.sub(" ", obj)).strip()
             noun = re.sub(r"^(?:the|a|an)\s+|\s+(?:one|side)$", "", noun).strip() or "one"
@@ -128,9 +136,14 @@ def parse_queue(prompt: str, places: tuple[str, ...] = ("dropzone",)) -> IntentP
     text = _normalise(prompt)
     if not text:
         raise IntentError("the prompt is empty; try e.g. " + " / ".join(f'"{e}"' for e in EXAMPLES))
-    whole = parse_prompt_or_none(text, places)
+    try:
+        whole = parse_prompt(text, places)
+    except IntentError:  # e.g. "put X on the dropzone and then ..." reads as one unknown place
+        whole = None
     if whole is not None and whole.kind == TaskKind.SURVEY:
-        return IntentPlan(prompt, (TaskRequest(TaskKind.SURVEY, "", None, None, 1, "the only task", text, True),))
+        return IntentPlan(
+            prompt, (TaskRequest(TaskKind.SURVEY, "", None, None, 1, "the only task", text, True),)
+        )
     parts = _clauses(text)
     head: str | None = None
     drafts: list[tuple[TaskRequest, str | None]] = []  # (request without priority, order word)
@@ -156,7 +169,9 @@ def parse_queue(prompt: str, places: tuple[str, ...] = ("dropzone",)) -> IntentP
             request = TaskRequest(TaskKind.FETCH_TO_PERSON, noun, qualifier, None, 0, "", clause, False)
         drafts.append((request, order))
     if not drafts:
-        raise IntentError(f"cannot understand the prompt {prompt!r}; try e.g. " + " / ".join(f'"{e}"' for e in EXAMPLES))
+        raise IntentError(
+            f"cannot understand the prompt {prompt!r}; try e.g. " + " / ".join(f'"{e}"' for e in EXAMPLES)
+        )
     first = [d for d in drafts if d[1] in ("first", "first of all", "firstly", "before that")]
     ordered = first + [d for d in drafts if d not in first]
     n = len(ordered)
@@ -169,8 +184,13 @@ def parse_queue(prompt: str, places: tuple[str, ...] = ("dropzone",)) -> IntentP
             why = f"asked for {order!r} (mentioned {_ordinal(mentioned)})"
         else:
             why = f"mentioned {_ordinal(mentioned)} of {n}" + (f" ({order!r})" if order else "")
-        requests.append(TaskRequest(req.kind, req.phrase, req.qualifier, req.place, k + 1, why, req.clause,
-                                    req.rule_parsed))  # fmt: skip
+            if first:
+                why += ", after what was asked for first"
+        requests.append(
+            TaskRequest(
+                req.kind, req.phrase, req.qualifier, req.place, k + 1, why, req.clause, req.rule_parsed
+            )
+        )
     return IntentPlan(prompt, tuple(requests))
 
 

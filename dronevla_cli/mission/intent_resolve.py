@@ -32,7 +32,7 @@ import yaml
 
 from dronevla_cli.config import PROJECT_ROOT, WorldSpec
 from dronevla_cli.mission.intent_queue import IntentPlan, TaskRequest
-from dronevla_cli.mission.intent_semantic import MatcherUnavailable, SemanticMatcher
+from dronevla_cli.mission.intent_semantic import MatcherUnavailableError, SemanticMatcher
 from dronevla_cli.perception.oracle import query_matches
 from dronevla_cli.types import ObjectInfo
 
@@ -93,14 +93,21 @@ class Resolution:
 
     def as_dict(self) -> dict:
         return {
-            "priority": self.request.priority, "why_priority": self.request.why_priority,
-            "request": self.request.phrase, "clause": self.request.clause, "task_kind": self.request.kind.value,
+            "priority": self.request.priority,
+            "why_priority": self.request.why_priority,
+            "request": self.request.phrase,
+            "clause": self.request.clause,
+            "task_kind": self.request.kind.value,
             "place": self.request.place,
             "qualifier": None if self.request.qualifier is None else vars(self.request.qualifier),
-            "label": self.label, "method": self.method, "ambiguous": self.ambiguous, "asked": self.asked,
-            "alternatives": self.alternatives, "reason": self.reason,
+            "label": self.label,
+            "method": self.method,
+            "ambiguous": self.ambiguous,
+            "asked": self.asked,
+            "alternatives": self.alternatives,
+            "reason": self.reason,
             "candidates": [vars(c) | {"score": round(c.score, 3)} for c in self.candidates[:5]],
-        }  # fmt: skip
+        }
 
 
 Chooser = Callable[[TaskRequest, list[Candidate]], int]
@@ -119,15 +126,20 @@ def _describe(info: ObjectInfo) -> str:
 
 
 def catalogue(world: WorldSpec) -> dict[str, tuple[ObjectInfo, bool]]:
-    """The world file's objects by label: what a label seen by the detector is (category, colour, synonyms)."""
-    return {o.name: (ObjectInfo(o.name, o.category, o.color, tuple(o.synonyms)), o.graspable) for o in world.objects}
+    """The world file's objects by label: what a seen label is (category, colour, synonyms)."""
+    return {
+        o.name: (ObjectInfo(o.name, o.category, o.color, tuple(o.synonyms)), o.graspable)
+        for o in world.objects
+    }
 
 
 def seen_from_layout(world: WorldSpec, layout) -> list[SeenObject]:
     """Every object of a seeded layout as if the survey had seen it: `dronevla intent`'s stand-in."""
     cat = catalogue(world)
-    return [SeenObject(p.name, _describe(cat[p.name][0]), tuple(p.p_world), cat[p.name][0], cat[p.name][1])
-            for p in layout.objects]  # fmt: skip
+    return [
+        SeenObject(p.name, _describe(cat[p.name][0]), tuple(p.p_world), cat[p.name][0], cat[p.name][1])
+        for p in layout.objects
+    ]
 
 
 def seen_from_world_model(wm, world: WorldSpec, min_views: int = 3) -> list[SeenObject]:
@@ -139,7 +151,9 @@ def seen_from_world_model(wm, world: WorldSpec, min_views: int = 3) -> list[Seen
         if est is None or est[1] < min_views:
             continue
         info, graspable = cat.get(label, (ObjectInfo(label, description.split()[-1]), True))
-        out.append(SeenObject(label, description, tuple(float(v) for v in est[0]), info, graspable, int(est[1])))
+        out.append(
+            SeenObject(label, description, tuple(float(v) for v in est[0]), info, graspable, int(est[1]))
+        )
     return out
 
 
@@ -156,14 +170,24 @@ def _words(text: str) -> set[str]:
     return set(_WORD.findall(text.lower()))
 
 
-def _match(request_text: str, seen: list[SeenObject], matcher: SemanticMatcher | None,
-           affordances: dict[str, tuple[str, ...]]) -> tuple[str, list[Candidate], str]:  # fmt: skip
+def _match(
+    request_text: str,
+    seen: list[SeenObject],
+    matcher: SemanticMatcher | None,
+    affordances: dict[str, tuple[str, ...]],
+) -> tuple[str, list[Candidate], str]:
     """(method, candidates best first, note) for a request without its qualifier."""
     named = [s for s in seen if query_matches(request_text, s.info)]
     if named:
         named.sort(key=lambda s: (-s.views, s.label))
-        return "names", [Candidate(s.label, s.description, 1.0, f"the words {request_text!r} name a {s.description}")
-                         for s in named], ""  # fmt: skip
+        return (
+            "names",
+            [
+                Candidate(s.label, s.description, 1.0, f"the words {request_text!r} name a {s.description}")
+                for s in named
+            ],
+            "",
+        )
     words = _words(request_text)
     colours = {s.info.color for s in seen if s.info.color} & words
     graspable = [s for s in seen if s.graspable and (not colours or s.info.color in colours)]
@@ -175,7 +199,7 @@ def _match(request_text: str, seen: list[SeenObject], matcher: SemanticMatcher |
         return "none", [], "semantic matching is off"
     try:
         matcher.load()
-    except MatcherUnavailable as exc:
+    except MatcherUnavailableError as exc:
         return "none", [], str(exc)
     ranked = []
     for s in graspable:
@@ -184,14 +208,27 @@ def _match(request_text: str, seen: list[SeenObject], matcher: SemanticMatcher |
         k = int(np.argmax(sims))
         score = float(sims[k])
         if score >= SEMANTIC_MIN_SCORE:
-            ranked.append(Candidate(s.label, s.description, score,
-                                    f"{score:.2f} like {phrases[k][0]!r} ({phrases[k][1]})"))  # fmt: skip
-    ranked.sort(key=lambda c: (-c.score, c.label))
+            ranked.append(
+                Candidate(
+                    s.label, s.description, score, f"{score:.2f} like {phrases[k][0]!r} ({phrases[k][1]})"
+                )
+            )
+    # Equal scores (the same phrase matched) go to the object seen in more frames, as the single-task
+    # path's choose_target does: the better localised one.
+    views = {s.label: s.views for s in graspable}
+    ranked.sort(key=lambda c: (-round(c.score, 3), -views[c.label], c.label))
     return "semantic", ranked, "" if ranked else f"nothing scores {SEMANTIC_MIN_SCORE} or more"
 
 
-def _order_spatially(req: TaskRequest, matches: list[Candidate], seen: dict[str, SeenObject], scene: Scene,
-                     all_seen: list[SeenObject], matcher, affordances) -> tuple[list[Candidate], str]:  # fmt: skip
+def _order_spatially(
+    req: TaskRequest,
+    matches: list[Candidate],
+    seen: dict[str, SeenObject],
+    scene: Scene,
+    all_seen: list[SeenObject],
+    matcher,
+    affordances,
+) -> tuple[list[Candidate], str]:
     """Matches re-ranked by the qualifier, with the metric in each `why`; a note when it cannot apply."""
     q = req.qualifier
     xy = {c.label: np.array(seen[c.label].p_world[:2]) for c in matches}
@@ -199,38 +236,58 @@ def _order_spatially(req: TaskRequest, matches: list[Candidate], seen: dict[str,
         method, anchors, note = _match(q.anchor, all_seen, matcher, affordances)
         if not anchors:
             return [], f"nothing seen matches {q.anchor!r} (the object it should be next to)" + (
-                f": {note}" if note else "")
+                f": {note}" if note else ""
+            )
         anchor = anchors[0]
         a_xy = np.array(seen[anchor.label].p_world[:2])
         ranked = [(float(np.linalg.norm(xy[c.label] - a_xy)), c) for c in matches if c.label != anchor.label]
         ranked.sort(key=lambda d: (d[0], d[1].label))
-        return [Candidate(c.label, c.description, -d, f"{d:.2f} m from the {anchor.description}")
-                for d, c in ranked], ""  # fmt: skip
+        return [
+            Candidate(c.label, c.description, -d, f"{d:.2f} m from the {anchor.description}")
+            for d, c in ranked
+        ], ""
     if q.kind in ("closest_to_person", "farthest_from_person"):
         if scene.person_xy is None:
             return [], "no person seen to measure 'closest to me' from"
         p = np.array(scene.person_xy)
         sign = 1.0 if q.kind == "closest_to_person" else -1.0
-        ranked = sorted(((float(np.linalg.norm(xy[c.label] - p)), c) for c in matches),
-                        key=lambda d: (sign * d[0], d[1].label))  # fmt: skip
-        return [Candidate(c.label, c.description, -sign * d, f"{d:.2f} m from the person") for d, c in ranked], ""
-    viewer, who = (scene.person_xy, "the person") if scene.person_xy is not None else (scene.viewer_xy, "the drone")
+        ranked = sorted(
+            ((float(np.linalg.norm(xy[c.label] - p)), c) for c in matches),
+            key=lambda d: (sign * d[0], d[1].label),
+        )
+        return [
+            Candidate(c.label, c.description, -sign * d, f"{d:.2f} m from the person") for d, c in ranked
+        ], ""
+    viewer, who = (
+        (scene.person_xy, "the person") if scene.person_xy is not None else (scene.viewer_xy, "the drone")
+    )
     if viewer is None:
         return [], "no viewpoint to tell left from right"
     forward = np.array(scene.table_xy, dtype=float) - np.array(viewer, dtype=float)
     forward /= max(float(np.linalg.norm(forward)), 1e-9)
     left = np.array([-forward[1], forward[0]])
     sign = 1.0 if q.kind == "leftmost" else -1.0
-    ranked = sorted(((float((xy[c.label] - np.array(viewer)) @ left), c) for c in matches),
-                    key=lambda d: (-sign * d[0], d[1].label))  # fmt: skip
+    ranked = sorted(
+        ((float((xy[c.label] - np.array(viewer)) @ left), c) for c in matches),
+        key=lambda d: (-sign * d[0], d[1].label),
+    )
     side = "left" if sign > 0 else "right"
-    return [Candidate(c.label, c.description, sign * d, f"{sign * d:+.2f} m to the {side} as {who} sees the table")
-            for d, c in ranked], ""  # fmt: skip
+    return [
+        Candidate(
+            c.label, c.description, sign * d, f"{sign * d:+.2f} m to the {side} as {who} sees the table"
+        )
+        for d, c in ranked
+    ], ""
 
 
-def resolve_request(req: TaskRequest, seen: list[SeenObject], scene: Scene,
-                    matcher: SemanticMatcher | None = None, choose: Chooser | None = None,
-                    exclude: frozenset[str] = frozenset()) -> Resolution:  # fmt: skip
+def resolve_request(
+    req: TaskRequest,
+    seen: list[SeenObject],
+    scene: Scene,
+    matcher: SemanticMatcher | None = None,
+    choose: Chooser | None = None,
+    exclude: frozenset[str] = frozenset(),
+) -> Resolution:
     """Match one request to a seen object (see the module docstring for the order of the rules)."""
     affordances = load_affordances()
     pool = [s for s in seen if s.label not in exclude]
@@ -260,8 +317,13 @@ def resolve_request(req: TaskRequest, seen: list[SeenObject], scene: Scene,
     return res
 
 
-def resolve_queue(plan: IntentPlan, seen: list[SeenObject], scene: Scene, matcher: SemanticMatcher | None = None,
-                  choose: Chooser | None = None) -> list[Resolution]:  # fmt: skip
+def resolve_queue(
+    plan: IntentPlan,
+    seen: list[SeenObject],
+    scene: Scene,
+    matcher: SemanticMatcher | None = None,
+    choose: Chooser | None = None,
+) -> list[Resolution]:
     """Resolve every request in priority order; an object taken by one task is not offered to the next."""
     taken: set[str] = set()
     out = []
@@ -280,7 +342,11 @@ def needs_matcher(plan: IntentPlan, world: WorldSpec) -> bool:
     phrases += [r.qualifier.anchor for r in plan.requests if r.qualifier is not None and r.qualifier.anchor]
     for phrase in phrases:
         words = _words(phrase)
-        generic = words & _GENERIC and words <= _GENERIC | {i.color for i in infos if i.color} | {"the", "a", "an"}
+        generic = words & _GENERIC and words <= _GENERIC | {i.color for i in infos if i.color} | {
+            "the",
+            "a",
+            "an",
+        }
         if not generic and not any(query_matches(phrase, i) for i in infos):
             return True
     return False

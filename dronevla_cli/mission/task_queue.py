@@ -15,7 +15,13 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 from dronevla_cli.mission.intent_queue import IntentPlan, TaskRequest
-from dronevla_cli.mission.intent_resolve import Chooser, Resolution, Scene, resolve_request, seen_from_world_model
+from dronevla_cli.mission.intent_resolve import (
+    Chooser,
+    Resolution,
+    Scene,
+    resolve_request,
+    seen_from_world_model,
+)
 from dronevla_cli.types import Task
 
 
@@ -30,11 +36,20 @@ class TaskRecord:
     t_end: float | None = None
 
     def as_dict(self) -> dict:
-        d = {"priority": self.request.priority, "request": self.request.clause, "target": None,
-             "outcome": self.outcome, "why_priority": self.request.why_priority}  # fmt: skip
+        d = {
+            "priority": self.request.priority,
+            "request": self.request.clause,
+            "target": None,
+            "outcome": self.outcome,
+            "why_priority": self.request.why_priority,
+        }
         if self.resolution is not None:
-            d.update(target=self.resolution.label, method=self.resolution.method, reason=self.resolution.reason,
-                     alternatives=self.resolution.alternatives)  # fmt: skip
+            d.update(
+                target=self.resolution.label,
+                method=self.resolution.method,
+                reason=self.resolution.reason,
+                alternatives=self.resolution.alternatives,
+            )
         if self.t_start is not None and self.t_end is not None:
             d["duration_s"] = round(self.t_end - self.t_start, 2)
         return d
@@ -58,8 +73,11 @@ class TaskQueue:
         return self.records[self.index] if self.index < len(self.records) else None
 
     def taken(self) -> frozenset[str]:
-        return frozenset(r.resolution.label for r in self.records[: self.index]
-                         if r.resolution is not None and r.outcome == "delivered")  # fmt: skip
+        return frozenset(
+            r.resolution.label
+            for r in self.records[: self.index]
+            if r.resolution is not None and r.outcome == "delivered"
+        )
 
     def locate(self, ctx) -> str | None:
         """Resolve the current request against the survey's inventory; its label, or None (reason logged)."""
@@ -78,7 +96,7 @@ class TaskQueue:
         return res.label
 
     def task_for(self, ctx, label: str) -> Task:
-        """The Task the fetch phases fly for the current request: detector query = the object's description."""
+        """The Task the fetch phases fly for the current request: the detector's query is its description."""
         req = self.current.request
         description = ctx.wm.seen_descriptions.get(label, label.replace("_", " "))
         return Task(req.kind, description, place=req.place or ctx.mission.place, prompt=self.plan.prompt)
@@ -89,8 +107,12 @@ class TaskQueue:
         if rec is None:
             return False
         rec.outcome, rec.t_end = outcome, ctx.t
-        ctx.log_event("task_finished", priority=rec.request.priority, outcome=outcome,
-                      target=None if rec.resolution is None else rec.resolution.label)  # fmt: skip
+        ctx.log_event(
+            "task_finished",
+            priority=rec.request.priority,
+            outcome=outcome,
+            target=None if rec.resolution is None else rec.resolution.label,
+        )
         self.index += 1
         if self.current is None:
             return False

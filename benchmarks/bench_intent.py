@@ -1,0 +1,95 @@
+"""Latency of the semantic intent path per prompt, against the rule-based parser as the baseline.
+
+    .venv/bin/python benchmarks/bench_intent.py            # from the repository root; ~20-40 s
+
+Uses the prompt set of tests/mission/intent_prompts.yaml over the lab world's seed-3 layout. Prints
+the model's load time (import + weights, paid once per process, only by prompts that need it) and a
+markdown table per stage: mean / p95 / max wall time per prompt, and the ratio to the rule-based
+parser (`intent.parse_prompt`, the vertical slice's fast path).
+
+Stages: rule-based parse alone; parse into a task queue; queue + matching for the prompts that
+names decide (no model); queue + matching for the prompts that need the model (embeddings cached
+for the objects' phrases after the first prompt, as in a mission).
+"""
+
+from __future__ import annotations
+
+import statistics
+import sys
+import time
+from pathlib import Path as FsPath
+
+import numpy as np
+import yaml
+
+sys.path.insert(0, str(FsPath(__file__).resolve().parents[1]))
+
+from dronevla_cli.config import PROJECT_ROOT, WorldSpec, load_yaml_model  # noqa: E402
+from dronevla_cli.mission.intent import IntentError, parse_prompt  # noqa: E402
+from dronevla_cli.mission.intent_queue import parse_queue  # noqa: E402
+from dronevla_cli.mission.intent_resolve import Scene, needs_matcher, resolve_queue, seen_from_layout  # noqa: E402
+from dronevla_cli.sim.layout import sample_layout  # noqa: E402
+
+REPEATS = 5
+
+
+def _time(fn, repeats: int = REPEATS) -> float:
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best * 1e3
+
+
+def _rule(prompt: str) -> None:
+    try:
+        parse_prompt(prompt)
+    except IntentError:
+        pass
+
+
+def main() -> None:
+    data = yaml.safe_load((PROJECT_ROOT / "tests" / "mission" / "intent_prompts.yaml").read_text())
+    prompts = [p for p, _ in data["prompts"]]
+    world = load_yaml_model(PROJECT_ROOT / "config" / "worlds" / "lab.yaml", WorldSpec)
+    layout = sample_layout(world, np.random.default_rng(data["seed"]).spawn(3)[0])
+    seen = seen_from_layout(world, layout)
+    scene = Scene(tuple(layout.person_xy), tuple(world.table.center_m))
+
+    t0 = time.perf_counter()
+    from dronevla_cli.mission.intent_semantic import shared_matcher
+
+    matcher = shared_matcher()
+    matcher.load()
+    load_s = time.perf_counter() - t0
+    semantic = [p for p in prompts if needs_matcher(parse_queue(p), world)]
+    names = [p for p in prompts if p not in semantic]
+    t0 = time.perf_counter()
+    first = resolve_queue(parse_queue(semantic[0]), seen, scene, matcher)  # embeds every object phrase once
+    first_ms = (time.perf_counter() - t0) * 1e3
+    assert first
+
+    rows = [
+        ("rule-based parse_prompt (baseline)", prompts, _rule),
+        ("parse_queue", prompts, lambda p: parse_queue(p)),
+        ("queue + match, names decide", names, lambda p: resolve_queue(parse_queue(p), seen, scene, matcher)),
+        ("queue + match, semantic model", semantic, lambda p: resolve_queue(parse_queue(p), seen, scene, matcher)),
+    ]
+    base = None
+    print(f"model load (sentence-transformers import + all-MiniLM-L6-v2 weights): {load_s:.2f} s")
+    print(f"first semantic prompt (embeds all {len(seen)} objects' phrases): {first_ms:.1f} ms")
+    print(f"prompts: {len(prompts)} ({len(names)} decided by names, {len(semantic)} by the model); "
+          f"best of {REPEATS} per prompt\n")  # fmt: skip
+    print("| stage | prompts | mean ms | p95 ms | max ms | x baseline (mean) |")
+    print("|---|---|---|---|---|---|")
+    for name, ps, fn in rows:
+        ms = [_time(lambda p=p: fn(p)) for p in ps]
+        mean = statistics.fmean(ms)
+        base = base or mean
+        p95 = float(np.percentile(ms, 95))
+        print(f"| {name} | {len(ps)} | {mean:.3f} | {p95:.3f} | {max(ms):.3f} | {mean / base:.0f}x |")
+
+
+if __name__ == "__main__":
+    main()
