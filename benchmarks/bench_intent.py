@@ -14,6 +14,7 @@ for the objects' phrases after the first prompt, as in a mission).
 
 from __future__ import annotations
 
+import contextlib
 import statistics
 import sys
 import time
@@ -43,10 +44,8 @@ def _time(fn, repeats: int = REPEATS) -> float:
 
 
 def _rule(prompt: str) -> None:
-    try:
+    with contextlib.suppress(IntentError):
         parse_prompt(prompt)
-    except IntentError:
-        pass
 
 
 def main() -> None:
@@ -74,7 +73,11 @@ def main() -> None:
         ("rule-based parse_prompt (baseline)", prompts, _rule),
         ("parse_queue", prompts, lambda p: parse_queue(p)),
         ("queue + match, names decide", names, lambda p: resolve_queue(parse_queue(p), seen, scene, matcher)),
-        ("queue + match, semantic model", semantic, lambda p: resolve_queue(parse_queue(p), seen, scene, matcher)),
+        (
+            "queue + match, semantic model",
+            semantic,
+            lambda p: resolve_queue(parse_queue(p), seen, scene, matcher),
+        ),
     ]
     base = None
     print(f"model load (sentence-transformers import + all-MiniLM-L6-v2 weights): {load_s:.2f} s")
@@ -84,7 +87,7 @@ def main() -> None:
     print("| stage | prompts | mean ms | p95 ms | max ms | x baseline (mean) |")
     print("|---|---|---|---|---|---|")
     for name, ps, fn in rows:
-        ms = [_time(lambda p=p: fn(p)) for p in ps]
+        ms = [_time(lambda p=p, fn=fn: fn(p)) for p in ps]
         mean = statistics.fmean(ms)
         base = base or mean
         p95 = float(np.percentile(ms, 95))

@@ -10,6 +10,7 @@ survey that missed nothing would report), and the person stands where the seed p
 from __future__ import annotations
 
 import json
+import os
 import select
 import sys
 from pathlib import Path
@@ -25,17 +26,31 @@ CHOICE_TIMEOUT_S = 60.0
 def terminal_chooser(console: Console, timeout_s: float = CHOICE_TIMEOUT_S):
     """A Chooser that asks on the terminal with a numbered list; no answer in `timeout_s` takes the best."""
 
+    pending: list[str] = []
+
+    def next_line() -> str | None:
+        """One typed line, or None after `timeout_s` without input (raw reads: no hidden buffering)."""
+        if pending:
+            return pending.pop(0)
+        ready, _, _ = select.select([sys.stdin], [], [], timeout_s)
+        if not ready:
+            return None
+        data = os.read(sys.stdin.fileno(), 4096).decode(errors="replace")
+        lines = data.splitlines() or [""]  # EOF reads as Enter
+        pending.extend(lines[1:])
+        return lines[0]
+
     def choose(request, candidates) -> int:
         console.print(f"[bold]{escape(request.clause)!s}[/]: {len(candidates)} objects fit about as well:")
         for k, c in enumerate(candidates, 1):
             console.print(f"  {k}. {escape(c.description)} ({c.label}): {escape(c.why)}", highlight=False)
         while True:
-            console.print(f"which one? [1-{len(candidates)}, Enter = 1, {timeout_s:g} s] ", end="")
-            ready, _, _ = select.select([sys.stdin], [], [], timeout_s)
-            if not ready:
+            console.print(escape(f"which one? [1-{len(candidates)}, Enter = 1, {timeout_s:g} s] "), end="")
+            answer = next_line()
+            if answer is None:
                 console.print("\nno answer: taking 1", highlight=False)
                 return 0
-            answer = sys.stdin.readline().strip()
+            answer = answer.strip()
             if not answer:
                 return 0
             if answer.isdigit() and 1 <= int(answer) <= len(candidates):
@@ -117,26 +132,17 @@ def intent(
 
 
 def _print_queue(console: Console, out: dict) -> None:
-    from rich.table import Table
-
-    console.print(f"[bold]{escape(out['prompt'])}[/]  (seen: {escape(out['seen_from'])})", highlight=False)
-    t = Table(header_style="bold")
-    for col in ("#", "request", "qualifier", "object", "how", "why", "alternatives"):
-        t.add_column(col)
+    console.print(f"[bold]{escape(out['prompt'])}[/]", highlight=False)
+    console.print(f"seen: {escape(out['seen_from'])}", highlight=False)
     for r in out["queue"]:
         q = r["qualifier"]
-        qual = "-" if q is None else q["kind"] + (f" {q['anchor']}" if q.get("anchor") else "")
-        obj = r["label"] or "[red]not found[/]"
-        why = f"{r['reason']}\npriority: {r['why_priority']}"
-        t.add_row(
-            str(r["priority"]),
-            escape(r["clause"]),
-            qual,
-            obj,
-            r["method"],
-            escape(why),
-            ", ".join(r["alternatives"]) or "-",
-        )
-    console.print(t)
+        qual = "" if q is None else f"  ({q['kind']}" + (f" {q['anchor']}" if q.get("anchor") else "") + ")"
+        obj = f"[green]{r['label']}[/]" if r["label"] else "[red]not found[/]"
+        console.print(f"{r['priority']}. {escape(r['clause'])}{escape(qual)} -> {obj}  \\[{r['method']}]",
+                      highlight=False)  # fmt: skip
+        console.print(f"   why: {escape(r['reason'])}", highlight=False)
+        console.print(f"   priority: {escape(r['why_priority'])}", highlight=False)
+        if r["alternatives"]:
+            console.print(f"   also close: {', '.join(r['alternatives'])}", highlight=False)
     if out.get("note"):
         console.print(f"[yellow]note:[/] {escape(out['note'])}", highlight=False)

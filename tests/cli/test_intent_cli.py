@@ -50,3 +50,27 @@ def test_bad_prompt_or_world_exits_2_with_one_line():
     assert r.exit_code == 2 and "unknown place 'moon'" in r.output
     r = runner.invoke(app, ["intent", "bring me the red cup", "--world", "nope.yaml"])
     assert r.exit_code == 2 and "Traceback" not in r.output
+
+
+def test_terminal_chooser_reads_a_number_and_times_out_to_the_best(monkeypatch):
+    import io
+    import os
+
+    from rich.console import Console
+
+    from dronevla_cli.intent_cli import terminal_chooser
+    from dronevla_cli.mission.intent_queue import parse_queue
+    from dronevla_cli.mission.intent_resolve import Candidate
+
+    request = parse_queue("bring me a cup").requests[0]
+    options = [Candidate("red_cup", "red cup", 1.0, "any"), Candidate("blue_cup", "blue cup", 1.0, "any")]
+    shown = io.StringIO()
+    read_end, write_end = os.pipe()
+    with os.fdopen(read_end) as stdin, os.fdopen(write_end, "w") as feed:
+        monkeypatch.setattr("sys.stdin", stdin)
+        feed.write("7\n2\n")  # out of range, then a valid choice
+        feed.flush()
+        assert terminal_chooser(Console(file=shown), timeout_s=5.0)(request, options) == 1
+        assert "1. red cup" in shown.getvalue() and "from 1 to 2" in shown.getvalue()
+        assert terminal_chooser(Console(file=shown), timeout_s=0.2)(request, options) == 0  # no answer
+    assert "no answer: taking 1" in shown.getvalue()

@@ -39,7 +39,10 @@ def test_two_objects_in_the_order_asked_and_first_moves_to_the_front():
     assert _phrases("bring me the red cup and then the apple") == [(1, "red cup", None), (2, "apple", None)]
     plan = parse_queue("fetch the apple, but first the red cup")
     assert [r.phrase for r in plan.requests] == ["red cup", "apple"]
-    assert "first" in plan.requests[0].why_priority and "after what was asked for first" in plan.requests[1].why_priority
+    assert (
+        "first" in plan.requests[0].why_priority
+        and "after what was asked for first" in plan.requests[1].why_priority
+    )
     three = parse_queue("bring me the book, the banana and then the phone")
     assert [r.phrase for r in three.requests] == ["book", "banana", "phone"]
     assert all(r.kind == TaskKind.FETCH_TO_PERSON and r.rule_parsed for r in three.requests)
@@ -47,8 +50,9 @@ def test_two_objects_in_the_order_asked_and_first_moves_to_the_front():
 
 def test_each_clause_keeps_its_own_verb_and_place():
     plan = parse_queue("put the book on the dropzone and then put the apple on the dropzone")
-    assert [(r.kind, r.phrase, r.place) for r in plan.requests] == [
-        (TaskKind.FETCH_TO_PLACE, "book", "dropzone"), (TaskKind.FETCH_TO_PLACE, "apple", "dropzone")]  # fmt: skip
+    to_place = TaskKind.FETCH_TO_PLACE
+    got = [(r.kind, r.phrase, r.place) for r in plan.requests]
+    assert got == [(to_place, "book", "dropzone"), (to_place, "apple", "dropzone")]
 
 
 @pytest.mark.parametrize(
@@ -126,7 +130,9 @@ def test_ties_ask_the_chooser_or_take_the_best_and_list_the_others(world):
 
 def test_nothing_matching_says_what_was_seen(world):
     seen = _seen(world, {"red_cup": (-0.5, -0.3), "apple": (0.3, 0.3)})
-    res = resolve_request(parse_queue("bring me the cup next to the bowl").requests[0], seen, Scene(None, (0, 0)))
+    res = resolve_request(
+        parse_queue("bring me the cup next to the bowl").requests[0], seen, Scene(None, (0, 0))
+    )
     assert res.label is None and "bowl" in res.reason
     res = resolve_request(parse_queue("bring me the unicorn").requests[0], seen, Scene(None, (0, 0)))
     assert res.label is None and "unicorn" in res.reason and "red cup" in res.reason
