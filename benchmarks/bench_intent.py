@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import contextlib
 import statistics
+import subprocess
 import sys
 import time
 from pathlib import Path as FsPath
@@ -56,6 +57,25 @@ def main() -> None:
     seen = seen_from_layout(world, layout)
     scene = Scene(tuple(layout.person_xy), tuple(world.table.center_m))
 
+    # Start-up: a plain prompt must not import the model's stack (checked in a fresh interpreter).
+    code = "\n".join([
+        "import sys, time",
+        "t = time.perf_counter()",
+        "import dronevla_cli.cli",
+        "from dronevla_cli.config import WorldSpec, load_yaml_model",
+        "from dronevla_cli.mission.intent_plan import plan_tasks",
+        "w = load_yaml_model('config/worlds/lab.yaml', WorldSpec)",
+        "assert plan_tasks('bring me the red cup', w) is None",
+        "ms = round((time.perf_counter() - t) * 1e3)",
+        "print(ms, 'sentence_transformers' in sys.modules, 'torch' in sys.modules)",
+    ])  # fmt: skip
+    out = subprocess.run([sys.executable, "-c", code], cwd=PROJECT_ROOT, capture_output=True, text=True,
+                         timeout=120)  # fmt: skip
+    start_ms, st_loaded, torch_loaded = out.stdout.split()
+    print(f"start-up, a plain prompt: import the CLI + plan it = {start_ms} ms; "
+          f"sentence_transformers imported: "
+          f"{st_loaded}, torch imported: {torch_loaded}")  # fmt: skip
+
     t0 = time.perf_counter()
     from dronevla_cli.mission.intent_semantic import shared_matcher
 
@@ -69,19 +89,24 @@ def main() -> None:
     first_ms = (time.perf_counter() - t0) * 1e3
     assert first
 
+    object_cache = dict(matcher.cache)  # the objects' phrases: embedded once per mission
+
+    def semantic_uncached(p: str) -> None:
+        matcher.cache = dict(object_cache)  # the request's own text is encoded afresh every time
+        resolve_queue(parse_queue(p), seen, scene, matcher)
+
+    def names_only(p: str) -> None:
+        resolve_queue(parse_queue(p), seen, scene, matcher)
+
     rows = [
         ("rule-based parse_prompt (baseline)", prompts, _rule),
-        ("parse_queue", prompts, lambda p: parse_queue(p)),
-        ("queue + match, names decide", names, lambda p: resolve_queue(parse_queue(p), seen, scene, matcher)),
-        (
-            "queue + match, semantic model",
-            semantic,
-            lambda p: resolve_queue(parse_queue(p), seen, scene, matcher),
-        ),
+        ("parse_queue", prompts, parse_queue),
+        ("queue + match, names decide", names, names_only),
+        ("queue + match, semantic model", semantic, semantic_uncached),
     ]
     base = None
     print(f"model load (sentence-transformers import + all-MiniLM-L6-v2 weights): {load_s:.2f} s")
-    print(f"first semantic prompt (embeds all {len(seen)} objects' phrases): {first_ms:.1f} ms")
+    print(f"first semantic prompt (also embeds every phrase of the {len(seen)} objects): {first_ms:.1f} ms")
     print(f"prompts: {len(prompts)} ({len(names)} decided by names, {len(semantic)} by the model); "
           f"best of {REPEATS} per prompt\n")  # fmt: skip
     print("| stage | prompts | mean ms | p95 ms | max ms | x baseline (mean) |")

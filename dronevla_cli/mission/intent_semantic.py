@@ -39,7 +39,7 @@ class SemanticMatcher:
     def __init__(self, device: str = "cpu") -> None:
         self.device = device
         self._model = None
-        self._cache: dict[str, np.ndarray] = {}
+        self.cache: dict[str, np.ndarray] = {}  # text -> unit embedding
         self.load_s: float | None = None  # wall seconds the first load took
 
     @property
@@ -68,13 +68,13 @@ class SemanticMatcher:
     def embed(self, texts: list[str]) -> np.ndarray:
         """(len(texts), 384) unit vectors; each distinct text is encoded once per process."""
         self.load()
-        new = [t for t in dict.fromkeys(texts) if t not in self._cache]
+        new = [t for t in dict.fromkeys(texts) if t not in self.cache]
         if new:
             vecs = self._model.encode(
                 new, normalize_embeddings=True, convert_to_numpy=True, show_progress_bar=False, batch_size=64
             )
-            self._cache.update(zip(new, np.asarray(vecs, dtype=np.float32), strict=True))
-        return np.stack([self._cache[t] for t in texts]) if texts else np.zeros((0, 384), np.float32)
+            self.cache.update(zip(new, np.asarray(vecs, dtype=np.float32), strict=True))
+        return np.stack([self.cache[t] for t in texts]) if texts else np.zeros((0, 384), np.float32)
 
     def similarity(self, text: str, phrases: list[str]) -> np.ndarray:
         """Cosine similarity of `text` with each phrase, in [-1, 1]."""

@@ -213,8 +213,8 @@ class MissionRunner:
         self._ignored: set[tuple[str, str]] = set()
         self._collisions_seen = 0
         self._triggers: dict[str, set[str]] = {}
-        self._truth_target_logged = False
-        self._truth_handover_logged = False
+        self._truth_target_logged: str | None = None  # the label whose truth was logged (a queue has several)
+        self._truth_handover_logged: dict | None = None  # the release it was logged for
 
     # ---- recording -----------------------------------------------------------------------------
 
@@ -526,8 +526,8 @@ class MissionRunner:
         """Log the ground truth the metrics compare against: the target when located, the person at release."""
         sim, ctx = self.backend.sim, self.ctx
         label = ctx.wm.target_label
-        if not self._truth_target_logged and ctx.target_estimate_at_locate is not None and label:
-            self._truth_target_logged = True
+        if self._truth_target_logged != label and ctx.target_estimate_at_locate is not None and label:
+            self._truth_target_logged = label
             if label not in sim.object_names:  # the mission took a false positive for the target
                 self._log(log_metrics.TRUTH_TARGET, {"label": label, "p_world": None, "exists": False})
                 return
@@ -538,8 +538,8 @@ class MissionRunner:
                     "p_world": np.asarray(sim.object_position(ctx.wm.target_label), dtype=float),
                 },
             )
-        if ctx.released_at is not None and not self._truth_handover_logged:
-            self._truth_handover_logged = True
+        if ctx.released_at is not None and self._truth_handover_logged is not ctx.released_at:
+            self._truth_handover_logged = ctx.released_at
             self._log(log_metrics.TRUTH_HANDOVER, {"p_xy": np.asarray(sim.person_position(), dtype=float),
                                          "yaw": float(sim.person_yaw())})  # fmt: skip
 

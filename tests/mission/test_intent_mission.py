@@ -39,3 +39,7 @@ def test_red_cup_then_apple_are_both_handed_over_in_that_order(tmp_path, quick_m
     for name in ("red_cup", "apple"):
         assert np.linalg.norm(np.array(end[name][:2]) - np.array(start[name][:2])) > 0.5, name
     assert r.invariant_violations == [] and r.metrics["collisions"] == 0
+    # Metrics follow the last leg: its target's truth and its hand-over were logged for it.
+    assert [m["label"] for _, m in log.json("/truth/target")] == ["red_cup", "apple"]
+    assert len(log.json("/truth/handover")) == 2
+    assert r.metrics["localization_error_m"] < 0.05 and r.metrics["handover_error_m"] < 0.1
