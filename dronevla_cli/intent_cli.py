@@ -60,6 +60,15 @@ def terminal_chooser(console: Console, timeout_s: float = CHOICE_TIMEOUT_S):
     return choose
 
 
+def seeded_layout(world, seed: int):
+    """The layout the simulator draws for `seed` (`Simulation` takes the first of three spawned streams)."""
+    import numpy as np
+
+    from dronevla_cli.sim.layout import sample_layout
+
+    return sample_layout(world, np.random.default_rng(seed).spawn(3)[0])
+
+
 def interactive(console: Console, yes: bool, as_json: bool) -> bool:
     """Whether to ask the user about ambiguous matches: a terminal on both ends, and not --yes / --json."""
     return not yes and not as_json and console.is_terminal and sys.stdin.isatty()
@@ -82,22 +91,19 @@ def intent(
     Exit codes: [bold]0[/] every task matched an object; [bold]1[/] some task matched nothing (the
     objects seen are listed); [bold]2[/] usage, config or prompt errors.
     """
-    import numpy as np
-
     from dronevla_cli.config import ConfigError, load_platform, load_world
     from dronevla_cli.mission.intent import IntentError
     from dronevla_cli.mission.intent_queue import parse_queue
     from dronevla_cli.mission.intent_resolve import Scene, needs_matcher, resolve_queue, seen_from_layout
     from dronevla_cli.mission.intent_semantic import shared_matcher, unavailable_reason
-    from dronevla_cli.sim.layout import LayoutError, sample_layout
+    from dronevla_cli.sim.layout import LayoutError
 
     err = Console(stderr=True, soft_wrap=True)
     try:
         platform, platform_file = load_platform(config)
         world_spec = load_world(platform, platform_file, world)
         plan = parse_queue(prompt, tuple(world_spec.places))
-        # The same layout stream the simulator draws from this seed (Simulation: the first of three).
-        layout = sample_layout(world_spec, np.random.default_rng(seed).spawn(3)[0])
+        layout = seeded_layout(world_spec, seed)
     except ConfigError as exc:
         err.print(f"[bold red]error:[/] {escape(chr(10).join(exc.problems))}", highlight=False)
         raise typer.Exit(2) from None

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
 
 from dronevla_cli.config import PROJECT_ROOT, WorldSpec, load_yaml_model
@@ -138,9 +137,12 @@ def test_nothing_matching_says_what_was_seen(world):
     assert res.label is None and "unicorn" in res.reason and "red cup" in res.reason
 
 
-def test_layout_helper_draws_the_simulators_layout(world):
-    from dronevla_cli.sim.layout import sample_layout
+def test_intent_command_sees_the_layout_the_simulator_builds(world):
+    from dronevla_cli.config import load_platform
+    from dronevla_cli.intent_cli import seeded_layout
+    from dronevla_cli.sim.simulation import Simulation
 
-    a = sample_layout(world, np.random.default_rng(3).spawn(3)[0])
-    b = sample_layout(world, np.random.default_rng(3).spawn(3)[0])
-    assert a == b
+    platform, _ = load_platform(None)
+    with Simulation(platform, world, seed=4) as sim:
+        assert seeded_layout(world, 4) == sim.layout
+    assert seeded_layout(world, 4) != seeded_layout(world, 5)
