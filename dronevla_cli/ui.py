@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import time
+from contextlib import contextmanager
 
 from rich.console import Console
 from rich.live import Live
+from rich.markup import escape
 from rich.table import Table
 
 from dronevla_cli.config import MissionSpec
@@ -32,6 +34,15 @@ class LivePanel:
 
     def __exit__(self, *exc) -> None:
         self._live.__exit__(*exc)
+
+    @contextmanager
+    def paused(self):
+        """Stop redrawing while the user answers a question on the terminal."""
+        self._live.stop()
+        try:
+            yield
+        finally:
+            self._live.start()
 
     def update(self, s: dict) -> None:
         now = time.monotonic()
@@ -64,6 +75,9 @@ def print_summary(console: Console, result) -> None:
     r = result.as_dict()
     colour = "green" if r["success"] else "yellow" if r["outcome"] != "failed" else "red"
     console.print(f"[bold {colour}]{r['outcome'].upper()}[/]  {r['reason']}".rstrip(), highlight=False)
+    for task in r.get("tasks") or []:  # a task queue: one line per object, in flight order
+        console.print(f"  {task['priority']}. {escape(task['request'])} -> {task['target'] or '-'}: "
+                      f"{task['outcome']}", highlight=False)  # fmt: skip
     t = Table(show_header=True, header_style="bold")
     t.add_column("")
     t.add_column("value", justify="right")

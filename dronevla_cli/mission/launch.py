@@ -117,7 +117,8 @@ def launch(
         if queue is not None and choose is not None:
             queue.choose = _paused(panel, choose)
         runner = MissionRunner(platform, world, mission, task, seed, sim_backend, recorder,
-                               on_status=panel.update if panel else None, hooks=hooks, queue=queue)  # fmt: skip
+                               on_status=panel.update if panel else None, hooks=hooks,
+                               queue=queue)  # fmt: skip
         if panel:
             with panel:
                 return runner.run()
@@ -130,10 +131,7 @@ def _paused(panel, choose):
         return choose
 
     def ask(request, candidates):
-        panel._live.stop()
-        try:
+        with panel.paused():
             return choose(request, candidates)
-        finally:
-            panel._live.start()
 
     return ask
