@@ -37,7 +37,9 @@ from dronevla_cli.perception.oracle import query_matches
 from dronevla_cli.types import ObjectInfo
 
 AFFORDANCES_PATH = PROJECT_ROOT / "config" / "affordances.yaml"
-SEMANTIC_MIN_SCORE = 0.5  # cosine similarity; nonsense prompts score below 0.35 against the lab's objects
+# Cosine similarity. In the prompt set (tests/mission/intent_prompts.yaml) nonsense peaks at 0.49
+# ("a laptop" ~ phone) and the weakest request missed, "ring my mom", scores 0.42.
+SEMANTIC_MIN_SCORE = 0.5
 AMBIGUOUS_SCORE_MARGIN = 0.04
 AMBIGUOUS_DISTANCE_M = 0.03
 _GENERIC = frozenset({"one", "thing", "object", "item", "something", "anything", "stuff"})
