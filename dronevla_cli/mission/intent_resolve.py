@@ -32,7 +32,7 @@ import yaml
 
 from dronevla_cli.config import PROJECT_ROOT, WorldSpec
 from dronevla_cli.mission.intent_queue import IntentPlan, TaskRequest
-from dronevla_cli.mission.intent_semantic import MatcherUnavailableError, SemanticMatcher
+from dronevla_cli.mission.intent_semantic import MatcherUnavailableError, SemanticMatcher, unavailable_reason
 from dronevla_cli.perception.oracle import query_matches
 from dronevla_cli.types import ObjectInfo
 
@@ -198,7 +198,7 @@ def _match(
         what = f"any {' or '.join(sorted(colours))} object" if colours else "any object"
         return "any", [Candidate(s.label, s.description, 1.0, what) for s in graspable], ""
     if matcher is None:
-        return "none", [], "semantic matching is off"
+        return "none", [], unavailable_reason() or "semantic matching is off"
     try:
         matcher.load()
     except MatcherUnavailableError as exc:

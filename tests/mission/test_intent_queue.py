@@ -146,3 +146,12 @@ def test_intent_command_sees_the_layout_the_simulator_builds(world):
     with Simulation(platform, world, seed=4) as sim:
         assert seeded_layout(world, 4) == sim.layout
     assert seeded_layout(world, 4) != seeded_layout(world, 5)
+
+
+def test_without_the_intent_extra_vague_prompts_are_refused_before_flight(world, monkeypatch):
+    # The packages are installed here; this is what an install without the `intent` extra does.
+    monkeypatch.setattr("dronevla_cli.mission.intent_plan.unavailable_reason", lambda: "needs the extra")
+    with pytest.raises(IntentError, match="cannot understand.*needs the extra"):
+        plan_tasks("I need to tighten a screw", world)
+    planned = plan_tasks("bring me the unicorn", world)  # a name: it flies, and says what it saw
+    assert planned is not None and planned.matcher is None
