@@ -36,8 +36,9 @@ def unavailable_reason() -> str | None:
 class SemanticMatcher:
     """Cosine similarity between a request and object phrases, with unit-normalised cached embeddings."""
 
-    def __init__(self, device: str = "cpu") -> None:
+    def __init__(self, device: str = "cpu", threads: int = 1) -> None:
         self.device = device
+        self.threads = threads  # torch intra-op threads while encoding (restored afterwards)
         self._model = None
         self.cache: dict[str, np.ndarray] = {}  # text -> unit embedding
         self.load_s: float | None = None  # wall seconds the first load took
@@ -70,11 +71,23 @@ class SemanticMatcher:
         self.load()
         new = [t for t in dict.fromkeys(texts) if t not in self.cache]
         if new:
-            vecs = self._model.encode(
-                new, normalize_embeddings=True, convert_to_numpy=True, show_progress_bar=False, batch_size=64
-            )
+            import torch
+
+            # One intra-op thread: a few short sentences gain nothing from more, and on a busy CPU a
+            # pool of two made each encode 5-10x slower here (the mission loop needs the other core).
+            threads = torch.get_num_threads()
+            torch.set_num_threads(self.threads)
+            try:
+                vecs = self._encode(new)
+            finally:
+                torch.set_num_threads(threads)
             self.cache.update(zip(new, np.asarray(vecs, dtype=np.float32), strict=True))
         return np.stack([self.cache[t] for t in texts]) if texts else np.zeros((0, 384), np.float32)
+
+    def _encode(self, texts: list[str]):
+        return self._model.encode(
+            texts, normalize_embeddings=True, convert_to_numpy=True, show_progress_bar=False, batch_size=64
+        )
 
     def similarity(self, text: str, phrases: list[str]) -> np.ndarray:
         """Cosine similarity of `text` with each phrase, in [-1, 1]."""
