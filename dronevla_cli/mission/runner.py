@@ -60,6 +60,7 @@ class RunResult:
     events: int = 0
     invariant_violations: list[dict] = field(default_factory=list)
     faults: list[dict] = field(default_factory=list)
+    tasks: list[dict] | None = None  # per-task outcomes, in flight order, when the prompt made a task queue
 
     @property
     def realtime_factor(self) -> float:
@@ -82,7 +83,7 @@ class RunResult:
             "metrics": self.metrics,
             "invariant_violations": self.invariant_violations,
             "faults": self.faults,
-        }
+        } | ({} if self.tasks is None else {"tasks": self.tasks})
 
 
 class Interrupts:
@@ -175,6 +176,7 @@ class MissionRunner:
         recorder: Any,
         on_status: Callable[[dict], None] | None = None,
         hooks: list[Callable[[MissionRunner], None]] | None = None,
+        queue: Any = None,
     ):
         from dronevla_cli.planning.planner import GridPlanner
         from dronevla_cli.vla.geometric import GeometricGraspPolicy
@@ -198,7 +200,7 @@ class MissionRunner:
             detector=backend.detector, pose_estimator=backend.pose_estimator,
             grasp_policy=GeometricGraspPolicy(platform.gripper, T_body_cam), planner=GridPlanner(),
             T_body_cam=T_body_cam, log_event=self.log_event, log_path=self.log_path, log_message=self._log,
-            table=TableGeometry.from_world(world), model=self.model,
+            table=TableGeometry.from_world(world), model=self.model, queue=queue,
         )  # fmt: skip
         self.phases = Phases(self.ctx)
         self.interrupts = Interrupts()
@@ -211,8 +213,8 @@ class MissionRunner:
         self._ignored: set[tuple[str, str]] = set()
         self._collisions_seen = 0
         self._triggers: dict[str, set[str]] = {}
-        self._truth_target_logged = False
-        self._truth_handover_logged = False
+        self._truth_target_logged: str | None = None  # the label whose truth was logged (a queue has several)
+        self._truth_handover_logged: dict | None = None  # the release it was logged for
 
     # ---- recording -----------------------------------------------------------------------------
 
@@ -427,6 +429,8 @@ class MissionRunner:
             self.recorder.log(
                 "/mission/state", {"from": None, "to": self.model.state, "event": "start"}, ctx.t
             )
+            if ctx.queue is not None:
+                ctx.queue.log_queue(ctx)
             self._enter(self.model.state)
             tick = 0
             hard_stop = self.mission.max_mission_s + 60.0
@@ -500,12 +504,19 @@ class MissionRunner:
         final = self.backend.vehicle.telemetry()
         self.invariants.finish(ctx.t, bool(final.landed), bool(final.armed))
         success = model.state == "done" and outcome in ("delivered", "surveyed")
+        tasks = None
+        if ctx.queue is not None:
+            ctx.queue.close_open(ctx.t, "aborted" if model.outcome != "not_found" else "not_found")
+            tasks = ctx.queue.summary()
+            if outcome == "delivered" and not ctx.queue.all_delivered:
+                outcome, success = "partial", False
+                model.reason = model.reason or "not every task was delivered"
         result = RunResult(
             outcome=outcome, reason=model.reason, success=success, seed=self.seed, prompt=self.task.prompt,
             target=ctx.wm.target_label, sim_time_s=ctx.t, wall_time_s=wall_s, log=str(self.recorder.path),
             metrics=metrics, final_state=model.state, seen=ctx.wm.seen_summary(), events=len(self.events),
             invariant_violations=self.invariants.violations,
-            faults=[e for e in self.events if e["kind"] == "fault"],
+            faults=[e for e in self.events if e["kind"] == "fault"], tasks=tasks,
         )  # fmt: skip
         self.recorder.log("/metrics", metrics, ctx.t)
         self.recorder.log("/mission/summary", result.as_dict(), ctx.t)
@@ -515,8 +526,8 @@ class MissionRunner:
         """Log the ground truth the metrics compare against: the target when located, the person at release."""
         sim, ctx = self.backend.sim, self.ctx
         label = ctx.wm.target_label
-        if not self._truth_target_logged and ctx.target_estimate_at_locate is not None and label:
-            self._truth_target_logged = True
+        if self._truth_target_logged != label and ctx.target_estimate_at_locate is not None and label:
+            self._truth_target_logged = label
             if label not in sim.object_names:  # the mission took a false positive for the target
                 self._log(log_metrics.TRUTH_TARGET, {"label": label, "p_world": None, "exists": False})
                 return
@@ -527,8 +538,8 @@ class MissionRunner:
                     "p_world": np.asarray(sim.object_position(ctx.wm.target_label), dtype=float),
                 },
             )
-        if ctx.released_at is not None and not self._truth_handover_logged:
-            self._truth_handover_logged = True
+        if ctx.released_at is not None and self._truth_handover_logged is not ctx.released_at:
+            self._truth_handover_logged = ctx.released_at
             self._log(log_metrics.TRUTH_HANDOVER, {"p_xy": np.asarray(sim.person_position(), dtype=float),
                                          "yaw": float(sim.person_yaw())})  # fmt: skip
 
