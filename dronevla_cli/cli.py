@@ -30,6 +30,10 @@ missions_app = typer.Typer(
 app.add_typer(missions_app, name="missions")
 logs_app = typer.Typer(rich_markup_mode="rich", no_args_is_help=True, help="Find recorded mission logs.")
 app.add_typer(logs_app, name="logs")
+from dronevla_cli.mavlink_cli import sim_app, vehicle_app  # noqa: E402 - the MAVLink commands (issue 6)
+
+app.add_typer(sim_app, name="sim")
+app.add_typer(vehicle_app, name="vehicle")
 
 err = Console(stderr=True, soft_wrap=True)
 
@@ -67,7 +71,17 @@ def run(
         Path | None, typer.Option(help="Platform config; default: config/default.yaml.")
     ] = None,
     world: Annotated[Path | None, typer.Option(help="World file; default: the config's world.")] = None,
-    backend: Annotated[str, typer.Option(help="Where to fly: 'sim' (the built-in MuJoCo dry-run).")] = "sim",
+    backend: Annotated[
+        str, typer.Option(help="Where to fly: 'sim' (the MuJoCo dry-run) or 'sitl' (the same, over MAVLink).")
+    ] = "sim",
+    autopilot: Annotated[str, typer.Option(help="For --backend sitl: px4 or ardupilot.")] = "auto",
+    mavlink_out: Annotated[
+        str | None, typer.Option(help="For --backend sitl: copy the MAVLink stream here (udpout:HOST:PORT).")
+    ] = None,
+    signing_key_file: Annotated[
+        Path | None, typer.Option(help="MAVLink 2 signing key file (default: $DRONEVLA_MAVLINK_KEY).")
+    ] = None,
+    require_signing: Annotated[bool, typer.Option(help="Refuse to arm on an unsigned link.")] = False,
     log_dir: Annotated[
         Path | None, typer.Option(help="Folder for the mission log; default: the config's.")
     ] = None,
@@ -88,13 +102,16 @@ def run(
     (did not end safely on the ground).
     """
     from dronevla_cli.eval.faults import FaultError, faults_for_trial, parse_faults
+    from dronevla_cli.mavlink_cli import signing_key_or_exit
     from dronevla_cli.mission.launch import LaunchError, launch
 
+    key = signing_key_or_exit(signing_key_file) if backend == "sitl" else None
     try:
         fault_names = faults_for_trial(parse_faults(faults), seed)
         result = launch(prompt, seed=seed, mission_path=mission, config_path=config, world_path=world,
                         backend=backend, log_dir=log_dir, live=live and not as_json, console=err,
-                        faults=fault_names)  # fmt: skip
+                        faults=fault_names, autopilot=autopilot, mavlink_out=mavlink_out, signing_key=key,
+                        require_signing=require_signing)  # fmt: skip
     except FaultError as exc:
         _fail_usage(str(exc))
         return

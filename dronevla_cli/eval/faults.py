@@ -197,7 +197,9 @@ class FrameDrops(Fault):
 
 class LinkLoss(Fault):
     def start(self, runner) -> None:
-        runner.backend.vehicle.inject_link_loss(runner.ctx.t, self.duration_s)
+        # Over SITL the radio link itself drops (in the bridge); in the sim the vehicle imitates it.
+        target = getattr(runner.backend, "bridge", None) or runner.backend.vehicle
+        target.inject_link_loss(runner.ctx.t, self.duration_s)
 
 
 class GripperSlip(Fault):

@@ -19,6 +19,7 @@ from dronevla_cli.mission.runner import (
     default_log_path,
     task_allowed,
 )
+from dronevla_cli.vehicle.base import VehicleError
 
 
 class LaunchError(Exception):
@@ -45,12 +46,23 @@ def launch(
     console: Console | None = None,
     hooks: list | None = None,
     faults: list[str] | None = None,
+    autopilot: str = "auto",
+    mavlink_out: str | None = None,
+    signing_key: bytes | None = None,
+    require_signing: bool = False,
 ) -> RunResult:
-    """Load everything, fly the mission and return its result; LaunchError before anything flies."""
-    if backend != "sim":
+    """Load everything, fly the mission and return its result; LaunchError before anything flies.
+
+    `backend` "sitl" flies the sim through the MAVLink bridge imitating `autopilot` (px4 | ardupilot).
+    """
+    if backend not in ("sim", "sitl"):
         raise LaunchError(
-            f"backend {backend!r} is not available yet; the built-in MuJoCo simulation is 'sim'"
+            f"backend {backend!r} is not available yet; use 'sim' (the built-in MuJoCo simulation) or "
+            "'sitl' "
+            "(the same, through a real MAVLink socket)"
         )
+    if backend == "sitl" and autopilot not in ("px4", "ardupilot"):
+        raise LaunchError("--backend sitl imitates an autopilot: add --autopilot px4 or ardupilot")
     try:
         platform, platform_file = load_platform(config_path)
         world = load_world(platform, platform_file, world_path)
@@ -88,18 +100,39 @@ def launch(
         out_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise LaunchError(f"cannot create the log folder {out_dir}: {exc.strerror}") from None
+    from contextlib import ExitStack
+
+    cleanup = ExitStack()
     try:
-        sim_backend = build_sim_backend(platform, world, mission, seed)
+        if backend == "sitl":
+            from dronevla_cli.sim.sitl import build_sitl_backend, statustext_hook
+
+            sim_backend = build_sitl_backend(
+                platform, world, mission, seed, autopilot,
+                mavlink_out=mavlink_out, signing_key=signing_key, require_signing=require_signing,
+            )  # fmt: skip
+            cleanup.callback(sim_backend.close)
+            sim_backend.vehicle.connect()
+            hooks = [*(hooks or []), statustext_hook]
+        else:
+            sim_backend = build_sim_backend(platform, world, mission, seed)
     except RenderBackendError as exc:
+        cleanup.close()
+        raise LaunchError(str(exc)) from None
+    except (ValueError, VehicleError) as exc:  # a malformed --mavlink-out, a bridge that does not answer
+        cleanup.close()
         raise LaunchError(str(exc)) from None
     log_path = default_log_path(out_dir, mission, seed)
     metadata = _metadata(prompt, task, seed, backend, mission_path, platform, world, mission)
     metadata["faults"] = list(faults or [])
+    if backend == "sitl":
+        metadata["autopilot"] = autopilot
     if faults:
         from dronevla_cli.eval.faults import build_fault
 
         hooks = [*(hooks or []), *(build_fault(name, seed) for name in faults)]
-    with sim_backend.sim, McapRecorder(log_path, metadata) as recorder:  # frees the GL context at the end
+    # Frees the GL context (and for sitl the sockets) at the end.
+    with cleanup, sim_backend.sim, McapRecorder(log_path, metadata) as recorder:
         panel = None
         if live and console is not None and console.is_terminal:
             from dronevla_cli.ui import LivePanel

@@ -196,6 +196,22 @@ class SimVehicle(Vehicle):
         self._mode = "RTL"
         self._start_ramp(target, self.rtl_speed_m_s, s.yaw_rad)
 
+    def guided(self) -> None:
+        """Take targets again, hovering where the vehicle is until one comes (an autopilot switching back
+        to its guided / offboard mode from one of its own)."""
+        self._command("guided()")
+        self._mode = "GUIDED"
+        self._rtl_queue = []
+        if self.sim.motors_enabled and not self.sim.drone_state().landed:
+            self._hold_here()
+        else:
+            self._ramp = None
+
+    def smart_rtl(self) -> None:
+        """The failsafe return: retrace the path flown (SmartRTL), then land at home."""
+        self._command("smart_rtl()")
+        self._begin_rtl()
+
     def gripper(self, command: GripperCommand) -> None:
         self._command("gripper()")
         self.sim.set_gripper(GripperCommand(command) == GripperCommand.CLOSE)

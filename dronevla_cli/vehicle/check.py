@@ -1,0 +1,167 @@
+"""The pre-flight report of `dronevla vehicle check`: what the vehicle says about itself, and what fails.
+
+report = run_check("udpin:0.0.0.0:14550", listen_s=3.0)
+report.passed, report.items          # [CheckItem(name, value, ok, why), ...]
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+from dronevla_cli.vehicle.base import VehicleError
+
+RATE_MESSAGES = (
+    "HEARTBEAT",
+    "LOCAL_POSITION_NED",
+    "ATTITUDE_QUATERNION",
+    "EXTENDED_SYS_STATE",
+    "SYS_STATUS",
+    "BATTERY_STATUS",
+)
+
+
+@dataclass
+class CheckItem:
+    """One line of the report; `ok` None is information, not a check."""
+
+    name: str
+    value: str
+    ok: bool | None = None
+    why: str = ""
+
+
+@dataclass
+class CheckReport:
+    connect: str
+    items: list[CheckItem] = field(default_factory=list)
+    rates_hz: dict[str, float] = field(default_factory=dict)
+    statustext: list[str] = field(default_factory=list)
+
+    @property
+    def passed(self) -> bool:
+        return all(i.ok is not False for i in self.items)
+
+    def add(self, name: str, value: str, ok: bool | None = None, why: str = "") -> None:
+        self.items.append(CheckItem(name, value, ok, why))
+
+    def as_dict(self) -> dict:
+        return {
+            "connect": self.connect,
+            "passed": self.passed,
+            "items": [asdict(i) for i in self.items],
+            "rates_hz": self.rates_hz,
+            "statustext": self.statustext,
+        }
+
+    def print(self, console) -> None:
+        from rich.markup import escape
+        from rich.table import Table
+
+        t = Table(title=f"pre-flight check: {self.connect}", header_style="bold")
+        for col in ("check", "value", "result"):
+            t.add_column(col)
+        for i in self.items:
+            mark = "" if i.ok is None else ("[green]pass[/]" if i.ok else f"[red]FAIL[/] {escape(i.why)}")
+            t.add_row(i.name, escape(i.value), mark)
+        console.print(t)
+        for line in self.statustext[-5:]:
+            console.print(f"  STATUSTEXT: {escape(line)}", highlight=False)
+        console.print(
+            "[bold green]all checks passed[/]" if self.passed else "[bold red]some checks failed[/]"
+        )
+
+
+def _firmware(msg) -> str:
+    if msg is None:
+        return "unknown (no AUTOPILOT_VERSION)"
+    v = msg.flight_sw_version
+    kinds = {0: "dev", 64: "alpha", 128: "beta", 192: "rc", 255: "release"}
+    custom = bytes(msg.flight_custom_version).rstrip(b"\0").decode(errors="replace")
+    text = f"{v >> 24}.{(v >> 16) & 0xFF}.{(v >> 8) & 0xFF} {kinds.get(v & 0xFF, 'custom')}"
+    return text + (f" ({custom})" if custom else "")
+
+
+def run_check(
+    connect: str,
+    *,
+    autopilot: str = "auto",
+    heartbeat_timeout_s: float = 10.0,
+    listen_s: float = 3.0,
+    min_battery: float = 0.3,
+    min_rate_hz: float = 10.0,
+    signing_key: bytes | None = None,
+    require_signing: bool = False,
+) -> CheckReport:
+    """Connect (without waiting for a position), listen `listen_s`, and judge what came in."""
+    from dronevla_cli.vehicle.mavlink_io import mavlink
+    from dronevla_cli.vehicle.mavlink_vehicle import MavlinkVehicle
+
+    report = CheckReport(connect)
+    vehicle = MavlinkVehicle(
+        connect, autopilot=autopilot, heartbeat_timeout_s=heartbeat_timeout_s, signing_key=signing_key
+    )
+    try:
+        try:
+            vehicle.connect(wait_for_position=False)
+        except VehicleError as exc:
+            report.add("heartbeat", "none", False, exc.detail or str(exc))
+            return report
+        st = vehicle.state
+        report.add("heartbeat", f"system {st.system} component {st.component}", True)
+        counts0 = dict(vehicle.rx_counts)
+        t0 = vehicle.clock.now()
+        vehicle.pause(listen_s)
+        span = max(vehicle.clock.now() - t0, 1e-6)
+        rates = {k: (vehicle.rx_counts.get(k, 0) - counts0.get(k, 0)) / span for k in RATE_MESSAGES}
+        report.rates_hz = {k: round(v, 1) for k, v in rates.items()}
+        report.add("autopilot", st.autopilot or "?", True)
+        report.add("firmware", _firmware(st.version))
+        report.add("mode", st.mode)
+        report.add("armed", "yes" if st.armed else "no", not st.armed, "the vehicle is already armed")
+        ahrs_ok = bool(st.sensors_health & mavlink.MAV_SYS_STATUS_AHRS)
+        pos_rate = rates["LOCAL_POSITION_NED"]
+        est_ok = ahrs_ok and pos_rate > 0
+        report.add(
+            "estimator",
+            f"AHRS {'healthy' if ahrs_ok else 'not healthy'}, local position "
+            f"{'valid' if pos_rate > 0 else 'missing'}",
+            est_ok,
+            "no position estimate yet" if pos_rate <= 0 else "AHRS unhealthy",
+        )
+        if st.battery_frac is None:
+            report.add("battery", "unknown", False, "no SYS_STATUS / BATTERY_STATUS")
+        else:
+            volts = f", {st.voltage_v:.2f} V" if st.voltage_v is not None else ""
+            report.add(
+                "battery",
+                f"{st.battery_frac:.0%}{volts}",
+                st.battery_frac >= min_battery,
+                f"below {min_battery:.0%}",
+            )
+        report.add(
+            "rate HEARTBEAT", f"{rates['HEARTBEAT']:.1f} Hz", rates["HEARTBEAT"] >= 0.5, "below 0.5 Hz"
+        )
+        for name in ("LOCAL_POSITION_NED", "ATTITUDE_QUATERNION"):
+            report.add(
+                f"rate {name}",
+                f"{rates[name]:.1f} Hz",
+                rates[name] >= min_rate_hz,
+                f"below {min_rate_hz:g} Hz",
+            )
+        for name in ("EXTENDED_SYS_STATE", "SYS_STATUS", "BATTERY_STATUS"):
+            report.add(f"rate {name}", f"{rates[name]:.1f} Hz")
+        if signing_key is None:
+            report.add("signing", "off (no key)", not require_signing, "--require-signing and no key")
+        else:
+            signed = vehicle.link_signed
+            rejected = int(vehicle.link.mav.signing.reject_count)
+            report.add(
+                "signing",
+                f"on: {st.signed_rx} signed messages in, {rejected} unsigned rejected",
+                signed,
+                "the vehicle's messages are not signed with this key",
+            )
+        report.statustext = [text for _, _, text in vehicle.statustext]
+        return report
+    finally:
+        vehicle.close()
