@@ -33,9 +33,14 @@ import threading
 import time
 from dataclasses import dataclass
 
-import numpy as np
-
-from dronevla_cli.geometry import enu_to_ned, ned_to_enu, quat_enu_flu_to_ned_frd, yaw_ned_to_enu
+from dronevla_cli.geometry import (
+    enu_to_ned,
+    ned_to_enu,
+    quat_enu_flu_to_ned_frd,
+    quat_to_rotmat,
+    rpy_from_rotmat,
+    yaw_ned_to_enu,
+)
 from dronevla_cli.types import GripperCommand
 from dronevla_cli.vehicle.base import VehicleError
 from dronevla_cli.vehicle.mavlink_io import (
@@ -130,7 +135,10 @@ class MavlinkBridge:
         self.params = params or BridgeParams()
         self.ekf_ready_s = ekf_ready_s
         self.system, self.component = system, component
-        self.link = open_link(parse_connection(connect), system, component)
+        endpoint = parse_connection(connect)
+        self.link = open_link(endpoint, system, component)
+        if endpoint.kind == "udpout":
+            self.link.port.bind(("", 0))  # a local port from the start (`port`), not only after a first send
         self.signing_key = signing_key
         if signing_key is not None:
             enable_signing(self.link, signing_key)
@@ -528,7 +536,7 @@ class MavlinkBridge:
             mav.attitude_quaternion_send(t_ms, *q, w[0], -w[1], -w[2])
         elif msg_id == M.MAVLINK_MSG_ID_ATTITUDE:
             q = quat_enu_flu_to_ned_frd(s.q_world_body)
-            roll, pitch, yaw = _euler(q)
+            roll, pitch, yaw = rpy_from_rotmat(quat_to_rotmat(q))
             w = s.w_body
             mav.attitude_send(t_ms, roll, pitch, yaw, w[0], -w[1], -w[2])
         elif msg_id == M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE:
@@ -586,14 +594,6 @@ class MavlinkBridge:
 
     def _voltage_v(self) -> float:
         return CELLS * (CELL_EMPTY_V + (CELL_FULL_V - CELL_EMPTY_V) * self.sim.battery_frac)
-
-
-def _euler(q: np.ndarray) -> tuple[float, float, float]:
-    w, x, y, z = q
-    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
-    yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-    return roll, pitch, yaw
 
 
 class LockstepClock:

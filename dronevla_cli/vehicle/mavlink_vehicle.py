@@ -42,6 +42,8 @@ from dronevla_cli.geometry import (
     enu_to_ned,
     ned_to_enu,
     quat_ned_frd_to_enu_flu,
+    rotmat_from_rpy,
+    rotmat_to_quat,
     yaw_enu_to_ned,
     yaw_ned_to_enu,
 )
@@ -95,6 +97,7 @@ class _State:
     p_ned: np.ndarray | None = None
     v_ned: np.ndarray = field(default_factory=lambda: np.zeros(3))
     q_ned_frd: np.ndarray | None = None
+    has_quaternion: bool = False
     landed_state: int = mavlink.MAV_LANDED_STATE_UNDEFINED
     battery_frac: float | None = None
     voltage_v: float | None = None
@@ -335,6 +338,11 @@ class MavlinkVehicle(Vehicle):
                 self.stream_started_t = None
             self._cond.notify_all()
 
+    def ingest(self, msg) -> None:
+        """Take one message as if it had arrived on the link (e.g. replaying a recorded .tlog)."""
+        with self._lock:
+            self._handle(msg)
+
     def _handle(self, msg) -> None:
         kind = msg.get_type()
         if kind == "BAD_DATA":
@@ -363,6 +371,9 @@ class MavlinkVehicle(Vehicle):
             st.v_ned = np.array([msg.vx, msg.vy, msg.vz], dtype=float)
         elif kind == "ATTITUDE_QUATERNION":
             st.q_ned_frd = np.array([msg.q1, msg.q2, msg.q3, msg.q4], dtype=float)
+            st.has_quaternion = True
+        elif kind == "ATTITUDE" and not st.has_quaternion:  # an autopilot asked only for ATTITUDE
+            st.q_ned_frd = rotmat_to_quat(rotmat_from_rpy(msg.roll, msg.pitch, msg.yaw))
         elif kind == "EXTENDED_SYS_STATE":
             st.landed_state = msg.landed_state
         elif kind == "SYS_STATUS":
