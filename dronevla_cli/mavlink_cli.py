@@ -30,8 +30,17 @@ def _fail_usage(message: str) -> None:
     raise typer.Exit(EXIT_USAGE)
 
 
+def require_pymavlink() -> None:
+    """A clear usage error when the MAVLink extra is not installed."""
+    import importlib.util
+
+    if importlib.util.find_spec("pymavlink") is None:
+        _fail_usage("MAVLink needs pymavlink, which is not installed: pip install 'dronevla[mavlink]'")
+
+
 def signing_key_or_exit(key_file: Path | None) -> bytes | None:
     """The signing key from the file or $DRONEVLA_MAVLINK_KEY; a clear usage error if unreadable."""
+    require_pymavlink()
     from dronevla_cli.vehicle.mavlink_io import load_signing_key
 
     try:
@@ -73,7 +82,7 @@ def serve(
     ArduPilot (modes, arming rules, ACKs, rates, offboard-loss and GCS failsafes, signing)."""
     if autopilot not in ("px4", "ardupilot"):
         _fail_usage(f"--autopilot must be px4 or ardupilot, not {autopilot!r}")
-    key = signing_key_or_exit(signing_key_file)
+    key = signing_key_or_exit(signing_key_file)  # also: is pymavlink there
     from dronevla_cli.config import PROJECT_ROOT, ConfigError, load_mission, load_platform, load_world
     from dronevla_cli.vehicle.mavlink_io import ConnectionStringError, parse_connection
 
@@ -151,10 +160,10 @@ def check(
     Exit codes: [bold]0[/] every check passed; [bold]2[/] usage errors; [bold]3[/] a check failed or the
     vehicle did not answer.
     """
+    key = signing_key_or_exit(signing_key_file)  # also: is pymavlink there
     from dronevla_cli.vehicle.check import run_check
     from dronevla_cli.vehicle.mavlink_io import ConnectionStringError
 
-    key = signing_key_or_exit(signing_key_file)
     try:
         report = run_check(
             connect,
@@ -175,3 +184,55 @@ def check(
         report.print(Console())
     if not report.passed:
         raise typer.Exit(EXIT_FAILED)
+
+
+@vehicle_app.command("gripper")
+def gripper(
+    action: Annotated[str, typer.Argument(help="open or close.")],
+    connect: Annotated[
+        str | None, typer.Option(help="Through the autopilot: MAV_CMD_DO_GRIPPER on this link.")
+    ] = None,
+    dynamixel: Annotated[
+        str | None,
+        typer.Option(help="From this computer: a Dynamixel servo on this port, e.g. /dev/ttyUSB0."),
+    ] = None,
+    servo_id: Annotated[int, typer.Option(help="The Dynamixel servo's id.")] = 1,
+    timeout: Annotated[float, typer.Option(min=0.1, help="Seconds to wait for the first heartbeat.")] = 10.0,
+) -> None:
+    """Open or close the gripper once, through the autopilot or a Dynamixel servo (a bench test)."""
+    if action not in ("open", "close"):
+        _fail_usage(f"the action is open or close, not {action!r}")
+    if (connect is None) == (dynamixel is None):
+        _fail_usage("give exactly one of --connect (through the autopilot) or --dynamixel (a servo port)")
+    from dronevla_cli.types import GripperCommand
+    from dronevla_cli.vehicle.base import VehicleError
+
+    command = GripperCommand(action)
+    try:
+        if dynamixel is not None:
+            from dronevla_cli.vehicle.dynamixel_gripper import DynamixelGripper
+
+            servo = DynamixelGripper(dynamixel, servo_id=servo_id)
+            try:
+                servo.set_closed(command == GripperCommand.CLOSE)
+            finally:
+                servo.close()
+        else:
+            require_pymavlink()
+            from dronevla_cli.vehicle.mavlink_io import ConnectionStringError
+            from dronevla_cli.vehicle.mavlink_vehicle import MavlinkVehicle
+
+            try:
+                vehicle = MavlinkVehicle(connect, heartbeat_timeout_s=timeout)
+            except ConnectionStringError as exc:
+                _fail_usage(str(exc))
+                return
+            try:
+                vehicle.connect(wait_for_position=False)
+                vehicle.gripper(command)
+            finally:
+                vehicle.close()
+    except VehicleError as exc:
+        err.print(f"[bold red]failed:[/] {escape(str(exc))}", highlight=False)
+        raise typer.Exit(EXIT_FAILED) from None
+    typer.echo(f"gripper {action}: done")

@@ -63,6 +63,13 @@ def launch(
         )
     if backend == "sitl" and autopilot not in ("px4", "ardupilot"):
         raise LaunchError("--backend sitl imitates an autopilot: add --autopilot px4 or ardupilot")
+    if mavlink_out is not None:
+        from dronevla_cli.vehicle.mavlink_io import ConnectionStringError, parse_connection
+
+        try:
+            parse_connection(mavlink_out)
+        except ConnectionStringError as exc:
+            raise LaunchError(f"--mavlink-out: {exc}") from None
     try:
         platform, platform_file = load_platform(config_path)
         world = load_world(platform, platform_file, world_path)

@@ -42,8 +42,14 @@ def test_a_stalled_mission_loop_stops_the_stream_and_the_autopilot_lands(specs):
     platform, world, mission = specs
     base = build_sim_backend(platform, world, mission, 5)
     sim = base.sim
-    vehicle = MavlinkVehicle("udpin:127.0.0.1:0", autopilot="px4", clock=WallClock(), stream_hz=20.0,
-                             telemetry_hz=50.0, loop_timeout_s=0.5)  # fmt: skip
+    vehicle = MavlinkVehicle(
+        "udpin:127.0.0.1:0",
+        autopilot="px4",
+        clock=WallClock(),
+        stream_hz=20.0,
+        telemetry_hz=50.0,
+        loop_timeout_s=0.5,
+    )
     port = vehicle.open()
     # PX4's offboard-loss timeout; a data-link-loss timeout shorter than PX4's 10 s keeps the test short.
     params = BridgeParams(com_of_loss_t=1.0, com_dl_loss_t=3.0, nav_dll_act="LAND")
