@@ -212,6 +212,8 @@ def camera_mount_transform(offset_m: ArrayLike, pitch_down_rad: float) -> np.nda
 def enu_to_ned(v: ArrayLike) -> np.ndarray:
     """Position or velocity vector(s) (..., 3) from ENU to NED: (e, n, u) -> (n, e, -u)."""
     a = np.asarray(v, dtype=float)
+    if a.ndim == 1:  # one vector: the MAVLink boundary converts several per control tick
+        return np.array([a[1], a[0], -a[2]])
     return np.stack([a[..., 1], a[..., 0], -a[..., 2]], axis=-1)
 
 
