@@ -50,6 +50,7 @@ from dronevla_cli.geometry import (
 from dronevla_cli.types import GripperCommand, Setpoint, Telemetry
 from dronevla_cli.vehicle.base import Geofence, Vehicle, VehicleError
 from dronevla_cli.vehicle.mavlink_io import (
+    ConnectionStringError,
     ardupilot_mode,
     enable_signing,
     mavlink,
@@ -251,7 +252,12 @@ class MavlinkVehicle(Vehicle):
     def open(self) -> int:
         """Open the socket or port (idempotent); the local port it is bound to (0 for serial)."""
         if self.link is None:
-            self.link = open_link(self.endpoint, self.source_system, self.source_component)
+            try:
+                self.link = open_link(self.endpoint, self.source_system, self.source_component)
+            except (
+                ConnectionStringError
+            ) as exc:  # well formed, but the OS refused (no device, refused, in use)
+                raise VehicleError("cannot open", "connect()", str(exc)) from None
             if self.signing_key is not None:
                 enable_signing(self.link, self.signing_key)
         sock = getattr(self.link, "port", None)

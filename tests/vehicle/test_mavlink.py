@@ -265,3 +265,25 @@ def test_signing_drops_an_unsigned_set_mode_and_require_signing_refuses_to_arm(s
     finally:
         unsigned.close()
         unsigned.sim.close()
+
+
+def test_a_port_that_cannot_be_opened_is_a_vehicle_error():
+    with pytest.raises(VehicleError, match="cannot open") as info:
+        MavlinkVehicle("serial:/dev/ttyDRONEVLA-none:57600").connect()
+    assert info.value.where == "connect()"
+
+
+def test_mavlink_out_copies_the_stream_to_a_watching_gcs(specs):
+    gcs = open_link(parse_connection("udpin:127.0.0.1:0"), 254, 190)
+    backend = _sitl(specs, "ardupilot", mavlink_out=f"udpout:127.0.0.1:{gcs.port.getsockname()[1]}")
+    try:
+        backend.vehicle.connect()
+        backend.clock.sleep_until(backend.clock.now() + 1.1)
+        seen = set()
+        while (m := gcs.recv_match(blocking=False)) is not None:
+            seen.add(m.get_type())
+        assert {"HEARTBEAT", "LOCAL_POSITION_NED", "ATTITUDE_QUATERNION", "COMMAND_ACK"} <= seen
+    finally:
+        gcs.close()
+        backend.close()
+        backend.sim.close()
