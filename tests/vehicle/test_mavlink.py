@@ -11,6 +11,7 @@ import pytest
 
 from dronevla_cli.config import PROJECT_ROOT, load_mission, load_platform, load_world
 from dronevla_cli.sim.sitl import build_sitl_backend
+from dronevla_cli.types import GripperCommand
 from dronevla_cli.vehicle.base import VehicleError
 from dronevla_cli.vehicle.mavlink_io import (
     ConnectionStringError,
@@ -287,3 +288,24 @@ def test_mavlink_out_copies_the_stream_to_a_watching_gcs(specs):
         gcs.close()
         backend.close()
         backend.sim.close()
+
+
+def test_commands_are_resent_until_acknowledged_then_time_out(specs):
+    backend = _sitl(specs, "px4")
+    v, clock, sim, bridge = backend.vehicle, backend.clock, backend.sim, backend.bridge
+    try:
+        v.connect()
+        t0 = clock.now()
+        bridge.inject_link_loss(t0, 1.5)  # the first two tries (1 s apart) are lost, the third gets through
+        v.gripper(GripperCommand.CLOSE)
+        assert 2.0 <= clock.now() - t0 < 2.5 and bridge.rx_counts["COMMAND_LONG"] >= 1
+        clock.sleep_until(clock.now() + 0.6)
+        assert sim.gripper_closed and v.telemetry().gripper_closed
+        t1 = clock.now()
+        bridge.inject_link_loss(t1, 10.0)
+        with pytest.raises(VehicleError, match="no COMMAND_ACK for MAV_CMD_DO_GRIPPER after 4 tries"):
+            v.gripper(GripperCommand.OPEN)
+        assert 3.9 < clock.now() - t1 < 4.5 and sim.gripper_closed
+    finally:
+        backend.close()
+        sim.close()
