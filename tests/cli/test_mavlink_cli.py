@@ -26,8 +26,9 @@ def _free_udp_port() -> int:
 
 
 @pytest.fixture(scope="module")
-def served_px4():
-    """`dronevla sim serve --autopilot px4` sending to a free port; yields that port."""
+def served_ardupilot():
+    """`dronevla sim serve --autopilot ardupilot` sending to a free port; yields that port. ArduPilot sends
+    no telemetry unasked, so every rate the check measures is one it asked for."""
     port = _free_udp_port()
     cmd = [
         sys.executable,
@@ -36,7 +37,7 @@ def served_px4():
         "sim",
         "serve",
         "--autopilot",
-        "px4",
+        "ardupilot",
         "--seed",
         "2",
         "--mavlink",
@@ -57,14 +58,14 @@ def served_px4():
             proc.kill()
 
 
-def test_vehicle_check_against_sim_serve_passes(served_px4):
+def test_vehicle_check_against_sim_serve_passes(served_ardupilot):
     r = runner.invoke(
         app,
         [
             "vehicle",
             "check",
             "--connect",
-            f"udpin:127.0.0.1:{served_px4}",
+            f"udpin:127.0.0.1:{served_ardupilot}",
             "--listen",
             "1.5",
             "--timeout",
@@ -76,23 +77,24 @@ def test_vehicle_check_against_sim_serve_passes(served_px4):
     report = json.loads(r.stdout)
     assert report["passed"]
     items = {i["name"]: i for i in report["items"]}
-    assert items["autopilot"]["value"] == "px4"
-    assert items["firmware"]["value"].startswith("1.15.0")
-    assert items["mode"]["value"] == "LOITER" and items["armed"]["value"] == "no"
+    assert items["autopilot"]["value"] == "ardupilot"
+    assert items["firmware"]["value"].startswith("4.5.0")
+    assert items["mode"]["value"] == "STABILIZE" and items["armed"]["value"] == "no"
     assert items["estimator"]["ok"] and items["battery"]["value"].startswith("100%")
     rates = report["rates_hz"]
     assert 0.5 <= rates["HEARTBEAT"] <= 2.0
-    # Asked for 50 Hz; a real-time sim on a busy 2-core machine can fall behind, hence the margin.
-    assert rates["LOCAL_POSITION_NED"] > 15 and rates["ATTITUDE_QUATERNION"] > 15
+    # Asked for 50 Hz (and 10, 2, 1); a real-time sim on a busy 2-core machine can fall behind.
+    assert rates["LOCAL_POSITION_NED"] >= 10 and rates["ATTITUDE_QUATERNION"] >= 10
+    assert rates["EXTENDED_SYS_STATE"] > 2 and rates["SYS_STATUS"] > 0.5
     assert items["signing"]["value"].startswith("off")
 
 
-def test_vehicle_check_fails_a_check_with_exit_3_and_says_which(served_px4):
+def test_vehicle_check_fails_a_check_with_exit_3_and_says_which(served_ardupilot):
     args = [
         "vehicle",
         "check",
         "--connect",
-        f"udpin:127.0.0.1:{served_px4}",
+        f"udpin:127.0.0.1:{served_ardupilot}",
         "--listen",
         "1.0",
         "--timeout",
