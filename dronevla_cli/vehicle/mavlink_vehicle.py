@@ -98,6 +98,7 @@ class _State:
     p_ned: np.ndarray | None = None
     v_ned: np.ndarray = field(default_factory=lambda: np.zeros(3))
     q_ned_frd: np.ndarray | None = None
+    unsupported: int | None = None  # the MAV_AUTOPILOT of a heartbeat from an autopilot we do not drive
     has_quaternion: bool = False
     landed_state: int = mavlink.MAV_LANDED_STATE_UNDEFINED
     battery_frac: float | None = None
@@ -180,7 +181,7 @@ class MavlinkVehicle(Vehicle):
         self.link = None
         self.state = _State()
         self.statustext: collections.deque[tuple[float, int, str]] = collections.deque(maxlen=200)
-        self._new_statustext: list[tuple[float, int, str]] = []
+        self._new_statustext: collections.deque[tuple[float, int, str]] = collections.deque(maxlen=200)
         self.rx_counts: collections.Counter[str] = collections.Counter()
         self._acks: dict[int, tuple[int, int]] = {}
         self._lock = threading.RLock()
@@ -219,6 +220,14 @@ class MavlinkVehicle(Vehicle):
             self._thread.start()
         try:
             if not self._wait(lambda: self.state.autopilot is not None, self.heartbeat_timeout_s):
+                if self.state.unsupported is not None:
+                    enum = mavlink.enums["MAV_AUTOPILOT"]
+                    raise VehicleError(
+                        "unsupported",
+                        "connect()",
+                        f"the vehicle's autopilot is "
+                        f"{enum[self.state.unsupported].name}; dronevla drives PX4 and ArduPilot",
+                    )
                 raise VehicleError(
                     "timeout",
                     "connect()",
@@ -254,9 +263,8 @@ class MavlinkVehicle(Vehicle):
         if self.link is None:
             try:
                 self.link = open_link(self.endpoint, self.source_system, self.source_component)
-            except (
-                ConnectionStringError
-            ) as exc:  # well formed, but the OS refused (no device, refused, in use)
+            except ConnectionStringError as exc:
+                # Well formed, but the OS refused it: no such device, connection refused, port in use.
                 raise VehicleError("cannot open", "connect()", str(exc)) from None
             if self.signing_key is not None:
                 enable_signing(self.link, self.signing_key)
@@ -275,12 +283,13 @@ class MavlinkVehicle(Vehicle):
         ):
             self._request(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / rate)
 
-    def _request(self, cmd: int, *params: float) -> int:
-        """A command whose refusal is not fatal (a rate, a message): the result, or -1 without an ACK."""
+    def _request(self, cmd: int, *params: float) -> bool:
+        """A command whose refusal is not fatal (a message rate, a message): whether it was accepted."""
         try:
-            return self.command(cmd, *params, where="connect()")
-        except VehicleError as exc:
-            return -1 if exc.result == "timeout" else int(getattr(exc, "code", -1))
+            self.command(cmd, *params, where="connect()")
+        except VehicleError:
+            return False
+        return True
 
     def close(self) -> None:
         self._stop.set()
@@ -300,7 +309,8 @@ class MavlinkVehicle(Vehicle):
     def drain_statustext(self) -> list[tuple[float, int, str]]:
         """STATUSTEXT received since the last call: (t, severity, text), for the mission log."""
         with self._lock:
-            out, self._new_statustext = self._new_statustext, []
+            out = list(self._new_statustext)
+            self._new_statustext.clear()
         return out
 
     @property
@@ -315,7 +325,7 @@ class MavlinkVehicle(Vehicle):
             try:
                 self.link.select(0.005)
                 self.service()
-            except (OSError, AttributeError):  # the link was closed under us: the loop ends
+            except (OSError, ValueError, AttributeError):  # the link was closed under us: the loop ends
                 if self._stop.is_set() or self.link is None:
                     return
                 time.sleep(0.01)
@@ -361,7 +371,7 @@ class MavlinkVehicle(Vehicle):
             if st.autopilot is None:
                 names = {v: k for k, v in AUTOPILOTS.items()}
                 if msg.autopilot not in names:
-                    self.statustext.append((self.clock.now(), 3, f"unsupported autopilot {msg.autopilot}"))
+                    st.unsupported = msg.autopilot
                     return
                 st.autopilot = names[msg.autopilot]
                 st.system, st.component = src, msg.get_srcComponent()
@@ -394,7 +404,8 @@ class MavlinkVehicle(Vehicle):
             if msg.battery_remaining >= 0:
                 st.battery_frac = msg.battery_remaining / 100.0
         elif kind == "COMMAND_ACK":
-            self._acks[msg.command] = (msg.result, getattr(msg, "progress", 0))
+            if msg.target_system in (0, self.source_system):  # not an answer to another ground station
+                self._acks[msg.command] = (msg.result, msg.progress)
         elif kind == "STATUSTEXT":
             item = (self.clock.now(), msg.severity, msg.text)
             self.statustext.append(item)
@@ -441,8 +452,9 @@ class MavlinkVehicle(Vehicle):
             raise VehicleError("not connected", where)
 
     def command(self, cmd: int, *params: float, where: str = "command()", retry_for_s: float = 0.0) -> int:
-        """Send COMMAND_LONG `cmd` and wait for its ACK: resent without an answer, repeated while
-        temporarily rejected (or, within `retry_for_s`, refused); VehicleError unless accepted."""
+        """Send COMMAND_LONG `cmd` and wait for its ACK: resent (confirmation + 1) when none comes,
+        repeated while temporarily rejected (or, within `retry_for_s`, refused); VehicleError unless
+        accepted. An IN_PROGRESS answer extends the wait, up to `command_retries` more periods."""
         self._require(where)
         p = [float(x) for x in params] + [0.0] * (7 - len(params))
         now = self.clock.now()
@@ -455,12 +467,14 @@ class MavlinkVehicle(Vehicle):
                 self.link.mav.command_long_send(
                     self.state.system, self.state.component, cmd, confirmation, *p
                 )
-            got = self._wait(
-                lambda: cmd in self._acks and self._acks[cmd][0] != _IN_PROGRESS, self.command_timeout_s
-            )
-            if not got:
-                if cmd in self._acks:  # IN_PROGRESS: the vehicle is working on it; give it another period
-                    continue
+            for _ in range(self.command_retries + 1):
+                if self._wait(
+                    lambda: self._acks.get(cmd, (_IN_PROGRESS,))[0] != _IN_PROGRESS, self.command_timeout_s
+                ):
+                    break
+                if cmd not in self._acks:  # nothing at all: send it again
+                    break
+            if cmd not in self._acks or self._acks[cmd][0] == _IN_PROGRESS:
                 confirmation += 1
                 if confirmation > self.command_retries:
                     raise VehicleError(
@@ -476,15 +490,13 @@ class MavlinkVehicle(Vehicle):
             if now < t_end or (result in RETRYABLE and now < max(t_end, t_busy)):
                 self._wait_for_time(0.2)
                 continue
-            err = VehicleError(result_name(result), where, f"{_cmd_name(cmd)}: {self.last_statustext()}")
-            err.code = result
-            raise err
+            raise VehicleError(result_name(result), where, f"{_cmd_name(cmd)}: {self.last_statustext()}")
 
     def set_mode(self, name: str, where: str = "set_mode()", retry_for_s: float = 0.0) -> None:
         """MAV_CMD_DO_SET_MODE with the autopilot's numbers for mode `name` (pymavlink's names)."""
         self._require(where)
         if self.state.autopilot == "px4":
-            base, main, sub = px4_mode(name)
+            _, main, sub = px4_mode(name)
             self.command(
                 mavlink.MAV_CMD_DO_SET_MODE,
                 mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
