@@ -42,7 +42,8 @@ class CheckReport:
         return all(i.ok is not False for i in self.items)
 
     def add(self, name: str, value: str, ok: bool | None = None, why: str = "") -> None:
-        self.items.append(CheckItem(name, value, ok, why))
+        """One line; `why` (what failed) is kept only when the check fails."""
+        self.items.append(CheckItem(name, value, ok, why if ok is False else ""))
 
     def as_dict(self) -> dict:
         return {
@@ -150,7 +151,14 @@ def run_check(
             )
         for name in ("EXTENDED_SYS_STATE", "SYS_STATUS", "BATTERY_STATUS"):
             report.add(f"rate {name}", f"{rates[name]:.1f} Hz")
-        if signing_key is None:
+        if signing_key is None and st.signed_unverified > 0:
+            report.add(
+                "signing",
+                f"the vehicle signs ({st.signed_unverified} signed messages in); no key here",
+                False,
+                "it ignores unsigned commands: give its key (--signing-key-file)",
+            )
+        elif signing_key is None:
             report.add("signing", "off (no key)", not require_signing, "--require-signing and no key")
         else:
             signed = vehicle.link_signed

@@ -107,6 +107,7 @@ class _State:
     sensors_present: int = 0
     last_rx_t: float | None = None
     signed_rx: int = 0
+    signed_unverified: int = 0
     version: object | None = None
 
 
@@ -242,8 +243,8 @@ class MavlinkVehicle(Vehicle):
                     f"--autopilot {self.requested_autopilot} but the vehicle says it is "
                     f"{self.state.autopilot}",
                 )
-            self._request_streams()
-            self._request(mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
+            if self._request_streams():
+                self._request(mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
             if wait_for_position and not self._wait(
                 lambda: self.state.p_ned is not None and self.state.q_ned_frd is not None,
                 self.position_timeout_s,
@@ -271,8 +272,9 @@ class MavlinkVehicle(Vehicle):
         sock = getattr(self.link, "port", None)
         return int(sock.getsockname()[1]) if hasattr(sock, "getsockname") else 0
 
-    def _request_streams(self) -> None:
-        """MAV_CMD_SET_MESSAGE_INTERVAL for what telemetry() needs (ArduPilot sends none unasked)."""
+    def _request_streams(self) -> bool:
+        """MAV_CMD_SET_MESSAGE_INTERVAL for what telemetry() needs (ArduPilot sends none unasked);
+        False when the vehicle does not answer commands at all."""
         hz = self.telemetry_hz
         for msg_id, rate in (
             (mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, hz),
@@ -281,7 +283,11 @@ class MavlinkVehicle(Vehicle):
             (mavlink.MAVLINK_MSG_ID_SYS_STATUS, 2.0),
             (mavlink.MAVLINK_MSG_ID_BATTERY_STATUS, 1.0),
         ):
-            self._request(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / rate)
+            if not self._request(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / rate) and (
+                mavlink.MAV_CMD_SET_MESSAGE_INTERVAL not in self._acks
+            ):
+                return False  # not answered at all: asking for the others would only wait as long again
+        return True
 
     def _request(self, cmd: int, *params: float) -> bool:
         """A command whose refusal is not fatal (a message rate, a message): whether it was accepted."""
@@ -413,8 +419,10 @@ class MavlinkVehicle(Vehicle):
         elif kind == "AUTOPILOT_VERSION":
             st.version = msg
         st.last_rx_t = self.clock.now()
-        if msg.get_signed():
+        if msg.get_signed():  # a signature checked against our key
             st.signed_rx += 1
+        elif msg.get_header().incompat_flags & mavlink.MAVLINK_IFLAG_SIGNED:
+            st.signed_unverified += 1  # signed, but we have no key to check it with
         self.rx_counts[kind] += 1
 
     def _kick(self) -> None:
@@ -477,10 +485,13 @@ class MavlinkVehicle(Vehicle):
             if cmd not in self._acks or self._acks[cmd][0] == _IN_PROGRESS:
                 confirmation += 1
                 if confirmation > self.command_retries:
+                    hint = ""
+                    if self.signing_key is None and self.state.signed_unverified > 0:
+                        hint = ": the vehicle signs its messages and ignores unsigned commands; give its key"
                     raise VehicleError(
                         "timeout",
                         where,
-                        f"no COMMAND_ACK for {_cmd_name(cmd)} after {self.command_retries + 1} tries",
+                        f"no COMMAND_ACK for {_cmd_name(cmd)} after {self.command_retries + 1} tries{hint}",
                     )
                 continue
             result = self._acks[cmd][0]

@@ -10,6 +10,8 @@ import numpy as np
 import pytest
 
 from dronevla_cli.config import PROJECT_ROOT, load_mission, load_platform, load_world
+from dronevla_cli.mission.runner import build_sim_backend
+from dronevla_cli.sim.mavlink_bridge import LockstepClock, MavlinkBridge
 from dronevla_cli.sim.sitl import build_sitl_backend
 from dronevla_cli.types import GripperCommand
 from dronevla_cli.vehicle.base import VehicleError
@@ -309,3 +311,26 @@ def test_commands_are_resent_until_acknowledged_then_time_out(specs):
     finally:
         backend.close()
         sim.close()
+
+
+def test_a_signing_vehicle_without_our_key_is_diagnosed(specs):
+    platform, world, mission = specs
+    base = build_sim_backend(platform, world, mission, 3)
+    clock = LockstepClock(base.sim)
+    vehicle = MavlinkVehicle("udpin:127.0.0.1:0", clock=clock)  # no key
+    port = vehicle.open()
+    bridge = MavlinkBridge(
+        base.sim, base.vehicle, "px4", f"udpout:127.0.0.1:{port}", signing_key=signing_key_from_text("theirs")
+    )
+    clock.bridge = bridge
+    clock.services.append(vehicle.service)
+    try:
+        vehicle.connect(wait_for_position=False)  # its heartbeats are read (unverified)
+        assert vehicle.state.signed_unverified > 0 and not vehicle.link_signed
+        with pytest.raises(VehicleError, match="ignores unsigned commands"):
+            vehicle.arm()
+        assert bridge.rejected_unsigned > 0 and not base.sim.motors_enabled
+    finally:
+        vehicle.close()
+        bridge.close()
+        base.sim.close()
