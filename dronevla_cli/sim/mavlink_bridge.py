@@ -224,12 +224,9 @@ class MavlinkBridge:
                 for t, text in self.events[seen:]:
                     on_event(t, text)
                 seen = len(self.events)
-            lag = (self.sim.t - sim0) - (time.monotonic() - wall0)
-            if lag > 0:
-                self.link.select(lag)  # sleep, but wake for what arrives
-                remaining = (self.sim.t - sim0) - (time.monotonic() - wall0)
-                if remaining > 0:
-                    time.sleep(remaining)
+            ahead = (self.sim.t - sim0) - (time.monotonic() - wall0)
+            if ahead > 0:  # what arrives meanwhile waits for the next tick, at most one control period
+                time.sleep(ahead)
 
     # --- incoming ----------------------------------------------------------------------------------------
 
