@@ -45,7 +45,6 @@ from dronevla_cli.geometry import (
     rotmat_from_rpy,
     rotmat_to_quat,
     yaw_enu_to_ned,
-    yaw_ned_to_enu,
 )
 from dronevla_cli.types import GripperCommand, Setpoint, Telemetry
 from dronevla_cli.vehicle.base import Geofence, Vehicle, VehicleError
@@ -774,14 +773,7 @@ class MavlinkVehicle(Vehicle):
                 gripper_closed=self._gripper_closed,
             )
 
-    def yaw_world(self) -> float:
-        """Heading (rad, ENU) from ATTITUDE_QUATERNION."""
-        return self.telemetry().yaw_rad
-
 
 def _cmd_name(cmd: int) -> str:
     enum = mavlink.enums["MAV_CMD"]
     return enum[cmd].name if cmd in enum else f"command {cmd}"
-
-
-__all__ = ["AUTOPILOTS", "TYPE_MASK_POSITION", "TYPE_MASK_VELOCITY", "MavlinkVehicle", "yaw_ned_to_enu"]
