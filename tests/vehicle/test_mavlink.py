@@ -4,7 +4,6 @@ ArduCopter SITL's recorded telemetry (fixtures/arducopter-sitl-guided-flight.tlo
 from __future__ import annotations
 
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -27,9 +26,7 @@ from dronevla_cli.vehicle.mavlink_io import (
 )
 from dronevla_cli.vehicle.mavlink_vehicle import MavlinkVehicle
 
-TLOG = Path("/work/shared/fixtures/arducopter-sitl-guided-flight.tlog")
-if not TLOG.exists():
-    TLOG = PROJECT_ROOT / "tests" / "fixtures" / "arducopter-sitl-guided-flight.tlog"
+TLOG = PROJECT_ROOT / "tests" / "fixtures" / "arducopter-sitl-guided-flight.tlog"  # see its README.md
 pytestmark = pytest.mark.timeout(60)
 
 
