@@ -1,5 +1,6 @@
-"""Whole missions with `--backend sitl`: the sim world behind the MAVLink bridge on 127.0.0.1, flown
-through MavlinkVehicle (two missions: the slowest tests of issue 6, about 15 s each)."""
+"""A whole mission with `--backend sitl`: the sim world behind the MAVLink bridge on 127.0.0.1, flown
+through MavlinkVehicle (about 15 s of CPU). That sitl delivers with the same outcome as the sim backend,
+seed for seed, is checked by benchmarks/bench_sitl.py."""
 
 from __future__ import annotations
 
@@ -25,26 +26,6 @@ def short_return_mission(quick_mission, tmp_path_factory):
 
 def _events(log_path: str) -> list[dict]:
     return [m for _, m in read_log(log_path).json("/mission/event")]
-
-
-def test_sitl_ardupilot_mission_delivers(tmp_path, quick_mission):
-    r = launch(
-        "bring me the red cup",
-        seed=0,
-        backend="sitl",
-        autopilot="ardupilot",
-        mission_path=quick_mission,
-        log_dir=tmp_path,
-    )
-    assert r.outcome == "delivered" and r.success and r.final_state == "done", r.reason
-    m = r.metrics
-    assert m["collisions"] == 0 and m["min_human_clearance_m"] >= 1.0
-    assert m["tracking_error_max_m"] <= 0.164 and m["handover_error_m"] < 0.1
-    assert not r.invariant_violations
-    log = read_log(r.log)
-    assert log.metadata["backend"] == "sitl" and log.metadata["autopilot"] == "ardupilot"
-    modes = {msg["mode"] for _, msg in log.json("/vehicle/telemetry")}
-    assert {"GUIDED", "LAND"} <= modes  # the mode names the autopilot reported over MAVLink
 
 
 def test_sitl_px4_link_drop_mid_mission_holds_then_fails_safe(tmp_path, short_return_mission):

@@ -331,3 +331,32 @@ def test_a_signing_vehicle_without_our_key_is_diagnosed(specs):
         vehicle.close()
         bridge.close()
         base.sim.close()
+
+
+def test_velocity_targets_and_the_gripper_go_through_the_autopilot(specs):
+    backend = _sitl(specs, "px4")
+    v, clock, sim, bridge = backend.vehicle, backend.clock, backend.sim, backend.bridge
+    try:
+        v.connect()
+        v.arm()
+        v.takeoff(1.0)
+        assert _until(clock, lambda: v.telemetry().p_world[2] > 0.95, 6.0)
+        p0, yaw0 = v.telemetry().p_world, v.telemetry().yaw_rad
+        for _ in range(100):  # 2 s at 0.3 m/s north-east, turning at 0.2 rad/s
+            sent = v.set_velocity_target(np.array([0.3, 0.3, 0.0]), 0.2)
+            clock.sleep_until(clock.now() + 0.02)
+        assert sent.accepted
+        tel = v.telemetry()
+        moved = tel.p_world - p0
+        assert 0.4 < moved[0] < 0.7 and 0.4 < moved[1] < 0.7 and abs(moved[2]) < 0.1  # settling after the climb
+        np.testing.assert_allclose(tel.v_world[:2], [0.3, 0.3], atol=0.05)
+        assert 0.3 < tel.yaw_rad - yaw0 < 0.45
+        v.gripper(GripperCommand.CLOSE)
+        clock.sleep_until(clock.now() + 0.5)
+        assert sim.gripper_closed and v.telemetry().gripper_closed
+        v.gripper(GripperCommand.OPEN)
+        clock.sleep_until(clock.now() + 0.5)
+        assert not sim.gripper_closed and bridge.rx_counts["COMMAND_LONG"] >= 2
+    finally:
+        backend.close()
+        sim.close()
