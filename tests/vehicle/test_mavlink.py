@@ -348,7 +348,8 @@ def test_velocity_targets_and_the_gripper_go_through_the_autopilot(specs):
         assert sent.accepted
         tel = v.telemetry()
         moved = tel.p_world - p0
-        assert 0.4 < moved[0] < 0.7 and 0.4 < moved[1] < 0.7 and abs(moved[2]) < 0.1  # settling after the climb
+        assert 0.4 < moved[0] < 0.7 and 0.4 < moved[1] < 0.7
+        assert abs(moved[2]) < 0.1  # still settling after the climb
         np.testing.assert_allclose(tel.v_world[:2], [0.3, 0.3], atol=0.05)
         assert 0.3 < tel.yaw_rad - yaw0 < 0.45
         v.gripper(GripperCommand.CLOSE)
