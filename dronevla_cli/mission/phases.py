@@ -792,5 +792,7 @@ class Phases:
         ctx = self.ctx
         ctx.hold_here()
         if ctx.tel.link_age_s < ctx.mission.safety.link_degraded_s:
-            return "next"
+            # The autopilot's own failsafe may have brought it home and down while the link was gone:
+            # then there is nothing to fly back, only the landing to confirm.
+            return "land_now" if ctx.tel.landed else "next"
         return None

@@ -61,6 +61,11 @@ def test_short_link_loss_holds_then_resumes(tmp_path, quick_mission):
 def test_long_link_loss_fails_safe_and_ends_aborted(tmp_path, quick_mission):
     r, states, events = _fly(tmp_path, quick_mission, "link_loss_long")
     assert "hold" in states and "failsafe" in states
+    # The autopilot's SmartRTL brought it home and down while the link was gone: when the link returns
+    # the mission only confirms the landing (it once flew a return leg from the ground until a timeout).
+    assert states[states.index("failsafe") + 1] == "land"
+    p = read_log(r.log).json("/vehicle/pose")[-1][1]["pose"]["position"]
+    assert abs(p["x"] + 2.2) < 0.3 and abs(p["y"] + 2.2) < 0.3 and p["z"] < 0.2
     assert r.outcome == "aborted" and r.final_state == "aborted"
     assert r.metrics["collisions"] == 0
 
