@@ -14,7 +14,11 @@ import numpy as np
 
 @dataclass(frozen=True)
 class CameraIntrinsics:
-    """Pinhole intrinsics of a (depth-aligned) colour image, in pixels."""
+    """Pinhole intrinsics of a (depth-aligned) colour image, in pixels.
+
+    `distortion` names a librealsense lens model ("none", "brown_conrady", "inverse_brown_conrady",
+    "modified_brown_conrady") and `coeffs` its (k1, k2, p1, p2, k3); see `cameras/distortion.py`.
+    """
 
     width: int
     height: int
@@ -22,6 +26,8 @@ class CameraIntrinsics:
     fy: float
     cx: float
     cy: float
+    distortion: str = "none"
+    coeffs: tuple[float, float, float, float, float] = (0.0, 0.0, 0.0, 0.0, 0.0)
 
     @property
     def K(self) -> np.ndarray:  # noqa: N802 - the conventional name of the matrix

@@ -27,7 +27,15 @@ from dronevla_cli.types import CameraIntrinsics, Detection, Frame
 
 
 def deproject(u: ArrayLike, v: ArrayLike, depth_m: ArrayLike, intrinsics: CameraIntrinsics) -> np.ndarray:
-    """Camera-frame point(s) (..., 3) in metres of pixel(s) (u, v) at optical-axis depth `depth_m`."""
+    """Camera-frame point(s) (..., 3) in metres of pixel(s) (u, v) at optical-axis depth `depth_m`.
+
+    A lens distortion in the intrinsics (a RealSense stream's) is undone as librealsense does it.
+    """
+    if intrinsics.distortion != "none":
+        from dronevla_cli.cameras.distortion import deproject_pixel
+
+        uv = np.stack(np.broadcast_arrays(np.asarray(u, dtype=float), np.asarray(v, dtype=float)), axis=-1)
+        return deproject_pixel(uv, depth_m, intrinsics)
     z = np.asarray(depth_m, dtype=float)
     x = (np.asarray(u, dtype=float) - intrinsics.cx) / intrinsics.fx * z
     y = (np.asarray(v, dtype=float) - intrinsics.cy) / intrinsics.fy * z
@@ -38,8 +46,12 @@ def deproject(u: ArrayLike, v: ArrayLike, depth_m: ArrayLike, intrinsics: Camera
 def project(p_cam: ArrayLike, intrinsics: CameraIntrinsics) -> np.ndarray:
     """Pixel coordinates (..., 2) of camera-frame point(s) (..., 3); `u, v = project(p, K)`.
 
-    Points at or behind the camera (z <= 0) give NaN.
+    Points at or behind the camera (z <= 0) give NaN. A lens distortion in the intrinsics is applied.
     """
+    if intrinsics.distortion != "none":
+        from dronevla_cli.cameras.distortion import project_point
+
+        return project_point(p_cam, intrinsics)
     p = np.asarray(p_cam, dtype=float)
     z = p[..., 2]
     with np.errstate(divide="ignore", invalid="ignore"):
