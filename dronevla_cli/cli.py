@@ -80,6 +80,19 @@ def run(
             "(detection_dropout,link_loss,...); see `dronevla eval --help`."
         ),
     ] = "none",
+    detector: Annotated[
+        str | None, typer.Option(help="Object detector: oracle (sim) or grounding-dino.")
+    ] = None,
+    detector_model: Annotated[
+        str | None, typer.Option(help="Grounding DINO weights: a folder or a hub id.")
+    ] = None,
+    pose: Annotated[str | None, typer.Option(help="Human pose: sim or mediapipe.")] = None,
+    pose_model: Annotated[
+        str | None, typer.Option(help="MediaPipe PoseLandmarker .task file; default: the bundled model.")
+    ] = None,
+    camera: Annotated[
+        str | None, typer.Option(help="Camera: sim, or realsense / log:PATH (real backends).")
+    ] = None,
 ) -> None:
     """Fly one mission: take off, survey, find the object, fetch it, hand it over, return and land.
 
@@ -94,7 +107,8 @@ def run(
         fault_names = faults_for_trial(parse_faults(faults), seed)
         result = launch(prompt, seed=seed, mission_path=mission, config_path=config, world_path=world,
                         backend=backend, log_dir=log_dir, live=live and not as_json, console=err,
-                        faults=fault_names)  # fmt: skip
+                        faults=fault_names, sensors=_sensor_choices(
+                            detector, detector_model, pose, pose_model, camera))  # fmt: skip
     except FaultError as exc:
         _fail_usage(str(exc))
         return
@@ -110,6 +124,12 @@ def run(
     if result.success:
         raise typer.Exit(EXIT_OK)
     raise typer.Exit(EXIT_FAILED if result.outcome == "failed" else EXIT_NOT_DELIVERED)
+
+
+def _sensor_choices(detector, detector_model, pose, pose_model, camera) -> dict:
+    choices = {"detector": detector, "detector_model": detector_model, "pose": pose, "pose_model": pose_model,
+               "camera": camera}  # fmt: skip
+    return {k: v for k, v in choices.items() if v is not None}
 
 
 def _json_default(obj):

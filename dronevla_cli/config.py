@@ -65,9 +65,16 @@ class CameraMount(Strict):
 
 
 class CameraConfig(Strict):
-    """A RealSense D435-like RGB-D camera, depth aligned to colour."""
+    """A RealSense D435-like RGB-D camera, depth aligned to colour.
 
-    type: Literal["sim", "realsense"] = "sim"
+    `type`: sim (the dry-run renders it), realsense (pyrealsense2; `fps`, `serial`), or log (play
+    back the frames of the mission log at `log`).
+    """
+
+    type: Literal["sim", "realsense", "log"] = "sim"
+    fps: Annotated[int, Field(ge=6, le=90)] = 30
+    serial: str | None = None  # a RealSense's serial number when several are plugged in
+    log: str | None = None  # the .mcap whose frames a `log` camera plays back
     width: Annotated[int, Field(ge=64, le=1280)] = 320
     height: Annotated[int, Field(ge=48, le=720)] = 240
     fovy_deg: Annotated[float, Field(gt=10, lt=120)] = 58.0  # D435 depth vertical FOV
@@ -108,16 +115,27 @@ class GripperConfig(Strict):
 
 
 class DetectorConfig(Strict):
-    type: Literal["oracle"] = "oracle"
+    """oracle: the sim's segmentation (noise, misses, false positives); grounding-dino: the real model."""
+
+    type: Literal["oracle", "grounding-dino"] = "oracle"
     box_noise_px: NonNegFloat = 1.5
     miss_rate: Annotated[float, Field(ge=0, le=1)] = 0.05
     false_positive_rate: Annotated[float, Field(ge=0, le=1)] = 0.02
+    # grounding-dino: a local folder (e.g. models/grounding-dino-tiny, relative to the project) or a hub id
+    model: str = "IDEA-Research/grounding-dino-tiny"
+    box_threshold: Annotated[float, Field(ge=0, le=1)] = 0.35
+    text_threshold: Annotated[float, Field(ge=0, le=1)] = 0.25
+    device: str | None = None  # None: cuda when present (fp16 there), else cpu
+    max_hz: Annotated[float, Field(gt=0, le=60)] | None = None  # cap on the worker's rate (real flights)
 
 
 class PoseEstimatorConfig(Strict):
-    type: Literal["sim"] = "sim"
+    """sim: the simulated person's skeleton; mediapipe: MediaPipe Pose on the camera image."""
+
+    type: Literal["sim", "mediapipe"] = "sim"
     noise_px: NonNegFloat = 1.0
     noise_world_m: NonNegFloat = 0.01
+    model: str | None = None  # mediapipe: a PoseLandmarker .task bundle; None: the bundled model
 
 
 class GraspPolicyConfig(Strict):

@@ -45,14 +45,26 @@ def launch(
     console: Console | None = None,
     hooks: list | None = None,
     faults: list[str] | None = None,
+    sensors: dict | None = None,
 ) -> RunResult:
-    """Load everything, fly the mission and return its result; LaunchError before anything flies."""
+    """Load everything, fly the mission and return its result; LaunchError before anything flies.
+
+    `sensors` holds the command line's perception choices (detector, detector_model, pose,
+    pose_model, camera: see `perception.factory.with_sensor_choices`).
+    """
     if backend != "sim":
         raise LaunchError(
             f"backend {backend!r} is not available yet; the built-in MuJoCo simulation is 'sim'"
         )
     try:
         platform, platform_file = load_platform(config_path)
+        if sensors:
+            from dronevla_cli.perception.factory import with_sensor_choices
+
+            try:
+                platform = with_sensor_choices(platform, **sensors)
+            except ValueError as exc:
+                raise LaunchError(str(exc)) from None
         world = load_world(platform, platform_file, world_path)
         task = parse_prompt(prompt, tuple(world.places))
         if mission_path is None:
@@ -88,10 +100,18 @@ def launch(
         out_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise LaunchError(f"cannot create the log folder {out_dir}: {exc.strerror}") from None
+    if platform.camera.type != "sim":
+        raise LaunchError(
+            f"camera {platform.camera.type!r} needs a real vehicle backend: the sim backend renders its own "
+            "camera (to run perception on a recorded flight: dronevla replay LOG --reprocess --detector ...)"
+        )
+    real_detector, real_pose = _real_perception(platform)  # before the sim: a missing model fails fast
     try:
         sim_backend = build_sim_backend(platform, world, mission, seed)
     except RenderBackendError as exc:
         raise LaunchError(str(exc)) from None
+    sim_backend.detector = real_detector or sim_backend.detector
+    sim_backend.pose_estimator = real_pose or sim_backend.pose_estimator
     log_path = default_log_path(out_dir, mission, seed)
     metadata = _metadata(prompt, task, seed, backend, mission_path, platform, world, mission)
     metadata["faults"] = list(faults or [])
@@ -100,6 +120,8 @@ def launch(
 
         hooks = [*(hooks or []), *(build_fault(name, seed) for name in faults)]
     with sim_backend.sim, McapRecorder(log_path, metadata) as recorder:  # frees the GL context at the end
+        if real_detector is not None:
+            real_detector.on_result = lambda info: recorder.log("/perception/detector", info, info["frame_t"])
         panel = None
         if live and console is not None and console.is_terminal:
             from dronevla_cli.ui import LivePanel
@@ -111,3 +133,21 @@ def launch(
             with panel:
                 return runner.run()
         return runner.run()
+
+
+def _real_perception(platform):
+    """(detector, pose estimator): the real models the config names in place of the sim's, else None.
+
+    In the dry-run the detector runs in the control thread: the sim clock waits for it, so the
+    mission stays deterministic however slow the model is on this machine.
+    """
+    from dronevla_cli.perception.errors import UnavailableError
+    from dronevla_cli.perception.factory import build_detector, build_pose_estimator
+
+    det_cfg, pose_cfg = platform.perception.detector, platform.perception.pose_estimator
+    try:
+        detector = build_detector(det_cfg, seed=0, threaded=False) if det_cfg.type != "oracle" else None
+        pose = build_pose_estimator(pose_cfg) if pose_cfg.type != "sim" else None
+    except UnavailableError as exc:
+        raise LaunchError(str(exc)) from None
+    return detector, pose

@@ -296,21 +296,24 @@ class MissionRunner:
         query = ctx.task.target_query
         calls: list[tuple[list[str], list]] = []
         dets = []
+        det_frame = frame
         if state in DETECT_TARGET and query:
             dets = ctx.detector.detect(frame, [query])
+            # A detector in a worker thread answers for an earlier frame: localise with that one.
+            det_frame = getattr(ctx.detector, "result_frame", None) or frame
             calls.append(([query], dets))
         if state == "survey_scan":
             inventory = ctx.detector.detect(frame, [])
             calls.append(([], inventory))
-            ctx.wm.add_detections(frame, inventory, None)
+            ctx.wm.add_detections(getattr(ctx.detector, "result_frame", None) or frame, inventory, None)
         if state in DETECT_TARGET and dets:
             if ctx.wm.target_label is None:
-                ctx.wm.add_detections(frame, dets, query)
+                ctx.wm.add_detections(det_frame, dets, query)
             else:
                 # Near the target, fuse only its own views: they refine the grasp pose.
                 mine = [d for d in dets if d.label == ctx.wm.target_label]
-                ctx.wm.add_detections(frame, mine, query)
-                ctx.wm.update_target(frame, dets)
+                ctx.wm.add_detections(det_frame, mine, query)
+                ctx.wm.update_target(det_frame, dets)
         ctx.detections = dets
         poses = ctx.pose_estimator.estimate(frame)
         ctx.wm.add_person(poses)
@@ -320,8 +323,11 @@ class MissionRunner:
         rec, ctx = self.recorder, self.ctx
         rec.log_image("/camera/rgb", frame.rgb, frame.t)
         k = frame.intrinsics
-        rec.log("/camera/info", {"width": k.width, "height": k.height, "fx": k.fx, "fy": k.fy, "cx": k.cx, "cy": k.cy,
-                                 "T_world_cam": frame.T_world_cam}, frame.t)  # fmt: skip
+        info = {"width": k.width, "height": k.height, "fx": k.fx, "fy": k.fy, "cx": k.cx, "cy": k.cy,
+                "T_world_cam": frame.T_world_cam}  # fmt: skip
+        if k.distortion != "none":  # a real camera's lens model, for LogCamera and replay
+            info.update(distortion=k.distortion, coeffs=k.coeffs)
+        rec.log("/camera/info", info, frame.t)
         if self._frames % 3 == 1:
             rec.log_depth("/camera/depth", frame.depth_m, frame.t, decimate=2)
         if state == "grasp_servo":

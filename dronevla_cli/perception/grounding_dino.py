@@ -18,6 +18,7 @@ in `ThreadedDetector` so the control loop never waits for it.
 
 from __future__ import annotations
 
+import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -114,7 +115,19 @@ def label_for(query: str, objects: tuple[ObjectInfo, ...]) -> str:
 
 
 def _load(model: str, device: str | None):
-    try:
+    local = Path(model).expanduser()
+    # "models/x" could be a hub id too: a name whose parent folder exists here is taken as a path.
+    if local.exists() or model.startswith((".", "/", "~")) or model.count("/") != 1 or local.parent.is_dir():
+        if not (local / "config.json").is_file():
+            where = "does not exist" if not local.exists() else "has no config.json"
+            raise UnavailableError(f"Grounding DINO model folder {local} {where}; {_HOW_TO_GET}")
+        attempts = [(str(local), {})]
+    else:
+        # A hub id: the local cache first, then (unless HF_HUB_OFFLINE) a download.
+        attempts = [(model, {"local_files_only": True})]
+        if os.environ.get("HF_HUB_OFFLINE", "").strip().lower() not in ("1", "true", "yes"):
+            attempts.append((model, {}))
+    try:  # after the path checks: a wrong path is reported without the seconds these imports take
         import torch
         from transformers import AutoModelForZeroShotObjectDetection, AutoProcessor
     except ImportError as exc:
@@ -122,22 +135,16 @@ def _load(model: str, device: str | None):
             f"Grounding DINO needs torch and transformers ({exc.name} is missing): "
             "pip install 'dronevla[perception]'"
         ) from None
-    local = Path(model).expanduser()
-    if local.exists() or model.startswith((".", "/", "~")) or model.count("/") != 1:
-        if not (local / "config.json").is_file():
-            where = "does not exist" if not local.exists() else "has no config.json"
-            raise UnavailableError(f"Grounding DINO model folder {local} {where}; {_HOW_TO_GET}")
-        source = str(local)
+    problem = ""
+    for source, kwargs in attempts:
+        try:
+            processor = AutoProcessor.from_pretrained(source, **kwargs)
+            net = AutoModelForZeroShotObjectDetection.from_pretrained(source, **kwargs)
+            break
+        except (OSError, ValueError) as exc:
+            problem = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
     else:
-        source = model  # a hub id: from the local cache, or downloaded when online
-    try:
-        processor = AutoProcessor.from_pretrained(source)
-        net = AutoModelForZeroShotObjectDetection.from_pretrained(source)
-    except (OSError, ValueError) as exc:
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise UnavailableError(
-            f"cannot load Grounding DINO from {model!r} ({first}); {_HOW_TO_GET}"
-        ) from None
+        raise UnavailableError(f"cannot load Grounding DINO from {model!r} ({problem}); {_HOW_TO_GET}")
     if device is None:
         device = "cuda" if torch.cuda.is_available() else "cpu"
     dtype = torch.float16 if device.startswith("cuda") else torch.float32
@@ -168,17 +175,46 @@ class GroundingDinoDetector:
         self.last_latency_ms: float | None = None
 
     def detect(self, frame: Frame, queries: list[str]) -> list[Detection]:
-        """Detections for the queries in `frame.rgb`, best score first."""
-        import torch
-        from PIL import Image
+        """Detections for the queries in `frame.rgb`, best score first.
 
+        Queries that do not fit the model's text length together (`max_text_len` tokens, 256 for
+        the released models) go in several passes.
+        """
         objects = frame.objects or self.objects
         if not queries:
             queries = list(dict.fromkeys(describe(o) for o in objects))
             if not queries:
                 return []
-        prompt = build_prompt(queries)
         t0 = time.perf_counter()
+        dets: list[Detection] = []
+        for chunk in self._chunks(queries):
+            dets.extend(self._detect_once(frame, chunk, objects))
+        self.last_latency_ms = 1e3 * (time.perf_counter() - t0)
+        dets.sort(key=lambda d: d.score, reverse=True)
+        return dets
+
+    def _chunks(self, queries: list[str]) -> list[list[str]]:
+        limit = int(getattr(self.model.config, "max_text_len", 256)) - 2  # [CLS] and [SEP]
+        chunks: list[list[str]] = [[]]
+        used = 0
+        for q in queries:
+            n = len(self.processor.tokenizer(q.strip().lower(), add_special_tokens=False)["input_ids"]) + 1
+            if n > limit:
+                raise ValueError(f"query {q!r} is longer than the model's {limit + 2}-token text limit")
+            if used + n > limit:
+                chunks.append([])
+                used = 0
+            chunks[-1].append(q)
+            used += n
+        return chunks
+
+    def _detect_once(
+        self, frame: Frame, queries: list[str], objects: tuple[ObjectInfo, ...]
+    ) -> list[Detection]:
+        import torch
+        from PIL import Image
+
+        prompt = build_prompt(queries)
         inputs = self.processor(images=Image.fromarray(frame.rgb), text=prompt, return_tensors="pt")
         inputs = {k: v.to(self.device) for k, v in inputs.items()}
         if self.dtype != torch.float32:
@@ -187,7 +223,6 @@ class GroundingDinoDetector:
             out = self.model(**inputs)
         logits = out.logits[0].float().cpu().numpy()
         boxes = out.pred_boxes[0].float().cpu().numpy()
-        self.last_latency_ms = 1e3 * (time.perf_counter() - t0)
         spans = query_token_spans(self.processor.tokenizer, queries)
         n_tokens = int(inputs["input_ids"].shape[1])
         if spans and spans[-1][1] + 2 != n_tokens:
@@ -196,9 +231,7 @@ class GroundingDinoDetector:
             )
         h, w = frame.rgb.shape[:2]
         raw = decode(logits, boxes, spans, w, h, self.box_threshold, self.text_threshold)
-        dets = [
+        return [
             Detection(r.box_xyxy, r.score, label_for(queries[r.query_index], objects), queries[r.query_index])
             for r in raw
         ]
-        dets.sort(key=lambda d: d.score, reverse=True)
-        return dets

@@ -114,3 +114,37 @@ class ThreadedDetector:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+class TimedDetector:
+    """Runs a Detector in the caller's thread and reports each call's latency like `ThreadedDetector`.
+
+    For the dry-run: the sim clock stands still while the model runs, so a slow detector costs
+    wall time but no sim time and the mission stays deterministic.
+    """
+
+    def __init__(self, inner: Any, on_result: Callable[[dict], None] | None = None) -> None:
+        self.inner = inner
+        self.on_result = on_result
+        self.result_frame: Frame | None = None
+        self.errors = 0
+
+    def detect(self, frame: Frame, queries: list[str]) -> list[Detection]:
+        """The inner detector's answer for `frame`; a failure is counted and reported, and gives []."""
+        t0 = time.perf_counter()
+        info: dict = {"frame_t": frame.t, "queries": list(queries)}
+        try:
+            dets = list(self.inner.detect(frame, queries))
+            info["n"] = len(dets)
+        except Exception as exc:  # noqa: BLE001 - as in the worker: a failed frame gives no detections
+            dets = []
+            self.errors += 1
+            info["error"] = f"{type(exc).__name__}: {exc}"
+        self.result_frame = frame
+        info["latency_ms"] = info["age_ms"] = 1e3 * (time.perf_counter() - t0)
+        if self.on_result is not None:
+            self.on_result(info)
+        return dets
+
+    def close(self) -> None:
+        """Nothing to stop (the same interface as ThreadedDetector)."""

@@ -230,3 +230,29 @@ def test_threaded_detector_never_makes_the_caller_wait(detector):
         assert threaded.result_frame is first  # boxes belong to the frame they were computed on
         assert results[0]["frame_t"] == 0.0 and results[0]["n"] == 30 and results[0]["latency_ms"] > 0
     assert not threaded._thread.is_alive()
+
+
+def test_queries_beyond_the_text_limit_go_in_several_passes(detector):
+    # The tiny model reads 32 tokens (the released ones 256): 12 two-word queries need 36 + 2.
+    queries = [
+        f"{c} cup"
+        for c in (
+            "red",
+            "green",
+            "blue",
+            "yellow",
+            "orange",
+            "purple",
+            "pink",
+            "black",
+            "white",
+            "gray",
+            "brown",
+            "cyan",
+        )
+    ]
+    chunks = detector._chunks(queries)
+    assert len(chunks) == 2 and sum(chunks, []) == queries
+    dets = detector.detect(_frame(3.0), queries)
+    assert len(dets) == 60  # every box of both passes
+    assert {d.query for d in dets} <= set(queries)
