@@ -202,7 +202,12 @@ def replay(
     reprocess: Annotated[
         bool, typer.Option("--reprocess", help="Re-run perception on the logged frames.")
     ] = False,
-    detector: Annotated[str, typer.Option(help="Detector for --reprocess: oracle.")] = "oracle",
+    detector: Annotated[
+        str, typer.Option(help="Detector for --reprocess: oracle or grounding-dino.")
+    ] = "oracle",
+    model: Annotated[
+        str | None, typer.Option(help="Grounding DINO weights for --reprocess (folder or hub id).")
+    ] = None,
     policy: Annotated[str, typer.Option(help="Grasp policy for --reprocess: geometric.")] = "geometric",
 ) -> None:
     """Explain a recorded mission from its log alone: timeline, faults and recoveries, metrics, figures.
@@ -237,7 +242,7 @@ def replay(
 
         try:
             with _Progress(f"detector {detector}") as bar:
-                det_report = reprocess_detector(mission_log, detector, progress=bar)
+                det_report = reprocess_detector(mission_log, detector, progress=bar, model=model)
             pol_report = None
             if mission_log.messages.get("/grasp/decision"):
                 with _Progress(f"grasp policy {policy}") as bar:

@@ -17,10 +17,9 @@ import numpy as np
 from dronevla_cli.record.reader import MissionLog
 from dronevla_cli.types import CameraIntrinsics, Detection, Frame, ObjectInfo
 
-DETECTORS = ("oracle",)
+DETECTORS = ("oracle", "grounding-dino")
 POLICIES = ("geometric",)
 UNAVAILABLE = {
-    "grounding-dino": "Grounding DINO is not part of this build yet (no weights can be loaded here)",
     "tinyvla": "the TinyVLA grasp policy is not part of this build yet",
 }
 
@@ -87,11 +86,45 @@ def _same(a: list[dict], b: list[Detection], tol_px: float = 1e-6) -> bool:
     return True
 
 
-def _build_detector(log: MissionLog, name: str):
+def _overlap(a: list[dict], b: list[Detection], min_iou: float = 0.5) -> bool:
+    """Same labels, and every logged box has a reprocessed box of its label overlapping it (IoU)."""
+    if {x["label"] for x in a} != {y.label for y in b}:
+        return False
+    return all(
+        any(y.label == x["label"] and _iou(x["box_xyxy"], y.box_xyxy) >= min_iou for y in b) for x in a
+    )
+
+
+def _iou(p, q) -> float:
+    ix = max(0.0, min(p[2], q[2]) - max(p[0], q[0]))
+    iy = max(0.0, min(p[3], q[3]) - max(p[1], q[1]))
+    inter = ix * iy
+    union = (p[2] - p[0]) * (p[3] - p[1]) + (q[2] - q[0]) * (q[3] - q[1]) - inter
+    return inter / union if union > 0 else 0.0
+
+
+def _build_detector(log: MissionLog, name: str, model: str | None = None):
     if name in UNAVAILABLE:
         raise ReprocessError(UNAVAILABLE[name])
     if name not in DETECTORS:
         raise ReprocessError(f"unknown detector {name!r}; available: {', '.join(DETECTORS)}")
+    if name == "grounding-dino":
+        from dronevla_cli.perception.errors import UnavailableError
+        from dronevla_cli.perception.factory import resolve_model
+        from dronevla_cli.perception.grounding_dino import DEFAULT_MODEL, GroundingDinoDetector
+
+        cfg = log.metadata.get("platform", {}).get("perception", {}).get("detector", {})
+        if model is None and cfg.get("type") == "grounding-dino":
+            model = cfg.get("model", DEFAULT_MODEL)  # the weights the mission flew with
+        if model is None:
+            raise ReprocessError(
+                "re-running Grounding DINO needs its weights: --model models/grounding-dino-tiny or a hub id"
+            )
+        try:
+            thresholds = cfg.get("box_threshold", 0.35), cfg.get("text_threshold", 0.25)
+            return GroundingDinoDetector(resolve_model(model), *thresholds, cfg.get("device"), _objects(log))
+        except UnavailableError as exc:
+            raise ReprocessError(str(exc)) from None
     from dronevla_cli.perception.oracle import OracleDetector
 
     cfg = log.metadata.get("platform", {}).get("perception", {}).get("detector", {})
@@ -102,9 +135,15 @@ def _build_detector(log: MissionLog, name: str):
                           false_positive_rate=cfg.get("false_positive_rate", 0.02))  # fmt: skip
 
 
-def reprocess_detector(log: MissionLog, name: str = "oracle", progress=None) -> ReprocessReport:
-    """Run detector `name` on every logged frame the mission ran detection on, with the same queries."""
-    detector = _build_detector(log, name)
+def reprocess_detector(
+    log: MissionLog, name: str = "oracle", progress=None, model: str | None = None
+) -> ReprocessReport:
+    """Run detector `name` on every logged frame the mission ran detection on, with the same queries.
+
+    `model`: Grounding DINO's weights (a folder or hub id; default: the config the log records).
+    """
+    detector = _build_detector(log, name, model)
+    exact = name == "oracle"  # seeded per frame: must reproduce the log; others are compared by overlap
     seg = _by_t(log.messages.get("/truth/segmentation", []))
     info = _by_t(log.messages.get("/camera/info", []))
     rgb = _by_t(log.messages.get("/camera/rgb", []))
@@ -115,20 +154,23 @@ def reprocess_detector(log: MissionLog, name: str = "oracle", progress=None) -> 
     report = ReprocessReport(component=f"detector {name}")
     for k, (t_log, msg) in enumerate(logged):
         t = _key(t_log)
-        if t not in seg or t not in info:
-            report.differences.append(Difference(t_log, "frame not in the log (segmentation or camera info missing)",
+        if t not in info or (t not in seg if exact else t not in rgb):
+            what = "segmentation" if exact else "image"
+            why = f"frame not in the log ({what} or camera info missing)"
+            report.differences.append(Difference(t_log, why,
                                                  None, None))  # fmt: skip
             report.compared += 1
             continue
-        labels = seg[t].decode()
         cam = info[t]
+        labels = seg[t].decode() if t in seg else None
         image = rgb[t].decode() if t in rgb else np.zeros((cam["height"], cam["width"], 3), np.uint8)
-        frame = Frame(t=t_log, rgb=image, depth_m=np.zeros(labels.shape, np.float32), intrinsics=_intrinsics(cam),
-                      T_world_cam=np.asarray(cam["T_world_cam"]), segmentation=labels - 1, objects=objects)  # fmt: skip
+        frame = Frame(t=t_log, rgb=image, depth_m=np.zeros(image.shape[:2], np.float32),
+                      intrinsics=_intrinsics(cam), T_world_cam=np.asarray(cam["T_world_cam"]),
+                      segmentation=None if labels is None else labels - 1, objects=objects)  # fmt: skip
         agree = True
         for call in msg["calls"]:
             again = detector.detect(frame, list(call["queries"]))
-            if not _same(call["detections"], again):
+            if not (_same if exact else _overlap)(call["detections"], again):
                 agree = False
                 report.differences.append(Difference(
                     t_log, f"queries {call['queries']}", [d["label"] for d in call["detections"]],
