@@ -81,3 +81,43 @@ def test_real_cameras_are_built_from_the_config_or_say_why_not(tmp_path):
         build_camera(with_sensor_choices(platform, camera=f"log:{tmp_path / 'x.mcap'}").camera, None, None)
     with pytest.raises(UnavailableError, match="built with the simulation"):
         build_pose_estimator(platform.perception.pose_estimator)
+
+
+@pytest.mark.timeout(240)  # about 5 s on an idle machine; the shared CI box is not always idle
+def test_a_dry_run_flies_with_grounding_dino_and_logs_its_latency(tiny_model, tmp_path):
+    import yaml
+
+    from dronevla_cli.config import PROJECT_ROOT
+    from dronevla_cli.mission.launch import launch
+    from dronevla_cli.record.reader import read_log
+
+    platform = yaml.safe_load((PROJECT_ROOT / "config" / "default.yaml").read_text())
+    world = yaml.safe_load((PROJECT_ROOT / "config" / "worlds" / "lab.yaml").read_text())
+    world["objects"] = world["objects"][:3]  # a short inventory prompt: one model pass per frame
+    (tmp_path / "world.yaml").write_text(yaml.safe_dump(world))
+    platform["world"] = str(tmp_path / "world.yaml")
+    platform["rates"]["perception_hz"] = 1  # few frames: the random model takes ~0.1 s on each
+    config = tmp_path / "platform.yaml"
+    config.write_text(yaml.safe_dump(platform))
+    survey = yaml.safe_load((PROJECT_ROOT / "missions" / "survey.yaml").read_text())
+    survey["survey_views"] = 1
+    mission = tmp_path / "survey.yaml"
+    mission.write_text(yaml.safe_dump(survey))
+    r = launch(
+        "survey the table",
+        seed=0,
+        config_path=config,
+        mission_path=mission,
+        log_dir=tmp_path,
+        sensors={"detector": "grounding-dino", "detector_model": str(tiny_model)},
+    )
+    assert r.outcome != "failed" and r.final_state in ("done", "aborted")  # ended safely on the ground
+    log = read_log(r.log)
+    timing = log.json("/perception/detector")
+    frames = {round(t, 6) for t, _ in log.json("/camera/info")}
+    assert len(timing) >= 5
+    assert all(m["latency_ms"] > 0 and "n" in m and round(m["frame_t"], 6) in frames for _, m in timing)
+    assert log.metadata["platform"]["perception"]["detector"]["type"] == "grounding-dino"
+    names = {o["name"] for o in log.metadata["world"]["objects"]}
+    labels = {d["label"] for _, m in log.json("/perception/detections") for d in m["detections"]}
+    assert labels and labels <= names  # the world's names, through query matching
