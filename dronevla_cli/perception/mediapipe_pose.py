@@ -133,6 +133,13 @@ class MediaPipePose:
         depth_window_px: int = 2,
         visibility_threshold: float = 0.5,
     ) -> None:
+        path = Path(model_path).expanduser() if model_path else None
+        if path is not None and not path.is_file():  # before the import: a wrong path fails at once
+            raise UnavailableError(
+                f"MediaPipe pose model {path} not found: download pose_landmarker_full.task from "
+                "https://developers.google.com/mediapipe/solutions/vision/pose_landmarker into models/ "
+                "and pass --pose-model models/pose_landmarker_full.task (or leave it out: bundled model)"
+            )
         try:
             import mediapipe as mp
         except ImportError:
@@ -144,14 +151,7 @@ class MediaPipePose:
         self.last_swapped = False
         self._tasks = None
         self._legacy = None
-        if model_path:
-            path = Path(model_path).expanduser()
-            if not path.is_file():
-                raise UnavailableError(
-                    f"MediaPipe pose model {path} not found: download pose_landmarker_full.task from "
-                    "https://developers.google.com/mediapipe/solutions/vision/pose_landmarker into models/ "
-                    "and pass --pose-model models/pose_landmarker_full.task (or leave it out: bundled model)"
-                )
+        if path is not None:
             vision = mp.tasks.vision
             options = vision.PoseLandmarkerOptions(
                 base_options=mp.tasks.BaseOptions(model_asset_path=str(path)),

@@ -123,3 +123,6 @@ def test_handover_side_is_the_hand_held_out(pose):
 def test_a_missing_task_model_says_where_to_get_it(tmp_path):
     with pytest.raises(UnavailableError, match=r"pose_landmarker_full.task.*--pose-model"):
         MediaPipePose(str(tmp_path / "pose_landmarker_full.task"))
+    (tmp_path / "broken.task").write_bytes(b"not a model bundle")
+    with pytest.raises(UnavailableError, match=r"MediaPipe cannot load .*broken.task: .*zip"):
+        MediaPipePose(str(tmp_path / "broken.task"))  # the Tasks PoseLandmarker is what reads it
