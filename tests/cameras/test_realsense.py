@@ -27,9 +27,14 @@ def test_no_librealsense_or_no_device_is_one_clear_message():
         RealSenseCamera(camera_mount_transform((0.05, 0, 0.02), math.radians(15)), WallClock())
     msg = str(exc.value)
     assert "\n" not in msg
-    assert (
-        "cannot load librealsense" in msg and "--camera log:PATH" in msg
-    ) or "no RealSense camera found" in msg
+    try:
+        import pyrealsense2  # noqa: F401
+    except ModuleNotFoundError:  # no wheel at all (installed without the perception extra)
+        assert "pip install 'dronevla[perception]'" in msg
+    except ImportError:  # the wheel, but not the libraries it links (here: libusb)
+        assert "cannot load librealsense" in msg and "--camera log:PATH" in msg
+    else:  # librealsense loads: there is no camera on a CI machine
+        assert "no RealSense camera found" in msg
 
 
 @pytest.mark.skipif(_librealsense() is None, reason="librealsense cannot load on this machine")
