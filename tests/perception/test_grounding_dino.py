@@ -195,3 +195,25 @@ def test_queries_beyond_the_text_limit_go_in_several_passes(detector):
     dets = detector.detect(_frame(3.0), queries)
     assert len(dets) == 60  # every box of both passes
     assert {d.query for d in dets} <= set(queries)
+
+
+def test_a_failing_frame_is_reported_and_the_worker_goes_on(detector):
+    from dronevla_cli.perception.threaded import TimedDetector
+
+    too_long = " ".join(["cup"] * 40)  # more tokens than the tiny model's 32: the model refuses it
+    infos = []
+    with ThreadedDetector(detector, on_result=infos.append) as threaded:
+        deadline = time.monotonic() + 60.0
+        while not infos and time.monotonic() < deadline:
+            threaded.detect(_frame(0.0), [too_long])
+            time.sleep(0.02)
+        assert infos and "longer than the model's 32-token text limit" in infos[0]["error"]
+        assert threaded.errors >= 1 and threaded._thread.is_alive()  # one per failed frame
+        got, deadline = [], time.monotonic() + 60.0
+        while not got and time.monotonic() < deadline:
+            got = threaded.detect(_frame(0.5), ["banana"])
+            time.sleep(0.02)
+        assert len(got) == 30  # the next frame is detected as usual
+    timed = TimedDetector(detector, on_result=infos.append)
+    assert timed.detect(_frame(1.0), [too_long]) == [] and timed.errors == 1 and "error" in infos[-1]
+    assert len(timed.detect(_frame(1.0), ["banana"])) == 30 and infos[-1]["latency_ms"] > 0
