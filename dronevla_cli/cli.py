@@ -97,6 +97,19 @@ def run(
     yes: Annotated[
         bool, typer.Option("--yes", help="Never ask which object was meant: take the best match.")
     ] = False,
+    detector: Annotated[
+        str | None, typer.Option(help="Object detector: oracle (sim) or grounding-dino.")
+    ] = None,
+    detector_model: Annotated[
+        str | None, typer.Option(help="Grounding DINO weights: a folder or a hub id.")
+    ] = None,
+    pose: Annotated[str | None, typer.Option(help="Human pose: sim or mediapipe.")] = None,
+    pose_model: Annotated[
+        str | None, typer.Option(help="MediaPipe PoseLandmarker .task file; default: the bundled model.")
+    ] = None,
+    camera: Annotated[
+        str | None, typer.Option(help="Camera: sim, or realsense / log:PATH (real backends).")
+    ] = None,
 ) -> None:
     """Fly one mission: take off, survey, find the object, fetch it, hand it over, return and land.
 
@@ -116,7 +129,8 @@ def run(
         result = launch(prompt, seed=seed, mission_path=mission, config_path=config, world_path=world,
                         backend=backend, log_dir=log_dir, live=live and not as_json, console=err,
                         faults=fault_names, choose=choose, autopilot=autopilot, mavlink_out=mavlink_out,
-                        signing_key=key, require_signing=require_signing)  # fmt: skip
+                        signing_key=key, require_signing=require_signing,
+                        sensors=_sensor_choices(detector, detector_model, pose, pose_model, camera))  # fmt: skip
     except FaultError as exc:
         _fail_usage(str(exc))
         return
@@ -132,6 +146,12 @@ def run(
     if result.success:
         raise typer.Exit(EXIT_OK)
     raise typer.Exit(EXIT_FAILED if result.outcome == "failed" else EXIT_NOT_DELIVERED)
+
+
+def _sensor_choices(detector, detector_model, pose, pose_model, camera) -> dict:
+    choices = {"detector": detector, "detector_model": detector_model, "pose": pose, "pose_model": pose_model,
+               "camera": camera}  # fmt: skip
+    return {k: v for k, v in choices.items() if v is not None}
 
 
 def _json_default(obj):
@@ -204,7 +224,12 @@ def replay(
     reprocess: Annotated[
         bool, typer.Option("--reprocess", help="Re-run perception on the logged frames.")
     ] = False,
-    detector: Annotated[str, typer.Option(help="Detector for --reprocess: oracle.")] = "oracle",
+    detector: Annotated[
+        str, typer.Option(help="Detector for --reprocess: oracle or grounding-dino.")
+    ] = "oracle",
+    model: Annotated[
+        str | None, typer.Option(help="Grounding DINO weights for --reprocess (folder or hub id).")
+    ] = None,
     policy: Annotated[str, typer.Option(help="Grasp policy for --reprocess: geometric.")] = "geometric",
 ) -> None:
     """Explain a recorded mission from its log alone: timeline, faults and recoveries, metrics, figures.
@@ -239,7 +264,7 @@ def replay(
 
         try:
             with _Progress(f"detector {detector}") as bar:
-                det_report = reprocess_detector(mission_log, detector, progress=bar)
+                det_report = reprocess_detector(mission_log, detector, progress=bar, model=model)
             pol_report = None
             if mission_log.messages.get("/grasp/decision"):
                 with _Progress(f"grasp policy {policy}") as bar:

@@ -52,16 +52,18 @@ def launch(
     mavlink_out: str | None = None,
     signing_key: bytes | None = None,
     require_signing: bool = False,
+    sensors: dict | None = None,
 ) -> RunResult:
     """Load everything, fly the mission and return its result; LaunchError before anything flies.
 
     `backend` "sitl" flies the sim through the MAVLink bridge imitating `autopilot` (px4 | ardupilot).
+    `sensors` holds the command line's perception choices (detector, detector_model, pose,
+    pose_model, camera: see `perception.factory.with_sensor_choices`).
     """
     if backend not in ("sim", "sitl"):
         raise LaunchError(
             f"backend {backend!r} is not available yet; use 'sim' (the built-in MuJoCo simulation) or "
-            "'sitl' "
-            "(the same, through a real MAVLink socket)"
+            "'sitl' (the same, through a real MAVLink socket)"
         )
     if backend == "sitl" and autopilot not in ("px4", "ardupilot"):
         raise LaunchError("--backend sitl imitates an autopilot: add --autopilot px4 or ardupilot")
@@ -74,6 +76,13 @@ def launch(
             raise LaunchError(f"--mavlink-out: {exc}") from None
     try:
         platform, platform_file = load_platform(config_path)
+        if sensors:
+            from dronevla_cli.perception.factory import with_sensor_choices
+
+            try:
+                platform = with_sensor_choices(platform, **sensors)
+            except ValueError as exc:
+                raise LaunchError(str(exc)) from None
         world = load_world(platform, platform_file, world_path)
         planned = plan_tasks(prompt, world, console)
         task = parse_prompt(prompt, tuple(world.places)) if planned is None else planned.first_task
@@ -110,6 +119,12 @@ def launch(
         out_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise LaunchError(f"cannot create the log folder {out_dir}: {exc.strerror}") from None
+    if platform.camera.type != "sim":
+        raise LaunchError(
+            f"camera {platform.camera.type!r} needs a real vehicle backend: the sim backend renders its own "
+            "camera (to run perception on a recorded flight: dronevla replay LOG --reprocess --detector ...)"
+        )
+    real_detector, real_pose = _real_perception(platform)  # before the sim: a missing model fails fast
     from contextlib import ExitStack
 
     cleanup = ExitStack()
@@ -132,6 +147,8 @@ def launch(
     except (ValueError, VehicleError) as exc:  # a malformed --mavlink-out, a bridge that does not answer
         cleanup.close()
         raise LaunchError(str(exc)) from None
+    sim_backend.detector = real_detector or sim_backend.detector
+    sim_backend.pose_estimator = real_pose or sim_backend.pose_estimator
     log_path = default_log_path(out_dir, mission, seed)
     metadata = _metadata(prompt, task, seed, backend, mission_path, platform, world, mission)
     metadata["faults"] = list(faults or [])
@@ -149,6 +166,8 @@ def launch(
         hooks = [*(hooks or []), *(build_fault(name, seed) for name in faults)]
     # Frees the GL context (and for sitl the sockets) at the end.
     with cleanup, sim_backend.sim, McapRecorder(log_path, metadata) as recorder:
+        if real_detector is not None:
+            real_detector.on_result = lambda info: recorder.log("/perception/detector", info, info["frame_t"])
         panel = None
         if live and console is not None and console.is_terminal:
             from dronevla_cli.ui import LivePanel
@@ -175,3 +194,21 @@ def _paused(panel, choose):
             return choose(request, candidates)
 
     return ask
+
+
+def _real_perception(platform):
+    """(detector, pose estimator): the real models the config names in place of the sim's, else None.
+
+    In the dry-run the detector runs in the control thread: the sim clock waits for it, so the
+    mission stays deterministic however slow the model is on this machine.
+    """
+    from dronevla_cli.perception.errors import UnavailableError
+    from dronevla_cli.perception.factory import build_detector, build_pose_estimator
+
+    det_cfg, pose_cfg = platform.perception.detector, platform.perception.pose_estimator
+    try:
+        detector = build_detector(det_cfg, seed=0, threaded=False) if det_cfg.type != "oracle" else None
+        pose = build_pose_estimator(pose_cfg) if pose_cfg.type != "sim" else None
+    except UnavailableError as exc:
+        raise LaunchError(str(exc)) from None
+    return detector, pose
