@@ -83,6 +83,24 @@ def _run_trial_on_node(spec: TrialSpec, ship_every_log: bool) -> dict:
         shutil.rmtree(node_dir, ignore_errors=True)
 
 
+RAY_CONNECT_TIMEOUT_S = 5.0
+
+
+def _check_reachable(address: str) -> None:
+    """Fail fast on a head node that does not answer: Ray itself waits minutes for a missing GCS."""
+    import socket
+
+    if address in ("auto", "local"):
+        return
+    host, sep, port = address.removeprefix("ray://").rpartition(":")
+    if not sep or not port.isdigit():
+        return  # not host:port; Ray's own parser says what is wrong with it
+    try:
+        socket.create_connection((host, int(port)), timeout=RAY_CONNECT_TIMEOUT_S).close()
+    except OSError as exc:
+        raise RayBackendError(f"cannot reach the Ray cluster at {address!r}: {exc.strerror or exc}") from None
+
+
 def _run_on_ray(specs: list[TrialSpec], address: str, results: dict[int, dict], progress, log_dir: Path,
                 ship_every_log: bool) -> None:  # fmt: skip
     try:
@@ -91,6 +109,7 @@ def _run_on_ray(specs: list[TrialSpec], address: str, results: dict[int, dict], 
         raise RayBackendError("the Ray backend needs Ray: pip install 'dronevla[ray]'") from exc
     started_here = not ray.is_initialized()
     if started_here:
+        _check_reachable(address)
         try:
             ray.init(address=address, include_dashboard=False, log_to_driver=False, configure_logging=False)
         except (ConnectionError, RuntimeError, ValueError) as exc:
