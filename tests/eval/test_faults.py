@@ -148,9 +148,13 @@ def test_fault_names_and_the_all_profile():
     )
 
 
+_worker_count_runs: dict[str, list[dict]] = {}
+
+
 def test_eval_results_do_not_depend_on_the_worker_count(tmp_path, quick_mission):
     one = run_trials(2, 10, ["wind_gust"], mission=str(quick_mission), workers=1, keep_logs=tmp_path / "a")
     two = run_trials(2, 10, ["wind_gust"], mission=str(quick_mission), workers=2, keep_logs=tmp_path / "b")
+    _worker_count_runs["one"] = one  # the Ray test compares against these rather than fly seed 10 again
     strip = [{k: v for k, v in t.items() if k not in ("wall_time_s", "realtime_factor", "log")} for t in one]
     assert strip == [
         {k: v for k, v in t.items() if k not in ("wall_time_s", "realtime_factor", "log")} for t in two
@@ -161,7 +165,9 @@ def test_eval_results_do_not_depend_on_the_worker_count(tmp_path, quick_mission)
 
 def test_eval_on_a_local_ray_cluster_matches_local_processes(tmp_path, quick_mission):
     pytest.importorskip("ray", reason="the [ray] extra is not installed")
-    local = run_trials(1, 10, ["wind_gust"], mission=str(quick_mission), keep_logs=tmp_path / "a")
+    local = _worker_count_runs.get("one") or run_trials(1, 10, ["wind_gust"], mission=str(quick_mission),
+                                                        keep_logs=tmp_path / "a")  # fmt: skip
+    local = local[:1]
     on_ray = run_trials(1, 10, ["wind_gust"], mission=str(quick_mission), keep_logs=tmp_path / "r",
                         ray_address="local")  # fmt: skip
     drop = ("wall_time_s", "realtime_factor", "log")
