@@ -83,17 +83,18 @@ def main() -> None:
     for res in (0.05, 0.025):
         grid = build_room_grid(ROOM, res, 0.3, table=TABLE, people=[PERSON])
         s, g = grid.world_to_cell(ROOM_START), grid.world_to_cell(ROOM_GOAL)
-        t_astar, cells = best_of(lambda: astar(grid.occ, s, g), 5)
-        t_plan, _ = best_of(lambda: GridPlanner().plan(grid, ROOM_START, ROOM_GOAL, 1.2, "bench"), 5)
-        t_dij, ref = best_of(lambda: dijkstra(grid.occ, s, g), 2)
+        t_astar, cells = best_of(lambda grid=grid, s=s, g=g: astar(grid.occ, s, g), 5)
+        planner = GridPlanner()
+        t_plan, _ = best_of(lambda grid=grid, p=planner: p.plan(grid, ROOM_START, ROOM_GOAL, 1.2, "bench"), 5)
+        t_dij, ref = best_of(lambda grid=grid, s=s, g=g: dijkstra(grid.occ, s, g), 2)
         name = f"6x6 m room, table + person, {res} m"
         rows.append((name, grid.shape, t_astar, t_plan, t_dij, cells, ref))
     for n in (100, 300):
         for kind in ("empty", "20% random", "two walls"):
             occ = synthetic(kind, n)
             s, g = (0, 0), (n - 1, n - 1)
-            t_astar, cells = best_of(lambda: astar(occ, s, g), 3)
-            t_dij, ref = best_of(lambda: dijkstra(occ, s, g), 1 if n > 100 else 2)
+            t_astar, cells = best_of(lambda occ=occ, s=s, g=g: astar(occ, s, g), 3)
+            t_dij, ref = best_of(lambda occ=occ, s=s, g=g: dijkstra(occ, s, g), 1 if n > 100 else 2)
             rows.append((f"{n}x{n} {kind}, corner to corner", occ.shape, t_astar, None, t_dij, cells, ref))
 
     print("| case | cells | A* ms | plan ms (A* + smoothing) | Dijkstra ms | Dijkstra / A* | same cost |")
