@@ -163,11 +163,29 @@ def analyse(log: MissionLog) -> Analysis:
         "seen": summary_rec.get("seen", seen),
         "metrics": metrics,
     }
+    tasks = summary_rec.get("tasks") or _tasks_from_events(events)
+    if tasks:
+        summary["tasks"] = tasks
     header = {
         "prompt": meta.get("prompt"), "mission_file": meta.get("mission_file"), "backend": meta.get("backend"),
         "seed": meta.get("seed"), "start_time": _start_time(log), "outcome": outcome, "duration_s": round(end_t, 2),
     }  # fmt: skip
     return Analysis(summary, header, timeline, faults, phase_times, log.truncated, log.error, end_t)
+
+
+def _tasks_from_events(events: list[dict]) -> list[dict]:
+    """A task queue's per-task lines from its events, for a log cut before its summary was written."""
+    queued = next((e["tasks"] for e in events if e.get("kind") == "task_queue"), None)
+    if not queued:
+        return []
+    tasks = [dict(t) for t in queued]
+    resolved = [e for e in events if e.get("kind") == "task_resolved"]
+    finished = [e for e in events if e.get("kind") == "task_finished"]
+    for task, res in zip(tasks, resolved, strict=False):
+        task.update(target=res.get("label"), method=res.get("method"), reason=res.get("reason"))
+    for task, fin in zip(tasks, finished, strict=False):
+        task["outcome"] = fin.get("outcome")
+    return tasks
 
 
 def _start_time(log: MissionLog) -> str:

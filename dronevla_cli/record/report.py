@@ -38,6 +38,16 @@ def print_replay(console: Console, a: Analysis) -> None:
         )
     console.print(tl)
 
+    if a.summary.get("tasks"):
+        qt = Table(title="task queue", header_style="bold")
+        for col in ("#", "request", "object", "outcome", "why"):
+            qt.add_column(col)
+        for k, task in enumerate(a.summary["tasks"], 1):
+            why = "; ".join(x for x in (task.get("why_priority"), task.get("reason")) if x)
+            qt.add_row(str(k), str(task.get("request", "")), str(task.get("target") or "-"),
+                       str(task.get("outcome", "")), why)  # fmt: skip
+        console.print(qt)
+
     if a.faults:
         ft = Table(title="faults, guards and recoveries", header_style="bold")
         ft.add_column("t", justify="right")

@@ -43,3 +43,16 @@ def test_red_cup_then_apple_are_both_handed_over_in_that_order(tmp_path, quick_m
     assert [m["label"] for _, m in log.json("/truth/target")] == ["red_cup", "apple"]
     assert len(log.json("/truth/handover")) == 2
     assert r.metrics["localization_error_m"] < 0.05 and r.metrics["handover_error_m"] < 0.1
+    # Replay shows the queue from the log alone: in the JSON, and as a table in the report.
+    from typer.testing import CliRunner
+
+    from dronevla_cli.cli import app
+    from dronevla_cli.record.replay import _tasks_from_events, analyse, open_log
+
+    a = analyse(open_log(r.log))
+    assert a.summary["tasks"] == r.as_dict()["tasks"]
+    # A log cut before its summary still has the queue, from its events.
+    rebuilt = _tasks_from_events([{"t": t, **m} for t, m in log.json("/mission/event")])
+    assert [(t["target"], t["outcome"]) for t in rebuilt] == [("red_cup", "delivered"), ("apple", "delivered")]
+    out = CliRunner().invoke(app, ["replay", r.log]).output
+    assert "task queue" in out and "red_cup" in out and "apple" in out
