@@ -53,6 +53,7 @@ def test_red_cup_then_apple_are_both_handed_over_in_that_order(tmp_path, quick_m
     assert a.summary["tasks"] == r.as_dict()["tasks"]
     # A log cut before its summary still has the queue, from its events.
     rebuilt = _tasks_from_events([{"t": t, **m} for t, m in log.json("/mission/event")])
-    assert [(t["target"], t["outcome"]) for t in rebuilt] == [("red_cup", "delivered"), ("apple", "delivered")]
+    assert [(t["target"], t["outcome"]) for t in rebuilt] == [
+        ("red_cup", "delivered"), ("apple", "delivered")]  # fmt: skip
     out = CliRunner().invoke(app, ["replay", r.log]).output
     assert "task queue" in out and "red_cup" in out and "apple" in out
