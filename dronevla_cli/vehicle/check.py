@@ -94,7 +94,6 @@ def run_check(
     require_signing: bool = False,
 ) -> CheckReport:
     """Connect (without waiting for a position), listen `listen_s`, and judge what came in."""
-    from dronevla_cli.vehicle.mavlink_io import mavlink
     from dronevla_cli.vehicle.mavlink_vehicle import MavlinkVehicle
 
     report = CheckReport(connect)
@@ -107,69 +106,85 @@ def run_check(
         except VehicleError as exc:
             report.add("heartbeat", "none", False, exc.detail or str(exc))
             return report
-        st = vehicle.state
-        report.add("heartbeat", f"system {st.system} component {st.component}", True)
-        counts0 = dict(vehicle.rx_counts)
-        t0 = vehicle.clock.now()
-        vehicle.pause(listen_s)
-        span = max(vehicle.clock.now() - t0, 1e-6)
-        rates = {k: (vehicle.rx_counts.get(k, 0) - counts0.get(k, 0)) / span for k in RATE_MESSAGES}
-        report.rates_hz = {k: round(v, 1) for k, v in rates.items()}
-        report.add("autopilot", st.autopilot or "?", True)
-        report.add("firmware", _firmware(st.version))
-        report.add("mode", st.mode)
-        report.add("armed", "yes" if st.armed else "no", not st.armed, "the vehicle is already armed")
-        ahrs_ok = bool(st.sensors_health & mavlink.MAV_SYS_STATUS_AHRS)
-        pos_rate = rates["LOCAL_POSITION_NED"]
-        est_ok = ahrs_ok and pos_rate > 0
-        report.add(
-            "estimator",
-            f"AHRS {'healthy' if ahrs_ok else 'not healthy'}, local position "
-            f"{'valid' if pos_rate > 0 else 'missing'}",
-            est_ok,
-            "no position estimate yet" if pos_rate <= 0 else "AHRS unhealthy",
-        )
-        if st.battery_frac is None:
-            report.add("battery", "unknown", False, "no SYS_STATUS / BATTERY_STATUS")
-        else:
-            volts = f", {st.voltage_v:.2f} V" if st.voltage_v is not None else ""
-            report.add(
-                "battery",
-                f"{st.battery_frac:.0%}{volts}",
-                st.battery_frac >= min_battery,
-                f"below {min_battery:.0%}",
-            )
-        report.add(
-            "rate HEARTBEAT", f"{rates['HEARTBEAT']:.1f} Hz", rates["HEARTBEAT"] >= 0.5, "below 0.5 Hz"
-        )
-        for name in ("LOCAL_POSITION_NED", "ATTITUDE_QUATERNION"):
-            report.add(
-                f"rate {name}",
-                f"{rates[name]:.1f} Hz",
-                rates[name] >= min_rate_hz,
-                f"below {min_rate_hz:g} Hz",
-            )
-        for name in ("EXTENDED_SYS_STATE", "SYS_STATUS", "BATTERY_STATUS"):
-            report.add(f"rate {name}", f"{rates[name]:.1f} Hz")
-        if signing_key is None and st.signed_unverified > 0:
-            report.add(
-                "signing",
-                f"the vehicle signs ({st.signed_unverified} signed messages in); no key here",
-                False,
-                "it ignores unsigned commands: give its key (--signing-key-file)",
-            )
-        elif signing_key is None:
-            report.add("signing", "off (no key)", not require_signing, "--require-signing and no key")
-        else:
-            signed = vehicle.link_signed
-            rejected = int(vehicle.link.mav.signing.reject_count)
-            report.add(
-                "signing",
-                f"on: {st.signed_rx} signed messages in, {rejected} unsigned rejected",
-                signed,
-                "the vehicle's messages are not signed with this key",
-            )
-        report.statustext = [text for _, _, text in vehicle.statustext]
-        return report
+        return check_vehicle(vehicle, report, listen_s=listen_s, min_battery=min_battery,
+                             min_rate_hz=min_rate_hz, require_signing=require_signing)  # fmt: skip
     finally:
         vehicle.close()
+
+
+def check_vehicle(
+    vehicle,
+    report: CheckReport,
+    *,
+    listen_s: float = 3.0,
+    min_battery: float = 0.3,
+    min_rate_hz: float = 10.0,
+    require_signing: bool = False,
+) -> CheckReport:
+    """Judge a connected MavlinkVehicle into `report` after listening `listen_s`; the link stays open
+    (`dronevla run --backend mavlink` flies on it when every check passes)."""
+    from dronevla_cli.vehicle.mavlink_io import mavlink
+
+    signing_key = vehicle.signing_key
+    st = vehicle.state
+    report.add("heartbeat", f"system {st.system} component {st.component}", True)
+    counts0 = dict(vehicle.rx_counts)
+    t0 = vehicle.clock.now()
+    vehicle.pause(listen_s)
+    span = max(vehicle.clock.now() - t0, 1e-6)
+    rates = {k: (vehicle.rx_counts.get(k, 0) - counts0.get(k, 0)) / span for k in RATE_MESSAGES}
+    report.rates_hz = {k: round(v, 1) for k, v in rates.items()}
+    report.add("autopilot", st.autopilot or "?", True)
+    report.add("firmware", _firmware(st.version))
+    report.add("mode", st.mode)
+    report.add("armed", "yes" if st.armed else "no", not st.armed, "the vehicle is already armed")
+    ahrs_ok = bool(st.sensors_health & mavlink.MAV_SYS_STATUS_AHRS)
+    pos_rate = rates["LOCAL_POSITION_NED"]
+    est_ok = ahrs_ok and pos_rate > 0
+    report.add(
+        "estimator",
+        f"AHRS {'healthy' if ahrs_ok else 'not healthy'}, local position "
+        f"{'valid' if pos_rate > 0 else 'missing'}",
+        est_ok,
+        "no position estimate yet" if pos_rate <= 0 else "AHRS unhealthy",
+    )
+    if st.battery_frac is None:
+        report.add("battery", "unknown", False, "no SYS_STATUS / BATTERY_STATUS")
+    else:
+        volts = f", {st.voltage_v:.2f} V" if st.voltage_v is not None else ""
+        report.add(
+            "battery",
+            f"{st.battery_frac:.0%}{volts}",
+            st.battery_frac >= min_battery,
+            f"below {min_battery:.0%}",
+        )
+    report.add("rate HEARTBEAT", f"{rates['HEARTBEAT']:.1f} Hz", rates["HEARTBEAT"] >= 0.5, "below 0.5 Hz")
+    for name in ("LOCAL_POSITION_NED", "ATTITUDE_QUATERNION"):
+        report.add(
+            f"rate {name}",
+            f"{rates[name]:.1f} Hz",
+            rates[name] >= min_rate_hz,
+            f"below {min_rate_hz:g} Hz",
+        )
+    for name in ("EXTENDED_SYS_STATE", "SYS_STATUS", "BATTERY_STATUS"):
+        report.add(f"rate {name}", f"{rates[name]:.1f} Hz")
+    if signing_key is None and st.signed_unverified > 0:
+        report.add(
+            "signing",
+            f"the vehicle signs ({st.signed_unverified} signed messages in); no key here",
+            False,
+            "it ignores unsigned commands: give its key (--signing-key-file)",
+        )
+    elif signing_key is None:
+        report.add("signing", "off (no key)", not require_signing, "--require-signing and no key")
+    else:
+        signed = vehicle.link_signed
+        rejected = int(vehicle.link.mav.signing.reject_count)
+        report.add(
+            "signing",
+            f"on: {st.signed_rx} signed messages in, {rejected} unsigned rejected",
+            signed,
+            "the vehicle's messages are not signed with this key",
+        )
+    report.statustext = [text for _, _, text in vehicle.statustext]
+    return report
