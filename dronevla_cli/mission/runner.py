@@ -39,6 +39,7 @@ DETECT_TARGET = {"survey_scan", "approach_align", "grasp_servo", "grasp_close", 
 WATCH_HZ = 5.0
 TRANSIT_LEGS = {"approach_transit": "home_to_object", "deliver_transit": None, "return_transit": "to_home"}
 TRUTH_HZ = 10.0
+OVERRUN_LOG_S = 1.0  # a real-time loop that runs late logs it at most this often
 
 
 @dataclass
@@ -215,6 +216,11 @@ class MissionRunner:
         self._triggers: dict[str, set[str]] = {}
         self._truth_target_logged: str | None = None  # the label whose truth was logged (a queue has several)
         self._truth_handover_logged: dict | None = None  # the release it was logged for
+        # A real vehicle (no simulation): no ground truth, and the loop keeps to the wall clock.
+        self.realtime = backend.sim is None
+        self._overruns = 0
+        self._overrun_max_s = 0.0
+        self._next_overrun_log_t = 0.0
 
     # ---- recording -----------------------------------------------------------------------------
 
@@ -389,6 +395,12 @@ class MissionRunner:
             "mode": tel.mode, "landed": tel.landed, "battery_frac": tel.battery_frac, "link_age_s": tel.link_age_s,
             "gripper_closed": tel.gripper_closed, "state": state, "leg": leg}  # fmt: skip
         self.recorder.log(log_metrics.TELEMETRY, telemetry, ctx.t)
+        if sim is None:  # a real flight: no truth; of the invariants only the geofence can be checked
+            self.metrics.on_tick(telemetry, None)
+            self.invariants.tick(
+                ctx.t, state, tel.p_world, tel.landed, (math.inf, math.inf), self._commanded, 0
+            )
+            return
         # Ground truth from the simulator: for metrics and replay only, never for decisions.
         person = {"p_xy": np.asarray(sim.person_position(), dtype=float), "yaw": float(sim.person_yaw())}
         self.recorder.log(log_metrics.TRUTH_PERSON, person, ctx.t)
@@ -430,8 +442,9 @@ class MissionRunner:
             vehicle.connect()
             ctx.t = clock.now()
             ctx.tel = vehicle.telemetry()
-            self.recorder.log("/truth/objects", {"objects": {n: self.backend.sim.object_position(n)
-                                                             for n in self.backend.sim.object_names}}, ctx.t)  # fmt: skip
+            if self.backend.sim is not None:
+                self.recorder.log("/truth/objects", {"objects": {n: self.backend.sim.object_position(n)
+                                                                 for n in self.backend.sim.object_names}}, ctx.t)  # fmt: skip
             self.recorder.log(
                 "/mission/state", {"from": None, "to": self.model.state, "event": "start"}, ctx.t
             )
@@ -448,7 +461,10 @@ class MissionRunner:
                 state = self.model.state
                 for hook in self.hooks:
                     hook(self)
-                self.backend.actor.update(ctx.t)
+                if self.backend.actor is not None:
+                    self.backend.actor.update(ctx.t)
+                if self.realtime and hasattr(self.backend.camera, "add_pose"):
+                    self.backend.camera.add_pose(ctx.t, ctx.tel.p_world, ctx.tel.q_world_body)
                 self._perceive(state)
                 fired = False
                 pending = self.interrupts.pending()
@@ -496,10 +512,23 @@ class MissionRunner:
                 if self.on_status is not None and tick % status_every == 0:
                     self.on_status(self.status())
                 tick += 1
+                if self.realtime:
+                    self._check_overrun(clock.now() - (ctx.t + dt), state)
                 clock.sleep_until(ctx.t + dt)
         finally:
             self.interrupts.restore()
         return self._finish(time.perf_counter() - wall0)
+
+    def _check_overrun(self, late_s: float, state: str) -> None:
+        """A tick that took longer than the control period: counted, logged at most every OVERRUN_LOG_S."""
+        if late_s <= 0.0:
+            return
+        self._overruns += 1
+        self._overrun_max_s = max(self._overrun_max_s, late_s)
+        if self.ctx.t >= self._next_overrun_log_t:
+            self._next_overrun_log_t = self.ctx.t + OVERRUN_LOG_S
+            self.log_event("loop_overrun", late_s=round(late_s, 4), overruns=self._overruns,
+                           max_late_s=round(self._overrun_max_s, 4), where=state)  # fmt: skip
 
     def _finish(self, wall_s: float) -> RunResult:
         ctx, model = self.ctx, self.model
@@ -507,6 +536,9 @@ class MissionRunner:
         if model.state == "done" and outcome in ("aborted", None):
             outcome = "delivered"
         metrics = self.metrics.as_dict()
+        if self.realtime:
+            self.log_event("loop_timing", control_hz=self.platform.rates.control_hz, overruns=self._overruns,
+                           max_late_s=round(self._overrun_max_s, 4))  # fmt: skip
         final = self.backend.vehicle.telemetry()
         self.invariants.finish(ctx.t, bool(final.landed), bool(final.armed))
         success = model.state == "done" and outcome in ("delivered", "surveyed")
@@ -531,6 +563,8 @@ class MissionRunner:
     def capture_truth(self) -> None:
         """Log the ground truth the metrics compare against: the target when located, the person at release."""
         sim, ctx = self.backend.sim, self.ctx
+        if sim is None:
+            return
         label = ctx.wm.target_label
         if self._truth_target_logged != label and ctx.target_estimate_at_locate is not None and label:
             self._truth_target_logged = label
