@@ -75,6 +75,11 @@ class LogCamera:
         return len(self._rgb)
 
     @property
+    def has_segmentation(self) -> bool:
+        """Whether the log holds segmentation (a sim dry-run's): the oracle detector can run on it."""
+        return bool(self._seg)
+
+    @property
     def times(self) -> np.ndarray:
         """Log time (s) of every frame, in order."""
         return self._times.copy()
