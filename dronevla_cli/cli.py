@@ -72,9 +72,19 @@ def run(
     ] = None,
     world: Annotated[Path | None, typer.Option(help="World file; default: the config's world.")] = None,
     backend: Annotated[
-        str, typer.Option(help="Where to fly: 'sim' (the MuJoCo dry-run) or 'sitl' (the same, over MAVLink).")
+        str,
+        typer.Option(
+            help="Where to fly: 'sim' (the MuJoCo dry-run), 'sitl' (the same, over MAVLink) or 'mavlink' "
+            "(a real vehicle on --connect, in real time)."
+        ),
     ] = "sim",
-    autopilot: Annotated[str, typer.Option(help="For --backend sitl: px4 or ardupilot.")] = "auto",
+    connect: Annotated[
+        str | None, typer.Option(help="For --backend mavlink: the vehicle's link, e.g. udpin:0.0.0.0:14550.")
+    ] = None,
+    autopilot: Annotated[
+        str,
+        typer.Option(help="For --backend sitl: px4 or ardupilot; for mavlink also auto (the heartbeat's)."),
+    ] = "auto",
     mavlink_out: Annotated[
         str | None, typer.Option(help="For --backend sitl: copy the MAVLink stream here (udpout:HOST:PORT).")
     ] = None,
@@ -115,26 +125,29 @@ def run(
 
     Exit codes: [bold]0[/] delivered and landed; [bold]1[/] ended safely without delivering (aborted,
     object not found); [bold]2[/] usage, config or mission-file errors; [bold]3[/] the mission failed
-    (did not end safely on the ground).
+    (did not end safely on the ground), or the vehicle did not answer or failed its pre-flight checks.
     """
     from dronevla_cli.eval.faults import FaultError, faults_for_trial, parse_faults
     from dronevla_cli.intent_cli import interactive, terminal_chooser
     from dronevla_cli.mavlink_cli import signing_key_or_exit
     from dronevla_cli.mission.launch import LaunchError, launch
 
-    key = signing_key_or_exit(signing_key_file) if backend == "sitl" else None
+    key = signing_key_or_exit(signing_key_file) if backend in ("sitl", "mavlink") else None
     try:
         fault_names = faults_for_trial(parse_faults(faults), seed)
         choose = terminal_chooser(err) if interactive(err, yes, as_json) else None
         result = launch(prompt, seed=seed, mission_path=mission, config_path=config, world_path=world,
                         backend=backend, log_dir=log_dir, live=live and not as_json, console=err,
                         faults=fault_names, choose=choose, autopilot=autopilot, mavlink_out=mavlink_out,
-                        signing_key=key, require_signing=require_signing,
+                        signing_key=key, require_signing=require_signing, connect=connect,
                         sensors=_sensor_choices(detector, detector_model, pose, pose_model, camera))  # fmt: skip
     except FaultError as exc:
         _fail_usage(str(exc))
         return
     except LaunchError as exc:
+        if exc.exit_code != EXIT_USAGE:  # the vehicle refused: nothing flew
+            err.print(f"[bold red]refused:[/] {escape(str(exc))}", highlight=False)
+            raise typer.Exit(exc.exit_code) from None
         _fail_usage(str(exc))
         return
     if as_json:

@@ -24,7 +24,12 @@ from dronevla_cli.vehicle.base import VehicleError
 
 
 class LaunchError(Exception):
-    """The mission cannot start: a usage, config, mission-file or prompt error (one clear line)."""
+    """The mission cannot start: a usage, config, mission-file or prompt error (one clear line), or
+    (`exit_code` 3) a vehicle that does not answer or fails its pre-flight checks."""
+
+    def __init__(self, message: str, exit_code: int = 2):
+        super().__init__(message)
+        self.exit_code = exit_code
 
 
 def _metadata(prompt, task, seed, backend, mission_path, platform, world, mission) -> dict:
@@ -53,17 +58,29 @@ def launch(
     signing_key: bytes | None = None,
     require_signing: bool = False,
     sensors: dict | None = None,
+    connect: str | None = None,
 ) -> RunResult:
     """Load everything, fly the mission and return its result; LaunchError before anything flies.
 
     `backend` "sitl" flies the sim through the MAVLink bridge imitating `autopilot` (px4 | ardupilot).
     `sensors` holds the command line's perception choices (detector, detector_model, pose,
     pose_model, camera: see `perception.factory.with_sensor_choices`).
+    `backend` "mavlink" flies the real vehicle on `connect` in real time (see mission.real_backend).
     """
-    if backend not in ("sim", "sitl"):
+    if backend not in ("sim", "sitl", "mavlink"):
         raise LaunchError(
-            f"backend {backend!r} is not available yet; use 'sim' (the built-in MuJoCo simulation) or "
-            "'sitl' (the same, through a real MAVLink socket)"
+            f"backend {backend!r} is not available; use 'sim' (the built-in MuJoCo simulation), 'sitl' "
+            "(the same, through a real MAVLink socket) or 'mavlink' (a real vehicle, with --connect)"
+        )
+    if (backend == "mavlink") != (connect is not None):
+        raise LaunchError(
+            "--backend mavlink needs --connect (e.g. udpin:0.0.0.0:14550)"
+            if backend == "mavlink"
+            else "--connect is for --backend mavlink (a real vehicle)"
+        )
+    if backend == "mavlink" and (faults or mavlink_out):
+        raise LaunchError(
+            "--faults are injected into the simulation" if faults else "--mavlink-out is for --backend sitl"
         )
     if backend == "sitl" and autopilot not in ("px4", "ardupilot"):
         raise LaunchError("--backend sitl imitates an autopilot: add --autopilot px4 or ardupilot")
@@ -119,17 +136,34 @@ def launch(
         out_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise LaunchError(f"cannot create the log folder {out_dir}: {exc.strerror}") from None
-    if platform.camera.type != "sim":
+    if platform.camera.type != "sim" and backend != "mavlink":
         raise LaunchError(
             f"camera {platform.camera.type!r} needs a real vehicle backend: the sim backend renders its own "
             "camera (to run perception on a recorded flight: dronevla replay LOG --reprocess --detector ...)"
         )
-    real_detector, real_pose = _real_perception(platform)  # before the sim: a missing model fails fast
-    from contextlib import ExitStack
+    from contextlib import ExitStack, nullcontext
 
+    real_detector = real_pose = None
+    if backend != "mavlink":
+        real_detector, real_pose = _real_perception(platform)  # before the sim: a missing model fails fast
     cleanup = ExitStack()
     try:
-        if backend == "sitl":
+        if backend == "mavlink":
+            from dronevla_cli.mission.real_backend import RealBackendError, build_real_backend
+
+            try:
+                sim_backend = build_real_backend(
+                    platform, world, mission, connect, autopilot=autopilot, seed=seed,
+                    signing_key=signing_key, require_signing=require_signing,
+                )  # fmt: skip
+            except RealBackendError as exc:
+                raise LaunchError(str(exc), exc.exit_code) from None
+            cleanup.callback(sim_backend.close)
+            from dronevla_cli.sim.sitl import statustext_hook
+
+            hooks = [*(hooks or []), statustext_hook]
+            real_detector = sim_backend.detector if hasattr(sim_backend.detector, "on_result") else None
+        elif backend == "sitl":
             from dronevla_cli.sim.sitl import build_sitl_backend, statustext_hook
 
             sim_backend = build_sitl_backend(
@@ -158,14 +192,18 @@ def launch(
 
         metadata["intent"] = {"requests": [r.as_dict() for r in planned.plan.requests]}
         queue = TaskQueue(planned.plan, planned.matcher)
-    if backend == "sitl":
+    if backend in ("sitl", "mavlink"):
         metadata["autopilot"] = autopilot
+    if backend == "mavlink":
+        metadata["connect"] = connect
+        metadata["preflight"] = sim_backend.check.as_dict()
     if faults:
         from dronevla_cli.eval.faults import build_fault
 
         hooks = [*(hooks or []), *(build_fault(name, seed) for name in faults)]
     # Frees the GL context (and for sitl the sockets) at the end.
-    with cleanup, sim_backend.sim, McapRecorder(log_path, metadata) as recorder:
+    sim_context = nullcontext() if sim_backend.sim is None else sim_backend.sim
+    with cleanup, sim_context, McapRecorder(log_path, metadata) as recorder:
         if real_detector is not None:
             real_detector.on_result = lambda info: recorder.log("/perception/detector", info, info["frame_t"])
         panel = None

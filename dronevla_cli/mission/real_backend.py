@@ -1,0 +1,183 @@
+"""The `--backend mavlink` flight: a real vehicle over MAVLink, a real camera and models, on the wall clock.
+
+    backend = build_real_backend(platform, world, mission, "udpin:0.0.0.0:14550", autopilot="auto")
+    ...  # MissionRunner(..., backend, ...).run(); then backend.close()
+
+There is no simulation behind it (`backend.sim` is None): the runner then logs no ground truth and
+checks no collisions. Perception is built before the link opens, so a missing model or camera fails
+before anything talks to the vehicle; then the driver connects and the pre-flight checks of
+`dronevla vehicle check` run on the same link, and a failing one refuses the mission.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+from dronevla_cli.clock import WallClock
+from dronevla_cli.config import MissionSpec, PlatformConfig, WorldSpec
+from dronevla_cli.geometry import camera_mount_transform
+from dronevla_cli.mission.runner import SimBackend
+
+PREFLIGHT_LISTEN_S = 2.0  # long enough to measure 50 Hz telemetry rates, short enough to wait for
+HEARTBEAT_TIMEOUT_S = 10.0  # as `dronevla vehicle check`
+
+
+class RealBackendError(Exception):
+    """The real backend cannot be built: a bad sensor choice (usage, `exit_code` 2) or a vehicle that
+    does not answer or fails a pre-flight check (`exit_code` 3)."""
+
+    def __init__(self, message: str, exit_code: int = 2):
+        super().__init__(message)
+        self.exit_code = exit_code
+
+
+@dataclass
+class RealBackend(SimBackend):
+    """A SimBackend with no simulation: a MavlinkVehicle, a real camera and real perception."""
+
+    check: Any = None  # the pre-flight CheckReport
+
+    def close(self) -> None:
+        for part in (self.detector, self.camera, self.vehicle):
+            close = getattr(part, "close", None)
+            if close is not None:
+                close()
+
+
+class _Since:
+    """`clock`'s time since `restart()`: a log camera plays its flight from the mission's first tick."""
+
+    def __init__(self, clock: Any):
+        self._clock, self._t0 = clock, clock.now()
+
+    def restart(self) -> None:
+        self._t0 = self._clock.now()
+
+    def now(self) -> float:
+        return self._clock.now() - self._t0
+
+    def sleep_until(self, t: float) -> None:
+        self._clock.sleep_until(t + self._t0)
+
+
+def check_sensor_choices(platform: PlatformConfig) -> None:
+    """A clear usage error for a camera or model that needs the simulation."""
+    cam, det, pose = platform.camera, platform.perception.detector, platform.perception.pose_estimator
+    if cam.type == "sim":
+        raise RealBackendError(
+            "--backend mavlink flies a real vehicle: the sim camera does not exist there; "
+            "use --camera realsense or --camera log:PATH"
+        )
+    if det.type == "oracle" and cam.type != "log":
+        raise RealBackendError(
+            "the oracle detector reads the simulator's segmentation, which a RealSense does not give: "
+            "use --detector grounding-dino (or --camera log:PATH of a dry-run log)"
+        )
+    if pose.type == "sim":
+        raise RealBackendError(
+            "the sim pose estimator reads the simulated person: with --backend mavlink use --pose mediapipe"
+        )
+
+
+def build_perception(platform: PlatformConfig, clock: Any, seed: int) -> tuple[Any, Any, Any]:
+    """(camera, detector, pose estimator) as the config names them, the camera on `clock`;
+    RealBackendError when one is missing or cannot work with the others."""
+    from dronevla_cli.perception.errors import UnavailableError
+    from dronevla_cli.perception.factory import build_camera, build_detector, build_pose_estimator
+    from dronevla_cli.perception.threaded import ThreadedDetector
+
+    check_sensor_choices(platform)
+    mount = platform.camera.mount
+    T_body_cam = camera_mount_transform(mount.offset_m, math.radians(mount.pitch_down_deg))  # noqa: N806
+    camera = detector = None
+    try:
+        camera = build_camera(platform.camera, T_body_cam, clock)
+        if platform.perception.detector.type == "oracle" and not getattr(camera, "has_segmentation", False):
+            raise RealBackendError(
+                f"{platform.camera.log}: the oracle detector needs the log's segmentation "
+                "(/truth/segmentation, in sim dry-run logs); use --detector grounding-dino"
+            )
+        # A real flight does not wait for the model: it detects in a worker thread, which reports a
+        # frame the detector fails on (the oracle on a log frame without segmentation) and goes on.
+        detector = build_detector(platform.perception.detector, seed=seed, threaded=True)
+        if not isinstance(detector, ThreadedDetector):
+            detector = ThreadedDetector(detector, max_hz=platform.perception.detector.max_hz)
+        pose = build_pose_estimator(platform.perception.pose_estimator)
+    except BaseException as exc:
+        for part in (detector, camera):
+            if part is not None and hasattr(part, "close"):
+                part.close()
+        if isinstance(exc, UnavailableError):
+            raise RealBackendError(str(exc)) from None
+        raise
+    return camera, detector, pose
+
+
+def preflight_failure(report) -> str:
+    """One line: every failed check and why."""
+    failed = [f"{i.name} {i.value} ({i.why})" if i.why else f"{i.name} {i.value}" for i in report.items
+              if i.ok is False]  # fmt: skip
+    return f"pre-flight check on {report.connect} failed, not arming: " + "; ".join(failed)
+
+
+def build_real_backend(
+    platform: PlatformConfig,
+    world: WorldSpec,
+    mission: MissionSpec,
+    connect: str,
+    *,
+    autopilot: str = "auto",
+    seed: int = 0,
+    signing_key: bytes | None = None,
+    require_signing: bool = False,
+    listen_s: float = PREFLIGHT_LISTEN_S,
+) -> RealBackend:
+    """Perception, the vehicle on `connect`, then the pre-flight checks; RealBackendError if one fails."""
+    import numpy as np
+
+    from dronevla_cli.vehicle.base import VehicleError
+    from dronevla_cli.vehicle.check import CheckReport, check_vehicle
+    from dronevla_cli.vehicle.mavlink_io import ConnectionStringError
+    from dronevla_cli.vehicle.mavlink_vehicle import MavlinkVehicle
+
+    if autopilot not in ("auto", "px4", "ardupilot"):
+        raise RealBackendError(f"--autopilot must be auto, px4 or ardupilot, not {autopilot!r}")
+    clock = WallClock()  # the driver's I/O thread, the camera and the mission loop share it
+    half = np.array(world.room.size_m) / 2 - mission.safety.geofence_margin_m
+    geofence = (-half[0], half[0], -half[1], half[1], world.room.height_m - 0.5)
+    try:
+        vehicle = MavlinkVehicle(
+            connect,
+            autopilot=autopilot,
+            clock=clock,
+            geofence=geofence,
+            heartbeat_timeout_s=HEARTBEAT_TIMEOUT_S,
+            stream_hz=platform.rates.control_hz,
+            telemetry_hz=platform.rates.control_hz,
+            signing_key=signing_key,
+            require_signing=require_signing,
+        )
+    except (ConnectionStringError, ValueError) as exc:
+        raise RealBackendError(f"--connect: {exc}") from None
+    camera_clock = _Since(clock) if platform.camera.type == "log" else clock
+    camera, detector, pose = build_perception(platform, camera_clock, seed)
+    backend = RealBackend(None, vehicle, clock, camera, detector, pose, None)
+    try:
+        try:
+            vehicle.connect(wait_for_position=False)
+        except VehicleError as exc:
+            raise RealBackendError(str(exc), exit_code=3) from None
+        report = check_vehicle(
+            vehicle, CheckReport(connect), listen_s=listen_s, require_signing=require_signing
+        )
+        backend.check = report
+        if not report.passed:
+            raise RealBackendError(preflight_failure(report), exit_code=3)
+    except BaseException:
+        backend.close()
+        raise
+    if isinstance(camera_clock, _Since):
+        camera_clock.restart()  # not from before the checks
+    return backend
