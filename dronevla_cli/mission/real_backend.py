@@ -47,7 +47,9 @@ class RealBackend(SimBackend):
 
 
 class _Since:
-    """`clock`'s time since `restart()`: a log camera plays its flight from the mission's first tick."""
+    """`clock`'s time since `restart()`: the mission's (and camera's) time starts after the pre-flight
+    checks, so a log camera plays its flight from the mission's first tick and the mission time limit
+    does not count the checks. The driver keeps the underlying clock: its timeouts are its own."""
 
     def __init__(self, clock: Any):
         self._clock, self._t0 = clock, clock.now()
@@ -144,7 +146,8 @@ def build_real_backend(
 
     if autopilot not in ("auto", "px4", "ardupilot"):
         raise RealBackendError(f"--autopilot must be auto, px4 or ardupilot, not {autopilot!r}")
-    clock = WallClock()  # the driver's I/O thread, the camera and the mission loop share it
+    clock = WallClock()  # the driver's I/O thread; the camera and the mission loop read `mission_clock`
+    mission_clock = _Since(clock)
     half = np.array(world.room.size_m) / 2 - mission.safety.geofence_margin_m
     geofence = (-half[0], half[0], -half[1], half[1], world.room.height_m - 0.5)
     try:
@@ -161,9 +164,8 @@ def build_real_backend(
         )
     except (ConnectionStringError, ValueError) as exc:
         raise RealBackendError(f"--connect: {exc}") from None
-    camera_clock = _Since(clock) if platform.camera.type == "log" else clock
-    camera, detector, pose = build_perception(platform, camera_clock, seed)
-    backend = RealBackend(None, vehicle, clock, camera, detector, pose, None)
+    camera, detector, pose = build_perception(platform, mission_clock, seed)
+    backend = RealBackend(None, vehicle, mission_clock, camera, detector, pose, None)
     try:
         try:
             vehicle.connect(wait_for_position=False)
@@ -178,6 +180,5 @@ def build_real_backend(
     except BaseException:
         backend.close()
         raise
-    if isinstance(camera_clock, _Since):
-        camera_clock.restart()  # not from before the checks
+    mission_clock.restart()
     return backend

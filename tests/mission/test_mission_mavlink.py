@@ -4,6 +4,7 @@ pre-flight refusal and the usage errors of the real backend."""
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import socket
 import subprocess
@@ -23,6 +24,8 @@ pytestmark = pytest.mark.timeout(90)
 runner = CliRunner()
 SEED = 3
 SURVEY = "what is on the table"
+# The flights need a real pose estimator (the `perception` extra); the usage errors do not.
+needs_mediapipe = pytest.mark.skipif(importlib.util.find_spec("mediapipe") is None, reason="needs mediapipe")
 
 
 def _free_udp_port() -> int:
@@ -78,6 +81,7 @@ def _run_mavlink(port: int, *args: str):
                                "--seed", str(SEED), "--json", "--no-live", *args])  # fmt: skip
 
 
+@needs_mediapipe
 def test_preflight_failure_refuses_the_mission_before_arming(served_px4, survey_log, fast_survey, tmp_path):
     # --require-signing with no key: the vehicle check's signing line fails, so nothing is armed.
     r = _run_mavlink(served_px4, "--camera", f"log:{survey_log}", "--pose", "mediapipe", "--mission",
@@ -87,6 +91,7 @@ def test_preflight_failure_refuses_the_mission_before_arming(served_px4, survey_
     assert not list(tmp_path.glob("*.mcap"))  # refused before the log opens
 
 
+@needs_mediapipe
 def test_survey_over_mavlink_in_real_time(served_px4, survey_log, fast_survey, tmp_path):
     r = _run_mavlink(served_px4, "--camera", f"log:{survey_log}", "--pose", "mediapipe", "--mission",
                      str(fast_survey), "--log-dir", str(tmp_path))  # fmt: skip
@@ -98,6 +103,7 @@ def test_survey_over_mavlink_in_real_time(served_px4, survey_log, fast_survey, t
     log = read_log(result["log"])
     assert log.metadata["backend"] == "mavlink" and log.metadata["preflight"]["passed"]
     states = [m["to"] for _, m in log.json("/mission/state")]
+    assert log.json("/mission/state")[0][0] < 1.0  # mission time starts after the pre-flight checks
     assert states[:4] == ["preflight", "takeoff", "survey_scan", "return_transit"] and states[-1] == "done"
     tel = [m for _, m in log.json("/vehicle/telemetry")]
     assert any(m["armed"] for m in tel) and max(m["p_world"][2] for m in tel) > 0.8  # armed, took off
