@@ -119,6 +119,7 @@ class GraspAction:
     command: GripperCommand
     confidence: float
     reason: str = ""
+    details: dict = field(default_factory=dict, hash=False)  # what a combined policy weighed; logged as is
 
 
 @dataclass(frozen=True, eq=False)

@@ -577,6 +577,14 @@ class Simulation:
             and abs(z) <= zone.vertical_m
         )
 
+    def capture_margin_m(self, name: str) -> float:
+        """How far `name`'s centre is inside the capture zone (m): the distance to its nearest face,
+        negative outside (ground truth; what `capture_zone_contains` tests against 0)."""
+        zone = self.platform.gripper.capture_zone
+        x, y, z = self._capture_offset(name)
+        return float(min(x - zone.forward_m[0], zone.forward_m[1] - x, zone.lateral_m - abs(y),
+                         zone.vertical_m - abs(z)))  # fmt: skip
+
     def _try_grasp(self) -> None:
         person_has = self.person_holding()
         best, best_dist = None, math.inf
