@@ -30,6 +30,9 @@ missions_app = typer.Typer(
 app.add_typer(missions_app, name="missions")
 logs_app = typer.Typer(rich_markup_mode="rich", no_args_is_help=True, help="Find recorded mission logs.")
 app.add_typer(logs_app, name="logs")
+from dronevla_cli.vla.commands import app as vla_app  # noqa: E402 - no torch on import
+
+app.add_typer(vla_app, name="vla")
 
 err = Console(stderr=True, soft_wrap=True)
 
@@ -80,6 +83,10 @@ def run(
             "(detection_dropout,link_loss,...); see `dronevla eval --help`."
         ),
     ] = "none",
+    policy: Annotated[
+        str | None,
+        typer.Option(help="Grasp policy: vla (TinyVLA, checked by geometry) or geometric; default: the config's (vla)."),
+    ] = None,
 ) -> None:
     """Fly one mission: take off, survey, find the object, fetch it, hand it over, return and land.
 
@@ -94,7 +101,7 @@ def run(
         fault_names = faults_for_trial(parse_faults(faults), seed)
         result = launch(prompt, seed=seed, mission_path=mission, config_path=config, world_path=world,
                         backend=backend, log_dir=log_dir, live=live and not as_json, console=err,
-                        faults=fault_names)  # fmt: skip
+                        faults=fault_names, policy=policy)  # fmt: skip
     except FaultError as exc:
         _fail_usage(str(exc))
         return
@@ -183,7 +190,7 @@ def replay(
         bool, typer.Option("--reprocess", help="Re-run perception on the logged frames.")
     ] = False,
     detector: Annotated[str, typer.Option(help="Detector for --reprocess: oracle.")] = "oracle",
-    policy: Annotated[str, typer.Option(help="Grasp policy for --reprocess: geometric.")] = "geometric",
+    policy: Annotated[str, typer.Option(help="Grasp policy for --reprocess: geometric or vla.")] = "geometric",
 ) -> None:
     """Explain a recorded mission from its log alone: timeline, faults and recoveries, metrics, figures.
 

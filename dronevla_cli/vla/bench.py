@@ -1,0 +1,96 @@
+"""TinyVLA latency and throughput on this machine, torch against onnxruntime, in one run.
+
+    dronevla vla bench [--json]         # or: python benchmarks/bench_vla.py
+
+Batch-1 latency p50 / p99 (the grasp phase asks one frame at a time, at 15-20 Hz), throughput at
+batch 1, 8 and 32 (re-running a log, evaluating a dataset), and the parameter counts of each part.
+"""
+
+from __future__ import annotations
+
+import platform
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+BATCHES = (1, 8, 32)
+PAPER_GPU_MS = 5.0  # the paper: sub-5 ms on a desktop RTX GPU
+GOAL_CPU_P50_MS = 10.0  # issue 5's goal on these 2 cores
+
+
+def _time(fn, iters: int, warmup: int = 5) -> np.ndarray:
+    for _ in range(warmup):
+        fn()
+    out = np.empty(iters)
+    for i in range(iters):
+        t = time.perf_counter()
+        fn()
+        out[i] = (time.perf_counter() - t) * 1e3
+    return out
+
+
+def _device() -> str:
+    import torch
+
+    if torch.cuda.is_available():
+        return torch.cuda.get_device_name(0)
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return f"cpu: {cpu}"
+
+
+def run_bench(model, iters: int = 200, threads: int = 2, batches: tuple[int, ...] = BATCHES) -> dict:
+    """The bench report (the `--json` object)."""
+    import torch
+
+    from dronevla_cli.vla.onnx_export import OnnxTinyVLA, export_onnx
+    from dronevla_cli.vla.tokenizer import ByteTokenizer
+
+    torch.set_num_threads(threads)
+    model = model.float().eval()
+    size = model.cfg.image_size
+    rng = np.random.default_rng(0)
+    tok = ByteTokenizer(model.cfg.max_prompt_tokens)
+
+    def inputs(b: int):
+        ids, mask = tok.encode(["bring me the red cup"] * b)
+        return rng.random((b, 3, size, size), dtype=np.float32), ids, mask
+
+    report: dict = {"device": _device(), "threads": threads, "params": model.param_counts(), "iters": iters,
+                    "torch_version": torch.__version__}  # fmt: skip
+    with tempfile.TemporaryDirectory() as tmp:
+        session = OnnxTinyVLA(export_onnx(model, Path(tmp) / "tinyvla.onnx"), threads=threads)
+        throughput = {}
+        for b in batches:
+            x, ids, mask = inputs(b)
+            tx, ti, tm = torch.from_numpy(x), torch.from_numpy(ids), torch.from_numpy(mask)
+
+            def run_torch(tx=tx, ti=ti, tm=tm):
+                with torch.inference_mode():
+                    model(tx, ti, tm)
+
+            def run_onnx(x=x, ids=ids, mask=mask):
+                session(x, ids, mask)
+
+            n = iters if b == 1 else max(5, iters // (4 * b))
+            t_torch, t_onnx = _time(run_torch, n), _time(run_onnx, n)
+            if b == 1:
+                report.update(torch_p50_ms=float(np.percentile(t_torch, 50)),
+                              torch_p99_ms=float(np.percentile(t_torch, 99)),
+                              onnx_p50_ms=float(np.percentile(t_onnx, 50)),
+                              onnx_p99_ms=float(np.percentile(t_onnx, 99)))  # fmt: skip
+            throughput[str(b)] = {"torch_fps": b * 1e3 / float(np.median(t_torch)),
+                                  "onnx_fps": b * 1e3 / float(np.median(t_onnx))}  # fmt: skip
+    report["throughput"] = throughput
+    report["onnx_vs_torch_p50"] = report["torch_p50_ms"] / report["onnx_p50_ms"]
+    report["goal_cpu_p50_ms"] = GOAL_CPU_P50_MS
+    report["paper_gpu_ms"] = PAPER_GPU_MS
+    return report

@@ -1,0 +1,202 @@
+"""`dronevla vla ...`: make the grasp dataset, train TinyVLA, evaluate, benchmark and export it.
+
+dronevla vla dataset --episodes 640 --seed 0 --out data/grasp
+dronevla vla train --data data/grasp --out runs/tinyvla
+dronevla vla eval --data data/grasp-heldout [--checkpoint runs/tinyvla/best.safetensors] [--json]
+dronevla vla bench [--json]
+dronevla vla export --onnx tinyvla.onnx
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+from rich.markup import escape
+
+app = typer.Typer(
+    rich_markup_mode="rich",
+    no_args_is_help=True,
+    help="TinyVLA, the learned grasp policy: dataset, training, evaluation, benchmark, export.",
+)
+err = Console(stderr=True, soft_wrap=True)
+EXIT_USAGE = 2
+
+CheckpointOpt = Annotated[
+    Path | None,
+    typer.Option(help="A TinyVLA .safetensors checkpoint; default: the one shipped in the package."),
+]
+
+
+def _fail(message: str) -> None:
+    err.print(f"[bold red]error:[/] {escape(message)}", highlight=False)
+    raise typer.Exit(EXIT_USAGE)
+
+
+def _bar(what: str):
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+    return Progress(TextColumn(what), BarColumn(), MofNCompleteColumn(), TextColumn("{task.description}"),
+                    TimeRemainingColumn(), console=err)  # fmt: skip
+
+
+@app.command()
+def dataset(
+    out: Annotated[Path, typer.Option(help="Folder to write (must not hold a dataset yet).")],
+    episodes: Annotated[int, typer.Option(min=1, help="Approaches to render.")] = 640,
+    seed: Annotated[int, typer.Option(help="Fixes scenes, targets, prompts and poses.")] = 0,
+    frames_per_episode: Annotated[int, typer.Option(min=2, help="Frames along each approach.")] = 16,
+    config: Annotated[
+        Path | None, typer.Option(help="Platform config; default: config/default.yaml.")
+    ] = None,
+) -> None:
+    """Render labelled gripper-camera frames from the MuJoCo sim (LeRobot-style layout, with a card)."""
+    from dronevla_cli.config import ConfigError, load_platform, load_world
+    from dronevla_cli.vla.dataset import DatasetError, DatasetSpec, generate
+
+    try:
+        platform, path = load_platform(config)
+        world = load_world(platform, path)
+    except ConfigError as exc:
+        _fail(str(exc))
+    spec = DatasetSpec(episodes=episodes, seed=seed, frames_per_episode=frames_per_episode)
+    try:
+        with _bar("episodes") as bar:
+            task = bar.add_task("", total=episodes)
+            info = generate(spec, out, platform, world, progress=lambda i, n: bar.update(task, completed=i))
+    except DatasetError as exc:
+        _fail(str(exc))
+    d = info["dronevla"]
+    typer.echo(
+        f"wrote {out}: {info['total_episodes']} episodes, {info['total_frames']} frames "
+        f"({d['close_frames']} close), {info['total_tasks']} prompts, {len(d['scene_seeds'])} scenes"
+    )
+
+
+def _load_data(path: Path) -> dict:
+    from dronevla_cli.vla.dataset import DatasetError, load
+
+    try:
+        data = load(path)
+    except DatasetError as exc:
+        _fail(str(exc))
+    data["path"] = str(path)
+    return data
+
+
+@app.command()
+def train(
+    data: Annotated[Path, typer.Option(help="A dataset folder from `dronevla vla dataset`.")],
+    out: Annotated[Path, typer.Option(help="Folder for checkpoints and the training record.")] = Path(
+        "runs/tinyvla"
+    ),
+    config: Annotated[
+        Path | None, typer.Option(help="Training config; default: config/vla/train.yaml.")
+    ] = None,
+) -> None:
+    """Train TinyVLA: progress bar, a checkpoint per epoch, validation on held-back episodes."""
+    from dronevla_cli.config import ConfigError
+    from dronevla_cli.vla.train import load_train_config
+    from dronevla_cli.vla.train import train as run_training
+
+    try:
+        cfg = load_train_config(config)
+    except ConfigError as exc:
+        _fail(str(exc))
+    frames = _load_data(data)
+    err.print(
+        f"{len(frames['labels'])} frames from {data}; training {cfg.epochs} epochs at batch {cfg.batch_size}"
+    )
+    with _bar("steps") as bar:
+        task = bar.add_task("", total=None)
+
+        def on_step(step: int, total: int, loss: float) -> None:
+            bar.update(task, completed=step, total=total, description=f"loss {loss:.4f}")
+
+        record = run_training(frames, cfg, out, on_step=on_step, log=bar.console.print)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "train_record.json").write_text(json.dumps(record, indent=1))
+    last = record["epochs"][-1]
+    typer.echo(
+        f"trained in {record['wall_s']:.0f} s; best epoch {record['best_epoch']}, val accuracy "
+        f"{last['val_accuracy']}; shippable fp16 checkpoint: {out / 'tinyvla.safetensors'}"
+    )
+
+
+def _load_model(checkpoint: Path | None):
+    from dronevla_cli.vla.checkpoint import CheckpointError, load_checkpoint
+
+    try:
+        return load_checkpoint(checkpoint)
+    except CheckpointError as exc:
+        _fail(str(exc))
+
+
+@app.command("eval")
+def eval_(
+    data: Annotated[Path, typer.Option(help="A held-out dataset folder (seeds never used in training).")],
+    checkpoint: CheckpointOpt = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
+) -> None:
+    """Frame accuracy, precision and recall of Close, and the confusion matrix on a dataset."""
+    from dronevla_cli.vla.evaluate import evaluate
+
+    model, meta = _load_model(checkpoint)
+    frames = _load_data(data)
+    report = evaluate(model, meta, frames)
+    if as_json:
+        sys.stdout.write(json.dumps(report) + "\n")
+        return
+    from dronevla_cli.vla.report import print_eval
+
+    print_eval(Console(), report)
+
+
+@app.command()
+def bench(
+    checkpoint: CheckpointOpt = None,
+    iters: Annotated[int, typer.Option(min=10, help="Timed batch-1 calls per runtime.")] = 200,
+    threads: Annotated[int, typer.Option(min=1, help="CPU threads for torch and onnxruntime.")] = 2,
+    batch_sizes: Annotated[str, typer.Option(help="Batch sizes for throughput, comma-separated.")] = "1,8,32",
+    as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
+) -> None:
+    """Batch-1 latency (p50 / p99) for torch and onnxruntime, throughput by batch size, parameter counts."""
+    from dronevla_cli.vla.bench import run_bench
+
+    try:
+        sizes = tuple(sorted({int(b) for b in batch_sizes.split(",") if b.strip()} | {1}))
+    except ValueError:
+        _fail(f"--batch-sizes must be whole numbers separated by commas, got {batch_sizes!r}")
+    if min(sizes) < 1:
+        _fail("--batch-sizes must be positive")
+    model, meta = _load_model(checkpoint)
+    report = run_bench(model, iters=iters, threads=threads, batches=sizes)
+    if as_json:
+        sys.stdout.write(json.dumps(report) + "\n")
+        return
+    from dronevla_cli.vla.report import print_bench
+
+    print_bench(Console(), report)
+
+
+@app.command()
+def export(
+    onnx: Annotated[Path, typer.Option("--onnx", help="Where to write the ONNX model.")],
+    checkpoint: CheckpointOpt = None,
+) -> None:
+    """Export TinyVLA to ONNX and check onnxruntime against torch on random inputs."""
+    from dronevla_cli.vla.onnx_export import ONNX_ATOL, export_onnx, parity
+
+    model, _ = _load_model(checkpoint)
+    path = export_onnx(model, onnx)
+    diff = parity(model, path)
+    if diff > ONNX_ATOL:
+        _fail(f"{path}: onnxruntime differs from torch by {diff:.2e} (> {ONNX_ATOL:g})")
+    typer.echo(
+        f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB); max |logit difference| vs torch {diff:.2e} "
+        f"(tolerance {ONNX_ATOL:g})"
+    )

@@ -1,0 +1,337 @@
+"""Labelled gripper-camera frames from the MuJoCo sim, saved in a LeRobot-style episode layout.
+
+    dronevla vla dataset --episodes 600 --seed 0 --out data/grasp
+
+Each episode is one straight approach of the gripper to one object across its table edge, as the
+mission's final creep flies it (grasp point at the object's height, facing the table), with the
+drone placed at a sorted set of distances along the line. The camera renders exactly as in a
+mission (`Simulation.render`), and `preprocess.to_model_image` makes the 224 x 224 input.
+Label: 1 (Close) when the named object is inside the gripper's capture zone, by the simulator's
+ground truth (`Simulation.capture_margin_m`), by at least `boundary_band_m` (1 cm); 0 (Open) when it
+is outside. Frames with it inside by less than the band are not kept: 1 cm is about 3 px at the
+grasp distance, a difference the label would hinge on but the image barely shows; in flight the
+model may decide either way there, and both are safe (the object is already inside).
+
+Episode kinds (hard negatives are all but the first):
+- `approach`: the prompt names the target; the line passes through it (small offsets).
+- `offset`:   the prompt names the target; the line misses it sideways or in height (just outside).
+- `other`:    the prompt names another object; the target, not the named object, fills the gripper.
+- `occluded`: another object stands in front of the target on the line and the approach stops there.
+
+Layout (LeRobot v2 style, images as PNG bytes inside the parquet files):
+    meta/info.json  meta/episodes.jsonl  meta/tasks.jsonl  data/chunk-000/episode_000000.parquet  README.md
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from dronevla_cli.vla.preprocess import to_model_image
+from dronevla_cli.vla.prompts import phrase, unique_descriptions
+
+CODEBASE_VERSION = "v2.1"  # the LeRobot dataset layout followed
+FPS = 15  # the perception rate frames would arrive at
+IMAGE_KEY = "observation.images.gripper"
+EPISODE_KINDS = ("approach", "offset", "other", "occluded")
+KIND_WEIGHTS = (0.55, 0.15, 0.2, 0.1)
+
+
+class DatasetError(ValueError):
+    """A dataset folder is missing, malformed, or cannot be written."""
+
+
+@dataclass(frozen=True)
+class DatasetSpec:
+    """How many episodes, from which seed, how many frames each, how many episodes per sampled scene."""
+
+    episodes: int
+    seed: int
+    frames_per_episode: int = 16
+    episodes_per_scene: int = 4
+    boundary_band_m: float = 0.01  # frames with the target inside the zone by less than this are left out
+
+
+def scene_seeds(seed: int, n: int) -> list[int]:
+    """Layout seeds for dataset `seed`: drawn far from the small seeds missions use (0, 1, 2, ...)."""
+    return [int(s) + 1_000_000 for s in np.random.SeedSequence([seed, 0x564C41]).generate_state(n)]
+
+
+def _png(img: np.ndarray) -> bytes:
+    import cv2
+
+    ok, buf = cv2.imencode(".png", img[:, :, ::-1])
+    if not ok:
+        raise DatasetError("PNG encoding failed")
+    return buf.tobytes()
+
+
+def decode_png(data: bytes) -> np.ndarray:
+    """PNG bytes -> (H, W, 3) uint8 RGB."""
+    import cv2
+
+    img = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), cv2.IMREAD_COLOR)
+    if img is None:
+        raise DatasetError("a frame is not a readable PNG")
+    return np.ascontiguousarray(img[:, :, ::-1])
+
+
+class _Scene:
+    """One sampled layout in the simulator, and how to put the gripper anywhere on an approach line."""
+
+    def __init__(self, platform, world, seed: int):
+        from dronevla_cli.mission.context import TableGeometry
+        from dronevla_cli.sim.simulation import Simulation
+
+        self.sim = Simulation(platform, world, seed)
+        self.table = TableGeometry.from_world(world)
+        self.g = np.asarray(platform.gripper.offset_m, dtype=float)
+        self.graspable = [o.name for o in world.objects if o.graspable]
+
+    def approach_normal(self, p_obj: np.ndarray) -> np.ndarray:
+        return self.table.nearest_edges(p_obj[:2])[0][1]
+
+    def place_gripper(self, p_grasp: np.ndarray, yaw: float) -> None:
+        """Teleport the drone so its grasp point is at `p_grasp`, heading `yaw`, gripper open."""
+        c, s = math.cos(yaw), math.sin(yaw)
+        R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])  # noqa: N806
+        self.sim.teleport_drone(p_grasp - R @ self.g, yaw, armed=False)
+
+    def close(self) -> None:
+        self.sim.close()
+
+
+def _alongs(rng: np.random.Generator, n: int, lo: float = -0.06, hi: float = 0.30) -> np.ndarray:
+    """Distances of the target ahead of the grasp point (m): half over the approach, half near the zone."""
+    k = n // 2
+    near = rng.uniform(max(lo, -0.05), min(hi, 0.10), n - k)
+    return np.sort(np.concatenate([rng.uniform(lo, hi, k), near]))[::-1]
+
+
+def _episode(scene: _Scene, rng: np.random.Generator, kind: str, descriptions: dict[str, list[str]],
+             n_frames: int, band_m: float) -> tuple[str, str, list[dict]]:  # fmt: skip
+    """Render one approach; returns (target name, prompt, frames as dicts)."""
+    sim = scene.sim
+    target = scene.graspable[int(rng.integers(len(scene.graspable)))]
+    p_obj = sim.object_position(target)
+    n = scene.approach_normal(p_obj)
+    fwd = -np.array([n[0], n[1], 0.0])
+    side = np.array([-fwd[1], fwd[0], 0.0])
+    yaw0 = math.atan2(fwd[1], fwd[0])
+    named = target
+    lat, vert = rng.normal(0.0, 0.008), rng.normal(0.0, 0.008)
+    lo = -0.06
+    moved: tuple[str, np.ndarray] | None = None
+    if kind == "offset":
+        if rng.random() < 0.5:
+            lat = float(rng.choice([-1, 1]) * rng.uniform(0.035, 0.08))
+        else:
+            vert = float(rng.choice([-1, 1]) * rng.uniform(0.045, 0.09))
+    elif kind == "other":
+        others = [o for o in descriptions if o != target and descriptions[o]]
+        named = others[int(rng.integers(len(others)))]
+    elif kind == "occluded":
+        occ = [o for o in scene.graspable if o != target]
+        occluder = occ[int(rng.integers(len(occ)))]
+        gap = float(rng.uniform(0.07, 0.12))
+        p_occ = sim.object_position(occluder)
+        moved = (occluder, p_occ.copy())
+        p_new = p_obj - fwd * gap + side * rng.normal(0.0, 0.008)
+        sim.place_object(occluder, np.array([p_new[0], p_new[1], p_occ[2]]))
+        lo = gap - 0.02
+    prompt = phrase(rng, descriptions[named][int(rng.integers(len(descriptions[named])))])
+    frames = []
+    try:
+        poses = []
+        while len(poses) < n_frames:
+            for along in _alongs(rng, n_frames, lo=lo):
+                yaw = yaw0 + math.radians(rng.normal(0.0, 2.0))
+                drift = rng.normal(0.0, 0.002, 2)
+                off = (float(along), float(lat + drift[0]), float(vert + drift[1]))
+                p_grasp = p_obj - fwd * off[0] + side * off[1] + np.array([0.0, 0.0, off[2]])
+                scene.place_gripper(p_grasp, yaw)
+                # Inside by less than the band: a label the camera cannot resolve (see the card).
+                if not 0.0 <= sim.capture_margin_m(named) < band_m and len(poses) < n_frames:
+                    poses.append((off, p_grasp, yaw))
+        poses.sort(key=lambda q: -q[0][0])
+        for i, (off, p_grasp, yaw) in enumerate(poses):
+            scene.place_gripper(p_grasp, yaw)
+            frame = sim.render(segmentation=False)
+            frames.append({
+                "frame_index": i, "timestamp": i / FPS, "image": _png(to_model_image(frame.rgb)),
+                "action": int(sim.capture_margin_m(named) >= band_m), "along_m": off[0], "lateral_m": off[1],
+                "vertical_m": off[2], "margin_m": sim.capture_margin_m(named),
+            })  # fmt: skip
+    finally:
+        if moved is not None:
+            sim.place_object(*moved)
+    return target, prompt, frames
+
+
+def generate(
+    spec: DatasetSpec, out: Path, platform, world, progress: Callable[[int, int], None] | None = None
+) -> dict:
+    """Render `spec.episodes` episodes into `out` (which must not hold a dataset yet); returns info.json."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    out = Path(out)
+    if (out / "meta" / "info.json").exists():
+        raise DatasetError(f"{out} already holds a dataset; choose another --out or delete it")
+    if spec.episodes < 1 or spec.frames_per_episode < 2:
+        raise DatasetError("need at least one episode of at least two frames")
+    (out / "meta").mkdir(parents=True, exist_ok=True)
+    (out / "data" / "chunk-000").mkdir(parents=True, exist_ok=True)
+    descriptions = unique_descriptions(world.objects)
+    rng = np.random.default_rng(spec.seed)
+    n_scenes = math.ceil(spec.episodes / spec.episodes_per_scene)
+    seeds = scene_seeds(spec.seed, n_scenes)
+    tasks: dict[str, int] = {}
+    episodes, total, positives, kinds = [], 0, 0, dict.fromkeys(EPISODE_KINDS, 0)
+    ep = 0
+    for scene_seed in seeds:
+        scene = _Scene(platform, world, scene_seed)
+        try:
+            for _ in range(min(spec.episodes_per_scene, spec.episodes - ep)):
+                kind = EPISODE_KINDS[int(rng.choice(len(EPISODE_KINDS), p=KIND_WEIGHTS))]
+                target, prompt, frames = _episode(
+                    scene, rng, kind, descriptions, spec.frames_per_episode, spec.boundary_band_m
+                )
+                task_index = tasks.setdefault(prompt, len(tasks))
+                table = pa.table({
+                    "index": [total + f["frame_index"] for f in frames],
+                    "episode_index": [ep] * len(frames),
+                    "frame_index": [f["frame_index"] for f in frames],
+                    "timestamp": [f["timestamp"] for f in frames],
+                    "task_index": [task_index] * len(frames),
+                    IMAGE_KEY: pa.array([f["image"] for f in frames], type=pa.binary()),
+                    "action": [f["action"] for f in frames],
+                    "truth.along_m": [f["along_m"] for f in frames],
+                    "truth.lateral_m": [f["lateral_m"] for f in frames],
+                    "truth.vertical_m": [f["vertical_m"] for f in frames],
+                    "truth.zone_margin_m": [f["margin_m"] for f in frames],
+                })  # fmt: skip
+                pq.write_table(table, out / "data" / "chunk-000" / f"episode_{ep:06d}.parquet")
+                pos = sum(f["action"] for f in frames)
+                episodes.append({"episode_index": ep, "tasks": [prompt], "length": len(frames),
+                                 "kind": kind, "target": target, "scene_seed": scene_seed,
+                                 "close_frames": pos})  # fmt: skip
+                total += len(frames)
+                positives += pos
+                kinds[kind] += 1
+                ep += 1
+                if progress:
+                    progress(ep, spec.episodes)
+        finally:
+            scene.close()
+    with open(out / "meta" / "episodes.jsonl", "w") as f:
+        f.writelines(json.dumps(e) + "\n" for e in episodes)
+    with open(out / "meta" / "tasks.jsonl", "w") as f:
+        f.writelines(json.dumps({"task_index": i, "task": t}) + "\n" for t, i in tasks.items())
+    info = {
+        "codebase_version": CODEBASE_VERSION, "robot_type": "dronevla_quadrotor_gripper", "fps": FPS,
+        "total_episodes": ep, "total_frames": total, "total_tasks": len(tasks), "total_chunks": 1,
+        "chunks_size": 1000, "splits": {"train": f"0:{ep}"},
+        "data_path": "data/chunk-{episode_chunk:03d}/episode_{episode_index:06d}.parquet",
+        "features": {
+            IMAGE_KEY: {"dtype": "image", "shape": [224, 224, 3], "names": ["height", "width", "channel"],
+                        "info": "PNG bytes; centre crop of the 320x240 gripper camera, area-resized"},
+            "action": {"dtype": "int64", "shape": [1], "names": ["open_close"], "info": "0 open, 1 close"},
+            "truth.along_m": {"dtype": "float32", "shape": [1],
+                              "info": "target ahead of the grasp point along the approach (m)"},
+            "truth.lateral_m": {"dtype": "float32", "shape": [1], "info": "sideways offset of the line (m)"},
+            "truth.vertical_m": {"dtype": "float32", "shape": [1], "info": "height offset of the line (m)"},
+            "truth.zone_margin_m": {"dtype": "float32", "shape": [1],
+                                    "info": "named object's centre inside the capture zone (m, < 0 outside)"},
+            "timestamp": {"dtype": "float32", "shape": [1]}, "frame_index": {"dtype": "int64", "shape": [1]},
+            "episode_index": {"dtype": "int64", "shape": [1]}, "index": {"dtype": "int64", "shape": [1]},
+            "task_index": {"dtype": "int64", "shape": [1]},
+        },
+        "dronevla": {"seed": spec.seed, "frames_per_episode": spec.frames_per_episode,
+                     "episodes_per_scene": spec.episodes_per_scene, "scene_seeds": seeds,
+                     "boundary_band_m": spec.boundary_band_m,
+                     "close_frames": positives, "episode_kinds": kinds,
+                     "capture_zone": platform.gripper.capture_zone.model_dump(mode="json")},
+    }  # fmt: skip
+    (out / "meta" / "info.json").write_text(json.dumps(info, indent=1))
+    (out / "README.md").write_text(dataset_card(info))
+    return info
+
+
+def dataset_card(info: dict) -> str:
+    """The dataset's README: what is in it, how it was made, how to read it."""
+    d = info["dronevla"]
+    kinds = ", ".join(f"{k} {v}" for k, v in d["episode_kinds"].items())
+    return f"""# dronevla grasp dataset (TinyVLA)
+
+Gripper-camera frames of a simulated quadrotor's final approach to a table-top object, each with
+the operator's prompt and the gripper action the frame calls for. Made by
+`dronevla vla dataset --episodes {info["total_episodes"]} --seed {d["seed"]}` in the MuJoCo sim of dronevla.
+
+- Episodes: {info["total_episodes"]} ({kinds});
+  frames: {info["total_frames"]}, of which Close: {d["close_frames"]}.
+- Prompts: {info["total_tasks"]} distinct, naming an object by name, colour + category, category or synonym
+  (only descriptions that fit a single object of the world), in templates such as "bring me the ...".
+- Scenes: {len(d["scene_seeds"])} layouts of the lab world (`Simulation(seed)`, seeds in meta/info.json),
+  {d["episodes_per_scene"]} episodes per layout; the world's other objects are in view as distractors.
+- Label (`action`): 1 (Close) when the named object's centre is inside the capture zone
+  {d["capture_zone"]} (gripper frame, m) by the simulator's ground truth by at least
+  {d["boundary_band_m"]} m, 0 (Open) when it is outside (`truth.zone_margin_m` < 0). Frames inside by less
+  than that are left out: the label would hinge on about 3 px, and either action is safe there.
+- Hard negatives: `offset` (line passes just beside or above/below the target), `other` (the prompt
+  names another object than the one in the gripper), `occluded` (another object stands in front of
+  the target and the approach stops there).
+- Images: `{IMAGE_KEY}`, 224 x 224 RGB PNG bytes: the 320 x 240 camera, centre square crop, area resize,
+  exactly what TinyVLA sees in flight (`dronevla_cli.vla.preprocess.to_model_image`).
+
+Layout: LeRobot {CODEBASE_VERSION} style (`meta/info.json`, `meta/episodes.jsonl`, `meta/tasks.jsonl`,
+`data/chunk-000/episode_XXXXXX.parquet`), with images stored in the parquet files rather than as videos.
+
+```python
+import pyarrow.parquet as pq
+t = pq.read_table("data/chunk-000/episode_000000.parquet")
+```
+"""
+
+
+def load(path: Path) -> dict:
+    """Read a dataset folder: images (N, 224, 224, 3) uint8, labels (N,), prompts (N,), episode index (N,)."""
+    import pyarrow.parquet as pq
+
+    path = Path(path)
+    info_path = path / "meta" / "info.json"
+    if not info_path.exists():
+        raise DatasetError(
+            f"{path} is not a dataset folder (no meta/info.json); make one with `dronevla vla dataset`"
+        )
+    info = json.loads(info_path.read_text())
+    tasks = {}
+    for line in (path / "meta" / "tasks.jsonl").read_text().splitlines():
+        t = json.loads(line)
+        tasks[t["task_index"]] = t["task"]
+    episodes = [json.loads(line) for line in (path / "meta" / "episodes.jsonl").read_text().splitlines()]
+    files = sorted((path / "data").glob("chunk-*/episode_*.parquet"))
+    if len(files) != info["total_episodes"]:
+        raise DatasetError(f"{path}: {len(files)} episode files, info.json says {info['total_episodes']}")
+    images = np.empty((info["total_frames"], 224, 224, 3), dtype=np.uint8)
+    labels, prompts, ep_index, along = [], [], [], []
+    k = 0
+    for f in files:
+        t = pq.read_table(f).to_pydict()
+        for png in t[IMAGE_KEY]:
+            images[k] = decode_png(png)
+            k += 1
+        labels += t["action"]
+        prompts += [tasks[i] for i in t["task_index"]]
+        ep_index += t["episode_index"]
+        along += t["truth.along_m"]
+    if k != info["total_frames"]:
+        raise DatasetError(f"{path}: {k} frames, info.json says {info['total_frames']}")
+    return {"images": images, "labels": np.asarray(labels, dtype=np.int64), "prompts": prompts,
+            "episode_index": np.asarray(ep_index, dtype=np.int64), "along_m": np.asarray(along),
+            "episodes": episodes, "info": info}  # fmt: skip

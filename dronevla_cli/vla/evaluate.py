@@ -1,0 +1,46 @@
+"""Frame-level evaluation of a TinyVLA checkpoint on a dataset folder.
+
+    dronevla vla eval --data data/grasp-heldout [--checkpoint runs/tinyvla/best.safetensors] [--json]
+
+Reports accuracy, precision and recall of Close, the confusion matrix, accuracy per episode kind,
+and whether any scene seed of the data was also in the checkpoint's training data.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+
+def evaluate(model, meta: dict, data: dict, threshold: float = 0.5) -> dict:
+    """The eval report (the `--json` object) of `model` on `data` (from `dataset.load`)."""
+    from dronevla_cli.vla.train import predict_proba
+
+    t0 = time.perf_counter()
+    p = predict_proba(model, data["images"], data["prompts"])
+    pred = p >= threshold
+    y = data["labels"] == 1
+    tp, fp = int(np.sum(pred & y)), int(np.sum(pred & ~y))
+    fn, tn = int(np.sum(~pred & y)), int(np.sum(~pred & ~y))
+    kind = {e["episode_index"]: e["kind"] for e in data["episodes"]}
+    kinds = np.array([kind[int(i)] for i in data["episode_index"]])
+    per_kind = {}
+    for k in dict.fromkeys(kinds.tolist()):
+        sel = kinds == k
+        per_kind[k] = {"frames": int(sel.sum()), "accuracy": float(np.mean(pred[sel] == y[sel]))}
+    train_seeds = set(meta.get("train", {}).get("scene_seeds", []))
+    data_seeds = set(data["info"]["dronevla"]["scene_seeds"])
+    n = len(y)
+    return {
+        "checkpoint": meta.get("path"), "data": data.get("path"),
+        "accuracy": (tp + tn) / n if n else None,
+        "precision_close": tp / (tp + fp) if tp + fp else None,
+        "recall_close": tp / (tp + fn) if tp + fn else None,
+        "frames": n, "episodes": len(data["episodes"]), "close_frames": int(y.sum()),
+        "confusion": {"true_close": {"close": tp, "open": fn}, "true_open": {"close": fp, "open": tn}},
+        "per_kind": per_kind, "threshold": threshold,
+        "scene_seeds_shared_with_training": len(train_seeds & data_seeds) if train_seeds else None,
+        "boundary_band_m": data["info"]["dronevla"].get("boundary_band_m"),
+        "wall_s": round(time.perf_counter() - t0, 1),
+    }  # fmt: skip

@@ -1,0 +1,42 @@
+"""Build the grasp policy a platform config names; imports torch only when TinyVLA is asked for.
+
+policy = build_grasp_policy(platform.perception.grasp_policy, platform.gripper, T_body_cam)
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import numpy as np
+
+from dronevla_cli.config import GraspPolicyConfig, GripperConfig
+
+POLICIES = ("vla", "geometric")
+
+
+@lru_cache(maxsize=4)
+def _tinyvla(checkpoint: str | None, runtime: str, threshold: float):
+    """One loaded model per process and setting: a batch of missions loads it once."""
+    from dronevla_cli.vla.policy import TinyVLAGraspPolicy
+
+    return TinyVLAGraspPolicy(checkpoint, runtime=runtime, threshold=threshold)
+
+
+def build_grasp_policy(cfg: GraspPolicyConfig, gripper: GripperConfig, T_body_cam: np.ndarray,  # noqa: N803
+                       asynchronous: bool = False):  # fmt: skip
+    """The configured `GraspPolicy`; `asynchronous` (real flights) puts it on a worker thread."""
+    from dronevla_cli.vla.geometric import GeometricGraspPolicy
+
+    if cfg.type == "geometric":
+        policy = GeometricGraspPolicy(gripper, T_body_cam)
+    else:
+        policy = _tinyvla(cfg.checkpoint, cfg.runtime, cfg.threshold)
+        if cfg.veto:
+            from dronevla_cli.vla.policy import CheckedGraspPolicy
+
+            policy = CheckedGraspPolicy(policy, GeometricGraspPolicy(gripper, T_body_cam, margin_m=0.0))
+    if asynchronous:
+        from dronevla_cli.vla.policy import AsyncGraspPolicy
+
+        policy = AsyncGraspPolicy(policy)
+    return policy

@@ -1,0 +1,158 @@
+"""TinyVLA as a `GraspPolicy`, the geometric cross-check that vetoes its impossible closes, and a worker
+thread for real flights.
+
+    policy = TinyVLAGraspPolicy()                              # the shipped checkpoint, torch on the CPU
+    checked = CheckedGraspPolicy(policy, GeometricGraspPolicy(gripper, T_body_cam, margin_m=0.0))
+    action = checked.act(frame, "red cup", detection=det)      # action.details: both decisions, the veto
+    live = AsyncGraspPolicy(checked); action = live.act(...)   # never waits: the latest finished decision
+
+The sim calls the policy synchronously (deterministic); a real flight wraps it in `AsyncGraspPolicy`
+so the control loop never waits on inference.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+from dronevla_cli.types import Detection, Frame, GraspAction, GripperCommand
+from dronevla_cli.vla.preprocess import to_model_image
+
+
+class TinyVLAGraspPolicy:
+    """`GraspPolicy` from the image and the prompt alone: Close when P(close) >= `threshold`."""
+
+    def __init__(self, checkpoint: Path | str | None = None, runtime: str = "torch", threshold: float = 0.5,
+                 threads: int = 2):  # fmt: skip
+        import torch
+
+        from dronevla_cli.vla.checkpoint import load_checkpoint
+        from dronevla_cli.vla.tokenizer import ByteTokenizer
+
+        if runtime not in ("torch", "onnx"):
+            raise ValueError(f"unknown TinyVLA runtime {runtime!r}; use torch or onnx")
+        torch.set_num_threads(threads)
+        self.model, self.meta = load_checkpoint(checkpoint)
+        self.tokenizer = ByteTokenizer(self.model.cfg.max_prompt_tokens)
+        self.threshold = float(threshold)
+        self.runtime = runtime
+        self._onnx = None
+        if runtime == "onnx":
+            import tempfile
+
+            from dronevla_cli.vla.onnx_export import OnnxTinyVLA, export_onnx
+
+            with tempfile.TemporaryDirectory() as tmp:
+                self._onnx = OnnxTinyVLA(export_onnx(self.model, Path(tmp) / "tinyvla.onnx"), threads=threads)
+        self._prompt_cache: tuple[str, np.ndarray, np.ndarray] | None = None
+
+    def p_close(self, image: np.ndarray, prompt: str) -> float:
+        """P(Close) for one 224 x 224 RGB uint8 image (after `to_model_image`) and a prompt."""
+        import torch
+
+        if self._prompt_cache is None or self._prompt_cache[0] != prompt:
+            ids, mask = self.tokenizer.encode([prompt])
+            self._prompt_cache = (prompt, ids, mask)
+        _, ids, mask = self._prompt_cache
+        x = np.ascontiguousarray(image.transpose(2, 0, 1)[None], dtype=np.float32) / 255.0
+        if self._onnx is not None:
+            logits = self._onnx(x, ids, mask)[0]
+        else:
+            with torch.inference_mode():
+                logits = self.model(torch.from_numpy(x), torch.from_numpy(ids), torch.from_numpy(mask))[
+                    0
+                ].numpy()
+        e = np.exp(logits - logits.max())
+        return float(e[1] / e.sum())
+
+    def act(self, frame: Frame, prompt: str, detection: Detection | None = None) -> GraspAction:
+        """`GraspPolicy.act`: the detection is not used; the model finds the named object itself."""
+        p = self.p_close(to_model_image(frame.rgb), prompt)
+        close = p >= self.threshold
+        return GraspAction(GripperCommand.CLOSE if close else GripperCommand.OPEN, p if close else 1.0 - p,
+                           f"TinyVLA P(close) {p:.3f}", details={"vla_p_close": round(p, 4)})  # fmt: skip
+
+
+class CheckedGraspPolicy:
+    """A learned policy whose Close stands only if the geometric policy finds it possible.
+
+    "Impossible" is geometry placing the target outside the capture zone (the cross-check's margin
+    is 0: it doubts, it does not demand). Without a detection or depth it cannot judge and lets the
+    Close stand. `details` of the result record both decisions and whether it vetoed.
+    """
+
+    def __init__(self, learned, geometric):
+        self.learned = learned
+        self.geometric = geometric
+
+    def act(self, frame: Frame, prompt: str, detection: Detection | None = None) -> GraspAction:
+        a = self.learned.act(frame, prompt, detection=detection)
+        details = {**a.details, "vla_command": a.command.value, "vla_confidence": round(a.confidence, 4)}
+        if a.command != GripperCommand.CLOSE:
+            return GraspAction(a.command, a.confidence, a.reason, details={**details, "veto": False})
+        g = self.geometric.act(frame, prompt, detection=detection)
+        judged = detection is not None and g.reason.startswith("target at")
+        details.update(geometric_command=g.command.value, geometric_reason=g.reason)
+        if judged and g.command == GripperCommand.OPEN:
+            reason = f"{a.reason}; vetoed by geometry: {g.reason}"
+            return GraspAction(GripperCommand.OPEN, g.confidence, reason, details={**details, "veto": True})
+        return GraspAction(a.command, a.confidence, a.reason, details={**details, "veto": False})
+
+
+class AsyncGraspPolicy:
+    """Runs a policy on a worker thread; `act` hands over the newest frame and returns at once.
+
+    The result is the newest finished decision if it is no older than `max_age_s` (wall time), else
+    Open ("no fresh decision"). A frame waiting when a newer one arrives is dropped, never queued.
+    """
+
+    def __init__(self, policy, max_age_s: float = 0.3, clock=time.monotonic):
+        self.policy = policy
+        self.max_age_s = float(max_age_s)
+        self._clock = clock
+        self._cv = threading.Condition()
+        self._pending: tuple[Frame, str, Detection | None] | None = None
+        self._result: tuple[float, float, GraspAction] | None = None  # (done at, frame t, action)
+        self._stop = False
+        self.error: BaseException | None = None
+        self._thread = threading.Thread(target=self._work, name="grasp-policy", daemon=True)
+        self._thread.start()
+
+    def act(self, frame: Frame, prompt: str, detection: Detection | None = None) -> GraspAction:
+        with self._cv:
+            self._pending = (frame, prompt, detection)
+            self._cv.notify()
+            result = self._result
+        if result is None or self._clock() - result[0] > self.max_age_s:
+            return GraspAction(GripperCommand.OPEN, 1.0, "no fresh grasp decision yet")
+        done_at, frame_t, action = result
+        return GraspAction(action.command, action.confidence, action.reason,
+                           details={**action.details, "decided_on_frame_t": frame_t})  # fmt: skip
+
+    def _work(self) -> None:
+        while True:
+            with self._cv:
+                while self._pending is None and not self._stop:
+                    self._cv.wait(timeout=0.5)
+                if self._stop:
+                    return
+                frame, prompt, det = self._pending
+                self._pending = None
+            try:
+                action = self.policy.act(frame, prompt, detection=det)
+            except Exception as exc:  # a failing model must not kill the thread silently
+                self.error = exc
+                action = GraspAction(GripperCommand.OPEN, 1.0, f"grasp policy failed: {exc}")
+            with self._cv:
+                self._result = (self._clock(), frame.t, action)
+
+    def close(self, timeout_s: float = 2.0) -> bool:
+        """Stop the worker; True if it ended within `timeout_s`."""
+        with self._cv:
+            self._stop = True
+            self._cv.notify()
+        self._thread.join(timeout_s)
+        return not self._thread.is_alive()

@@ -1,0 +1,55 @@
+"""Rich tables for `dronevla vla eval` and `dronevla vla bench`."""
+
+from __future__ import annotations
+
+from rich.console import Console
+from rich.table import Table
+
+
+def print_eval(console: Console, r: dict) -> None:
+    t = Table(title=f"TinyVLA on {r['data']} ({r['episodes']} episodes, {r['frames']} frames)")
+    t.add_column("metric")
+    t.add_column("value", justify="right")
+
+    def pct(x):
+        return "-" if x is None else f"{100 * x:.2f}%"
+
+    t.add_row("accuracy (goal >= 99%)", pct(r["accuracy"]))
+    t.add_row("precision of Close", pct(r["precision_close"]))
+    t.add_row("recall of Close", pct(r["recall_close"]))
+    for kind, v in r["per_kind"].items():
+        t.add_row(f"accuracy, {kind} episodes ({v['frames']} frames)", pct(v["accuracy"]))
+    shared = r["scene_seeds_shared_with_training"]
+    t.add_row("scenes shared with training", "unknown" if shared is None else str(shared))
+    console.print(t)
+    c = r["confusion"]
+    m = Table(title="confusion matrix (rows: truth, columns: predicted)")
+    m.add_column("")
+    m.add_column("close", justify="right")
+    m.add_column("open", justify="right")
+    m.add_row("close", str(c["true_close"]["close"]), str(c["true_close"]["open"]))
+    m.add_row("open", str(c["true_open"]["close"]), str(c["true_open"]["open"]))
+    console.print(m)
+
+
+def print_bench(console: Console, r: dict) -> None:
+    t = Table(title=f"TinyVLA latency, batch 1, {r['device']}, {r['threads']} threads ({r['iters']} calls)")
+    for col in ("runtime", "p50 ms", "p99 ms"):
+        t.add_column(col, justify="right" if col != "runtime" else "left")
+    t.add_row("torch", f"{r['torch_p50_ms']:.2f}", f"{r['torch_p99_ms']:.2f}")
+    t.add_row("onnxruntime", f"{r['onnx_p50_ms']:.2f}", f"{r['onnx_p99_ms']:.2f}")
+    t.add_row("goal (CPU p50) / paper (GPU)", f"{r['goal_cpu_p50_ms']:.0f} / {r['paper_gpu_ms']:.0f}", "")
+    console.print(t)
+    console.print(f"onnxruntime vs torch, p50: {r['onnx_vs_torch_p50']:.2f}x faster")
+    th = Table(title="throughput (frames/s)")
+    for col in ("batch", "torch", "onnxruntime"):
+        th.add_column(col, justify="right")
+    for b, v in r["throughput"].items():
+        th.add_row(b, f"{v['torch_fps']:.1f}", f"{v['onnx_fps']:.1f}")
+    console.print(th)
+    p = Table(title="parameters (paper: ViT-Tiny 6 x 192 / patch 16; text 4 x 256, 8 heads; 2-layer MLP)")
+    for col in ("part", "parameters"):
+        p.add_column(col, justify="right" if col == "parameters" else "left")
+    for k in ("vision", "text", "head", "total"):
+        p.add_row(k, f"{r['params'][k]:,}")
+    console.print(p)

@@ -1,0 +1,161 @@
+"""Train TinyVLA on a dataset folder from `dronevla vla dataset`.
+
+    dronevla vla train --data data/grasp --out runs/tinyvla [--config config/vla/train.yaml]
+
+AdamW with linear warm-up and cosine decay, cross-entropy over {Open, Close}, a validation split by
+episode, every seed fixed. Writes `last.safetensors` every epoch, `best.safetensors` on the best
+validation accuracy, and `tinyvla.safetensors` (fp16, the shippable form) of the best at the end.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+from dronevla_cli.config import PROJECT_ROOT, load_yaml_model
+from dronevla_cli.vla.configuration_tinyvla import TinyVLAConfig
+
+DEFAULT_TRAIN_CONFIG = PROJECT_ROOT / "config" / "vla" / "train.yaml"
+
+
+class TrainConfig(BaseModel):
+    """Training hyper-parameters (config/vla/train.yaml); `model` overrides TinyVLAConfig fields."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    seed: int = 0
+    epochs: int = Field(3, gt=0)
+    batch_size: int = Field(32, gt=0)
+    lr: float = Field(5e-4, gt=0)
+    weight_decay: float = Field(0.05, ge=0)
+    warmup_frac: float = Field(0.05, ge=0, lt=1)
+    val_fraction: float = Field(0.1, ge=0, lt=1)
+    threads: int = Field(2, gt=0)
+    max_steps: int | None = Field(None, gt=0)  # stop early (tests, quick checks)
+    log_every: int = Field(50, gt=0)  # a log line every this many steps (progress where no bar shows)
+    model: dict = {}
+
+
+def load_train_config(path: Path | None) -> TrainConfig:
+    return load_yaml_model(path or DEFAULT_TRAIN_CONFIG, TrainConfig)
+
+
+def batches(images: np.ndarray, ids: np.ndarray, mask: np.ndarray, labels: np.ndarray, idx: np.ndarray,
+            batch_size: int):  # fmt: skip
+    """Torch batches (images in [0, 1] NCHW, ids, mask, labels) over `idx`, prompts cut to the longest."""
+    import torch
+
+    for i in range(0, len(idx), batch_size):
+        j = idx[i : i + batch_size]
+        n_tok = int(mask[j].sum(1).max())
+        x = torch.from_numpy(images[j]).permute(0, 3, 1, 2).float().div_(255.0)
+        yield (x, torch.from_numpy(ids[j, :n_tok]), torch.from_numpy(mask[j, :n_tok]),
+               torch.from_numpy(labels[j]))  # fmt: skip
+
+
+def predict_proba(model, images: np.ndarray, prompts: list[str], batch_size: int = 64) -> np.ndarray:
+    """P(Close) for each (image (224, 224, 3) uint8, prompt) pair."""
+    import torch
+
+    from dronevla_cli.vla.tokenizer import ByteTokenizer
+
+    ids, mask = ByteTokenizer(model.cfg.max_prompt_tokens).encode(prompts)
+    out = []
+    with torch.inference_mode():
+        for x, i, m, _ in batches(images, ids, mask, np.zeros(len(images), dtype=np.int64),
+                                  np.arange(len(images)), batch_size):  # fmt: skip
+            out.append(torch.softmax(model(x, i, m), dim=-1)[:, 1].numpy())
+    return np.concatenate(out) if out else np.zeros(0)
+
+
+def train(data: dict, cfg: TrainConfig, out: Path, on_step: Callable[[int, int, float], None] | None = None,
+          log: Callable[[str], None] = print) -> dict:  # fmt: skip
+    """Train on `data` (from `dataset.load`), writing checkpoints to `out`; returns the training record."""
+    import torch
+    import torch.nn.functional as F  # noqa: N812
+
+    from dronevla_cli.vla.checkpoint import save_checkpoint
+    from dronevla_cli.vla.tinyvla import TinyVLA
+    from dronevla_cli.vla.tokenizer import ByteTokenizer
+
+    t0 = time.perf_counter()
+    torch.manual_seed(cfg.seed)
+    torch.set_num_threads(cfg.threads)
+    rng = np.random.default_rng(cfg.seed)
+    model_cfg = TinyVLAConfig.from_dict({**TinyVLAConfig().to_dict(), **cfg.model})
+    model = TinyVLA(model_cfg)
+    ids, mask = ByteTokenizer(model_cfg.max_prompt_tokens).encode(data["prompts"])
+    episodes = np.unique(data["episode_index"])
+    val_eps = rng.choice(episodes, int(round(cfg.val_fraction * len(episodes))), replace=False)
+    is_val = np.isin(data["episode_index"], val_eps)
+    train_idx, val_idx = np.flatnonzero(~is_val), np.flatnonzero(is_val)
+    steps_per_epoch = math.ceil(len(train_idx) / cfg.batch_size)
+    total = (
+        steps_per_epoch * cfg.epochs
+        if cfg.max_steps is None
+        else min(cfg.max_steps, steps_per_epoch * cfg.epochs)
+    )
+    opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    warm = max(1, int(cfg.warmup_frac * total))
+    sched = torch.optim.lr_scheduler.LambdaLR(
+        opt, lambda s: min(1.0, (s + 1) / warm) * 0.5 * (1 + math.cos(math.pi * min(1.0, s / total)))
+    )
+    record = {"dataset": data.get("path"), "dataset_seed": data["info"]["dronevla"]["seed"],
+              "scene_seeds": data["info"]["dronevla"]["scene_seeds"], "train_frames": len(train_idx),
+              "val_frames": len(val_idx), "config": cfg.model_dump(), "epochs": []}  # fmt: skip
+    best, step, losses = -1.0, 0, []
+    out = Path(out)
+    for epoch in range(cfg.epochs):
+        model.train()
+        order = rng.permutation(train_idx)
+        for x, i, m, y in batches(data["images"], ids, mask, data["labels"], order, cfg.batch_size):
+            loss = F.cross_entropy(model(x, i, m), y)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            sched.step()
+            step += 1
+            losses.append(loss.item())
+            if on_step:
+                on_step(step, total, losses[-1])
+            if step % cfg.log_every == 0:
+                log(
+                    f"step {step}/{total}: loss {np.mean(losses[-cfg.log_every :]):.4f}, "
+                    f"{time.perf_counter() - t0:.0f} s"
+                )
+            if step >= total:
+                break
+        model.eval()
+        val_acc = None
+        if len(val_idx):
+            p = predict_proba(model, data["images"][val_idx], [data["prompts"][k] for k in val_idx])
+            val_acc = float(np.mean((p >= 0.5) == (data["labels"][val_idx] == 1)))
+        ep_loss = float(np.mean(losses[-steps_per_epoch:]))
+        record["epochs"].append({"epoch": epoch + 1, "train_loss": ep_loss, "val_accuracy": val_acc,
+                                 "elapsed_s": round(time.perf_counter() - t0, 1)})  # fmt: skip
+        log(
+            f"epoch {epoch + 1}/{cfg.epochs}: train loss {ep_loss:.4f}, "
+            f"val accuracy {'-' if val_acc is None else f'{val_acc:.4f}'}, {time.perf_counter() - t0:.0f} s"
+        )
+        record["wall_s"] = round(time.perf_counter() - t0, 1)
+        save_checkpoint(model, out / "last.safetensors", record)
+        score = val_acc if val_acc is not None else -ep_loss
+        if score >= best:
+            best = score
+            record["best_epoch"] = epoch + 1
+            save_checkpoint(model, out / "best.safetensors", record)
+        if step >= total:
+            break
+    record["losses"] = losses
+    record["wall_s"] = round(time.perf_counter() - t0, 1)
+    from dronevla_cli.vla.checkpoint import load_checkpoint
+
+    best_model, _ = load_checkpoint(out / "best.safetensors")
+    shipped = {k: v for k, v in record.items() if k != "losses"}
+    save_checkpoint(best_model, out / "tinyvla.safetensors", shipped, fp16=True)
+    return record
