@@ -121,7 +121,13 @@ class PoseEstimatorConfig(Strict):
 
 
 class GraspPolicyConfig(Strict):
-    type: Literal["geometric"] = "geometric"
+    """vla: the shipped TinyVLA (or `checkpoint`), cross-checked by geometry; geometric: depth alone."""
+
+    type: Literal["vla", "geometric"] = "vla"
+    runtime: Literal["torch", "onnx"] = "torch"  # vla only
+    checkpoint: str | None = None  # vla only; default: the checkpoint shipped in the package
+    threshold: Annotated[float, Field(gt=0, lt=1)] = 0.5  # vla: close at P(close) >= threshold
+    veto: bool = True  # vla: the geometric policy may veto a Close it finds impossible
 
 
 class PerceptionConfig(Strict):

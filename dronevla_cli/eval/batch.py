@@ -120,6 +120,8 @@ def summarise(trials: list[dict], prompt: str, mission: str | None) -> dict:
         if t["metrics"]["localization_error_m"] is not None
     ]
     times = [t["sim_time_s"] for t in trials]
+    closes = [t["metrics"].get("first_close_in_zone") for t in trials]
+    vla_closes = [t["metrics"].get("first_vla_close_in_zone") for t in trials]
     wall = sum(t["wall_time_s"] for t in trials)
     return {
         "trials": n,
@@ -135,6 +137,12 @@ def summarise(trials: list[dict], prompt: str, mission: str | None) -> dict:
         "localization_error_mean_m": float(np.mean(locs)) if locs else None,
         "localization_error_max_m": float(np.max(locs)) if locs else None,
         "min_human_clearance_m": min(clearances) if clearances else None,
+        # Of the missions whose gripper closed: how often the first Close had the target truly in the zone.
+        "first_close_in_zone": sum(c is True for c in closes),
+        "first_close_decided": sum(c is not None for c in closes),
+        "first_vla_close_in_zone": sum(c is True for c in vla_closes),
+        "first_vla_close_decided": sum(c is not None for c in vla_closes),
+        "grasp_vetoes": sum(t["metrics"].get("grasp_vetoes") or 0 for t in trials),
         "mission_time_p50_s": _pct(times, 50),
         "mission_time_p95_s": _pct(times, 95),
         "realtime_factor": sum(times) / wall if wall else None,
@@ -172,6 +180,9 @@ def markdown(s: dict) -> str:
         f"| tracking error RMSE | {f(s['tracking_error_rmse_m'])} | {f(PAPER_TRACKING_M['rmse'])} |",
         f"| localisation error mean / max | {f(s['localization_error_mean_m'])} / {f(s['localization_error_max_m'])} | |",
         f"| min clearance to the person | {f(s['min_human_clearance_m'])} | >= 1.000 m |",
+        f"| first Close with the target in the capture zone | {s['first_close_in_zone']} of {s['first_close_decided']} | 10/10 |",
+        f"| TinyVLA's first Close in the zone (before any veto) | {s['first_vla_close_in_zone']} of {s['first_vla_close_decided']} | |",
+        f"| Closes vetoed by geometry | {s['grasp_vetoes']} | |",
         f"| mission time p50 / p95 | {f(s['mission_time_p50_s'], 's')} / {f(s['mission_time_p95_s'], 's')} | |",
         f"| real-time factor | {s['realtime_factor']:.1f}x | |" if s["realtime_factor"] else "| real-time factor | - | |",
     ]  # fmt: skip

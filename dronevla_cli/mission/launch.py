@@ -7,6 +7,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 from rich.console import Console
 
 from dronevla_cli.config import PROJECT_ROOT, ConfigError, load_mission, load_platform, load_world
@@ -33,6 +34,28 @@ def _metadata(prompt, task, seed, backend, mission_path, platform, world, missio
     }  # fmt: skip
 
 
+def _with_policy(platform, policy: str | None):
+    """`platform` with its grasp policy set to `policy`, loaded once here so that a bad checkpoint is a
+    LaunchError before anything flies."""
+    from dronevla_cli.vla.factory import POLICIES, build_grasp_policy
+
+    if policy is not None:
+        if policy not in POLICIES:
+            raise LaunchError(f"unknown grasp policy {policy!r}; choose one of: {', '.join(POLICIES)}")
+        per = platform.perception
+        platform = platform.model_copy(update={"perception": per.model_copy(
+            update={"grasp_policy": per.grasp_policy.model_copy(update={"type": policy})})})  # fmt: skip
+    if platform.perception.grasp_policy.type == "vla":
+        try:
+            build_grasp_policy(platform.perception.grasp_policy, platform.gripper, np.eye(4))
+        except ImportError as exc:
+            raise LaunchError(f"the TinyVLA grasp policy needs the vla extra (pip install 'dronevla[vla]'), "
+                              f"or use --policy geometric: {exc}") from None
+        except (ValueError, OSError) as exc:
+            raise LaunchError(f"cannot load the TinyVLA grasp policy: {exc}") from None
+    return platform
+
+
 def launch(
     prompt: str,
     seed: int = 0,
@@ -45,8 +68,11 @@ def launch(
     console: Console | None = None,
     hooks: list | None = None,
     faults: list[str] | None = None,
+    policy: str | None = None,
 ) -> RunResult:
-    """Load everything, fly the mission and return its result; LaunchError before anything flies."""
+    """Load everything, fly the mission and return its result; LaunchError before anything flies.
+
+    `policy` ("vla" or "geometric") overrides the platform config's grasp policy."""
     if backend != "sim":
         raise LaunchError(
             f"backend {backend!r} is not available yet; the built-in MuJoCo simulation is 'sim'"
@@ -62,6 +88,7 @@ def launch(
         raise LaunchError("\n".join(exc.problems)) from None
     except IntentError as exc:
         raise LaunchError(str(exc)) from None
+    platform = _with_policy(platform, policy)
     why_not = task_allowed(mission, task)
     if why_not:
         raise LaunchError(why_not)

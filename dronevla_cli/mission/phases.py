@@ -378,10 +378,12 @@ class Phases:
             ctx.log_message("/grasp/decision", {"frame_t": frame.t, "command": action.command.value,
                                                 "confidence": action.confidence, "reason": action.reason,
                                                 "box_xyxy": det.box_xyxy, "label": det.label,
-                                                "score": det.score, "query": det.query})  # fmt: skip
+                                                "score": det.score, "query": det.query, **action.details})  # fmt: skip
+            if action.details.get("veto"):
+                ctx.log_event("grasp_veto", vla_command="close", reason=action.reason)
             if action.command == GripperCommand.CLOSE:
                 ctx.log_event("grasp_decision", command="close", confidence=round(action.confidence, 3),
-                              reason=action.reason)  # fmt: skip
+                              reason=action.reason, **action.details)  # fmt: skip
                 return "next"
             p_g = self.target_in_gripper(frame, det)
             if p_g is not None:

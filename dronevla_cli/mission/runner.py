@@ -177,7 +177,7 @@ class MissionRunner:
         hooks: list[Callable[[MissionRunner], None]] | None = None,
     ):
         from dronevla_cli.planning.planner import GridPlanner
-        from dronevla_cli.vla.geometric import GeometricGraspPolicy
+        from dronevla_cli.vla.factory import build_grasp_policy
 
         self.platform, self.world, self.mission, self.task, self.seed = platform, world, mission, task, seed
         self.backend = backend
@@ -196,7 +196,8 @@ class MissionRunner:
         self.ctx = MissionContext(
             mission=mission, platform=platform, world=world, task=task, vehicle=backend.vehicle,
             detector=backend.detector, pose_estimator=backend.pose_estimator,
-            grasp_policy=GeometricGraspPolicy(platform.gripper, T_body_cam), planner=GridPlanner(),
+            grasp_policy=build_grasp_policy(platform.perception.grasp_policy, platform.gripper, T_body_cam),
+            planner=GridPlanner(),
             T_body_cam=T_body_cam, log_event=self.log_event, log_path=self.log_path, log_message=self._log,
             table=TableGeometry.from_world(world), model=self.model,
         )  # fmt: skip
@@ -220,6 +221,18 @@ class MissionRunner:
         """Record a message and let the metrics see exactly what the log holds."""
         self.recorder.log(topic, msg, self.ctx.t)
         self.metrics.on_message(topic, msg)
+        if topic == log_metrics.GRASP_DECISION:
+            self._log_grasp_truth(msg)
+
+    def _log_grasp_truth(self, decision: dict) -> None:
+        """Whether the target really was in the capture zone when the grasp policy decided (metrics only)."""
+        sim, label = self.backend.sim, self.ctx.wm.target_label
+        known = label in sim.object_names
+        self._log(log_metrics.TRUTH_GRASP, {
+            "frame_t": decision["frame_t"], "label": label, "command": decision["command"],
+            "vla_command": decision.get("vla_command"), "veto": decision.get("veto"),
+            "in_zone": bool(known and sim.capture_zone_contains(label)),
+            "margin_m": sim.capture_margin_m(label) if known else None})  # fmt: skip
 
     def log_event(self, kind: str, **details: Any) -> None:
         msg = {"kind": kind, "state": self.model.state, **details}
@@ -327,6 +340,8 @@ class MissionRunner:
         if state == "grasp_servo":
             # Full-resolution depth wherever the grasp policy decides: enough to re-run it on the log.
             rec.log_depth("/camera/depth_grasp", frame.depth_m, frame.t, decimate=1)
+            # And the exact colour image: a learned grasp policy re-run on a JPEG would see other pixels.
+            rec.log_image("/camera/rgb_grasp", frame.rgb, frame.t, lossless=True)
         if frame.segmentation is not None:
             rec.log_labels("/truth/segmentation", frame.segmentation + 1, frame.t)  # 0: no object
 

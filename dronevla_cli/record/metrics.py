@@ -29,6 +29,8 @@ PATH = "/planning/path"  # leg, waypoints
 EVENT = "/mission/event"  # kind: collision, gripper, setpoint_clamped, target_located, released
 TRUTH_TARGET = "/truth/target"  # the target's true position when the mission located it
 TRUTH_HANDOVER = "/truth/handover"  # the person's true position and heading at the release
+GRASP_DECISION = "/grasp/decision"  # every grasp-policy decision: command, reason, and a checked policy's parts
+TRUTH_GRASP = "/truth/grasp"  # at each grasp decision: whether the target truly was in the capture zone
 
 
 def distance_to_polyline(p: np.ndarray, waypoints: np.ndarray) -> float:
@@ -83,6 +85,9 @@ class MissionMetrics:
     _target_truth: np.ndarray | None = None
     _release: dict | None = None
     _person_at_release: dict | None = None
+    first_close_in_zone: bool | None = None  # the first Close the gripper acted on: target truly in the zone?
+    first_vla_close_in_zone: bool | None = None  # the learned policy's first Close, vetoed or not
+    grasp_vetoes: int = 0
 
     @classmethod
     def for_mission(cls, mission: dict) -> MissionMetrics:
@@ -113,6 +118,12 @@ class MissionMetrics:
             self._target_truth = np.asarray(msg["p_world"], dtype=float)
         elif topic == TRUTH_HANDOVER:
             self._person_at_release = msg
+        elif topic == TRUTH_GRASP:
+            if msg.get("command") == "close" and self.first_close_in_zone is None:
+                self.first_close_in_zone = bool(msg["in_zone"])
+            if msg.get("vla_command") == "close" and self.first_vla_close_in_zone is None:
+                self.first_vla_close_in_zone = bool(msg["in_zone"])
+            self.grasp_vetoes += int(bool(msg.get("veto")))
 
     def on_tick(self, telemetry: dict, person_truth: dict | None) -> None:
         """One control tick: the vehicle's telemetry (with the mission's state and leg) and the person's truth."""
@@ -157,4 +168,7 @@ class MissionMetrics:
             "collisions": self.collisions,
             "grasp_attempts": self.grasp_attempts,
             "setpoint_clamps": self.clamps,
+            "first_close_in_zone": self.first_close_in_zone,
+            "first_vla_close_in_zone": self.first_vla_close_in_zone,
+            "grasp_vetoes": self.grasp_vetoes,
         }

@@ -138,13 +138,20 @@ class McapRecorder:
         self._maybe_flush()
 
     def log_image(
-        self, topic: str, rgb: np.ndarray, t: float, frame_id: str = "camera", quality: int = 80
+        self, topic: str, rgb: np.ndarray, t: float, frame_id: str = "camera", quality: int = 80,
+        lossless: bool = False,
     ) -> None:
-        """Logs an (H, W, 3) uint8 RGB image as a JPEG `foxglove.CompressedImage`."""
+        """Logs an (H, W, 3) uint8 RGB image as a JPEG `foxglove.CompressedImage` (PNG if `lossless`)."""
         if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
             raise RecorderError(
                 f"{topic}: expected an (H, W, 3) uint8 RGB image, got {rgb.shape} {rgb.dtype}"
             )
+        if lossless:  # for frames a learned policy must see again exactly (replay --reprocess)
+            ok, png = cv2.imencode(".png", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), _PNG_PARAMS)
+            if not ok:
+                raise RecorderError(f"{topic}: PNG encoding failed for an image of shape {rgb.shape}")
+            self._log_compressed(topic, _KIND_IMAGE, png.tobytes(), "png", frame_id, t)
+            return
         ok, jpeg = cv2.imencode(
             ".jpg", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, int(quality)]
         )

@@ -65,7 +65,8 @@ def metrics_from_log(log: MissionLog) -> dict:
     truth_by_t = {t: msg for t, msg in _msgs(log, log_metrics.TRUTH_PERSON)}
     # Non-tick messages logged at a tick's time were logged before that tick's telemetry.
     timeline: list[tuple[float, int, str, Any]] = []
-    for topic in (log_metrics.PATH, log_metrics.EVENT, log_metrics.TRUTH_TARGET, log_metrics.TRUTH_HANDOVER):
+    for topic in (log_metrics.PATH, log_metrics.EVENT, log_metrics.TRUTH_TARGET, log_metrics.TRUTH_HANDOVER,
+                  log_metrics.TRUTH_GRASP):
         timeline += [(t, 0, topic, msg) for t, msg in _msgs(log, topic)]
     timeline += [(t, 1, log_metrics.TELEMETRY, msg) for t, msg in _msgs(log, log_metrics.TELEMETRY)]
     timeline.sort(key=lambda x: (x[0], x[1]))

@@ -18,10 +18,9 @@ from dronevla_cli.record.reader import MissionLog
 from dronevla_cli.types import CameraIntrinsics, Detection, Frame, ObjectInfo
 
 DETECTORS = ("oracle",)
-POLICIES = ("geometric",)
+POLICIES = ("geometric", "vla")
 UNAVAILABLE = {
     "grounding-dino": "Grounding DINO is not part of this build yet (no weights can be loaded here)",
-    "tinyvla": "the TinyVLA grasp policy is not part of this build yet",
 }
 
 
@@ -146,16 +145,24 @@ def reprocess_policy(log: MissionLog, name: str = "geometric", progress=None) ->
         raise ReprocessError(UNAVAILABLE[name])
     if name not in POLICIES:
         raise ReprocessError(f"unknown grasp policy {name!r}; available: {', '.join(POLICIES)}")
-    from dronevla_cli.config import PlatformConfig
+    from dronevla_cli.config import GraspPolicyConfig, PlatformConfig
     from dronevla_cli.geometry import camera_mount_transform
-    from dronevla_cli.vla.geometric import GeometricGraspPolicy
+    from dronevla_cli.vla.factory import build_grasp_policy
 
     platform = PlatformConfig.model_validate(log.metadata.get("platform", {}))
     mount = platform.camera.mount
-    policy = GeometricGraspPolicy(
-        platform.gripper, camera_mount_transform(mount.offset_m, math.radians(mount.pitch_down_deg))
-    )
+    logged = platform.perception.grasp_policy
+    # The logged settings when the log's policy is the one asked for, else that policy's defaults.
+    cfg = logged if logged.type == name else GraspPolicyConfig(type=name)
+    try:
+        policy = build_grasp_policy(cfg, platform.gripper,
+                                    camera_mount_transform(mount.offset_m, math.radians(mount.pitch_down_deg)))  # fmt: skip
+    except (ValueError, OSError) as exc:  # e.g. a checkpoint the log names is not on this machine
+        raise ReprocessError(f"cannot build grasp policy {name!r}: {exc}") from None
     depth = _by_t(log.messages.get("/camera/depth_grasp", []))
+    rgb = _by_t(log.messages.get("/camera/rgb_grasp", []))
+    if name == "vla" and not rgb:
+        raise ReprocessError(f"{log.path}: no lossless grasp frames (/camera/rgb_grasp) for TinyVLA to re-run on")
     info = _by_t(log.messages.get("/camera/info", []))
     decisions = log.messages.get("/grasp/decision", [])
     if not decisions:
@@ -171,7 +178,8 @@ def reprocess_policy(log: MissionLog, name: str = "geometric", progress=None) ->
             continue
         z = depth[t].decode()
         cam = info[t]
-        frame = Frame(t=t_frame, rgb=np.zeros((*z.shape, 3), np.uint8), depth_m=z, intrinsics=_intrinsics(cam),
+        colour = rgb[t].decode() if t in rgb else np.zeros((*z.shape, 3), np.uint8)
+        frame = Frame(t=t_frame, rgb=colour, depth_m=z, intrinsics=_intrinsics(cam),
                       T_world_cam=np.asarray(cam["T_world_cam"]))  # fmt: skip
         det = Detection(tuple(d["box_xyxy"]), d["score"], d["label"], d["query"])
         action = policy.act(frame, d["query"], detection=det)
