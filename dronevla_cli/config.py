@@ -126,7 +126,8 @@ class GraspPolicyConfig(Strict):
     type: Literal["vla", "geometric"] = "vla"
     runtime: Literal["torch", "onnx"] = "torch"  # vla only
     checkpoint: str | None = None  # vla only; default: the checkpoint shipped in the package
-    threshold: Annotated[float, Field(gt=0, lt=1)] = 0.5  # vla: close at P(close) >= threshold
+    # vla: close at P(close) >= threshold; default: the checkpoint's, calibrated on its validation split
+    threshold: Annotated[float, Field(gt=0, lt=1)] | None = None
     veto: bool = True  # vla: the geometric policy may veto a Close it finds impossible
 
 

@@ -1,11 +1,13 @@
 # TinyVLA training: the run that produced the shipped checkpoint (dronevla_cli/vla/weights/).
 # dronevla vla train --data data/grasp --out runs/tinyvla --config config/vla/train.yaml
 seed: 0
-epochs: 3
-batch_size: 32
-lr: 0.0005
+epochs: 2
+batch_size: 16
+lr: 0.0002
 weight_decay: 0.05
 warmup_frac: 0.05
 val_fraction: 0.1      # episodes held back for validation (by episode, never by frame)
 threads: 2             # torch CPU threads
-model: {}              # TinyVLAConfig overrides; empty: the paper's sizes
+log_every: 50
+model:                 # TinyVLAConfig overrides; the rest are the paper's sizes
+  patch_stem: conv     # 16 x 16 patches through a convolutional stem: converges in far fewer steps

@@ -196,7 +196,9 @@ class MissionRunner:
         self.ctx = MissionContext(
             mission=mission, platform=platform, world=world, task=task, vehicle=backend.vehicle,
             detector=backend.detector, pose_estimator=backend.pose_estimator,
-            grasp_policy=build_grasp_policy(platform.perception.grasp_policy, platform.gripper, T_body_cam),
+            grasp_policy=build_grasp_policy(platform.perception.grasp_policy, platform.gripper, T_body_cam,
+                                            # A real-time backend runs it on a worker thread.
+                                            asynchronous=getattr(backend, "realtime", False)),
             planner=GridPlanner(),
             T_body_cam=T_body_cam, log_event=self.log_event, log_path=self.log_path, log_message=self._log,
             table=TableGeometry.from_world(world), model=self.model,
@@ -504,6 +506,8 @@ class MissionRunner:
                 clock.sleep_until(ctx.t + dt)
         finally:
             self.interrupts.restore()
+            if hasattr(ctx.grasp_policy, "close"):  # an asynchronous policy's worker thread
+                ctx.grasp_policy.close(timeout_s=2.0)
         return self._finish(time.perf_counter() - wall0)
 
     def _finish(self, wall_s: float) -> RunResult:

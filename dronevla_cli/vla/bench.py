@@ -20,7 +20,7 @@ PAPER_GPU_MS = 5.0  # the paper: sub-5 ms on a desktop RTX GPU
 GOAL_CPU_P50_MS = 10.0  # issue 5's goal on these 2 cores
 
 
-def _time(fn, iters: int, warmup: int = 5) -> np.ndarray:
+def _time(fn, iters: int, warmup: int = 3) -> np.ndarray:
     for _ in range(warmup):
         fn()
     out = np.empty(iters)
@@ -47,8 +47,9 @@ def _device() -> str:
     return f"cpu: {cpu}"
 
 
-def run_bench(model, iters: int = 200, threads: int = 2, batches: tuple[int, ...] = BATCHES) -> dict:
-    """The bench report (the `--json` object)."""
+def run_bench(model, iters: int = 200, threads: int = 2, batches: tuple[int, ...] = BATCHES,
+              onnx_path: Path | None = None) -> dict:  # fmt: skip
+    """The bench report (the `--json` object); `onnx_path`: an export of `model` (default: export now)."""
     import torch
 
     from dronevla_cli.vla.onnx_export import OnnxTinyVLA, export_onnx
@@ -67,7 +68,8 @@ def run_bench(model, iters: int = 200, threads: int = 2, batches: tuple[int, ...
     report: dict = {"device": _device(), "threads": threads, "params": model.param_counts(), "iters": iters,
                     "torch_version": torch.__version__}  # fmt: skip
     with tempfile.TemporaryDirectory() as tmp:
-        session = OnnxTinyVLA(export_onnx(model, Path(tmp) / "tinyvla.onnx"), threads=threads)
+        path = onnx_path if onnx_path is not None else export_onnx(model, Path(tmp) / "tinyvla.onnx")
+        session = OnnxTinyVLA(path, threads=threads)
         throughput = {}
         for b in batches:
             x, ids, mask = inputs(b)

@@ -140,6 +140,10 @@ def _load_model(checkpoint: Path | None):
 def eval_(
     data: Annotated[Path, typer.Option(help="A held-out dataset folder (seeds never used in training).")],
     checkpoint: CheckpointOpt = None,
+    threshold: Annotated[
+        float | None,
+        typer.Option(min=0.0, max=1.0, help="Close at P(close) >= this; default: the checkpoint's."),
+    ] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
 ) -> None:
     """Frame accuracy, precision and recall of Close, and the confusion matrix on a dataset."""
@@ -147,7 +151,7 @@ def eval_(
 
     model, meta = _load_model(checkpoint)
     frames = _load_data(data)
-    report = evaluate(model, meta, frames)
+    report = evaluate(model, meta, frames, threshold=threshold)
     if as_json:
         sys.stdout.write(json.dumps(report) + "\n")
         return
@@ -162,6 +166,10 @@ def bench(
     iters: Annotated[int, typer.Option(min=10, help="Timed batch-1 calls per runtime.")] = 200,
     threads: Annotated[int, typer.Option(min=1, help="CPU threads for torch and onnxruntime.")] = 2,
     batch_sizes: Annotated[str, typer.Option(help="Batch sizes for throughput, comma-separated.")] = "1,8,32",
+    onnx: Annotated[
+        Path | None,
+        typer.Option("--onnx", help="An ONNX export of the checkpoint to time; default: export now."),
+    ] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
 ) -> None:
     """Batch-1 latency (p50 / p99) for torch and onnxruntime, throughput by batch size, parameter counts."""
@@ -174,7 +182,9 @@ def bench(
     if min(sizes) < 1:
         _fail("--batch-sizes must be positive")
     model, meta = _load_model(checkpoint)
-    report = run_bench(model, iters=iters, threads=threads, batches=sizes)
+    if onnx is not None and not onnx.is_file():
+        _fail(f"{onnx}: no such ONNX file; write one with `dronevla vla export --onnx {onnx}`")
+    report = run_bench(model, iters=iters, threads=threads, batches=sizes, onnx_path=onnx)
     if as_json:
         sys.stdout.write(json.dumps(report) + "\n")
         return

@@ -15,6 +15,7 @@ class TinyVLAConfig:
 
     image_size: int = 224
     patch_size: int = 16
+    patch_stem: str = "conv"  # "conv" (Xiao et al. 2021) or "linear" (ViT patchify); see tinyvla._patch_stem
     vision_dim: int = 192
     vision_layers: int = 6
     vision_heads: int = 3  # ViT-Tiny: 3 heads of 64

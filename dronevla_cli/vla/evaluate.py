@@ -13,13 +13,18 @@ import time
 import numpy as np
 
 
-def evaluate(model, meta: dict, data: dict, threshold: float = 0.5) -> dict:
-    """The eval report (the `--json` object) of `model` on `data` (from `dataset.load`)."""
+def evaluate(model, meta: dict, data: dict, threshold: float | None = None) -> dict:
+    """The eval report (the `--json` object) of `model` on `data` (from `dataset.load`).
+
+    `threshold` None: the checkpoint's calibrated threshold (0.5 if it has none)."""
     from dronevla_cli.vla.train import predict_proba
 
+    if threshold is None:
+        threshold = float(meta.get("train", {}).get("threshold", 0.5))
     t0 = time.perf_counter()
     p = predict_proba(model, data["images"], data["prompts"])
     pred = p >= threshold
+    at_half = float(np.mean((p >= 0.5) == (data["labels"] == 1))) if len(p) else None
     y = data["labels"] == 1
     tp, fp = int(np.sum(pred & y)), int(np.sum(pred & ~y))
     fn, tn = int(np.sum(~pred & y)), int(np.sum(~pred & ~y))
@@ -39,7 +44,7 @@ def evaluate(model, meta: dict, data: dict, threshold: float = 0.5) -> dict:
         "recall_close": tp / (tp + fn) if tp + fn else None,
         "frames": n, "episodes": len(data["episodes"]), "close_frames": int(y.sum()),
         "confusion": {"true_close": {"close": tp, "open": fn}, "true_open": {"close": fp, "open": tn}},
-        "per_kind": per_kind, "threshold": threshold,
+        "per_kind": per_kind, "threshold": threshold, "accuracy_at_0_5": at_half,
         "scene_seeds_shared_with_training": len(train_seeds & data_seeds) if train_seeds else None,
         "boundary_band_m": data["info"]["dronevla"].get("boundary_band_m"),
         "wall_s": round(time.perf_counter() - t0, 1),

@@ -15,7 +15,7 @@ POLICIES = ("vla", "geometric")
 
 
 @lru_cache(maxsize=4)
-def _tinyvla(checkpoint: str | None, runtime: str, threshold: float):
+def _tinyvla(checkpoint: str | None, runtime: str, threshold: float | None):
     """One loaded model per process and setting: a batch of missions loads it once."""
     from dronevla_cli.vla.policy import TinyVLAGraspPolicy
 

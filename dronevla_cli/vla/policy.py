@@ -25,8 +25,11 @@ from dronevla_cli.vla.preprocess import to_model_image
 class TinyVLAGraspPolicy:
     """`GraspPolicy` from the image and the prompt alone: Close when P(close) >= `threshold`."""
 
-    def __init__(self, checkpoint: Path | str | None = None, runtime: str = "torch", threshold: float = 0.5,
-                 threads: int = 2):  # fmt: skip
+    def __init__(self, checkpoint: Path | str | None = None, runtime: str = "torch",
+                 threshold: float | None = None, threads: int = 2,
+                 onnx_path: Path | str | None = None):  # fmt: skip
+        """`threshold` None: the checkpoint's calibrated one (else 0.5). `runtime="onnx"` runs `onnx_path`
+        (exported from the same checkpoint), or exports one now."""
         import torch
 
         from dronevla_cli.vla.checkpoint import load_checkpoint
@@ -37,7 +40,9 @@ class TinyVLAGraspPolicy:
         torch.set_num_threads(threads)
         self.model, self.meta = load_checkpoint(checkpoint)
         self.tokenizer = ByteTokenizer(self.model.cfg.max_prompt_tokens)
-        self.threshold = float(threshold)
+        self.threshold = float(
+            threshold if threshold is not None else self.meta["train"].get("threshold", 0.5)
+        )
         self.runtime = runtime
         self._onnx = None
         if runtime == "onnx":
@@ -45,8 +50,11 @@ class TinyVLAGraspPolicy:
 
             from dronevla_cli.vla.onnx_export import OnnxTinyVLA, export_onnx
 
-            with tempfile.TemporaryDirectory() as tmp:
-                self._onnx = OnnxTinyVLA(export_onnx(self.model, Path(tmp) / "tinyvla.onnx"), threads=threads)
+            if onnx_path is not None:
+                self._onnx = OnnxTinyVLA(onnx_path, threads=threads)
+            else:
+                with tempfile.TemporaryDirectory() as tmp:
+                    self._onnx = OnnxTinyVLA(export_onnx(self.model, Path(tmp) / "m.onnx"), threads=threads)
         self._prompt_cache: tuple[str, np.ndarray, np.ndarray] | None = None
 
     def p_close(self, image: np.ndarray, prompt: str) -> float:

@@ -14,7 +14,8 @@ def print_eval(console: Console, r: dict) -> None:
     def pct(x):
         return "-" if x is None else f"{100 * x:.2f}%"
 
-    t.add_row("accuracy (goal >= 99%)", pct(r["accuracy"]))
+    t.add_row(f"accuracy at threshold {r['threshold']:.3f} (goal >= 99%)", pct(r["accuracy"]))
+    t.add_row("accuracy at threshold 0.5", pct(r["accuracy_at_0_5"]))
     t.add_row("precision of Close", pct(r["precision_close"]))
     t.add_row("recall of Close", pct(r["recall_close"]))
     for kind, v in r["per_kind"].items():

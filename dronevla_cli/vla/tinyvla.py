@@ -4,9 +4,10 @@
     logits = model(images, ids, mask)     # images (N, 3, 224, 224) float in [0, 1]; logits (N, 2)
 
 The sizes are the paper's (DroneVLA Sec. III): a 6-layer ViT-Tiny (patch 16, 192-dim) over 224 x 224
-RGB, a 4-layer text transformer (256 hidden, 8 heads) over byte tokens of the prompt, and a 2-layer
-MLP action head. Fusion: the image's class token projected to the text width, then
-[v, t, v * t] (the product lets the head match "what is in the gripper" against "what was named").
+RGB (patches embedded by a convolutional stem by default, see `_patch_stem`), a 4-layer text
+transformer (256 hidden, 8 heads) over byte tokens of the prompt, and a 2-layer MLP action head.
+Fusion: the image's class token projected to the text width, then [v, t, v * t] (the product lets
+the head match "what is in the gripper" against "what was named").
 """
 
 from __future__ import annotations
@@ -37,13 +38,38 @@ def _encoder(dim: int, layers: int, heads: int, mlp_ratio: float, dropout: float
     return nn.TransformerEncoder(layer, layers, norm=nn.LayerNorm(dim), enable_nested_tensor=False)
 
 
+def _patch_stem(cfg: TinyVLAConfig) -> nn.Module:
+    """Image -> one `vision_dim` token per 16 x 16 patch.
+
+    "linear": the original ViT patchify (one strided 16 x 16 convolution). "conv": the convolutional
+    stem of Xiao et al. 2021 ("Early convolutions help transformers see better"): stride-2 3 x 3
+    convolutions down to the same 14 x 14 grid of patches, then a 1 x 1 projection; the same tokens
+    for the transformer, and an optimisation that converges in far fewer steps.
+    """
+    if cfg.patch_stem == "linear":
+        return nn.Conv2d(3, cfg.vision_dim, cfg.patch_size, stride=cfg.patch_size)
+    n = cfg.patch_size.bit_length() - 1
+    if cfg.patch_size != 2**n:
+        raise ValueError(f"the conv stem needs a power-of-two patch size, got {cfg.patch_size}")
+    layers, c_in = [], 3
+    for k in range(n):
+        c_out = cfg.vision_dim // 2 ** (n - 1 - k)  # 24, 48, 96, 192 for ViT-Tiny
+        layers += [
+            nn.Conv2d(c_in, c_out, 3, stride=2, padding=1, bias=False),
+            nn.BatchNorm2d(c_out),
+            nn.ReLU(),
+        ]
+        c_in = c_out
+    return nn.Sequential(*layers, nn.Conv2d(c_in, cfg.vision_dim, 1))
+
+
 class VisionEncoder(nn.Module):
     """ViT-Tiny: 16 x 16 patches, a class token, learned positions; returns the class token (N, dim)."""
 
     def __init__(self, cfg: TinyVLAConfig):
         super().__init__()
         n_patches = (cfg.image_size // cfg.patch_size) ** 2
-        self.patch = nn.Conv2d(3, cfg.vision_dim, cfg.patch_size, stride=cfg.patch_size)
+        self.patch = _patch_stem(cfg)
         self.cls = nn.Parameter(torch.zeros(1, 1, cfg.vision_dim))
         self.pos = nn.Parameter(torch.randn(1, n_patches + 1, cfg.vision_dim) * 0.02)
         self.encoder = _encoder(cfg.vision_dim, cfg.vision_layers, cfg.vision_heads, cfg.vision_mlp_ratio,

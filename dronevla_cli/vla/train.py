@@ -73,6 +73,40 @@ def predict_proba(model, images: np.ndarray, prompts: list[str], batch_size: int
     return np.concatenate(out) if out else np.zeros(0)
 
 
+def calibrate_threshold(p_close: np.ndarray, labels: np.ndarray) -> tuple[float, float]:
+    """(threshold on P(close), accuracy there) with the best accuracy on validation frames.
+
+    Ties go to the highest threshold: of equally accurate rules, the one that closes least readily.
+    """
+    y = labels == 1
+    candidates = np.unique(np.concatenate([[0.5], np.clip(p_close, 0.02, 0.98)]))
+    acc = np.array([np.mean((p_close >= t) == y) for t in candidates])
+    best = np.flatnonzero(acc == acc.max())[-1]
+    return float(candidates[best]), float(acc[best])
+
+
+def finish(model, record: dict, data: dict, val_idx: np.ndarray, out: Path) -> dict:
+    """Calibrate the Close threshold on the validation split and write the shippable fp16 checkpoint."""
+    from dronevla_cli.vla.checkpoint import save_checkpoint
+
+    if len(val_idx):
+        p = predict_proba(model, data["images"][val_idx], [data["prompts"][k] for k in val_idx])
+        record["threshold"], record["val_accuracy_at_threshold"] = calibrate_threshold(
+            p, data["labels"][val_idx]
+        )
+    shipped = {k: v for k, v in record.items() if k != "losses"}
+    save_checkpoint(model, Path(out) / "tinyvla.safetensors", shipped, fp16=True)
+    return record
+
+
+def validation_split(data: dict, cfg: TrainConfig, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """(train frame indices, validation frame indices): whole episodes, drawn from `rng`."""
+    episodes = np.unique(data["episode_index"])
+    val_eps = rng.choice(episodes, int(round(cfg.val_fraction * len(episodes))), replace=False)
+    is_val = np.isin(data["episode_index"], val_eps)
+    return np.flatnonzero(~is_val), np.flatnonzero(is_val)
+
+
 def train(data: dict, cfg: TrainConfig, out: Path, on_step: Callable[[int, int, float], None] | None = None,
           log: Callable[[str], None] = print) -> dict:  # fmt: skip
     """Train on `data` (from `dataset.load`), writing checkpoints to `out`; returns the training record."""
@@ -90,10 +124,7 @@ def train(data: dict, cfg: TrainConfig, out: Path, on_step: Callable[[int, int, 
     model_cfg = TinyVLAConfig.from_dict({**TinyVLAConfig().to_dict(), **cfg.model})
     model = TinyVLA(model_cfg)
     ids, mask = ByteTokenizer(model_cfg.max_prompt_tokens).encode(data["prompts"])
-    episodes = np.unique(data["episode_index"])
-    val_eps = rng.choice(episodes, int(round(cfg.val_fraction * len(episodes))), replace=False)
-    is_val = np.isin(data["episode_index"], val_eps)
-    train_idx, val_idx = np.flatnonzero(~is_val), np.flatnonzero(is_val)
+    train_idx, val_idx = validation_split(data, cfg, rng)
     steps_per_epoch = math.ceil(len(train_idx) / cfg.batch_size)
     total = (
         steps_per_epoch * cfg.epochs
@@ -156,6 +187,4 @@ def train(data: dict, cfg: TrainConfig, out: Path, on_step: Callable[[int, int, 
     from dronevla_cli.vla.checkpoint import load_checkpoint
 
     best_model, _ = load_checkpoint(out / "best.safetensors")
-    shipped = {k: v for k, v in record.items() if k != "losses"}
-    save_checkpoint(best_model, out / "tinyvla.safetensors", shipped, fp16=True)
-    return record
+    return finish(best_model, record, data, val_idx, out)

@@ -1,0 +1,58 @@
+"""`dronevla vla ...` and the mission-facing parts: exit codes, JSON keys, the first-close metric."""
+
+from __future__ import annotations
+
+import json
+
+from typer.testing import CliRunner
+
+from dronevla_cli.cli import app
+from dronevla_cli.record.metrics import TRUTH_GRASP, MissionMetrics
+
+runner = CliRunner()
+
+
+def test_eval_json_reports_the_required_keys(tiny_dataset):
+    r = runner.invoke(app, ["vla", "eval", "--data", str(tiny_dataset), "--json"])
+    assert r.exit_code == 0, r.output
+    out = json.loads(r.stdout)
+    for key in ("accuracy", "precision_close", "recall_close", "frames", "episodes", "confusion"):
+        assert key in out
+    assert out["frames"] == 64 and out["episodes"] == 4
+    c = out["confusion"]
+    assert sum(c["true_close"].values()) + sum(c["true_open"].values()) == 64
+    assert out["scene_seeds_shared_with_training"] == 0
+
+
+def test_bench_json_has_latencies_device_and_params(shipped_onnx):
+    r = runner.invoke(
+        app, ["vla", "bench", "--json", "--iters", "10", "--batch-sizes", "1", "--onnx", str(shipped_onnx)]
+    )
+    assert r.exit_code == 0, r.output
+    out = json.loads(r.stdout)
+    for key in ("torch_p50_ms", "torch_p99_ms", "onnx_p50_ms", "onnx_p99_ms", "device"):
+        assert out[key]
+    assert set(out["params"]) == {"vision", "text", "head", "total"}
+    assert out["torch_p50_ms"] <= out["torch_p99_ms"]
+
+
+def test_bad_input_is_one_message_and_exit_2(tmp_path):
+    r = runner.invoke(app, ["vla", "eval", "--data", str(tmp_path)])
+    assert r.exit_code == 2 and "not a dataset folder" in r.stderr
+    bogus = tmp_path / "x.safetensors"
+    bogus.write_bytes(b"not a checkpoint")
+    r = runner.invoke(app, ["vla", "export", "--onnx", str(tmp_path / "m.onnx"), "--checkpoint", str(bogus)])
+    assert r.exit_code == 2 and "safetensors" in r.stderr
+    r = runner.invoke(app, ["run", "bring me the red cup", "--policy", "magic"])
+    assert r.exit_code == 2 and "unknown grasp policy" in r.stderr
+
+
+def test_first_close_metric_counts_the_first_close_only():
+    m = MissionMetrics()
+    m.on_message(TRUTH_GRASP, {"command": "open", "vla_command": "close", "veto": True, "in_zone": False})
+    m.on_message(TRUTH_GRASP, {"command": "close", "vla_command": "close", "veto": False, "in_zone": True})
+    m.on_message(TRUTH_GRASP, {"command": "close", "vla_command": "close", "veto": False, "in_zone": False})
+    d = m.as_dict()
+    assert d["first_close_in_zone"] is True and d["first_vla_close_in_zone"] is False
+    assert d["grasp_vetoes"] == 1
+    assert MissionMetrics().as_dict()["first_close_in_zone"] is None

@@ -1,0 +1,131 @@
+"""The shipped TinyVLA on real sim frames: decisions, unknown words, the geometric veto, ONNX, the worker."""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+
+import pytest
+
+from dronevla_cli.types import GripperCommand
+
+# (target, along_m, prompt, expected): the gripper on the approach line, the target ahead by along_m.
+CASES = [
+    ("red_cup", 0.20, "red cup", GripperCommand.OPEN),  # far out
+    ("red_cup", 0.10, "bring me the red cup", GripperCommand.OPEN),  # close, not yet in the zone
+    ("red_cup", 0.0, "red cup", GripperCommand.CLOSE),  # centred in the zone
+    ("red_cup", 0.0, "the screwdriver", GripperCommand.OPEN),  # in the zone, but not what was asked for
+    ("banana", 0.0, "banana", GripperCommand.CLOSE),
+    ("banana", 0.15, "fetch the banana", GripperCommand.OPEN),
+]
+
+
+def test_shipped_checkpoint_is_fp16_and_records_its_training(shipped_policy):
+    from safetensors import safe_open
+
+    from dronevla_cli.vla.checkpoint import SHIPPED_CHECKPOINT
+
+    with safe_open(str(SHIPPED_CHECKPOINT), framework="pt") as f:
+        assert f.get_tensor("head.mlp.0.weight").dtype.itemsize == 2
+    train = shipped_policy.meta["train"]
+    assert train["scene_seeds"] and train["epochs"]
+
+
+@pytest.mark.parametrize(("target", "along", "prompt", "expected"), CASES)
+def test_shipped_checkpoint_classifies_sim_frames(
+    approach_scene, shipped_policy, target, along, prompt, expected
+):
+    frame, margin = approach_scene.frame_at(target, along)
+    if target.replace("_", " ") in prompt:  # the ground truth agrees with the expected answer
+        assert margin >= 0.01 if expected == GripperCommand.CLOSE else margin < 0
+    action = shipped_policy.act(frame, prompt)
+    assert action.command == expected, action.reason
+    assert 0.5 <= action.confidence <= 1.0
+
+
+def test_unknown_words_do_not_crash(approach_scene, shipped_policy):
+    frame, _ = approach_scene.frame_at("red_cup", 0.2)
+    for prompt in ("bring me the flibbertigibbet", "Хочу красную чашку 🚁", "", "x" * 500):
+        action = shipped_policy.act(frame, prompt)
+        assert action.command in (GripperCommand.OPEN, GripperCommand.CLOSE)
+        assert math.isfinite(action.confidence)
+
+
+def test_geometry_vetoes_a_close_it_finds_impossible(approach_scene):
+    from dronevla_cli.geometry import camera_mount_transform
+    from dronevla_cli.vla.geometric import GeometricGraspPolicy
+    from dronevla_cli.vla.policy import CheckedGraspPolicy, TinyVLAGraspPolicy
+
+    p = approach_scene.platform
+    mount = p.camera.mount
+    T_body_cam = camera_mount_transform(mount.offset_m, math.radians(mount.pitch_down_deg))  # noqa: N806
+    geo = GeometricGraspPolicy(p.gripper, T_body_cam, margin_m=0.0)
+    # The shipped model with a threshold it always passes: a policy that closes on every frame.
+    eager = CheckedGraspPolicy(TinyVLAGraspPolicy(threshold=1e-9), geo)
+    far, _ = approach_scene.frame_at("red_cup", 0.15)
+    vetoed = eager.act(far, "red cup", detection=approach_scene.detection(far, "red_cup"))
+    assert vetoed.command == GripperCommand.OPEN and vetoed.details["veto"] is True
+    assert vetoed.details["vla_command"] == "close" and vetoed.details["geometric_command"] == "open"
+    near, margin = approach_scene.frame_at("red_cup", 0.0)
+    assert margin > 0
+    kept = eager.act(near, "red cup", detection=approach_scene.detection(near, "red_cup"))
+    assert kept.command == GripperCommand.CLOSE and kept.details["veto"] is False
+
+
+def test_onnx_export_matches_torch(shipped_onnx, approach_scene, shipped_policy):
+    from dronevla_cli.vla.onnx_export import ONNX_ATOL, parity
+    from dronevla_cli.vla.policy import TinyVLAGraspPolicy
+
+    path = shipped_onnx
+    assert parity(shipped_policy.model, path) < ONNX_ATOL
+    onnx_policy = TinyVLAGraspPolicy(runtime="onnx", onnx_path=path)
+    for along in (0.15, 0.0):
+        frame, _ = approach_scene.frame_at("red_cup", along)
+        a, b = shipped_policy.act(frame, "red cup"), onnx_policy.act(frame, "red cup")
+        assert a.command == b.command
+        assert abs(a.details["vla_p_close"] - b.details["vla_p_close"]) < 1e-4
+
+
+class _Gate:
+    """A grasp policy that decides only when the test lets it: the worker's slow inference, made explicit."""
+
+    def __init__(self):
+        self.go = threading.Event()
+
+    def act(self, frame, prompt, detection=None):
+        from dronevla_cli.types import GraspAction
+
+        if not self.go.wait(timeout=5.0):
+            raise TimeoutError("the test never released the gate")
+        return GraspAction(GripperCommand.CLOSE, 0.9, "gate")
+
+
+def test_async_worker_never_blocks_the_caller_and_stops_on_time(approach_scene, shipped_policy):
+    from dronevla_cli.vla.policy import AsyncGraspPolicy
+
+    frame, _ = approach_scene.frame_at("red_cup", 0.0)
+    gate = _Gate()
+    live = AsyncGraspPolicy(gate, max_age_s=1.0)
+    try:
+        t0 = time.perf_counter()
+        first = live.act(frame, "red cup")
+        assert time.perf_counter() - t0 < 0.05  # the worker is stuck; the caller is not
+        assert first.command == GripperCommand.OPEN and "no fresh" in first.reason
+        gate.go.set()
+        deadline = time.monotonic() + 5.0
+        while live.act(frame, "red cup").command != GripperCommand.CLOSE:
+            assert time.monotonic() < deadline, "the worker never delivered a decision"
+            time.sleep(0.01)
+        assert live.act(frame, "red cup").details["decided_on_frame_t"] == frame.t
+    finally:
+        assert live.close(timeout_s=2.0)
+    real = AsyncGraspPolicy(shipped_policy, max_age_s=1.0)
+    try:
+        deadline = time.monotonic() + 10.0
+        while "no fresh" in (a := real.act(frame, "red cup")).reason:
+            assert time.monotonic() < deadline, "TinyVLA on the worker never answered"
+            time.sleep(0.01)
+        assert a.command == shipped_policy.act(frame, "red cup").command
+    finally:
+        assert real.close(timeout_s=2.0)
