@@ -85,7 +85,7 @@ def run(
     ] = "none",
     policy: Annotated[
         str | None,
-        typer.Option(help="Grasp policy: vla (TinyVLA, checked by geometry) or geometric; default: the config's (vla)."),
+        typer.Option(help="Grasp policy: vla (TinyVLA, checked by geometry) or geometric; default: the config's."),
     ] = None,
 ) -> None:
     """Fly one mission: take off, survey, find the object, fetch it, hand it over, return and land.
@@ -288,6 +288,9 @@ def eval_(
         ),
     ] = None,
     ray: Annotated[str | None, typer.Option(help="A Ray cluster address for thousands of trials.")] = None,
+    policy: Annotated[
+        str | None, typer.Option(help="Grasp policy for every trial: vla or geometric; default: the config's.")
+    ] = None,
 ) -> None:
     """Randomised seeded missions with faults: success rate, safe aborts, unsafe outcomes (must be 0),
     per-fault recovery, tracking error beside the paper's, clearance, mission time, and a command
@@ -301,6 +304,8 @@ def eval_(
 
     if ray is not None:
         _fail_usage("the Ray backend is not part of this build yet; use --workers N for local processes")
+    if policy not in (None, "vla", "geometric"):
+        _fail_usage(f"unknown grasp policy {policy!r}; choose one of: vla, geometric")
     try:
         selection = parse_faults(faults)
     except FaultError as exc:
@@ -314,7 +319,8 @@ def eval_(
                   console=err, transient=as_json) as bar:  # fmt: skip
         task = bar.add_task("trials", total=trials)
         results = run_trials(trials, seed, selection, prompt, str(mission) if mission else None, workers,
-                             keep_logs, progress=lambda done, n: bar.update(task, completed=done))  # fmt: skip
+                             keep_logs, progress=lambda done, n: bar.update(task, completed=done),
+                             policy=policy)  # fmt: skip
     summary = summarise(results, prompt, str(mission) if mission else None)
     text = markdown(summary)
     if report is not None:

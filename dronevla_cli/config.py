@@ -121,9 +121,12 @@ class PoseEstimatorConfig(Strict):
 
 
 class GraspPolicyConfig(Strict):
-    """vla: the shipped TinyVLA (or `checkpoint`), cross-checked by geometry; geometric: depth alone."""
+    """vla: the shipped TinyVLA (or `checkpoint`), cross-checked by geometry; geometric: depth alone.
 
-    type: Literal["vla", "geometric"] = "vla"
+    The default stays geometric until a TinyVLA checkpoint meets issue 5's bar (>= 99% held-out frame
+    accuracy); the shipped one does not yet (see README)."""
+
+    type: Literal["vla", "geometric"] = "geometric"
     runtime: Literal["torch", "onnx"] = "torch"  # vla only
     checkpoint: str | None = None  # vla only; default: the checkpoint shipped in the package
     # vla: close at P(close) >= threshold; default: the checkpoint's, calibrated on its validation split

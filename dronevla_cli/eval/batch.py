@@ -28,13 +28,14 @@ class TrialSpec:
     faults: tuple[str, ...]
     mission: str | None
     log_dir: str
+    policy: str | None = None  # grasp policy override (vla / geometric); None: the platform config's
 
 
 def _run_trial(spec: TrialSpec) -> dict:
     from dronevla_cli.mission.launch import launch
 
     r = launch(spec.prompt, seed=spec.seed, mission_path=Path(spec.mission) if spec.mission else None,
-               log_dir=Path(spec.log_dir), faults=list(spec.faults))  # fmt: skip
+               log_dir=Path(spec.log_dir), faults=list(spec.faults), policy=spec.policy)  # fmt: skip
     out = r.as_dict()
     out["faults_injected"] = list(spec.faults)
     return out
@@ -50,11 +51,12 @@ def aborted_safely(trial: dict) -> bool:
 
 
 def run_trials(n: int, seed: int, selection, prompt: str = "bring me the red cup", mission: str | None = None,
-               workers: int = 1, keep_logs: Path | None = None, progress=None) -> list[dict]:  # fmt: skip
+               workers: int = 1, keep_logs: Path | None = None, progress=None,
+               policy: str | None = None) -> list[dict]:  # fmt: skip
     """Fly `n` trials (seeds seed..seed+n-1) and return their `run --json` dicts, in seed order."""
     tmp = Path(tempfile.mkdtemp(prefix="dronevla-eval-"))
     log_dir = keep_logs or tmp
-    specs = [TrialSpec(s, prompt, tuple(faults_for_trial(selection, s)), mission, str(log_dir))
+    specs = [TrialSpec(s, prompt, tuple(faults_for_trial(selection, s)), mission, str(log_dir), policy)
              for s in range(seed, seed + n)]  # fmt: skip
     results: dict[int, dict] = {}
     try:

@@ -38,6 +38,7 @@ class TrainConfig(BaseModel):
     threads: int = Field(2, gt=0)
     max_steps: int | None = Field(None, gt=0)  # stop early (tests, quick checks)
     log_every: int = Field(50, gt=0)  # a log line every this many steps (progress where no bar shows)
+    init: str | None = None  # start from this checkpoint's weights (a second stage); `model` must match it
     model: dict = {}
 
 
@@ -123,6 +124,14 @@ def train(data: dict, cfg: TrainConfig, out: Path, on_step: Callable[[int, int, 
     rng = np.random.default_rng(cfg.seed)
     model_cfg = TinyVLAConfig.from_dict({**TinyVLAConfig().to_dict(), **cfg.model})
     model = TinyVLA(model_cfg)
+    if cfg.init is not None:
+        from dronevla_cli.vla.checkpoint import load_checkpoint
+
+        start, start_meta = load_checkpoint(cfg.init)
+        if start.cfg != model_cfg:
+            raise ValueError(f"{cfg.init}: its model config differs from this training config's")
+        model.load_state_dict(start.state_dict())
+        log(f"starting from {cfg.init} (trained {start_meta['train'].get('wall_s')} s)")
     ids, mask = ByteTokenizer(model_cfg.max_prompt_tokens).encode(data["prompts"])
     train_idx, val_idx = validation_split(data, cfg, rng)
     steps_per_epoch = math.ceil(len(train_idx) / cfg.batch_size)
