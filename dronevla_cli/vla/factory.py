@@ -34,7 +34,9 @@ def build_grasp_policy(cfg: GraspPolicyConfig, gripper: GripperConfig, T_body_ca
         if cfg.veto:
             from dronevla_cli.vla.policy import CheckedGraspPolicy
 
-            policy = CheckedGraspPolicy(policy, GeometricGraspPolicy(gripper, T_body_cam, margin_m=0.0))
+            # The cross-check keeps geometry's own margin: with none (tried), a fuzzy VLA closed where
+            # the depth estimate was 1 cm off and the target outside, in 3 of 3 missions.
+            policy = CheckedGraspPolicy(policy, GeometricGraspPolicy(gripper, T_body_cam))
     if asynchronous:
         from dronevla_cli.vla.policy import AsyncGraspPolicy
 

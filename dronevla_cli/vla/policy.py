@@ -2,7 +2,7 @@
 thread for real flights.
 
     policy = TinyVLAGraspPolicy()                              # the shipped checkpoint, torch on the CPU
-    checked = CheckedGraspPolicy(policy, GeometricGraspPolicy(gripper, T_body_cam, margin_m=0.0))
+    checked = CheckedGraspPolicy(policy, GeometricGraspPolicy(gripper, T_body_cam))
     action = checked.act(frame, "red cup", detection=det)      # action.details: both decisions, the veto
     live = AsyncGraspPolicy(checked); action = live.act(...)   # never waits: the latest finished decision
 
@@ -87,9 +87,9 @@ class TinyVLAGraspPolicy:
 class CheckedGraspPolicy:
     """A learned policy whose Close stands only if the geometric policy finds it possible.
 
-    "Impossible" is geometry placing the target outside the capture zone (the cross-check's margin
-    is 0: it doubts, it does not demand). Without a detection or depth it cannot judge and lets the
-    Close stand. `details` of the result record both decisions and whether it vetoed.
+    "Impossible" is geometry not placing the target inside the capture zone by its margin (the
+    factory uses the geometric policy's own 1.2 cm). Without a detection or depth it cannot judge
+    and lets the Close stand. `details` of the result record both decisions and whether it vetoed.
     """
 
     def __init__(self, learned, geometric):
