@@ -35,6 +35,10 @@ from dronevla_cli.mavlink_cli import sim_app, vehicle_app  # noqa: E402 - the MA
 app.add_typer(sim_app, name="sim")
 app.add_typer(vehicle_app, name="vehicle")
 
+from dronevla_cli.vla.commands import app as vla_app  # noqa: E402 - no torch on import
+
+app.add_typer(vla_app, name="vla")
+
 err = Console(stderr=True, soft_wrap=True)
 
 EXIT_OK, EXIT_NOT_DELIVERED, EXIT_USAGE, EXIT_FAILED = 0, 1, 2, 3
@@ -120,6 +124,10 @@ def run(
     camera: Annotated[
         str | None, typer.Option(help="Camera: sim, or realsense / log:PATH (real backends).")
     ] = None,
+    policy: Annotated[
+        str | None,
+        typer.Option(help="Grasp policy: vla (TinyVLA, checked by geometry) or geometric; default: the config's."),
+    ] = None,
 ) -> None:
     """Fly one mission: take off, survey, find the object, fetch it, hand it over, return and land.
 
@@ -140,7 +148,8 @@ def run(
                         backend=backend, log_dir=log_dir, live=live and not as_json, console=err,
                         faults=fault_names, choose=choose, autopilot=autopilot, mavlink_out=mavlink_out,
                         signing_key=key, require_signing=require_signing, connect=connect,
-                        sensors=_sensor_choices(detector, detector_model, pose, pose_model, camera))  # fmt: skip
+                        sensors=_sensor_choices(detector, detector_model, pose, pose_model, camera),
+                        policy=policy)  # fmt: skip
     except FaultError as exc:
         _fail_usage(str(exc))
         return
@@ -243,7 +252,7 @@ def replay(
     model: Annotated[
         str | None, typer.Option(help="Grounding DINO weights for --reprocess (folder or hub id).")
     ] = None,
-    policy: Annotated[str, typer.Option(help="Grasp policy for --reprocess: geometric.")] = "geometric",
+    policy: Annotated[str, typer.Option(help="Grasp policy for --reprocess: geometric or vla.")] = "geometric",
 ) -> None:
     """Explain a recorded mission from its log alone: timeline, faults and recoveries, metrics, figures.
 
@@ -347,6 +356,9 @@ def eval_(
             "local (start one here). Needs the [ray] extra, and dronevla installed on every node."
         ),
     ] = None,
+    policy: Annotated[
+        str | None, typer.Option(help="Grasp policy for every trial: vla or geometric; default: the config's.")
+    ] = None,
 ) -> None:
     """Randomised seeded missions with faults: success rate, safe aborts, unsafe outcomes (must be 0),
     per-fault recovery, tracking error beside the paper's, clearance, mission time, and a command
@@ -358,6 +370,8 @@ def eval_(
     from dronevla_cli.eval.batch import RayBackendError, markdown, run_trials, summarise
     from dronevla_cli.eval.faults import FaultError, parse_faults
 
+    if policy not in (None, "vla", "geometric"):
+        _fail_usage(f"unknown grasp policy {policy!r}; choose one of: vla, geometric")
     try:
         selection = parse_faults(faults)
     except FaultError as exc:
@@ -373,12 +387,12 @@ def eval_(
         try:
             results = run_trials(trials, seed, selection, prompt, str(mission) if mission else None, workers,
                                  keep_logs, progress=lambda done, n: bar.update(task, completed=done),
-                                 ray_address=ray)  # fmt: skip
+                                 ray_address=ray, policy=policy)  # fmt: skip
         except RayBackendError as exc:
             bar.stop()
             _fail_usage(str(exc))
             return
-    summary = summarise(results, prompt, str(mission) if mission else None)
+    summary = summarise(results, prompt, str(mission) if mission else None, policy)
     text = markdown(summary)
     if report is not None:
         report.write_text(f"# dronevla eval: {trials} trials from seed {seed}, faults {faults}\n\n" + text)

@@ -139,7 +139,17 @@ class PoseEstimatorConfig(Strict):
 
 
 class GraspPolicyConfig(Strict):
-    type: Literal["geometric"] = "geometric"
+    """vla: the shipped TinyVLA (or `checkpoint`), cross-checked by geometry; geometric: depth alone.
+
+    The default stays geometric until a TinyVLA checkpoint meets issue 5's bar (>= 99% held-out frame
+    accuracy); the shipped one does not yet (see README)."""
+
+    type: Literal["vla", "geometric"] = "geometric"
+    runtime: Literal["torch", "onnx"] = "torch"  # vla only
+    checkpoint: str | None = None  # vla only; default: the checkpoint shipped in the package
+    # vla: close at P(close) >= threshold; default: the checkpoint's, calibrated on its validation split
+    threshold: Annotated[float, Field(gt=0, lt=1)] | None = None
+    veto: bool = True  # vla: the geometric policy may veto a Close it finds impossible
 
 
 class PerceptionConfig(Strict):

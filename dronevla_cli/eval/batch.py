@@ -16,7 +16,7 @@ import math
 import shutil
 import tempfile
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -32,6 +32,7 @@ class TrialSpec:
     faults: tuple[str, ...]
     mission: str | None
     log_dir: str
+    policy: str | None = None  # grasp policy override (vla / geometric); None: the platform config's
 
 
 def _run_trial(spec: TrialSpec) -> dict:
@@ -44,7 +45,7 @@ def _run_trial(spec: TrialSpec) -> dict:
     t0 = time.monotonic()
     try:
         r = launch(spec.prompt, seed=spec.seed, mission_path=Path(spec.mission) if spec.mission else None,
-                   log_dir=Path(spec.log_dir), faults=list(spec.faults))  # fmt: skip
+                   log_dir=Path(spec.log_dir), faults=list(spec.faults), policy=spec.policy)  # fmt: skip
         out = r.as_dict()
     except Exception as exc:  # noqa: BLE001 - a bug in one trial must not discard the others' results
         d = Path(spec.log_dir)
@@ -75,7 +76,7 @@ def _run_trial_on_node(spec: TrialSpec, ship_every_log: bool) -> dict:
     (or always, when the caller keeps every log)."""
     node_dir = Path(tempfile.mkdtemp(prefix="dronevla-ray-"))
     try:
-        out = _run_trial(TrialSpec(spec.seed, spec.prompt, spec.faults, spec.mission, str(node_dir)))
+        out = _run_trial(replace(spec, log_dir=str(node_dir)))
         if ship_every_log or not out["success"]:
             out["log_bytes"] = Path(out["log"]).read_bytes()
         return out
@@ -137,9 +138,10 @@ def _run_on_ray(specs: list[TrialSpec], address: str, results: dict[int, dict], 
             ray.shutdown()
 
 
-def reproduce_command(prompt: str, seed: int, faults: list[str], mission: str | None) -> str:
+def reproduce_command(prompt: str, seed: int, faults: list[str], mission: str | None,
+                      policy: str | None = None) -> str:  # fmt: skip
     cmd = f'dronevla run "{prompt}" --seed {seed} --faults {",".join(faults) or "none"}'
-    return cmd + (f" --mission {mission}" if mission else "")
+    return cmd + (f" --mission {mission}" if mission else "") + (f" --policy {policy}" if policy else "")
 
 
 def aborted_safely(trial: dict) -> bool:
@@ -149,7 +151,7 @@ def aborted_safely(trial: dict) -> bool:
 
 def run_trials(n: int, seed: int, selection, prompt: str = "bring me the red cup", mission: str | None = None,
                workers: int = 1, keep_logs: Path | None = None, progress=None,
-               ray_address: str | None = None) -> list[dict]:  # fmt: skip
+               ray_address: str | None = None, policy: str | None = None) -> list[dict]:  # fmt: skip
     """Fly `n` trials (seeds seed..seed+n-1) and return their `run --json` dicts, in seed order.
 
     `workers` local processes, or a Ray cluster at `ray_address` ("auto", "ray://host:10001", or
@@ -157,7 +159,7 @@ def run_trials(n: int, seed: int, selection, prompt: str = "bring me the red cup
     `keep_logs` is given."""
     tmp = Path(tempfile.mkdtemp(prefix="dronevla-eval-"))
     log_dir = keep_logs or tmp
-    specs = [TrialSpec(s, prompt, tuple(faults_for_trial(selection, s)), mission, str(log_dir))
+    specs = [TrialSpec(s, prompt, tuple(faults_for_trial(selection, s)), mission, str(log_dir), policy)
              for s in range(seed, seed + n)]  # fmt: skip
     results: dict[int, dict] = {}
     try:
@@ -196,7 +198,7 @@ def _pct(values: list[float], q: float) -> float | None:
     return float(np.percentile(values, q)) if values else None
 
 
-def summarise(trials: list[dict], prompt: str, mission: str | None) -> dict:
+def summarise(trials: list[dict], prompt: str, mission: str | None, policy: str | None = None) -> dict:
     """The eval table as one dict (the `--json` output)."""
     n = len(trials)
     delivered = sum(t["success"] for t in trials)
@@ -226,6 +228,8 @@ def summarise(trials: list[dict], prompt: str, mission: str | None) -> dict:
         if t["metrics"]["localization_error_m"] is not None
     ]
     times = [t["sim_time_s"] for t in trials]
+    closes = [t["metrics"].get("first_close_in_zone") for t in trials]
+    vla_closes = [t["metrics"].get("first_vla_close_in_zone") for t in trials]
     wall = sum(t["wall_time_s"] for t in trials)
     return {
         "trials": n,
@@ -241,6 +245,12 @@ def summarise(trials: list[dict], prompt: str, mission: str | None) -> dict:
         "localization_error_mean_m": float(np.mean(locs)) if locs else None,
         "localization_error_max_m": float(np.max(locs)) if locs else None,
         "min_human_clearance_m": min(clearances) if clearances else None,
+        # Of the missions whose gripper closed: how often the first Close had the target truly in the zone.
+        "first_close_in_zone": sum(c is True for c in closes),
+        "first_close_decided": sum(c is not None for c in closes),
+        "first_vla_close_in_zone": sum(c is True for c in vla_closes),
+        "first_vla_close_decided": sum(c is not None for c in vla_closes),
+        "grasp_vetoes": sum(t["metrics"].get("grasp_vetoes") or 0 for t in trials),
         "mission_time_p50_s": _pct(times, 50),
         "mission_time_p95_s": _pct(times, 95),
         "realtime_factor": sum(times) / wall if wall else None,
@@ -252,7 +262,7 @@ def summarise(trials: list[dict], prompt: str, mission: str | None) -> dict:
                 "faults": t["faults_injected"],
                 "violations": t["invariant_violations"],
                 "log": t["log"],
-                "reproduce": reproduce_command(prompt, t["seed"], t["faults_injected"], mission),
+                "reproduce": reproduce_command(prompt, t["seed"], t["faults_injected"], mission, policy),
             }
             for t in trials
             if not t["success"]
@@ -278,6 +288,9 @@ def markdown(s: dict) -> str:
         f"| tracking error RMSE | {f(s['tracking_error_rmse_m'])} | {f(PAPER_TRACKING_M['rmse'])} |",
         f"| localisation error mean / max | {f(s['localization_error_mean_m'])} / {f(s['localization_error_max_m'])} | |",
         f"| min clearance to the person | {f(s['min_human_clearance_m'])} | >= 1.000 m |",
+        f"| first Close with the target in the capture zone | {s['first_close_in_zone']} of {s['first_close_decided']} | 10/10 |",
+        f"| TinyVLA's first Close in the zone (before any veto) | {s['first_vla_close_in_zone']} of {s['first_vla_close_decided']} | |",
+        f"| Closes vetoed by geometry | {s['grasp_vetoes']} | |",
         f"| mission time p50 / p95 | {f(s['mission_time_p50_s'], 's')} / {f(s['mission_time_p95_s'], 's')} | |",
         f"| real-time factor | {s['realtime_factor']:.1f}x | |" if s["realtime_factor"] else "| real-time factor | - | |",
     ]  # fmt: skip
