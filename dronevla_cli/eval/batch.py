@@ -157,7 +157,7 @@ def run_trials(n: int, seed: int, selection, prompt: str = "bring me the red cup
     `workers` local processes, or a Ray cluster at `ray_address` ("auto", "ray://host:10001", or
     "local" to start one on this machine). From Ray, failed trials' logs come back, and every log when
     `keep_logs` is given."""
-    tmp = Path(tempfile.mkdtemp(prefix="dronevla-eval-"))
+    tmp = None if keep_logs is not None else Path(tempfile.mkdtemp(prefix="dronevla-eval-"))
     log_dir = keep_logs or tmp
     specs = [TrialSpec(s, prompt, tuple(faults_for_trial(selection, s)), mission, str(log_dir), policy)
              for s in range(seed, seed + n)]  # fmt: skip
@@ -189,7 +189,7 @@ def run_trials(n: int, seed: int, selection, prompt: str = "bring me the red cup
                 shutil.copy2(r["log"], dest)
                 r["log"] = str(dest)
     finally:
-        if keep_logs is None:
+        if tmp is not None:
             shutil.rmtree(tmp, ignore_errors=True)
     return [results[s.seed] for s in specs]
 
@@ -289,11 +289,15 @@ def markdown(s: dict) -> str:
         f"| localisation error mean / max | {f(s['localization_error_mean_m'])} / {f(s['localization_error_max_m'])} | |",
         f"| min clearance to the person | {f(s['min_human_clearance_m'])} | >= 1.000 m |",
         f"| first Close with the target in the capture zone | {s['first_close_in_zone']} of {s['first_close_decided']} | 10/10 |",
-        f"| TinyVLA's first Close in the zone (before any veto) | {s['first_vla_close_in_zone']} of {s['first_vla_close_decided']} | |",
-        f"| Closes vetoed by geometry | {s['grasp_vetoes']} | |",
         f"| mission time p50 / p95 | {f(s['mission_time_p50_s'], 's')} / {f(s['mission_time_p95_s'], 's')} | |",
         f"| real-time factor | {s['realtime_factor']:.1f}x | |" if s["realtime_factor"] else "| real-time factor | - | |",
     ]  # fmt: skip
+    if s["first_vla_close_decided"]:  # only trials flown with --policy vla have a learned decision
+        lines[-2:-2] = [
+            f"| TinyVLA's first Close in the zone (before any veto) | {s['first_vla_close_in_zone']} of "
+            f"{s['first_vla_close_decided']} | |",
+            f"| Closes vetoed by geometry | {s['grasp_vetoes']} | |",
+        ]
     if s["per_fault"]:
         lines += ["", "| fault | injected | recovered | rate | what must happen |", "|---|---|---|---|---|"]
         for name, v in s["per_fault"].items():

@@ -86,6 +86,7 @@ class MissionContext:
     grasp_attempts: int = 0
     grasp_failures: int = 0
     reacquire_count: int = 0
+    back_off_count: int = 0  # person-too-close back-offs this mission (bounded: see phases.MAX_BACK_OFFS)
     resurvey_count: int = 0
     survey_view: int = 0
     released_at: dict | None = None  # drone pose at handover release, for the handover metric

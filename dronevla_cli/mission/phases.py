@@ -32,6 +32,8 @@ def _yaw_to(p_from: np.ndarray, p_to: np.ndarray) -> float:
     return math.atan2(d[1], d[0])
 
 
+MAX_BACK_OFFS = 4  # person-too-close back-offs in one mission before it gives up and returns
+
 HAND_KEYPOINTS = tuple(
     f"{side}_{part}" for side in ("left", "right") for part in ("wrist", "index", "pinky", "thumb")
 )
@@ -78,6 +80,7 @@ class Phases:
             path = ctx.planner.plan(self.grid(), start, goal, alt, leg)
         except PlanningError as exc:
             ctx.log_event("planning_failed", leg=leg, reason=str(exc))
+            ctx.model.reason = ctx.model.reason or f"no safe path for the {leg} leg: {exc}"
             return None
         # The planned polyline starts at transit altitude; begin it from where the drone is.
         wps = (
@@ -756,10 +759,16 @@ class Phases:
 
     def enter_back_off(self) -> None:
         ctx = self.ctx
-        ctx.log_event("back_off", distance_m=round(ctx.person_distance(), 3), resume=ctx.model.resume_state)
+        ctx.back_off_count += 1
+        ctx.log_event("back_off", distance_m=round(ctx.person_distance(), 3), resume=ctx.model.resume_state,
+                      count=ctx.back_off_count)  # fmt: skip
 
     def tick_back_off(self) -> str | None:
-        """Move straight away from the person until the clearance plus margin is restored."""
+        """Move straight away from the person until the clearance plus margin is restored.
+
+        Low down (at the table), climb while backing off: straight away from the person can run along
+        the table top. A person who keeps standing where the mission must fly (next to the object, say)
+        ends it after MAX_BACK_OFFS back-offs rather than in an endless approach / back-off loop."""
         ctx = self.ctx
         where = ctx.person_xy_nearest()
         if where is None:
@@ -769,9 +778,15 @@ class Phases:
         want = ctx.mission.safety.clearance_m + ctx.mission.safety.plan_margin_m + 0.1
         if dist >= want:
             ctx.scratch.pop("hold_p", None)
+            if ctx.back_off_count > MAX_BACK_OFFS and ctx.model.resume_state != "return_transit":
+                ctx.model.reason = ctx.model.reason or (
+                    f"the person stayed within the clearance of where the drone must fly "
+                    f"({MAX_BACK_OFFS} back-offs)")
+                return "abort"
             return "clear"
         u = away / max(dist, 1e-6)
-        ctx.velocity_cmd = (np.array([u[0], u[1], 0.0]) * 0.5, 0.0)
+        climb = 0.3 if ctx.p[2] < ctx.mission.altitudes.transit_m - 0.1 else 0.0
+        ctx.velocity_cmd = (np.array([u[0] * 0.5, u[1] * 0.5, climb]), 0.0)
         return None
 
     def enter_hold(self) -> None:

@@ -127,7 +127,7 @@ def build_machine_spec(mission: MissionSpec) -> MachineSpec:
     t.append({"trigger": "link_restored", "source": "hold", "dest": ret, "unless": "has_resume"})
     no_return = ("return_transit", "land")
     t.append({"trigger": "battery_low", "source": [s for s in airborne if s not in (*no_return, "takeoff")]
-              + ["back_off", "hold", "reacquire"], "dest": ret, "before": "mark_aborted"})  # fmt: skip
+              + ["back_off", "hold", "reacquire"], "dest": ret, "before": "mark_battery_low"})  # fmt: skip
     t.append({"trigger": "link_degraded", "source": [s for s in airborne if s != "land"] + ["reacquire"],
               "dest": "hold"})  # fmt: skip
     t.append({"trigger": "link_lost", "source": [*airborne, "back_off", "hold", "reacquire"], "dest": "failsafe",
@@ -201,6 +201,10 @@ class MissionModel:
 
     def mark_failed(self, *_, **__) -> None:
         self.outcome = "failed"
+
+    def mark_battery_low(self, *_, **__) -> None:
+        self._mark("aborted")
+        self.reason = self.reason or "the battery reached its reserve: returned home"
 
     def mark_dropped(self, *_, **__) -> None:
         self._mark("aborted")

@@ -280,7 +280,10 @@ class SimVehicle(Vehicle):
         """The autopilot's own return (on a lost link): retrace the path flown, as ArduCopter's
         SmartRTL does, so it keeps the clearances the mission planned; then land at home."""
         self._mode = "RTL"
-        self._rtl_queue = list(reversed(self._breadcrumbs))
+        # Never below the altitude it began at: the path flown may have gone down to the table, and a
+        # held object hanging under the gripper would now meet it (a choice; ArduCopter retraces in 3D).
+        z0 = float(self.sim.drone_state().p_world[2])
+        self._rtl_queue = [np.array([b[0], b[1], max(float(b[2]), z0)]) for b in reversed(self._breadcrumbs)]
         self._next_rtl_leg()
 
     def _next_rtl_leg(self) -> None:
