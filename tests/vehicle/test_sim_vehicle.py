@@ -154,6 +154,28 @@ def test_link_loss_window(sim, vehicle):
     assert np.linalg.norm(vehicle.telemetry().p_world - (here + [1.0, 0.0, 0.0])) < 0.05
 
 
+def test_the_link_loss_failsafe_retraces_the_path_no_lower_than_where_it_began(sim, vehicle):
+    # Fly out low (as to a grasp by the table), climb, go on; lose the link: SmartRTL retraces the
+    # path home, but stays at the altitude it began at over the low stretch (no object meets the table).
+    clock = SimClock(sim)
+    airborne(vehicle, clock, 1.3)
+    for target in ([-1.6, -2.2, 0.9], [-1.0, -2.2, 0.9], [-1.0, -1.6, 1.3]):
+        vehicle.set_position_target(np.array(target), 0.0)
+        clock.sleep_until(clock.now() + 3.0)
+    t0 = clock.now()
+    vehicle.inject_link_loss(t0, 30.0)
+    zs = []
+    while clock.now() < t0 + 20.0 and vehicle.telemetry().link_age_s >= 0.0:
+        clock.sleep_until(clock.now() + 0.1)
+        s = sim.drone_state()
+        if np.linalg.norm(s.p_world[:2] - sim.layout.home_m) > 0.3:  # the return, before the landing
+            zs.append(s.p_world[2])
+        if not sim.motors_enabled:
+            break
+    assert zs and min(zs) > 1.2, min(zs)
+    assert np.linalg.norm(sim.drone_state().p_world[:2] - sim.layout.home_m) < 0.15 and not sim.collisions
+
+
 def test_gripper_command(sim, vehicle):
     clock = SimClock(sim)
     vehicle.gripper(GripperCommand.CLOSE)
