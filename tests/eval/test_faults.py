@@ -120,6 +120,21 @@ def test_person_moves_and_the_path_is_replanned_with_clearance_kept(tmp_path, qu
     assert r.metrics["handover_error_m"] < 0.1
 
 
+def test_a_person_who_stands_by_the_object_ends_the_fetch_after_bounded_back_offs(tmp_path):
+    # Seed 74 (default mission): the person walks to within the clearance of the pre-grasp pose. The drone
+    # backs off (climbing, clear of the table) and, after MAX_BACK_OFFS, gives up and returns; it once
+    # looped approach / back-off for minutes, scraping the table, until the mission time limit.
+    from dronevla_cli.mission.phases import MAX_BACK_OFFS
+
+    r = launch("bring me the red cup", seed=74, log_dir=tmp_path, faults=["person_moves"])
+    events = [m for _, m in read_log(r.log).json("/mission/event")]
+    backs = [e for e in events if e["kind"] == "back_off"]
+    assert len([e for e in backs if e["resume"] != "return_transit"]) == MAX_BACK_OFFS + 1
+    assert r.outcome == "aborted" and f"({MAX_BACK_OFFS} back-offs)" in r.reason
+    assert r.metrics["collisions"] == 0 and not r.invariant_violations
+    assert r.final_state == "aborted" and r.sim_time_s < 120
+
+
 def test_fast_battery_drain_returns_home_and_lands(tmp_path, quick_mission):
     # Seed 6 draws a drain factor high enough to reach the reserve during the mission.
     fault = build_fault("battery_drain", 6)
@@ -127,6 +142,7 @@ def test_fast_battery_drain_returns_home_and_lands(tmp_path, quick_mission):
     r, states, events = _fly(tmp_path, quick_mission, "battery_drain", seed=6)
     guard = [e for e in events if e["kind"] == "guard" and e["event"] == "battery_low"]
     assert guard and states[states.index("return_transit") - 1] != "handover_retreat" or r.success
+    assert r.success or "battery reached its reserve" in r.reason
     assert r.final_state in ("done", "aborted") and not r.invariant_violations
 
 
