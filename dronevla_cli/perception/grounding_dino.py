@@ -106,6 +106,21 @@ def decode(
     return out
 
 
+def tiny_config():
+    """A 1.4 M-parameter GroundingDinoConfig (2-stage Swin, 1-layer BERT) for random-weight tests and
+    benchmarks on machines without the released weights; the real model comes from `_load`."""
+    from transformers import BertConfig, GroundingDinoConfig, SwinConfig
+
+    swin = SwinConfig(image_size=224, patch_size=4, embed_dim=16, depths=[1, 1, 1, 1], num_heads=[1, 1, 1, 1],
+                      window_size=7, out_features=["stage2", "stage3", "stage4"])  # fmt: skip
+    bert = BertConfig(hidden_size=32, num_hidden_layers=1, num_attention_heads=2, intermediate_size=64)
+    return GroundingDinoConfig(
+        backbone_config=swin, text_config=bert, d_model=32, encoder_layers=1, decoder_layers=2,
+        encoder_ffn_dim=64, decoder_ffn_dim=64, encoder_attention_heads=2, decoder_attention_heads=2,
+        num_queries=30, encoder_n_points=2, decoder_n_points=2, max_text_len=32,
+    )  # fmt: skip
+
+
 def label_for(query: str, objects: tuple[ObjectInfo, ...]) -> str:
     """Our label for a detection of `query`: the one known object it names, else the query as a label."""
     named = [o for o in objects if query_matches(query, o)]

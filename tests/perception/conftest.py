@@ -20,41 +20,16 @@ def tiny_model(tmp_path_factory) -> Path:
     pytest.importorskip("transformers")
     from transformers import (
         AutoTokenizer,
-        BertConfig,
-        GroundingDinoConfig,
         GroundingDinoForObjectDetection,
         GroundingDinoImageProcessor,
         GroundingDinoProcessor,
-        SwinConfig,
     )
 
     torch = pytest.importorskip("torch")
     torch.manual_seed(0)
-    swin = SwinConfig(
-        image_size=224,
-        patch_size=4,
-        embed_dim=16,
-        depths=[1, 1, 1, 1],
-        num_heads=[1, 1, 1, 1],
-        window_size=7,
-        out_features=["stage2", "stage3", "stage4"],
-    )
-    bert = BertConfig(hidden_size=32, num_hidden_layers=1, num_attention_heads=2, intermediate_size=64)
-    cfg = GroundingDinoConfig(
-        backbone_config=swin,
-        text_config=bert,
-        d_model=32,
-        encoder_layers=1,
-        decoder_layers=2,
-        encoder_ffn_dim=64,
-        decoder_ffn_dim=64,
-        encoder_attention_heads=2,
-        decoder_attention_heads=2,
-        num_queries=30,
-        encoder_n_points=2,
-        decoder_n_points=2,
-        max_text_len=32,
-    )
+    from dronevla_cli.perception.grounding_dino import tiny_config
+
+    cfg = tiny_config()
     model = GroundingDinoForObjectDetection(cfg).eval()
     tokenizer = AutoTokenizer.from_pretrained(_vocab_dir())
     processor = GroundingDinoProcessor(
