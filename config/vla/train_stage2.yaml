@@ -1,7 +1,7 @@
 # TinyVLA training, second stage: two more epochs from the first stage's checkpoint, a fresh cosine
-# from a lower peak. The shipped checkpoint is stage 1 (train.yaml) then this stage:
+# from a lower peak; then config/vla/train_stage3.yaml (which lists the whole chain):
 # dronevla vla train --data data/grasp --out runs/stage1
-# dronevla vla train --data data/grasp --out runs/tinyvla --config config/vla/train_stage2.yaml
+# dronevla vla train --data data/grasp --out runs/stage2 --config config/vla/train_stage2.yaml
 seed: 0               # the same validation episodes as stage 1
 epochs: 2
 batch_size: 16

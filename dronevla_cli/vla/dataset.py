@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from dronevla_cli.vla.preprocess import to_model_image
-from dronevla_cli.vla.prompts import phrase, unique_descriptions
+from dronevla_cli.vla.prompts import named_object, phrase, unique_descriptions
 
 CODEBASE_VERSION = "v2.1"  # the LeRobot dataset layout followed
 FPS = 15  # the perception rate frames would arrive at
@@ -115,7 +115,7 @@ def _alongs(rng: np.random.Generator, n: int, lo: float = -0.06, hi: float = 0.3
 
 def _episode(scene: _Scene, rng: np.random.Generator, kind: str, descriptions: dict[str, list[str]],
              n_frames: int, band_m: float) -> tuple[str, str, list[dict]]:  # fmt: skip
-    """Render one approach; returns (target name, prompt, frames as dicts)."""
+    """Render one approach; returns (target name, named object, prompt, frames as dicts)."""
     sim = scene.sim
     target = scene.graspable[int(rng.integers(len(scene.graspable)))]
     p_obj = sim.object_position(target)
@@ -170,7 +170,7 @@ def _episode(scene: _Scene, rng: np.random.Generator, kind: str, descriptions: d
     finally:
         if moved is not None:
             sim.place_object(*moved)
-    return target, prompt, frames
+    return target, named, prompt, frames
 
 
 def generate(
@@ -199,7 +199,7 @@ def generate(
         try:
             for _ in range(min(spec.episodes_per_scene, spec.episodes - ep)):
                 kind = EPISODE_KINDS[int(rng.choice(len(EPISODE_KINDS), p=KIND_WEIGHTS))]
-                target, prompt, frames = _episode(
+                target, named, prompt, frames = _episode(
                     scene, rng, kind, descriptions, spec.frames_per_episode, spec.boundary_band_m
                 )
                 task_index = tasks.setdefault(prompt, len(tasks))
@@ -219,8 +219,8 @@ def generate(
                 pq.write_table(table, out / "data" / "chunk-000" / f"episode_{ep:06d}.parquet")
                 pos = sum(f["action"] for f in frames)
                 episodes.append({"episode_index": ep, "tasks": [prompt], "length": len(frames),
-                                 "kind": kind, "target": target, "scene_seed": scene_seed,
-                                 "close_frames": pos})  # fmt: skip
+                                 "kind": kind, "target": target, "named": named,
+                                 "scene_seed": scene_seed, "close_frames": pos})  # fmt: skip
                 total += len(frames)
                 positives += pos
                 kinds[kind] += 1
@@ -254,7 +254,7 @@ def generate(
         },
         "dronevla": {"seed": spec.seed, "frames_per_episode": spec.frames_per_episode,
                      "episodes_per_scene": spec.episodes_per_scene, "scene_seeds": seeds,
-                     "boundary_band_m": spec.boundary_band_m,
+                     "boundary_band_m": spec.boundary_band_m, "descriptions": descriptions,
                      "close_frames": positives, "episode_kinds": kinds,
                      "capture_zone": platform.gripper.capture_zone.model_dump(mode="json")},
     }  # fmt: skip
@@ -286,6 +286,9 @@ the operator's prompt and the gripper action the frame calls for. Made by
 - Hard negatives: `offset` (line passes just beside or above/below the target), `other` (the prompt
   names another object than the one in the gripper), `occluded` (another object stands in front of
   the target and the approach stops there).
+- Per episode (`meta/episodes.jsonl`): `kind`, `target` (the object approached), `named` (the object the
+  prompt names; it differs from `target` only in `other` episodes); the world's descriptions of each
+  object are in `meta/info.json`.
 - Images: `{IMAGE_KEY}`, 224 x 224 RGB PNG bytes: the 320 x 240 camera, centre square crop, area resize,
   exactly what TinyVLA sees in flight (`dronevla_cli.vla.preprocess.to_model_image`).
 
@@ -300,7 +303,9 @@ t = pq.read_table("data/chunk-000/episode_000000.parquet")
 
 
 def load(path: Path) -> dict:
-    """Read a dataset folder: images (N, 224, 224, 3) uint8, labels (N,), prompts (N,), episode index (N,)."""
+    """Read a dataset folder: images (N, 224, 224, 3) uint8, labels (N,), prompts (N,), episode index (N,),
+    the named object's capture-zone margin (N,), and per frame the episode's kind, the object approached
+    (`target`) and the object the prompt names (`named`; None where the card lists no descriptions)."""
     import pyarrow.parquet as pq
 
     path = Path(path)
@@ -319,7 +324,9 @@ def load(path: Path) -> dict:
     if len(files) != info["total_episodes"]:
         raise DatasetError(f"{path}: {len(files)} episode files, info.json says {info['total_episodes']}")
     images = np.empty((info["total_frames"], 224, 224, 3), dtype=np.uint8)
-    labels, prompts, ep_index, along = [], [], [], []
+    labels, prompts, ep_index, along, margin = [], [], [], [], []
+    by_index = {e["episode_index"]: e for e in episodes}
+    descriptions = info.get("dronevla", {}).get("descriptions")
     k = 0
     for f in files:
         t = pq.read_table(f).to_pydict()
@@ -330,8 +337,15 @@ def load(path: Path) -> dict:
         prompts += [tasks[i] for i in t["task_index"]]
         ep_index += t["episode_index"]
         along += t["truth.along_m"]
+        margin += t["truth.zone_margin_m"]
     if k != info["total_frames"]:
         raise DatasetError(f"{path}: {k} frames, info.json says {info['total_frames']}")
+    eps = [by_index.get(int(i), {}) for i in ep_index]
+    named = [e.get("named") or (named_object(pr, descriptions) if descriptions else None)
+             for e, pr in zip(eps, prompts, strict=True)]  # fmt: skip
     return {"images": images, "labels": np.asarray(labels, dtype=np.int64), "prompts": prompts,
             "episode_index": np.asarray(ep_index, dtype=np.int64), "along_m": np.asarray(along),
+            "margin_m": np.asarray(margin, dtype=np.float32),
+            "kind": [e.get("kind") for e in eps], "target": [e.get("target") for e in eps], "named": named,
+            "objects": sorted(descriptions) if descriptions else None,
             "episodes": episodes, "info": info}  # fmt: skip

@@ -40,6 +40,17 @@ def unique_descriptions(objects: Sequence[ObjectSpec]) -> dict[str, list[str]]:
     return {o.name: [d for d in candidate_descriptions(o) if owners[d] == {o.name}] for o in objects}
 
 
+def named_object(prompt: str, descriptions: dict[str, list[str]]) -> str | None:
+    """The object whose description `prompt` contains as whole words (the longest match), or None."""
+    words = f" {' '.join(prompt.lower().split())} "
+    best, best_len = None, 0
+    for name, descs in descriptions.items():
+        for d in descs:
+            if f" {d} " in words and len(d) > best_len:
+                best, best_len = name, len(d)
+    return best
+
+
 def phrase(rng: np.random.Generator, description: str) -> str:
     """`description` in one of the prompt templates."""
     return TEMPLATES[int(rng.integers(len(TEMPLATES)))].format(q=description)

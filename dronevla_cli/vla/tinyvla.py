@@ -113,9 +113,13 @@ class ActionHead(nn.Module):
             nn.Linear(3 * cfg.text_dim, cfg.head_hidden), nn.GELU(), nn.Linear(cfg.head_hidden, len(ACTIONS))
         )
 
-    def forward(self, v: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
+    def fuse(self, v: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
+        """The fused latent (N, 3 * text_dim) the MLP reads."""
         v = self.proj(v)
-        return self.mlp(torch.cat([v, t, v * t], dim=-1))
+        return torch.cat([v, t, v * t], dim=-1)
+
+    def forward(self, v: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
+        return self.mlp(self.fuse(v, t))
 
 
 class TinyVLA(nn.Module):
@@ -131,6 +135,10 @@ class TinyVLA(nn.Module):
 
     def forward(self, images: torch.Tensor, ids: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         return self.head(self.vision(images), self.text(ids, mask))
+
+    def fused(self, images: torch.Tensor, ids: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        """The fused latent before the MLP (training reads it for its auxiliary target)."""
+        return self.head.fuse(self.vision(images), self.text(ids, mask))
 
     def param_counts(self) -> dict[str, int]:
         """Parameters of each part and in total."""

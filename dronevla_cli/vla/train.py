@@ -3,8 +3,13 @@
     dronevla vla train --data data/grasp --out runs/tinyvla [--config config/vla/train.yaml]
 
 AdamW with linear warm-up and cosine decay, cross-entropy over {Open, Close}, a validation split by
-episode, every seed fixed. Writes `last.safetensors` every epoch, `best.safetensors` on the best
-validation accuracy, and `tinyvla.safetensors` (fp16, the shippable form) of the best at the end.
+episode, every seed fixed. `aux_margin_weight` and `aux_identity_weight` add the losses of linear
+probes on the latents (`probes.py`: the capture-zone margin and which object is named and which is
+approached, from the sim's ground truth); they train the encoders far faster than the label alone
+and never ship. `precision: bf16` runs forward and backward under CPU
+autocast (about 1.4x faster on CPUs with AMX / AVX-512 BF16); weights and optimiser stay float32.
+Writes `last.safetensors` every epoch, `best.safetensors` on the best validation accuracy, and
+`tinyvla.safetensors` (fp16, the shippable form) of the best at the end.
 """
 
 from __future__ import annotations
@@ -13,6 +18,7 @@ import math
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
@@ -39,6 +45,10 @@ class TrainConfig(BaseModel):
     max_steps: int | None = Field(None, gt=0)  # stop early (tests, quick checks)
     log_every: int = Field(50, gt=0)  # a log line every this many steps (progress where no bar shows)
     init: str | None = None  # start from this checkpoint's weights (a second stage); `model` must match it
+    precision: Literal["fp32", "bf16"] = "fp32"  # bf16: CPU autocast for forward and backward
+    aux_margin_weight: float = Field(0.0, ge=0)  # weight of the margin-regression probes (0: off)
+    aux_identity_weight: float = Field(0.0, ge=0)  # weight of the object-identity probes (0: off)
+    aux_margin_clip_m: tuple[float, float] = (-0.06, 0.04)  # margins are clipped to this range first
     model: dict = {}
 
 
@@ -48,7 +58,8 @@ def load_train_config(path: Path | None) -> TrainConfig:
 
 def batches(images: np.ndarray, ids: np.ndarray, mask: np.ndarray, labels: np.ndarray, idx: np.ndarray,
             batch_size: int):  # fmt: skip
-    """Torch batches (images in [0, 1] NCHW, ids, mask, labels) over `idx`, prompts cut to the longest."""
+    """Torch batches (images in [0, 1] NCHW, ids, mask, labels, frame indices) over `idx`, prompts cut to
+    the longest."""
     import torch
 
     for i in range(0, len(idx), batch_size):
@@ -56,7 +67,7 @@ def batches(images: np.ndarray, ids: np.ndarray, mask: np.ndarray, labels: np.nd
         n_tok = int(mask[j].sum(1).max())
         x = torch.from_numpy(images[j]).permute(0, 3, 1, 2).float().div_(255.0)
         yield (x, torch.from_numpy(ids[j, :n_tok]), torch.from_numpy(mask[j, :n_tok]),
-               torch.from_numpy(labels[j]))  # fmt: skip
+               torch.from_numpy(labels[j]), j)  # fmt: skip
 
 
 def predict_proba(model, images: np.ndarray, prompts: list[str], batch_size: int = 64) -> np.ndarray:
@@ -68,21 +79,36 @@ def predict_proba(model, images: np.ndarray, prompts: list[str], batch_size: int
     ids, mask = ByteTokenizer(model.cfg.max_prompt_tokens).encode(prompts)
     out = []
     with torch.inference_mode():
-        for x, i, m, _ in batches(images, ids, mask, np.zeros(len(images), dtype=np.int64),
-                                  np.arange(len(images)), batch_size):  # fmt: skip
+        for x, i, m, _, _ in batches(images, ids, mask, np.zeros(len(images), dtype=np.int64),
+                                     np.arange(len(images)), batch_size):  # fmt: skip
             out.append(torch.softmax(model(x, i, m), dim=-1)[:, 1].numpy())
     return np.concatenate(out) if out else np.zeros(0)
 
 
-def calibrate_threshold(p_close: np.ndarray, labels: np.ndarray) -> tuple[float, float]:
+NEAR_OUTSIDE_M = 0.02  # validation frames with the target outside the zone by less than this ...
+MAX_NEAR_FALSE_CLOSE = 0.01  # ... may be closed on at most this often at the calibrated threshold
+
+
+def calibrate_threshold(p_close: np.ndarray, labels: np.ndarray,
+                        margin_m: np.ndarray | None = None) -> tuple[float, float]:  # fmt: skip
     """(threshold on P(close), accuracy there) with the best accuracy on validation frames.
 
-    Ties go to the highest threshold: of equally accurate rules, the one that closes least readily.
+    With `margin_m`, only thresholds that close on at most MAX_NEAR_FALSE_CLOSE of the frames whose
+    target is just outside the zone (by less than NEAR_OUTSIDE_M) are candidates: in flight the
+    object slides in across that edge, and a Close a few millimetres early is the error that
+    matters, while a Close a frame late costs nothing. Ties go to the highest threshold: of equally
+    accurate rules, the one that closes least readily.
     """
     y = labels == 1
-    candidates = np.unique(np.concatenate([[0.5], np.clip(p_close, 0.02, 0.98)]))
+    candidates = np.unique(np.concatenate([[0.5], np.clip(p_close, 0.02, 0.999)]))
     acc = np.array([np.mean((p_close >= t) == y) for t in candidates])
-    best = np.flatnonzero(acc == acc.max())[-1]
+    score = acc
+    if margin_m is not None:
+        near = (margin_m < 0) & (margin_m >= -NEAR_OUTSIDE_M)
+        if near.any():
+            early = np.array([np.mean(p_close[near] >= t) for t in candidates])
+            score = np.where(early <= MAX_NEAR_FALSE_CLOSE, acc, -1.0)  # the highest, if none qualifies
+    best = np.flatnonzero(score == score.max())[-1]
     return float(candidates[best]), float(acc[best])
 
 
@@ -92,8 +118,9 @@ def finish(model, record: dict, data: dict, val_idx: np.ndarray, out: Path) -> d
 
     if len(val_idx):
         p = predict_proba(model, data["images"][val_idx], [data["prompts"][k] for k in val_idx])
+        margin = data["margin_m"][val_idx] if "margin_m" in data else None
         record["threshold"], record["val_accuracy_at_threshold"] = calibrate_threshold(
-            p, data["labels"][val_idx]
+            p, data["labels"][val_idx], margin
         )
     shipped = {k: v for k, v in record.items() if k != "losses"}
     save_checkpoint(model, Path(out) / "tinyvla.safetensors", shipped, fp16=True)
@@ -140,7 +167,16 @@ def train(data: dict, cfg: TrainConfig, out: Path, on_step: Callable[[int, int, 
         if cfg.max_steps is None
         else min(cfg.max_steps, steps_per_epoch * cfg.epochs)
     )
-    opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    probes = None
+    if cfg.aux_margin_weight > 0 or cfg.aux_identity_weight > 0:
+        from dronevla_cli.vla.probes import TrainingProbes
+
+        if "margin_m" not in data:
+            raise ValueError("the auxiliary probes need the dataset's truth.zone_margin_m column")
+        probes = TrainingProbes(data, model_cfg, cfg.aux_margin_weight, cfg.aux_identity_weight,
+                                cfg.aux_margin_clip_m)  # fmt: skip
+    params = list(model.parameters()) + (list(probes.parameters()) if probes is not None else [])
+    opt = torch.optim.AdamW(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
     warm = max(1, int(cfg.warmup_frac * total))
     sched = torch.optim.lr_scheduler.LambdaLR(
         opt, lambda s: min(1.0, (s + 1) / warm) * 0.5 * (1 + math.cos(math.pi * min(1.0, s / total)))
@@ -148,19 +184,27 @@ def train(data: dict, cfg: TrainConfig, out: Path, on_step: Callable[[int, int, 
     record = {"dataset": data.get("path"), "dataset_seed": data["info"]["dronevla"]["seed"],
               "scene_seeds": data["info"]["dronevla"]["scene_seeds"], "train_frames": len(train_idx),
               "val_frames": len(val_idx), "config": cfg.model_dump(), "epochs": []}  # fmt: skip
-    best, step, losses = -1.0, 0, []
+    best, step, losses, aux_losses = -1.0, 0, [], []
     out = Path(out)
     for epoch in range(cfg.epochs):
         model.train()
         order = rng.permutation(train_idx)
-        for x, i, m, y in batches(data["images"], ids, mask, data["labels"], order, cfg.batch_size):
-            loss = F.cross_entropy(model(x, i, m), y)
+        for x, i, m, y, j in batches(data["images"], ids, mask, data["labels"], order, cfg.batch_size):
+            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.precision == "bf16"):
+                v, t = model.vision(x), model.text(i, m)
+                z = model.head.fuse(v, t)
+                ce = F.cross_entropy(model.head.mlp(z).float(), y)
+                loss = ce
+                if probes is not None:
+                    aux, parts = probes(v, t, z, j)
+                    loss = ce + aux
+                    aux_losses.append(parts)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
             sched.step()
             step += 1
-            losses.append(loss.item())
+            losses.append(ce.item())  # the classifier's loss alone: comparable with or without the probe
             if on_step:
                 on_step(step, total, losses[-1])
             if step % cfg.log_every == 0:
@@ -178,6 +222,10 @@ def train(data: dict, cfg: TrainConfig, out: Path, on_step: Callable[[int, int, 
         ep_loss = float(np.mean(losses[-steps_per_epoch:]))
         record["epochs"].append({"epoch": epoch + 1, "train_loss": ep_loss, "val_accuracy": val_acc,
                                  "elapsed_s": round(time.perf_counter() - t0, 1)})  # fmt: skip
+        if aux_losses:
+            recent = aux_losses[-steps_per_epoch:]
+            for k in dict.fromkeys(k for parts in recent for k in parts):
+                record["epochs"][-1][f"aux_{k}_loss"] = float(np.mean([p[k] for p in recent if k in p]))
         log(
             f"epoch {epoch + 1}/{cfg.epochs}: train loss {ep_loss:.4f}, "
             f"val accuracy {'-' if val_acc is None else f'{val_acc:.4f}'}, {time.perf_counter() - t0:.0f} s"

@@ -40,3 +40,42 @@ def test_a_short_training_run_lowers_the_loss(tiny_dataset, tmp_path):
     losses = record["epochs"]
     assert losses[-1]["train_loss"] < 0.7 * losses[0]["train_loss"]
     assert (tmp_path / "tinyvla.safetensors").stat().st_size < (tmp_path / "last.safetensors").stat().st_size
+
+
+def test_the_training_probes_learn_under_bf16_and_never_ship(tiny_dataset, tmp_path):
+    from safetensors import safe_open
+
+    data = load(tiny_dataset)
+    data["path"] = str(tiny_dataset)
+    assert data["margin_m"].shape == data["labels"].shape
+    # Which object each prompt names, and which the approach is to, come with the frames.
+    assert all(n in data["objects"] for n in data["named"]) and set(data["target"]) <= set(data["objects"])
+    small = {"patch_size": 32, "vision_dim": 64, "vision_heads": 2, "vision_layers": 1, "text_dim": 64,
+             "text_heads": 2, "text_layers": 1, "head_hidden": 64}  # fmt: skip
+    cfg = TrainConfig(epochs=8, batch_size=32, lr=2e-3, warmup_frac=0.0, val_fraction=0.0, threads=1,
+                      precision="bf16", aux_margin_weight=1.0, aux_identity_weight=1.0, model=small)  # fmt: skip
+    record = train(data, cfg, tmp_path, log=lambda s: None)
+    first, last = record["epochs"][0], record["epochs"][-1]
+    for probe in ("fused_margin", "vision_margin", "text_identity", "vision_identity"):
+        assert last[f"aux_{probe}_loss"] < 0.7 * first[f"aux_{probe}_loss"], probe
+    assert record["epochs"][-1]["train_loss"] < 0.7 * record["epochs"][0]["train_loss"]
+    with safe_open(str(tmp_path / "tinyvla.safetensors"), framework="pt") as f:
+        keys = list(f.keys())
+    assert keys and not any("identity" in k or "margin" in k for k in keys)  # probes are for training only
+
+
+def test_the_threshold_avoids_closing_just_outside_the_zone():
+    from dronevla_cli.vla.train import calibrate_threshold
+
+    # Open frames just outside the zone score 0.6-0.7, as a model whose edge sits a little early does.
+    p = np.array([0.05, 0.1, 0.6, 0.65, 0.7, 0.8, 0.9, 0.95, 0.97])
+    y = np.array([0, 0, 0, 0, 0, 1, 1, 1, 1])
+    margin = np.array([-0.3, -0.1, -0.01, -0.005, -0.002, 0.015, 0.02, 0.03, 0.03])
+    t_acc, acc = calibrate_threshold(p, y)
+    t_safe, acc_safe = calibrate_threshold(p, y, margin)
+    assert 0.7 < t_acc <= 0.8 and acc == 1.0  # accuracy alone: between the classes
+    assert t_safe > 0.7 and acc_safe == 1.0  # no near-outside frame is closed on
+    p_overlap = p.copy()
+    p_overlap[4] = 0.92  # one near-outside frame scores above some true Close frames
+    t, a = calibrate_threshold(p_overlap, y, margin)
+    assert t > 0.92 and a < 1.0  # it gives up recall rather than close early
