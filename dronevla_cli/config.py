@@ -150,6 +150,7 @@ class GraspPolicyConfig(Strict):
     # vla: close at P(close) >= threshold; default: the checkpoint's, calibrated on its validation split
     threshold: Annotated[float, Field(gt=0, lt=1)] | None = None
     veto: bool = True  # vla: the geometric policy may veto a Close it finds impossible
+    confirm_frames: Annotated[int, Field(ge=1)] = 2  # vla: Close only after this many Close frames in a row
 
 
 class PerceptionConfig(Strict):

@@ -30,7 +30,11 @@ def build_grasp_policy(cfg: GraspPolicyConfig, gripper: GripperConfig, T_body_ca
     if cfg.type == "geometric":
         policy = GeometricGraspPolicy(gripper, T_body_cam)
     else:
-        policy = _tinyvla(cfg.checkpoint, cfg.runtime, cfg.threshold)
+        from dronevla_cli.vla.policy import ConfirmedGraspPolicy
+
+        # The model is shared (cached); the count of Close frames in a row is this mission's own.
+        model = _tinyvla(cfg.checkpoint, cfg.runtime, cfg.threshold)
+        policy = ConfirmedGraspPolicy(model, cfg.confirm_frames)
         if cfg.veto:
             from dronevla_cli.vla.policy import CheckedGraspPolicy
 

@@ -55,24 +55,33 @@ class TinyVLAGraspPolicy:
             else:
                 with tempfile.TemporaryDirectory() as tmp:
                     self._onnx = OnnxTinyVLA(export_onnx(self.model, Path(tmp) / "m.onnx"), threads=threads)
-        self._prompt_cache: tuple[str, np.ndarray, np.ndarray] | None = None
+        # The prompt of a grasp does not change between frames: its tokens, and (torch) its text
+        # latent, are computed once, so each frame costs only the vision encoder and the head.
+        self._prompt_cache: tuple[str, np.ndarray, np.ndarray, object] | None = None
+
+    def _prompt(self, prompt: str) -> tuple[np.ndarray, np.ndarray, object]:
+        import torch
+
+        if self._prompt_cache is None or self._prompt_cache[0] != prompt:
+            ids, mask = self.tokenizer.encode([prompt])
+            latent = None
+            if self._onnx is None:
+                with torch.inference_mode():
+                    latent = self.model.text(torch.from_numpy(ids), torch.from_numpy(mask))
+            self._prompt_cache = (prompt, ids, mask, latent)
+        return self._prompt_cache[1:]
 
     def p_close(self, image: np.ndarray, prompt: str) -> float:
         """P(Close) for one 224 x 224 RGB uint8 image (after `to_model_image`) and a prompt."""
         import torch
 
-        if self._prompt_cache is None or self._prompt_cache[0] != prompt:
-            ids, mask = self.tokenizer.encode([prompt])
-            self._prompt_cache = (prompt, ids, mask)
-        _, ids, mask = self._prompt_cache
+        ids, mask, text_latent = self._prompt(prompt)
         x = np.ascontiguousarray(image.transpose(2, 0, 1)[None], dtype=np.float32) / 255.0
         if self._onnx is not None:
             logits = self._onnx(x, ids, mask)[0]
         else:
             with torch.inference_mode():
-                logits = self.model(torch.from_numpy(x), torch.from_numpy(ids), torch.from_numpy(mask))[
-                    0
-                ].numpy()
+                logits = self.model.head(self.model.vision(torch.from_numpy(x)), text_latent)[0].numpy()
         e = np.exp(logits - logits.max())
         return float(e[1] / e.sum())
 
@@ -82,6 +91,37 @@ class TinyVLAGraspPolicy:
         close = p >= self.threshold
         return GraspAction(GripperCommand.CLOSE if close else GripperCommand.OPEN, p if close else 1.0 - p,
                            f"TinyVLA P(close) {p:.3f}", details={"vla_p_close": round(p, 4)})  # fmt: skip
+
+
+class ConfirmedGraspPolicy:
+    """A Close that stands only once the inner policy has said Close on `frames` frames in a row.
+
+    One frame's Close is the model's single opinion; on an approach the object changes little
+    between frames, so a Close repeated on consecutive frames (at 15 Hz, 2 frames are 0.07 s apart)
+    filters isolated false alarms at almost no cost in time. Frames further apart than `max_gap_s`
+    (a retry after a back-off), or a new prompt, start the count again. State is per instance: the
+    factory makes one per mission around the shared, cached model.
+    """
+
+    def __init__(self, policy, frames: int = 2, max_gap_s: float = 0.5):
+        if frames < 1:
+            raise ValueError("frames must be at least 1")
+        self.policy = policy
+        self.frames = int(frames)
+        self.max_gap_s = float(max_gap_s)
+        self._run = 0
+        self._last: tuple[float, str] | None = None  # (frame time, prompt) of the previous call
+
+    def act(self, frame: Frame, prompt: str, detection: Detection | None = None) -> GraspAction:
+        a = self.policy.act(frame, prompt, detection=detection)
+        fresh = self._last is None or self._last[1] != prompt or frame.t - self._last[0] > self.max_gap_s
+        self._last = (frame.t, prompt)
+        self._run = (1 if fresh else self._run + 1) if a.command == GripperCommand.CLOSE else 0
+        details = {**a.details, "close_run": self._run}
+        if a.command == GripperCommand.CLOSE and self._run < self.frames:
+            reason = f"{a.reason}; Close {self._run} of {self.frames} frames"
+            return GraspAction(GripperCommand.OPEN, 0.5, reason, details=details)
+        return GraspAction(a.command, a.confidence, a.reason, details=details)
 
 
 class CheckedGraspPolicy:

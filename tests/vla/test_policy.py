@@ -129,3 +129,33 @@ def test_async_worker_never_blocks_the_caller_and_stops_on_time(approach_scene, 
         assert a.command == shipped_policy.act(frame, "red cup").command
     finally:
         assert real.close(timeout_s=2.0)
+
+
+class _Scripted:
+    """A grasp policy that answers from a script, one command per call."""
+
+    def __init__(self, commands):
+        self.commands = list(commands)
+
+    def act(self, frame, prompt, detection=None):
+        from dronevla_cli.types import GraspAction
+
+        return GraspAction(self.commands.pop(0), 0.9, "scripted")
+
+
+def test_a_close_stands_only_after_consecutive_close_frames(approach_scene):
+    from dataclasses import replace
+
+    from dronevla_cli.vla.policy import ConfirmedGraspPolicy
+
+    frame, _ = approach_scene.frame_at("red_cup", 0.0)
+    at = [replace(frame, t=t) for t in (0.0, 0.067, 0.133, 0.2, 0.267, 2.0, 2.067)]
+    c, o = GripperCommand.CLOSE, GripperCommand.OPEN
+    confirmed = ConfirmedGraspPolicy(_Scripted([c, o, c, c, c, c, c]), frames=2)
+    got = [confirmed.act(f, "red cup").command for f in at]
+    # A lone Close is held back; the second in a row stands; a gap (a retry) starts the count again.
+    assert got == [o, o, o, c, c, o, c]
+    fresh = ConfirmedGraspPolicy(_Scripted([c, c]), frames=2)
+    assert [fresh.act(at[0], "red cup").command, fresh.act(at[1], "the banana").command] == [o, o]
+    with pytest.raises(ValueError):
+        ConfirmedGraspPolicy(_Scripted([]), frames=0)
