@@ -2,8 +2,10 @@
 
     dronevla vla bench [--json]         # or: python benchmarks/bench_vla.py
 
-Batch-1 latency p50 / p99 (the grasp phase asks one frame at a time, at 15-20 Hz), throughput at
-batch 1, 8 and 32 (re-running a log, evaluating a dataset), and the parameter counts of each part.
+Batch-1 latency p50 / p99 (the grasp phase asks one frame at a time, at 15-20 Hz) of the whole
+model, and of one grasp frame as the policy runs it in torch (the prompt's text latent computed once
+per grasp, so a frame costs the vision encoder and the head), throughput at batch 1, 8 and 32
+(re-running a log, evaluating a dataset), and the parameter counts of each part.
 """
 
 from __future__ import annotations
@@ -85,6 +87,16 @@ def run_bench(model, iters: int = 200, threads: int = 2, batches: tuple[int, ...
             n = iters if b == 1 else max(5, iters // (4 * b))
             t_torch, t_onnx = _time(run_torch, n), _time(run_onnx, n)
             if b == 1:
+                with torch.inference_mode():
+                    text_latent = model.text(ti, tm)
+
+                def run_frame(tx=tx, text_latent=text_latent):
+                    with torch.inference_mode():
+                        model.head(model.vision(tx), text_latent)
+
+                t_frame = _time(run_frame, n)
+                report.update(torch_frame_p50_ms=float(np.percentile(t_frame, 50)),
+                              torch_frame_p99_ms=float(np.percentile(t_frame, 99)))  # fmt: skip
                 report.update(torch_p50_ms=float(np.percentile(t_torch, 50)),
                               torch_p99_ms=float(np.percentile(t_torch, 99)),
                               onnx_p50_ms=float(np.percentile(t_onnx, 50)),

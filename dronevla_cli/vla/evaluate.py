@@ -2,8 +2,9 @@
 
     dronevla vla eval --data data/grasp-heldout [--checkpoint runs/tinyvla/best.safetensors] [--json]
 
-Reports accuracy, precision and recall of Close, the confusion matrix, accuracy per episode kind,
-and whether any scene seed of the data was also in the checkpoint's training data.
+Reports accuracy, precision and recall of Close, the confusion matrix, accuracy per episode kind and
+by how far the named object is from the capture zone's edge (where the errors are), and whether any
+scene seed of the data was also in the checkpoint's training data.
 """
 
 from __future__ import annotations
@@ -11,6 +12,18 @@ from __future__ import annotations
 import time
 
 import numpy as np
+
+# Bands of the named object's capture-zone margin (m; < 0 outside) that the report breaks accuracy into.
+MARGIN_BANDS = ((-np.inf, -0.05), (-0.05, -0.02), (-0.02, 0.0), (0.0, 0.02), (0.02, np.inf))
+
+
+def _band_name(lo: float, hi: float) -> str:
+    """E.g. "outside by 2-5 cm", "inside by >= 2 cm" (of the capture zone)."""
+    where = "inside" if lo >= 0 else "outside"
+    a, b = sorted((abs(lo) * 100, abs(hi) * 100))
+    if b == np.inf:
+        return f"{where} by >= {a:.0f} cm"
+    return f"{where} by {a:.0f}-{b:.0f} cm"
 
 
 def evaluate(model, meta: dict, data: dict, threshold: float | None = None) -> dict:
@@ -34,6 +47,13 @@ def evaluate(model, meta: dict, data: dict, threshold: float | None = None) -> d
     for k in dict.fromkeys(kinds.tolist()):
         sel = kinds == k
         per_kind[k] = {"frames": int(sel.sum()), "accuracy": float(np.mean(pred[sel] == y[sel]))}
+    by_margin = {}
+    if "margin_m" in data:
+        for lo, hi in MARGIN_BANDS:
+            sel = (data["margin_m"] >= lo) & (data["margin_m"] < hi)
+            if sel.any():
+                by_margin[_band_name(lo, hi)] = {"frames": int(sel.sum()),
+                                                 "accuracy": float(np.mean(pred[sel] == y[sel]))}  # fmt: skip
     train_seeds = set(meta.get("train", {}).get("scene_seeds", []))
     data_seeds = set(data["info"]["dronevla"]["scene_seeds"])
     n = len(y)
@@ -44,7 +64,7 @@ def evaluate(model, meta: dict, data: dict, threshold: float | None = None) -> d
         "recall_close": tp / (tp + fn) if tp + fn else None,
         "frames": n, "episodes": len(data["episodes"]), "close_frames": int(y.sum()),
         "confusion": {"true_close": {"close": tp, "open": fn}, "true_open": {"close": fp, "open": tn}},
-        "per_kind": per_kind, "threshold": threshold, "accuracy_at_0_5": at_half,
+        "per_kind": per_kind, "by_margin": by_margin, "threshold": threshold, "accuracy_at_0_5": at_half,
         "scene_seeds_shared_with_training": len(train_seeds & data_seeds) if train_seeds else None,
         "boundary_band_m": data["info"]["dronevla"].get("boundary_band_m"),
         "wall_s": round(time.perf_counter() - t0, 1),

@@ -20,6 +20,8 @@ def print_eval(console: Console, r: dict) -> None:
     t.add_row("recall of Close", pct(r["recall_close"]))
     for kind, v in r["per_kind"].items():
         t.add_row(f"accuracy, {kind} episodes ({v['frames']} frames)", pct(v["accuracy"]))
+    for band, v in r.get("by_margin", {}).items():
+        t.add_row(f"accuracy, target {band} of the zone ({v['frames']} frames)", pct(v["accuracy"]))
     shared = r["scene_seeds_shared_with_training"]
     t.add_row("scenes shared with training", "unknown" if shared is None else str(shared))
     console.print(t)
@@ -39,6 +41,9 @@ def print_bench(console: Console, r: dict) -> None:
         t.add_column(col, justify="right" if col != "runtime" else "left")
     t.add_row("torch", f"{r['torch_p50_ms']:.2f}", f"{r['torch_p99_ms']:.2f}")
     t.add_row("onnxruntime", f"{r['onnx_p50_ms']:.2f}", f"{r['onnx_p99_ms']:.2f}")
+    if "torch_frame_p50_ms" in r:
+        t.add_row("torch, one grasp frame (prompt latent cached, as in flight)",
+                  f"{r['torch_frame_p50_ms']:.2f}", f"{r['torch_frame_p99_ms']:.2f}")  # fmt: skip
     t.add_row("goal (CPU p50) / paper (GPU)", f"{r['goal_cpu_p50_ms']:.0f} / {r['paper_gpu_ms']:.0f}", "")
     console.print(t)
     console.print(f"onnxruntime vs torch, p50: {r['onnx_vs_torch_p50']:.2f}x faster")

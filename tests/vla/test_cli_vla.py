@@ -22,6 +22,9 @@ def test_eval_json_reports_the_required_keys(tiny_dataset):
     c = out["confusion"]
     assert sum(c["true_close"].values()) + sum(c["true_open"].values()) == 64
     assert out["scene_seeds_shared_with_training"] == 0
+    # Every frame falls in exactly one band of distance from the zone's edge.
+    assert sum(v["frames"] for v in out["by_margin"].values()) == 64
+    assert all(0.0 <= v["accuracy"] <= 1.0 for v in out["by_margin"].values())
 
 
 def test_bench_json_has_latencies_device_and_params(shipped_onnx):
@@ -34,6 +37,7 @@ def test_bench_json_has_latencies_device_and_params(shipped_onnx):
         assert out[key]
     assert set(out["params"]) == {"vision", "text", "head", "total"}
     assert out["torch_p50_ms"] <= out["torch_p99_ms"]
+    assert 0 < out["torch_frame_p50_ms"] <= out["torch_frame_p99_ms"]
 
 
 def test_bad_input_is_one_message_and_exit_2(tmp_path):
