@@ -252,7 +252,9 @@ def replay(
     model: Annotated[
         str | None, typer.Option(help="Grounding DINO weights for --reprocess (folder or hub id).")
     ] = None,
-    policy: Annotated[str, typer.Option(help="Grasp policy for --reprocess: geometric or vla.")] = "geometric",
+    policy: Annotated[
+        str | None, typer.Option(help="Grasp policy for --reprocess: vla or geometric; default: the log's.")
+    ] = None,
 ) -> None:
     """Explain a recorded mission from its log alone: timeline, faults and recoveries, metrics, figures.
 
@@ -282,15 +284,21 @@ def replay(
         out["video"] = str(path)
         err.print(f"wrote {path} ({n} camera frames)", highlight=False)
     if reprocess:
-        from dronevla_cli.record.reprocess import ReprocessError, reprocess_detector, reprocess_policy
+        from dronevla_cli.record.reprocess import (
+            ReprocessError,
+            logged_policy,
+            reprocess_detector,
+            reprocess_policy,
+        )
 
         try:
             with _Progress(f"detector {detector}") as bar:
                 det_report = reprocess_detector(mission_log, detector, progress=bar, model=model)
             pol_report = None
             if mission_log.messages.get("/grasp/decision"):
-                with _Progress(f"grasp policy {policy}") as bar:
-                    pol_report = reprocess_policy(mission_log, policy, progress=bar)
+                name = policy or logged_policy(mission_log)
+                with _Progress(f"grasp policy {name}") as bar:
+                    pol_report = reprocess_policy(mission_log, name, progress=bar)
         except ReprocessError as exc:
             _fail_usage(str(exc))
             return

@@ -181,6 +181,13 @@ def reprocess_detector(
     return report
 
 
+def logged_policy(log: MissionLog) -> str:
+    """The grasp policy the mission in `log` flew with (its platform config's)."""
+    from dronevla_cli.config import PlatformConfig
+
+    return PlatformConfig.model_validate(log.metadata.get("platform", {})).perception.grasp_policy.type
+
+
 def reprocess_policy(log: MissionLog, name: str = "geometric", progress=None) -> ReprocessReport:
     """Run grasp policy `name` on every frame where the mission's policy decided, with the same target box."""
     if name in UNAVAILABLE:

@@ -15,7 +15,7 @@ from dronevla_cli.record import recorder as recorder_module
 from dronevla_cli.record.catalog import list_logs
 from dronevla_cli.record.recorder import McapRecorder
 from dronevla_cli.record.replay import ReplayError, analyse, metrics_from_log, open_log
-from dronevla_cli.record.reprocess import ReprocessError, reprocess_detector, reprocess_policy
+from dronevla_cli.record.reprocess import ReprocessError, logged_policy, reprocess_detector, reprocess_policy
 
 runner = CliRunner()
 MISSION_META = {"handover": {"distance_m": 0.7, "chest_height_m": 1.15}}
@@ -104,7 +104,7 @@ def test_reprocess_with_the_recording_detector_agrees_on_every_frame(mission_run
     log = open_log(mission_run["log"])
     det = reprocess_detector(log, "oracle")
     assert det.compared > 50 and det.agreed == det.compared and not det.differences
-    pol = reprocess_policy(log, "geometric")
+    pol = reprocess_policy(log, logged_policy(log))
     assert pol.compared > 5 and pol.agreed == pol.compared
     with pytest.raises(ReprocessError, match="Grounding DINO"):
         reprocess_detector(log, "grounding-dino")
