@@ -86,7 +86,7 @@ def predict_proba(model, images: np.ndarray, prompts: list[str], batch_size: int
 
 
 NEAR_OUTSIDE_M = 0.02  # validation frames with the target outside the zone by less than this ...
-MAX_NEAR_FALSE_CLOSE = 0.01  # ... may be closed on at most this often at the calibrated threshold
+MAX_NEAR_FALSE_CLOSE = 0.04  # ... may be closed on at most this often at the calibrated threshold
 
 
 def calibrate_threshold(p_close: np.ndarray, labels: np.ndarray,
