@@ -141,8 +141,8 @@ class PoseEstimatorConfig(Strict):
 class GraspPolicyConfig(Strict):
     """vla: the shipped TinyVLA (or `checkpoint`), cross-checked by geometry; geometric: depth alone.
 
-    The default stays geometric until a TinyVLA checkpoint meets issue 5's bar (>= 99% held-out frame
-    accuracy); the shipped one does not yet (see README)."""
+    The default stays geometric until a TinyVLA checkpoint meets issue 5's bars in flight (its first
+    Close inside the capture zone in >= 98 of 100 missions); the shipped one does not yet (README)."""
 
     type: Literal["vla", "geometric"] = "geometric"
     runtime: Literal["torch", "onnx"] = "torch"  # vla only
