@@ -136,10 +136,6 @@ class TinyVLA(nn.Module):
     def forward(self, images: torch.Tensor, ids: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         return self.head(self.vision(images), self.text(ids, mask))
 
-    def fused(self, images: torch.Tensor, ids: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-        """The fused latent before the MLP (training reads it for its auxiliary target)."""
-        return self.head.fuse(self.vision(images), self.text(ids, mask))
-
     def param_counts(self) -> dict[str, int]:
         """Parameters of each part and in total."""
         counts = {

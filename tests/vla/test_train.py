@@ -53,7 +53,8 @@ def test_the_training_probes_learn_under_bf16_and_never_ship(tiny_dataset, tmp_p
     small = {"patch_size": 32, "vision_dim": 64, "vision_heads": 2, "vision_layers": 1, "text_dim": 64,
              "text_heads": 2, "text_layers": 1, "head_hidden": 64}  # fmt: skip
     cfg = TrainConfig(epochs=8, batch_size=32, lr=2e-3, warmup_frac=0.0, val_fraction=0.0, threads=1,
-                      precision="bf16", aux_margin_weight=1.0, aux_identity_weight=1.0, model=small)  # fmt: skip
+                      precision="bf16", aux_margin_weight=1.0, aux_identity_weight=1.0,
+                      model=small)  # fmt: skip
     record = train(data, cfg, tmp_path, log=lambda s: None)
     first, last = record["epochs"][0], record["epochs"][-1]
     for probe in ("fused_margin", "vision_margin", "text_identity", "vision_identity"):
