@@ -13,7 +13,6 @@ from __future__ import annotations
 import argparse
 import math
 import sys
-import time
 from pathlib import Path as FsPath
 
 import numpy as np
@@ -21,7 +20,7 @@ import numpy as np
 sys.path.insert(0, str(FsPath(__file__).resolve().parents[1]))
 
 
-def _p(times_ms: list[float], q: float) -> float:
+def _p(times_ms: np.ndarray, q: float) -> float:
     return float(np.percentile(times_ms, q))
 
 
@@ -32,7 +31,7 @@ def main() -> None:
     args = ap.parse_args()
 
     from dronevla_cli.geometry import camera_mount_transform
-    from dronevla_cli.vla.bench import run_bench
+    from dronevla_cli.vla.bench import run_bench, time_calls
     from dronevla_cli.vla.checkpoint import load_checkpoint
     from dronevla_cli.vla.geometric import GeometricGraspPolicy
     from dronevla_cli.vla.policy import CheckedGraspPolicy, TinyVLAGraspPolicy
@@ -67,13 +66,7 @@ def main() -> None:
             TinyVLAGraspPolicy(runtime="onnx", threads=args.threads), geo),
     }  # fmt: skip
     for name, pol in policies.items():
-        for _ in range(5):
-            pol.act(frame, "red cup", detection=det)
-        ts = []
-        for _ in range(args.iters):
-            t = time.perf_counter()
-            pol.act(frame, "red cup", detection=det)
-            ts.append((time.perf_counter() - t) * 1e3)
+        ts = time_calls(lambda pol=pol: pol.act(frame, "red cup", detection=det), args.iters, warmup=5)
         print(f"| {name} | {_p(ts, 50):.2f} | {_p(ts, 99):.2f} | {r['torch_p50_ms'] / _p(ts, 50):.2f}x |")
     print("\n| batch | torch frames/s | onnxruntime frames/s | ratio |")
     print("|---|---|---|---|")

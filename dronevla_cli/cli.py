@@ -126,7 +126,9 @@ def run(
     ] = None,
     policy: Annotated[
         str | None,
-        typer.Option(help="Grasp policy: vla (TinyVLA, checked by geometry) or geometric; default: the config's."),
+        typer.Option(
+            help="Grasp policy: vla (TinyVLA, checked by geometry) or geometric; default: the config's."
+        ),
     ] = None,
 ) -> None:
     """Fly one mission: take off, survey, find the object, fetch it, hand it over, return and land.
@@ -284,6 +286,7 @@ def replay(
         out["video"] = str(path)
         err.print(f"wrote {path} ({n} camera frames)", highlight=False)
     if reprocess:
+        from dronevla_cli.record.metrics import GRASP_DECISION
         from dronevla_cli.record.reprocess import (
             ReprocessError,
             logged_policy,
@@ -295,7 +298,7 @@ def replay(
             with _Progress(f"detector {detector}") as bar:
                 det_report = reprocess_detector(mission_log, detector, progress=bar, model=model)
             pol_report = None
-            if mission_log.messages.get("/grasp/decision"):
+            if mission_log.messages.get(GRASP_DECISION):
                 name = policy or logged_policy(mission_log)
                 with _Progress(f"grasp policy {name}") as bar:
                     pol_report = reprocess_policy(mission_log, name, progress=bar)
@@ -365,7 +368,8 @@ def eval_(
         ),
     ] = None,
     policy: Annotated[
-        str | None, typer.Option(help="Grasp policy for every trial: vla or geometric; default: the config's.")
+        str | None,
+        typer.Option(help="Grasp policy for every trial: vla or geometric; default: the config's."),
     ] = None,
 ) -> None:
     """Randomised seeded missions with faults: success rate, safe aborts, unsafe outcomes (must be 0),
@@ -377,9 +381,10 @@ def eval_(
     """
     from dronevla_cli.eval.batch import RayBackendError, markdown, run_trials, summarise
     from dronevla_cli.eval.faults import FaultError, parse_faults
+    from dronevla_cli.vla.factory import POLICIES
 
-    if policy not in (None, "vla", "geometric"):
-        _fail_usage(f"unknown grasp policy {policy!r}; choose one of: vla, geometric")
+    if policy is not None and policy not in POLICIES:
+        _fail_usage(f"unknown grasp policy {policy!r}; choose one of: {', '.join(POLICIES)}")
     try:
         selection = parse_faults(faults)
     except FaultError as exc:

@@ -19,6 +19,7 @@ from dronevla_cli.mission.world_model import box_half_width_m
 from dronevla_cli.perception.human import handover_pose, torso_center
 from dronevla_cli.perception.localize import deproject, robust_box_depth
 from dronevla_cli.planning.planner import PlanningError, build_room_grid
+from dronevla_cli.record.metrics import GRASP_DECISION
 from dronevla_cli.types import GripperCommand, Path, Setpoint, TaskKind
 
 POS_TOL_M = 0.05
@@ -103,7 +104,9 @@ class Phases:
             at_plan = ctx.scratch.get("person_at_plan")
             moved = at_plan is None or float(np.linalg.norm(ctx.wm.person.p_xy - at_plan)) > 0.3
         # The goal itself can move (the person turned, so the point in front of them did).
-        goal_moved = follower is not None and float(np.linalg.norm(ctx.scratch["goal_at_plan"] - goal_xy)) > 0.3
+        goal_moved = (
+            follower is not None and float(np.linalg.norm(ctx.scratch["goal_at_plan"] - goal_xy)) > 0.3
+        )
         if follower is None or moved or goal_moved:
             if moved or goal_moved:
                 ctx.log_event("replan", leg=leg, reason="the person moved" if moved else "the goal moved")
@@ -394,10 +397,11 @@ class Phases:
         det, frame = ctx.wm.target_detection, ctx.wm.target_frame
         if ctx.frame is not None and frame is ctx.frame and det is not None:
             action = ctx.grasp_policy.act(frame, ctx.task.target_query or "", detection=det)
-            ctx.log_message("/grasp/decision", {"frame_t": frame.t, "command": action.command.value,
+            ctx.log_message(GRASP_DECISION, {"frame_t": frame.t, "command": action.command.value,
                                                 "confidence": action.confidence, "reason": action.reason,
                                                 "box_xyxy": det.box_xyxy, "label": det.label,
-                                                "score": det.score, "query": det.query, **action.details})  # fmt: skip
+                                                "score": det.score, "query": det.query,
+                                                **action.details})  # fmt: skip
             if action.details.get("veto"):
                 ctx.log_event("grasp_veto", vla_command="close", reason=action.reason)
             if action.command == GripperCommand.CLOSE:
@@ -781,7 +785,8 @@ class Phases:
             if ctx.back_off_count > MAX_BACK_OFFS and ctx.model.resume_state != "return_transit":
                 ctx.model.reason = ctx.model.reason or (
                     f"the person stayed within the clearance of where the drone must fly "
-                    f"({MAX_BACK_OFFS} back-offs)")
+                    f"({MAX_BACK_OFFS} back-offs)"
+                )
                 return "abort"
             return "clear"
         u = away / max(dist, 1e-6)

@@ -14,13 +14,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from dronevla_cli.record.metrics import GRASP_DECISION
 from dronevla_cli.record.reader import MissionLog
 from dronevla_cli.types import CameraIntrinsics, Detection, Frame, ObjectInfo
+from dronevla_cli.vla.factory import POLICIES
 
 DETECTORS = ("oracle", "grounding-dino")
-POLICIES = ("geometric", "vla")
-UNAVAILABLE = {
-}
 
 
 class ReprocessError(Exception):
@@ -103,8 +102,6 @@ def _iou(p, q) -> float:
 
 
 def _build_detector(log: MissionLog, name: str, model: str | None = None):
-    if name in UNAVAILABLE:
-        raise ReprocessError(UNAVAILABLE[name])
     if name not in DETECTORS:
         raise ReprocessError(f"unknown detector {name!r}; available: {', '.join(DETECTORS)}")
     if name == "grounding-dino":
@@ -190,8 +187,6 @@ def logged_policy(log: MissionLog) -> str:
 
 def reprocess_policy(log: MissionLog, name: str = "geometric", progress=None) -> ReprocessReport:
     """Run grasp policy `name` on every frame where the mission's policy decided, with the same target box."""
-    if name in UNAVAILABLE:
-        raise ReprocessError(UNAVAILABLE[name])
     if name not in POLICIES:
         raise ReprocessError(f"unknown grasp policy {name!r}; available: {', '.join(POLICIES)}")
     from dronevla_cli.config import GraspPolicyConfig, PlatformConfig
@@ -211,9 +206,11 @@ def reprocess_policy(log: MissionLog, name: str = "geometric", progress=None) ->
     depth = _by_t(log.messages.get("/camera/depth_grasp", []))
     rgb = _by_t(log.messages.get("/camera/rgb_grasp", []))
     if name == "vla" and not rgb:
-        raise ReprocessError(f"{log.path}: no lossless grasp frames (/camera/rgb_grasp) for TinyVLA to re-run on")
+        raise ReprocessError(
+            f"{log.path}: no lossless grasp frames (/camera/rgb_grasp) for TinyVLA to re-run on"
+        )
     info = _by_t(log.messages.get("/camera/info", []))
-    decisions = log.messages.get("/grasp/decision", [])
+    decisions = log.messages.get(GRASP_DECISION, [])
     if not decisions:
         raise ReprocessError(f"{log.path}: the mission made no grasp decisions to compare with")
     report = ReprocessReport(component=f"grasp policy {name}")

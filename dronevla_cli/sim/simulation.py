@@ -569,17 +569,11 @@ class Simulation:
 
     def capture_zone_contains(self, name: str) -> bool:
         """Whether `name`'s centre is inside the gripper's capture zone right now (ground truth)."""
-        zone = self.platform.gripper.capture_zone
-        x, y, z = self._capture_offset(name)
-        return (
-            zone.forward_m[0] <= x <= zone.forward_m[1]
-            and abs(y) <= zone.lateral_m
-            and abs(z) <= zone.vertical_m
-        )
+        return self.capture_margin_m(name) >= 0.0
 
     def capture_margin_m(self, name: str) -> float:
         """How far `name`'s centre is inside the capture zone (m): the distance to its nearest face,
-        negative outside (ground truth; what `capture_zone_contains` tests against 0)."""
+        negative outside (ground truth; `capture_zone_contains` is this >= 0)."""
         zone = self.platform.gripper.capture_zone
         x, y, z = self._capture_offset(name)
         return float(min(x - zone.forward_m[0], zone.forward_m[1] - x, zone.lateral_m - abs(y),

@@ -22,7 +22,8 @@ PAPER_GPU_MS = 5.0  # the paper: sub-5 ms on a desktop RTX GPU
 GOAL_CPU_P50_MS = 10.0  # issue 5's goal on these 2 cores
 
 
-def _time(fn, iters: int, warmup: int = 3) -> np.ndarray:
+def time_calls(fn, iters: int, warmup: int = 3) -> np.ndarray:
+    """Wall time of each of `iters` calls of `fn` (ms), after `warmup` untimed ones."""
     for _ in range(warmup):
         fn()
     out = np.empty(iters)
@@ -85,7 +86,7 @@ def run_bench(model, iters: int = 200, threads: int = 2, batches: tuple[int, ...
                 session(x, ids, mask)
 
             n = iters if b == 1 else max(5, iters // (4 * b))
-            t_torch, t_onnx = _time(run_torch, n), _time(run_onnx, n)
+            t_torch, t_onnx = time_calls(run_torch, n), time_calls(run_onnx, n)
             if b == 1:
                 with torch.inference_mode():
                     text_latent = model.text(ti, tm)
@@ -94,7 +95,7 @@ def run_bench(model, iters: int = 200, threads: int = 2, batches: tuple[int, ...
                     with torch.inference_mode():
                         model.head(model.vision(tx), text_latent)
 
-                t_frame = _time(run_frame, n)
+                t_frame = time_calls(run_frame, n)
                 report.update(torch_frame_p50_ms=float(np.percentile(t_frame, 50)),
                               torch_frame_p99_ms=float(np.percentile(t_frame, 99)))  # fmt: skip
                 report.update(torch_p50_ms=float(np.percentile(t_torch, 50)),

@@ -77,6 +77,14 @@ def dataset(
     )
 
 
+def _emit(report: dict, as_json: bool, print_tables) -> None:
+    """One JSON object on stdout, or the report's tables (`print_tables(console, report)`)."""
+    if as_json:
+        sys.stdout.write(json.dumps(report) + "\n")
+        return
+    print_tables(Console(), report)
+
+
 def _load_data(path: Path) -> dict:
     from dronevla_cli.vla.dataset import DatasetError, load
 
@@ -148,16 +156,11 @@ def eval_(
 ) -> None:
     """Frame accuracy, precision and recall of Close, and the confusion matrix on a dataset."""
     from dronevla_cli.vla.evaluate import evaluate
+    from dronevla_cli.vla.report import print_eval
 
     model, meta = _load_model(checkpoint)
     frames = _load_data(data)
-    report = evaluate(model, meta, frames, threshold=threshold)
-    if as_json:
-        sys.stdout.write(json.dumps(report) + "\n")
-        return
-    from dronevla_cli.vla.report import print_eval
-
-    print_eval(Console(), report)
+    _emit(evaluate(model, meta, frames, threshold=threshold), as_json, print_eval)
 
 
 @app.command()
@@ -174,6 +177,7 @@ def bench(
 ) -> None:
     """Batch-1 latency (p50 / p99) for torch and onnxruntime, throughput by batch size, parameter counts."""
     from dronevla_cli.vla.bench import run_bench
+    from dronevla_cli.vla.report import print_bench
 
     try:
         sizes = tuple(sorted({int(b) for b in batch_sizes.split(",") if b.strip()} | {1}))
@@ -185,12 +189,7 @@ def bench(
     if onnx is not None and not onnx.is_file():
         _fail(f"{onnx}: no such ONNX file; write one with `dronevla vla export --onnx {onnx}`")
     report = run_bench(model, iters=iters, threads=threads, batches=sizes, onnx_path=onnx)
-    if as_json:
-        sys.stdout.write(json.dumps(report) + "\n")
-        return
-    from dronevla_cli.vla.report import print_bench
-
-    print_bench(Console(), report)
+    _emit(report, as_json, print_bench)
 
 
 @app.command()

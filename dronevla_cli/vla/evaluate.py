@@ -41,19 +41,17 @@ def evaluate(model, meta: dict, data: dict, threshold: float | None = None) -> d
     y = data["labels"] == 1
     tp, fp = int(np.sum(pred & y)), int(np.sum(pred & ~y))
     fn, tn = int(np.sum(~pred & y)), int(np.sum(~pred & ~y))
-    kind = {e["episode_index"]: e["kind"] for e in data["episodes"]}
-    kinds = np.array([kind[int(i)] for i in data["episode_index"]])
+    kinds = np.array(data["kind"])
     per_kind = {}
     for k in dict.fromkeys(kinds.tolist()):
         sel = kinds == k
         per_kind[k] = {"frames": int(sel.sum()), "accuracy": float(np.mean(pred[sel] == y[sel]))}
     by_margin = {}
-    if "margin_m" in data:
-        for lo, hi in MARGIN_BANDS:
-            sel = (data["margin_m"] >= lo) & (data["margin_m"] < hi)
-            if sel.any():
-                by_margin[_band_name(lo, hi)] = {"frames": int(sel.sum()),
-                                                 "accuracy": float(np.mean(pred[sel] == y[sel]))}  # fmt: skip
+    for lo, hi in MARGIN_BANDS:
+        sel = (data["margin_m"] >= lo) & (data["margin_m"] < hi)
+        if sel.any():
+            accuracy = float(np.mean(pred[sel] == y[sel]))
+            by_margin[_band_name(lo, hi)] = {"frames": int(sel.sum()), "accuracy": accuracy}
     train_seeds = set(meta.get("train", {}).get("scene_seeds", []))
     data_seeds = set(data["info"]["dronevla"]["scene_seeds"])
     n = len(y)

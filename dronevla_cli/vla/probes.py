@@ -33,8 +33,7 @@ class TrainingProbes(nn.Module):
                  margin_clip_m: tuple[float, float] = (-0.06, 0.04)):  # fmt: skip
         super().__init__()
         self.margin_weight, self.identity_weight = float(margin_weight), float(identity_weight)
-        n = len(data["labels"])
-        kinds = np.asarray(data.get("kind") or [None] * n, dtype=object)
+        kinds = np.asarray(data["kind"], dtype=object)
         margin = np.clip(np.asarray(data["margin_m"], dtype=np.float32), *margin_clip_m) / CM
         self.register_buffer("margin", torch.from_numpy(margin.astype(np.float32)), persistent=False)
         own = np.asarray([k in ("approach", "offset", "occluded") for k in kinds])  # named == approached

@@ -15,6 +15,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from dronevla_cli.config import ObjectSpec
+from dronevla_cli.vla.tokenizer import normalise_prompt
 
 TEMPLATES = (
     "{q}", "the {q}", "bring me the {q}", "fetch the {q}", "grab the {q}", "pick up the {q}",
@@ -42,7 +43,7 @@ def unique_descriptions(objects: Sequence[ObjectSpec]) -> dict[str, list[str]]:
 
 def named_object(prompt: str, descriptions: dict[str, list[str]]) -> str | None:
     """The object whose description `prompt` contains as whole words (the longest match), or None."""
-    words = f" {' '.join(prompt.lower().split())} "
+    words = f" {normalise_prompt(prompt)} "
     best, best_len = None, 0
     for name, descs in descriptions.items():
         for d in descs:
