@@ -2,6 +2,8 @@
 
 dronevla vla dataset --episodes 640 --seed 0 --out data/grasp
 dronevla vla train --data data/grasp --out runs/tinyvla
+dronevla vla dataset --from-logs logs/flights --out data/flight   # frames from kept sim missions
+dronevla vla train --data data/grasp --data data/flight --out runs/tinyvla2 --config ...
 dronevla vla eval --data data/grasp-heldout [--checkpoint runs/tinyvla/best.safetensors] [--json]
 dronevla vla bench [--json]
 dronevla vla export --onnx tinyvla.onnx
@@ -53,8 +55,19 @@ def dataset(
     config: Annotated[
         Path | None, typer.Option(help="Platform config; default: config/default.yaml.")
     ] = None,
+    from_logs: Annotated[
+        list[Path] | None,
+        typer.Option(
+            help="Instead of rendering: label the grasp frames of simulated mission logs (.mcap "
+            "files or folders, e.g. from `dronevla eval --keep-logs`), the frames a policy "
+            "meets in flight. Repeat for more. --episodes and --seed are then unused."
+        ),
+    ] = None,
 ) -> None:
-    """Render labelled gripper-camera frames from the MuJoCo sim (LeRobot-style layout, with a card)."""
+    """Render labelled gripper-camera frames from the MuJoCo sim (LeRobot-style layout, with a card).
+
+    With --from-logs, the frames come from simulated missions instead: each grasp attempt of each log
+    becomes an episode, labelled by the simulator's truth at that instant (a DAgger round)."""
     from dronevla_cli.config import ConfigError, load_platform, load_world
     from dronevla_cli.vla.dataset import DatasetError, DatasetSpec, generate
 
@@ -63,6 +76,9 @@ def dataset(
         world = load_world(platform, path)
     except ConfigError as exc:
         _fail(str(exc))
+    if from_logs:
+        _dataset_from_logs(from_logs, out, world, platform)
+        return
     spec = DatasetSpec(episodes=episodes, seed=seed, frames_per_episode=frames_per_episode)
     try:
         with _bar("episodes") as bar:
@@ -77,6 +93,27 @@ def dataset(
     )
 
 
+def _dataset_from_logs(logs: list[Path], out: Path, world, platform) -> None:
+    from dronevla_cli.vla.dataset import DatasetError
+    from dronevla_cli.vla.flight_data import from_logs
+
+    try:
+        with _bar("logs") as bar:
+            task = bar.add_task("", total=None)
+            report = from_logs(logs, out, world, platform,
+                               progress=lambda i, n: bar.update(task, completed=i, total=n))  # fmt: skip
+    except DatasetError as exc:
+        _fail(str(exc))
+    for log, why in report.skipped:
+        err.print(f"[yellow]skipped[/] {escape(log)}: {escape(why)}", highlight=False)
+    info = report.info
+    typer.echo(
+        f"wrote {out}: {info['total_episodes']} grasp attempts from {len(info['dronevla']['logs'])} logs, "
+        f"{info['total_frames']} frames ({info['dronevla']['close_frames']} close); "
+        f"{len(report.skipped)} logs skipped"
+    )
+
+
 def _emit(report: dict, as_json: bool, print_tables) -> None:
     """One JSON object on stdout, or the report's tables (`print_tables(console, report)`)."""
     if as_json:
@@ -85,20 +122,27 @@ def _emit(report: dict, as_json: bool, print_tables) -> None:
     print_tables(Console(), report)
 
 
-def _load_data(path: Path) -> dict:
-    from dronevla_cli.vla.dataset import DatasetError, load
+def _load_data(paths: Path | list[Path]) -> dict:
+    from dronevla_cli.vla.dataset import DatasetError, load_many
 
+    paths = [paths] if isinstance(paths, Path) else list(paths)
     try:
-        data = load(path)
+        data = load_many(paths)
     except DatasetError as exc:
         _fail(str(exc))
-    data["path"] = str(path)
+    data["path"] = str(paths[0]) if len(paths) == 1 else [str(p) for p in paths]
     return data
 
 
 @app.command()
 def train(
-    data: Annotated[Path, typer.Option(help="A dataset folder from `dronevla vla dataset`.")],
+    data: Annotated[
+        list[Path],
+        typer.Option(
+            help="A dataset folder from `dronevla vla dataset`; repeat to train on several together "
+            "(rendered approaches and flight frames)."
+        ),
+    ],
     out: Annotated[Path, typer.Option(help="Folder for checkpoints and the training record.")] = Path(
         "runs/tinyvla"
     ),
@@ -117,7 +161,8 @@ def train(
         _fail(str(exc))
     frames = _load_data(data)
     err.print(
-        f"{len(frames['labels'])} frames from {data}; training {cfg.epochs} epochs at batch {cfg.batch_size}"
+        f"{len(frames['labels'])} frames from {', '.join(map(str, data))}; "
+        f"training {cfg.epochs} epochs at batch {cfg.batch_size}"
     )
     with _bar("steps") as bar:
         task = bar.add_task("", total=None)

@@ -62,7 +62,8 @@ def scene_seeds(seed: int, n: int) -> list[int]:
     return [int(s) + 1_000_000 for s in np.random.SeedSequence([seed, 0x564C41]).generate_state(n)]
 
 
-def _png(img: np.ndarray) -> bytes:
+def encode_png(img: np.ndarray) -> bytes:
+    """(H, W, 3) uint8 RGB -> PNG bytes."""
     import cv2
 
     ok, buf = cv2.imencode(".png", img[:, :, ::-1])
@@ -163,7 +164,7 @@ def _episode(scene: _Scene, rng: np.random.Generator, kind: str, descriptions: d
             scene.place_gripper(p_grasp, yaw)
             frame = sim.render(segmentation=False)
             frames.append({
-                "frame_index": i, "timestamp": i / FPS, "image": _png(to_model_image(frame.rgb)),
+                "frame_index": i, "timestamp": i / FPS, "image": encode_png(to_model_image(frame.rgb)),
                 "action": int(sim.capture_margin_m(named) >= band_m), "along_m": off[0], "lateral_m": off[1],
                 "vertical_m": off[2], "margin_m": sim.capture_margin_m(named),
             })  # fmt: skip
@@ -173,26 +174,104 @@ def _episode(scene: _Scene, rng: np.random.Generator, kind: str, descriptions: d
     return target, named, prompt, frames
 
 
+FEATURES = {
+    IMAGE_KEY: {"dtype": "image", "shape": [224, 224, 3], "names": ["height", "width", "channel"],
+                "info": "PNG bytes; centre crop of the 320x240 gripper camera, area-resized"},
+    "action": {"dtype": "int64", "shape": [1], "names": ["open_close"], "info": "0 open, 1 close"},
+    "truth.along_m": {"dtype": "float32", "shape": [1],
+                      "info": "target ahead of the grasp point along the approach (m; NaN: not known)"},
+    "truth.lateral_m": {"dtype": "float32", "shape": [1],
+                        "info": "sideways offset of the line (m; NaN: not known)"},
+    "truth.vertical_m": {"dtype": "float32", "shape": [1],
+                         "info": "height offset of the line (m; NaN: not known)"},
+    "truth.zone_margin_m": {"dtype": "float32", "shape": [1],
+                            "info": "named object's centre inside the capture zone (m, < 0 outside)"},
+    "timestamp": {"dtype": "float32", "shape": [1]}, "frame_index": {"dtype": "int64", "shape": [1]},
+    "episode_index": {"dtype": "int64", "shape": [1]}, "index": {"dtype": "int64", "shape": [1]},
+    "task_index": {"dtype": "int64", "shape": [1]},
+}  # fmt: skip
+
+
+class EpisodeWriter:
+    """Writes episodes into the LeRobot-style layout of a new folder; `finish` writes meta/ and the card.
+
+    A frame is a dict with `image` (PNG bytes), `action`, `timestamp`, `margin_m` and, where known,
+    `along_m`, `lateral_m`, `vertical_m`.
+    """
+
+    def __init__(self, out: Path):
+        self.out = Path(out)
+        if (self.out / "meta" / "info.json").exists():
+            raise DatasetError(f"{self.out} already holds a dataset; choose another --out or delete it")
+        try:
+            (self.out / "meta").mkdir(parents=True, exist_ok=True)
+            (self.out / "data" / "chunk-000").mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise DatasetError(f"cannot write {self.out}: {exc.strerror}") from None
+        self.tasks: dict[str, int] = {}
+        self.episodes: list[dict] = []
+        self.total = 0
+        self.close_frames = 0
+
+    def add(self, prompt: str, frames: list[dict], **meta) -> None:
+        """One episode: its frames in order, the prompt, and what `meta/episodes.jsonl` says of it."""
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        ep = len(self.episodes)
+        task_index = self.tasks.setdefault(prompt, len(self.tasks))
+        nan = float("nan")
+        table = pa.table({
+            "index": [self.total + i for i in range(len(frames))],
+            "episode_index": [ep] * len(frames),
+            "frame_index": list(range(len(frames))),
+            "timestamp": [f["timestamp"] for f in frames],
+            "task_index": [task_index] * len(frames),
+            IMAGE_KEY: pa.array([f["image"] for f in frames], type=pa.binary()),
+            "action": [f["action"] for f in frames],
+            "truth.along_m": [f.get("along_m", nan) for f in frames],
+            "truth.lateral_m": [f.get("lateral_m", nan) for f in frames],
+            "truth.vertical_m": [f.get("vertical_m", nan) for f in frames],
+            "truth.zone_margin_m": [f["margin_m"] for f in frames],
+        })  # fmt: skip
+        pq.write_table(table, self.out / "data" / "chunk-000" / f"episode_{ep:06d}.parquet")
+        pos = sum(f["action"] for f in frames)
+        self.episodes.append({"episode_index": ep, "tasks": [prompt], "length": len(frames), **meta,
+                              "close_frames": pos})  # fmt: skip
+        self.total += len(frames)
+        self.close_frames += pos
+
+    def finish(self, dronevla: dict, card: Callable[[dict], str]) -> dict:
+        """Write meta/ (`dronevla` goes into info.json under that key) and README.md; returns info.json."""
+        with open(self.out / "meta" / "episodes.jsonl", "w") as f:
+            f.writelines(json.dumps(e) + "\n" for e in self.episodes)
+        with open(self.out / "meta" / "tasks.jsonl", "w") as f:
+            f.writelines(json.dumps({"task_index": i, "task": t}) + "\n" for t, i in self.tasks.items())
+        n = len(self.episodes)
+        info = {
+            "codebase_version": CODEBASE_VERSION, "robot_type": "dronevla_quadrotor_gripper", "fps": FPS,
+            "total_episodes": n, "total_frames": self.total, "total_tasks": len(self.tasks),
+            "total_chunks": 1, "chunks_size": 1000, "splits": {"train": f"0:{n}"},
+            "data_path": "data/chunk-{episode_chunk:03d}/episode_{episode_index:06d}.parquet",
+            "features": FEATURES, "dronevla": {**dronevla, "close_frames": self.close_frames},
+        }  # fmt: skip
+        (self.out / "meta" / "info.json").write_text(json.dumps(info, indent=1))
+        (self.out / "README.md").write_text(card(info))
+        return info
+
+
 def generate(
     spec: DatasetSpec, out: Path, platform, world, progress: Callable[[int, int], None] | None = None
 ) -> dict:
     """Render `spec.episodes` episodes into `out` (which must not hold a dataset yet); returns info.json."""
-    import pyarrow as pa
-    import pyarrow.parquet as pq
-
-    out = Path(out)
-    if (out / "meta" / "info.json").exists():
-        raise DatasetError(f"{out} already holds a dataset; choose another --out or delete it")
     if spec.episodes < 1 or spec.frames_per_episode < 2:
         raise DatasetError("need at least one episode of at least two frames")
-    (out / "meta").mkdir(parents=True, exist_ok=True)
-    (out / "data" / "chunk-000").mkdir(parents=True, exist_ok=True)
+    writer = EpisodeWriter(out)
     descriptions = unique_descriptions(world.objects)
     rng = np.random.default_rng(spec.seed)
     n_scenes = math.ceil(spec.episodes / spec.episodes_per_scene)
     seeds = scene_seeds(spec.seed, n_scenes)
-    tasks: dict[str, int] = {}
-    episodes, total, positives, kinds = [], 0, 0, dict.fromkeys(EPISODE_KINDS, 0)
+    kinds = dict.fromkeys(EPISODE_KINDS, 0)
     ep = 0
     for scene_seed in seeds:
         scene = _Scene(platform, world, scene_seed)
@@ -202,65 +281,19 @@ def generate(
                 target, named, prompt, frames = _episode(
                     scene, rng, kind, descriptions, spec.frames_per_episode, spec.boundary_band_m
                 )
-                task_index = tasks.setdefault(prompt, len(tasks))
-                table = pa.table({
-                    "index": [total + f["frame_index"] for f in frames],
-                    "episode_index": [ep] * len(frames),
-                    "frame_index": [f["frame_index"] for f in frames],
-                    "timestamp": [f["timestamp"] for f in frames],
-                    "task_index": [task_index] * len(frames),
-                    IMAGE_KEY: pa.array([f["image"] for f in frames], type=pa.binary()),
-                    "action": [f["action"] for f in frames],
-                    "truth.along_m": [f["along_m"] for f in frames],
-                    "truth.lateral_m": [f["lateral_m"] for f in frames],
-                    "truth.vertical_m": [f["vertical_m"] for f in frames],
-                    "truth.zone_margin_m": [f["margin_m"] for f in frames],
-                })  # fmt: skip
-                pq.write_table(table, out / "data" / "chunk-000" / f"episode_{ep:06d}.parquet")
-                pos = sum(f["action"] for f in frames)
-                episodes.append({"episode_index": ep, "tasks": [prompt], "length": len(frames),
-                                 "kind": kind, "target": target, "named": named,
-                                 "scene_seed": scene_seed, "close_frames": pos})  # fmt: skip
-                total += len(frames)
-                positives += pos
+                writer.add(prompt, frames, kind=kind, target=target, named=named, scene_seed=scene_seed)
                 kinds[kind] += 1
                 ep += 1
                 if progress:
                     progress(ep, spec.episodes)
         finally:
             scene.close()
-    with open(out / "meta" / "episodes.jsonl", "w") as f:
-        f.writelines(json.dumps(e) + "\n" for e in episodes)
-    with open(out / "meta" / "tasks.jsonl", "w") as f:
-        f.writelines(json.dumps({"task_index": i, "task": t}) + "\n" for t, i in tasks.items())
-    info = {
-        "codebase_version": CODEBASE_VERSION, "robot_type": "dronevla_quadrotor_gripper", "fps": FPS,
-        "total_episodes": ep, "total_frames": total, "total_tasks": len(tasks), "total_chunks": 1,
-        "chunks_size": 1000, "splits": {"train": f"0:{ep}"},
-        "data_path": "data/chunk-{episode_chunk:03d}/episode_{episode_index:06d}.parquet",
-        "features": {
-            IMAGE_KEY: {"dtype": "image", "shape": [224, 224, 3], "names": ["height", "width", "channel"],
-                        "info": "PNG bytes; centre crop of the 320x240 gripper camera, area-resized"},
-            "action": {"dtype": "int64", "shape": [1], "names": ["open_close"], "info": "0 open, 1 close"},
-            "truth.along_m": {"dtype": "float32", "shape": [1],
-                              "info": "target ahead of the grasp point along the approach (m)"},
-            "truth.lateral_m": {"dtype": "float32", "shape": [1], "info": "sideways offset of the line (m)"},
-            "truth.vertical_m": {"dtype": "float32", "shape": [1], "info": "height offset of the line (m)"},
-            "truth.zone_margin_m": {"dtype": "float32", "shape": [1],
-                                    "info": "named object's centre inside the capture zone (m, < 0 outside)"},
-            "timestamp": {"dtype": "float32", "shape": [1]}, "frame_index": {"dtype": "int64", "shape": [1]},
-            "episode_index": {"dtype": "int64", "shape": [1]}, "index": {"dtype": "int64", "shape": [1]},
-            "task_index": {"dtype": "int64", "shape": [1]},
-        },
-        "dronevla": {"seed": spec.seed, "frames_per_episode": spec.frames_per_episode,
-                     "episodes_per_scene": spec.episodes_per_scene, "scene_seeds": seeds,
-                     "boundary_band_m": spec.boundary_band_m, "descriptions": descriptions,
-                     "close_frames": positives, "episode_kinds": kinds,
-                     "capture_zone": platform.gripper.capture_zone.model_dump(mode="json")},
-    }  # fmt: skip
-    (out / "meta" / "info.json").write_text(json.dumps(info, indent=1))
-    (out / "README.md").write_text(dataset_card(info))
-    return info
+    return writer.finish({"seed": spec.seed, "frames_per_episode": spec.frames_per_episode,
+                          "episodes_per_scene": spec.episodes_per_scene, "scene_seeds": seeds,
+                          "boundary_band_m": spec.boundary_band_m, "descriptions": descriptions,
+                          "episode_kinds": kinds,
+                          "capture_zone": platform.gripper.capture_zone.model_dump(mode="json")},
+                         dataset_card)  # fmt: skip
 
 
 def dataset_card(info: dict) -> str:
@@ -349,3 +382,43 @@ def load(path: Path) -> dict:
             "kind": [e.get("kind") for e in eps], "target": [e.get("target") for e in eps], "named": named,
             "objects": sorted(descriptions) if descriptions else None,
             "episodes": episodes, "info": info}  # fmt: skip
+
+
+def load_many(paths: list[Path]) -> dict:
+    """`load` several dataset folders of one world as one: episodes renumbered in order, seeds joined.
+
+    Used to train on rendered approaches and labelled flight frames (`flight_data`) together."""
+    paths = [Path(p) for p in paths]
+    if not paths:
+        raise DatasetError("no dataset folder given")
+    parts = [load(p) for p in paths]
+    if len(parts) == 1:
+        return parts[0]
+    objects = {tuple(d["objects"] or ()) for d in parts}
+    if len(objects) != 1:
+        raise DatasetError(f"{', '.join(map(str, paths))}: the datasets describe different worlds' objects")
+    bands = {d["info"]["dronevla"].get("boundary_band_m") for d in parts}
+    if len(bands) != 1:
+        raise DatasetError(f"{', '.join(map(str, paths))}: the datasets label with different boundary bands")
+    merged: dict = {"images": np.concatenate([d.pop("images") for d in parts])}
+    for key in ("labels", "along_m", "margin_m"):
+        merged[key] = np.concatenate([d[key] for d in parts])
+    for key in ("prompts", "kind", "target", "named"):
+        merged[key] = [x for d in parts for x in d[key]]
+    offsets = np.cumsum([0] + [len(d["episodes"]) for d in parts[:-1]])
+    merged["episode_index"] = np.concatenate(
+        [d["episode_index"] + o for d, o in zip(parts, offsets, strict=True)]
+    )
+    merged["episodes"] = [{**e, "episode_index": e["episode_index"] + int(o)}
+                          for d, o in zip(parts, offsets, strict=True) for e in d["episodes"]]  # fmt: skip
+    merged["objects"] = parts[0]["objects"]
+    first = parts[0]["info"]["dronevla"]
+    merged["info"] = {
+        "total_episodes": len(merged["episodes"]), "total_frames": len(merged["labels"]),
+        "sources": [str(p) for p in paths],
+        "dronevla": {"seed": [d["info"]["dronevla"].get("seed") for d in parts],
+                     "scene_seeds": sorted({s for d in parts for s in d["info"]["dronevla"]["scene_seeds"]}),
+                     "boundary_band_m": first.get("boundary_band_m"),
+                     "descriptions": first.get("descriptions")},
+    }  # fmt: skip
+    return merged

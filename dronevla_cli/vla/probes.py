@@ -24,6 +24,8 @@ import torch.nn.functional as F  # noqa: N812
 from torch import nn
 
 CM = 0.01  # margins are regressed in cm, so their loss is on the scale of the classifier's
+# Episode kinds whose named object is the one approached (its recorded margin is the approached one's).
+OWN_MARGIN_KINDS = ("approach", "offset", "occluded", "flight")
 
 
 class TrainingProbes(nn.Module):
@@ -36,7 +38,7 @@ class TrainingProbes(nn.Module):
         kinds = np.asarray(data["kind"], dtype=object)
         margin = np.clip(np.asarray(data["margin_m"], dtype=np.float32), *margin_clip_m) / CM
         self.register_buffer("margin", torch.from_numpy(margin.astype(np.float32)), persistent=False)
-        own = np.asarray([k in ("approach", "offset", "occluded") for k in kinds])  # named == approached
+        own = np.asarray([k in OWN_MARGIN_KINDS for k in kinds])
         self.register_buffer("own_margin", torch.from_numpy(own), persistent=False)
         self.fused_margin = nn.Linear(3 * cfg.text_dim, 1)
         self.vision_margin = nn.Linear(cfg.vision_dim, 1)
