@@ -122,10 +122,9 @@ def _emit(report: dict, as_json: bool, print_tables) -> None:
     print_tables(Console(), report)
 
 
-def _load_data(paths: Path | list[Path]) -> dict:
+def _load_data(paths: list[Path]) -> dict:
     from dronevla_cli.vla.dataset import DatasetError, load_many
 
-    paths = [paths] if isinstance(paths, Path) else list(paths)
     try:
         data = load_many(paths)
     except DatasetError as exc:
@@ -191,7 +190,10 @@ def _load_model(checkpoint: Path | None):
 
 @app.command("eval")
 def eval_(
-    data: Annotated[Path, typer.Option(help="A held-out dataset folder (seeds never used in training).")],
+    data: Annotated[
+        list[Path],
+        typer.Option(help="A held-out dataset folder (seeds never used in training); repeat for several."),
+    ],
     checkpoint: CheckpointOpt = None,
     threshold: Annotated[
         float | None,

@@ -234,7 +234,10 @@ class EpisodeWriter:
             "truth.vertical_m": [f.get("vertical_m", nan) for f in frames],
             "truth.zone_margin_m": [f["margin_m"] for f in frames],
         })  # fmt: skip
-        pq.write_table(table, self.out / "data" / "chunk-000" / f"episode_{ep:06d}.parquet")
+        try:
+            pq.write_table(table, self.out / "data" / "chunk-000" / f"episode_{ep:06d}.parquet")
+        except OSError as exc:
+            raise DatasetError(f"cannot write {self.out}: {exc}") from None
         pos = sum(f["action"] for f in frames)
         self.episodes.append({"episode_index": ep, "tasks": [prompt], "length": len(frames), **meta,
                               "close_frames": pos})  # fmt: skip
@@ -335,19 +338,24 @@ t = pq.read_table("data/chunk-000/episode_000000.parquet")
 """
 
 
-def load(path: Path) -> dict:
-    """Read a dataset folder: images (N, 224, 224, 3) uint8, labels (N,), prompts (N,), episode index (N,),
-    the named object's capture-zone margin (N,), and per frame the episode's kind, the object approached
-    (`target`) and the object the prompt names (`named`; None where the card lists no descriptions)."""
-    import pyarrow.parquet as pq
-
-    path = Path(path)
-    info_path = path / "meta" / "info.json"
+def _info(path: Path) -> dict:
+    info_path = Path(path) / "meta" / "info.json"
     if not info_path.exists():
         raise DatasetError(
             f"{path} is not a dataset folder (no meta/info.json); make one with `dronevla vla dataset`"
         )
-    info = json.loads(info_path.read_text())
+    return json.loads(info_path.read_text())
+
+
+def load(path: Path, images: np.ndarray | None = None) -> dict:
+    """Read a dataset folder: images (N, 224, 224, 3) uint8, labels (N,), prompts (N,), episode index (N,),
+    the named object's capture-zone margin (N,), and per frame the episode's kind, the object approached
+    (`target`) and the object the prompt names (`named`; None where the card lists no descriptions).
+    `images`: an array of exactly that shape to decode into (a slice of a larger one: no copy)."""
+    import pyarrow.parquet as pq
+
+    path = Path(path)
+    info = _info(path)
     tasks = {}
     for line in (path / "meta" / "tasks.jsonl").read_text().splitlines():
         t = json.loads(line)
@@ -356,7 +364,11 @@ def load(path: Path) -> dict:
     files = sorted((path / "data").glob("chunk-*/episode_*.parquet"))
     if len(files) != info["total_episodes"]:
         raise DatasetError(f"{path}: {len(files)} episode files, info.json says {info['total_episodes']}")
-    images = np.empty((info["total_frames"], 224, 224, 3), dtype=np.uint8)
+    shape = (info["total_frames"], 224, 224, 3)
+    if images is None:
+        images = np.empty(shape, dtype=np.uint8)
+    elif images.shape != shape:
+        raise DatasetError(f"{path}: {info['total_frames']} frames, but room for {len(images)} was given")
     labels, prompts, ep_index, along, margin = [], [], [], [], []
     by_index = {e["episode_index"]: e for e in episodes}
     descriptions = info.get("dronevla", {}).get("descriptions")
@@ -387,20 +399,25 @@ def load(path: Path) -> dict:
 def load_many(paths: list[Path]) -> dict:
     """`load` several dataset folders of one world as one: episodes renumbered in order, seeds joined.
 
-    Used to train on rendered approaches and labelled flight frames (`flight_data`) together."""
+    Used to train on rendered approaches and labelled flight frames (`flight_data`) together. The
+    merged `info` holds the totals, `sources`, and under `dronevla` the seeds (a list, one per folder),
+    the union of scene seeds, the boundary band, descriptions, capture zone and episode kinds."""
     paths = [Path(p) for p in paths]
     if not paths:
         raise DatasetError("no dataset folder given")
-    parts = [load(p) for p in paths]
-    if len(parts) == 1:
-        return parts[0]
+    if len(paths) == 1:
+        return load(paths[0])
+    counts = [_info(p)["total_frames"] for p in paths]
+    images = np.empty((sum(counts), 224, 224, 3), dtype=np.uint8)  # decoded in place: one copy in memory
+    starts = np.cumsum([0] + counts)
+    parts = [load(p, images[a:b]) for p, a, b in zip(paths, starts[:-1], starts[1:], strict=True)]
     objects = {tuple(d["objects"] or ()) for d in parts}
     if len(objects) != 1:
         raise DatasetError(f"{', '.join(map(str, paths))}: the datasets describe different worlds' objects")
-    bands = {d["info"]["dronevla"].get("boundary_band_m") for d in parts}
-    if len(bands) != 1:
+    meta = [d["info"].get("dronevla", {}) for d in parts]
+    if len({m.get("boundary_band_m") for m in meta}) != 1:
         raise DatasetError(f"{', '.join(map(str, paths))}: the datasets label with different boundary bands")
-    merged: dict = {"images": np.concatenate([d.pop("images") for d in parts])}
+    merged: dict = {"images": images}
     for key in ("labels", "along_m", "margin_m"):
         merged[key] = np.concatenate([d[key] for d in parts])
     for key in ("prompts", "kind", "target", "named"):
@@ -412,13 +429,18 @@ def load_many(paths: list[Path]) -> dict:
     merged["episodes"] = [{**e, "episode_index": e["episode_index"] + int(o)}
                           for d, o in zip(parts, offsets, strict=True) for e in d["episodes"]]  # fmt: skip
     merged["objects"] = parts[0]["objects"]
-    first = parts[0]["info"]["dronevla"]
+    kinds: dict[str, int] = {}
+    for m in meta:
+        for k, n in m.get("episode_kinds", {}).items():
+            kinds[k] = kinds.get(k, 0) + n
+    # What train and evaluate read of info.json, joined; each folder's own stays in its meta/info.json.
     merged["info"] = {
         "total_episodes": len(merged["episodes"]), "total_frames": len(merged["labels"]),
         "sources": [str(p) for p in paths],
-        "dronevla": {"seed": [d["info"]["dronevla"].get("seed") for d in parts],
-                     "scene_seeds": sorted({s for d in parts for s in d["info"]["dronevla"]["scene_seeds"]}),
-                     "boundary_band_m": first.get("boundary_band_m"),
-                     "descriptions": first.get("descriptions")},
+        "dronevla": {"seed": [m.get("seed") for m in meta],
+                     "scene_seeds": sorted({s for m in meta for s in m.get("scene_seeds", [])}),
+                     "boundary_band_m": meta[0].get("boundary_band_m"),
+                     "descriptions": meta[0].get("descriptions"),
+                     "capture_zone": meta[0].get("capture_zone"), "episode_kinds": kinds},
     }  # fmt: skip
     return merged

@@ -1,4 +1,4 @@
-"""Labelled grasp frames from simulated mission logs: the frames a policy meets in flight (a DAgger round).
+"""Labelled grasp frames from simulated mission logs: the frames a policy meets in flight.
 
     dronevla eval --trials 200 --seed 300 --keep-logs logs/flights
     dronevla vla dataset --from-logs logs/flights --out data/flight
@@ -11,15 +11,18 @@ that: every frame the grasp policy decided on, lossless (`/camera/rgb_grasp`), a
 capture-zone margin of the target at that instant (`/truth/grasp`). Each grasp attempt (frames no
 more than `GAP_S` apart) becomes one episode of kind `flight`, labelled by the same rule as the
 rendered dataset, in the same layout, so `dataset.load_many` trains on both together.
+
+It is a DAgger-style round: the learner's own flights would do, but until a policy says Close the
+creep does not depend on it, so logs flown with the (faster) geometric policy hold the same frames.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from dronevla_cli.vla.dataset import FPS, IMAGE_KEY, DatasetError, EpisodeWriter, encode_png
+from dronevla_cli.vla.dataset import FPS, IMAGE_KEY, DatasetError, DatasetSpec, EpisodeWriter, encode_png
 from dronevla_cli.vla.preprocess import to_model_image
 from dronevla_cli.vla.prompts import named_object, unique_descriptions
 
@@ -35,26 +38,53 @@ class FlightDataReport:
     skipped: list[tuple[str, str]] = field(default_factory=list)
 
 
-def _attempts(frames: list[tuple[float, dict]]) -> Iterable[list[tuple[float, dict]]]:
-    run: list[tuple[float, dict]] = []
+def split_attempts(frames: list[tuple[float, dict]]) -> list[list[tuple[float, dict]]]:
+    """Split decision-time-ordered frames into grasp attempts: a gap of more than GAP_S starts a new one."""
+    runs: list[list[tuple[float, dict]]] = []
     for t, msg in frames:
-        if run and t - run[-1][0] > GAP_S:
-            yield run
-            run = []
-        run.append((t, msg))
-    if run:
-        yield run
+        if not runs or t - runs[-1][-1][0] > GAP_S:
+            runs.append([])
+        runs[-1].append((t, msg))
+    return runs
 
 
-def _log_frames(path: Path, descriptions: dict[str, list[str]], band_m: float):
-    """(prompt, named object, mission seed, attempts as lists of frame dicts); DatasetError if unusable."""
+def frame_key(t: float) -> int:
+    """A frame's time as the key its image and its decision share."""
+    return int(round(t * 1e6))  # microseconds, as the other log tools match frames to messages
+
+
+def label_frames(run: list[tuple[float, dict]], images: dict, named: str, band_m: float) -> list[dict]:
+    """The labelled frames of one attempt: `images` maps `frame_key(t)` to the logged lossless frame.
+
+    Left out: frames without their image, frames where the mission had locked onto another object
+    than the one named (their margin is that object's), and frames inside by less than the band."""
+    frames = []
+    for t, g in run:
+        img, margin = images.get(frame_key(t)), g.get("margin_m")
+        if img is None or margin is None or g.get("label") != named or 0.0 <= margin < band_m:
+            continue
+        label = int(margin >= band_m)
+        image = encode_png(to_model_image(img.decode()))
+        frames.append({"timestamp": round(t - run[0][0], 4), "image": image, "action": label,
+                       "margin_m": float(margin), "frame_t": t})  # fmt: skip
+    return frames
+
+
+def _log_episodes(path: Path, descriptions: dict[str, list[str]], capture_zone: dict, band_m: float):
+    """(prompt, named object, mission seed, [(attempt number, frames)]); DatasetError if unusable."""
     from dronevla_cli.record.replay import ReplayError, open_log
 
     try:
         log = open_log(path)
     except ReplayError as exc:
         raise DatasetError(str(exc)) from None
-    prompt = log.metadata.get("target_query")
+    meta = log.metadata
+    objects = {o.get("name") for o in meta.get("world", {}).get("objects", [])}
+    if objects != set(descriptions):
+        raise DatasetError("flown in another world than the config's (its objects differ)")
+    if meta.get("platform", {}).get("gripper", {}).get("capture_zone") != capture_zone:
+        raise DatasetError("flown with another capture zone than the config's gripper")
+    prompt = meta.get("target_query")
     if not prompt:
         raise DatasetError("the mission names no target")
     named = named_object(prompt, descriptions)
@@ -62,35 +92,18 @@ def _log_frames(path: Path, descriptions: dict[str, list[str]], band_m: float):
         raise DatasetError(f"{prompt!r} names no single object of this world")
     truth = log.messages.get("/truth/grasp", [])
     if not truth:
-        raise DatasetError("no /truth/grasp (not a simulated mission, or it never reached the grasp)")
-    rgb = {round(t, 3): img for t, img in log.messages.get("/camera/rgb_grasp", [])}
-    attempts = []
-    for run in _attempts([(g["frame_t"], g) for _, g in truth]):
-        frames = []
-        for t, g in run:
-            img = rgb.get(round(t, 3))
-            margin = g.get("margin_m")
-            # Only frames of the object the prompt names (a wrong lock-on says nothing of the label),
-            # and not inside by less than the band: the rendered dataset's rule.
-            if img is None or margin is None or g.get("label") != named or 0.0 <= margin < band_m:
-                continue
-            image = encode_png(to_model_image(img.decode()))
-            label = int(margin >= band_m)
-            frames.append({"timestamp": round(t - run[0][0], 4), "image": image, "action": label,
-                           "margin_m": float(margin), "frame_t": t})  # fmt: skip
-        if frames:
-            attempts.append(frames)
+        cut = f" (the log is cut short: {log.error})" if log.truncated else ""
+        raise DatasetError(f"no /truth/grasp: not a simulated mission, or it never reached the grasp{cut}")
+    images = {frame_key(t): img for t, img in log.messages.get("/camera/rgb_grasp", [])}
+    attempts = [(k, label_frames(run, images, named, band_m))
+                for k, run in enumerate(split_attempts([(g["frame_t"], g) for _, g in truth]))]  # fmt: skip
+    attempts = [(k, frames) for k, frames in attempts if frames]
     if not attempts:
         raise DatasetError("no lossless grasp frames of the named object (/camera/rgb_grasp)")
-    return prompt, named, log.metadata.get("seed"), attempts
+    return prompt, named, meta.get("seed"), attempts
 
 
-def from_logs(logs: list[Path], out: Path, world, platform, band_m: float = 0.01,
-              progress: Callable[[int, int], None] | None = None) -> FlightDataReport:  # fmt: skip
-    """Write the grasp frames of the `.mcap` logs (files, or folders of them) as a dataset in `out`.
-
-    A log that cannot be used (unreadable, no ground truth, a prompt that names nothing) is skipped
-    and reported; if none can be used, DatasetError and nothing is written."""
+def _log_files(logs: list[Path]) -> list[Path]:
     files: list[Path] = []
     for p in map(Path, logs):
         if p.is_dir():
@@ -99,32 +112,47 @@ def from_logs(logs: list[Path], out: Path, world, platform, band_m: float = 0.01
             files.append(p)
         else:
             raise DatasetError(f"{p}: no such file or folder")
-    if not files:
+    unique = list({f.resolve(): f for f in files}.values())  # a folder and a file in it: once
+    if not unique:
         raise DatasetError(f"no .mcap logs in {', '.join(map(str, logs))}")
+    return unique
+
+
+def from_logs(logs: list[Path], out: Path, world, platform, band_m: float = DatasetSpec.boundary_band_m,
+              progress: Callable[[int, int], None] | None = None) -> FlightDataReport:  # fmt: skip
+    """Write the grasp frames of the `.mcap` logs (files, or folders of them) as a dataset in `out`.
+
+    A log that cannot be used (unreadable, no ground truth, another world, a prompt that names
+    nothing) is skipped and reported; if none can be used, DatasetError and nothing is written."""
+    out = Path(out)
+    if (out / "meta" / "info.json").exists():
+        raise DatasetError(f"{out} already holds a dataset; choose another --out or delete it")
+    files = _log_files(logs)
     descriptions = unique_descriptions(world.objects)
-    parsed, skipped = [], []
+    capture_zone = platform.gripper.capture_zone.model_dump(mode="json")
+    writer, used, seeds, skipped = None, [], set(), []
     for i, f in enumerate(files):
         try:
-            parsed.append((f, *_log_frames(f, descriptions, band_m)))
-        except DatasetError as exc:
-            skipped.append((str(f), str(exc)))
+            prompt, named, seed, attempts = _log_episodes(f, descriptions, capture_zone, band_m)
+        except (DatasetError, KeyError, TypeError, ValueError) as exc:  # one bad log must not stop the rest
+            skipped.append((str(f), str(exc) if isinstance(exc, DatasetError) else f"unreadable: {exc!r}"))
+        else:
+            writer = writer or EpisodeWriter(out)  # created at the first usable log: none, nothing written
+            for k, frames in attempts:
+                writer.add(prompt, frames, kind=KIND, target=named, named=named, scene_seed=seed, log=f.name,
+                           attempt=k, frame_t=[fr["frame_t"] for fr in frames])  # fmt: skip
+            used.append(f.name)
+            if seed is not None:
+                seeds.add(seed)
         if progress:
             progress(i + 1, len(files))
-    if not parsed:
+    if writer is None:
         reasons = "; ".join(f"{Path(f).name}: {why}" for f, why in skipped[:3])
         raise DatasetError(f"none of the {len(files)} logs holds usable grasp frames ({reasons})")
-    writer = EpisodeWriter(out)
-    seeds = []
-    for f, prompt, named, seed, attempts in parsed:
-        seeds.append(seed)
-        for k, frames in enumerate(attempts):
-            writer.add(prompt, frames, kind=KIND, target=named, named=named, scene_seed=seed,
-                       log=f.name, attempt=k, frame_t=[fr["frame_t"] for fr in frames])  # fmt: skip
     info = writer.finish({
-        "seed": None, "source": "mission_logs", "logs": [f.name for f, *_ in parsed],
-        "scene_seeds": sorted({s for s in seeds if s is not None}), "boundary_band_m": band_m,
-        "descriptions": descriptions, "episode_kinds": {KIND: len(writer.episodes)},
-        "capture_zone": platform.gripper.capture_zone.model_dump(mode="json"),
+        "seed": None, "source": "mission_logs", "logs": used, "scene_seeds": sorted(seeds),
+        "boundary_band_m": band_m, "descriptions": descriptions,
+        "episode_kinds": {KIND: len(writer.episodes)}, "capture_zone": capture_zone,
     }, flight_card)  # fmt: skip
     return FlightDataReport(info, skipped)
 

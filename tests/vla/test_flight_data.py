@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -13,7 +15,7 @@ from dronevla_cli.cli import app
 from dronevla_cli.config import load_platform, load_world
 from dronevla_cli.record.replay import open_log
 from dronevla_cli.vla.dataset import DatasetError, decode_png, load, load_many
-from dronevla_cli.vla.flight_data import from_logs
+from dronevla_cli.vla.flight_data import frame_key, from_logs, label_frames, split_attempts
 from dronevla_cli.vla.preprocess import to_model_image
 
 runner = CliRunner()
@@ -47,8 +49,10 @@ def test_flight_frames_are_the_logged_frames_labelled_by_the_truth(flight_datase
     assert {e["kind"] for e in episodes} == {"flight"} and all(e["named"] == "red_cup" for e in episodes)
     assert set(data["prompts"]) == {"red cup"}  # the phrase the mission gave its grasp policy
     frame_t = [t for e in episodes for t in e["frame_t"]]
-    assert len(frame_t) == len(data["labels"]) >= 10
     band = data["info"]["dronevla"]["boundary_band_m"]
+    eligible = [t for t, g in truth.items()
+                if t in rgb and g["label"] == "red_cup" and not 0 <= g["margin_m"] < band]  # fmt: skip
+    assert len(frame_t) == len(data["labels"]) == len(eligible) >= 10  # no frame lost on the way
     for k, t in enumerate(frame_t):
         g = truth[round(t, 3)]
         assert data["margin_m"][k] == pytest.approx(g["margin_m"], abs=1e-6)
@@ -91,16 +95,18 @@ def test_training_on_rendered_and_flight_frames_together(flight_dataset, tiny_da
 def test_logs_it_cannot_use_are_skipped_with_the_reason(mission_log, tmp_path):
     p, path = load_platform()
     world = load_world(p, path)
-    broken = tmp_path / "logs" / "broken.mcap"
-    broken.parent.mkdir()
+    logs = tmp_path / "logs"
+    logs.mkdir()
+    (logs / "a_garbage.mcap").write_bytes(b"not an MCAP file at all")
     with open(mission_log, "rb") as f:
         data = f.read()
-    broken.write_bytes(data[: len(data) // 3])
-    report = from_logs([broken.parent, mission_log], tmp_path / "out", world, p)
-    assert [s[0] for s in report.skipped] == [str(broken)] and report.skipped[0][1]
-    assert report.info["total_episodes"] >= 1
-    with pytest.raises(DatasetError, match="none of the 1 logs"):
-        from_logs([broken], tmp_path / "out2", world, p)
+    (logs / "b_cut.mcap").write_bytes(data[: len(data) // 4])  # cut before the grasp: a crash mid-flight
+    report = from_logs([logs, mission_log, logs / "b_cut.mcap"], tmp_path / "out", world, p)
+    assert [s[0] for s in report.skipped] == [str(logs / "a_garbage.mcap"), str(logs / "b_cut.mcap")]
+    assert "cut short" in report.skipped[1][1]  # each listed once, with its reason
+    assert report.info["dronevla"]["logs"] == [Path(mission_log).name] and report.info["total_episodes"] >= 1
+    with pytest.raises(DatasetError, match="none of the 2 logs"):
+        from_logs([logs], tmp_path / "out2", world, p)
     assert not (tmp_path / "out2").exists()  # nothing written when nothing is usable
     with pytest.raises(DatasetError, match="already holds a dataset"):
         from_logs([mission_log], tmp_path / "out", world, p)
@@ -115,6 +121,44 @@ def test_bad_log_input_is_one_message_and_exit_2(tmp_path):
     assert r.exit_code == 2 and "no such file" in r.stderr
     with pytest.raises(DatasetError, match="no dataset folder"):
         load_many([])
+
+
+def test_the_same_out_twice_is_refused_before_any_log_is_read(flight_dataset, tmp_path):
+    r = runner.invoke(app, ["vla", "dataset", "--from-logs", str(tmp_path), "--out", str(flight_dataset)])
+    assert r.exit_code == 2 and "already holds a dataset" in r.stderr
+
+
+def test_datasets_labelled_differently_are_not_merged(tiny_dataset, tmp_path):
+    other = tmp_path / "other"
+    shutil.copytree(tiny_dataset, other)
+    info = json.loads((other / "meta" / "info.json").read_text())
+    info["dronevla"]["boundary_band_m"] = 0.02
+    (other / "meta" / "info.json").write_text(json.dumps(info))
+    with pytest.raises(DatasetError, match="different boundary bands"):
+        load_many([tiny_dataset, other])
+
+
+class _Image:
+    def __init__(self, value: int):
+        self.value = value
+
+    def decode(self) -> np.ndarray:
+        return np.full((240, 320, 3), self.value, np.uint8)
+
+
+def test_attempts_split_at_gaps_and_frames_of_another_object_are_left_out():
+    msgs = [(t, {"label": "red_cup", "margin_m": m}) for t, m in [(1.0, -0.05), (1.07, -0.01), (1.13, 0.02)]]
+    msgs += [(3.0, {"label": "red_cup", "margin_m": -0.04}), (3.07, {"label": "apple", "margin_m": 0.02}),
+             (3.13, {"label": "red_cup", "margin_m": 0.005})]  # fmt: skip
+    runs = split_attempts(msgs)
+    assert [len(r) for r in runs] == [3, 3]  # 1.87 s apart: a back-off and a second try
+    images = {frame_key(t): _Image(k) for k, (t, _) in enumerate(msgs)}
+    first = label_frames(runs[0], images, "red_cup", 0.01)
+    assert [f["action"] for f in first] == [0, 0, 1] and [f["frame_t"] for f in first] == [1.0, 1.07, 1.13]
+    assert first[2]["timestamp"] == pytest.approx(0.13)
+    second = label_frames(runs[1], images, "red_cup", 0.01)
+    assert [f["frame_t"] for f in second] == [3.0]  # the apple's frame and the in-band frame are dropped
+    assert label_frames(runs[0], {}, "red_cup", 0.01) == []  # no image, no frame
 
 
 def test_decode_png_round_trips_a_flight_frame(flight_dataset):
