@@ -139,12 +139,11 @@ class PoseEstimatorConfig(Strict):
 
 
 class GraspPolicyConfig(Strict):
-    """vla: the shipped TinyVLA (or `checkpoint`), cross-checked by geometry; geometric: depth alone.
+    """vla (the default): the shipped TinyVLA (or `checkpoint`), cross-checked by geometry; geometric:
+    depth alone. The shipped checkpoint's first Close came inside the capture zone in 99 of 100
+    missions (the other closed nowhere) and no Close was vetoed (README)."""
 
-    The default stays geometric until a TinyVLA checkpoint meets issue 5's bars in flight (its first
-    Close inside the capture zone in >= 98 of 100 missions); the shipped one does not yet (README)."""
-
-    type: Literal["vla", "geometric"] = "geometric"
+    type: Literal["vla", "geometric"] = "vla"
     runtime: Literal["torch", "onnx"] = "torch"  # vla only
     checkpoint: str | None = None  # vla only; default: the checkpoint shipped in the package
     # vla: close at P(close) >= threshold; default: the checkpoint's, calibrated on its validation split

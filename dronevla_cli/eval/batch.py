@@ -292,7 +292,7 @@ def markdown(s: dict) -> str:
         f"| mission time p50 / p95 | {f(s['mission_time_p50_s'], 's')} / {f(s['mission_time_p95_s'], 's')} | |",
         f"| real-time factor | {s['realtime_factor']:.1f}x | |" if s["realtime_factor"] else "| real-time factor | - | |",
     ]  # fmt: skip
-    if s["first_vla_close_decided"]:  # only trials flown with --policy vla have a learned decision
+    if s["first_vla_close_decided"]:  # only trials flown with TinyVLA have a learned decision
         lines[-2:-2] = [
             f"| TinyVLA's first Close in the zone (before any veto) | {s['first_vla_close_in_zone']} of "
             f"{s['first_vla_close_decided']} | |",

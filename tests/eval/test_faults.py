@@ -242,6 +242,7 @@ def test_eval_cli_json_and_usage_errors(tmp_path, quick_mission):
         assert key in s
     report = (tmp_path / "r.md").read_text()
     assert "| trials | 1 |" in report and "| first Close with the target in the capture zone | 1 of 1 |" in report
-    assert "TinyVLA" not in report  # the geometric policy flew: no learned decision to report
+    # The default policy is TinyVLA: its own first Close is reported beside the one that stood.
+    assert "| TinyVLA's first Close in the zone (before any veto) | 1 of 1 |" in report
     assert runner.invoke(app, ["eval", "--faults", "gremlins"]).exit_code == 2
     assert runner.invoke(app, ["eval", "--ray", "localhost:6379"]).exit_code == 2
