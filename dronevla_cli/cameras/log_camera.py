@@ -21,12 +21,8 @@ from typing import Any
 import numpy as np
 
 from dronevla_cli.perception.errors import UnavailableError
-from dronevla_cli.record.reader import LogError, MissionLog, read_log
+from dronevla_cli.record.reader import LogError, MissionLog, read_log, time_key
 from dronevla_cli.types import CameraIntrinsics, Frame, ObjectInfo
-
-
-def _key(t: float) -> int:
-    return int(round(t * 1e6))  # to the microsecond, as reprocess.py matches frames
 
 
 def _intrinsics(info: dict) -> CameraIntrinsics:
@@ -58,11 +54,11 @@ class LogCamera:
         self._rgb = msgs.get("/camera/rgb", [])
         if not self._rgb:
             raise UnavailableError(f"{log.path}: the log holds no camera frames (/camera/rgb) to play back")
-        self._info = {_key(t): m for t, m in msgs.get("/camera/info", [])}
+        self._info = {time_key(t): m for t, m in msgs.get("/camera/info", [])}
         # Full-resolution grasp depth wins over the decimated stream when both exist for a frame.
-        self._depth = {_key(t): m for t, m in msgs.get("/camera/depth", [])}
-        self._depth.update({_key(t): m for t, m in msgs.get("/camera/depth_grasp", [])})
-        self._seg = {_key(t): m for t, m in msgs.get("/truth/segmentation", [])}
+        self._depth = {time_key(t): m for t, m in msgs.get("/camera/depth", [])}
+        self._depth.update({time_key(t): m for t, m in msgs.get("/camera/depth_grasp", [])})
+        self._seg = {time_key(t): m for t, m in msgs.get("/truth/segmentation", [])}
         world = log.metadata.get("world", {})
         self._objects = tuple(
             ObjectInfo(o["name"], o["category"], o.get("color"), tuple(o.get("synonyms", ())))
@@ -87,18 +83,18 @@ class LogCamera:
     def frame(self, i: int) -> Frame | None:
         """Frame `i`, or None when its camera info is missing (a log cut off between the two)."""
         t, image = self._rgb[i]
-        info = self._info.get(_key(t))
+        info = self._info.get(time_key(t))
         if info is None:
             return None
         rgb = image.decode()
         h, w = rgb.shape[:2]
         depth = np.zeros((h, w), np.float32)
-        d = self._depth.get(_key(t))
+        d = self._depth.get(time_key(t))
         if d is not None:
             k = max(int(d.decimate), 1)
             kept = d.decode()
             depth[::k, ::k][: kept.shape[0], : kept.shape[1]] = kept
-        seg = self._seg.get(_key(t))
+        seg = self._seg.get(time_key(t))
         segmentation = None if seg is None else seg.decode() - 1  # the log stores 0 for "no object"
         return Frame(
             t=t,

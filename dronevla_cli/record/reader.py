@@ -34,6 +34,12 @@ _MAGIC = b"\x89MCAP0\r\n"
 _UNFINISHED = 2**64 - 1
 
 
+def time_key(t: float) -> int:
+    """A time to the microsecond: how log tools match a frame's messages (log times are nanosecond
+    integers, times inside messages floats, so the same instant is not always the same float)."""
+    return int(round(t * 1e6))
+
+
 class LogError(Exception):
     """The file cannot be read as an MCAP log at all (missing, empty, not MCAP)."""
 

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from dronevla_cli.record.metrics import GRASP_DECISION
-from dronevla_cli.record.reader import MissionLog
+from dronevla_cli.record.reader import MissionLog, time_key
 from dronevla_cli.types import CameraIntrinsics, Detection, Frame, ObjectInfo
 from dronevla_cli.vla.factory import POLICIES
 
@@ -52,13 +52,8 @@ class ReprocessReport:
                                 for d in self.differences]}  # fmt: skip
 
 
-def _key(t: float) -> int:
-    """Times to the microsecond: log times are nanosecond integers, times inside messages floats."""
-    return int(round(t * 1e6))
-
-
 def _by_t(msgs) -> dict[int, object]:
-    return {_key(t): m for t, m in msgs}
+    return {time_key(t): m for t, m in msgs}
 
 
 def _intrinsics(info: dict) -> CameraIntrinsics:
@@ -149,7 +144,7 @@ def reprocess_detector(
     objects = _objects(log)
     report = ReprocessReport(component=f"detector {name}")
     for k, (t_log, msg) in enumerate(logged):
-        t = _key(t_log)
+        t = time_key(t_log)
         if t not in info or (t not in seg if exact else t not in rgb):
             what = "segmentation" if exact else "image"
             why = f"frame not in the log ({what} or camera info missing)"
@@ -216,7 +211,7 @@ def reprocess_policy(log: MissionLog, name: str = "geometric", progress=None) ->
     report = ReprocessReport(component=f"grasp policy {name}")
     for k, (_, d) in enumerate(decisions):
         t_frame = d["frame_t"]
-        t = _key(t_frame)
+        t = time_key(t_frame)
         report.compared += 1
         if t not in depth or t not in info:
             report.differences.append(Difference(t_frame, "frame not in the log (depth or camera info missing)",

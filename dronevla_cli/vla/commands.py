@@ -67,7 +67,7 @@ def dataset(
     """Render labelled gripper-camera frames from the MuJoCo sim (LeRobot-style layout, with a card).
 
     With --from-logs, the frames come from simulated missions instead: each grasp attempt of each log
-    becomes an episode, labelled by the simulator's truth at that instant (a DAgger round)."""
+    becomes an episode, labelled by the simulator's truth at that instant (a DAgger-style round)."""
     from dronevla_cli.config import ConfigError, load_platform, load_world
     from dronevla_cli.vla.dataset import DatasetError, DatasetSpec, generate
 

@@ -192,6 +192,12 @@ FEATURES = {
 }  # fmt: skip
 
 
+def refuse_existing(out: Path) -> None:
+    """DatasetError if `out` already holds a dataset: a new one is never written over it."""
+    if (Path(out) / "meta" / "info.json").exists():
+        raise DatasetError(f"{out} already holds a dataset; choose another --out or delete it")
+
+
 class EpisodeWriter:
     """Writes episodes into the LeRobot-style layout of a new folder; `finish` writes meta/ and the card.
 
@@ -201,8 +207,7 @@ class EpisodeWriter:
 
     def __init__(self, out: Path):
         self.out = Path(out)
-        if (self.out / "meta" / "info.json").exists():
-            raise DatasetError(f"{self.out} already holds a dataset; choose another --out or delete it")
+        refuse_existing(self.out)
         try:
             (self.out / "meta").mkdir(parents=True, exist_ok=True)
             (self.out / "data" / "chunk-000").mkdir(parents=True, exist_ok=True)

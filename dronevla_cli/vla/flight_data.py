@@ -22,7 +22,16 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from dronevla_cli.vla.dataset import FPS, IMAGE_KEY, DatasetError, DatasetSpec, EpisodeWriter, encode_png
+from dronevla_cli.record.reader import time_key
+from dronevla_cli.vla.dataset import (
+    FPS,
+    IMAGE_KEY,
+    DatasetError,
+    DatasetSpec,
+    EpisodeWriter,
+    encode_png,
+    refuse_existing,
+)
 from dronevla_cli.vla.preprocess import to_model_image
 from dronevla_cli.vla.prompts import named_object, unique_descriptions
 
@@ -48,19 +57,14 @@ def split_attempts(frames: list[tuple[float, dict]]) -> list[list[tuple[float, d
     return runs
 
 
-def frame_key(t: float) -> int:
-    """A frame's time as the key its image and its decision share."""
-    return int(round(t * 1e6))  # microseconds, as the other log tools match frames to messages
-
-
 def label_frames(run: list[tuple[float, dict]], images: dict, named: str, band_m: float) -> list[dict]:
-    """The labelled frames of one attempt: `images` maps `frame_key(t)` to the logged lossless frame.
+    """The labelled frames of one attempt: `images` maps `time_key(t)` to the logged lossless frame.
 
     Left out: frames without their image, frames where the mission had locked onto another object
     than the one named (their margin is that object's), and frames inside by less than the band."""
     frames = []
     for t, g in run:
-        img, margin = images.get(frame_key(t)), g.get("margin_m")
+        img, margin = images.get(time_key(t)), g.get("margin_m")
         if img is None or margin is None or g.get("label") != named or 0.0 <= margin < band_m:
             continue
         label = int(margin >= band_m)
@@ -94,7 +98,7 @@ def _log_episodes(path: Path, descriptions: dict[str, list[str]], capture_zone: 
     if not truth:
         cut = f" (the log is cut short: {log.error})" if log.truncated else ""
         raise DatasetError(f"no /truth/grasp: not a simulated mission, or it never reached the grasp{cut}")
-    images = {frame_key(t): img for t, img in log.messages.get("/camera/rgb_grasp", [])}
+    images = {time_key(t): img for t, img in log.messages.get("/camera/rgb_grasp", [])}
     attempts = [(k, label_frames(run, images, named, band_m))
                 for k, run in enumerate(split_attempts([(g["frame_t"], g) for _, g in truth]))]  # fmt: skip
     attempts = [(k, frames) for k, frames in attempts if frames]
@@ -125,8 +129,7 @@ def from_logs(logs: list[Path], out: Path, world, platform, band_m: float = Data
     A log that cannot be used (unreadable, no ground truth, another world, a prompt that names
     nothing) is skipped and reported; if none can be used, DatasetError and nothing is written."""
     out = Path(out)
-    if (out / "meta" / "info.json").exists():
-        raise DatasetError(f"{out} already holds a dataset; choose another --out or delete it")
+    refuse_existing(out)  # before reading any log, not after reading them all
     files = _log_files(logs)
     descriptions = unique_descriptions(world.objects)
     capture_zone = platform.gripper.capture_zone.model_dump(mode="json")

@@ -13,9 +13,10 @@ from typer.testing import CliRunner
 
 from dronevla_cli.cli import app
 from dronevla_cli.config import load_platform, load_world
+from dronevla_cli.record.reader import time_key
 from dronevla_cli.record.replay import open_log
 from dronevla_cli.vla.dataset import DatasetError, decode_png, load, load_many
-from dronevla_cli.vla.flight_data import frame_key, from_logs, label_frames, split_attempts
+from dronevla_cli.vla.flight_data import from_logs, label_frames, split_attempts
 from dronevla_cli.vla.preprocess import to_model_image
 
 runner = CliRunner()
@@ -152,7 +153,7 @@ def test_attempts_split_at_gaps_and_frames_of_another_object_are_left_out():
              (3.13, {"label": "red_cup", "margin_m": 0.005})]  # fmt: skip
     runs = split_attempts(msgs)
     assert [len(r) for r in runs] == [3, 3]  # 1.87 s apart: a back-off and a second try
-    images = {frame_key(t): _Image(k) for k, (t, _) in enumerate(msgs)}
+    images = {time_key(t): _Image(k) for k, (t, _) in enumerate(msgs)}
     first = label_frames(runs[0], images, "red_cup", 0.01)
     assert [f["action"] for f in first] == [0, 0, 1] and [f["frame_t"] for f in first] == [1.0, 1.07, 1.13]
     assert first[2]["timestamp"] == pytest.approx(0.13)
