@@ -164,7 +164,7 @@ def _episode(scene: _Scene, rng: np.random.Generator, kind: str, descriptions: d
             scene.place_gripper(p_grasp, yaw)
             frame = sim.render(segmentation=False)
             frames.append({
-                "frame_index": i, "timestamp": i / FPS, "image": encode_png(to_model_image(frame.rgb)),
+                "timestamp": i / FPS, "image": encode_png(to_model_image(frame.rgb)),
                 "action": int(sim.capture_margin_m(named) >= band_m), "along_m": off[0], "lateral_m": off[1],
                 "vertical_m": off[2], "margin_m": sim.capture_margin_m(named),
             })  # fmt: skip
