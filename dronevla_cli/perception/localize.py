@@ -134,6 +134,13 @@ class _Track:
     weighted_sum: np.ndarray = field(default_factory=lambda: np.zeros(3))
     n_views: int = 0
     n_rejected: int = 0
+    n_replaced: int = 0  # times a run of agreeing rejected views outweighed and replaced the estimate
+    challenger: _Track | None = None  # rejected views that agree with each other
+
+    def add(self, p: np.ndarray, w: float) -> None:
+        self.weight_sum += w
+        self.weighted_sum = self.weighted_sum + w * p
+        self.n_views += 1
 
     @property
     def mean(self) -> np.ndarray:
@@ -153,8 +160,11 @@ class ObjectFuser:
     views, a new view further than max(outlier_k * sigma, outlier_min_m) from the estimate is
     rejected, sigma combining the view's and the estimate's. The floor exists because views of
     the same object from different sides see different surfaces and boxes: a few cm of spread is
-    real and must not count as an outlier. Gating trusts the first views: if those were wrong
-    (a false positive), `reset(label)` and survey again.
+    real and must not count as an outlier. Gating trusts the first views, but not for ever: rejected
+    views that agree with each other build a challenger, and once it has `min_views_for_gating`
+    views and more weight than the estimate, it replaces it. Far survey views that were wrong (a
+    false positive, a box on the wrong object) thus give way to a few close views of the real object,
+    which weigh far more, while a lone outlier, however close, never moves the estimate.
     """
 
     def __init__(
@@ -177,22 +187,31 @@ class ObjectFuser:
         return self.sigma_a_m + self.sigma_b_per_m * depth_m * depth_m
 
     def add(self, label: str, p_world: ArrayLike, depth_m: float) -> bool:
-        """Add one view at depth `depth_m`; returns False when it was rejected as an outlier."""
+        """Add one view at depth `depth_m`; returns False when it was rejected as an outlier (True when
+        it completed a challenger that replaced the estimate)."""
         p = np.asarray(p_world, dtype=float).reshape(3)
         if not np.all(np.isfinite(p)):
             return False
         sigma = self.view_sigma_m(float(depth_m))
         track = self._tracks.setdefault(label, _Track())
-        if track.n_views >= self.min_views_for_gating:
-            gate = max(self.outlier_k * math.hypot(sigma, track.sigma_m), self.outlier_min_m)
-            if float(np.linalg.norm(p - track.mean)) > gate:
-                track.n_rejected += 1
-                return False
         w = 1.0 / (sigma * sigma)
-        track.weight_sum += w
-        track.weighted_sum = track.weighted_sum + w * p
-        track.n_views += 1
+        if track.n_views >= self.min_views_for_gating and not self._within_gate(track, p, sigma):
+            track.n_rejected += 1
+            alt = track.challenger
+            if alt is None or not self._within_gate(alt, p, sigma):
+                alt = track.challenger = _Track()
+            alt.add(p, w)
+            if alt.n_views < self.min_views_for_gating or alt.weight_sum <= track.weight_sum:
+                return False
+            alt.n_rejected, alt.n_replaced, alt.challenger = track.n_rejected, track.n_replaced + 1, None
+            self._tracks[label] = alt
+            return True
+        track.add(p, w)
         return True
+
+    def _within_gate(self, track: _Track, p: np.ndarray, sigma: float) -> bool:
+        gate = max(self.outlier_k * math.hypot(sigma, track.sigma_m), self.outlier_min_m)
+        return float(np.linalg.norm(p - track.mean)) <= gate
 
     def add_detection(
         self,
@@ -218,6 +237,11 @@ class ObjectFuser:
         if track is None or track.n_views == 0:
             return None
         return track.mean.copy(), track.n_views, track.sigma_m
+
+    def n_replaced(self, label: str) -> int:
+        """How many times agreeing rejected views of `label` replaced its estimate."""
+        track = self._tracks.get(label)
+        return 0 if track is None else track.n_replaced
 
     def n_rejected(self, label: str) -> int:
         """How many views of `label` were rejected as outliers."""

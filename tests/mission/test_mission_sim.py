@@ -99,6 +99,14 @@ class DropDetections:
         return [] if frame.t < self.until else self.inner.detect(frame, queries)
 
 
+def test_a_wrong_first_fix_gives_way_to_close_views(tmp_path):
+    # Seed 107: the survey's views put the cup 0.2 m from where it stands and gating then threw out
+    # every close view; the grasp servoed beside the cup for 20 s, four times, into the clutter.
+    r = launch("bring me the red cup", seed=107, log_dir=tmp_path, policy="geometric")
+    assert r.outcome == "delivered" and r.metrics["collisions"] == 0
+    assert r.metrics["localization_error_m"] < 0.05 and r.metrics["grasp_attempts"] == 1
+
+
 def test_lost_detection_reacquires_and_still_delivers(tmp_path, quick_mission):
     def lose(runner):
         wrapper = DropDetections(runner.ctx.detector)

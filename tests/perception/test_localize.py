@@ -164,6 +164,41 @@ def test_fusion_rejects_an_outlier():
     assert fuser.estimate("nothing") is None
 
 
+def test_close_views_that_agree_replace_a_wrong_far_estimate():
+    # Seed 107's failure: the first views, far off, put the cup 20 cm from where it stands; every
+    # later view, close and right, fell outside the gate, and the grasp servoed on the wrong spot.
+    rng = np.random.default_rng(4)
+    fuser = ObjectFuser()
+    p_true, p_wrong = np.array([-0.17, 0.30, 0.80]), np.array([-0.27, 0.47, 0.80])
+    for _ in range(4):
+        assert fuser.add("cup", p_wrong + rng.normal(0, 0.01, 3), 2.5)
+    for k in range(3):
+        near = p_true + rng.normal(0, 0.003, 3)
+        replaced = fuser.add("cup", near, 0.4)
+        assert replaced == (k == 2)  # rejected until three agree and outweigh the far views
+    p_est, n, _ = fuser.estimate("cup")
+    assert np.linalg.norm(p_est - p_true) < 0.01 and n == 3
+    assert fuser.n_replaced("cup") == 1 and fuser.n_rejected("cup") == 3
+    # From there the estimate gates on the new position: a far view at the old spot is the outlier now.
+    assert not fuser.add("cup", p_wrong, 2.5)
+
+
+def test_a_lone_close_outlier_never_moves_a_good_estimate():
+    rng = np.random.default_rng(5)
+    fuser = ObjectFuser()
+    p_true = np.array([1.0, 2.0, 0.8])
+    for _ in range(4):
+        fuser.add("cup", p_true + rng.normal(0, 0.01, 3), 2.0)
+    # Close false positives, each somewhere else: each outweighs the estimate, none agrees with another.
+    for dx in (0.3, -0.3, 0.6, -0.6, 0.9):
+        assert not fuser.add("cup", p_true + [dx, 0.0, 0.0], 0.3)
+    assert np.linalg.norm(fuser.estimate("cup")[0] - p_true) < 0.02 and fuser.n_replaced("cup") == 0
+    # Agreeing outliers that weigh less than the estimate (far ones) do not replace it either.
+    for _ in range(5):
+        assert not fuser.add("cup", p_true + [0.5, 0.0, 0.0], 4.0)
+    assert fuser.n_replaced("cup") == 0
+
+
 def test_fuser_add_detection_from_frame():
     T = level_camera_pose([0.0, 0.0, 1.0], 0.0)
     frame = make_frame(np.full((480, 640), 2.0), T)
