@@ -52,6 +52,14 @@ def dataset(
     episodes: Annotated[int, typer.Option(min=1, help="Approaches to render.")] = 640,
     seed: Annotated[int, typer.Option(help="Fixes scenes, targets, prompts and poses.")] = 0,
     frames_per_episode: Annotated[int, typer.Option(min=2, help="Frames along each approach.")] = 16,
+    edge_share: Annotated[
+        float,
+        typer.Option(
+            min=0.0, max=1.0,
+            help="Share of each approach's frames drawn within 3 cm of the capture zone's far face, "
+            "where Close turns to Open: extra data for the hardest frames (0: the standard mix).",
+        ),
+    ] = 0.0,
     config: Annotated[
         Path | None, typer.Option(help="Platform config; default: config/default.yaml.")
     ] = None,
@@ -79,7 +87,8 @@ def dataset(
     if from_logs:
         _dataset_from_logs(from_logs, out, world, platform)
         return
-    spec = DatasetSpec(episodes=episodes, seed=seed, frames_per_episode=frames_per_episode)
+    spec = DatasetSpec(episodes=episodes, seed=seed, frames_per_episode=frames_per_episode,
+                       edge_share=edge_share)
     try:
         with _bar("episodes") as bar:
             task = bar.add_task("", total=episodes)

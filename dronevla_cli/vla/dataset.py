@@ -40,6 +40,7 @@ FPS = 15  # the perception rate frames would arrive at
 IMAGE_KEY = "observation.images.gripper"
 EPISODE_KINDS = ("approach", "offset", "other", "occluded")
 KIND_WEIGHTS = (0.55, 0.15, 0.2, 0.1)
+EDGE_WINDOW_M = 0.03  # edge frames: the target within this of the zone's far face, either side
 
 
 class DatasetError(ValueError):
@@ -55,6 +56,7 @@ class DatasetSpec:
     frames_per_episode: int = 16
     episodes_per_scene: int = 4
     boundary_band_m: float = 0.01  # frames with the target inside the zone by less than this are left out
+    edge_share: float = 0.0  # share of each episode's frames drawn within 3 cm of the zone's far face
 
 
 def scene_seeds(seed: int, n: int) -> list[int]:
@@ -93,6 +95,7 @@ class _Scene:
         self.table = TableGeometry.from_world(world)
         self.g = np.asarray(platform.gripper.offset_m, dtype=float)
         self.graspable = [o.name for o in world.objects if o.graspable]
+        self.zone_far_m = float(platform.gripper.capture_zone.forward_m[1])
 
     def approach_normal(self, p_obj: np.ndarray) -> np.ndarray:
         return self.table.nearest_edges(p_obj[:2])[0][1]
@@ -107,15 +110,24 @@ class _Scene:
         self.sim.close()
 
 
-def _alongs(rng: np.random.Generator, n: int, lo: float = -0.06, hi: float = 0.30) -> np.ndarray:
-    """Distances of the target ahead of the grasp point (m): half over the approach, half near the zone."""
+def _alongs(rng: np.random.Generator, n: int, lo: float = -0.06, hi: float = 0.30,
+            edge: tuple[float, float] | None = None) -> np.ndarray:  # fmt: skip
+    """Distances of the target ahead of the grasp point (m): half over the approach, half near the zone;
+    with `edge` = (share, far face of the zone), that share instead within 3 cm of the far face."""
     k = n // 2
-    near = rng.uniform(max(lo, -0.05), min(hi, 0.10), n - k)
-    return np.sort(np.concatenate([rng.uniform(lo, hi, k), near]))[::-1]
+    n_edge = 0 if edge is None else int(round(edge[0] * n))
+    k = min(k, n - n_edge)
+    near = rng.uniform(max(lo, -0.05), min(hi, 0.10), n - k - n_edge)
+    parts = [rng.uniform(lo, hi, k), near]
+    if n_edge:
+        a = max(lo, edge[1] - EDGE_WINDOW_M)
+        parts.append(rng.uniform(a, a + 2 * EDGE_WINDOW_M, n_edge))
+    return np.sort(np.concatenate(parts))[::-1]
 
 
 def _episode(scene: _Scene, rng: np.random.Generator, kind: str, descriptions: dict[str, list[str]],
-             n_frames: int, band_m: float) -> tuple[str, str, list[dict]]:  # fmt: skip
+             n_frames: int, band_m: float,
+             edge_share: float = 0.0) -> tuple[str, str, list[dict]]:  # fmt: skip
     """Render one approach; returns (target name, named object, prompt, frames as dicts)."""
     sim = scene.sim
     target = scene.graspable[int(rng.integers(len(scene.graspable)))]
@@ -150,7 +162,8 @@ def _episode(scene: _Scene, rng: np.random.Generator, kind: str, descriptions: d
     try:
         poses = []
         while len(poses) < n_frames:
-            for along in _alongs(rng, n_frames, lo=lo):
+            edge = (edge_share, scene.zone_far_m) if edge_share > 0 else None
+            for along in _alongs(rng, n_frames, lo=lo, edge=edge):
                 yaw = yaw0 + math.radians(rng.normal(0.0, 2.0))
                 drift = rng.normal(0.0, 0.002, 2)
                 off = (float(along), float(lat + drift[0]), float(vert + drift[1]))
@@ -274,6 +287,8 @@ def generate(
     """Render `spec.episodes` episodes into `out` (which must not hold a dataset yet); returns info.json."""
     if spec.episodes < 1 or spec.frames_per_episode < 2:
         raise DatasetError("need at least one episode of at least two frames")
+    if not 0.0 <= spec.edge_share <= 1.0:
+        raise DatasetError(f"the edge share is a fraction of the frames (0 to 1), not {spec.edge_share}")
     writer = EpisodeWriter(out)
     descriptions = unique_descriptions(world.objects)
     rng = np.random.default_rng(spec.seed)
@@ -287,7 +302,8 @@ def generate(
             for _ in range(min(spec.episodes_per_scene, spec.episodes - ep)):
                 kind = EPISODE_KINDS[int(rng.choice(len(EPISODE_KINDS), p=KIND_WEIGHTS))]
                 target, named, prompt, frames = _episode(
-                    scene, rng, kind, descriptions, spec.frames_per_episode, spec.boundary_band_m
+                    scene, rng, kind, descriptions, spec.frames_per_episode, spec.boundary_band_m,
+                    spec.edge_share,
                 )
                 writer.add(prompt, frames, kind=kind, target=target, named=named, scene_seed=scene_seed)
                 kinds[kind] += 1
@@ -298,7 +314,8 @@ def generate(
             scene.close()
     return writer.finish({"seed": spec.seed, "frames_per_episode": spec.frames_per_episode,
                           "episodes_per_scene": spec.episodes_per_scene, "scene_seeds": seeds,
-                          "boundary_band_m": spec.boundary_band_m, "descriptions": descriptions,
+                          "boundary_band_m": spec.boundary_band_m, "edge_share": spec.edge_share,
+                          "descriptions": descriptions,
                           "episode_kinds": kinds,
                           "capture_zone": platform.gripper.capture_zone.model_dump(mode="json")},
                          dataset_card)  # fmt: skip
@@ -308,6 +325,11 @@ def dataset_card(info: dict) -> str:
     """The dataset's README: what is in it, how it was made, how to read it."""
     d = info["dronevla"]
     kinds = ", ".join(f"{k} {v}" for k, v in d["episode_kinds"].items())
+    n = d["frames_per_episode"]
+    n_edge = int(round(d.get("edge_share", 0.0) * n))
+    n_whole = min(n // 2, n - n_edge)
+    edge = (f", {n_edge} within {EDGE_WINDOW_M * 100:.0f} cm of the zone's far face, where the label flips "
+            f"(`--edge-share {d['edge_share']}`)" if n_edge else "")  # fmt: skip
     return f"""# dronevla grasp dataset (TinyVLA)
 
 Gripper-camera frames of a simulated quadrotor's final approach to a table-top object, each with
@@ -318,6 +340,7 @@ the operator's prompt and the gripper action the frame calls for. Made by
   frames: {info["total_frames"]}, of which Close: {d["close_frames"]}.
 - Prompts: {info["total_tasks"]} distinct, naming an object by name, colour + category, category or synonym
   (only descriptions that fit a single object of the world), in templates such as "bring me the ...".
+- Poses per episode: {n_whole} over the whole approach, {n - n_whole - n_edge} near the zone{edge}.
 - Scenes: {len(d["scene_seeds"])} layouts of the lab world (`Simulation(seed)`, seeds in meta/info.json),
   {d["episodes_per_scene"]} episodes per layout; the world's other objects are in view as distractors.
 - Label (`action`): 1 (Close) when the named object's centre is inside the capture zone

@@ -37,8 +37,11 @@ class TrainingProbes(nn.Module):
         self.margin_weight, self.identity_weight = float(margin_weight), float(identity_weight)
         kinds = np.asarray(data["kind"], dtype=object)
         margin = np.clip(np.asarray(data["margin_m"], dtype=np.float32), *margin_clip_m) / CM
-        self.register_buffer("margin", torch.from_numpy(margin.astype(np.float32)), persistent=False)
-        own = np.asarray([k in OWN_MARGIN_KINDS for k in kinds])
+        known = np.isfinite(margin)  # NaN: the named object's margin is not known (prompt swaps)
+        margin = np.nan_to_num(margin).astype(np.float32)
+        self.register_buffer("margin", torch.from_numpy(margin), persistent=False)
+        self.register_buffer("known_margin", torch.from_numpy(known), persistent=False)
+        own = np.asarray([k in OWN_MARGIN_KINDS for k in kinds]) & known
         self.register_buffer("own_margin", torch.from_numpy(own), persistent=False)
         self.fused_margin = nn.Linear(3 * cfg.text_dim, 1)
         self.vision_margin = nn.Linear(cfg.vision_dim, 1)
@@ -62,7 +65,10 @@ class TrainingProbes(nn.Module):
         j = torch.from_numpy(np.asarray(j))
         parts: dict[str, torch.Tensor] = {}
         if self.margin_weight > 0:
-            parts["fused_margin"] = F.smooth_l1_loss(self.fused_margin(z).float().squeeze(-1), self.margin[j])
+            known = self.known_margin[j]
+            if known.any():
+                pred = self.fused_margin(z).float().squeeze(-1)
+                parts["fused_margin"] = F.smooth_l1_loss(pred[known], self.margin[j][known])
             own = self.own_margin[j]
             if own.any():
                 pred = self.vision_margin(v).float().squeeze(-1)

@@ -49,6 +49,7 @@ class TrainConfig(BaseModel):
     aux_margin_weight: float = Field(0.0, ge=0)  # weight of the margin-regression probes (0: off)
     aux_identity_weight: float = Field(0.0, ge=0)  # weight of the object-identity probes (0: off)
     aux_margin_clip_m: tuple[float, float] = (-0.06, 0.04)  # margins are clipped to this range first
+    prompt_swap: float = Field(0.0, ge=0, le=1)  # share of Close frames trained again naming another object
     model: dict = {}
 
 
@@ -57,15 +58,16 @@ def load_train_config(path: Path | None) -> TrainConfig:
 
 
 def batches(images: np.ndarray, ids: np.ndarray, mask: np.ndarray, labels: np.ndarray, idx: np.ndarray,
-            batch_size: int):  # fmt: skip
+            batch_size: int, image_of: np.ndarray | None = None):  # fmt: skip
     """Torch batches (images in [0, 1] NCHW, ids, mask, labels, frame indices) over `idx`, prompts cut to
-    the longest."""
+    the longest. `image_of`: the image row of each frame, where frames share images (prompt swaps)."""
     import torch
 
     for i in range(0, len(idx), batch_size):
         j = idx[i : i + batch_size]
         n_tok = int(mask[j].sum(1).max())
-        x = torch.from_numpy(images[j]).permute(0, 3, 1, 2).float().div_(255.0)
+        rows = j if image_of is None else image_of[j]
+        x = torch.from_numpy(images[rows]).permute(0, 3, 1, 2).float().div_(255.0)
         yield (x, torch.from_numpy(ids[j, :n_tok]), torch.from_numpy(mask[j, :n_tok]),
                torch.from_numpy(labels[j]), j)  # fmt: skip
 
@@ -135,6 +137,47 @@ def validation_split(data: dict, cfg: TrainConfig, rng: np.random.Generator) -> 
     return np.flatnonzero(~is_val), np.flatnonzero(is_val)
 
 
+SWAPPED = "swapped"  # the kind of a frame added by `with_prompt_swaps`
+
+
+def with_prompt_swaps(data: dict, idx: np.ndarray, share: float,
+                      rng: np.random.Generator) -> tuple[dict, np.ndarray]:  # fmt: skip
+    """Free hard negatives: `share` of the Close frames among `idx` whose prompt names the object
+    approached come back once more with a prompt naming another object of the world, labelled Open.
+
+    The image is the same, so only the name can tell the two apart: the grounding the `other`
+    episodes teach, at the frames where a wrong Close matters. Returns (the data with those frames
+    appended, their indices); an appended frame's image is `images[image_of[k]]`, its margin NaN (the
+    named object's is not known) and its kind `swapped`. No image is copied.
+    """
+    from dronevla_cli.vla.prompts import phrase
+
+    descriptions = data["info"]["dronevla"].get("descriptions") or {}
+    labels, kinds = data["labels"], data["kind"]
+    ok = [k for k in idx if labels[k] == 1 and kinds[k] != "occluded" and data["named"][k] is not None
+          and data["named"][k] == data["target"][k]]  # fmt: skip
+    picked = sorted(rng.choice(ok, int(round(share * len(ok))), replace=False)) if ok else []
+    prompts, named = [], []
+    for k in picked:
+        others = sorted(o for o, d in descriptions.items() if o != data["target"][k] and d)
+        other = others[int(rng.integers(len(others)))]
+        prompts.append(phrase(rng, descriptions[other][int(rng.integers(len(descriptions[other])))]))
+        named.append(other)
+    picked = np.asarray(picked, dtype=np.int64)
+    n = len(labels)
+    out = dict(data)
+    out["image_of"] = np.concatenate([data.get("image_of", np.arange(n)), picked])
+    out["labels"] = np.concatenate([labels, np.zeros(len(picked), dtype=labels.dtype)])
+    out["margin_m"] = np.concatenate([data["margin_m"], np.full(len(picked), np.nan, dtype=np.float32)])
+    out["along_m"] = np.concatenate([data["along_m"], data["along_m"][picked]])
+    out["episode_index"] = np.concatenate([data["episode_index"], data["episode_index"][picked]])
+    out["prompts"] = list(data["prompts"]) + prompts
+    out["named"] = list(data["named"]) + named
+    out["target"] = list(data["target"]) + [data["target"][k] for k in picked]
+    out["kind"] = list(kinds) + [SWAPPED] * len(picked)
+    return out, np.arange(n, n + len(picked))
+
+
 def train(data: dict, cfg: TrainConfig, out: Path, on_step: Callable[[int, int, float], None] | None = None,
           log: Callable[[str], None] = print) -> dict:  # fmt: skip
     """Train on `data` (from `dataset.load`), writing checkpoints to `out`; returns the training record."""
@@ -159,8 +202,14 @@ def train(data: dict, cfg: TrainConfig, out: Path, on_step: Callable[[int, int, 
             raise ValueError(f"{cfg.init}: its model config differs from this training config's")
         model.load_state_dict(start.state_dict())
         log(f"starting from {cfg.init} (trained {start_meta['train'].get('wall_s')} s)")
-    ids, mask = ByteTokenizer(model_cfg.max_prompt_tokens).encode(data["prompts"])
     train_idx, val_idx = validation_split(data, cfg, rng)
+    swaps = np.zeros(0, dtype=np.int64)
+    if cfg.prompt_swap > 0:  # on the training split only: validation stays the dataset as it is
+        swap_rng = np.random.default_rng([cfg.seed, 1])  # its own stream: the batch order stays the same
+        data, swaps = with_prompt_swaps(data, train_idx, cfg.prompt_swap, swap_rng)
+        train_idx = np.concatenate([train_idx, swaps])
+        log(f"prompt swaps: {len(swaps)} Close frames also trained as Open with another object named")
+    ids, mask = ByteTokenizer(model_cfg.max_prompt_tokens).encode(data["prompts"])
     steps_per_epoch = math.ceil(len(train_idx) / cfg.batch_size)
     total = (
         steps_per_epoch * cfg.epochs
@@ -183,13 +232,15 @@ def train(data: dict, cfg: TrainConfig, out: Path, on_step: Callable[[int, int, 
     )
     record = {"dataset": data.get("path"), "dataset_seed": data["info"]["dronevla"]["seed"],
               "scene_seeds": data["info"]["dronevla"]["scene_seeds"], "train_frames": len(train_idx),
-              "val_frames": len(val_idx), "config": cfg.model_dump(), "epochs": []}  # fmt: skip
+              "val_frames": len(val_idx), "prompt_swaps": len(swaps), "config": cfg.model_dump(),
+              "epochs": []}  # fmt: skip
     best, step, losses, aux_losses = -1.0, 0, [], []
     out = Path(out)
     for epoch in range(cfg.epochs):
         model.train()
         order = rng.permutation(train_idx)
-        for x, i, m, y, j in batches(data["images"], ids, mask, data["labels"], order, cfg.batch_size):
+        for x, i, m, y, j in batches(data["images"], ids, mask, data["labels"], order, cfg.batch_size,
+                                     data.get("image_of")):  # fmt: skip
             with torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.precision == "bf16"):
                 v, t = model.vision(x), model.text(i, m)
                 z = model.head.fuse(v, t)

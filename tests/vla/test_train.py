@@ -80,3 +80,70 @@ def test_the_threshold_avoids_closing_just_outside_the_zone():
     p_overlap[4] = 0.92  # one near-outside frame scores above some true Close frames
     t, a = calibrate_threshold(p_overlap, y, margin)
     assert t > 0.92 and a < 1.0  # it gives up recall rather than close early
+
+
+def test_edge_share_draws_frames_around_the_zones_far_face(tmp_path):
+    from dronevla_cli.config import load_platform, load_world
+    from dronevla_cli.vla.dataset import EDGE_WINDOW_M, DatasetError, DatasetSpec, generate
+
+    p, path = load_platform()
+    world = load_world(p, path)
+    info = generate(DatasetSpec(episodes=4, seed=99, edge_share=1.0), tmp_path / "edge", p, world)
+    data = load(tmp_path / "edge")
+    far = p.gripper.capture_zone.forward_m[1]
+    free = np.asarray([k != "occluded" for k in data["kind"]])  # an occluded approach stops short
+    assert free.any()
+    along = data["along_m"][free]
+    assert (np.abs(along - far) <= EDGE_WINDOW_M + 1e-9).all()  # every frame within 3 cm of the face
+    assert info["dronevla"]["edge_share"] == 1.0
+    assert "far face" in (tmp_path / "edge" / "README.md").read_text()
+    assert info["total_frames"] == 64
+    with np.testing.assert_raises(DatasetError):
+        generate(DatasetSpec(episodes=1, seed=0, edge_share=1.5), tmp_path / "bad", p, world)
+    assert not (tmp_path / "bad").exists()
+
+
+def test_the_standard_mix_spreads_frames_over_the_whole_approach(tiny_dataset):
+    data = load(tiny_dataset)
+    assert data["along_m"].max() > 0.12  # frames far out on the approach, not only at the face
+
+
+def test_prompt_swaps_add_open_frames_naming_another_object(tiny_dataset):
+    from dronevla_cli.vla.prompts import named_object
+    from dronevla_cli.vla.train import SWAPPED, with_prompt_swaps
+
+    data = load(tiny_dataset)
+    n = len(data["labels"])
+    idx = np.arange(n)
+    eligible = [k for k in idx if data["labels"][k] == 1 and data["named"][k] == data["target"][k]
+                and data["kind"][k] != "occluded"]  # fmt: skip
+    assert eligible  # the fixture has Close frames of the object approached
+    swapped, rows = with_prompt_swaps(data, idx, 1.0, np.random.default_rng(0))
+    assert len(rows) == len(eligible) and rows[0] == n
+    assert sorted(swapped["image_of"][rows]) == eligible  # the same images, no copies
+    assert swapped["images"] is data["images"]
+    descriptions = data["info"]["dronevla"]["descriptions"]
+    for k in rows:
+        src = swapped["image_of"][k]
+        assert swapped["labels"][k] == 0 and swapped["kind"][k] == SWAPPED
+        assert swapped["target"][k] == data["target"][src] != swapped["named"][k]
+        assert named_object(swapped["prompts"][k], descriptions) == swapped["named"][k]
+        assert np.isnan(swapped["margin_m"][k])
+    assert (swapped["labels"][:n] == data["labels"]).all() and swapped["prompts"][:n] == data["prompts"]
+    half, rows_half = with_prompt_swaps(data, idx, 0.5, np.random.default_rng(0))
+    assert len(rows_half) == round(0.5 * len(eligible))
+
+
+def test_training_with_prompt_swaps_keeps_validation_as_the_dataset_is(tiny_dataset, tmp_path):
+    data = load(tiny_dataset)
+    data["path"] = str(tiny_dataset)
+    small = {"patch_size": 32, "vision_dim": 64, "vision_heads": 2, "vision_layers": 1, "text_dim": 64,
+             "text_heads": 2, "text_layers": 1, "head_hidden": 64}  # fmt: skip
+    cfg = TrainConfig(epochs=2, batch_size=32, lr=2e-3, warmup_frac=0.0, val_fraction=0.25, threads=1,
+                      aux_margin_weight=1.0, aux_identity_weight=1.0, prompt_swap=1.0,
+                      model=small)  # fmt: skip
+    record = train(data, cfg, tmp_path, log=lambda s: None)
+    assert record["prompt_swaps"] > 0
+    # The swaps are extra training rows; validation is whole episodes of the dataset as it is.
+    assert record["train_frames"] - record["prompt_swaps"] + record["val_frames"] == len(data["labels"])
+    assert all(np.isfinite(e["aux_fused_margin_loss"]) for e in record["epochs"])  # NaN margins are masked
