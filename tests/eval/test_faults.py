@@ -82,7 +82,7 @@ def test_gripper_slip_is_detected_and_the_mission_aborts_safely(tmp_path, quick_
 def test_dropped_frames_and_depth_holes_together_still_deliver(tmp_path, quick_mission):
     # The two camera faults wrap the camera in turn; a frame the inner one dropped reaches the outer as None.
     r = launch("bring me the red cup", seed=3, log_dir=tmp_path, mission_path=quick_mission,
-               faults=["frame_drops", "depth_holes"])  # fmt: skip
+               faults=["frame_drops", "depth_holes"], policy="geometric")  # fmt: skip
     assert r.success and not r.invariant_violations
 
 

@@ -15,7 +15,8 @@ pytestmark = pytest.mark.timeout(300)
 
 def test_fingers_around_the_can_release_it_while_the_wrist_is_hidden(tmp_path, quick_mission):
     # Seed 0: the person's hand closes on the soda can from behind; the can hides the wrist from the camera.
-    r = launch("bring me the soda can", seed=0, log_dir=tmp_path, mission_path=quick_mission)
+    r = launch("bring me the soda can", seed=0, log_dir=tmp_path, mission_path=quick_mission,
+               policy="geometric")
     assert r.success
     log = read_log(r.log)
     (t_hand, hand), = [(t, m) for t, m in log.json("/mission/event") if m["kind"] == "hand_at_object"]

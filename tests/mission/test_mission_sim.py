@@ -2,6 +2,8 @@
 
 Each test flies a real seeded mission (real physics, rendering, perception, planner, machine and
 MCAP log); a hook changes the world or a component at a chosen moment, as a fault would.
+Tests whose fault is not about the grasp decision fly `policy="geometric"`: the same mission logic
+without TinyVLA inference on every grasp frame (the full mission below and the missed grasp fly TinyVLA).
 """
 
 from __future__ import annotations
@@ -114,7 +116,7 @@ def test_lost_detection_reacquires_and_still_delivers(tmp_path, quick_mission):
         runner.ctx.detector = wrapper
 
     r = launch("bring me the red cup", seed=0, log_dir=tmp_path, mission_path=quick_mission,
-               hooks=[OnceInState("approach_align", lose, delay_s=0.3)])  # fmt: skip
+               policy="geometric", hooks=[OnceInState("approach_align", lose, delay_s=0.3)])  # fmt: skip
     states = _states(r.log)
     assert "reacquire" in states
     i = states.index("reacquire")
@@ -166,6 +168,7 @@ def test_person_stepping_closer_makes_the_drone_back_off(tmp_path, quick_mission
         sim.move_person(p + ahead * 0.8 if np.linalg.norm(d) > 0 else person)
 
     r = launch("bring me the red cup", seed=0, log_dir=tmp_path, mission_path=quick_mission,
+               policy="geometric",
                hooks=[OnceInState("deliver_transit", step_closer, delay_s=3.0)])  # fmt: skip
     states = _states(r.log)
     assert "back_off" in states
@@ -200,7 +203,7 @@ def test_no_hand_keeps_the_object_and_returns(tmp_path, quick_mission):
         runner.backend.actor.willing = False
 
     r = launch("bring me the red cup", seed=0, log_dir=tmp_path, mission_path=quick_mission,
-               hooks=[OnceInState("preflight", unwilling)])  # fmt: skip
+               policy="geometric", hooks=[OnceInState("preflight", unwilling)])  # fmt: skip
     assert r.outcome == "aborted" and "no hand" in r.reason
     states = _states(r.log)
     assert "handover_present" in states and "handover_release" not in states
@@ -233,7 +236,7 @@ def test_link_loss_holds_then_resumes(tmp_path, quick_mission):
         runner.backend.vehicle.inject_link_loss(runner.ctx.t, 0.8)
 
     r = launch("bring me the red cup", seed=0, log_dir=tmp_path, mission_path=quick_mission,
-               hooks=[OnceInState("approach_transit", drop, 2.0)])  # fmt: skip
+               policy="geometric", hooks=[OnceInState("approach_transit", drop, 2.0)])  # fmt: skip
     states = _states(r.log)
     assert "hold" in states
     i = states.index("hold")
