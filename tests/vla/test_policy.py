@@ -41,8 +41,7 @@ def test_shipped_checkpoint_classifies_sim_frames(
         assert margin >= 0.01 if expected == GripperCommand.CLOSE else margin < 0
     action = shipped_policy.act(frame, prompt)
     assert action.command == expected, action.reason
-    if target.replace("_", " ") in prompt:  # the named object's own frames: no doubt either way
-        assert 0.5 <= action.confidence <= 1.0
+    assert 0.9 <= action.confidence <= 1.0  # no doubt either way, on these clear-cut frames
 
 
 def test_another_objects_name_does_not_close_on_the_object_in_the_zone(approach_scene, shipped_policy):
@@ -51,10 +50,10 @@ def test_another_objects_name_does_not_close_on_the_object_in_the_zone(approach_
     frame, margin = approach_scene.frame_at("red_cup", 0.0)
     image = to_model_image(frame.rgb)
     assert margin >= 0.01 and shipped_policy.p_close(image, "the red cup") >= 0.99
-    # The screwdriver stands in view far behind (P(close) 0.66 with this checkpoint, 0.29 with the
-    # previous one: the weakest of these, and still below the threshold).
+    # The screwdriver stands in view far behind: stage 4 gave it P(close) 0.66, just under its
+    # threshold; stage 5, trained with prompt swaps (the same frames under another object's name), 0.004.
     for prompt in ("the screwdriver", "the green cup", "the apple", "the banana", "the white mug"):
-        assert shipped_policy.p_close(image, prompt) < shipped_policy.threshold, prompt
+        assert shipped_policy.p_close(image, prompt) < 0.1, prompt
 
 
 def test_unknown_words_do_not_crash(approach_scene, shipped_policy):
