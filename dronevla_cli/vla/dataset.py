@@ -1,6 +1,7 @@
 """Labelled gripper-camera frames from the MuJoCo sim, saved in a LeRobot-style episode layout.
 
     dronevla vla dataset --episodes 600 --seed 0 --out data/grasp
+    dronevla vla dataset --episodes 1280 --seed 3 --edge-share 0.5 --out data/grasp_edge  # more at the edge
 
 Each episode is one straight approach of the gripper to one object across its table edge, as the
 mission's final creep flies it (grasp point at the object's height, facing the table), with the

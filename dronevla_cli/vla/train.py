@@ -6,8 +6,10 @@ AdamW with linear warm-up and cosine decay, cross-entropy over {Open, Close}, a 
 episode, every seed fixed. `aux_margin_weight` and `aux_identity_weight` add the losses of linear
 probes on the latents (`probes.py`: the capture-zone margin and which object is named and which is
 approached, from the sim's ground truth); they train the encoders far faster than the label alone
-and never ship. `precision: bf16` runs forward and backward under CPU
-autocast (about 1.4x faster on CPUs with AMX / AVX-512 BF16); weights and optimiser stay float32.
+and never ship. `prompt_swap` trains that share of the Close frames a second time with a prompt
+naming another object, labelled Open (`with_prompt_swaps`). `precision: bf16` runs forward and
+backward under CPU autocast (about 1.4x faster on CPUs with AMX / AVX-512 BF16); weights and
+optimiser stay float32.
 Writes `last.safetensors` every epoch, `best.safetensors` on the best validation accuracy, and
 `tinyvla.safetensors` (fp16, the shippable form) of the best at the end.
 """
@@ -153,6 +155,8 @@ def with_prompt_swaps(data: dict, idx: np.ndarray, share: float,
     from dronevla_cli.vla.prompts import phrase
 
     descriptions = data["info"]["dronevla"].get("descriptions") or {}
+    if not descriptions:
+        raise ValueError("prompt swaps need the dataset's object descriptions (meta/info.json)")
     labels, kinds = data["labels"], data["kind"]
     ok = [k for k in idx if labels[k] == 1 and kinds[k] != "occluded" and data["named"][k] is not None
           and data["named"][k] == data["target"][k]]  # fmt: skip
@@ -160,6 +164,8 @@ def with_prompt_swaps(data: dict, idx: np.ndarray, share: float,
     prompts, named = [], []
     for k in picked:
         others = sorted(o for o, d in descriptions.items() if o != data["target"][k] and d)
+        if not others:
+            raise ValueError("prompt swaps need a second object with a description of its own")
         other = others[int(rng.integers(len(others)))]
         prompts.append(phrase(rng, descriptions[other][int(rng.integers(len(descriptions[other])))]))
         named.append(other)

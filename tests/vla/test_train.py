@@ -147,3 +147,12 @@ def test_training_with_prompt_swaps_keeps_validation_as_the_dataset_is(tiny_data
     # The swaps are extra training rows; validation is whole episodes of the dataset as it is.
     assert record["train_frames"] - record["prompt_swaps"] + record["val_frames"] == len(data["labels"])
     assert all(np.isfinite(e["aux_fused_margin_loss"]) for e in record["epochs"])  # NaN margins are masked
+
+
+def test_prompt_swaps_need_the_worlds_descriptions(tiny_dataset):
+    from dronevla_cli.vla.train import with_prompt_swaps
+
+    data = load(tiny_dataset)
+    data["info"] = {"dronevla": {}}  # a dataset whose card lists no descriptions
+    with np.testing.assert_raises(ValueError):
+        with_prompt_swaps(data, np.arange(len(data["labels"])), 1.0, np.random.default_rng(0))
