@@ -140,8 +140,8 @@ class PoseEstimatorConfig(Strict):
 
 class GraspPolicyConfig(Strict):
     """vla (the default): the shipped TinyVLA (or `checkpoint`), cross-checked by geometry; geometric:
-    depth alone. The shipped checkpoint's first Close came inside the capture zone in 99 of 100
-    missions (the other closed nowhere) and no Close was vetoed (README)."""
+    depth alone. The shipped checkpoint's first Close came inside the capture zone in 100 of 100
+    missions and no Close was vetoed (README)."""
 
     type: Literal["vla", "geometric"] = "vla"
     runtime: Literal["torch", "onnx"] = "torch"  # vla only

@@ -111,14 +111,19 @@ class _Scene:
         self.sim.close()
 
 
+def pose_split(n: int, edge_share: float) -> tuple[int, int, int]:
+    """How an episode's `n` frames are drawn: (over the whole approach, near the zone, at its far face)."""
+    n_edge = int(round(edge_share * n))
+    n_whole = min(n // 2, n - n_edge)
+    return n_whole, n - n_whole - n_edge, n_edge
+
+
 def _alongs(rng: np.random.Generator, n: int, lo: float = -0.06, hi: float = 0.30,
             edge: tuple[float, float] | None = None) -> np.ndarray:  # fmt: skip
     """Distances of the target ahead of the grasp point (m): half over the approach, half near the zone;
     with `edge` = (share, far face of the zone), that share instead within 3 cm of the far face."""
-    k = n // 2
-    n_edge = 0 if edge is None else int(round(edge[0] * n))
-    k = min(k, n - n_edge)
-    near = rng.uniform(max(lo, -0.05), min(hi, 0.10), n - k - n_edge)
+    k, n_near, n_edge = pose_split(n, 0.0 if edge is None else edge[0])
+    near = rng.uniform(max(lo, -0.05), min(hi, 0.10), n_near)
     parts = [rng.uniform(lo, hi, k), near]
     if n_edge:
         a = max(lo, edge[1] - EDGE_WINDOW_M)
@@ -326,9 +331,7 @@ def dataset_card(info: dict) -> str:
     """The dataset's README: what is in it, how it was made, how to read it."""
     d = info["dronevla"]
     kinds = ", ".join(f"{k} {v}" for k, v in d["episode_kinds"].items())
-    n = d["frames_per_episode"]
-    n_edge = int(round(d.get("edge_share", 0.0) * n))
-    n_whole = min(n // 2, n - n_edge)
+    n_whole, n_near, n_edge = pose_split(d["frames_per_episode"], d.get("edge_share", 0.0))
     edge = (f", {n_edge} within {EDGE_WINDOW_M * 100:.0f} cm of the zone's far face, where the label flips "
             f"(`--edge-share {d['edge_share']}`)" if n_edge else "")  # fmt: skip
     return f"""# dronevla grasp dataset (TinyVLA)
@@ -341,7 +344,7 @@ the operator's prompt and the gripper action the frame calls for. Made by
   frames: {info["total_frames"]}, of which Close: {d["close_frames"]}.
 - Prompts: {info["total_tasks"]} distinct, naming an object by name, colour + category, category or synonym
   (only descriptions that fit a single object of the world), in templates such as "bring me the ...".
-- Poses per episode: {n_whole} over the whole approach, {n - n_whole - n_edge} near the zone{edge}.
+- Poses per episode: {n_whole} over the whole approach, {n_near} near the zone{edge}.
 - Scenes: {len(d["scene_seeds"])} layouts of the lab world (`Simulation(seed)`, seeds in meta/info.json),
   {d["episodes_per_scene"]} episodes per layout; the world's other objects are in view as distractors.
 - Label (`action`): 1 (Close) when the named object's centre is inside the capture zone
