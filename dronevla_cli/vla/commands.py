@@ -60,6 +60,14 @@ def dataset(
             "where Close turns to Open: extra data for the hardest frames (0: the standard mix).",
         ),
     ] = 0.0,
+    kinds: Annotated[
+        str | None,
+        typer.Option(
+            help="How often each episode kind is drawn, as kind=weight pairs (normalised; kinds left "
+            "out are not drawn), e.g. approach=0.35,offset=0.45,other=0.1,occluded=0.1 for more "
+            "near misses. Default: approach=0.55,offset=0.15,other=0.2,occluded=0.1.",
+        ),
+    ] = None,
     config: Annotated[
         Path | None, typer.Option(help="Platform config; default: config/default.yaml.")
     ] = None,
@@ -77,8 +85,12 @@ def dataset(
     With --from-logs, the frames come from simulated missions instead: each grasp attempt of each log
     becomes an episode, labelled by the simulator's truth at that instant (a DAgger-style round)."""
     from dronevla_cli.config import ConfigError, load_platform, load_world
-    from dronevla_cli.vla.dataset import DatasetError, DatasetSpec, generate
+    from dronevla_cli.vla.dataset import KIND_WEIGHTS, DatasetError, DatasetSpec, generate, parse_kind_weights
 
+    try:
+        weights = parse_kind_weights(kinds) if kinds is not None else KIND_WEIGHTS
+    except DatasetError as exc:
+        _fail(str(exc))
     try:
         platform, path = load_platform(config)
         world = load_world(platform, path)
@@ -88,7 +100,7 @@ def dataset(
         _dataset_from_logs(from_logs, out, world, platform)
         return
     spec = DatasetSpec(episodes=episodes, seed=seed, frames_per_episode=frames_per_episode,
-                       edge_share=edge_share)
+                       edge_share=edge_share, kind_weights=weights)
     try:
         with _bar("episodes") as bar:
             task = bar.add_task("", total=episodes)

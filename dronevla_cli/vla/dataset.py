@@ -58,6 +58,31 @@ class DatasetSpec:
     episodes_per_scene: int = 4
     boundary_band_m: float = 0.01  # frames with the target inside the zone by less than this are left out
     edge_share: float = 0.0  # share of each episode's frames drawn within 3 cm of the zone's far face
+    kind_weights: tuple[float, ...] = KIND_WEIGHTS  # how often each of EPISODE_KINDS is drawn
+
+
+def parse_kind_weights(text: str) -> tuple[float, ...]:
+    """Parse `--kinds` ("offset=0.45,approach=0.35,..."): weights in EPISODE_KINDS order, summing to 1.
+
+    Kinds left out get 0; one DatasetError names what is wrong."""
+    weights = dict.fromkeys(EPISODE_KINDS, 0.0)
+    for part in filter(None, (p.strip() for p in text.split(","))):
+        name, sep, value = part.partition("=")
+        name = name.strip()
+        if name not in weights or not sep:
+            kinds = ", ".join(EPISODE_KINDS)
+            raise DatasetError(f"episode kinds are written kind=weight, with kinds {kinds}; got {part!r}")
+        try:
+            w = float(value)
+        except ValueError:
+            raise DatasetError(f"the weight of {name} is not a number: {value.strip()!r}") from None
+        if not (w >= 0.0 and math.isfinite(w)):
+            raise DatasetError(f"the weight of {name} must be a finite number >= 0, not {value.strip()}")
+        weights[name] = w
+    total = sum(weights.values())
+    if total <= 0.0:
+        raise DatasetError("at least one episode kind needs a weight above 0")
+    return tuple(w / total for w in weights.values())
 
 
 def scene_seeds(seed: int, n: int) -> list[int]:
@@ -295,6 +320,8 @@ def generate(
         raise DatasetError("need at least one episode of at least two frames")
     if not 0.0 <= spec.edge_share <= 1.0:
         raise DatasetError(f"the edge share is a fraction of the frames (0 to 1), not {spec.edge_share}")
+    if len(spec.kind_weights) != len(EPISODE_KINDS) or abs(sum(spec.kind_weights) - 1.0) > 1e-6:
+        raise DatasetError(f"kind_weights: one weight per kind of {EPISODE_KINDS}, summing to 1")
     writer = EpisodeWriter(out)
     descriptions = unique_descriptions(world.objects)
     rng = np.random.default_rng(spec.seed)
@@ -306,7 +333,7 @@ def generate(
         scene = _Scene(platform, world, scene_seed)
         try:
             for _ in range(min(spec.episodes_per_scene, spec.episodes - ep)):
-                kind = EPISODE_KINDS[int(rng.choice(len(EPISODE_KINDS), p=KIND_WEIGHTS))]
+                kind = EPISODE_KINDS[int(rng.choice(len(EPISODE_KINDS), p=spec.kind_weights))]
                 target, named, prompt, frames = _episode(
                     scene, rng, kind, descriptions, spec.frames_per_episode, spec.boundary_band_m,
                     spec.edge_share,
@@ -321,6 +348,7 @@ def generate(
     return writer.finish({"seed": spec.seed, "frames_per_episode": spec.frames_per_episode,
                           "episodes_per_scene": spec.episodes_per_scene, "scene_seeds": seeds,
                           "boundary_band_m": spec.boundary_band_m, "edge_share": spec.edge_share,
+                          "kind_weights": dict(zip(EPISODE_KINDS, spec.kind_weights, strict=True)),
                           "descriptions": descriptions,
                           "episode_kinds": kinds,
                           "capture_zone": platform.gripper.capture_zone.model_dump(mode="json")},
@@ -332,15 +360,20 @@ def dataset_card(info: dict) -> str:
     d = info["dronevla"]
     kinds = ", ".join(f"{k} {v}" for k, v in d["episode_kinds"].items())
     n_whole, n_near, n_edge = pose_split(d["frames_per_episode"], d.get("edge_share", 0.0))
+    weights = d.get("kind_weights") or dict(zip(EPISODE_KINDS, KIND_WEIGHTS, strict=True))
+    options = f" --edge-share {d['edge_share']}" if d.get("edge_share") else ""
+    if tuple(weights.values()) != KIND_WEIGHTS:
+        options += " --kinds " + ",".join(f"{k}={w:g}" for k, w in weights.items() if w > 0)
+    drawn = ", ".join(f"{k} {w:.0%}" for k, w in weights.items())
     edge = (f", {n_edge} within {EDGE_WINDOW_M * 100:.0f} cm of the zone's far face, where the label flips "
             f"(`--edge-share {d['edge_share']}`)" if n_edge else "")  # fmt: skip
     return f"""# dronevla grasp dataset (TinyVLA)
 
 Gripper-camera frames of a simulated quadrotor's final approach to a table-top object, each with
-the operator's prompt and the gripper action the frame calls for. Made by
-`dronevla vla dataset --episodes {info["total_episodes"]} --seed {d["seed"]}` in the MuJoCo sim of dronevla.
+the operator's prompt and the gripper action the frame calls for. Made in the MuJoCo sim of dronevla by
+`dronevla vla dataset --episodes {info["total_episodes"]} --seed {d["seed"]}{options}`.
 
-- Episodes: {info["total_episodes"]} ({kinds});
+- Episodes: {info["total_episodes"]} ({kinds}; kinds drawn {drawn});
   frames: {info["total_frames"]}, of which Close: {d["close_frames"]}.
 - Prompts: {info["total_tasks"]} distinct, naming an object by name, colour + category, category or synonym
   (only descriptions that fit a single object of the world), in templates such as "bring me the ...".

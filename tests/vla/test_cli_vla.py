@@ -51,6 +51,8 @@ def test_bad_input_is_one_message_and_exit_2(tmp_path):
     assert r.exit_code == 2 and "unknown grasp policy" in r.stderr
     r = runner.invoke(app, ["vla", "dataset", "--out", str(tmp_path / "d"), "--edge-share", "1.5"])
     assert r.exit_code == 2 and "edge-share" in r.stderr and not (tmp_path / "d").exists()
+    r = runner.invoke(app, ["vla", "dataset", "--out", str(tmp_path / "d"), "--kinds", "offset=1,nearmiss=2"])
+    assert r.exit_code == 2 and "nearmiss" in r.stderr and not (tmp_path / "d").exists()
 
 
 def test_first_close_metric_counts_the_first_close_only():

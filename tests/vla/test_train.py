@@ -103,6 +103,24 @@ def test_edge_share_draws_frames_around_the_zones_far_face(tmp_path):
     assert not (tmp_path / "bad").exists()
 
 
+def test_kind_weights_choose_which_hard_cases_are_drawn(tmp_path):
+    from dronevla_cli.config import load_platform, load_world
+    from dronevla_cli.vla.dataset import DatasetError, DatasetSpec, generate, parse_kind_weights
+
+    assert parse_kind_weights("offset=3, approach=1") == (0.25, 0.75, 0.0, 0.0)
+    for bad in ("offst=1", "offset", "offset=x", "offset=-1", "offset=0", "offset=nan"):
+        with np.testing.assert_raises(DatasetError):
+            parse_kind_weights(bad)
+    p, path = load_platform()
+    world = load_world(p, path)
+    spec = DatasetSpec(episodes=4, seed=99, frames_per_episode=4, kind_weights=parse_kind_weights("offset=1"))
+    info = generate(spec, tmp_path / "offset", p, world)
+    data = load(tmp_path / "offset")
+    assert info["dronevla"]["episode_kinds"] == {"approach": 0, "offset": 4, "other": 0, "occluded": 0}
+    assert (data["labels"] == 0).all() and (data["margin_m"] < 0).all()  # every line misses the target
+    assert "--kinds offset=1" in (tmp_path / "offset" / "README.md").read_text()
+
+
 def test_the_standard_mix_spreads_frames_over_the_whole_approach(tiny_dataset):
     data = load(tiny_dataset)
     assert data["along_m"].max() > 0.12  # frames far out on the approach, not only at the face
