@@ -1,11 +1,12 @@
 """TinyVLA speed on this machine: the model alone (torch against onnxruntime) and the whole grasp decision.
 
-    .venv/bin/python benchmarks/bench_vla.py [--iters 200]      # from the repository root; ~1 min on 2 cores
+    .venv/bin/python benchmarks/bench_vla.py [--iters 200]      # from the repository root; ~2 min on 2 cores
 
 Prints a markdown table. The model rows are `dronevla vla bench` (batch-1 p50 / p99; torch is the
-baseline, onnxruntime's ratio to it is quoted). The decision rows time `GraspPolicy.act` on a real
-320 x 240 sim frame, crop and resize included, for TinyVLA (torch, onnxruntime, with the geometric
-cross-check) against the geometric policy alone, the cheapest policy the mission can run.
+baseline, onnxruntime's and the compiled bfloat16 frame's ratios to it are quoted). The decision
+rows time `GraspPolicy.act` on a real 320 x 240 sim frame, crop and resize included, for TinyVLA
+(torch, torch-bf16, onnxruntime, with the geometric cross-check) against the geometric policy
+alone, the cheapest policy the mission can run.
 """
 
 from __future__ import annotations
@@ -46,6 +47,12 @@ def main() -> None:
         f"| model, onnxruntime | {r['onnx_p50_ms']:.2f} | {r['onnx_p99_ms']:.2f} | "
         f"{r['torch_p50_ms'] / r['onnx_p50_ms']:.2f}x faster |"
     )
+    print(f"| one grasp frame, torch float32 (prompt latent cached) | {r['torch_frame_p50_ms']:.2f} | "
+          f"{r['torch_frame_p99_ms']:.2f} | {r['torch_p50_ms'] / r['torch_frame_p50_ms']:.2f}x faster |")
+    print(f"| one grasp frame, torch-bf16 (compiled in {r['torch_bf16_compile_s']:.0f} s) | "
+          f"{r['torch_bf16_frame_p50_ms']:.2f} | {r['torch_bf16_frame_p99_ms']:.2f} | "
+          f"{r['torch_p50_ms'] / r['torch_bf16_frame_p50_ms']:.2f}x faster "
+          f"({r['bf16_vs_torch_frame_p50']:.2f}x the float32 frame) |")  # fmt: skip
 
     sys.path.insert(0, str(FsPath(__file__).resolve().parents[1] / "tests" / "vla"))
     from conftest import ApproachScene  # the tests' real-sim frame maker
@@ -62,6 +69,8 @@ def main() -> None:
     policies = {
         "decision, geometric alone": geo,
         "decision, TinyVLA torch + veto": CheckedGraspPolicy(TinyVLAGraspPolicy(threads=args.threads), geo),
+        "decision, TinyVLA torch-bf16 + veto": CheckedGraspPolicy(
+            TinyVLAGraspPolicy(runtime="torch-bf16", threads=args.threads), geo),
         "decision, TinyVLA onnxruntime + veto": CheckedGraspPolicy(
             TinyVLAGraspPolicy(runtime="onnx", threads=args.threads), geo),
     }  # fmt: skip

@@ -144,7 +144,8 @@ class GraspPolicyConfig(Strict):
     missions and no Close was vetoed (README)."""
 
     type: Literal["vla", "geometric"] = "vla"
-    runtime: Literal["torch", "onnx"] = "torch"  # vla only
+    # vla only: torch (float32), torch-bf16 (bfloat16, compiled at start: half the latency), onnx
+    runtime: Literal["torch", "torch-bf16", "onnx"] = "torch"
     checkpoint: str | None = None  # vla only; default: the checkpoint shipped in the package
     # vla: close at P(close) >= threshold; default: the checkpoint's, calibrated on its validation split
     threshold: Annotated[float, Field(gt=0, lt=1)] | None = None

@@ -44,6 +44,7 @@ def _metadata(prompt, task, seed, backend, mission_path, platform, world, missio
 def _with_policy(platform, policy: str | None):
     """`platform` with its grasp policy set to `policy`, loaded once here so that a bad checkpoint is a
     LaunchError before anything flies."""
+    from dronevla_cli.vla.compiled import CompileError
     from dronevla_cli.vla.factory import POLICIES, build_grasp_policy
 
     if policy is not None:
@@ -58,7 +59,7 @@ def _with_policy(platform, policy: str | None):
         except ImportError as exc:
             raise LaunchError(f"the TinyVLA grasp policy needs the vla extra (pip install 'dronevla[vla]'), "
                               f"or use --policy geometric: {exc}") from None
-        except (ValueError, OSError) as exc:
+        except (ValueError, OSError, CompileError) as exc:
             raise LaunchError(f"cannot load the TinyVLA grasp policy: {exc}") from None
     return platform
 

@@ -1,11 +1,13 @@
 """TinyVLA latency and throughput on this machine, torch against onnxruntime, in one run.
 
-    dronevla vla bench [--json]         # or: python benchmarks/bench_vla.py
+    dronevla vla bench [--json] [--no-bf16]   # or: python benchmarks/bench_vla.py
 
 Batch-1 latency p50 / p99 (the grasp phase asks one frame at a time, at 15-20 Hz) of the whole
 model, and of one grasp frame as the policy runs it in torch (the prompt's text latent computed once
-per grasp, so a frame costs the vision encoder and the head), throughput at batch 1, 8 and 32
-(re-running a log, evaluating a dataset), and the parameter counts of each part.
+per grasp, so a frame costs the vision encoder and the head): in float32 (runtime `torch`, the
+baseline) and in bfloat16 compiled by TorchInductor (runtime `torch-bf16`, `compiled.py`; its
+compile time is reported too); throughput at batch 1, 8 and 32 (re-running a log, evaluating a
+dataset), and the parameter counts of each part.
 """
 
 from __future__ import annotations
@@ -50,9 +52,29 @@ def _device() -> str:
     return f"cpu: {cpu}"
 
 
+def _bf16_frame(model, images, text_latent, n: int) -> dict:
+    """Compile time, p50 / p99 of one grasp frame in bfloat16, and its largest logit gap to float32
+    on `images` (random pixels: a check that it runs the same model, not an accuracy figure)."""
+    import torch
+
+    from dronevla_cli.vla.compiled import CompiledFrame
+
+    t0 = time.perf_counter()
+    frame = CompiledFrame(model)
+    compile_s = time.perf_counter() - t0
+    t = time_calls(lambda: frame(images, text_latent), n)
+    with torch.inference_mode():
+        logits32 = model.head(model.vision(images), text_latent)
+    gap = float((frame(images, text_latent) - logits32).abs().max())
+    return {"torch_bf16_frame_p50_ms": float(np.percentile(t, 50)),
+            "torch_bf16_frame_p99_ms": float(np.percentile(t, 99)),
+            "torch_bf16_compile_s": compile_s, "torch_bf16_logit_gap": gap}  # fmt: skip
+
+
 def run_bench(model, iters: int = 200, threads: int = 2, batches: tuple[int, ...] = BATCHES,
-              onnx_path: Path | None = None) -> dict:  # fmt: skip
-    """The bench report (the `--json` object); `onnx_path`: an export of `model` (default: export now)."""
+              onnx_path: Path | None = None, bf16: bool = True) -> dict:  # fmt: skip
+    """The bench report (the `--json` object); `onnx_path`: an export of `model` (default: export now);
+    `bf16`: also time the compiled bfloat16 grasp frame (compiling takes about 20 s)."""
     import torch
 
     from dronevla_cli.vla.onnx_export import OnnxTinyVLA, export_onnx
@@ -98,6 +120,8 @@ def run_bench(model, iters: int = 200, threads: int = 2, batches: tuple[int, ...
                 t_frame = time_calls(run_frame, n)
                 report.update(torch_frame_p50_ms=float(np.percentile(t_frame, 50)),
                               torch_frame_p99_ms=float(np.percentile(t_frame, 99)))  # fmt: skip
+                if bf16:
+                    report.update(_bf16_frame(model, tx, text_latent, n))
                 report.update(torch_p50_ms=float(np.percentile(t_torch, 50)),
                               torch_p99_ms=float(np.percentile(t_torch, 99)),
                               onnx_p50_ms=float(np.percentile(t_onnx, 50)),
@@ -105,6 +129,8 @@ def run_bench(model, iters: int = 200, threads: int = 2, batches: tuple[int, ...
             throughput[str(b)] = {"torch_fps": b * 1e3 / float(np.median(t_torch)),
                                   "onnx_fps": b * 1e3 / float(np.median(t_onnx))}  # fmt: skip
     report["throughput"] = throughput
+    if bf16:
+        report["bf16_vs_torch_frame_p50"] = report["torch_frame_p50_ms"] / report["torch_bf16_frame_p50_ms"]
     report["onnx_vs_torch_p50"] = report["torch_p50_ms"] / report["onnx_p50_ms"]
     report["goal_cpu_p50_ms"] = GOAL_CPU_P50_MS
     report["paper_gpu_ms"] = PAPER_GPU_MS

@@ -241,9 +241,14 @@ def bench(
         Path | None,
         typer.Option("--onnx", help="An ONNX export of the checkpoint to time; default: export now."),
     ] = None,
+    bf16: Annotated[
+        bool,
+        typer.Option(help="Also time the torch-bf16 runtime (bfloat16, compiled by TorchInductor: ~20 s)."),
+    ] = True,
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
 ) -> None:
-    """Batch-1 latency (p50 / p99) for torch and onnxruntime, throughput by batch size, parameter counts."""
+    """Batch-1 latency (p50 / p99) for torch, torch-bf16 and onnxruntime, throughput by batch size,
+    parameter counts."""
     from dronevla_cli.vla.bench import run_bench
     from dronevla_cli.vla.report import print_bench
 
@@ -256,7 +261,14 @@ def bench(
     model, meta = _load_model(checkpoint)
     if onnx is not None and not onnx.is_file():
         _fail(f"{onnx}: no such ONNX file; write one with `dronevla vla export --onnx {onnx}`")
-    report = run_bench(model, iters=iters, threads=threads, batches=sizes, onnx_path=onnx)
+    from dronevla_cli.vla.compiled import CompileError
+
+    with _bar("timing") as bar:
+        bar.add_task("torch, onnxruntime" + (", compiling torch-bf16" if bf16 else ""), total=None)
+        try:
+            report = run_bench(model, iters=iters, threads=threads, batches=sizes, onnx_path=onnx, bf16=bf16)
+        except CompileError as exc:
+            _fail(f"{exc} (or pass --no-bf16)")
     _emit(report, as_json, print_bench)
 
 

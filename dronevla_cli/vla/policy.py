@@ -21,6 +21,8 @@ import numpy as np
 from dronevla_cli.types import Detection, Frame, GraspAction, GripperCommand
 from dronevla_cli.vla.preprocess import to_model_image
 
+RUNTIMES = ("torch", "torch-bf16", "onnx")  # float32 eager, bfloat16 compiled, onnxruntime float32
+
 
 class TinyVLAGraspPolicy:
     """`GraspPolicy` from the image and the prompt alone: Close when P(close) >= `threshold`."""
@@ -29,14 +31,15 @@ class TinyVLAGraspPolicy:
                  threshold: float | None = None, threads: int = 2,
                  onnx_path: Path | str | None = None):  # fmt: skip
         """`threshold` None: the checkpoint's calibrated one (else 0.5). `runtime="onnx"` runs `onnx_path`
-        (exported from the same checkpoint), or exports one now."""
+        (exported from the same checkpoint), or exports one now; `runtime="torch-bf16"` compiles a
+        bfloat16 copy now (`compiled.CompiledFrame`: about 20 s, then about half float32's latency)."""
         import torch
 
         from dronevla_cli.vla.checkpoint import load_checkpoint
         from dronevla_cli.vla.tokenizer import ByteTokenizer
 
-        if runtime not in ("torch", "onnx"):
-            raise ValueError(f"unknown TinyVLA runtime {runtime!r}; use torch or onnx")
+        if runtime not in RUNTIMES:
+            raise ValueError(f"unknown TinyVLA runtime {runtime!r}; use one of {', '.join(RUNTIMES)}")
         torch.set_num_threads(threads)
         self.model, self.meta = load_checkpoint(checkpoint)
         self.tokenizer = ByteTokenizer(self.model.cfg.max_prompt_tokens)
@@ -45,6 +48,11 @@ class TinyVLAGraspPolicy:
         )
         self.runtime = runtime
         self._onnx = None
+        self._compiled = None
+        if runtime == "torch-bf16":
+            from dronevla_cli.vla.compiled import CompiledFrame
+
+            self._compiled = CompiledFrame(self.model)
         if runtime == "onnx":
             import tempfile
 
@@ -81,7 +89,10 @@ class TinyVLAGraspPolicy:
             logits = self._onnx(x, ids, mask)[0]
         else:
             with torch.inference_mode():
-                logits = self.model.head(self.model.vision(torch.from_numpy(x)), text_latent)[0].numpy()
+                if self._compiled is not None:
+                    logits = self._compiled(torch.from_numpy(x), text_latent)[0].numpy()
+                else:
+                    logits = self.model.head(self.model.vision(torch.from_numpy(x)), text_latent)[0].numpy()
         e = np.exp(logits - logits.max())
         return float(e[1] / e.sum())
 

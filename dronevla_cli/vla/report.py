@@ -44,9 +44,16 @@ def print_bench(console: Console, r: dict) -> None:
     if "torch_frame_p50_ms" in r:
         t.add_row("torch, one grasp frame (prompt latent cached, as in flight)",
                   f"{r['torch_frame_p50_ms']:.2f}", f"{r['torch_frame_p99_ms']:.2f}")  # fmt: skip
+    if "torch_bf16_frame_p50_ms" in r:
+        t.add_row(f"torch-bf16, one grasp frame (bfloat16, compiled in {r['torch_bf16_compile_s']:.0f} s)",
+                  f"{r['torch_bf16_frame_p50_ms']:.2f}", f"{r['torch_bf16_frame_p99_ms']:.2f}")  # fmt: skip
     t.add_row("goal (CPU p50) / paper (GPU)", f"{r['goal_cpu_p50_ms']:.0f} / {r['paper_gpu_ms']:.0f}", "")
     console.print(t)
     console.print(f"onnxruntime vs torch, p50: {r['onnx_vs_torch_p50']:.2f}x faster")
+    if "bf16_vs_torch_frame_p50" in r:
+        ratio, gap = r["bf16_vs_torch_frame_p50"], r["torch_bf16_logit_gap"]
+        console.print(f"torch-bf16 vs torch, one grasp frame, p50: {ratio:.2f}x faster "
+                      f"(logits within {gap:.2f} of float32 on a random image)")  # fmt: skip
     th = Table(title="throughput (frames/s)")
     for col in ("batch", "torch", "onnxruntime"):
         th.add_column(col, justify="right")

@@ -38,6 +38,10 @@ def test_bench_json_has_latencies_device_and_params(shipped_onnx):
     assert set(out["params"]) == {"vision", "text", "head", "total"}
     assert out["torch_p50_ms"] <= out["torch_p99_ms"]
     assert 0 < out["torch_frame_p50_ms"] <= out["torch_frame_p99_ms"]
+    # The compiled bfloat16 frame: timed, its compile time reported, the same model (logits close).
+    assert 0 < out["torch_bf16_frame_p50_ms"] <= out["torch_bf16_frame_p99_ms"]
+    assert out["torch_bf16_compile_s"] > 0 and out["torch_bf16_logit_gap"] < 0.25
+    assert out["bf16_vs_torch_frame_p50"] > 0
 
 
 def test_bad_input_is_one_message_and_exit_2(tmp_path):

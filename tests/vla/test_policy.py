@@ -99,6 +99,48 @@ def test_onnx_export_matches_torch(shipped_onnx, approach_scene, shipped_policy)
         assert abs(a.details["vla_p_close"] - b.details["vla_p_close"]) < 1e-4
 
 
+def test_bf16_runtime_decides_as_float32_and_runs_on_the_worker(approach_scene, shipped_policy):
+    from dronevla_cli.vla.policy import AsyncGraspPolicy, TinyVLAGraspPolicy
+
+    fast = TinyVLAGraspPolicy(runtime="torch-bf16")  # compiles a bfloat16 copy now
+    for target, along, prompt, expected in CASES:
+        frame, _ = approach_scene.frame_at(target, along)
+        a, b = shipped_policy.act(frame, prompt), fast.act(frame, prompt)
+        assert b.command == a.command == expected, (target, along, prompt)
+        # On 5,120 held-out frames the largest gap was 0.037 (2 decisions of 5,120 differed).
+        assert abs(a.details["vla_p_close"] - b.details["vla_p_close"]) < 0.05
+    frame, _ = approach_scene.frame_at("red_cup", 0.0)
+    live = AsyncGraspPolicy(fast, max_age_s=1.0)  # compiled code called from the worker thread
+    try:
+        deadline = time.monotonic() + 10.0
+        while "no fresh" in (a := live.act(frame, "red cup")).reason:
+            assert time.monotonic() < deadline, "the compiled model on the worker never answered"
+            time.sleep(0.01)
+        assert a.command == GripperCommand.CLOSE
+    finally:
+        assert live.close(timeout_s=2.0)
+    with pytest.raises(ValueError, match="torch-bf16"):
+        TinyVLAGraspPolicy(runtime="tensorrt")
+
+
+def test_bf16_runtime_without_a_compiler_is_one_clear_launch_error():
+    import torch._inductor.config
+
+    from dronevla_cli.config import load_platform
+    from dronevla_cli.mission.launch import LaunchError, _with_policy
+    from dronevla_cli.vla.factory import _tinyvla
+
+    _tinyvla.cache_clear()  # a model compiled earlier in this process would be reused, not rebuilt
+    platform, _ = load_platform()
+    per = platform.perception
+    fast = platform.model_copy(update={"perception": per.model_copy(update={
+        "grasp_policy": per.grasp_policy.model_copy(update={"runtime": "torch-bf16"})})})  # fmt: skip
+    # No C++ compiler (and no cached build to fall back on): Inductor cannot build the kernels.
+    with torch._inductor.config.patch({"cpp.cxx": ("/nonexistent/g++",), "fx_graph_cache": False}):
+        with pytest.raises(LaunchError, match="needs a C.. compiler"):
+            _with_policy(fast, "vla")
+
+
 class _Gate:
     """A grasp policy that decides only when the test lets it: the worker's slow inference, made explicit."""
 
