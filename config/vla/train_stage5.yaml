@@ -5,7 +5,7 @@
 # image, so only the name tells them apart. One epoch from stage 4 (stage 4's chain: train_stage4.yaml).
 # dronevla vla dataset --episodes 1280 --seed 3 --edge-share 0.5 --out data/grasp_edge
 # dronevla vla train --data data/grasp_1920 --data data/flight --data data/grasp_edge --out runs/stage5 --config config/vla/train_stage5.yaml
-# (dataset seeds 1 and 2 are the held-out sets: no training stage uses them)
+# (dataset seeds 1, 2 and 6 are the held-out sets: no training stage uses them)
 seed: 0
 epochs: 1
 batch_size: 32
