@@ -144,7 +144,8 @@ class GraspPolicyConfig(Strict):
     missions and no Close was vetoed (README)."""
 
     type: Literal["vla", "geometric"] = "vla"
-    # vla only: torch (float32), torch-bf16 (bfloat16, compiled at start: half the latency), onnx
+    # vla only: torch (float32), torch-bf16 (bfloat16, compiled at start; about half the latency on a
+    # CPU with bfloat16 units, e.g. AMX), onnx (onnxruntime)
     runtime: Literal["torch", "torch-bf16", "onnx"] = "torch"
     checkpoint: str | None = None  # vla only; default: the checkpoint shipped in the package
     # vla: close at P(close) >= threshold; default: the checkpoint's, calibrated on its validation split

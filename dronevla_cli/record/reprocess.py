@@ -186,6 +186,7 @@ def reprocess_policy(log: MissionLog, name: str = "geometric", progress=None) ->
         raise ReprocessError(f"unknown grasp policy {name!r}; available: {', '.join(POLICIES)}")
     from dronevla_cli.config import GraspPolicyConfig, PlatformConfig
     from dronevla_cli.geometry import camera_mount_transform
+    from dronevla_cli.vla.compiled import CompileError
     from dronevla_cli.vla.factory import build_grasp_policy
 
     platform = PlatformConfig.model_validate(log.metadata.get("platform", {}))
@@ -196,7 +197,7 @@ def reprocess_policy(log: MissionLog, name: str = "geometric", progress=None) ->
     try:
         policy = build_grasp_policy(cfg, platform.gripper,
                                     camera_mount_transform(mount.offset_m, math.radians(mount.pitch_down_deg)))  # fmt: skip
-    except (ValueError, OSError) as exc:  # e.g. a checkpoint the log names is not on this machine
+    except (ValueError, OSError, CompileError) as exc:  # e.g. a checkpoint the log names is not here
         raise ReprocessError(f"cannot build grasp policy {name!r}: {exc}") from None
     depth = _by_t(log.messages.get("/camera/depth_grasp", []))
     rgb = _by_t(log.messages.get("/camera/rgb_grasp", []))

@@ -52,15 +52,16 @@ def _device() -> str:
     return f"cpu: {cpu}"
 
 
-def _bf16_frame(model, images, text_latent, n: int) -> dict:
+def bf16_frame(model, images, text_latent, n: int, frame=None) -> dict:
     """Compile time, p50 / p99 of one grasp frame in bfloat16, and its largest logit gap to float32
-    on `images` (random pixels: a check that it runs the same model, not an accuracy figure)."""
+    on `images` (random pixels: a check that it runs the same model, not an accuracy figure).
+    `frame`: a `CompiledFrame` of `model` already built (its compile time is then not measured)."""
     import torch
 
     from dronevla_cli.vla.compiled import CompiledFrame
 
     t0 = time.perf_counter()
-    frame = CompiledFrame(model)
+    frame = frame or CompiledFrame(model)
     compile_s = time.perf_counter() - t0
     t = time_calls(lambda: frame(images, text_latent), n)
     with torch.inference_mode():
@@ -121,7 +122,7 @@ def run_bench(model, iters: int = 200, threads: int = 2, batches: tuple[int, ...
                 report.update(torch_frame_p50_ms=float(np.percentile(t_frame, 50)),
                               torch_frame_p99_ms=float(np.percentile(t_frame, 99)))  # fmt: skip
                 if bf16:
-                    report.update(_bf16_frame(model, tx, text_latent, n))
+                    report.update(bf16_frame(model, tx, text_latent, n))
                 report.update(torch_p50_ms=float(np.percentile(t_torch, 50)),
                               torch_p99_ms=float(np.percentile(t_torch, 99)),
                               onnx_p50_ms=float(np.percentile(t_onnx, 50)),

@@ -65,7 +65,7 @@ def dataset(
         typer.Option(
             help="How often each episode kind is drawn, as kind=weight pairs (normalised; kinds left "
             "out are not drawn), e.g. approach=0.35,offset=0.45,other=0.1,occluded=0.1 for more "
-            "near misses. Default: approach=0.55,offset=0.15,other=0.2,occluded=0.1.",
+            "near misses. Default: the standard mix (a dataset's card lists it). Unused with --from-logs.",
         ),
     ] = None,
     config: Annotated[
@@ -220,15 +220,28 @@ def eval_(
         float | None,
         typer.Option(min=0.0, max=1.0, help="Close at P(close) >= this; default: the checkpoint's."),
     ] = None,
+    runtime: Annotated[
+        str,
+        typer.Option(help="torch (float32, batched), or torch-bf16 / onnx: each frame through the grasp "
+                     "policy with that runtime, as in flight."),
+    ] = "torch",
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
 ) -> None:
     """Frame accuracy, precision and recall of Close, and the confusion matrix on a dataset."""
+    from dronevla_cli.vla.compiled import CompileError
     from dronevla_cli.vla.evaluate import evaluate
+    from dronevla_cli.vla.policy import RUNTIMES
     from dronevla_cli.vla.report import print_eval
 
+    if runtime not in RUNTIMES:
+        _fail(f"unknown runtime {runtime!r}; use one of {', '.join(RUNTIMES)}")
     model, meta = _load_model(checkpoint)
     frames = _load_data(data)
-    _emit(evaluate(model, meta, frames, threshold=threshold), as_json, print_eval)
+    try:
+        report = evaluate(model, meta, frames, threshold=threshold, runtime=runtime)
+    except CompileError as exc:
+        _fail(str(exc))
+    _emit(report, as_json, print_eval)
 
 
 @app.command()
@@ -263,12 +276,13 @@ def bench(
         _fail(f"{onnx}: no such ONNX file; write one with `dronevla vla export --onnx {onnx}`")
     from dronevla_cli.vla.compiled import CompileError
 
-    with _bar("timing") as bar:
-        bar.add_task("torch, onnxruntime" + (", compiling torch-bf16" if bf16 else ""), total=None)
-        try:
-            report = run_bench(model, iters=iters, threads=threads, batches=sizes, onnx_path=onnx, bf16=bf16)
-        except CompileError as exc:
-            _fail(f"{exc} (or pass --no-bf16)")
+    # A note, not a live bar: a redrawing thread would compete with torch's two for these cores.
+    err.print(f"timing torch and onnxruntime{', then compiling torch-bf16 (about 20 s)' if bf16 else ''} ...",
+              highlight=False)  # fmt: skip
+    try:
+        report = run_bench(model, iters=iters, threads=threads, batches=sizes, onnx_path=onnx, bf16=bf16)
+    except CompileError as exc:
+        _fail(f"{exc} (or pass --no-bf16)")
     _emit(report, as_json, print_bench)
 
 

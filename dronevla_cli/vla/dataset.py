@@ -66,12 +66,16 @@ def parse_kind_weights(text: str) -> tuple[float, ...]:
 
     Kinds left out get 0; one DatasetError names what is wrong."""
     weights = dict.fromkeys(EPISODE_KINDS, 0.0)
+    given: set[str] = set()
     for part in filter(None, (p.strip() for p in text.split(","))):
         name, sep, value = part.partition("=")
         name = name.strip()
         if name not in weights or not sep:
             kinds = ", ".join(EPISODE_KINDS)
             raise DatasetError(f"episode kinds are written kind=weight, with kinds {kinds}; got {part!r}")
+        if name in given:
+            raise DatasetError(f"the kind {name} is given twice")
+        given.add(name)
         try:
             w = float(value)
         except ValueError:
@@ -79,9 +83,11 @@ def parse_kind_weights(text: str) -> tuple[float, ...]:
         if not (w >= 0.0 and math.isfinite(w)):
             raise DatasetError(f"the weight of {name} must be a finite number >= 0, not {value.strip()}")
         weights[name] = w
+    if not given:
+        raise DatasetError("no kind=weight pairs given, e.g. approach=0.4,offset=0.4,other=0.1,occluded=0.1")
     total = sum(weights.values())
-    if total <= 0.0:
-        raise DatasetError("at least one episode kind needs a weight above 0")
+    if not (total > 0.0 and math.isfinite(total)):
+        raise DatasetError("the weights must add up to a finite number above 0")
     return tuple(w / total for w in weights.values())
 
 
@@ -320,8 +326,9 @@ def generate(
         raise DatasetError("need at least one episode of at least two frames")
     if not 0.0 <= spec.edge_share <= 1.0:
         raise DatasetError(f"the edge share is a fraction of the frames (0 to 1), not {spec.edge_share}")
-    if len(spec.kind_weights) != len(EPISODE_KINDS) or abs(sum(spec.kind_weights) - 1.0) > 1e-6:
-        raise DatasetError(f"kind_weights: one weight per kind of {EPISODE_KINDS}, summing to 1")
+    w = spec.kind_weights
+    if len(w) != len(EPISODE_KINDS) or min(w) < 0 or not math.isclose(sum(w), 1.0, abs_tol=1e-6):
+        raise DatasetError(f"kind_weights: one weight >= 0 per kind of {EPISODE_KINDS}, summing to 1")
     writer = EpisodeWriter(out)
     descriptions = unique_descriptions(world.objects)
     rng = np.random.default_rng(spec.seed)
@@ -362,7 +369,7 @@ def dataset_card(info: dict) -> str:
     n_whole, n_near, n_edge = pose_split(d["frames_per_episode"], d.get("edge_share", 0.0))
     weights = d.get("kind_weights") or dict(zip(EPISODE_KINDS, KIND_WEIGHTS, strict=True))
     options = f" --edge-share {d['edge_share']}" if d.get("edge_share") else ""
-    if tuple(weights.values()) != KIND_WEIGHTS:
+    if not np.allclose(list(weights.values()), KIND_WEIGHTS):
         options += " --kinds " + ",".join(f"{k}={w:g}" for k, w in weights.items() if w > 0)
     drawn = ", ".join(f"{k} {w:.0%}" for k, w in weights.items())
     edge = (f", {n_edge} within {EDGE_WINDOW_M * 100:.0f} cm of the zone's far face, where the label flips "

@@ -26,16 +26,28 @@ def _band_name(lo: float, hi: float) -> str:
     return f"{where} by {a:.0f}-{b:.0f} cm"
 
 
-def evaluate(model, meta: dict, data: dict, threshold: float | None = None) -> dict:
+def runtime_proba(checkpoint, runtime: str, images: np.ndarray, prompts: list[str]) -> np.ndarray:
+    """P(Close) per frame as the grasp policy computes it in flight with `runtime`, one frame at a time."""
+    from dronevla_cli.vla.policy import TinyVLAGraspPolicy
+
+    policy = TinyVLAGraspPolicy(checkpoint, runtime=runtime)
+    return np.array([policy.p_close(img, prompt) for img, prompt in zip(images, prompts, strict=True)])
+
+
+def evaluate(model, meta: dict, data: dict, threshold: float | None = None, runtime: str = "torch") -> dict:
     """The eval report (the `--json` object) of `model` on `data` (from `dataset.load`).
 
-    `threshold` None: the checkpoint's calibrated threshold (0.5 if it has none)."""
+    `threshold` None: the checkpoint's calibrated threshold (0.5 if it has none). `runtime` other
+    than torch: the frames go through the grasp policy with that runtime (`policy.RUNTIMES`)."""
     from dronevla_cli.vla.train import predict_proba
 
     if threshold is None:
         threshold = float(meta.get("train", {}).get("threshold", 0.5))
     t0 = time.perf_counter()
-    p = predict_proba(model, data["images"], data["prompts"])
+    if runtime == "torch":
+        p = predict_proba(model, data["images"], data["prompts"])
+    else:
+        p = runtime_proba(meta.get("path"), runtime, data["images"], data["prompts"])
     pred = p >= threshold
     at_half = float(np.mean((p >= 0.5) == (data["labels"] == 1))) if len(p) else None
     y = data["labels"] == 1
@@ -56,7 +68,7 @@ def evaluate(model, meta: dict, data: dict, threshold: float | None = None) -> d
     data_seeds = set(data["info"]["dronevla"]["scene_seeds"])
     n = len(y)
     return {
-        "checkpoint": meta.get("path"), "data": data.get("path"),
+        "checkpoint": meta.get("path"), "data": data.get("path"), "runtime": runtime,
         "accuracy": (tp + tn) / n if n else None,
         "precision_close": tp / (tp + fp) if tp + fp else None,
         "recall_close": tp / (tp + fn) if tp + fn else None,

@@ -7,7 +7,8 @@ from rich.table import Table
 
 
 def print_eval(console: Console, r: dict) -> None:
-    t = Table(title=f"TinyVLA on {r['data']} ({r['episodes']} episodes, {r['frames']} frames)")
+    runtime = f", runtime {r['runtime']}" if r.get("runtime", "torch") != "torch" else ""
+    t = Table(title=f"TinyVLA on {r['data']} ({r['episodes']} episodes, {r['frames']} frames{runtime})")
     t.add_column("metric")
     t.add_column("value", justify="right")
 

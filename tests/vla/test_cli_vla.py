@@ -25,11 +25,19 @@ def test_eval_json_reports_the_required_keys(tiny_dataset):
     # Every frame falls in exactly one band of distance from the zone's edge.
     assert sum(v["frames"] for v in out["by_margin"].values()) == 64
     assert all(0.0 <= v["accuracy"] <= 1.0 for v in out["by_margin"].values())
+    # The same frames one at a time through the flight policy on onnxruntime: the same decisions.
+    r = runner.invoke(app, ["vla", "eval", "--data", str(tiny_dataset), "--json", "--runtime", "onnx"])
+    assert r.exit_code == 0, r.output
+    onnx = json.loads(r.stdout)
+    assert onnx["runtime"] == "onnx" and onnx["confusion"] == c and onnx["accuracy"] == out["accuracy"]
+    r = runner.invoke(app, ["vla", "eval", "--data", str(tiny_dataset), "--runtime", "tensorrt"])
+    assert r.exit_code == 2 and "unknown runtime" in r.stderr
 
 
 def test_bench_json_has_latencies_device_and_params(shipped_onnx):
     r = runner.invoke(
-        app, ["vla", "bench", "--json", "--iters", "10", "--batch-sizes", "1", "--onnx", str(shipped_onnx)]
+        app, ["vla", "bench", "--json", "--iters", "10", "--batch-sizes", "1", "--onnx", str(shipped_onnx),
+              "--no-bf16"]  # the bf16 row: test_policy's bf16 test, which compiles the model once
     )
     assert r.exit_code == 0, r.output
     out = json.loads(r.stdout)
@@ -38,10 +46,7 @@ def test_bench_json_has_latencies_device_and_params(shipped_onnx):
     assert set(out["params"]) == {"vision", "text", "head", "total"}
     assert out["torch_p50_ms"] <= out["torch_p99_ms"]
     assert 0 < out["torch_frame_p50_ms"] <= out["torch_frame_p99_ms"]
-    # The compiled bfloat16 frame: timed, its compile time reported, the same model (logits close).
-    assert 0 < out["torch_bf16_frame_p50_ms"] <= out["torch_bf16_frame_p99_ms"]
-    assert out["torch_bf16_compile_s"] > 0 and out["torch_bf16_logit_gap"] < 0.25
-    assert out["bf16_vs_torch_frame_p50"] > 0
+    assert "torch_bf16_frame_p50_ms" not in out
 
 
 def test_bad_input_is_one_message_and_exit_2(tmp_path):

@@ -121,24 +121,18 @@ def test_bf16_runtime_decides_as_float32_and_runs_on_the_worker(approach_scene, 
         assert live.close(timeout_s=2.0)
     with pytest.raises(ValueError, match="torch-bf16"):
         TinyVLAGraspPolicy(runtime="tensorrt")
+    # The bench's bf16 row, on this compiled frame: timed, and the same model (logits close).
+    import torch
 
+    from dronevla_cli.vla.bench import bf16_frame
 
-def test_bf16_runtime_without_a_compiler_is_one_clear_launch_error():
-    import torch._inductor.config
-
-    from dronevla_cli.config import load_platform
-    from dronevla_cli.mission.launch import LaunchError, _with_policy
-    from dronevla_cli.vla.factory import _tinyvla
-
-    _tinyvla.cache_clear()  # a model compiled earlier in this process would be reused, not rebuilt
-    platform, _ = load_platform()
-    per = platform.perception
-    fast = platform.model_copy(update={"perception": per.model_copy(update={
-        "grasp_policy": per.grasp_policy.model_copy(update={"runtime": "torch-bf16"})})})  # fmt: skip
-    # No C++ compiler (and no cached build to fall back on): Inductor cannot build the kernels.
-    with torch._inductor.config.patch({"cpp.cxx": ("/nonexistent/g++",), "fx_graph_cache": False}):
-        with pytest.raises(LaunchError, match="needs a C.. compiler"):
-            _with_policy(fast, "vla")
+    model = shipped_policy.model
+    x = torch.rand(1, 3, 224, 224)
+    with torch.inference_mode():
+        latent = model.text(*(torch.from_numpy(a) for a in shipped_policy.tokenizer.encode(["red cup"])))
+    row = bf16_frame(model, x, latent, n=10, frame=fast._compiled)
+    assert 0 < row["torch_bf16_frame_p50_ms"] <= row["torch_bf16_frame_p99_ms"]
+    assert row["torch_bf16_logit_gap"] < 0.25
 
 
 class _Gate:

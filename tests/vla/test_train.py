@@ -108,7 +108,9 @@ def test_kind_weights_choose_which_hard_cases_are_drawn(tmp_path):
     from dronevla_cli.vla.dataset import DatasetError, DatasetSpec, generate, parse_kind_weights
 
     assert parse_kind_weights("offset=3, approach=1") == (0.25, 0.75, 0.0, 0.0)
-    for bad in ("offst=1", "offset", "offset=x", "offset=-1", "offset=0", "offset=nan"):
+    bad_inputs = ("offst=1", "offset", "offset=x", "offset=-1", "offset=0", "offset=nan", "offset=1,offset=2",
+                  "", ",", "approach=1e308,offset=1e308")  # fmt: skip
+    for bad in bad_inputs:
         with np.testing.assert_raises(DatasetError):
             parse_kind_weights(bad)
     p, path = load_platform()
