@@ -138,15 +138,18 @@ class PoseEstimatorConfig(Strict):
     model: str | None = None  # mediapipe: a PoseLandmarker .task bundle; None: the bundled model
 
 
+# TinyVLA runtimes: torch (float32), torch-bf16 (bfloat16, compiled at start; about half the latency on
+# a CPU with bfloat16 units, e.g. AMX), onnx (onnxruntime, float32)
+GraspRuntime = Literal["torch", "torch-bf16", "onnx"]
+
+
 class GraspPolicyConfig(Strict):
     """vla (the default): the shipped TinyVLA (or `checkpoint`), cross-checked by geometry; geometric:
     depth alone. The shipped checkpoint's first Close came inside the capture zone in 100 of 100
     missions and no Close was vetoed (README)."""
 
     type: Literal["vla", "geometric"] = "vla"
-    # vla only: torch (float32), torch-bf16 (bfloat16, compiled at start; about half the latency on a
-    # CPU with bfloat16 units, e.g. AMX), onnx (onnxruntime)
-    runtime: Literal["torch", "torch-bf16", "onnx"] = "torch"
+    runtime: GraspRuntime = "torch"  # vla only
     checkpoint: str | None = None  # vla only; default: the checkpoint shipped in the package
     # vla: close at P(close) >= threshold; default: the checkpoint's, calibrated on its validation split
     threshold: Annotated[float, Field(gt=0, lt=1)] | None = None

@@ -15,13 +15,15 @@ from __future__ import annotations
 import threading
 import time
 from pathlib import Path
+from typing import get_args
 
 import numpy as np
 
+from dronevla_cli.config import GraspRuntime
 from dronevla_cli.types import Detection, Frame, GraspAction, GripperCommand
 from dronevla_cli.vla.preprocess import to_model_image
 
-RUNTIMES = ("torch", "torch-bf16", "onnx")  # float32 eager, bfloat16 compiled, onnxruntime float32
+RUNTIMES = get_args(GraspRuntime)  # the runtimes a platform config may name
 
 
 class TinyVLAGraspPolicy:
