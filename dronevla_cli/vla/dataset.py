@@ -19,8 +19,13 @@ Episode kinds (hard negatives are all but the first):
 - `other`:    the prompt names another object; the target, not the named object, fills the gripper.
 - `occluded`: another object stands in front of the target on the line and the approach stops there.
 
-Layout (LeRobot v2 style, images as PNG bytes inside the parquet files):
-    meta/info.json  meta/episodes.jsonl  meta/tasks.jsonl  data/chunk-000/episode_000000.parquet  README.md
+Layout: native LeRobotDataset v3.0 (`lerobot_v3`), images as Hugging Face Image structs holding the
+PNG bytes, several episodes per data file:
+    meta/info.json  meta/stats.json  meta/tasks.parquet  meta/episodes/chunk-000/file-000.parquet
+    data/chunk-000/file-000.parquet  README.md
+Images rather than video: each frame is a separate teleported pose, not a continuous clip, and a Close
+label can hinge on 3 px, so the model trains on exactly the lossless frame it sees in flight (an AV1
+or H.264 file would change those pixels). `load` also reads the v2.1 layout earlier versions wrote.
 """
 
 from __future__ import annotations
@@ -33,10 +38,12 @@ from pathlib import Path
 
 import numpy as np
 
+from dronevla_cli.vla import lerobot_v3
+from dronevla_cli.vla.lerobot_v3 import CODEBASE_VERSION, FormatError
 from dronevla_cli.vla.preprocess import to_model_image
 from dronevla_cli.vla.prompts import named_object, phrase, unique_descriptions
 
-CODEBASE_VERSION = "v2.1"  # the LeRobot dataset layout followed
+ROBOT_TYPE = "dronevla_quadrotor_gripper"
 FPS = 15  # the perception rate frames would arrive at
 IMAGE_KEY = "observation.images.gripper"
 EPISODE_KINDS = ("approach", "offset", "other", "occluded")
@@ -227,19 +234,19 @@ def _episode(scene: _Scene, rng: np.random.Generator, kind: str, descriptions: d
 FEATURES = {
     IMAGE_KEY: {"dtype": "image", "shape": [224, 224, 3], "names": ["height", "width", "channel"],
                 "info": "PNG bytes; centre crop of the 320x240 gripper camera, area-resized"},
-    "action": {"dtype": "int64", "shape": [1], "names": ["open_close"], "info": "0 open, 1 close"},
-    "truth.along_m": {"dtype": "float32", "shape": [1],
-                      "info": "target ahead of the grasp point along the approach (m; NaN: not known)"},
-    "truth.lateral_m": {"dtype": "float32", "shape": [1],
-                        "info": "sideways offset of the line (m; NaN: not known)"},
-    "truth.vertical_m": {"dtype": "float32", "shape": [1],
-                         "info": "height offset of the line (m; NaN: not known)"},
-    "truth.zone_margin_m": {"dtype": "float32", "shape": [1],
+    "action": {"dtype": "float32", "shape": [1], "names": ["close"], "info": "0.0 open, 1.0 close"},
+    "truth.along_m": {"dtype": "float32", "shape": [1], "names": None,
+                      "info": "target ahead of the grasp point along the approach (m)"},
+    "truth.lateral_m": {"dtype": "float32", "shape": [1], "names": None,
+                        "info": "sideways offset of the line (m)"},
+    "truth.vertical_m": {"dtype": "float32", "shape": [1], "names": None,
+                         "info": "height offset of the line (m)"},
+    "truth.zone_margin_m": {"dtype": "float32", "shape": [1], "names": None,
                             "info": "named object's centre inside the capture zone (m, < 0 outside)"},
-    "timestamp": {"dtype": "float32", "shape": [1]}, "frame_index": {"dtype": "int64", "shape": [1]},
-    "episode_index": {"dtype": "int64", "shape": [1]}, "index": {"dtype": "int64", "shape": [1]},
-    "task_index": {"dtype": "int64", "shape": [1]},
 }  # fmt: skip
+LINE_KEYS = ("truth.along_m", "truth.lateral_m", "truth.vertical_m")  # only where the approach is a line
+FRAME_KEYS = {"action": "action", "truth.along_m": "along_m", "truth.lateral_m": "lateral_m",
+              "truth.vertical_m": "vertical_m", "truth.zone_margin_m": "margin_m"}  # fmt: skip
 
 
 def refuse_existing(out: Path) -> None:
@@ -249,71 +256,48 @@ def refuse_existing(out: Path) -> None:
 
 
 class EpisodeWriter:
-    """Writes episodes into the LeRobot-style layout of a new folder; `finish` writes meta/ and the card.
+    """Writes episodes into a new LeRobotDataset v3.0 folder; `finish` writes meta/ and the card.
 
-    A frame is a dict with `image` (PNG bytes), `action`, `timestamp`, `margin_m` and, where known,
-    `along_m`, `lateral_m`, `vertical_m`.
-    """
+    A frame is a dict with `image` (PNG bytes), `action` (0 or 1), `timestamp`, `margin_m` and, for
+    rendered approaches, `along_m`, `lateral_m`, `vertical_m`; `features` leaves out those a source
+    does not know. `writer_options` go to `lerobot_v3.V3Writer` (file size, chunk size)."""
 
-    def __init__(self, out: Path):
+    def __init__(self, out: Path, features: dict | None = None, **writer_options):
         self.out = Path(out)
         refuse_existing(self.out)
         try:
             (self.out / "meta").mkdir(parents=True, exist_ok=True)
-            (self.out / "data" / "chunk-000").mkdir(parents=True, exist_ok=True)
         except OSError as exc:
             raise DatasetError(f"cannot write {self.out}: {exc.strerror}") from None
-        self.tasks: dict[str, int] = {}
+        self.features = dict(FEATURES if features is None else features)
+        self.v3 = lerobot_v3.V3Writer(self.out, self.features, FPS, ROBOT_TYPE, decode_image=decode_png,
+                                      **writer_options)  # fmt: skip
         self.episodes: list[dict] = []
-        self.total = 0
         self.close_frames = 0
 
-    def add(self, prompt: str, frames: list[dict], **meta) -> None:
-        """One episode: its frames in order, the prompt, and what `meta/episodes.jsonl` says of it."""
-        import pyarrow as pa
-        import pyarrow.parquet as pq
+    @property
+    def total(self) -> int:
+        return self.v3.total
 
-        ep = len(self.episodes)
-        task_index = self.tasks.setdefault(prompt, len(self.tasks))
-        nan = float("nan")
-        table = pa.table({
-            "index": [self.total + i for i in range(len(frames))],
-            "episode_index": [ep] * len(frames),
-            "frame_index": list(range(len(frames))),
-            "timestamp": [f["timestamp"] for f in frames],
-            "task_index": [task_index] * len(frames),
-            IMAGE_KEY: pa.array([f["image"] for f in frames], type=pa.binary()),
-            "action": [f["action"] for f in frames],
-            "truth.along_m": [f.get("along_m", nan) for f in frames],
-            "truth.lateral_m": [f.get("lateral_m", nan) for f in frames],
-            "truth.vertical_m": [f.get("vertical_m", nan) for f in frames],
-            "truth.zone_margin_m": [f["margin_m"] for f in frames],
-        })  # fmt: skip
-        try:
-            pq.write_table(table, self.out / "data" / "chunk-000" / f"episode_{ep:06d}.parquet")
-        except OSError as exc:
-            raise DatasetError(f"cannot write {self.out}: {exc}") from None
+    def add(self, prompt: str, frames: list[dict], **meta) -> None:
+        """One episode: its frames in order, the prompt, and what its row of meta/episodes says of it."""
+        columns = {IMAGE_KEY: [f["image"] for f in frames], "timestamp": [f["timestamp"] for f in frames]}
+        columns |= {k: [f[FRAME_KEYS[k]] for f in frames] for k in self.features if k in FRAME_KEYS}
         pos = sum(f["action"] for f in frames)
+        try:
+            ep = self.v3.add_episode(prompt, columns, **meta, close_frames=pos)
+        except FormatError as exc:
+            raise DatasetError(str(exc)) from None
         self.episodes.append({"episode_index": ep, "tasks": [prompt], "length": len(frames), **meta,
                               "close_frames": pos})  # fmt: skip
-        self.total += len(frames)
         self.close_frames += pos
 
     def finish(self, dronevla: dict, card: Callable[[dict], str]) -> dict:
         """Write meta/ (`dronevla` goes into info.json under that key) and README.md; returns info.json."""
-        with open(self.out / "meta" / "episodes.jsonl", "w") as f:
-            f.writelines(json.dumps(e) + "\n" for e in self.episodes)
-        with open(self.out / "meta" / "tasks.jsonl", "w") as f:
-            f.writelines(json.dumps({"task_index": i, "task": t}) + "\n" for t, i in self.tasks.items())
-        n = len(self.episodes)
-        info = {
-            "codebase_version": CODEBASE_VERSION, "robot_type": "dronevla_quadrotor_gripper", "fps": FPS,
-            "total_episodes": n, "total_frames": self.total, "total_tasks": len(self.tasks),
-            "total_chunks": 1, "chunks_size": 1000, "splits": {"train": f"0:{n}"},
-            "data_path": "data/chunk-{episode_chunk:03d}/episode_{episode_index:06d}.parquet",
-            "features": FEATURES, "dronevla": {**dronevla, "close_frames": self.close_frames},
-        }  # fmt: skip
-        (self.out / "meta" / "info.json").write_text(json.dumps(info, indent=1))
+        try:
+            info = self.v3.finish({**dronevla, "close_frames": self.close_frames})
+        except (FormatError, OSError) as exc:
+            raise DatasetError(f"cannot write {self.out}: {exc}") from None
         (self.out / "README.md").write_text(card(info))
         return info
 
@@ -394,18 +378,20 @@ the operator's prompt and the gripper action the frame calls for. Made in the Mu
 - Hard negatives: `offset` (line passes just beside or above/below the target), `other` (the prompt
   names another object than the one in the gripper), `occluded` (another object stands in front of
   the target and the approach stops there).
-- Per episode (`meta/episodes.jsonl`): `kind`, `target` (the object approached), `named` (the object the
-  prompt names; it differs from `target` only in `other` episodes); the world's descriptions of each
-  object are in `meta/info.json`.
+- Per episode (`meta/episodes/chunk-000/file-000.parquet`): `kind`, `target` (the object approached),
+  `named` (the object the prompt names; it differs from `target` only in `other` episodes); the world's
+  descriptions of each object are in `meta/info.json`.
 - Images: `{IMAGE_KEY}`, 224 x 224 RGB PNG bytes: the 320 x 240 camera, centre square crop, area resize,
   exactly what TinyVLA sees in flight (`dronevla_cli.vla.preprocess.to_model_image`).
 
-Layout: LeRobot {CODEBASE_VERSION} style (`meta/info.json`, `meta/episodes.jsonl`, `meta/tasks.jsonl`,
-`data/chunk-000/episode_XXXXXX.parquet`), with images stored in the parquet files rather than as videos.
+Layout: LeRobotDataset {CODEBASE_VERSION} (`meta/info.json`, `meta/stats.json`, `meta/tasks.parquet`,
+`meta/episodes/chunk-XXX/file-XXX.parquet`, `data/chunk-XXX/file-XXX.parquet`, several episodes a file).
+Images are `dtype: image` (Hugging Face Image structs of lossless PNG bytes), not video: the frames are
+separate poses, and a label can hinge on 3 px that a video codec would change.
 
 ```python
-import pyarrow.parquet as pq
-t = pq.read_table("data/chunk-000/episode_000000.parquet")
+from lerobot.datasets.lerobot_dataset import LeRobotDataset
+ds = LeRobotDataset("local/dronevla-grasp", root=".")
 ```
 """
 
@@ -419,15 +405,33 @@ def _info(path: Path) -> dict:
     return json.loads(info_path.read_text())
 
 
-def load(path: Path, images: np.ndarray | None = None) -> dict:
-    """Read a dataset folder: images (N, 224, 224, 3) uint8, labels (N,), prompts (N,), episode index (N,),
-    the named object's capture-zone margin (N,), and per frame the episode's kind, the object approached
-    (`target`) and the object the prompt names (`named`; None where the card lists no descriptions).
-    `images`: an array of exactly that shape to decode into (a slice of a larger one: no copy)."""
+def _v3_frames(path: Path, info: dict):
+    """(tasks, episodes, tables) of a LeRobotDataset v3.0 folder; image columns as PNG bytes."""
     import pyarrow.parquet as pq
 
-    path = Path(path)
-    info = _info(path)
+    try:
+        tasks = lerobot_v3.read_tasks(path)
+        episodes = lerobot_v3.read_episodes(path)
+        files = lerobot_v3.data_files(path, info, episodes)
+    except (FormatError, OSError, KeyError) as exc:
+        raise DatasetError(f"{path}: not a readable LeRobotDataset v3.0 ({exc})") from None
+    if len(episodes) != info["total_episodes"]:
+        raise DatasetError(f"{path}: {len(episodes)} episodes in meta/episodes, info.json says "
+                           f"{info['total_episodes']}")  # fmt: skip
+
+    def tables():
+        for f in files:
+            t = pq.read_table(f)
+            png = t[IMAGE_KEY].combine_chunks().field("bytes")  # the Image struct's bytes
+            yield {**t.drop_columns([IMAGE_KEY]).to_pydict(), IMAGE_KEY: png}
+
+    return tasks, episodes, tables()
+
+
+def _v21_frames(path: Path, info: dict):
+    """(tasks, episodes, tables) of the v2.1 layout dronevla wrote before (one parquet per episode)."""
+    import pyarrow.parquet as pq
+
     tasks = {}
     for line in (path / "meta" / "tasks.jsonl").read_text().splitlines():
         t = json.loads(line)
@@ -436,6 +440,24 @@ def load(path: Path, images: np.ndarray | None = None) -> dict:
     files = sorted((path / "data").glob("chunk-*/episode_*.parquet"))
     if len(files) != info["total_episodes"]:
         raise DatasetError(f"{path}: {len(files)} episode files, info.json says {info['total_episodes']}")
+    return tasks, episodes, (pq.read_table(f).to_pydict() for f in files)
+
+
+def load(path: Path, images: np.ndarray | None = None) -> dict:
+    """Read a dataset folder (LeRobotDataset v3.0, or the v2.1 layout of earlier versions): images
+    (N, 224, 224, 3) uint8, labels (N,), prompts (N,), episode index (N,), the named object's
+    capture-zone margin (N,), and per frame the episode's kind, the object approached (`target`) and
+    the object the prompt names (`named`; None where the card lists no descriptions).
+    `images`: an array of exactly that shape to decode into (a slice of a larger one: no copy)."""
+    path = Path(path)
+    info = _info(path)
+    version = str(info.get("codebase_version"))
+    if version == CODEBASE_VERSION:
+        tasks, episodes, tables = _v3_frames(path, info)
+    elif version.startswith("v2."):
+        tasks, episodes, tables = _v21_frames(path, info)
+    else:
+        raise DatasetError(f"{path}: LeRobot dataset version {version}; dronevla reads v3.0 and v2.1")
     shape = (info["total_frames"], 224, 224, 3)
     if images is None:
         images = np.empty(shape, dtype=np.uint8)
@@ -445,24 +467,26 @@ def load(path: Path, images: np.ndarray | None = None) -> dict:
     by_index = {e["episode_index"]: e for e in episodes}
     descriptions = info.get("dronevla", {}).get("descriptions")
     k = 0
-    for f in files:
-        t = pq.read_table(f).to_pydict()
+    for t in tables:
         for png in t[IMAGE_KEY]:
-            images[k] = decode_png(png)
+            if k == len(images):
+                raise DatasetError(f"{path}: more frames than info.json's {info['total_frames']}")
+            images[k] = decode_png(png if isinstance(png, bytes) else png.as_py())
             k += 1
         labels += t["action"]
         prompts += [tasks[i] for i in t["task_index"]]
         ep_index += t["episode_index"]
-        along += t["truth.along_m"]
+        n = len(t["episode_index"])
+        along += t.get("truth.along_m", [float("nan")] * n)  # not known for flights
         margin += t["truth.zone_margin_m"]
     if k != info["total_frames"]:
         raise DatasetError(f"{path}: {k} frames, info.json says {info['total_frames']}")
     eps = [by_index.get(int(i), {}) for i in ep_index]
     named = [e.get("named") or (named_object(pr, descriptions) if descriptions else None)
              for e, pr in zip(eps, prompts, strict=True)]  # fmt: skip
-    return {"images": images, "labels": np.asarray(labels, dtype=np.int64), "prompts": prompts,
-            "episode_index": np.asarray(ep_index, dtype=np.int64), "along_m": np.asarray(along),
-            "margin_m": np.asarray(margin, dtype=np.float32),
+    return {"images": images, "labels": np.rint(np.asarray(labels, dtype=float)).astype(np.int64),
+            "prompts": prompts, "episode_index": np.asarray(ep_index, dtype=np.int64),
+            "along_m": np.asarray(along, dtype=float), "margin_m": np.asarray(margin, dtype=np.float32),
             "kind": [e.get("kind") for e in eps], "target": [e.get("target") for e in eps], "named": named,
             "objects": sorted(descriptions) if descriptions else None,
             "episodes": episodes, "info": info}  # fmt: skip

@@ -24,8 +24,10 @@ from pathlib import Path
 
 from dronevla_cli.record.reader import time_key
 from dronevla_cli.vla.dataset import (
+    FEATURES,
     FPS,
     IMAGE_KEY,
+    LINE_KEYS,
     DatasetError,
     DatasetSpec,
     EpisodeWriter,
@@ -36,6 +38,7 @@ from dronevla_cli.vla.preprocess import to_model_image
 from dronevla_cli.vla.prompts import named_object, unique_descriptions
 
 KIND = "flight"
+FLIGHT_FEATURES = {k: ft for k, ft in FEATURES.items() if k not in LINE_KEYS}  # a flight flies no line
 GAP_S = 0.5  # frames further apart than this are separate grasp attempts (a back-off and retry)
 
 
@@ -140,7 +143,8 @@ def from_logs(logs: list[Path], out: Path, world, platform, band_m: float = Data
         except (DatasetError, KeyError, TypeError, ValueError) as exc:  # one bad log must not stop the rest
             skipped.append((str(f), str(exc) if isinstance(exc, DatasetError) else f"unreadable: {exc!r}"))
         else:
-            writer = writer or EpisodeWriter(out)  # created at the first usable log: none, nothing written
+            # created at the first usable log: none usable, nothing written
+            writer = writer or EpisodeWriter(out, FLIGHT_FEATURES)
             for k, frames in attempts:
                 writer.add(prompt, frames, kind=KIND, target=named, named=named, scene_seed=seed, log=f.name,
                            attempt=k, frame_t=[fr["frame_t"] for fr in frames])  # fmt: skip
@@ -175,13 +179,13 @@ from logs kept by `dronevla eval --keep-logs` (mission seeds in meta/info.json, 
   {d["capture_zone"]} by at least {d["boundary_band_m"]} m (`truth.zone_margin_m`), 0 (Open) when it is
   outside; frames inside by less are left out, as in the rendered dataset. Frames where the mission
   had locked onto another object than the one named are left out too.
-- `truth.along_m`, `truth.lateral_m`, `truth.vertical_m` are NaN: a flight has no straight approach line.
-- Per episode (`meta/episodes.jsonl`): the log it came from, the attempt's number in that mission and
-  the mission time of each frame (`frame_t`), for looking a frame up in `dronevla replay`.
+- No `truth.along_m`, `truth.lateral_m`, `truth.vertical_m`: a flight has no straight approach line.
+- Per episode (`meta/episodes/chunk-000/file-000.parquet`): the log it came from, the attempt's number
+  in that mission and the mission time of each frame (`frame_t`), for looking a frame up in `dronevla replay`.
 - Images: `{IMAGE_KEY}`, 224 x 224 RGB PNG bytes, from the lossless 320 x 240 frames through
   `dronevla_cli.vla.preprocess.to_model_image`, exactly what TinyVLA saw. Frame rate: the mission's
   perception rate (nominally {FPS} Hz).
 
-Layout: LeRobot style, as `dronevla vla dataset` writes it; `dronevla vla train --data A --data B`
+Layout: LeRobotDataset v3.0, as `dronevla vla dataset` writes it; `dronevla vla train --data A --data B`
 trains on this and a rendered dataset together.
 """

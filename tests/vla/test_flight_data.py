@@ -167,7 +167,8 @@ def test_decode_png_round_trips_a_flight_frame(flight_dataset):
 
     from dronevla_cli.vla.dataset import IMAGE_KEY
 
-    t = pq.read_table(flight_dataset / "data" / "chunk-000" / "episode_000000.parquet").to_pydict()
-    img = decode_png(t[IMAGE_KEY][0])
+    t = pq.read_table(flight_dataset / "data" / "chunk-000" / "file-000.parquet").to_pydict()
+    img = decode_png(t[IMAGE_KEY][0]["bytes"])
     assert img.shape == (224, 224, 3) and img.dtype == np.uint8
-    assert np.isnan(t["truth.along_m"][0])  # a flight has no straight approach line
+    assert "truth.along_m" not in t  # a flight has no straight approach line
+    assert np.isnan(load(flight_dataset)["along_m"]).all()

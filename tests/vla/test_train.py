@@ -18,7 +18,7 @@ def test_dataset_has_the_lerobot_layout_a_card_and_ground_truth_labels(tiny_data
     assert data["images"].shape == (64, 224, 224, 3)
     import pyarrow.parquet as pq
 
-    t = pq.read_table(tiny_dataset / "data" / "chunk-000" / "episode_000000.parquet").to_pydict()
+    t = pq.read_table(tiny_dataset / "data" / "chunk-000" / "file-000.parquet").to_pydict()
     margin = np.asarray(t["truth.zone_margin_m"])
     band = info["dronevla"]["boundary_band_m"]
     # Close exactly when the named object is inside the zone by the band; nothing left in the band.
