@@ -18,6 +18,7 @@ from rich.console import Console
 from rich.markup import escape
 
 from dronevla_cli import __version__, intent_cli
+from dronevla_cli.record import export_cli
 
 app = typer.Typer(
     rich_markup_mode="rich",
@@ -28,7 +29,7 @@ missions_app = typer.Typer(
     rich_markup_mode="rich", no_args_is_help=True, help="Check and inspect mission files."
 )
 app.add_typer(missions_app, name="missions")
-logs_app = typer.Typer(rich_markup_mode="rich", no_args_is_help=True, help="Find recorded mission logs.")
+logs_app = typer.Typer(rich_markup_mode="rich", no_args_is_help=True, help="Find recorded mission logs; export them (ROS 2 bag, LeRobot).")
 app.add_typer(logs_app, name="logs")
 from dronevla_cli.mavlink_cli import sim_app, vehicle_app  # noqa: E402 - the MAVLink commands (issue 6)
 
@@ -450,6 +451,7 @@ def logs_list(
 
 
 app.command("intent")(intent_cli.intent)
+logs_app.command("export")(export_cli.export)
 
 
 def main() -> None:
