@@ -18,19 +18,19 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from dronevla_cli.record import topics as _topics
+
 PAPER_TRACKING_M = {"max": 0.164, "mean": 0.070, "rmse": 0.084}
 
-# Topics the metrics read.
-TELEMETRY = (
-    "/vehicle/telemetry"  # per control tick: p_world, state, leg (the transit leg being flown), landed
-)
-TRUTH_PERSON = "/truth/person"  # per control tick: p_xy, yaw
-PATH = "/planning/path"  # leg, waypoints
-EVENT = "/mission/event"  # kind: collision, gripper, setpoint_clamped, target_located, released
-TRUTH_TARGET = "/truth/target"  # the target's true position when the mission located it
-TRUTH_HANDOVER = "/truth/handover"  # the person's true position and heading at the release
-GRASP_DECISION = "/grasp/decision"  # every grasp-policy decision: command, reason, and a checked policy's parts
-TRUTH_GRASP = "/truth/grasp"  # at each grasp decision: whether the target truly was in the capture zone
+# Topics the metrics read (named in one place, topics.py; other modules read them from here too).
+TELEMETRY = _topics.TELEMETRY
+TRUTH_PERSON = _topics.TRUTH_PERSON
+PATH = _topics.PLANNED_PATH
+EVENT = _topics.EVENT
+TRUTH_TARGET = _topics.TRUTH_TARGET
+TRUTH_HANDOVER = _topics.TRUTH_HANDOVER
+GRASP_DECISION = _topics.GRASP_DECISION
+TRUTH_GRASP = _topics.TRUTH_GRASP
 
 
 def distance_to_polyline(p: np.ndarray, waypoints: np.ndarray) -> float:

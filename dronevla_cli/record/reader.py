@@ -25,11 +25,15 @@ from mcap.exceptions import EndOfFile, RecordLengthLimitExceeded
 from mcap.records import Channel, Footer, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 
+from dronevla_cli.record.topics import VIEWS
+
 # Kept in step with recorder.py; duplicated so that reading a log never imports foxglove or cv2.
 METADATA_NAME = "dronevla.mission"
 META_TOPIC = "/meta"
-DEPTH_ENCODING = "depth_mm_u16_png"
-LABELS_ENCODING = "labels_u16_png"
+DEPTH_ENCODING = "depth_mm_u16"  # format 2: foxglove.RawImage 16UC1
+LABELS_ENCODING = "labels_u16"
+DEPTH_ENCODINGS = (DEPTH_ENCODING, "depth_mm_u16_png")  # format 1 logs: 16-bit PNG in a CompressedImage
+LABELS_ENCODINGS = (LABELS_ENCODING, "labels_u16_png")
 _MAGIC = b"\x89MCAP0\r\n"
 _UNFINISHED = 2**64 - 1
 
@@ -57,10 +61,11 @@ class ChannelInfo:
 
 @dataclass(frozen=True, eq=False)
 class ImageMessage:
-    """A compressed image as recorded: `format` is "jpeg" or "png"; decode with `decode()`.
+    """An image as recorded: `format` is "jpeg" or "png" (CompressedImage), or "raw" (RawImage 16UC1,
+    `width` x `height`, rows `step` bytes apart); decode with `decode()`.
 
-    For depth topics (`encoding == "depth_mm_u16_png"`) the PNG holds uint16 millimetres and
-    `decimate` says which pixels of the camera image were kept (every `decimate`-th).
+    For depth topics (`is_depth`) the pixels are uint16 millimetres and `decimate` says which pixels
+    of the camera image were kept (every `decimate`-th).
     """
 
     data: bytes
@@ -70,17 +75,40 @@ class ImageMessage:
     encoding: str = ""
     depth_scale_m: float = 0.001
     decimate: int = 1
+    width: int = 0
+    height: int = 0
+    step: int = 0
 
     @property
     def is_depth(self) -> bool:
-        return self.encoding == DEPTH_ENCODING
+        return self.encoding in DEPTH_ENCODINGS
+
+    @property
+    def is_labels(self) -> bool:
+        return self.encoding in LABELS_ENCODINGS
+
+    def u16(self) -> np.ndarray:
+        """The (H, W) uint16 pixels of a depth (mm) or label image, as stored (RawImage or 16-bit PNG)."""
+        if self.format != "raw":
+            import cv2
+
+            img = cv2.imdecode(np.frombuffer(self.data, dtype=np.uint8), cv2.IMREAD_UNCHANGED)
+            if img is None or img.dtype != np.uint16 or img.ndim != 2:
+                raise ValueError(f"not a 16-bit single-channel {self.format} image")
+            return img
+        buf = np.frombuffer(self.data, dtype=np.uint8)
+        rows = buf[: self.height * self.step].reshape(self.height, self.step)
+        return rows[:, : 2 * self.width].copy().view("<u2")
 
     def decode(self) -> np.ndarray:
         """RGB (H, W, 3) uint8 for colour images; float32 metres (0 = no return) for depth; int32 labels."""
         import cv2  # only replay that shows images pays for importing OpenCV
 
+        if self.format == "raw" and (self.is_labels or self.is_depth):  # format 2: RawImage 16UC1
+            raw = self.u16()
+            return raw.astype(np.int32) if self.is_labels else (raw * self.depth_scale_m).astype(np.float32)
         buf = np.frombuffer(self.data, dtype=np.uint8)
-        if self.encoding == LABELS_ENCODING:
+        if self.is_labels:
             labels = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED)
             if labels is None or labels.ndim != 2:
                 raise ValueError(f"label image is not a single-channel {self.format}")
@@ -146,8 +174,11 @@ class MissionLog:
         return self.messages[topic]
 
 
-def read_log(path: str | Path) -> MissionLog:
+def read_log(path: str | Path, decode_views: bool = False) -> MissionLog:
     """Reads every complete record of an MCAP mission log; a truncated file is read up to its cut.
+
+    The topics only Foxglove shows (`topics.VIEWS`: /tf, /scene, ...) are kept as raw bytes unless
+    `decode_views`: decoding them in pure Python would take most of the time of reading a log.
 
     Raises LogError when the file is missing, empty or not MCAP.
     """
@@ -165,10 +196,10 @@ def read_log(path: str | Path) -> MissionLog:
         if len(head) < len(_MAGIC):
             raise LogError(f"{path}: file is {len(head)} bytes, shorter than the MCAP magic")
         f.seek(0)
-        return _read(path, StreamReader(f, validate_crcs=True).records)
+        return _read(path, StreamReader(f, validate_crcs=True).records, decode_views)
 
 
-def _read(path: Path, records: Iterator[Any]) -> MissionLog:
+def _read(path: Path, records: Iterator[Any], decode_views: bool = False) -> MissionLog:
     schemas: dict[int, Schema] = {}
     channels: dict[int, Channel] = {}
     decoders: dict[int, Any] = {}
@@ -192,7 +223,8 @@ def _read(path: Path, records: Iterator[Any]) -> MissionLog:
                 continue  # no channel record before it: not a log we can interpret
             dec = decoders.get(record.channel_id)
             if dec is None:
-                dec = decoders[record.channel_id] = _decoder(ch, schemas.get(ch.schema_id))
+                skip = ch.topic in VIEWS and not decode_views
+                dec = decoders[record.channel_id] = bytes if skip else _decoder(ch, schemas.get(ch.schema_id))
             raw.setdefault(ch.topic, []).append((record.log_time, dec(record.data)))
         elif isinstance(record, Channel):
             channels[record.id] = record
@@ -257,8 +289,8 @@ def _decoder(ch: Channel, schema: Schema | None) -> Any:
             return bytes
         if schema.name not in types:
             return bytes
-        if schema.name == "foxglove.CompressedImage":
-            return _image_decoder(ch, types)
+        if schema.name in ("foxglove.CompressedImage", "foxglove.RawImage"):
+            return _image_decoder(ch, types, schema.name)
         name = schema.name
 
         def decode(data: bytes) -> Any:
@@ -278,7 +310,7 @@ def _decode_json(data: bytes) -> Any:
         return bytes(data)  # kept, not dropped: a reader can still show it
 
 
-def _image_decoder(ch: Channel, types: dict[str, dict[int, _Field]]) -> Any:
+def _image_decoder(ch: Channel, types: dict[str, dict[int, _Field]], name: str) -> Any:
     meta = ch.metadata
     encoding = meta.get("dronevla.encoding", "")
     scale = float(meta.get("depth_scale_m", "0.001"))
@@ -286,11 +318,16 @@ def _image_decoder(ch: Channel, types: dict[str, dict[int, _Field]]) -> Any:
 
     def decode(data: bytes) -> Any:
         try:
-            m = _decode_proto(data, "foxglove.CompressedImage", types)
+            m = _decode_proto(data, name, types)
         except (ValueError, IndexError, struct.error):
             return bytes(data)
         ts = m["timestamp"]
         stamp_ns = int(ts["seconds"]) * 1_000_000_000 + int(ts["nanos"])
+        if name == "foxglove.RawImage":
+            if m["encoding"] != "16UC1":
+                return bytes(data)  # no raw colour images are logged
+            return ImageMessage(m["data"], "raw", m["frame_id"], stamp_ns, encoding, scale, decimate,
+                                int(m["width"]), int(m["height"]), int(m["step"]))  # fmt: skip
         return ImageMessage(m["data"], m["format"], m["frame_id"], stamp_ns, encoding, scale, decimate)
 
     return decode

@@ -10,12 +10,14 @@ closed at least every `flush_interval_s` of wall-clock time: a run killed with S
 that `dronevla_cli.record.reader.read_log` reads up to about its last second (see NOTES.md, MCAP).
 
 Encodings, also stored in the file so that a reader needs nothing else:
-- JSON topics: schemaless JSON objects; numpy arrays and scalars become lists and numbers,
-  non-finite floats become null.
+- JSON topics: JSON objects, each channel with its field-level JSON schema (`schemas.py`); numpy
+  arrays and scalars become lists and numbers, non-finite floats become null.
 - Images: `foxglove.CompressedImage` (protobuf), JPEG of the RGB image.
-- Depth: `foxglove.CompressedImage` with format "png": a 16-bit single-channel PNG in millimetres
-  (0 = no return), decimated by taking every `decimate`-th pixel; the channel's metadata carries
-  `dronevla.encoding = depth_mm_u16_png`, `depth_scale_m = 0.001` and `decimate`.
+- Depth: `foxglove.RawImage` 16UC1 in millimetres (0 = no return), decimated by taking every
+  `decimate`-th pixel; the channel's metadata carries `dronevla.encoding = depth_mm_u16`,
+  `depth_scale_m = 0.001` and `decimate`. Segmentation: RawImage 16UC1 too (format 1 logs: PNGs).
+- Foxglove's own views (`foxglove_views.py`), when the metadata holds the world and platform:
+  `/tf`, `/camera/calibration`, `/scene`, `/camera/annotations`, `/log`.
 - Poses: `foxglove.PoseInFrame` (protobuf; quaternion stored x, y, z, w).
 - Metadata: an MCAP metadata record named `dronevla.mission` (string values for Foxglove's panel plus
   `metadata_json`, the exact dict) and the same dict as a JSON message on `/meta` at t = 0.
@@ -38,23 +40,24 @@ from typing import Any
 import cv2
 import foxglove
 import numpy as np
-from foxglove.channels import CompressedImageChannel, PoseInFrameChannel
+from foxglove.channels import CompressedImageChannel, PoseInFrameChannel, RawImageChannel
 from foxglove.mcap import MCAPCompression, MCAPWriteOptions
-from foxglove.messages import CompressedImage, Pose, PoseInFrame, Quaternion, Timestamp, Vector3
+from foxglove.messages import CompressedImage, Pose, PoseInFrame, Quaternion, RawImage, Timestamp, Vector3
 
-FORMAT = "dronevla-mcap/1"
+from dronevla_cli.record.schemas import json_schema
+
+FORMAT = "dronevla-mcap/2"  # 2: depth and segmentation as RawImage, Foxglove views
 METADATA_NAME = "dronevla.mission"
 META_TOPIC = "/meta"
-DEPTH_ENCODING = "depth_mm_u16_png"
-LABELS_ENCODING = "labels_u16_png"  # a per-pixel integer label image (e.g. segmentation), lossless
+POSE_TOPIC = "/vehicle/pose"  # the vehicle's pose: Foxglove's frame tree follows it
+DEPTH_ENCODING = "depth_mm_u16"
+LABELS_ENCODING = "labels_u16"  # a per-pixel integer label image (e.g. segmentation), lossless
 DEPTH_SCALE_M = 0.001
 # Small chunks so that a killed run loses at most one unfinished chunk (NOTES.md, MCAP).
 CHUNK_SIZE = 32 * 1024
 
 # Fast zlib level with the "sub" filter: measured 1-3 ms for 320x240 depth, half of the default's.
 _PNG_PARAMS = [cv2.IMWRITE_PNG_COMPRESSION, 1, cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_SUB]
-# Any JSON object; the title names the schema in Foxglove's topic list.
-_JSON_SCHEMA = {"type": "object", "title": "dronevla.JsonMessage"}
 _KIND_JSON = "json"
 _KIND_IMAGE = "image"
 _KIND_DEPTH = "depth"
@@ -114,7 +117,12 @@ class McapRecorder:
         self._channels: dict[str, tuple[str, Any]] = {}
         self._depth_decimate: dict[str, int] = {}
         self._writer.write_metadata(METADATA_NAME, record)
+        self._views: Any = None
         self.log(META_TOPIC, self.metadata, t=0.0)
+        if isinstance(self.metadata.get("world"), dict) and isinstance(self.metadata.get("platform"), dict):
+            from dronevla_cli.record.foxglove_views import FoxgloveViews
+
+            self._views = FoxgloveViews(self._context, self.metadata, self._start_epoch_ns)
 
     @property
     def path(self) -> Path:
@@ -133,8 +141,11 @@ class McapRecorder:
     def log(self, topic: str, message: dict[str, Any], t: float) -> None:
         """Logs a JSON object on `topic` at mission time `t` (s)."""
         channel = self._channel(topic, _KIND_JSON)
+        data, log_time = _dumps(message, topic), self._log_time(t)
         # The raw channel takes bytes directly, skipping foxglove.Channel.log's type dispatch (~1.5 us).
-        channel.base.log(_dumps(message, topic), self._log_time(t), None)
+        channel.base.log(data, log_time, None)
+        if self._views is not None and topic in self._views.json_topics:
+            self._views.on_json(topic, json.loads(data), log_time)  # plain JSON values, as written
         self._maybe_flush()
 
     def log_image(
@@ -162,7 +173,7 @@ class McapRecorder:
     def log_depth(
         self, topic: str, depth_m: np.ndarray, t: float, frame_id: str = "camera", decimate: int = 2
     ) -> None:
-        """Logs an (H, W) depth image in metres as a 16-bit millimetre PNG, every `decimate`-th pixel.
+        """Logs an (H, W) depth image in metres as 16UC1 millimetres (RawImage), every `decimate`-th pixel.
 
         Non-finite and non-positive depths become 0 (no return); depths beyond 65.535 m saturate.
         """
@@ -179,20 +190,14 @@ class McapRecorder:
             raise RecorderError(f"{topic}: decimate changed from {known} to {decimate}; keep it per topic")
         d = np.asarray(depth_m[::decimate, ::decimate], dtype=np.float32)
         mm = np.nan_to_num(d * np.float32(1.0 / DEPTH_SCALE_M), nan=0.0, posinf=0.0, neginf=0.0)
-        mm = np.clip(np.rint(mm), 0, 65535).astype(np.uint16)
-        ok, png = cv2.imencode(".png", mm, _PNG_PARAMS)
-        if not ok:
-            raise RecorderError(f"{topic}: PNG encoding failed for a depth image of shape {depth_m.shape}")
-        self._log_compressed(topic, _KIND_DEPTH, png.tobytes(), "png", frame_id, t)
+        mm = np.clip(np.rint(mm), 0, 65535).astype("<u2")
+        self._log_raw16(topic, _KIND_DEPTH, mm, frame_id, t)
 
     def log_labels(self, topic: str, labels: np.ndarray, t: float, frame_id: str = "camera") -> None:
-        """Logs an (H, W) integer label image (0..65535) as a lossless 16-bit PNG."""
+        """Logs an (H, W) integer label image (0..65535) as a 16UC1 `foxglove.RawImage`."""
         if labels.ndim != 2:
             raise RecorderError(f"{topic}: expected an (H, W) label image, got shape {labels.shape}")
-        ok, png = cv2.imencode(".png", np.clip(labels, 0, 65535).astype(np.uint16), _PNG_PARAMS)
-        if not ok:
-            raise RecorderError(f"{topic}: PNG encoding failed for a label image of shape {labels.shape}")
-        self._log_compressed(topic, _KIND_LABELS, png.tobytes(), "png", frame_id, t)
+        self._log_raw16(topic, _KIND_LABELS, np.clip(labels, 0, 65535).astype("<u2"), frame_id, t)
 
     def log_pose(self, topic: str, p_world: Any, q_wxyz: Any, t: float, frame_id: str = "world") -> None:
         """Logs a pose (position in m, unit quaternion w, x, y, z) as `foxglove.PoseInFrame`."""
@@ -209,6 +214,8 @@ class McapRecorder:
             ),
         )
         self._channel(topic, _KIND_POSE).log(msg, log_time=log_time)
+        if self._views is not None and topic == POSE_TOPIC:
+            self._views.on_pose((px, py, pz), (qw, qx, qy, qz), log_time)
         self._maybe_flush()
 
     def flush(self) -> None:
@@ -221,6 +228,8 @@ class McapRecorder:
         """Finishes the file (summary, footer). Idempotent."""
         if self._writer is None:
             return
+        if self._views is not None:
+            self._views.flush_path(self._views.last_ns)
         writer, self._writer = self._writer, None
         writer.close()
         self._channels.clear()
@@ -247,6 +256,14 @@ class McapRecorder:
         self._channel(topic, kind).log(msg, log_time=log_time)
         self._maybe_flush()
 
+    def _log_raw16(self, topic: str, kind: str, img: np.ndarray, frame_id: str, t: float) -> None:
+        log_time = self._log_time(t)
+        h, w = img.shape
+        msg = RawImage(timestamp=_timestamp(log_time), frame_id=frame_id, width=w, height=h, encoding="16UC1",
+                       step=2 * w, data=np.ascontiguousarray(img).tobytes())  # fmt: skip
+        self._channel(topic, kind).log(msg, log_time=log_time)
+        self._maybe_flush()
+
     def _channel(self, topic: str, kind: str) -> Any:
         if self._writer is None:
             raise RecorderError(f"{self._path}: recorder is closed; cannot log on {topic}")
@@ -257,7 +274,7 @@ class McapRecorder:
             return entry[1]
         ctx = self._context
         if kind == _KIND_JSON:
-            channel: Any = foxglove.Channel(topic, schema=_JSON_SCHEMA, context=ctx)
+            channel: Any = foxglove.Channel(topic, schema=json_schema(topic), context=ctx)
         elif kind == _KIND_IMAGE:
             channel = CompressedImageChannel(topic, context=ctx)
         elif kind == _KIND_DEPTH:
@@ -266,11 +283,9 @@ class McapRecorder:
                 "depth_scale_m": repr(DEPTH_SCALE_M),
                 "decimate": str(self._depth_decimate[topic]),
             }
-            channel = CompressedImageChannel(topic, metadata=meta, context=ctx)
+            channel = RawImageChannel(topic, metadata=meta, context=ctx)
         elif kind == _KIND_LABELS:
-            channel = CompressedImageChannel(
-                topic, metadata={"dronevla.encoding": LABELS_ENCODING}, context=ctx
-            )
+            channel = RawImageChannel(topic, metadata={"dronevla.encoding": LABELS_ENCODING}, context=ctx)
         else:
             channel = PoseInFrameChannel(topic, context=ctx)
         self._channels[topic] = (kind, channel)

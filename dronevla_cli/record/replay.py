@@ -16,7 +16,7 @@ from dronevla_cli.record import metrics as log_metrics
 from dronevla_cli.record.reader import LogError, MissionLog, read_log
 
 FORMAT_PREFIX = "dronevla-mcap/"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: depth and segmentation as RawImage; Foxglove views (/tf, /scene, ...)
 # Events that are faults, guards or the recoveries they triggered.
 FAULT_KINDS = {"guard", "timeout", "reacquire", "reacquire_timeout", "back_off", "grasp_missed", "grasp_overshoot",
                "interrupt", "vehicle_error", "collision", "failsafe", "hold", "planning_failed", "replan",

@@ -3,7 +3,8 @@
     dronevla logs export logs/<mission>.mcap --rosbag2 out/bag
     ros2 bag info out/bag
 
-Every topic of the log is in the bag, under its own name, as the standard message type that fits it:
+Every topic of the log is in the bag, under its own name, as the standard message type that fits it
+(but Foxglove's views, `topics.VIEWS`: the bag has the ROS equivalents):
 - `/camera/rgb`, `/camera/rgb_grasp`: sensor_msgs/CompressedImage (the logged JPEG / PNG bytes);
   `/camera/depth*`: sensor_msgs/Image 16UC1 in millimetres; `/truth/segmentation`: sensor_msgs/Image mono16;
 - `/camera/info`: sensor_msgs/CameraInfo (frame `camera`, the optical frame);
@@ -28,6 +29,7 @@ import numpy as np
 from dronevla_cli.geometry import rotmat_to_quat, transform_from_pose
 from dronevla_cli.record.frames import BASE_FRAME, CAMERA_FRAME, WORLD_FRAME, mount_transforms
 from dronevla_cli.record.reader import ImageMessage, MissionLog
+from dronevla_cli.record.topics import VIEWS
 
 COMPRESSED = "sensor_msgs/msg/CompressedImage"
 JSON_STRING = "std_msgs/msg/String"
@@ -113,13 +115,11 @@ def object_scale(spec: dict) -> tuple[str, tuple[float, float, float]]:
 
 
 def _image(b: _Msgs, t: float, img: ImageMessage):
-    """CompressedImage as logged; 16-bit PNGs (depth in mm, labels) as raw sensor_msgs/Image."""
-    if img.format != "png" or not img.encoding:
+    """CompressedImage as logged; depth (mm) and label images as raw 16-bit sensor_msgs/Image."""
+    if not (img.is_depth or img.is_labels):
         data = np.frombuffer(img.data, dtype=np.uint8)
         return COMPRESSED, b.T[COMPRESSED](header=b.header(t, img.frame_id), format=img.format, data=data)
-    import cv2
-
-    raw = cv2.imdecode(np.frombuffer(img.data, dtype=np.uint8), cv2.IMREAD_UNCHANGED).astype("<u2")
+    raw = img.u16().astype("<u2")
     h, w = raw.shape
     enc = "16UC1" if img.is_depth else "mono16"
     msg = b.T["sensor_msgs/msg/Image"](header=b.header(t, img.frame_id), height=h, width=w, encoding=enc,
@@ -216,7 +216,7 @@ def export_rosbag2(log: MissionLog, out: Path, progress: Callable[[int, int], No
         if mounts:
             write("/tf_static", tf, 0.0, b.T[tf](transforms=[b.transform(0.0, BASE_FRAME, k, T)
                                                             for k, T in mounts.items()]))  # fmt: skip
-        topics = log.topics()
+        topics = [t for t in log.topics() if t not in VIEWS]  # Foxglove's views: the bag has its own
         for i, topic in enumerate(topics):
             for t, m in log.messages[topic]:
                 msgtype, msg = _convert(b, topic, t, m, objects)

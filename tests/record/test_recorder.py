@@ -106,8 +106,9 @@ def test_round_trip_json_pose_image_depth(tmp_path: Path) -> None:
     assert decoded[60, -4, 2] > 230 and decoded[60, -4, 0] < 25
 
     [(_, dimg)] = log.images("/camera/depth")
-    assert dimg.format == "png" and dimg.is_depth and dimg.decimate == 2
-    assert log.channels["/camera/depth"].metadata["dronevla.encoding"] == "depth_mm_u16_png"
+    assert dimg.format == "raw" and dimg.is_depth and dimg.decimate == 2
+    assert log.channels["/camera/depth"].metadata["dronevla.encoding"] == "depth_mm_u16"
+    assert log.channels["/camera/depth"].schema_name == "foxglove.RawImage"  # 16UC1: Foxglove shows it
     depth_m = dimg.decode()
     assert depth_m.dtype == np.float32 and depth_m.shape == (60, 80)
     expected_mm = np.rint(np.nan_to_num(depth[::2, ::2], nan=0.0, posinf=0.0) * 1000)
@@ -326,3 +327,16 @@ def test_sigkilled_run_leaves_a_readable_log(
         assert len(frames) >= (reached - slack) // 4
         assert frames[-1][1].decode().shape == (120, 160, 3)
     assert math.isclose(log.json("/telemetry")[-1][0], (len(got) - 1) * 0.005, abs_tol=1e-9)
+
+
+def test_format_1_depth_and_labels_pngs_still_decode() -> None:
+    """Logs written before format 2 hold depth and labels as 16-bit PNGs in CompressedImage."""
+    from dronevla_cli.record.reader import ImageMessage
+
+    mm = np.array([[0, 1234], [65535, 7]], dtype=np.uint16)
+    png = cv2.imencode(".png", mm)[1].tobytes()
+    depth = ImageMessage(png, "png", "camera", 0, "depth_mm_u16_png", 0.001, 2)
+    assert depth.is_depth and depth.decode()[0, 1] == np.float32(1.234)
+    labels = ImageMessage(png, "png", "camera", 0, "labels_u16_png")
+    assert labels.is_labels and labels.decode().tolist() == mm.astype(np.int32).tolist()
+    assert np.array_equal(depth.u16(), mm)

@@ -13,6 +13,7 @@ from typer.testing import CliRunner
 from dronevla_cli.cli import app
 from dronevla_cli.geometry import camera_mount_transform, transform_from_pose
 from dronevla_cli.record.replay import open_log
+from dronevla_cli.record.topics import VIEWS
 
 runner = CliRunner()
 
@@ -39,7 +40,8 @@ def test_every_topic_of_the_log_is_in_the_bag_with_its_count(flight_log, bag):
     out, report = bag
     log = open_log(flight_log)
     counts, _ = _read(out, [])
-    want = {t: len(log.messages[t]) for t in log.topics()}
+    want = {t: len(log.messages[t]) for t in log.topics() if t not in VIEWS}
+    assert "/scene" in log.topics() and "/scene" not in counts  # Foxglove's own views stay out
     assert {t: n for t, (_, n) in counts.items() if t in want} == want
     n_pose = want["/vehicle/pose"]
     assert counts["/tf"] == ("tf2_msgs/msg/TFMessage", n_pose) and counts["/tf_static"][1] == 1
