@@ -29,7 +29,9 @@ missions_app = typer.Typer(
     rich_markup_mode="rich", no_args_is_help=True, help="Check and inspect mission files."
 )
 app.add_typer(missions_app, name="missions")
-logs_app = typer.Typer(rich_markup_mode="rich", no_args_is_help=True, help="Find recorded mission logs; export them (ROS 2 bag, LeRobot).")
+logs_app = typer.Typer(
+    rich_markup_mode="rich", no_args_is_help=True, help="Find recorded mission logs; export them (ROS 2, LeRobot)."
+)
 app.add_typer(logs_app, name="logs")
 from dronevla_cli.mavlink_cli import sim_app, vehicle_app  # noqa: E402 - the MAVLink commands (issue 6)
 
@@ -234,6 +236,14 @@ def missions_show(
     from dronevla_cli.ui import print_mission
 
     print_mission(Console(), m)
+
+
+@missions_app.command("schema")
+def missions_schema() -> None:
+    """Print the JSON schema of mission files (from the pydantic models), for editors."""
+    from dronevla_cli.mission.json_schema import mission_schema_text
+
+    sys.stdout.write(mission_schema_text())
 
 
 @app.command()

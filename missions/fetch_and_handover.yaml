@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=./mission.schema.json
 # Fetch the object named in the prompt and hand it to the person (the paper's mission).
 name: fetch_and_handover
 description: Survey the table, fetch the named object, hand it over in front of the person at chest height, return and land.

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=./mission.schema.json
 # Fetch the object named in the prompt and put it down at a named place (default: the dropzone).
 name: fetch_to_dropzone
 description: Survey the table, fetch the named object, set it down at a named place, return and land.

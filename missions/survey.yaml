@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=./mission.schema.json
 # Survey the table and report what is on it; no grasp.
 name: survey
 description: Take off, survey the table from several views, report every object seen with its position, return and land.
