@@ -29,9 +29,8 @@ missions_app = typer.Typer(
     rich_markup_mode="rich", no_args_is_help=True, help="Check and inspect mission files."
 )
 app.add_typer(missions_app, name="missions")
-logs_app = typer.Typer(
-    rich_markup_mode="rich", no_args_is_help=True, help="Find recorded mission logs; export them (ROS 2, LeRobot)."
-)
+_LOGS_HELP = "Find recorded mission logs; export them (ROS 2 bag, LeRobot dataset)."
+logs_app = typer.Typer(rich_markup_mode="rich", no_args_is_help=True, help=_LOGS_HELP)
 app.add_typer(logs_app, name="logs")
 from dronevla_cli.mavlink_cli import sim_app, vehicle_app  # noqa: E402 - the MAVLink commands (issue 6)
 
