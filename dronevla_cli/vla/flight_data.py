@@ -110,7 +110,8 @@ def _log_episodes(path: Path, descriptions: dict[str, list[str]], capture_zone: 
     return prompt, named, meta.get("seed"), attempts
 
 
-def _log_files(logs: list[Path]) -> list[Path]:
+def log_files(logs: list[Path]) -> list[Path]:
+    """The .mcap files named or inside the folders named, each once; DatasetError if there are none."""
     files: list[Path] = []
     for p in map(Path, logs):
         if p.is_dir():
@@ -133,7 +134,7 @@ def from_logs(logs: list[Path], out: Path, world, platform, band_m: float = Data
     nothing) is skipped and reported; if none can be used, DatasetError and nothing is written."""
     out = Path(out)
     refuse_existing(out)  # before reading any log, not after reading them all
-    files = _log_files(logs)
+    files = log_files(logs)
     descriptions = unique_descriptions(world.objects)
     capture_zone = platform.gripper.capture_zone.model_dump(mode="json")
     writer, used, seeds, skipped = None, [], set(), []

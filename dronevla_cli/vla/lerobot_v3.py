@@ -131,10 +131,11 @@ class V3Writer:
 
     `features` are the columns besides lerobot's index columns (timestamp, frame_index,
     episode_index, index, task_index), which the writer fills in. An image column's values are PNG
-    bytes; `image_arrays` decodes them for the stats."""
+    bytes; `decode_image` turns them into (H, W, 3) uint8 for the stats."""
 
     def __init__(self, out: Path, features: dict, fps: int, robot_type: str, decode_image=None,
-                 data_file_size_mb: int = DATA_FILES_SIZE_MB, chunks_size: int = CHUNKS_SIZE):  # fmt: skip
+                 data_file_size_mb: int = DATA_FILES_SIZE_MB, chunks_size: int = CHUNKS_SIZE,
+                 compression: str = "snappy"):  # fmt: skip
         self.out = Path(out)
         self.fps = int(fps)
         self.robot_type = robot_type
@@ -144,6 +145,7 @@ class V3Writer:
         self.file_limit_b = data_file_size_mb * 1024 * 1024
         self.data_file_size_mb = data_file_size_mb
         self.chunks_size = chunks_size
+        self.compression = compression  # zstd where frames repeat (its window finds the copies)
         self.tasks: dict[str, int] = {}
         self.episodes: list[dict] = []
         self.total = 0
@@ -174,7 +176,7 @@ class V3Writer:
         if self._writer is None:
             path = self._path(DATA_PATH, self._file)
             path.parent.mkdir(parents=True, exist_ok=True)
-            self._writer = pq.ParquetWriter(path, self.schema)
+            self._writer = pq.ParquetWriter(path, self.schema, compression=self.compression)
         self._writer.write_table(table)
         self._file_b += size_b
         return self._file
@@ -195,8 +197,11 @@ class V3Writer:
         for key, ft in self.features.items():
             if ft["dtype"] == "image":
                 hist = np.zeros((3, 256), dtype=np.int64)
+                last, last_hist = None, None
                 for png in cols[key]:
-                    hist += pixel_histogram(self.decode_image(png))
+                    if png is not last:  # a frame held over several ticks is decoded once
+                        last, last_hist = png, pixel_histogram(self.decode_image(png))
+                    hist += last_hist
                 self._hist[key] += hist
                 ep_stats[key] = image_stats(hist, n)
                 arrays.append(pa.array([{"bytes": b, "path": None} for b in cols[key]], type=image_type()))
@@ -237,6 +242,7 @@ class V3Writer:
         if self._writer is not None:
             self._writer.close()
             self._writer = None
+        (self.out / "meta").mkdir(parents=True, exist_ok=True)
         tasks = pa.table({"task_index": pa.array(list(self.tasks.values()), pa.int64()),
                           "task": pa.array(list(self.tasks), pa.string())})  # fmt: skip
         pq.write_table(tasks.replace_schema_metadata(_pandas_index_metadata("task", tasks)),
