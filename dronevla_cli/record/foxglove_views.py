@@ -58,7 +58,7 @@ from foxglove.messages import (
     Vector3,
 )
 
-from dronevla_cli.geometry import rotmat_to_quat, transform_from_pose
+from dronevla_cli.geometry import rotmat_to_quat
 from dronevla_cli.record import topics as tp
 from dronevla_cli.record.frames import BASE_FRAME, CAMERA_FRAME, GRIPPER_FRAME, WORLD_FRAME, mount_transforms
 
@@ -80,11 +80,10 @@ def _color(rgba) -> Color:
     return Color(r=float(rgba[0]), g=float(rgba[1]), b=float(rgba[2]), a=float(rgba[3]))
 
 
-def _transform(ns: int, parent: str, child: str, T: np.ndarray) -> FrameTransform:  # noqa: N803
+def _translation_rotation(T: np.ndarray) -> tuple[Vector3, Quaternion]:  # noqa: N803
     q = rotmat_to_quat(T[:3, :3])
-    return FrameTransform(timestamp=_stamp(ns), parent_frame_id=parent, child_frame_id=child,
-                          translation=Vector3(x=float(T[0, 3]), y=float(T[1, 3]), z=float(T[2, 3])),
-                          rotation=Quaternion(x=q[1], y=q[2], z=q[3], w=q[0]))  # fmt: skip
+    return (Vector3(x=float(T[0, 3]), y=float(T[1, 3]), z=float(T[2, 3])),
+            Quaternion(x=float(q[1]), y=float(q[2]), z=float(q[3]), w=float(q[0])))  # fmt: skip
 
 
 def _entity(ns: int, entity_id: str, frame_id: str = WORLD_FRAME, locked: bool = False,
@@ -125,11 +124,13 @@ class FoxgloveViews:
         self.scene = SceneUpdateChannel(tp.SCENE, context=context)
         self.annotations = ImageAnnotationsChannel(tp.ANNOTATIONS, context=context)
         self.log = LogChannel(tp.LOG, context=context)
-        self._mount_tfs = [(BASE_FRAME, k, T) for k, T in self.mounts.items()]
+        # The mounts' translation and rotation, converted once (the frame tree is sent every tick).
+        self._mount_parts = [(k, *_translation_rotation(T)) for k, T in self.mounts.items()]
         self._flown: list[tuple[float, float, float]] = []
         self._piece, self._piece_start_ns = 0, None
         self._person_xy = None
         self.json_topics = frozenset(_HANDLERS)  # the JSON topics that have a view
+        self.raw_topics = frozenset({tp.TRUTH_PERSON})  # hot (every tick) and read as is: no JSON round trip
         self.last_ns = start_ns
         self.scene.log(SceneUpdate(entities=self._static(start_ns)), log_time=start_ns)
 
@@ -167,9 +168,14 @@ class FoxgloveViews:
     def on_pose(self, p_world, q_wxyz, ns: int) -> None:
         """Every control tick: the frame tree, and the flown path piece by piece."""
         self.last_ns = ns
-        T_world_base = transform_from_pose(p_world, q_wxyz)  # noqa: N806
-        tfs = [_transform(ns, WORLD_FRAME, BASE_FRAME, T_world_base)]
-        tfs += [_transform(ns, a, b, m) for a, b, m in self._mount_tfs]
+        stamp = _stamp(ns)
+        qw, qx, qy, qz = q_wxyz
+        tfs = [FrameTransform(timestamp=stamp, parent_frame_id=WORLD_FRAME, child_frame_id=BASE_FRAME,
+                              translation=Vector3(x=p_world[0], y=p_world[1], z=p_world[2]),
+                              rotation=Quaternion(x=qx, y=qy, z=qz, w=qw))]  # fmt: skip
+        tfs += [FrameTransform(timestamp=stamp, parent_frame_id=BASE_FRAME, child_frame_id=child,
+                               translation=tr, rotation=rot)
+                for child, tr, rot in self._mount_parts]  # fmt: skip
         self.tf.log(FrameTransforms(transforms=tfs), log_time=ns)
         self._flown.append(tuple(float(x) for x in p_world))
         if self._piece_start_ns is None:
@@ -241,7 +247,8 @@ class FoxgloveViews:
         self.scene.log(SceneUpdate(entities=[_entity(ns, "person", **prims)]), log_time=ns)
 
     def _truth_person(self, m: dict, ns: int) -> None:
-        self._person_xy = m.get("p_xy")  # drawn with the next keypoints, not every tick
+        p = m.get("p_xy")  # the message as logged (numpy allowed): drawn with the next keypoints
+        self._person_xy = None if p is None else (float(p[0]), float(p[1]))
 
     def _path(self, m: dict, ns: int) -> None:
         line = _line(m["waypoints"], (0.2, 0.5, 1.0, 1.0), 0.02)

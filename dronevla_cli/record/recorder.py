@@ -144,8 +144,10 @@ class McapRecorder:
         data, log_time = _dumps(message, topic), self._log_time(t)
         # The raw channel takes bytes directly, skipping foxglove.Channel.log's type dispatch (~1.5 us).
         channel.base.log(data, log_time, None)
-        if self._views is not None and topic in self._views.json_topics:
-            self._views.on_json(topic, json.loads(data), log_time)  # plain JSON values, as written
+        views = self._views
+        if views is not None and topic in views.json_topics:
+            # Plain JSON values, as written (numpy arrays become lists), but for the hot topics read as is.
+            views.on_json(topic, message if topic in views.raw_topics else json.loads(data), log_time)
         self._maybe_flush()
 
     def log_image(
