@@ -132,6 +132,10 @@ def run(
             help="Grasp policy: vla (TinyVLA, checked by geometry) or geometric; default: the config's."
         ),
     ] = None,
+    foxglove: Annotated[
+        bool, typer.Option("--foxglove", help="Stream the log live to Foxglove (WebSocket, 127.0.0.1).")
+    ] = False,
+    foxglove_port: Annotated[int, typer.Option(min=0, max=65535, help="Port for --foxglove.")] = 8765,
 ) -> None:
     """Fly one mission: take off, survey, find the object, fetch it, hand it over, return and land.
 
@@ -153,7 +157,7 @@ def run(
                         faults=fault_names, choose=choose, autopilot=autopilot, mavlink_out=mavlink_out,
                         signing_key=key, require_signing=require_signing, connect=connect,
                         sensors=_sensor_choices(detector, detector_model, pose, pose_model, camera),
-                        policy=policy)  # fmt: skip
+                        policy=policy, foxglove_port=foxglove_port if foxglove else None)  # fmt: skip
     except FaultError as exc:
         _fail_usage(str(exc))
         return

@@ -84,6 +84,7 @@ def launch(
     sensors: dict | None = None,
     connect: str | None = None,
     policy: str | None = None,
+    foxglove_port: int | None = None,
 ) -> RunResult:
     """Load everything, fly the mission and return its result; LaunchError before anything flies.
 
@@ -92,6 +93,7 @@ def launch(
     pose_model, camera: see `perception.factory.with_sensor_choices`).
     `backend` "mavlink" flies the real vehicle on `connect` in real time (see mission.real_backend).
     `policy` ("vla" or "geometric") overrides the platform config's grasp policy.
+    `foxglove_port`: stream the log live over Foxglove's WebSocket protocol on that port.
     """
     if backend not in ("sim", "sitl", "mavlink"):
         raise LaunchError(
@@ -147,7 +149,7 @@ def launch(
     if task.place is not None and task.place not in world.places:
         raise LaunchError(f"unknown place {task.place!r}; the world has: {', '.join(world.places) or 'none'}")
 
-    from dronevla_cli.record.recorder import McapRecorder
+    from dronevla_cli.record.recorder import McapRecorder, RecorderError
     from dronevla_cli.sim.gl import RenderBackendError
 
     out_dir = (
@@ -230,7 +232,17 @@ def launch(
         hooks = [*(hooks or []), *(build_fault(name, seed) for name in faults)]
     # Frees the GL context (and for sitl the sockets) at the end.
     sim_context = nullcontext() if sim_backend.sim is None else sim_backend.sim
-    with cleanup, sim_context, McapRecorder(log_path, metadata) as recorder:
+    try:
+        recorder = McapRecorder(log_path, metadata, live_port=foxglove_port)
+    except RecorderError as exc:
+        cleanup.close()
+        if sim_backend.sim is not None:
+            sim_backend.sim.close()
+        raise LaunchError(str(exc)) from None
+    if recorder.live_port is not None and console is not None:
+        url = f"ws://127.0.0.1:{recorder.live_port}"
+        console.print(f"live view: in Foxglove, Open connection, {url}", highlight=False)
+    with cleanup, sim_context, recorder:
         if real_detector is not None:
             real_detector.on_result = lambda info: recorder.log("/perception/detector", info, info["frame_t"])
         panel = None

@@ -74,7 +74,8 @@ class McapRecorder:
 
     `path` must not exist yet. `metadata` (prompt, seed, backend, mission file, config snapshot...)
     must be JSON-serialisable (numpy values are converted). `flush_interval_s` bounds, in wall-clock
-    seconds, how much a killed run can lose; None leaves chunking to `chunk_size` alone.
+    seconds, how much a killed run can lose; None leaves chunking to `chunk_size` alone. `live_port`:
+    also stream every channel over foxglove-sdk's WebSocket server on 127.0.0.1 (0: any free port).
     """
 
     def __init__(
@@ -84,6 +85,7 @@ class McapRecorder:
         *,
         chunk_size: int = CHUNK_SIZE,
         flush_interval_s: float | None = 1.0,
+        live_port: int | None = None,
     ) -> None:
         self._path = Path(path)
         if self._path.exists():
@@ -102,6 +104,13 @@ class McapRecorder:
         self._last_flush = time.monotonic()
         # A private context keeps two recorders in one process from sharing channels.
         self._context = foxglove.Context()
+        self._server: Any = None
+        if live_port is not None:  # before the file exists: a port in use leaves no log behind
+            try:
+                self._server = foxglove.start_server(name="dronevla", host="127.0.0.1", port=int(live_port),
+                                                     context=self._context)  # fmt: skip
+            except Exception as e:  # foxglove raises its own error types for a port it cannot bind
+                raise RecorderError(f"cannot serve Foxglove's live view on port {live_port}: {e}") from None
         options = MCAPWriteOptions(
             compression=MCAPCompression.Zstd,
             chunk_size=chunk_size,
@@ -128,6 +137,11 @@ class McapRecorder:
     def path(self) -> Path:
         """The MCAP file being written."""
         return self._path
+
+    @property
+    def live_port(self) -> int | None:
+        """The port of Foxglove's WebSocket server streaming this log live, if one was asked for."""
+        return None if self._server is None else int(self._server.port)
 
     @property
     def start_epoch_ns(self) -> int:
@@ -234,6 +248,9 @@ class McapRecorder:
             self._views.flush_path(self._views.last_ns)
         writer, self._writer = self._writer, None
         writer.close()
+        if self._server is not None:
+            self._server.stop()
+            self._server = None
         self._channels.clear()
 
     def __enter__(self) -> McapRecorder:
