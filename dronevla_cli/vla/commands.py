@@ -80,7 +80,7 @@ def dataset(
         ),
     ] = None,
 ) -> None:
-    """Render labelled gripper-camera frames from the MuJoCo sim (LeRobot-style layout, with a card).
+    """Render labelled gripper-camera frames from the MuJoCo sim (LeRobotDataset v3.0, with a card).
 
     With --from-logs, the frames come from simulated missions instead: each grasp attempt of each log
     becomes an episode, labelled by the simulator's truth at that instant (a DAgger-style round)."""

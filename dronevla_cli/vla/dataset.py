@@ -1,4 +1,4 @@
-"""Labelled gripper-camera frames from the MuJoCo sim, saved in a LeRobot-style episode layout.
+"""Labelled gripper-camera frames from the MuJoCo sim, saved as a LeRobotDataset v3.0.
 
     dronevla vla dataset --episodes 600 --seed 0 --out data/grasp
     dronevla vla dataset --episodes 1280 --seed 3 --edge-share 0.5 --out data/grasp_edge  # more at the edge
