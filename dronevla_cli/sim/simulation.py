@@ -318,6 +318,13 @@ class Simulation:
     def control_dt(self) -> float:
         return self._control_dt
 
+    def restart_clock(self) -> None:
+        """Sim time back to 0 where the drone stands now (the ArduPilot backend: its EKF warm-up on the
+        pad is not mission time). Only before anything has happened: nothing else keeps old times."""
+        self._step = 0
+        self._released_at.clear()
+        self._collisions.clear()
+
     def add_tick_callback(self, fn: Callable[[float], None]) -> None:
         """Call `fn(t)` at every control tick, before that tick's physics steps (an autopilot hook)."""
         self._tick_callbacks.append(fn)

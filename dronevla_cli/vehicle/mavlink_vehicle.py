@@ -308,6 +308,38 @@ class MavlinkVehicle(Vehicle):
         if self.dynamixel is not None:
             self.dynamixel.close()
 
+    def restart_clock(self) -> None:
+        """The clock was set back (the ArduPilot backend restarts sim time after its warm-up): forget the
+        times of the old timeline, so heartbeats, the stream and link ages go on from the new one."""
+        with self._lock:
+            now = self.clock.now()
+            self._kick_t = now
+            self._last_hb_tx = self._last_sp_tx = self._last_offboard_ask = -math.inf
+            self.stream_started_t = None
+            if self.state.last_rx_t is not None:
+                self.state.last_rx_t = now
+
+    def anchor_world(self, p_world: np.ndarray) -> None:
+        """Anchor the world frame: the vehicle is at `p_world` now (local NED's origin follows from where
+        the autopilot's estimator says it is). Call it on the pad, before arming."""
+        with self._lock:
+            if self.state.p_ned is None:
+                raise VehicleError("no position", "anchor_world()", "no LOCAL_POSITION_NED yet to anchor to")
+            self.origin = np.asarray(p_world, dtype=float) - ned_to_enu(self.state.p_ned)
+
+    def _check_start_in_fence(self) -> None:
+        """Pre-arm: refuse a start outside the geofence (a wrong local_origin_world would otherwise fly
+        the vehicle to the fence as soon as a target is clamped)."""
+        p = self._position_world()
+        fence = self.geofence
+        if not (fence.x_min <= p[0] <= fence.x_max and fence.y_min <= p[1] <= fence.y_max):
+            raise VehicleError(
+                "denied", "arm()",
+                f"the vehicle is at ({p[0]:.2f}, {p[1]:.2f}) m in the world, outside the geofence "
+                f"x {fence.x_min:g}..{fence.x_max:g}, y {fence.y_min:g}..{fence.y_max:g}: check where it "
+                "stands and the world anchor (local_origin_world)",
+            )  # fmt: skip
+
     def last_statustext(self) -> str:
         return self.statustext[-1][2] if self.statustext else "no STATUSTEXT received"
 
@@ -530,6 +562,7 @@ class MavlinkVehicle(Vehicle):
         self._require("arm()")
         if self.require_signing and not self.link_signed:
             raise VehicleError("denied", "arm()", "the link is not signed and --require-signing is set")
+        self._check_start_in_fence()
         if self.state.autopilot == "ardupilot":
             self.set_mode("GUIDED", "arm()")
         else:

@@ -1,0 +1,165 @@
+"""`--backend ardupilot`: the real ArduCopter firmware flies our MuJoCo drone (JSON physics, lockstep).
+
+    with build_ardupilot_backend(platform, world, mission, seed=3) as backend:
+        MissionRunner(..., backend, ...).run()
+
+What runs: ArduPilot's SITL binary (`sim.ardupilot_sitl`) with `--model JSON`, our Simulation as its
+physics (`sim.json_physics`: each 400 Hz servo packet steps MuJoCo once), the camera rendered from MuJoCo,
+and the mission flying through MavlinkVehicle over the firmware's TCP port: EKF3, arming checks, GUIDED,
+LAND, RTL and the GCS failsafe are ArduPilot's own. Sim time is the one clock: the mission loop, the
+driver's heartbeats and the firmware all run on it.
+
+Start-up: the EKF needs ~40 s of sim time on the pad before it has a position and the pre-arm checks
+pass. That warm-up runs as fast as the lockstep allows (a few seconds of wall time), reports progress,
+and is then cut off: sim time restarts at 0 for the mission, and the world frame is anchored where the
+drone stands (local NED's origin -> its known start position in the world).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from dronevla_cli.config import MissionSpec, PlatformConfig, WorldSpec
+from dronevla_cli.mission.runner import SimBackend, build_sim_backend
+from dronevla_cli.sim.ardupilot_sitl import ArdupilotSitl, SitlError, find_sitl_binary
+from dronevla_cli.sim.json_physics import ArdupilotClock, JsonPhysics, PhysicsError
+from dronevla_cli.vehicle.base import VehicleError
+
+PHYSICS_HZ = 400.0  # SIM_RATE_HZ: one firmware packet, one MuJoCo step
+PREARM_OK = 1 << 28  # MAV_SYS_STATUS_PREARM_CHECK in SYS_STATUS health: the pre-arm checks pass
+WARMUP_LIMIT_S = 150.0  # sim seconds the EKF may take to be ready (measured: ~41 s)
+
+
+class ArdupilotBackendError(RuntimeError):
+    """The firmware could not be found, started or brought to ready; `exit_code` 2 (setup) or 3."""
+
+    def __init__(self, message: str, exit_code: int = 3):
+        super().__init__(message)
+        self.exit_code = exit_code
+
+
+@dataclass
+class ArdupilotBackend(SimBackend):
+    """A SimBackend whose vehicle is the real firmware; `close()` stops everything it started."""
+
+    sitl: Any = None
+    physics: Any = None
+    warmup_sim_s: float = 0.0
+    realtime: bool = False  # lockstep: the mission loop never waits for the wall clock
+    _closers: list = field(default_factory=list)
+
+    def close(self) -> None:
+        """Driver, firmware (its whole process group, its scratch folder), physics socket, GL context."""
+        for fn in (self.vehicle.close, self.sitl.close, self.physics.close, self.sim.close):
+            try:
+                fn()
+            except Exception:  # noqa: BLE001 - close the rest whatever one of them raises
+                pass
+
+    def __enter__(self) -> ArdupilotBackend:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def _platform_400hz(platform: PlatformConfig) -> PlatformConfig:
+    rates = platform.rates.model_copy(update={"physics_hz": PHYSICS_HZ})
+    return platform.model_copy(update={"rates": rates})
+
+
+def build_ardupilot_backend(
+    platform: PlatformConfig,
+    world: WorldSpec,
+    mission: MissionSpec,
+    seed: int,
+    *,
+    sitl_path: str | None = None,
+    params: dict[str, float] | None = None,
+    signing_key: bytes | None = None,
+    require_signing: bool = False,
+    progress: Callable[[str], None] | None = None,
+) -> ArdupilotBackend:
+    """Start the firmware on our physics, warm its EKF up and connect the driver; ArdupilotBackendError."""
+    from dronevla_cli.vehicle.mavlink_vehicle import MavlinkVehicle
+
+    try:
+        binary = find_sitl_binary(sitl_path)
+    except SitlError as exc:
+        raise ArdupilotBackendError(str(exc), exit_code=2) from None
+    platform = _platform_400hz(platform)
+    base = build_sim_backend(platform, world, mission, seed)
+    sim = base.sim
+    sitl = ArdupilotSitl(binary, params=params)
+    physics = vehicle = None
+    try:
+        physics = JsonPhysics(sim, sitl.json_port)
+        clock = ArdupilotClock(sim, physics)
+        sitl.start()
+        vehicle = MavlinkVehicle(
+            sitl.mavlink_url, autopilot="ardupilot", clock=clock, geofence=base.vehicle.geofence,
+            stream_hz=platform.rates.control_hz, telemetry_hz=platform.rates.control_hz,
+            signing_key=signing_key, require_signing=require_signing, position_timeout_s=WARMUP_LIMIT_S,
+        )  # fmt: skip
+        clock.services.append(vehicle.service)
+        backend = ArdupilotBackend(sim, vehicle, clock, base.camera, base.detector, base.pose_estimator,
+                                   base.actor, sitl=sitl, physics=physics)  # fmt: skip
+    except BaseException:
+        for fn in (sitl.close, *(x.close for x in (physics, sim) if x is not None)):
+            fn()
+        raise
+    try:
+        backend.warmup_sim_s = warm_up(backend, progress)
+    except BaseException as exc:
+        backend.close()
+        if isinstance(exc, (VehicleError, PhysicsError, SitlError, OSError)):
+            tail = sitl.stderr_tail()
+            raise ArdupilotBackendError(f"ArduPilot SITL did not get ready: {exc}"
+                                        + (f" (firmware said: {tail})" if tail else "")) from None  # fmt: skip
+        raise
+    return backend
+
+
+def _connect_tcp(vehicle, sitl, timeout_s: float = 10.0) -> None:
+    """The firmware listens on its TCP port shortly after it starts: open it, retrying until then."""
+    import time
+
+    t_end = time.monotonic() + timeout_s
+    while True:
+        try:
+            vehicle.open()
+            return
+        except VehicleError:
+            if sitl.exited() is not None:
+                raise SitlError(f"the firmware exited with status {sitl.exited()}") from None
+            if time.monotonic() > t_end:
+                raise
+            time.sleep(0.05)
+
+
+def warm_up(backend: ArdupilotBackend, progress: Callable[[str], None] | None = None) -> float:
+    """Fly the pad (motors off) until the EKF has a position and the pre-arm checks pass; then restart
+    sim time at 0 and anchor the world frame. The sim seconds it took."""
+    vehicle, clock, sim = backend.vehicle, backend.clock, backend.sim
+    _connect_tcp(vehicle, backend.sitl)
+    vehicle.connect(wait_for_position=True)
+    next_report = 0.0
+    while not (vehicle.state.sensors_health & PREARM_OK):
+        if sim.t > WARMUP_LIMIT_S:
+            raise VehicleError("timeout", "warm-up", f"pre-arm checks still failing after {WARMUP_LIMIT_S:g} s "
+                                                     f"of sim time ({vehicle.last_statustext()})")  # fmt: skip
+        if progress is not None and sim.t >= next_report:
+            next_report = sim.t + 5.0
+            progress(f"ArduPilot EKF warm-up: {sim.t:4.0f} s of sim time ({vehicle.last_statustext()})")
+        clock.sleep_until(sim.t + 0.1)
+    warmup_s = backend.physics.restart_sim_clock()
+    vehicle.restart_clock()
+    # The world frame where the drone stands: local NED's origin is wherever the EKF put it.
+    vehicle.anchor_world(np.asarray(sim.drone_state().p_world, dtype=float))
+    if progress is not None:
+        progress(f"ArduPilot ready after {warmup_s:.0f} s of sim time; the mission clock starts now")
+    return warmup_s

@@ -1,0 +1,176 @@
+"""Our MuJoCo simulation as ArduPilot's physics, through its JSON interface (SIM_JSON.cpp), in lockstep.
+
+    physics = JsonPhysics(sim, port=9012)          # listens for the firmware's servo packets
+    clock = ArdupilotClock(sim, physics)           # the mission's clock: sim time
+    clock.sleep_until(t)                           # answers packets, one 400 Hz physics step each
+
+The firmware sends one binary servo packet per physics step (`uint16 magic 18458, uint16 frame_rate,
+uint32 frame_count, uint16 pwm[16]`); we set the four motor thrusts from the PWM, step MuJoCo by
+1/frame_rate and answer to the sender with one JSON line: time, IMU (gyro and specific force, body FRD),
+position and velocity (NED, from the start point) and attitude (body FRD in NED). The firmware waits for
+each answer, so sim time only moves while we answer: its EKF, controllers and failsafes run on our clock.
+"""
+
+from __future__ import annotations
+
+import socket
+import struct
+
+import numpy as np
+
+from dronevla_cli.geometry import enu_to_ned, quat_enu_flu_to_ned_frd
+from dronevla_cli.sim.mjcf import ROTORS
+
+SERVO_MAGIC = 18458
+_SERVO = struct.Struct("<HHI16H")
+GRAVITY_ENU = np.array([0.0, 0.0, -9.80665])
+# ArduCopter quad X servo i -> our rotor: 1 front-right, 2 rear-left, 3 front-left, 4 rear-right.
+SERVO_ROTOR = tuple(ROTORS.index(r) for r in ("fr", "rl", "fl", "rr"))
+
+
+class PhysicsError(RuntimeError):
+    """The firmware stopped stepping the physics (it exited, or never sent a servo packet)."""
+
+
+class PwmMotors:
+    """Stands in for the sim's own flight controller: motor thrusts straight from the firmware's PWM.
+
+    Linear 1000-2000 us -> 0..max thrust per motor (MOT_THST_EXPO 0, hover at 32 % for our 1 kg / 4 x 6 N
+    airframe, as measured). The setpoint methods are no-ops: ArduPilot does the flying.
+    """
+
+    mode = "pwm"
+
+    def __init__(self, max_thrust_n: float):
+        self.max_thrust_n = float(max_thrust_n)
+        self.f = (0.0, 0.0, 0.0, 0.0)
+
+    def set_pwm(self, pwm_us) -> None:
+        f = [0.0, 0.0, 0.0, 0.0]
+        for servo, rotor in enumerate(SERVO_ROTOR):
+            frac = min(max((pwm_us[servo] - 1000) / 1000.0, 0.0), 1.0)
+            f[rotor] = frac * self.max_thrust_n
+        self.f = tuple(f)
+
+    def update(self, p, v, q, w) -> tuple[float, float, float, float]:
+        return self.f
+
+    def reset(self) -> None: ...
+    def set_off(self) -> None: ...
+    def set_idle(self) -> None: ...
+    def set_position_setpoint(self, sp) -> None: ...
+    def set_velocity_setpoint(self, *args) -> None: ...
+
+
+def state_json(t_s: float, gyro_frd, accel_frd, p_ned, v_ned, q_ned_frd) -> bytes:
+    """One answer line, formatted as SIM_JSON's parser wants it ("key":[a, b], no space after colons)."""
+
+    def vec(x) -> str:
+        return "[" + ", ".join(f"{float(c):.7g}" for c in x) + "]"
+
+    return (
+        f'\n{{"timestamp":{t_s:.6f},"imu":{{"gyro":{vec(gyro_frd)},"accel_body":{vec(accel_frd)}}},'
+        f'"position":{vec(p_ned)},"velocity":{vec(v_ned)},"quaternion":{vec(q_ned_frd)}}}\n'
+    ).encode()
+
+
+class JsonPhysics:
+    """The UDP end of the JSON interface around a Simulation (see the module docstring)."""
+
+    def __init__(self, sim, port: int, packet_timeout_s: float = 10.0):
+        self.sim = sim
+        self.motors = PwmMotors(sim.platform.vehicle.max_thrust_per_motor_n)
+        sim.controller = self.motors  # the firmware's PWM drives MuJoCo's motors from now on
+        sim.motors_enabled = True  # the battery drains with thrust, whatever the firmware's arming state
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", port))
+        self.sock.settimeout(packet_timeout_s)
+        self.packet_timeout_s = packet_timeout_s
+        self.t_offset_s = 0.0  # firmware time = sim time + offset (sim time restarts after the warm-up)
+        self.frames = 0
+        self.pwm_us: tuple[int, ...] = (0,) * 16
+        self._last_frame: int | None = None
+        self._last_reply = b""
+        self._p0_world = sim.drone_state().p_world.copy()
+        self._qadr, self._vadr = sim._qadr, sim._vadr
+
+    def step_once(self) -> None:
+        """Wait for the next servo packet, step the physics by its frame time, answer with the state."""
+        while True:
+            try:
+                data, addr = self.sock.recvfrom(256)
+            except TimeoutError:
+                raise PhysicsError(
+                    f"ArduPilot sent no servo packet for {self.packet_timeout_s:g} s: the firmware stopped"
+                ) from None
+            if len(data) < _SERVO.size:
+                continue
+            magic, rate_hz, frame, *pwm = _SERVO.unpack_from(data)
+            if magic != SERVO_MAGIC or rate_hz <= 0:
+                continue
+            if frame == self._last_frame:  # a resend: our answer was lost
+                self.sock.sendto(self._last_reply, addr)
+                continue
+            break
+        self._last_frame = frame
+        self.pwm_us = tuple(pwm)
+        self.motors.set_pwm(pwm)
+        sim = self.sim
+        sim.advance_to(sim.t + 1.0 / rate_hz)
+        self._last_reply = self._state()
+        self.sock.sendto(self._last_reply, addr)
+        self.frames += 1
+
+    def _state(self) -> bytes:
+        d, qa, va = self.sim.data, self._qadr, self._vadr
+        q_enu_flu = np.array(d.qpos[qa + 3 : qa + 7])
+        w_flu = np.array(d.qvel[va + 3 : va + 6])  # a free joint's angular velocity is in the body frame
+        a_world = np.array(d.qacc[va : va + 3])
+        w, x, y, z = q_enu_flu
+        r_world_body = np.array([
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ])  # fmt: skip
+        f_flu = r_world_body.T @ (a_world - GRAVITY_ENU)  # specific force: (0, 0, +g) FLU at rest
+        flu_to_frd = np.array([1.0, -1.0, -1.0])
+        p_ned = enu_to_ned(np.array(d.qpos[qa : qa + 3]) - self._p0_world)
+        v_ned = enu_to_ned(np.array(d.qvel[va : va + 3]))
+        return state_json(self.sim.t + self.t_offset_s, w_flu * flu_to_frd, f_flu * flu_to_frd, p_ned, v_ned,
+                          quat_enu_flu_to_ned_frd(q_enu_flu))  # fmt: skip
+
+    def restart_sim_clock(self) -> float:
+        """Sim time back to 0 (the mission starts after the warm-up); the firmware's time runs on."""
+        t = self.sim.t
+        self.t_offset_s += t
+        self.sim.restart_clock()
+        return t
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+class ArdupilotClock:
+    """Sim time, moved only by answering the firmware's packets; after every few steps each attached
+    driver reads its link (`services`), so the mission sees telemetry as of that sim time."""
+
+    lockstep = True
+
+    def __init__(self, sim, physics: JsonPhysics, service_every: int = 4):
+        self.sim = sim
+        self.physics = physics
+        self.services: list = []
+        self.service_every = int(service_every)
+
+    def now(self) -> float:
+        return self.sim.t
+
+    def sleep_until(self, t: float) -> None:
+        physics, services = self.physics, self.services
+        while self.sim.t < t - 1e-9:
+            physics.step_once()
+            if physics.frames % self.service_every == 0:
+                for service in services:
+                    service()
+        for service in services:
+            service()
