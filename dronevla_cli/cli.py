@@ -78,8 +78,9 @@ def run(
     backend: Annotated[
         str,
         typer.Option(
-            help="Where to fly: 'sim' (the MuJoCo dry-run), 'sitl' (the same, over MAVLink) or 'mavlink' "
-            "(a real vehicle on --connect, in real time)."
+            help="Where to fly: 'sim' (the MuJoCo dry-run), 'sitl' (the same, over MAVLink), 'ardupilot' "
+            "(the real ArduCopter SITL firmware flying the MuJoCo drone) or 'mavlink' (a real vehicle on "
+            "--connect, in real time)."
         ),
     ] = "sim",
     connect: Annotated[
@@ -130,6 +131,11 @@ def run(
             help="Grasp policy: vla (TinyVLA, checked by geometry) or geometric; default: the config's."
         ),
     ] = None,
+    ardupilot_sitl: Annotated[
+        str | None,
+        typer.Option(help="For --backend ardupilot: the arducopter SITL binary (default: "
+                     "$DRONEVLA_ARDUPILOT_SITL, else ../shared/sitl/arducopter)."),
+    ] = None,
 ) -> None:
     """Fly one mission: take off, survey, find the object, fetch it, hand it over, return and land.
 
@@ -142,7 +148,7 @@ def run(
     from dronevla_cli.mavlink_cli import signing_key_or_exit
     from dronevla_cli.mission.launch import LaunchError, launch
 
-    key = signing_key_or_exit(signing_key_file) if backend in ("sitl", "mavlink") else None
+    key = signing_key_or_exit(signing_key_file) if backend in ("sitl", "ardupilot", "mavlink") else None
     try:
         fault_names = faults_for_trial(parse_faults(faults), seed)
         choose = terminal_chooser(err) if interactive(err, yes, as_json) else None
@@ -151,11 +157,13 @@ def run(
                         faults=fault_names, choose=choose, autopilot=autopilot, mavlink_out=mavlink_out,
                         signing_key=key, require_signing=require_signing, connect=connect,
                         sensors=_sensor_choices(detector, detector_model, pose, pose_model, camera),
-                        policy=policy)  # fmt: skip
+                        policy=policy, ardupilot_sitl=ardupilot_sitl)  # fmt: skip
     except FaultError as exc:
+        _refused_json(as_json, str(exc), EXIT_USAGE)
         _fail_usage(str(exc))
         return
     except LaunchError as exc:
+        _refused_json(as_json, str(exc), exc.exit_code)
         if exc.exit_code != EXIT_USAGE:  # the vehicle refused: nothing flew
             err.print(f"[bold red]refused:[/] {escape(str(exc))}", highlight=False)
             raise typer.Exit(exc.exit_code) from None
@@ -170,6 +178,13 @@ def run(
     if result.success:
         raise typer.Exit(EXIT_OK)
     raise typer.Exit(EXIT_FAILED if result.outcome == "failed" else EXIT_NOT_DELIVERED)
+
+
+def _refused_json(as_json: bool, reason: str, exit_code: int) -> None:
+    """--json promises exactly one object on stdout: a run refused before flying prints it too."""
+    if as_json:
+        out = {"outcome": "refused", "success": False, "reason": reason, "exit_code": exit_code}
+        sys.stdout.write(json.dumps(out) + "\n")
 
 
 def _sensor_choices(detector, detector_model, pose, pose_model, camera) -> dict:

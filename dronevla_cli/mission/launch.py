@@ -84,6 +84,8 @@ def launch(
     sensors: dict | None = None,
     connect: str | None = None,
     policy: str | None = None,
+    ardupilot_sitl: str | None = None,
+    sitl_params: dict | None = None,
 ) -> RunResult:
     """Load everything, fly the mission and return its result; LaunchError before anything flies.
 
@@ -92,12 +94,22 @@ def launch(
     pose_model, camera: see `perception.factory.with_sensor_choices`).
     `backend` "mavlink" flies the real vehicle on `connect` in real time (see mission.real_backend).
     `policy` ("vla" or "geometric") overrides the platform config's grasp policy.
+    `backend` "ardupilot" has the real ArduCopter SITL firmware (`ardupilot_sitl`, else
+    $DRONEVLA_ARDUPILOT_SITL) fly the sim drone (sim.ardupilot_backend); `sitl_params` are set on it.
     """
-    if backend not in ("sim", "sitl", "mavlink"):
+    if backend not in ("sim", "sitl", "ardupilot", "mavlink"):
         raise LaunchError(
             f"backend {backend!r} is not available; use 'sim' (the built-in MuJoCo simulation), 'sitl' "
-            "(the same, through a real MAVLink socket) or 'mavlink' (a real vehicle, with --connect)"
+            "(the same, through a real MAVLink socket), 'ardupilot' (the real ArduCopter SITL firmware "
+            "flying the simulation) or 'mavlink' (a real vehicle, with --connect)"
         )
+    if backend == "ardupilot" and autopilot not in ("auto", "ardupilot"):
+        raise LaunchError(f"--backend ardupilot is the real ArduCopter firmware: --autopilot {autopilot} does "
+                          "not apply (use --backend sitl --autopilot px4 for the PX4 imitation)")
+    if ardupilot_sitl is not None and backend != "ardupilot":
+        raise LaunchError("--ardupilot-sitl is for --backend ardupilot")
+    if backend == "ardupilot" and (faults or mavlink_out):
+        raise LaunchError("--faults and --mavlink-out are for --backend sim / sitl")
     if (backend == "mavlink") != (connect is not None):
         raise LaunchError(
             "--backend mavlink needs --connect (e.g. udpin:0.0.0.0:14550)"
@@ -174,6 +186,7 @@ def launch(
     if backend != "mavlink":
         real_detector, real_pose = _real_perception(platform)  # before the sim: a missing model fails fast
     cleanup = ExitStack()
+    metadata_extra: dict = {}
     try:
         if backend == "mavlink":
             from dronevla_cli.mission.real_backend import RealBackendError, build_real_backend
@@ -190,6 +203,21 @@ def launch(
 
             hooks = [*(hooks or []), statustext_hook]
             real_detector = sim_backend.detector if hasattr(sim_backend.detector, "on_result") else None
+        elif backend == "ardupilot":
+            from dronevla_cli.sim.ardupilot_backend import ArdupilotBackendError, build_ardupilot_backend
+            from dronevla_cli.sim.sitl import statustext_hook
+
+            progress = (lambda line: console.print(line, highlight=False)) if console is not None else None
+            try:
+                sim_backend = build_ardupilot_backend(
+                    platform, world, mission, seed, sitl_path=ardupilot_sitl, params=sitl_params,
+                    signing_key=signing_key, require_signing=require_signing, progress=progress,
+                )  # fmt: skip
+            except ArdupilotBackendError as exc:
+                raise LaunchError(str(exc), exc.exit_code) from None
+            cleanup.callback(sim_backend.close)
+            hooks = [*(hooks or []), statustext_hook]
+            metadata_extra["ardupilot_warmup_sim_s"] = round(sim_backend.warmup_sim_s, 3)
         elif backend == "sitl":
             from dronevla_cli.sim.sitl import build_sitl_backend, statustext_hook
 
@@ -219,8 +247,11 @@ def launch(
 
         metadata["intent"] = {"requests": [r.as_dict() for r in planned.plan.requests]}
         queue = TaskQueue(planned.plan, planned.matcher)
+    metadata.update(metadata_extra)
     if backend in ("sitl", "mavlink"):
         metadata["autopilot"] = autopilot
+    if backend == "ardupilot":
+        metadata["autopilot"] = "ardupilot"
     if backend == "mavlink":
         metadata["connect"] = connect
         metadata["preflight"] = sim_backend.check.as_dict()

@@ -191,6 +191,14 @@ class Phases:
             ctx.log_event("preflight_failed", reason=f"battery {ctx.tel.battery_frac:.0%} is at the reserve")
             return "abort"
         ctx.home_xy = ctx.p[:2].copy()
+        check_gripper = getattr(ctx.vehicle, "check_gripper", None)
+        if check_gripper is not None and not ctx.scratch.get("gripper_checked"):
+            problem = check_gripper()  # on the ground, before arming: a mission that cannot grasp never flies
+            if problem:
+                ctx.log_event("preflight_failed", reason=problem)
+                ctx.model.reason = problem
+                return "abort"
+            ctx.scratch["gripper_checked"] = True
         ctx.vehicle.arm()
         return "next"
 
@@ -519,7 +527,6 @@ class Phases:
     def enter_grasp_back_off(self) -> None:
         ctx = self.ctx
         ctx.grasp_failures += 1
-        ctx.vehicle.gripper(GripperCommand.OPEN)
         ctx.log_event(
             "grasp_missed",
             attempt=ctx.grasp_attempts,
@@ -528,6 +535,8 @@ class Phases:
         pre = self.pre_grasp()
         ctx.scratch["goal"] = (pre[0] + np.array([0, 0, 0.1])) if pre else ctx.p + np.array([0, 0, 0.2])
         ctx.scratch["yaw"] = pre[1] if pre else ctx.yaw
+        # Last: a refused gripper command (VehicleError) must not leave the state without its goal.
+        ctx.vehicle.gripper(GripperCommand.OPEN)
 
     def tick_grasp_back_off(self) -> str | None:
         ctx = self.ctx

@@ -37,7 +37,11 @@ HOW_TO_GET = (
 AIRFRAME_PARAMS = {
     "FRAME_CLASS": 1, "FRAME_TYPE": 1, "MOT_THST_EXPO": 0.0, "MOT_THST_HOVER": 0.32,
     "MOT_PWM_MIN": 1000, "MOT_PWM_MAX": 2000, "SIM_RATE_HZ": 400, "SCHED_LOOP_RATE": 200,
+    # The gripper is the firmware's own servo gripper on output 9 (function 28): MAV_CMD_DO_GRIPPER moves
+    # that servo, and our physics closes MuJoCo's fingers from its PWM (GRIP_GRAB 1900, GRIP_RELEASE 1100).
+    "GRIP_ENABLE": 1, "GRIP_TYPE": 1, "SERVO9_FUNCTION": 28,
 }  # fmt: skip
+GRIPPER_SERVO = 9  # 1-based, as in the parameter names
 HOME = "55.7,37.6,150,0"  # lat, lon, alt AMSL (m), heading: any fixed spot; the room is flat
 
 

@@ -77,7 +77,7 @@ def state_json(t_s: float, gyro_frd, accel_frd, p_ned, v_ned, q_ned_frd) -> byte
 class JsonPhysics:
     """The UDP end of the JSON interface around a Simulation (see the module docstring)."""
 
-    def __init__(self, sim, port: int, packet_timeout_s: float = 10.0):
+    def __init__(self, sim, port: int, packet_timeout_s: float = 10.0, gripper_servo: int = 9):
         self.sim = sim
         self.motors = PwmMotors(sim.platform.vehicle.max_thrust_per_motor_n)
         sim.controller = self.motors  # the firmware's PWM drives MuJoCo's motors from now on
@@ -86,6 +86,8 @@ class JsonPhysics:
         self.sock.bind(("127.0.0.1", port))
         self.sock.settimeout(packet_timeout_s)
         self.packet_timeout_s = packet_timeout_s
+        self.gripper_channel = gripper_servo - 1
+        self._gripper_cmd: bool | None = None
         self.t_offset_s = 0.0  # firmware time = sim time + offset (sim time restarts after the warm-up)
         self.frames = 0
         self.pwm_us: tuple[int, ...] = (0,) * 16
@@ -115,11 +117,21 @@ class JsonPhysics:
         self._last_frame = frame
         self.pwm_us = tuple(pwm)
         self.motors.set_pwm(pwm)
+        self._gripper_from_pwm(pwm[self.gripper_channel])
         sim = self.sim
         sim.advance_to(sim.t + 1.0 / rate_hz)
         self._last_reply = self._state()
         self.sock.sendto(self._last_reply, addr)
         self.frames += 1
+
+    def _gripper_from_pwm(self, pwm_us: int) -> None:
+        """The firmware's gripper servo: above mid-travel is "grab" (no pulse at all: leave it as it is)."""
+        if pwm_us < 900:
+            return
+        closed = pwm_us > 1500
+        if closed != self._gripper_cmd:
+            self._gripper_cmd = closed
+            self.sim.set_gripper(closed)
 
     def _state(self) -> bytes:
         d, qa, va = self.sim.data, self._qadr, self._vadr

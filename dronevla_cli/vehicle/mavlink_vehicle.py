@@ -183,6 +183,7 @@ class MavlinkVehicle(Vehicle):
         self.statustext: collections.deque[tuple[float, int, str]] = collections.deque(maxlen=200)
         self._new_statustext: collections.deque[tuple[float, int, str]] = collections.deque(maxlen=200)
         self.rx_counts: collections.Counter[str] = collections.Counter()
+        self._statustext_count = 0  # STATUSTEXT received so far (the deque above keeps only the last 200)
         self._acks: dict[int, tuple[int, int]] = {}
         self._lock = threading.RLock()
         self._cond = threading.Condition(self._lock)
@@ -340,6 +341,13 @@ class MavlinkVehicle(Vehicle):
                 "stands and the world anchor (local_origin_world)",
             )  # fmt: skip
 
+    def _statustext_since(self, n_before: int) -> str:
+        """The STATUSTEXT received after the `n_before`-th one (what the autopilot said about a command)."""
+        with self._lock:
+            new = self._statustext_count - n_before
+            texts = [text for _, _, text in list(self.statustext)[-new:]] if new > 0 else []
+        return "; ".join(texts[-3:]) if texts else "no STATUSTEXT since the command"
+
     def last_statustext(self) -> str:
         return self.statustext[-1][2] if self.statustext else "no STATUSTEXT received"
 
@@ -447,6 +455,7 @@ class MavlinkVehicle(Vehicle):
             item = (self.clock.now(), msg.severity, msg.text)
             self.statustext.append(item)
             self._new_statustext.append(item)
+            self._statustext_count += 1
         elif kind == "AUTOPILOT_VERSION":
             st.version = msg
         st.last_rx_t = self.clock.now()
@@ -496,6 +505,7 @@ class MavlinkVehicle(Vehicle):
         accepted. An IN_PROGRESS answer extends the wait, up to `command_retries` more periods."""
         self._require(where)
         p = [float(x) for x in params] + [0.0] * (7 - len(params))
+        n_text0 = self._statustext_count
         now = self.clock.now()
         t_end = now + retry_for_s
         t_busy = now + 3 * self.command_timeout_s  # how long "temporarily rejected" is waited out
@@ -532,7 +542,7 @@ class MavlinkVehicle(Vehicle):
             if now < t_end or (result in RETRYABLE and now < max(t_end, t_busy)):
                 self._wait_for_time(0.2)
                 continue
-            raise VehicleError(result_name(result), where, f"{_cmd_name(cmd)}: {self.last_statustext()}")
+            raise VehicleError(result_name(result), where, f"{_cmd_name(cmd)}: {self._statustext_since(n_text0)}")
 
     def set_mode(self, name: str, where: str = "set_mode()", retry_for_s: float = 0.0) -> None:
         """MAV_CMD_DO_SET_MODE with the autopilot's numbers for mode `name` (pymavlink's names)."""
@@ -698,6 +708,15 @@ class MavlinkVehicle(Vehicle):
         with self._lock:
             self._offboard_wanted = False
             self._stop_stream()
+
+    def check_gripper(self) -> str | None:
+        """Pre-flight: open the gripper; why the mission cannot grasp (e.g. no gripper configured on the
+        autopilot, GRIP_ENABLE 0), or None."""
+        try:
+            self.gripper(GripperCommand.OPEN)
+        except VehicleError as exc:
+            return f"gripper pre-flight check failed: {exc} (is a gripper configured, GRIP_ENABLE 1?)"
+        return None
 
     def gripper(self, command: GripperCommand) -> None:
         closed = GripperCommand(command) == GripperCommand.CLOSE
