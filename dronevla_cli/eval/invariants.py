@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 GEOFENCE_TOLERANCE_M = 0.1
 HANDOVER_STATES = ("handover_align", "handover_present", "handover_release", "handover_retreat")
 # States in which the autopilot, not the mission's setpoint stream, flies the vehicle.
-AUTOPILOT_STATES = ("preflight", "takeoff", "land", "failsafe", "done", "aborted")
+AUTOPILOT_STATES = ("preflight", "takeoff", "land", "failsafe", "yielded", "done", "aborted")
 
 
 @dataclass

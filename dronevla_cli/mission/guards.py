@@ -28,13 +28,26 @@ TIMEOUT_EVENTS: dict[str, str | None] = {
     "hold": "link_lost",
     "failsafe": "land_now",
     "reacquire": None,
+    "yielded": "fail",
 }
+# Landing: the time allowed follows from the height and a slow descent (ArduCopter's LAND_SPEED is
+# 0.5 m/s, PX4's MPC_LAND_SPEED 0.7 m/s), plus touchdown and the autopilot's disarm delay. Past it, the
+# wait goes on while the vehicle still comes down; without progress for LANDING_STALL_S it gives up.
+LAND_DESCENT_M_S = 0.3
+LAND_SETTLE_S = 10.0
+LANDING_STALL_S = 10.0
+# An autopilot that took over may climb first (ArduCopter RTL_ALT: 15 m by default) and fly home.
+TAKEOVER_CLIMB_M = 15.0
+TAKEOVER_HOME_S = 30.0
 
 
 def check_guards(ctx: MissionContext, accepted: set[str]) -> tuple[str, dict] | None:
     """(event, details) of the first guard that trips and that the current state accepts."""
     tel = ctx.tel
     s = ctx.mission.safety
+    took_over = getattr(ctx.vehicle, "takeover_mode", None)
+    if took_over and "autopilot_took_over" in accepted:
+        return "autopilot_took_over", {"mode": took_over}
     if tel.link_age_s > s.link_timeout_s and "link_lost" in accepted:
         return "link_lost", {"link_age_s": round(tel.link_age_s, 2)}
     if tel.link_age_s > s.link_degraded_s and "link_degraded" in accepted:
@@ -52,10 +65,36 @@ def check_guards(ctx: MissionContext, accepted: set[str]) -> tuple[str, dict] | 
     return None
 
 
+def state_timeout_s(ctx: MissionContext, state: str) -> float:
+    """The state's time limit: the mission's, or one a phase set on entry (landing, yielding)."""
+    limit = ctx.scratch.get("timeout_s")
+    return float(limit) if limit is not None else ctx.mission.timeouts_s.for_state(state)
+
+
+def landing_bound_s(configured_s: float, height_m: float) -> float:
+    """How long a landing from `height_m` may take: at least the mission's own land timeout."""
+    return max(configured_s, max(height_m, 0.0) / LAND_DESCENT_M_S + LAND_SETTLE_S)
+
+
+def takeover_bound_s(height_m: float) -> float:
+    """How long to watch an autopilot that took over before saying it did not land."""
+    return TAKEOVER_HOME_S + LAND_SETTLE_S + (max(height_m, 0.0) + TAKEOVER_CLIMB_M) / LAND_DESCENT_M_S
+
+
+def still_descending(ctx: MissionContext) -> bool:
+    """Whether the vehicle came down by 5 cm within the last LANDING_STALL_S (tracked in ctx.scratch)."""
+    z = float(ctx.tel.p_world[2])
+    s = ctx.scratch
+    if "progress_z" not in s or z < s["progress_z"] - 0.05:
+        s["progress_z"], s["progress_t"] = z, ctx.in_state_s
+    return ctx.in_state_s - s["progress_t"] < LANDING_STALL_S
+
+
 def timeout_event(ctx: MissionContext, state: str) -> str | None:
     """The event a state's timeout fires, or None while within it."""
     if state in ("done", "aborted") or TIMEOUT_EVENTS.get(state, "abort") is None:
         return None
-    if ctx.in_state_s <= ctx.mission.timeouts_s.for_state(state):
+    descending = still_descending(ctx) if state in ("land", "yielded") and ctx.tel is not None else False
+    if ctx.in_state_s <= state_timeout_s(ctx, state) or descending:
         return None
     return TIMEOUT_EVENTS.get(state, "abort")

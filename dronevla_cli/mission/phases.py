@@ -15,6 +15,7 @@ from dronevla_cli.control.pbvs import pbvs_velocity
 from dronevla_cli.control.trajectory import PathFollower
 from dronevla_cli.geometry import quat_to_rotmat, transform_points, wrap_angle
 from dronevla_cli.mission.context import MissionContext
+from dronevla_cli.mission.guards import landing_bound_s, takeover_bound_s
 from dronevla_cli.mission.world_model import box_half_width_m
 from dronevla_cli.perception.human import handover_pose, torso_center
 from dronevla_cli.perception.localize import deproject, robust_box_depth
@@ -712,7 +713,32 @@ class Phases:
         return self.follow("to_home", self.ctx.home_xy)
 
     def enter_land(self) -> None:
-        self.ctx.vehicle.land()
+        ctx = self.ctx
+        ctx.scratch["timeout_s"] = landing_bound_s(ctx.mission.timeouts_s.land, float(ctx.tel.p_world[2]))
+        ctx.vehicle.land()
+
+    # ---- the autopilot took over ---------------------------------------------------------------------
+
+    def enter_yielded(self) -> None:
+        """No more targets, no commands: log it and watch until the vehicle is landed and disarmed."""
+        ctx = self.ctx
+        mode = getattr(ctx.vehicle, "takeover_mode", None) or ctx.tel.mode
+        ctx.scratch["timeout_s"] = takeover_bound_s(float(ctx.tel.p_world[2]))
+        ctx.scratch["mode"] = mode
+        took_over = f"the autopilot took over ({mode})"
+        ctx.model.reason = f"{ctx.model.reason}; {took_over}" if ctx.model.reason else took_over
+        ctx.log_event("autopilot_took_over", mode=mode, p_world=ctx.tel.p_world.round(2).tolist(),
+                      armed=ctx.tel.armed, watch_s=round(ctx.scratch["timeout_s"], 1))  # fmt: skip
+        release = getattr(ctx.vehicle, "yield_control", None)
+        if release is not None:
+            release()
+
+    def tick_yielded(self) -> str | None:
+        ctx = self.ctx
+        if ctx.tel.mode != ctx.scratch["mode"]:  # e.g. RTL, then its own LAND: logged, never countered
+            ctx.scratch["mode"] = ctx.tel.mode
+            ctx.log_event("autopilot_mode", mode=ctx.tel.mode)
+        return "landed" if ctx.tel.landed and not ctx.tel.armed else None
 
     def tick_land(self) -> str | None:
         ctx = self.ctx

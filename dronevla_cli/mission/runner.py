@@ -22,7 +22,7 @@ from dronevla_cli.config import MissionSpec, PlatformConfig, WorldSpec
 from dronevla_cli.eval.invariants import InvariantChecker
 from dronevla_cli.geometry import camera_mount_transform
 from dronevla_cli.mission.context import MissionContext, TableGeometry
-from dronevla_cli.mission.guards import check_guards, timeout_event
+from dronevla_cli.mission.guards import check_guards, state_timeout_s, timeout_event
 from dronevla_cli.mission.phases import Phases
 from dronevla_cli.mission.states import RESUMABLE, TERMINAL_STATES, MissionModel, build_machine
 from dronevla_cli.record import metrics as log_metrics
@@ -488,12 +488,14 @@ class MissionRunner:
                 if pending:
                     self.log_event("interrupt", action=pending)
                     fired = self.fire(pending, "operator")
-                if not fired and ctx.t > self.mission.max_mission_s and state not in ("land",):
+                # Landing, or watching the autopilot land: only the state's own bound may end it.
+                on_the_way_down = state in ("land", "yielded")
+                if not fired and ctx.t > self.mission.max_mission_s and not on_the_way_down:
                     self.model.reason = (
                         self.model.reason or f"mission time limit {self.mission.max_mission_s:g} s"
                     )
                     fired = self.fire("land_now", "mission_timeout")
-                if not fired and ctx.t > hard_stop:
+                if not fired and ctx.t > hard_stop and not on_the_way_down:
                     fired = self.fire("fail", "mission_timeout")
                 if not fired:
                     guard = check_guards(ctx, self.triggers(state))
@@ -505,9 +507,11 @@ class MissionRunner:
                     if event is not None and event not in self.triggers(state):
                         event = "abort"  # a timeout must always end the state
                     if event is not None:
-                        limit = self.mission.timeouts_s.for_state(state)
+                        limit = round(state_timeout_s(ctx, state), 1)
                         self.log_event("timeout", timeout_s=limit, fires=event)
-                        if not self.model.reason and event in ("abort", "land_now", "fail"):
+                        if event == "fail" and on_the_way_down:  # the one way out while maybe armed
+                            self.model.reason = _gave_up(self.model.reason, limit, ctx.tel)
+                        elif not self.model.reason and event in ("abort", "land_now", "fail"):
                             self.model.reason = f"state {state} timed out after {limit:g} s"
                         fired = self.fire(event, "timeout")
                 if not fired:
@@ -519,7 +523,7 @@ class MissionRunner:
                 idle = (
                     ctx.setpoint is None
                     and ctx.velocity_cmd is None
-                    and state in ("preflight", "takeoff", "land")
+                    and state in ("preflight", "takeoff", "land", "yielded")
                 )
                 self._commanded = self.model.state not in TERMINAL_STATES and not idle
                 if self._commanded:
@@ -601,6 +605,13 @@ class MissionRunner:
             self._truth_handover_logged = ctx.released_at
             self._log(log_metrics.TRUTH_HANDOVER, {"p_xy": np.asarray(sim.person_position(), dtype=float),
                                          "yaw": float(sim.person_yaw())})  # fmt: skip
+
+
+def _gave_up(reason: str, limit_s: float, tel) -> str:
+    """Why the run ends before the vehicle is down and disarmed (exit 3): said plainly."""
+    where = f"{float(tel.p_world[2]):.1f} m up, {'armed' if tel.armed else 'disarmed'}, mode {tel.mode}"
+    gave_up = f"giving up: not landed and disarmed after {limit_s:g} s and no longer descending ({where})"
+    return f"{reason}; {gave_up}" if reason else gave_up
 
 
 DEFAULT_MISSIONS = {

@@ -28,7 +28,9 @@ RECOVERY_STATES = ("reacquire", "back_off", "hold", "failsafe")
 TERMINAL_STATES = ("done", "aborted")
 # States the "person too close" guard does not apply to: inside the handover the drone is meant to be
 # closer than the clearance, and on the ground it cannot back off.
-CLEARANCE_EXEMPT = ("preflight", "takeoff", "land", "handover_align", "handover_present", "handover_release",
+# The autopilot took over (a failsafe, a pilot): the mission only watches until landed and disarmed.
+YIELDED = "yielded"
+CLEARANCE_EXEMPT = ("preflight", "takeoff", "land", YIELDED, "handover_align", "handover_present", "handover_release",
                     "handover_retreat", "back_off", "failsafe", *TERMINAL_STATES)  # fmt: skip
 # States the back-off and link-hold recoveries may resume.
 RESUMABLE = ("survey_scan", "survey_move", "approach_transit", "approach_align", "deliver_transit",
@@ -69,7 +71,7 @@ def build_machine_spec(mission: MissionSpec) -> MachineSpec:
         else:
             children = [n[len(phase) + 1 :] for n in names]
             states.append({"name": phase, "children": children, "initial": children[0]})
-    states += list(RECOVERY_STATES) + list(TERMINAL_STATES)
+    states += list(RECOVERY_STATES) + [YIELDED] + list(TERMINAL_STATES)
 
     t: list[dict] = []
     # `next`: each leaf to the following one. For a survey task, survey hands over to return.
@@ -158,6 +160,11 @@ def build_machine_spec(mission: MissionSpec) -> MachineSpec:
     t.append(
         {"trigger": "fail", "source": [*leaves, *RECOVERY_STATES], "dest": "aborted", "before": "mark_failed"}
     )
+    # Outranks everything in the air: never fight the autopilot; it ends only on the ground, disarmed.
+    t.append({"trigger": "autopilot_took_over", "source": [*airborne, *RECOVERY_STATES], "dest": YIELDED,
+              "before": "mark_took_over"})  # fmt: skip
+    t.append({"trigger": "landed", "source": YIELDED, "dest": "aborted"})
+    t.append({"trigger": "fail", "source": YIELDED, "dest": "aborted", "before": "mark_failed"})
     return MachineSpec(states=states, transitions=t, leaves=leaves, airborne=airborne)
 
 
@@ -173,7 +180,8 @@ class MissionModel:
     """The object the machine drives: outcome bookkeeping and the conditions transitions check."""
 
     def __init__(self, resumable: tuple[str, ...] = RESUMABLE):
-        self.outcome: str | None = None  # set once: delivered / not_found / aborted / failed / surveyed
+        # Set once: delivered / not_found / aborted / failed / surveyed / autopilot_took_over.
+        self.outcome: str | None = None
         self.reason: str = ""
         self.resume_state: str | None = None
         self.delivered = False
@@ -201,6 +209,10 @@ class MissionModel:
 
     def mark_failed(self, *_, **__) -> None:
         self.outcome = "failed"
+
+    def mark_took_over(self, *_, **__) -> None:
+        if self.outcome != "failed":
+            self.outcome = "autopilot_took_over"
 
     def mark_battery_low(self, *_, **__) -> None:
         self._mark("aborted")

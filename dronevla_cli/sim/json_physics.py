@@ -16,16 +16,27 @@ from __future__ import annotations
 import socket
 import struct
 
-import numpy as np
+import math
 
-from dronevla_cli.geometry import enu_to_ned, quat_enu_flu_to_ned_frd
 from dronevla_cli.sim.mjcf import ROTORS
 
 SERVO_MAGIC = 18458
 _SERVO = struct.Struct("<HHI16H")
-GRAVITY_ENU = np.array([0.0, 0.0, -9.80665])
+GRAVITY_M_S2 = 9.80665
 # ArduCopter quad X servo i -> our rotor: 1 front-right, 2 rear-left, 3 front-left, 4 rear-right.
 SERVO_ROTOR = tuple(ROTORS.index(r) for r in ("fr", "rl", "fl", "rr"))
+
+
+# The frame rotations of geometry.quat_enu_flu_to_ned_frd, as tuples: q_ned_frd = q_ned_enu q_enu_flu q_flu_frd.
+_Q_NED_ENU = (0.0, math.sqrt(0.5), math.sqrt(0.5), 0.0)
+_Q_FLU_FRD = (0.0, 1.0, 0.0, 0.0)
+
+
+def _qmul(a, b) -> tuple[float, float, float, float]:
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return (aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw)  # fmt: skip
 
 
 class PhysicsError(RuntimeError):
@@ -93,7 +104,7 @@ class JsonPhysics:
         self.pwm_us: tuple[int, ...] = (0,) * 16
         self._last_frame: int | None = None
         self._last_reply = b""
-        self._p0_world = sim.drone_state().p_world.copy()
+        self._p0_world = sim.drone_state().p_world.tolist()
         self._qadr, self._vadr = sim._qadr, sim._vadr
 
     def step_once(self) -> None:
@@ -134,22 +145,21 @@ class JsonPhysics:
             self.sim.set_gripper(closed)
 
     def _state(self) -> bytes:
+        """The state after the step, in the firmware's frames (plain floats: this runs 400 times a second)."""
         d, qa, va = self.sim.data, self._qadr, self._vadr
-        q_enu_flu = np.array(d.qpos[qa + 3 : qa + 7])
-        w_flu = np.array(d.qvel[va + 3 : va + 6])  # a free joint's angular velocity is in the body frame
-        a_world = np.array(d.qacc[va : va + 3])
-        w, x, y, z = q_enu_flu
-        r_world_body = np.array([
-            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-        ])  # fmt: skip
-        f_flu = r_world_body.T @ (a_world - GRAVITY_ENU)  # specific force: (0, 0, +g) FLU at rest
-        flu_to_frd = np.array([1.0, -1.0, -1.0])
-        p_ned = enu_to_ned(np.array(d.qpos[qa : qa + 3]) - self._p0_world)
-        v_ned = enu_to_ned(np.array(d.qvel[va : va + 3]))
-        return state_json(self.sim.t + self.t_offset_s, w_flu * flu_to_frd, f_flu * flu_to_frd, p_ned, v_ned,
-                          quat_enu_flu_to_ned_frd(q_enu_flu))  # fmt: skip
+        px, py, pz, w, x, y, z = d.qpos[qa : qa + 7].tolist()
+        vx, vy, vz, wx, wy, wz = d.qvel[va : va + 6].tolist()  # a free joint's angular velocity: body frame
+        ax, ay, az = d.qacc[va : va + 3].tolist()
+        az += GRAVITY_M_S2  # specific force = acceleration - gravity: (0, 0, +g) FLU at rest
+        # R_world_body^T (a - g): the specific force in the body frame (FLU).
+        fx = (1 - 2 * (y * y + z * z)) * ax + 2 * (x * y + z * w) * ay + 2 * (x * z - y * w) * az
+        fy = 2 * (x * y - z * w) * ax + (1 - 2 * (x * x + z * z)) * ay + 2 * (y * z + x * w) * az
+        fz = 2 * (x * z + y * w) * ax + 2 * (y * z - x * w) * ay + (1 - 2 * (x * x + y * y)) * az
+        p0 = self._p0_world
+        # ENU -> NED swaps x, y and negates z; FLU -> FRD negates y, z; the attitude as geometry does it.
+        q_ned_frd = _qmul(_qmul(_Q_NED_ENU, (w, x, y, z)), _Q_FLU_FRD)
+        return state_json(self.sim.t + self.t_offset_s, (wx, -wy, -wz), (fx, -fy, -fz),
+                          (py - p0[1], px - p0[0], -(pz - p0[2])), (vy, vx, -vz), q_ned_frd)  # fmt: skip
 
     def restart_sim_clock(self) -> float:
         """Sim time back to 0 (the mission starts after the warm-up); the firmware's time runs on."""

@@ -148,12 +148,19 @@ def enable_signing(link, key: bytes, link_id: int = 0) -> None:
     link.setup_signing(key, sign_outgoing=True, allow_unsigned_callback=_RejectUnsigned(), link_id=link_id)
 
 
-def mode_name(autopilot: int, base_mode: int, custom_mode: int) -> str:
+def _ardupilot_table(mav_type: int | None) -> dict[int, str]:
+    """ArduPilot's mode numbers differ by vehicle (Copter GUIDED 4, Plane GUIDED 15, Rover GUIDED 15):
+    pymavlink's table for the HEARTBEAT's MAV_TYPE; a multicopter's where the type is unknown."""
+    table = mavutil.mode_mapping_bynumber(mav_type) if mav_type is not None else None
+    return table or mavutil.mode_mapping_acm
+
+
+def mode_name(autopilot: int, base_mode: int, custom_mode: int, mav_type: int | None = None) -> str:
     """The flight mode's name as pymavlink spells it (PX4: OFFBOARD, LOITER, LAND; ArduCopter: GUIDED...)."""
     if autopilot == mavlink.MAV_AUTOPILOT_PX4:
         return mavutil.interpret_px4_mode(base_mode, custom_mode)
     if autopilot == mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA:
-        return mavutil.mode_mapping_acm.get(custom_mode, f"MODE({custom_mode})")
+        return _ardupilot_table(mav_type).get(custom_mode, f"MODE({custom_mode})")
     return f"MODE({custom_mode})"
 
 
@@ -162,9 +169,9 @@ def px4_mode(name: str) -> tuple[int, int, int]:
     return mavutil.px4_map[name]
 
 
-def ardupilot_mode(name: str) -> int:
-    """ArduCopter's custom_mode number of a mode name (GUIDED 4, RTL 6, LAND 9, ...)."""
-    for number, n in mavutil.mode_mapping_acm.items():
+def ardupilot_mode(name: str, mav_type: int | None = None) -> int:
+    """ArduPilot's custom_mode number of a mode name for the vehicle type (Copter: GUIDED 4, RTL 6, LAND 9)."""
+    for number, n in _ardupilot_table(mav_type).items():
         if n == name:
             return number
     raise KeyError(name)

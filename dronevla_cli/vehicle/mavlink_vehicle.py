@@ -108,6 +108,7 @@ class _State:
     signed_rx: int = 0
     signed_unverified: int = 0
     version: object | None = None
+    mav_type: int | None = None  # the HEARTBEAT's MAV_TYPE: ArduPilot's mode numbers depend on it
 
 
 class _Ramp:
@@ -197,6 +198,9 @@ class MavlinkVehicle(Vehicle):
         self._offboard_wanted = False
         self._last_offboard_ask = -math.inf
         self._gripper_closed = False
+        self._asked_mode: str | None = None  # the last mode the autopilot accepted from us
+        self.takeover_mode: str | None = None  # a mode we did not ask for, seen while armed
+        self.takeover_t: float | None = None
         self.stream_started_t: float | None = None  # when the current stream began (tests, vehicle check)
 
     # --- link --------------------------------------------------------------------------------------------
@@ -423,8 +427,10 @@ class MavlinkVehicle(Vehicle):
             if src != st.system:
                 return
             st.base_mode, st.custom_mode, st.system_status = msg.base_mode, msg.custom_mode, msg.system_status
-            st.mode = mode_name(msg.autopilot, msg.base_mode, msg.custom_mode)
+            st.mav_type = msg.type
+            st.mode = mode_name(msg.autopilot, msg.base_mode, msg.custom_mode, msg.type)
             st.armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+            self._watch_mode()
         elif st.autopilot is None or src != st.system:
             return
         elif kind == "LOCAL_POSITION_NED":
@@ -464,6 +470,24 @@ class MavlinkVehicle(Vehicle):
         elif msg.get_header().incompat_flags & mavlink.MAVLINK_IFLAG_SIGNED:
             st.signed_unverified += 1  # signed, but we have no key to check it with
         self.rx_counts[kind] += 1
+
+    def _watch_mode(self) -> None:
+        """In the air, a mode we did not ask for (its failsafe's RTL or LAND, a pilot's LOITER) means the
+        autopilot has taken over: remember the first such mode for the mission, which then yields."""
+        st = self.state
+        if not st.armed or self._asked_mode is None or st.mode == self._asked_mode or self.takeover_mode:
+            return
+        if st.autopilot == "px4" and st.mode == "LOITER" and self._offboard_wanted:
+            return  # PX4's Hold on a late setpoint stream: ours to take back (see _follows)
+        self.takeover_mode = st.mode
+        self.takeover_t = self.clock.now()
+
+    def yield_control(self) -> None:
+        """The autopilot has taken over: send no more targets and never ask for OFFBOARD again; the
+        heartbeat goes on (telemetry() keeps the link alive) so it sees that we are still watching."""
+        with self._lock:
+            self._offboard_wanted = False
+            self._stop_stream()
 
     def _kick(self) -> None:
         """The mission loop is alive: keep the stream and the heartbeat going."""
@@ -561,12 +585,13 @@ class MavlinkVehicle(Vehicle):
             self.command(
                 mavlink.MAV_CMD_DO_SET_MODE,
                 mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
-                ardupilot_mode(name),
+                ardupilot_mode(name, self.state.mav_type),
                 where=where,
                 retry_for_s=retry_for_s,
             )
         with self._lock:
             self.state.mode = name
+            self._asked_mode = name
 
     def arm(self) -> None:
         self._require("arm()")
@@ -690,7 +715,7 @@ class MavlinkVehicle(Vehicle):
         if self.state.autopilot == "px4":
             self.command(mavlink.MAV_CMD_NAV_LAND, where="land()")
             with self._lock:
-                self.state.mode = "LAND"
+                self.state.mode = self._asked_mode = "LAND"
         else:
             self.set_mode("LAND", "land()")
         with self._lock:
@@ -702,7 +727,7 @@ class MavlinkVehicle(Vehicle):
         if self.state.autopilot == "px4":
             self.command(mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH, where="return_home()")
             with self._lock:
-                self.state.mode = "RTL"
+                self.state.mode = self._asked_mode = "RTL"
         else:
             self.set_mode("RTL", "return_home()")
         with self._lock:

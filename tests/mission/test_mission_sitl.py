@@ -38,13 +38,20 @@ def test_sitl_px4_link_drop_mid_mission_holds_then_fails_safe(tmp_path, short_re
         log_dir=tmp_path,
         faults=["link_loss_long"],
     )
-    assert r.outcome == "aborted" and r.final_state == "aborted" and r.reason == "link lost"
+    # PX4's own link-loss RTL is there when the link comes back: the mission yields to it, never fights it.
+    assert r.outcome == "autopilot_took_over" and r.final_state == "aborted"
+    assert r.reason == "link lost; the autopilot took over (RTL)"
     assert not r.invariant_violations  # ended on the ground, disarmed, clear of the person
     events = _events(r.log)
     kinds = [e["kind"] for e in events]
     fault = kinds.index("fault")
-    hold, failsafe = kinds.index("hold"), kinds.index("failsafe")
-    assert fault < hold < failsafe
+    hold, failsafe, took_over = kinds.index("hold"), kinds.index("failsafe"), kinds.index("autopilot_took_over")
+    assert fault < hold < failsafe < took_over
+    log = read_log(r.log)
+    states = [m["to"] for _, m in log.json("/mission/state")]
+    assert states[-2:] == ["yielded", "aborted"]
+    yielded_t = next(t for t, m in log.json("/mission/state") if m["to"] == "yielded")
+    assert not [t for t, _ in log.json("/vehicle/setpoint") if t > yielded_t]  # no targets once yielded
     telemetry = [msg for _, msg in read_log(r.log).json("/vehicle/telemetry")]
     # PX4's own data-link-loss failsafe (NAV_DLL_ACT: RTL) took over while the link was down; the mode
     # arrives once it is back. The mission never asked for RTL itself.
