@@ -83,8 +83,12 @@ def build_ardupilot_backend(
     signing_key: bytes | None = None,
     require_signing: bool = False,
     progress: Callable[[str], None] | None = None,
+    local_origin_world: tuple[float, float, float] | None = None,
 ) -> ArdupilotBackend:
-    """Start the firmware on our physics, warm its EKF up and connect the driver; ArdupilotBackendError."""
+    """Start the firmware on our physics, warm its EKF up and connect the driver; ArdupilotBackendError.
+
+    `local_origin_world`: a configured world <- local NED transform (where local NED's origin is in the
+    world) instead of anchoring the world frame where the drone stands after the warm-up."""
     from dronevla_cli.vehicle.mavlink_vehicle import MavlinkVehicle
 
     try:
@@ -94,7 +98,9 @@ def build_ardupilot_backend(
     platform = _platform_400hz(platform)
     base = build_sim_backend(platform, world, mission, seed)
     sim = base.sim
-    sitl = ArdupilotSitl(binary, params=params)
+    # RTL (its GCS failsafe's action) at the mission's take-off height: the stock 15 m is above the ceiling.
+    room_params = {"RTL_ALT": round(100 * min(mission.altitudes.takeoff_m, world.room.height_m - 0.8))}
+    sitl = ArdupilotSitl(binary, params={**room_params, **(params or {})})
     physics = vehicle = None
     try:
         physics = JsonPhysics(sim, sitl.json_port)
@@ -113,7 +119,9 @@ def build_ardupilot_backend(
             fn()
         raise
     try:
-        backend.warmup_sim_s = warm_up(backend, progress)
+        backend.warmup_sim_s = warm_up(backend, progress, anchor=local_origin_world is None)
+        if local_origin_world is not None:
+            vehicle.origin = np.asarray(local_origin_world, dtype=float)
     except BaseException as exc:
         backend.close()
         if isinstance(exc, (VehicleError, PhysicsError, SitlError, OSError)):
@@ -141,7 +149,7 @@ def _connect_tcp(vehicle, sitl, timeout_s: float = 10.0) -> None:
             time.sleep(0.05)
 
 
-def warm_up(backend: ArdupilotBackend, progress: Callable[[str], None] | None = None) -> float:
+def warm_up(backend: ArdupilotBackend, progress: Callable[[str], None] | None = None, anchor: bool = True) -> float:
     """Fly the pad (motors off) until the EKF has a position and the pre-arm checks pass; then restart
     sim time at 0 and anchor the world frame. The sim seconds it took."""
     vehicle, clock, sim = backend.vehicle, backend.clock, backend.sim
@@ -158,8 +166,8 @@ def warm_up(backend: ArdupilotBackend, progress: Callable[[str], None] | None = 
         clock.sleep_until(sim.t + 0.1)
     warmup_s = backend.physics.restart_sim_clock()
     vehicle.restart_clock()
-    # The world frame where the drone stands: local NED's origin is wherever the EKF put it.
-    vehicle.anchor_world(np.asarray(sim.drone_state().p_world, dtype=float))
+    if anchor:  # the world frame where the drone stands: local NED's origin is wherever the EKF put it
+        vehicle.anchor_world(np.asarray(sim.drone_state().p_world, dtype=float))
     if progress is not None:
         progress(f"ArduPilot ready after {warmup_s:.0f} s of sim time; the mission clock starts now")
     return warmup_s

@@ -199,6 +199,7 @@ class MavlinkVehicle(Vehicle):
         self._last_offboard_ask = -math.inf
         self._gripper_closed = False
         self._asked_mode: str | None = None  # the last mode the autopilot accepted from us
+        self._pending_mode: str | None = None  # the mode being asked for, until its answer
         self.takeover_mode: str | None = None  # a mode we did not ask for, seen while armed
         self.takeover_t: float | None = None
         self.stream_started_t: float | None = None  # when the current stream began (tests, vehicle check)
@@ -475,12 +476,16 @@ class MavlinkVehicle(Vehicle):
         """In the air, a mode we did not ask for (its failsafe's RTL or LAND, a pilot's LOITER) means the
         autopilot has taken over: remember the first such mode for the mission, which then yields."""
         st = self.state
-        if not st.armed or self._asked_mode is None or st.mode == self._asked_mode or self.takeover_mode:
+        if not st.armed or self._asked_mode is None or self.takeover_mode or st.mode in self._modes_asked():
             return
         if st.autopilot == "px4" and st.mode == "LOITER" and self._offboard_wanted:
             return  # PX4's Hold on a late setpoint stream: ours to take back (see _follows)
         self.takeover_mode = st.mode
         self.takeover_t = self.clock.now()
+
+    def _modes_asked(self) -> tuple[str | None, ...]:
+        # A HEARTBEAT can show the new mode before its COMMAND_ACK arrives: the one being asked counts too.
+        return (self._asked_mode, self._pending_mode)
 
     def yield_control(self) -> None:
         """The autopilot has taken over: send no more targets and never ask for OFFBOARD again; the
@@ -571,6 +576,16 @@ class MavlinkVehicle(Vehicle):
     def set_mode(self, name: str, where: str = "set_mode()", retry_for_s: float = 0.0) -> None:
         """MAV_CMD_DO_SET_MODE with the autopilot's numbers for mode `name` (pymavlink's names)."""
         self._require(where)
+        self._pending_mode = name
+        try:
+            self._send_set_mode(name, where, retry_for_s)
+        finally:
+            self._pending_mode = None
+        with self._lock:
+            self.state.mode = name
+            self._asked_mode = name
+
+    def _send_set_mode(self, name: str, where: str, retry_for_s: float) -> None:
         if self.state.autopilot == "px4":
             _, main, sub = px4_mode(name)
             self.command(
@@ -589,9 +604,6 @@ class MavlinkVehicle(Vehicle):
                 where=where,
                 retry_for_s=retry_for_s,
             )
-        with self._lock:
-            self.state.mode = name
-            self._asked_mode = name
 
     def arm(self) -> None:
         self._require("arm()")
@@ -713,7 +725,11 @@ class MavlinkVehicle(Vehicle):
     def land(self) -> None:
         self._require("land()")
         if self.state.autopilot == "px4":
-            self.command(mavlink.MAV_CMD_NAV_LAND, where="land()")
+            self._pending_mode = "LAND"
+            try:
+                self.command(mavlink.MAV_CMD_NAV_LAND, where="land()")
+            finally:
+                self._pending_mode = None
             with self._lock:
                 self.state.mode = self._asked_mode = "LAND"
         else:
@@ -725,7 +741,11 @@ class MavlinkVehicle(Vehicle):
     def return_home(self) -> None:
         self._require("return_home()")
         if self.state.autopilot == "px4":
-            self.command(mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH, where="return_home()")
+            self._pending_mode = "RTL"
+            try:
+                self.command(mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH, where="return_home()")
+            finally:
+                self._pending_mode = None
             with self._lock:
                 self.state.mode = self._asked_mode = "RTL"
         else:

@@ -1,0 +1,138 @@
+"""Missions flown by ArduPilot's own ArduCopter firmware (SITL, JSON physics on our MuJoCo drone).
+
+Each test starts the firmware, warms its EKF up on the pad (~41 s of sim time, ~6 s of wall time) and
+flies; every test ends with the copter landed and disarmed and the firmware gone (process and scratch
+folder). Stopping our process would stop the lockstep physics too, so "our process stopped" is the
+mission loop stalling while the physics runs on: its heartbeats stop exactly as they would.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+import pytest
+import yaml
+
+from dronevla_cli.mission.launch import launch
+from dronevla_cli.record.reader import read_log
+from dronevla_cli.sim.ardupilot_backend import build_ardupilot_backend
+from dronevla_cli.vehicle.base import VehicleError
+
+pytestmark = [pytest.mark.timeout(120), pytest.mark.ardupilot]
+
+
+def _sitl_children() -> list[int]:
+    """arducopter processes started by this test process (none may outlive a run)."""
+    pids = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+            comm = (entry / "comm").read_text().strip()
+        except OSError:
+            continue
+        if comm == "arducopter" and int(fields[1]) == os.getpid() and fields[0] != "Z":
+            pids.append(int(entry.name))
+    return pids
+
+
+def _scratch_dirs() -> set[str]:
+    return {p.name for p in Path(tempfile.gettempdir()).glob("dronevla-sitl*")}
+
+
+def _mission(tmp_path: Path, **changes) -> Path:
+    from dronevla_cli.config import PROJECT_ROOT
+
+    data = yaml.safe_load((PROJECT_ROOT / "missions" / "survey.yaml").read_text())
+    data.update(phases=["preflight", "takeoff", "survey", "land"], survey_views=1)
+    for key, value in changes.items():
+        data.setdefault(key, {}).update(value) if isinstance(value, dict) else data.update({key: value})
+    path = tmp_path / "mission.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def _states(log) -> list[str]:
+    return [m["to"] for _, m in log.json("/mission/state")]
+
+
+def test_whole_fetch_mission_on_the_real_firmware(tmp_path, quick_mission, sitl_binary):
+    scratch_before = _scratch_dirs()
+    r = launch("bring me the red cup", seed=0, backend="ardupilot", mission_path=quick_mission,
+               log_dir=tmp_path, policy="geometric", ardupilot_sitl=str(sitl_binary))  # fmt: skip
+    assert r.outcome == "delivered" and r.success, r.reason
+    assert not r.invariant_violations
+    assert r.metrics["min_human_clearance_m"] >= 1.0
+    assert r.metrics["collisions"] == 0
+    log = read_log(r.log)
+    final = log.json("/vehicle/telemetry")[-1][1]
+    assert final["landed"] and not final["armed"]
+    modes = {m["mode"] for _, m in log.json("/vehicle/telemetry")}
+    assert {"GUIDED", "LAND"} <= modes  # ArduCopter's own modes, named from its HEARTBEAT
+    texts = [m["text"] for _, m in log.json("/mission/event") if m["kind"] == "statustext"]
+    assert any("EKF3" in t for t in texts) or any("Arm" in t or "arm" in t for t in texts)
+    assert log.metadata["autopilot"] == "ardupilot" and log.metadata["ardupilot_warmup_sim_s"] > 20
+    assert r.sim_time_s < 120  # the warm-up on the pad is not mission time
+    assert not _sitl_children() and _scratch_dirs() <= scratch_before
+
+
+def test_gcs_failsafe_mid_flight_the_mission_yields_and_ends_landed(tmp_path, sitl_binary):
+    """FS_GCS_ENABLE 1; the mission loop stalls 8 s in the survey (no heartbeats): ArduCopter's own GCS
+    failsafe flies RTL and lands; the mission, back, sends nothing more and watches it land."""
+    stalled = []
+
+    def stall(runner):
+        if runner.model.state == "survey_scan" and runner.ctx.in_state_s > 2.0 and not stalled:
+            clock = runner.backend.clock
+            stalled.append(clock.now())
+            clock.sleep_until(clock.now() + 8.0)  # physics and firmware run on, our loop does not
+
+    r = launch("survey the table", seed=1, backend="ardupilot", mission_path=_mission(tmp_path),
+               log_dir=tmp_path, hooks=[stall], ardupilot_sitl=str(sitl_binary),
+               sitl_params={"FS_GCS_ENABLE": 1})  # fmt: skip
+    assert stalled
+    assert r.outcome == "autopilot_took_over" and not r.success
+    assert r.reason == "the autopilot took over (RTL)"
+    log = read_log(r.log)
+    assert _states(log)[-2:] == ["yielded", "aborted"]
+    t_yield = next(t for t, m in log.json("/mission/state") if m["to"] == "yielded")
+    assert not [t for t, _ in log.json("/vehicle/setpoint") if t > t_yield]  # never fought it
+    final = log.json("/vehicle/telemetry")[-1][1]
+    assert final["landed"] and not final["armed"]
+    texts = " ".join(m["text"] for _, m in log.json("/mission/event") if m["kind"] == "statustext")
+    assert "GCS Failsafe" in texts or "Failsafe" in texts
+    assert not _sitl_children()
+
+
+def test_a_landing_slower_than_the_land_timeout_is_waited_for(tmp_path, sitl_binary):
+    """Land timeout 2 s, far shorter than ArduCopter's LAND from 1.7 m: the old mission gave up at 2 s
+    with the copter armed in the air; now the bound follows the height and the run ends disarmed."""
+    mission = _mission(tmp_path, timeouts_s={"land": 2})
+    r = launch("survey the table", seed=1, backend="ardupilot", mission_path=mission, log_dir=tmp_path,
+               ardupilot_sitl=str(sitl_binary))  # fmt: skip
+    log = read_log(r.log)
+    final = log.json("/vehicle/telemetry")[-1][1]
+    assert final["landed"] and not final["armed"]
+    assert r.outcome == "surveyed" and r.success, r.reason
+    t_land = next(t for t, m in log.json("/mission/state") if m["to"] == "land")
+    t_done = next(t for t, m in log.json("/mission/state") if m["to"] == "done")
+    assert t_done - t_land > 2.0 + 1.0  # it did outlast the configured 2 s
+    assert not any(m["kind"] == "timeout" for _, m in log.json("/mission/event"))
+
+
+def test_a_start_outside_the_geofence_is_refused_before_arming(airframe, sitl_binary):
+    """A configured world transform that puts the copter 8 m outside the room: arm() refuses, nothing
+    is sent to the firmware, and it stays disarmed."""
+    platform, world, mission = airframe
+    with build_ardupilot_backend(platform, world, mission, seed=0, sitl_path=str(sitl_binary),
+                                 local_origin_world=(8.0, 0.0, 0.0)) as backend:  # fmt: skip
+        vehicle = backend.vehicle
+        assert vehicle.state.sensors_health & (1 << 28)  # the firmware itself would arm now
+        with pytest.raises(VehicleError, match="outside the geofence"):
+            vehicle.arm()
+        backend.clock.sleep_until(backend.clock.now() + 1.0)
+        assert not vehicle.telemetry().armed and vehicle.telemetry().mode != "GUIDED"
+    assert not _sitl_children()
