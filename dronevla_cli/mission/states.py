@@ -30,8 +30,8 @@ TERMINAL_STATES = ("done", "aborted")
 # closer than the clearance, and on the ground it cannot back off.
 # The autopilot took over (a failsafe, a pilot): the mission only watches until landed and disarmed.
 YIELDED = "yielded"
-CLEARANCE_EXEMPT = ("preflight", "takeoff", "land", YIELDED, "handover_align", "handover_present", "handover_release",
-                    "handover_retreat", "back_off", "failsafe", *TERMINAL_STATES)  # fmt: skip
+CLEARANCE_EXEMPT = ("preflight", "takeoff", "land", YIELDED, "handover_align", "handover_present",
+                    "handover_release", "handover_retreat", "back_off", "failsafe", *TERMINAL_STATES)  # fmt: skip
 # States the back-off and link-hold recoveries may resume.
 RESUMABLE = ("survey_scan", "survey_move", "approach_transit", "approach_align", "deliver_transit",
              "return_transit", "grasp_servo")  # fmt: skip

@@ -17,6 +17,7 @@ drone stands (local NED's origin -> its known start position in the world).
 
 from __future__ import annotations
 
+import contextlib
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -55,10 +56,8 @@ class ArdupilotBackend(SimBackend):
     def close(self) -> None:
         """Driver, firmware (its whole process group, its scratch folder), physics socket, GL context."""
         for fn in (self.vehicle.close, self.sitl.close, self.physics.close, self.sim.close):
-            try:
+            with contextlib.suppress(Exception):  # close the rest whatever one of them raises
                 fn()
-            except Exception:  # noqa: BLE001 - close the rest whatever one of them raises
-                pass
 
     def __enter__(self) -> ArdupilotBackend:
         return self
@@ -126,8 +125,8 @@ def build_ardupilot_backend(
         backend.close()
         if isinstance(exc, (VehicleError, PhysicsError, SitlError, OSError)):
             tail = sitl.stderr_tail()
-            raise ArdupilotBackendError(f"ArduPilot SITL did not get ready: {exc}"
-                                        + (f" (firmware said: {tail})" if tail else "")) from None  # fmt: skip
+            said = f" (firmware said: {tail})" if tail else ""
+            raise ArdupilotBackendError(f"ArduPilot SITL did not get ready: {exc}{said}") from None
         raise
     return backend
 
@@ -149,7 +148,9 @@ def _connect_tcp(vehicle, sitl, timeout_s: float = 10.0) -> None:
             time.sleep(0.05)
 
 
-def warm_up(backend: ArdupilotBackend, progress: Callable[[str], None] | None = None, anchor: bool = True) -> float:
+def warm_up(
+    backend: ArdupilotBackend, progress: Callable[[str], None] | None = None, anchor: bool = True
+) -> float:
     """Fly the pad (motors off) until the EKF has a position and the pre-arm checks pass; then restart
     sim time at 0 and anchor the world frame. The sim seconds it took."""
     vehicle, clock, sim = backend.vehicle, backend.clock, backend.sim
@@ -158,8 +159,8 @@ def warm_up(backend: ArdupilotBackend, progress: Callable[[str], None] | None = 
     next_report = 0.0
     while not (vehicle.state.sensors_health & PREARM_OK):
         if sim.t > WARMUP_LIMIT_S:
-            raise VehicleError("timeout", "warm-up", f"pre-arm checks still failing after {WARMUP_LIMIT_S:g} s "
-                                                     f"of sim time ({vehicle.last_statustext()})")  # fmt: skip
+            raise VehicleError("timeout", "warm-up", f"pre-arm checks still failing after "
+                               f"{WARMUP_LIMIT_S:g} s of sim time ({vehicle.last_statustext()})")  # fmt: skip
         if progress is not None and sim.t >= next_report:
             next_report = sim.t + 5.0
             progress(f"ArduPilot EKF warm-up: {sim.t:4.0f} s of sim time ({vehicle.last_statustext()})")

@@ -14,6 +14,7 @@ atexit, and the caller's finally on Ctrl-C).
 from __future__ import annotations
 
 import atexit
+import contextlib
 import os
 import shutil
 import signal
@@ -75,7 +76,8 @@ def free_instance(start: int = 1, stop: int = 60) -> int:
     for k in range(stop - start):
         n = start + (first - start + k) % (stop - start)
         tcp_free = all(_port_free(5760 + 10 * n + d, socket.SOCK_STREAM) for d in (0, 2, 3))
-        if tcp_free and _port_free(9002 + 10 * n, socket.SOCK_DGRAM) and _port_free(9003 + 10 * n, socket.SOCK_DGRAM):
+        udp_free = all(_port_free(9002 + 10 * n + d, socket.SOCK_DGRAM) for d in (0, 1))
+        if tcp_free and udp_free:
             return n
     raise SitlError(f"no free ArduPilot SITL instance in -I {start}..{stop - 1} (ports 5760+10N, 9002+10N)")
 
@@ -132,10 +134,8 @@ class ArdupilotSitl:
         """Kill the firmware's whole process group, wait for it, delete the scratch folder (idempotent)."""
         proc, self.proc = self.proc, None
         if proc is not None and proc.poll() is None:
-            try:
+            with contextlib.suppress(ProcessLookupError):
                 os.killpg(proc.pid, signal.SIGKILL)  # its own session: nothing else is in this group
-            except ProcessLookupError:
-                pass
             proc.wait(timeout=10)
         if self.scratch is not None:
             shutil.rmtree(self.scratch, ignore_errors=True)

@@ -13,10 +13,9 @@ each answer, so sim time only moves while we answer: its EKF, controllers and fa
 
 from __future__ import annotations
 
+import math
 import socket
 import struct
-
-import math
 
 from dronevla_cli.sim.mjcf import ROTORS
 
@@ -27,7 +26,7 @@ GRAVITY_M_S2 = 9.80665
 SERVO_ROTOR = tuple(ROTORS.index(r) for r in ("fr", "rl", "fl", "rr"))
 
 
-# The frame rotations of geometry.quat_enu_flu_to_ned_frd, as tuples: q_ned_frd = q_ned_enu q_enu_flu q_flu_frd.
+# geometry.quat_enu_flu_to_ned_frd's rotations as tuples: q_ned_frd = q_ned_enu q_enu_flu q_flu_frd.
 _Q_NED_ENU = (0.0, math.sqrt(0.5), math.sqrt(0.5), 0.0)
 _Q_FLU_FRD = (0.0, 1.0, 0.0, 0.0)
 

@@ -170,7 +170,7 @@ def px4_mode(name: str) -> tuple[int, int, int]:
 
 
 def ardupilot_mode(name: str, mav_type: int | None = None) -> int:
-    """ArduPilot's custom_mode number of a mode name for the vehicle type (Copter: GUIDED 4, RTL 6, LAND 9)."""
+    """ArduPilot's custom_mode number of a mode name for the vehicle type (Copter GUIDED 4, RTL 6, LAND 9)."""
     for number, n in _ardupilot_table(mav_type).items():
         if n == name:
             return number

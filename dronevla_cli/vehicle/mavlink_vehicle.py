@@ -571,7 +571,8 @@ class MavlinkVehicle(Vehicle):
             if now < t_end or (result in RETRYABLE and now < max(t_end, t_busy)):
                 self._wait_for_time(0.2)
                 continue
-            raise VehicleError(result_name(result), where, f"{_cmd_name(cmd)}: {self._statustext_since(n_text0)}")
+            said = self._statustext_since(n_text0)
+            raise VehicleError(result_name(result), where, f"{_cmd_name(cmd)}: {said}")
 
     def set_mode(self, name: str, where: str = "set_mode()", retry_for_s: float = 0.0) -> None:
         """MAV_CMD_DO_SET_MODE with the autopilot's numbers for mode `name` (pymavlink's names)."""

@@ -45,8 +45,8 @@ def test_sitl_px4_link_drop_mid_mission_holds_then_fails_safe(tmp_path, short_re
     events = _events(r.log)
     kinds = [e["kind"] for e in events]
     fault = kinds.index("fault")
-    hold, failsafe, took_over = kinds.index("hold"), kinds.index("failsafe"), kinds.index("autopilot_took_over")
-    assert fault < hold < failsafe < took_over
+    hold, failsafe = kinds.index("hold"), kinds.index("failsafe")
+    assert fault < hold < failsafe < kinds.index("autopilot_took_over")
     log = read_log(r.log)
     states = [m["to"] for _, m in log.json("/mission/state")]
     assert states[-2:] == ["yielded", "aborted"]
