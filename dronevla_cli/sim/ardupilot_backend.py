@@ -122,9 +122,9 @@ def build_ardupilot_backend(
         if local_origin_world is not None:
             vehicle.origin = np.asarray(local_origin_world, dtype=float)
     except BaseException as exc:
+        tail = sitl.stderr_tail()  # before close() deletes the scratch folder
         backend.close()
         if isinstance(exc, (VehicleError, PhysicsError, SitlError, OSError)):
-            tail = sitl.stderr_tail()
             said = f" (firmware said: {tail})" if tail else ""
             raise ArdupilotBackendError(f"ArduPilot SITL did not get ready: {exc}{said}") from None
         raise
