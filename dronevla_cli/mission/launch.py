@@ -110,6 +110,13 @@ def launch(
         raise LaunchError("--ardupilot-sitl is for --backend ardupilot")
     if backend == "ardupilot" and (faults or mavlink_out):
         raise LaunchError("--faults and --mavlink-out are for --backend sim / sitl")
+    if backend == "ardupilot":
+        from dronevla_cli.sim.ardupilot_sitl import SitlError, find_sitl_binary
+
+        try:
+            find_sitl_binary(ardupilot_sitl)  # before anything is built: a missing binary fails at once
+        except SitlError as exc:
+            raise LaunchError(str(exc)) from None
     if (backend == "mavlink") != (connect is not None):
         raise LaunchError(
             "--backend mavlink needs --connect (e.g. udpin:0.0.0.0:14550)"

@@ -192,6 +192,7 @@ class MavlinkVehicle(Vehicle):
         self._stop = threading.Event()
         self._kick_t = -math.inf
         self._last_hb_tx = -math.inf
+        self._first_hb_tx: float | None = None  # when our first heartbeat went out
         self._last_sp_tx = -math.inf
         self._stream: tuple[str, object] | None = None  # ("position", Setpoint) | ("velocity", (v, r)) | ramp
         self._ramp: _Ramp | None = None
@@ -233,6 +234,15 @@ class MavlinkVehicle(Vehicle):
                         "connect()",
                         f"the vehicle's autopilot is "
                         f"{enum[self.state.unsupported].name}; dronevla drives PX4 and ArduPilot",
+                    )
+                dropped = self.signing_counts()
+                if dropped["unsigned_dropped"] or dropped["bad_signature"]:
+                    raise VehicleError(
+                        "unsigned" if dropped["unsigned_dropped"] else "bad signature",
+                        "connect()",
+                        f"the vehicle on {self.endpoint} is there, but its messages were dropped: "
+                        f"{dropped['unsigned_dropped']} unsigned, {dropped['bad_signature']} signed with "
+                        "another key; set up signing on it with this key, or leave the key out",
                     )
                 raise VehicleError(
                     "timeout",
@@ -321,6 +331,7 @@ class MavlinkVehicle(Vehicle):
             now = self.clock.now()
             self._kick_t = now
             self._last_hb_tx = self._last_sp_tx = self._last_offboard_ask = -math.inf
+            self._first_hb_tx = now - 10.0 if self._first_hb_tx is not None else None  # heard long since
             self.stream_started_t = None
             if self.state.last_rx_t is not None:
                 self.state.last_rx_t = now
@@ -363,6 +374,16 @@ class MavlinkVehicle(Vehicle):
             self._new_statustext.clear()
         return out
 
+    def signing_counts(self) -> dict[str, int]:
+        """With a signing key: messages dropped for coming unsigned or signed with another key, and those
+        that passed (pymavlink counts a bad signature as a rejection too)."""
+        sig = getattr(getattr(self.link, "mav", None), "signing", None)
+        if sig is None or self.signing_key is None:
+            return {"unsigned_dropped": 0, "bad_signature": 0, "good": 0}
+        bad = int(sig.badsig_count)
+        return {"unsigned_dropped": max(int(sig.reject_count) - bad, 0), "bad_signature": bad,
+                "good": int(sig.goodsig_count)}  # fmt: skip
+
     @property
     def link_signed(self) -> bool:
         """Signing is on and the vehicle's messages arrive with valid signatures."""
@@ -395,6 +416,8 @@ class MavlinkVehicle(Vehicle):
             alive = now - self._kick_t <= self.loop_timeout_s
             if alive and now - self._last_hb_tx >= 1.0:
                 self._last_hb_tx = now
+                if self._first_hb_tx is None:
+                    self._first_hb_tx = now
                 link.mav.heartbeat_send(
                     mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, mavlink.MAV_STATE_ACTIVE
                 )
@@ -611,6 +634,7 @@ class MavlinkVehicle(Vehicle):
         if self.require_signing and not self.link_signed:
             raise VehicleError("denied", "arm()", "the link is not signed and --require-signing is set")
         self._check_start_in_fence()
+        self._wait_heard("arm()")
         if self.state.autopilot == "ardupilot":
             self.set_mode("GUIDED", "arm()")
         else:
@@ -619,6 +643,15 @@ class MavlinkVehicle(Vehicle):
         self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, where="arm()", retry_for_s=self.arm_timeout_s)
         with self._lock:
             self.state.armed = True
+
+    def _wait_heard(self, where: str, heard_s: float = 1.5) -> None:
+        """ArduPilot refuses to arm ("GCS failsafe on") until it has seen our heartbeat: wait until the
+        first one went out `heard_s` ago (the arm's own retry covers the rest)."""
+        if self._first_hb_tx is None or self.clock.now() - self._first_hb_tx < heard_s:
+            first = self._first_hb_tx
+            if not self._wait(lambda: self._first_hb_tx is not None
+                              and self.clock.now() - self._first_hb_tx >= heard_s, heard_s + 1.0):  # fmt: skip
+                raise VehicleError("timeout", where, f"our heartbeat has not gone out (first: {first})")
 
     def disarm(self) -> None:
         self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, where="disarm()")
