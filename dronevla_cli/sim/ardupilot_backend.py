@@ -83,11 +83,14 @@ def build_ardupilot_backend(
     require_signing: bool = False,
     progress: Callable[[str], None] | None = None,
     local_origin_world: tuple[float, float, float] | None = None,
+    warm: bool = True,
 ) -> ArdupilotBackend:
     """Start the firmware on our physics, warm its EKF up and connect the driver; ArdupilotBackendError.
 
     `local_origin_world`: a configured world <- local NED transform (where local NED's origin is in the
-    world) instead of anchoring the world frame where the drone stands after the warm-up."""
+    world) instead of anchoring the world frame where the drone stands after the warm-up.
+    `warm` False: only start the firmware and open its port (tests of what it does before it is ready;
+    `warm_up(backend)` later)."""
     from dronevla_cli.vehicle.mavlink_vehicle import MavlinkVehicle
 
     try:
@@ -118,6 +121,9 @@ def build_ardupilot_backend(
             fn()
         raise
     try:
+        if not warm:
+            _connect_tcp(vehicle, sitl)
+            return backend
         backend.warmup_sim_s = warm_up(backend, progress, anchor=local_origin_world is None)
         if local_origin_world is not None:
             vehicle.origin = np.asarray(local_origin_world, dtype=float)
@@ -157,7 +163,7 @@ def warm_up(
     _connect_tcp(vehicle, backend.sitl)
     vehicle.connect(wait_for_position=True)
     next_report = 0.0
-    while not (vehicle.state.sensors_health & PREARM_OK):
+    while not (vehicle.state.sensors_health & PREARM_OK and vehicle.state.p_ned is not None):
         if sim.t > WARMUP_LIMIT_S:
             raise VehicleError("timeout", "warm-up", f"pre-arm checks still failing after "
                                f"{WARMUP_LIMIT_S:g} s of sim time ({vehicle.last_statustext()})")  # fmt: skip

@@ -20,7 +20,7 @@ What it imitates, with each autopilot's numbers (see NOTES.md):
   more; COM_OF_LOSS_T (1 s) without setpoints in OFFBOARD -> Hold; COM_DL_LOSS_T without a GCS
   heartbeat -> NAV_DLL_ACT (RTL or Land);
 - ArduCopter: GUIDED holds a single target; a velocity target stops after GUID_TIMEOUT (3 s);
-  FS_GCS_TIMEOUT (5 s) without a GCS heartbeat -> FS_GCS_ENABLE's action (SmartRTL or Land);
+  FS_GCS_TIMEOUT (5 s) without a GCS heartbeat -> FS_GCS_ENABLE's action (RTL, SmartRTL or Land);
 - MAVLink 2 signing: with a key, unsigned or wrongly signed messages are dropped, ours are signed.
 
 Local NED's origin is the world origin (indoors the autopilot's estimator runs in the room's frame).
@@ -107,7 +107,9 @@ class BridgeParams:
     com_dl_loss_t: float = 10.0  # PX4: no GCS heartbeat this long -> NAV_DLL_ACT
     nav_dll_act: str = "RTL"  # PX4: RTL, LAND or NONE (PX4's own default is disabled; a mission wants one)
     fs_gcs_timeout: float = 5.0  # ArduCopter: no GCS heartbeat this long -> FS_GCS_ENABLE
-    fs_gcs_enable: str = "RTL"  # ArduCopter: RTL (SmartRTL, as FS_GCS_ENABLE 4), LAND, or NONE
+    # ArduCopter: RTL (FS_GCS_ENABLE 1), SMART_RTL (4: SmartRTL or RTL), LAND (5), or NONE (0). The real
+    # firmware flies plain RTL for 1 (tests/ardupilot/test_contract.py).
+    fs_gcs_enable: str = "RTL"
     guid_timeout: float = 3.0  # ArduCopter: a velocity target lapses after this long
     offboard_min_stream_s: float = 1.0  # PX4 engages OFFBOARD only after this long of setpoints
 
@@ -486,10 +488,7 @@ class MavlinkBridge:
                 and self.mode not in ("LAND", "RTL", "SMART_RTL")
             ):
                 self._say(M.MAV_SEVERITY_CRITICAL, "GCS Failsafe")
-                if p.fs_gcs_enable == "RTL":
-                    self._set_mode("SMART_RTL")
-                else:
-                    self._set_mode("LAND")
+                self._set_mode(p.fs_gcs_enable if p.fs_gcs_enable in ("RTL", "SMART_RTL") else "LAND")
 
     # --- outgoing ----------------------------------------------------------------------------------------
 
@@ -539,11 +538,14 @@ class MavlinkBridge:
         elif msg_id == M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE:
             mav.extended_sys_state_send(M.MAV_VTOL_STATE_UNDEFINED, self._landed_state(s))
         elif msg_id == M.MAVLINK_MSG_ID_SYS_STATUS:
+            # The pre-arm bit, as the firmware reports it: healthy once its arming checks would pass.
+            ready = self._ekf_ready() and sim.battery_frac >= 0.1
             healthy = SENSORS | (M.MAV_SYS_STATUS_SENSOR_GPS if self._ekf_ready() else 0)
+            healthy |= M.MAV_SYS_STATUS_PREARM_CHECK if ready else 0
             pct = int(round(100 * sim.battery_frac))
             mav.sys_status_send(
-                SENSORS | M.MAV_SYS_STATUS_SENSOR_GPS,
-                SENSORS | M.MAV_SYS_STATUS_SENSOR_GPS,
+                SENSORS | M.MAV_SYS_STATUS_SENSOR_GPS | M.MAV_SYS_STATUS_PREARM_CHECK,
+                SENSORS | M.MAV_SYS_STATUS_SENSOR_GPS | M.MAV_SYS_STATUS_PREARM_CHECK,
                 healthy,
                 250,
                 int(self._voltage_v() * 1000),

@@ -346,7 +346,10 @@ class MavlinkVehicle(Vehicle):
 
     def _check_start_in_fence(self) -> None:
         """Pre-arm: refuse a start outside the geofence (a wrong local_origin_world would otherwise fly
-        the vehicle to the fence as soon as a target is clamped)."""
+        the vehicle to the fence as soon as a target is clamped). Without a position yet there is nothing
+        to check: the autopilot refuses to arm then, and says why."""
+        if self.state.p_ned is None:
+            return
         p = self._position_world()
         fence = self.geofence
         if not (fence.x_min <= p[0] <= fence.x_max and fence.y_min <= p[1] <= fence.y_max):

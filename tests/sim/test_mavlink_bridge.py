@@ -118,14 +118,14 @@ def test_ardupilot_gcs_failsafe_after_a_link_drop_returns_and_lands(specs):
         fs = [t for t, e in bridge.events if e == "GCS Failsafe"]
         # FS_GCS_TIMEOUT: 5 s after the last heartbeat, which came up to 1 s before the drop
         assert len(fs) == 1 and 3.95 <= fs[0] - t_drop <= 5.05
-        assert bridge.mode == "SMART_RTL"
+        assert bridge.mode == "RTL"  # FS_GCS_ENABLE 1, as the real firmware flies it (tests/ardupilot)
         while (sim.motors_enabled or clock.now() < t_drop + 10.0) and clock.now() < t_drop + 40.0:
             clock.sleep_until(clock.now() + 0.1)  # until it has landed and the link is back
         s = sim.drone_state()
         assert not sim.motors_enabled and s.landed
         assert np.linalg.norm(s.p_world[:2] - home[:2]) < 0.3  # back where it took off
         tel = v.telemetry()
-        assert tel.link_age_s < 0.1 and not tel.armed and tel.mode == "SMART_RTL"
+        assert tel.link_age_s < 0.1 and not tel.armed and tel.mode == "RTL"
     finally:
         backend.close()
         sim.close()
