@@ -222,6 +222,8 @@ def launch(
                 )  # fmt: skip
             except ArdupilotBackendError as exc:
                 raise LaunchError(str(exc), exc.exit_code) from None
+            except KeyboardInterrupt:  # Ctrl-C on the pad: the firmware is already stopped, nothing flew
+                raise LaunchError("interrupted during the ArduPilot start-up: nothing flew", 1) from None
             cleanup.callback(sim_backend.close)
             hooks = [*(hooks or []), statustext_hook]
             metadata_extra["ardupilot_warmup_sim_s"] = round(sim_backend.warmup_sim_s, 3)

@@ -161,7 +161,7 @@ def warm_up(
     sim time at 0 and anchor the world frame. The sim seconds it took."""
     vehicle, clock, sim = backend.vehicle, backend.clock, backend.sim
     _connect_tcp(vehicle, backend.sitl)
-    vehicle.connect(wait_for_position=True)
+    vehicle.connect(wait_for_position=False)  # the loop below waits for the position, with progress
     next_report = 0.0
     while not (vehicle.state.sensors_health & PREARM_OK and vehicle.state.p_ned is not None):
         if sim.t > WARMUP_LIMIT_S:

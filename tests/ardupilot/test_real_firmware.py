@@ -136,3 +136,78 @@ def test_a_start_outside_the_geofence_is_refused_before_arming(airframe, sitl_bi
         backend.clock.sleep_until(backend.clock.now() + 1.0)
         assert not vehicle.telemetry().armed and vehicle.telemetry().mode != "GUIDED"
     assert not _sitl_children()
+
+
+def _start_cli(tmp_path: Path, sitl_binary, seed: int = 0):
+    import subprocess
+    import sys
+
+    from dronevla_cli.config import PROJECT_ROOT
+
+    cmd = [sys.executable, "-m", "dronevla_cli", "run", "bring me the red cup", "--backend", "ardupilot",
+           "--seed", str(seed), "--json", "--policy", "geometric", "--ardupilot-sitl", str(sitl_binary),
+           "--log-dir", str(tmp_path)]  # fmt: skip
+    return subprocess.Popen(cmd, cwd=PROJECT_ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def _wait_for_line(proc, text: str, limit_s: float = 60.0) -> str:
+    import time
+
+    t_end = time.monotonic() + limit_s
+    seen = ""
+    while time.monotonic() < t_end:
+        line = proc.stderr.readline()
+        seen += line
+        if text in line:
+            return seen
+        if not line and proc.poll() is not None:
+            break
+    raise AssertionError(f"never printed {text!r}: {seen[-500:]}")
+
+
+@pytest.mark.parametrize("when", ["warm-up", "flight"])
+def test_ctrl_c_stops_everything_it_started(tmp_path, sitl_binary, when):
+    """Ctrl-C on the pad: the run ends at once, nothing flew. Twice in the air: it lands where it is and
+    the run ends landed and disarmed. Either way the firmware and its scratch folder are gone."""
+    import json
+    import signal
+    import time
+
+    before = _scratch_dirs()
+    proc = _start_cli(tmp_path, sitl_binary)
+    try:
+        _wait_for_line(proc, "EKF warm-up" if when == "warm-up" else "the mission clock starts now")
+        new = _scratch_dirs() - before
+        assert new  # the firmware's scratch folder exists while it runs
+        if when == "flight":
+            time.sleep(3.0)  # taking off
+            proc.send_signal(signal.SIGINT)
+            time.sleep(0.5)
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=60)
+    finally:
+        proc.kill()
+    data = json.loads(out)
+    if when == "warm-up":
+        assert proc.returncode == 1 and data["outcome"] == "refused" and "nothing flew" in data["reason"]
+    else:
+        assert proc.returncode == 1 and data["outcome"] == "aborted", err[-800:]
+        assert not data["invariant_violations"]  # landed and disarmed
+    assert not (_scratch_dirs() & new)
+    alive = [p for p in Path("/proc").glob("[0-9]*") if (p / "comm").exists() and _comm(p) == "arducopter"
+             and any(str(_cwd(p)).endswith(d) for d in new)]  # fmt: skip
+    assert not alive
+
+
+def _comm(p: Path) -> str:
+    try:
+        return (p / "comm").read_text().strip()
+    except OSError:
+        return ""
+
+
+def _cwd(p: Path) -> str:
+    try:
+        return os.readlink(p / "cwd")
+    except OSError:
+        return ""
