@@ -112,6 +112,7 @@ class BridgeParams:
     fs_gcs_enable: str = "RTL"
     guid_timeout: float = 3.0  # ArduCopter: a velocity target lapses after this long
     offboard_min_stream_s: float = 1.0  # PX4 engages OFFBOARD only after this long of setpoints
+    mis_takeoff_alt: float = 2.5  # PX4: the take-off height when NAV_TAKEOFF's param7 is NaN (MAVSDK's)
 
 
 class MavlinkBridge:
@@ -276,7 +277,11 @@ class MavlinkBridge:
             M.MAV_CMD_REQUEST_MESSAGE: self._cmd_request_message,
             M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: lambda p: self._cmd_request_message((148.0,)),
         }.get(cmd)
-        result = M.MAV_RESULT_UNSUPPORTED if handler is None else handler(p)
+        try:
+            result = M.MAV_RESULT_UNSUPPORTED if handler is None else handler(p)
+        except (ValueError, OverflowError):  # NaN or out-of-range where a number is needed: refused
+            self._say(M.MAV_SEVERITY_WARNING, f"command {cmd}: invalid parameter")
+            result = M.MAV_RESULT_DENIED
         if not self._link_down():
             self.link.mav.command_ack_send(cmd, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent())
         if cmd == M.MAV_CMD_REQUEST_MESSAGE and result == M.MAV_RESULT_ACCEPTED:
@@ -388,7 +393,12 @@ class MavlinkBridge:
             return M.MAV_RESULT_FAILED
         z0 = self.sim.drone_state().p_world[2]
         # ArduPilot: param7 is relative to where it stands; PX4: an altitude, here above the local origin.
-        alt = z0 + p[6] if self.autopilot == "ardupilot" else p[6]
+        if math.isnan(p[6]):  # PX4 reads NaN as "use MIS_TAKEOFF_ALT"; ArduPilot needs a number
+            if self.autopilot == "ardupilot":
+                return M.MAV_RESULT_DENIED
+            alt = z0 + self.params.mis_takeoff_alt
+        else:
+            alt = z0 + p[6] if self.autopilot == "ardupilot" else p[6]
         self.vehicle.takeoff(float(alt))
         if self.autopilot == "px4":
             self.mode = "TAKEOFF"

@@ -159,3 +159,24 @@ def test_ardupilot_backend_usage_errors(args, says, tmp_path):
                                  "--log-dir", str(tmp_path)])  # fmt: skip
     assert r.exit_code == 2, r.output
     assert says in r.stderr and "Traceback" not in r.output
+
+
+def test_px4_takeoff_with_nan_altitude_uses_mis_takeoff_alt_and_nan_elsewhere_is_refused(specs):
+    """MAVSDK's action.takeoff() sends NAV_TAKEOFF with param7 NaN ("use MIS_TAKEOFF_ALT"): it crashed
+    the bridge (ValueError: cannot convert float NaN to integer) before."""
+    platform, world, mission = specs
+    backend = build_sitl_backend(platform, world, mission, 3, "px4")
+    v, clock, sim = backend.vehicle, backend.clock, backend.sim
+    try:
+        v.connect()
+        with pytest.raises(VehicleError, match="invalid parameter"):
+            v.command(mavlink.MAV_CMD_DO_SET_MODE, float("nan"), float("nan"), where="test")
+        v.arm()
+        z0 = sim.drone_state().p_world[2]
+        nan = float("nan")
+        v.command(mavlink.MAV_CMD_NAV_TAKEOFF, nan, 0, 0, nan, nan, nan, nan, where="test")
+        _fly(clock, v, 8.0)
+        assert abs(sim.drone_state().p_world[2] - (z0 + backend.bridge.params.mis_takeoff_alt)) < 0.15
+    finally:
+        backend.close()
+        sim.close()
