@@ -29,13 +29,16 @@ class Harness:
         self.kind = kind
         if kind == "real":
             params = {"FS_GCS_ENABLE": 1} if fs_gcs else {}
-            self.backend = build_ardupilot_backend(platform, world, mission, seed=0, sitl_path=str(sitl_binary),
-                                                   params=params, signing_key=key, warm=False)  # fmt: skip
+            self.backend = build_ardupilot_backend(
+                platform, world, mission, seed=0, sitl_path=str(sitl_binary), params=params, signing_key=key,
+                warm=False,
+            )
             self._closers = [self.backend.close]
         elif key is not None:  # an unsigned fake with a signing driver
             base = build_sim_backend(platform, world, mission, 0)
             clock = LockstepClock(base.sim)
-            vehicle = MavlinkVehicle("udpin:127.0.0.1:0", clock=clock, signing_key=key, heartbeat_timeout_s=3.0)
+            vehicle = MavlinkVehicle("udpin:127.0.0.1:0", clock=clock, signing_key=key,
+                                     heartbeat_timeout_s=3.0)  # fmt: skip
             bridge = MavlinkBridge(base.sim, base.vehicle, "ardupilot", f"udpout:127.0.0.1:{vehicle.open()}",
                                    ekf_ready_s=EKF_READY_S)  # fmt: skip
             clock.bridge = bridge
@@ -44,7 +47,8 @@ class Harness:
             self.backend = base
             self._closers = [vehicle.close, bridge.close, base.sim.close]
         else:
-            self.backend = build_sitl_backend(platform, world, mission, 0, "ardupilot", ekf_ready_s=EKF_READY_S)
+            self.backend = build_sitl_backend(platform, world, mission, 0, "ardupilot",
+                                              ekf_ready_s=EKF_READY_S)  # fmt: skip
             self.backend.bridge.params = BridgeParams(fs_gcs_enable="RTL" if fs_gcs else "NONE")
             self._closers = [self.backend.close, self.backend.sim.close]
         self.vehicle, self.clock, self.sim = self.backend.vehicle, self.backend.clock, self.backend.sim

@@ -32,7 +32,8 @@ def test_a_landing_that_never_comes_is_given_up_on_with_the_reason(tmp_path):
     r = launch("survey the table", seed=1, mission_path=path, log_dir=tmp_path, hooks=[refuse_to_land])
     assert r.outcome == "failed" and r.final_state == "aborted"  # the CLI's exit 3
     # 1.5 m up: 20 s (the mission's), then 10 s without coming down
-    assert r.reason.startswith("giving up: not landed and disarmed after 20 s and no longer descending (1.5 m")
+    gave_up = "giving up: not landed and disarmed after 20 s and no longer descending (1.5 m"
+    assert r.reason.startswith(gave_up)
     assert "armed" in r.reason
     events = [m for _, m in read_log(r.log).json("/mission/event")]
     assert any(e["kind"] == "timeout" and e["state"] == "land" for e in events)

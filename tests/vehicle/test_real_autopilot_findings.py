@@ -73,7 +73,8 @@ def test_4_an_unsigned_vehicle_is_told_from_a_missing_one(specs):
     clock.bridge = bridge
     clock.services.append(vehicle.service)
     try:
-        with pytest.raises(VehicleError, match=r"is there, but its messages were dropped: \d+ unsigned") as info:
+        dropped = r"is there, but its messages were dropped: \d+ unsigned"
+        with pytest.raises(VehicleError, match=dropped) as info:
             vehicle.connect(wait_for_position=False)
         assert info.value.result == "unsigned" and "no HEARTBEAT" not in str(info.value)
     finally:
@@ -145,7 +146,8 @@ def test_9_json_prints_exactly_one_object_when_refused(tmp_path):
                                  str(tmp_path / "nope"), "--json", "--log-dir", str(tmp_path)])  # fmt: skip
     assert r.exit_code == 2, r.output
     out = json.loads(r.stdout)
-    assert out["outcome"] == "refused" and out["exit_code"] == 2 and "./waf configure --board sitl" in out["reason"]
+    assert out["outcome"] == "refused" and out["exit_code"] == 2
+    assert "./waf configure --board sitl" in out["reason"]
     assert r.stdout.count("\n") == 1
 
 
