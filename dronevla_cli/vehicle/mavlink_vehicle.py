@@ -650,11 +650,12 @@ class MavlinkVehicle(Vehicle):
     def _wait_heard(self, where: str, heard_s: float = 1.5) -> None:
         """ArduPilot refuses to arm ("GCS failsafe on") until it has seen our heartbeat: wait until the
         first one went out `heard_s` ago (the arm's own retry covers the rest)."""
-        if self._first_hb_tx is None or self.clock.now() - self._first_hb_tx < heard_s:
-            first = self._first_hb_tx
-            if not self._wait(lambda: self._first_hb_tx is not None
-                              and self.clock.now() - self._first_hb_tx >= heard_s, heard_s + 1.0):  # fmt: skip
-                raise VehicleError("timeout", where, f"our heartbeat has not gone out (first: {first})")
+
+        def heard() -> bool:
+            return self._first_hb_tx is not None and self.clock.now() - self._first_hb_tx >= heard_s
+
+        if not heard() and not self._wait(heard, heard_s + 1.0):
+            raise VehicleError("timeout", where, "our heartbeat has not gone out: is the mission loop alive?")
 
     def disarm(self) -> None:
         self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, where="disarm()")
