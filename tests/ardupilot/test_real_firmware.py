@@ -43,11 +43,11 @@ def _scratch_dirs() -> set[str]:
     return {p.name for p in Path(tempfile.gettempdir()).glob("dronevla-sitl*")}
 
 
-def _mission(tmp_path: Path, **changes) -> Path:
+def _mission(tmp_path: Path, phases=("preflight", "takeoff", "survey", "land"), **changes) -> Path:
     from dronevla_cli.config import PROJECT_ROOT
 
     data = yaml.safe_load((PROJECT_ROOT / "missions" / "survey.yaml").read_text())
-    data.update(phases=["preflight", "takeoff", "survey", "land"], survey_views=1)
+    data.update(phases=list(phases), survey_views=1)
     for key, value in changes.items():
         data.setdefault(key, {}).update(value) if isinstance(value, dict) else data.update({key: value})
     path = tmp_path / "mission.yaml"
@@ -108,17 +108,17 @@ def test_gcs_failsafe_mid_flight_the_mission_yields_and_ends_landed(tmp_path, si
 
 
 def test_a_landing_slower_than_the_land_timeout_is_waited_for(tmp_path, sitl_binary):
-    """Land timeout 2 s, far shorter than ArduCopter's LAND from 1.7 m: the old mission gave up at 2 s
+    """Land timeout 2 s, far shorter than ArduCopter's LAND from 1.5 m: the old mission gave up at 2 s
     with the copter armed in the air; now the bound follows the height and the run ends disarmed."""
-    mission = _mission(tmp_path, timeouts_s={"land": 2})
+    mission = _mission(tmp_path, phases=("preflight", "takeoff", "land"), timeouts_s={"land": 2})
     r = launch("survey the table", seed=1, backend="ardupilot", mission_path=mission, log_dir=tmp_path,
                ardupilot_sitl=str(sitl_binary))  # fmt: skip
     log = read_log(r.log)
     final = log.json("/vehicle/telemetry")[-1][1]
     assert final["landed"] and not final["armed"]
-    assert r.outcome == "surveyed" and r.success, r.reason
+    assert r.outcome == "aborted" and not r.invariant_violations, r.reason  # a hop: nothing was surveyed
     t_land = next(t for t, m in log.json("/mission/state") if m["to"] == "land")
-    t_done = next(t for t, m in log.json("/mission/state") if m["to"] == "done")
+    t_done = next(t for t, m in log.json("/mission/state") if m["to"] == "aborted")
     assert t_done - t_land > 2.0 + 1.0  # it did outlast the configured 2 s
     assert not any(m["kind"] == "timeout" for _, m in log.json("/mission/event"))
 
