@@ -39,6 +39,7 @@ from dronevla_cli.geometry import (
     quat_enu_flu_to_ned_frd,
     quat_to_rotmat,
     rpy_from_rotmat,
+    yaw_enu_to_ned,
     yaw_ned_to_enu,
 )
 from dronevla_cli.types import GripperCommand
@@ -65,7 +66,13 @@ TELEMETRY = {
     M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: {"px4": 5.0, "ardupilot": None},
     M.MAVLINK_MSG_ID_SYS_STATUS: {"px4": 1.0, "ardupilot": None},
     M.MAVLINK_MSG_ID_BATTERY_STATUS: {"px4": 1.0, "ardupilot": None},
+    M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: {"px4": 5.0, "ardupilot": None},
+    M.MAVLINK_MSG_ID_HOME_POSITION: {"px4": 0.5, "ardupilot": None},
 }
+# Where the local origin is on the Earth (PX4 SITL's default home), for the global messages a stock
+# client (MAVSDK, QGroundControl) needs: flat-earth offsets are exact enough for a room.
+HOME_LAT_DEG, HOME_LON_DEG, HOME_ALT_M = 47.397742, 8.545594, 488.0
+EARTH_RADIUS_M = 6_378_137.0
 FIRMWARE = {"px4": (1, 15, 0), "ardupilot": (4, 5, 0)}  # the versions whose behaviour is imitated
 SENSORS = (
     M.MAV_SYS_STATUS_SENSOR_3D_GYRO
@@ -249,7 +256,12 @@ class MavlinkBridge:
                     self._last_gcs_t = self.sim.t
             elif kind == "COMMAND_LONG":
                 if self._for_me(msg):
-                    self._command(msg)
+                    self._command(msg, (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5,
+                                        msg.param6, msg.param7))  # fmt: skip
+            elif kind == "COMMAND_INT":  # the same commands; x, y arrive as integers (degE7 for lat/lon)
+                if self._for_me(msg):
+                    self._command(msg, (msg.param1, msg.param2, msg.param3, msg.param4, float(msg.x),
+                                        float(msg.y), msg.z))  # fmt: skip
             elif kind == "SET_MODE" and msg.target_system in (0, self.system):
                 self._set_mode_numbers(msg.custom_mode)
             elif kind == "SET_POSITION_TARGET_LOCAL_NED" and self._for_me(msg):
@@ -261,11 +273,8 @@ class MavlinkBridge:
     def _for_me(self, msg) -> bool:
         return msg.target_system in (0, self.system) and msg.target_component in (0, self.component)
 
-    def _command(self, msg) -> None:
-        cmd, p = (
-            msg.command,
-            (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7),
-        )
+    def _command(self, msg, p: tuple[float, ...]) -> None:
+        cmd = msg.command
         handler = {
             M.MAV_CMD_DO_SET_MODE: self._cmd_set_mode,
             M.MAV_CMD_COMPONENT_ARM_DISARM: self._cmd_arm,
@@ -514,6 +523,23 @@ class MavlinkBridge:
                 self._next_tx[msg_id] = max(self._next_tx[msg_id] + interval, t + 0.5 * interval)
                 self._send_message(msg_id)
 
+    def _send_global(self, msg_id: int, t_ms: int, s) -> None:
+        """GLOBAL_POSITION_INT (the drone) or HOME_POSITION (the local origin), degE7 / mm."""
+        mav = self.link.mav
+        if msg_id == M.MAVLINK_MSG_ID_HOME_POSITION:
+            q = [1.0, 0.0, 0.0, 0.0]
+            mav.home_position_send(int(HOME_LAT_DEG * 1e7), int(HOME_LON_DEG * 1e7), int(HOME_ALT_M * 1000),
+                                   0.0, 0.0, 0.0, q, 0.0, 0.0, 0.0, int(self.sim.t * 1e6))  # fmt: skip
+            return
+        n, e, d = enu_to_ned(s.p_world)
+        lat = HOME_LAT_DEG + math.degrees(n / EARTH_RADIUS_M)
+        lon = HOME_LON_DEG + math.degrees(e / (EARTH_RADIUS_M * math.cos(math.radians(HOME_LAT_DEG))))
+        vn, ve, vd = enu_to_ned(s.v_world)
+        heading = int(round(math.degrees(yaw_enu_to_ned(s.yaw_rad)) % 360 * 100))
+        mav.global_position_int_send(t_ms, int(lat * 1e7), int(lon * 1e7), int((HOME_ALT_M - d) * 1000),
+                                     int(-d * 1000), int(vn * 100), int(ve * 100), int(vd * 100),
+                                     heading)  # fmt: skip
+
     def custom_mode(self) -> int:
         return px4_custom_mode(self.mode) if self.autopilot == "px4" else ardupilot_mode(self.mode)
 
@@ -545,6 +571,9 @@ class MavlinkBridge:
             roll, pitch, yaw = rpy_from_rotmat(quat_to_rotmat(q))
             w = s.w_body
             mav.attitude_send(t_ms, roll, pitch, yaw, w[0], -w[1], -w[2])
+        elif msg_id in (M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, M.MAVLINK_MSG_ID_HOME_POSITION):
+            if self._ekf_ready():  # no global position before the estimator has one
+                self._send_global(msg_id, t_ms, s)
         elif msg_id == M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE:
             mav.extended_sys_state_send(M.MAV_VTOL_STATE_UNDEFINED, self._landed_state(s))
         elif msg_id == M.MAVLINK_MSG_ID_SYS_STATUS:

@@ -5,6 +5,7 @@ same behaviour against the real firmware: tests/ardupilot/."""
 from __future__ import annotations
 
 import json
+import math
 
 import numpy as np
 import pytest
@@ -179,6 +180,40 @@ def test_px4_takeoff_with_nan_altitude_uses_mis_takeoff_alt_and_nan_elsewhere_is
         v.command(mavlink.MAV_CMD_NAV_TAKEOFF, nan, 0, 0, nan, nan, nan, nan, where="test")
         _fly(clock, v, 8.0)
         assert abs(sim.drone_state().p_world[2] - (z0 + backend.bridge.params.mis_takeoff_alt)) < 0.15
+    finally:
+        backend.close()
+        sim.close()
+
+
+@pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
+def test_the_fake_answers_command_int_and_sends_the_global_position_a_stock_client_needs(specs, autopilot):
+    """MAVSDK waits for GLOBAL_POSITION_INT and HOME_POSITION and sends goto as COMMAND_INT: the fake had
+    neither (its AUTOPILOT_VERSION claimed COMMAND_INT)."""
+    from dronevla_cli.sim.mavlink_bridge import HOME_LAT_DEG
+
+    platform, world, mission = specs
+    backend = build_sitl_backend(platform, world, mission, 3, autopilot)
+    v, clock, sim = backend.vehicle, backend.clock, backend.sim
+    try:
+        v.connect()
+        got = {}
+        v.link.mav.set_callback(lambda m, *_: got.__setitem__(m.get_type(), m))
+        v.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, 1e5,
+                  where="t")  # fmt: skip
+        v.command(mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_HOME_POSITION, where="t")
+        _fly(clock, v, 1.2)
+        assert "HOME_POSITION" in got and got["HOME_POSITION"].latitude == int(HOME_LAT_DEG * 1e7)
+        g = got["GLOBAL_POSITION_INT"]
+        p = sim.drone_state().p_world
+        north_m = (g.lat * 1e-7 - HOME_LAT_DEG) * math.pi / 180 * 6_378_137.0
+        assert north_m == pytest.approx(p[1], abs=0.02)
+        assert g.relative_alt == pytest.approx(p[2] * 1000, abs=20)
+        v._acks.pop(mavlink.MAV_CMD_DO_SET_MODE, None)
+        custom = (4, 0, 0) if autopilot == "ardupilot" else (6, 0, 0)  # GUIDED / OFFBOARD main mode
+        v.link.mav.command_int_send(v.state.system, v.state.component, mavlink.MAV_FRAME_GLOBAL,
+                                    mavlink.MAV_CMD_DO_SET_MODE, 0, 0, 1, *custom, 0, 0, 0, 0)  # fmt: skip
+        _fly(clock, v, 0.3)
+        assert mavlink.MAV_CMD_DO_SET_MODE in v._acks  # answered, not ignored
     finally:
         backend.close()
         sim.close()
