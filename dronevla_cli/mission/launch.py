@@ -103,20 +103,7 @@ def launch(
             "(the same, through a real MAVLink socket), 'ardupilot' (the real ArduCopter SITL firmware "
             "flying the simulation) or 'mavlink' (a real vehicle, with --connect)"
         )
-    if backend == "ardupilot" and autopilot not in ("auto", "ardupilot"):
-        raise LaunchError(f"--backend ardupilot is the real ArduCopter firmware: --autopilot {autopilot} does "
-                          "not apply (use --backend sitl --autopilot px4 for the PX4 imitation)")
-    if ardupilot_sitl is not None and backend != "ardupilot":
-        raise LaunchError("--ardupilot-sitl is for --backend ardupilot")
-    if backend == "ardupilot" and (faults or mavlink_out):
-        raise LaunchError("--faults and --mavlink-out are for --backend sim / sitl")
-    if backend == "ardupilot":
-        from dronevla_cli.sim.ardupilot_sitl import SitlError, find_sitl_binary
-
-        try:
-            find_sitl_binary(ardupilot_sitl)  # before anything is built: a missing binary fails at once
-        except SitlError as exc:
-            raise LaunchError(str(exc)) from None
+    _check_ardupilot_args(backend, autopilot, ardupilot_sitl, bool(faults or mavlink_out))
     if (backend == "mavlink") != (connect is not None):
         raise LaunchError(
             "--backend mavlink needs --connect (e.g. udpin:0.0.0.0:14550)"
@@ -193,7 +180,6 @@ def launch(
     if backend != "mavlink":
         real_detector, real_pose = _real_perception(platform)  # before the sim: a missing model fails fast
     cleanup = ExitStack()
-    metadata_extra: dict = {}
     try:
         if backend == "mavlink":
             from dronevla_cli.mission.real_backend import RealBackendError, build_real_backend
@@ -211,22 +197,12 @@ def launch(
             hooks = [*(hooks or []), statustext_hook]
             real_detector = sim_backend.detector if hasattr(sim_backend.detector, "on_result") else None
         elif backend == "ardupilot":
-            from dronevla_cli.sim.ardupilot_backend import ArdupilotBackendError, build_ardupilot_backend
             from dronevla_cli.sim.sitl import statustext_hook
 
-            progress = (lambda line: console.print(line, highlight=False)) if console is not None else None
-            try:
-                sim_backend = build_ardupilot_backend(
-                    platform, world, mission, seed, sitl_path=ardupilot_sitl, params=sitl_params,
-                    signing_key=signing_key, require_signing=require_signing, progress=progress,
-                )  # fmt: skip
-            except ArdupilotBackendError as exc:
-                raise LaunchError(str(exc), exc.exit_code) from None
-            except KeyboardInterrupt:  # Ctrl-C on the pad: the firmware is already stopped, nothing flew
-                raise LaunchError("interrupted during the ArduPilot start-up: nothing flew", 1) from None
+            sim_backend = _ardupilot_backend(platform, world, mission, seed, console, ardupilot_sitl,
+                                             sitl_params, signing_key, require_signing)  # fmt: skip
             cleanup.callback(sim_backend.close)
             hooks = [*(hooks or []), statustext_hook]
-            metadata_extra["ardupilot_warmup_sim_s"] = round(sim_backend.warmup_sim_s, 3)
         elif backend == "sitl":
             from dronevla_cli.sim.sitl import build_sitl_backend, statustext_hook
 
@@ -256,11 +232,10 @@ def launch(
 
         metadata["intent"] = {"requests": [r.as_dict() for r in planned.plan.requests]}
         queue = TaskQueue(planned.plan, planned.matcher)
-    metadata.update(metadata_extra)
     if backend in ("sitl", "mavlink"):
         metadata["autopilot"] = autopilot
     if backend == "ardupilot":
-        metadata["autopilot"] = "ardupilot"
+        metadata.update(autopilot="ardupilot", ardupilot_warmup_sim_s=round(sim_backend.warmup_sim_s, 3))
     if backend == "mavlink":
         metadata["connect"] = connect
         metadata["preflight"] = sim_backend.check.as_dict()
@@ -287,6 +262,42 @@ def launch(
             with panel:
                 return runner.run()
         return runner.run()
+
+
+def _check_ardupilot_args(backend: str, autopilot: str, sitl_path: str | None, sim_only: bool) -> None:
+    """Usage errors of --backend ardupilot, and a missing firmware binary, before anything is built."""
+    if sitl_path is not None and backend != "ardupilot":
+        raise LaunchError("--ardupilot-sitl is for --backend ardupilot")
+    if backend != "ardupilot":
+        return
+    if autopilot not in ("auto", "ardupilot"):
+        raise LaunchError(f"--backend ardupilot is the real ArduCopter firmware: --autopilot {autopilot} "
+                          "does not apply (use --backend sitl --autopilot px4 for the PX4 imitation)")
+    if sim_only:
+        raise LaunchError("--faults and --mavlink-out are for --backend sim / sitl")
+    from dronevla_cli.sim.ardupilot_sitl import SitlError, find_sitl_binary
+
+    try:
+        find_sitl_binary(sitl_path)
+    except SitlError as exc:
+        raise LaunchError(str(exc)) from None
+
+
+def _ardupilot_backend(platform, world, mission, seed, console, sitl_path, params, signing_key,
+                       require_signing):  # fmt: skip
+    """The real firmware on the sim, warmed up (progress on the console); LaunchError if it cannot be."""
+    from dronevla_cli.sim.ardupilot_backend import ArdupilotBackendError, build_ardupilot_backend
+
+    progress = (lambda line: console.print(line, highlight=False)) if console is not None else None
+    try:
+        return build_ardupilot_backend(
+            platform, world, mission, seed, sitl_path=sitl_path, params=params, signing_key=signing_key,
+            require_signing=require_signing, progress=progress,
+        )  # fmt: skip
+    except ArdupilotBackendError as exc:
+        raise LaunchError(str(exc), exc.exit_code) from None
+    except KeyboardInterrupt:  # Ctrl-C on the pad: the firmware is already stopped, nothing flew
+        raise LaunchError("interrupted during the ArduPilot start-up: nothing flew", 1) from None
 
 
 def _paused(panel, choose):
