@@ -138,6 +138,18 @@ def test_a_start_outside_the_geofence_is_refused_before_arming(airframe, sitl_bi
     assert not _sitl_children()
 
 
+def test_no_gripper_on_the_firmware_refuses_the_mission_before_arming(tmp_path, quick_mission, sitl_binary):
+    """GRIP_ENABLE 0 (the stock value): MAV_CMD_DO_GRIPPER fails; the mission must not fly into a grasp."""
+    r = launch("bring me the red cup", seed=0, backend="ardupilot", mission_path=quick_mission,
+               log_dir=tmp_path, policy="geometric", ardupilot_sitl=str(sitl_binary),
+               sitl_params={"GRIP_ENABLE": 0})  # fmt: skip
+    assert r.outcome == "aborted" and r.final_state == "aborted"
+    assert r.reason.startswith("gripper pre-flight check failed: ")
+    log = read_log(r.log)
+    assert not any(m["armed"] for _, m in log.json("/vehicle/telemetry"))
+    assert _states(log) == ["preflight", "aborted"]
+
+
 def _start_cli(tmp_path: Path, sitl_binary, seed: int = 0):
     import subprocess
     import sys
