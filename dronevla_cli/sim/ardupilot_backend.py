@@ -159,7 +159,7 @@ def warm_up(
 ) -> float:
     """Fly the pad (motors off) until the EKF has a position and the pre-arm checks pass; then restart
     sim time at 0 and anchor the world frame. The sim seconds it took."""
-    vehicle, clock, sim = backend.vehicle, backend.clock, backend.sim
+    vehicle, sim = backend.vehicle, backend.sim
     _connect_tcp(vehicle, backend.sitl)
     vehicle.connect(wait_for_position=False)  # the loop below waits for the position, with progress
     next_report = 0.0
@@ -170,7 +170,7 @@ def warm_up(
         if progress is not None and sim.t >= next_report:
             next_report = sim.t + 5.0
             progress(f"ArduPilot EKF warm-up: {sim.t:4.0f} s of sim time ({vehicle.last_statustext()})")
-        clock.sleep_until(sim.t + 0.1)
+        vehicle.pause(0.1)  # the link serviced, and our heartbeat going out (else: "GCS failsafe on")
     warmup_s = backend.physics.restart_sim_clock()
     vehicle.restart_clock()
     if anchor:  # the world frame where the drone stands: local NED's origin is wherever the EKF put it
