@@ -26,8 +26,10 @@ from pathlib import Path
 from dronevla_cli.config import PROJECT_ROOT
 
 SITL_ENV = "DRONEVLA_ARDUPILOT_SITL"
-# Tests and CI keep the firmware beside the repository (../shared/sitl/arducopter).
+# Tests and CI keep the firmware beside the repository (../shared/sitl/arducopter); the working folder's
+# parent too, for an install that is not the checkout itself.
 DEFAULT_SITL = PROJECT_ROOT.parent / "shared" / "sitl" / "arducopter"
+_BESIDE_CWD = ("..", "shared", "sitl", "arducopter")
 HOW_TO_GET = (
     "build ArduPilot's SITL copter (git clone https://github.com/ArduPilot/ardupilot; "
     "./waf configure --board sitl && ./waf copter: build/sitl/bin/arducopter) and pass it with "
@@ -52,7 +54,10 @@ class SitlError(RuntimeError):
 
 def find_sitl_binary(path: str | os.PathLike | None) -> Path:
     """`path`, else $DRONEVLA_ARDUPILOT_SITL, else ../shared/sitl/arducopter; SitlError if none runs."""
-    chosen = path or os.environ.get(SITL_ENV) or DEFAULT_SITL
+    chosen = path or os.environ.get(SITL_ENV)
+    if not chosen:
+        beside_cwd = Path.cwd().joinpath(*_BESIDE_CWD)
+        chosen = DEFAULT_SITL if DEFAULT_SITL.is_file() or not beside_cwd.is_file() else beside_cwd
     p = Path(chosen).expanduser()
     if not p.is_file():
         raise SitlError(f"no ArduPilot SITL binary at {p}: {HOW_TO_GET}")
