@@ -85,6 +85,8 @@ def launch(
     connect: str | None = None,
     policy: str | None = None,
     foxglove_port: int | None = None,
+    ardupilot_sitl: str | None = None,
+    sitl_params: dict | None = None,
 ) -> RunResult:
     """Load everything, fly the mission and return its result; LaunchError before anything flies.
 
@@ -94,12 +96,16 @@ def launch(
     `backend` "mavlink" flies the real vehicle on `connect` in real time (see mission.real_backend).
     `policy` ("vla" or "geometric") overrides the platform config's grasp policy.
     `foxglove_port`: stream the log live over Foxglove's WebSocket protocol on that port.
+    `backend` "ardupilot" has the real ArduCopter SITL firmware (`ardupilot_sitl`, else
+    $DRONEVLA_ARDUPILOT_SITL) fly the sim drone (sim.ardupilot_backend); `sitl_params` are set on it.
     """
-    if backend not in ("sim", "sitl", "mavlink"):
+    if backend not in ("sim", "sitl", "ardupilot", "mavlink"):
         raise LaunchError(
             f"backend {backend!r} is not available; use 'sim' (the built-in MuJoCo simulation), 'sitl' "
-            "(the same, through a real MAVLink socket) or 'mavlink' (a real vehicle, with --connect)"
+            "(the same, through a real MAVLink socket), 'ardupilot' (the real ArduCopter SITL firmware "
+            "flying the simulation) or 'mavlink' (a real vehicle, with --connect)"
         )
+    _check_ardupilot_args(backend, autopilot, ardupilot_sitl, bool(faults or mavlink_out))
     if (backend == "mavlink") != (connect is not None):
         raise LaunchError(
             "--backend mavlink needs --connect (e.g. udpin:0.0.0.0:14550)"
@@ -192,6 +198,13 @@ def launch(
 
             hooks = [*(hooks or []), statustext_hook]
             real_detector = sim_backend.detector if hasattr(sim_backend.detector, "on_result") else None
+        elif backend == "ardupilot":
+            from dronevla_cli.sim.sitl import statustext_hook
+
+            sim_backend = _ardupilot_backend(platform, world, mission, seed, console, ardupilot_sitl,
+                                             sitl_params, signing_key, require_signing)  # fmt: skip
+            cleanup.callback(sim_backend.close)
+            hooks = [*(hooks or []), statustext_hook]
         elif backend == "sitl":
             from dronevla_cli.sim.sitl import build_sitl_backend, statustext_hook
 
@@ -223,6 +236,8 @@ def launch(
         queue = TaskQueue(planned.plan, planned.matcher)
     if backend in ("sitl", "mavlink"):
         metadata["autopilot"] = autopilot
+    if backend == "ardupilot":
+        metadata.update(autopilot="ardupilot", ardupilot_warmup_sim_s=round(sim_backend.warmup_sim_s, 3))
     if backend == "mavlink":
         metadata["connect"] = connect
         metadata["preflight"] = sim_backend.check.as_dict()
@@ -259,6 +274,42 @@ def launch(
             with panel:
                 return runner.run()
         return runner.run()
+
+
+def _check_ardupilot_args(backend: str, autopilot: str, sitl_path: str | None, sim_only: bool) -> None:
+    """Usage errors of --backend ardupilot, and a missing firmware binary, before anything is built."""
+    if sitl_path is not None and backend != "ardupilot":
+        raise LaunchError("--ardupilot-sitl is for --backend ardupilot")
+    if backend != "ardupilot":
+        return
+    if autopilot not in ("auto", "ardupilot"):
+        raise LaunchError(f"--backend ardupilot is the real ArduCopter firmware: --autopilot {autopilot} "
+                          "does not apply (use --backend sitl --autopilot px4 for the PX4 imitation)")
+    if sim_only:
+        raise LaunchError("--faults and --mavlink-out are for --backend sim / sitl")
+    from dronevla_cli.sim.ardupilot_sitl import SitlError, find_sitl_binary
+
+    try:
+        find_sitl_binary(sitl_path)
+    except SitlError as exc:
+        raise LaunchError(str(exc)) from None
+
+
+def _ardupilot_backend(platform, world, mission, seed, console, sitl_path, params, signing_key,
+                       require_signing):  # fmt: skip
+    """The real firmware on the sim, warmed up (progress on the console); LaunchError if it cannot be."""
+    from dronevla_cli.sim.ardupilot_backend import ArdupilotBackendError, build_ardupilot_backend
+
+    progress = (lambda line: console.print(line, highlight=False)) if console is not None else None
+    try:
+        return build_ardupilot_backend(
+            platform, world, mission, seed, sitl_path=sitl_path, params=params, signing_key=signing_key,
+            require_signing=require_signing, progress=progress,
+        )  # fmt: skip
+    except ArdupilotBackendError as exc:
+        raise LaunchError(str(exc), exc.exit_code) from None
+    except KeyboardInterrupt:  # Ctrl-C on the pad: the firmware is already stopped, nothing flew
+        raise LaunchError("interrupted during the ArduPilot start-up: nothing flew", 1) from None
 
 
 def _paused(panel, choose):

@@ -20,7 +20,7 @@ What it imitates, with each autopilot's numbers (see NOTES.md):
   more; COM_OF_LOSS_T (1 s) without setpoints in OFFBOARD -> Hold; COM_DL_LOSS_T without a GCS
   heartbeat -> NAV_DLL_ACT (RTL or Land);
 - ArduCopter: GUIDED holds a single target; a velocity target stops after GUID_TIMEOUT (3 s);
-  FS_GCS_TIMEOUT (5 s) without a GCS heartbeat -> FS_GCS_ENABLE's action (SmartRTL or Land);
+  FS_GCS_TIMEOUT (5 s) without a GCS heartbeat -> FS_GCS_ENABLE's action (RTL, SmartRTL or Land);
 - MAVLink 2 signing: with a key, unsigned or wrongly signed messages are dropped, ours are signed.
 
 Local NED's origin is the world origin (indoors the autopilot's estimator runs in the room's frame).
@@ -39,6 +39,7 @@ from dronevla_cli.geometry import (
     quat_enu_flu_to_ned_frd,
     quat_to_rotmat,
     rpy_from_rotmat,
+    yaw_enu_to_ned,
     yaw_ned_to_enu,
 )
 from dronevla_cli.types import GripperCommand
@@ -65,7 +66,13 @@ TELEMETRY = {
     M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: {"px4": 5.0, "ardupilot": None},
     M.MAVLINK_MSG_ID_SYS_STATUS: {"px4": 1.0, "ardupilot": None},
     M.MAVLINK_MSG_ID_BATTERY_STATUS: {"px4": 1.0, "ardupilot": None},
+    M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: {"px4": 5.0, "ardupilot": None},
+    M.MAVLINK_MSG_ID_HOME_POSITION: {"px4": 0.5, "ardupilot": None},
 }
+# Where the local origin is on the Earth (PX4 SITL's default home), for the global messages a stock
+# client (MAVSDK, QGroundControl) needs: flat-earth offsets are exact enough for a room.
+HOME_LAT_DEG, HOME_LON_DEG, HOME_ALT_M = 47.397742, 8.545594, 488.0
+EARTH_RADIUS_M = 6_378_137.0
 FIRMWARE = {"px4": (1, 15, 0), "ardupilot": (4, 5, 0)}  # the versions whose behaviour is imitated
 SENSORS = (
     M.MAV_SYS_STATUS_SENSOR_3D_GYRO
@@ -107,9 +114,12 @@ class BridgeParams:
     com_dl_loss_t: float = 10.0  # PX4: no GCS heartbeat this long -> NAV_DLL_ACT
     nav_dll_act: str = "RTL"  # PX4: RTL, LAND or NONE (PX4's own default is disabled; a mission wants one)
     fs_gcs_timeout: float = 5.0  # ArduCopter: no GCS heartbeat this long -> FS_GCS_ENABLE
-    fs_gcs_enable: str = "RTL"  # ArduCopter: RTL (SmartRTL, as FS_GCS_ENABLE 4), LAND, or NONE
+    # ArduCopter: RTL (FS_GCS_ENABLE 1), SMART_RTL (4: SmartRTL or RTL), LAND (5), or NONE (0). The real
+    # firmware flies plain RTL for 1 (tests/ardupilot/test_contract.py).
+    fs_gcs_enable: str = "RTL"
     guid_timeout: float = 3.0  # ArduCopter: a velocity target lapses after this long
     offboard_min_stream_s: float = 1.0  # PX4 engages OFFBOARD only after this long of setpoints
+    mis_takeoff_alt: float = 2.5  # PX4: the take-off height when NAV_TAKEOFF's param7 is NaN (MAVSDK's)
 
 
 class MavlinkBridge:
@@ -246,7 +256,12 @@ class MavlinkBridge:
                     self._last_gcs_t = self.sim.t
             elif kind == "COMMAND_LONG":
                 if self._for_me(msg):
-                    self._command(msg)
+                    self._command(msg, (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5,
+                                        msg.param6, msg.param7))  # fmt: skip
+            elif kind == "COMMAND_INT":  # the same commands; x, y arrive as integers (degE7 for lat/lon)
+                if self._for_me(msg):
+                    self._command(msg, (msg.param1, msg.param2, msg.param3, msg.param4, float(msg.x),
+                                        float(msg.y), msg.z))  # fmt: skip
             elif kind == "SET_MODE" and msg.target_system in (0, self.system):
                 self._set_mode_numbers(msg.custom_mode)
             elif kind == "SET_POSITION_TARGET_LOCAL_NED" and self._for_me(msg):
@@ -258,11 +273,8 @@ class MavlinkBridge:
     def _for_me(self, msg) -> bool:
         return msg.target_system in (0, self.system) and msg.target_component in (0, self.component)
 
-    def _command(self, msg) -> None:
-        cmd, p = (
-            msg.command,
-            (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7),
-        )
+    def _command(self, msg, p: tuple[float, ...]) -> None:
+        cmd = msg.command
         handler = {
             M.MAV_CMD_DO_SET_MODE: self._cmd_set_mode,
             M.MAV_CMD_COMPONENT_ARM_DISARM: self._cmd_arm,
@@ -274,7 +286,11 @@ class MavlinkBridge:
             M.MAV_CMD_REQUEST_MESSAGE: self._cmd_request_message,
             M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: lambda p: self._cmd_request_message((148.0,)),
         }.get(cmd)
-        result = M.MAV_RESULT_UNSUPPORTED if handler is None else handler(p)
+        try:
+            result = M.MAV_RESULT_UNSUPPORTED if handler is None else handler(p)
+        except (ValueError, OverflowError):  # NaN or out-of-range where a number is needed: refused
+            self._say(M.MAV_SEVERITY_WARNING, f"command {cmd}: invalid parameter")
+            result = M.MAV_RESULT_DENIED
         if not self._link_down():
             self.link.mav.command_ack_send(cmd, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent())
         if cmd == M.MAV_CMD_REQUEST_MESSAGE and result == M.MAV_RESULT_ACCEPTED:
@@ -386,7 +402,12 @@ class MavlinkBridge:
             return M.MAV_RESULT_FAILED
         z0 = self.sim.drone_state().p_world[2]
         # ArduPilot: param7 is relative to where it stands; PX4: an altitude, here above the local origin.
-        alt = z0 + p[6] if self.autopilot == "ardupilot" else p[6]
+        if math.isnan(p[6]):  # PX4 reads NaN as "use MIS_TAKEOFF_ALT"; ArduPilot needs a number
+            if self.autopilot == "ardupilot":
+                return M.MAV_RESULT_DENIED
+            alt = z0 + self.params.mis_takeoff_alt
+        else:
+            alt = z0 + p[6] if self.autopilot == "ardupilot" else p[6]
         self.vehicle.takeoff(float(alt))
         if self.autopilot == "px4":
             self.mode = "TAKEOFF"
@@ -486,10 +507,7 @@ class MavlinkBridge:
                 and self.mode not in ("LAND", "RTL", "SMART_RTL")
             ):
                 self._say(M.MAV_SEVERITY_CRITICAL, "GCS Failsafe")
-                if p.fs_gcs_enable == "RTL":
-                    self._set_mode("SMART_RTL")
-                else:
-                    self._set_mode("LAND")
+                self._set_mode(p.fs_gcs_enable if p.fs_gcs_enable in ("RTL", "SMART_RTL") else "LAND")
 
     # --- outgoing ----------------------------------------------------------------------------------------
 
@@ -504,6 +522,23 @@ class MavlinkBridge:
             if interval is not None and t + 1e-9 >= self._next_tx[msg_id]:
                 self._next_tx[msg_id] = max(self._next_tx[msg_id] + interval, t + 0.5 * interval)
                 self._send_message(msg_id)
+
+    def _send_global(self, msg_id: int, t_ms: int, s) -> None:
+        """GLOBAL_POSITION_INT (the drone) or HOME_POSITION (the local origin), degE7 / mm."""
+        mav = self.link.mav
+        if msg_id == M.MAVLINK_MSG_ID_HOME_POSITION:
+            q = [1.0, 0.0, 0.0, 0.0]
+            mav.home_position_send(int(HOME_LAT_DEG * 1e7), int(HOME_LON_DEG * 1e7), int(HOME_ALT_M * 1000),
+                                   0.0, 0.0, 0.0, q, 0.0, 0.0, 0.0, int(self.sim.t * 1e6))  # fmt: skip
+            return
+        n, e, d = enu_to_ned(s.p_world)
+        lat = HOME_LAT_DEG + math.degrees(n / EARTH_RADIUS_M)
+        lon = HOME_LON_DEG + math.degrees(e / (EARTH_RADIUS_M * math.cos(math.radians(HOME_LAT_DEG))))
+        vn, ve, vd = enu_to_ned(s.v_world)
+        heading = int(round(math.degrees(yaw_enu_to_ned(s.yaw_rad)) % 360 * 100))
+        mav.global_position_int_send(t_ms, int(lat * 1e7), int(lon * 1e7), int((HOME_ALT_M - d) * 1000),
+                                     int(-d * 1000), int(vn * 100), int(ve * 100), int(vd * 100),
+                                     heading)  # fmt: skip
 
     def custom_mode(self) -> int:
         return px4_custom_mode(self.mode) if self.autopilot == "px4" else ardupilot_mode(self.mode)
@@ -536,14 +571,20 @@ class MavlinkBridge:
             roll, pitch, yaw = rpy_from_rotmat(quat_to_rotmat(q))
             w = s.w_body
             mav.attitude_send(t_ms, roll, pitch, yaw, w[0], -w[1], -w[2])
+        elif msg_id in (M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, M.MAVLINK_MSG_ID_HOME_POSITION):
+            if self._ekf_ready():  # no global position before the estimator has one
+                self._send_global(msg_id, t_ms, s)
         elif msg_id == M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE:
             mav.extended_sys_state_send(M.MAV_VTOL_STATE_UNDEFINED, self._landed_state(s))
         elif msg_id == M.MAVLINK_MSG_ID_SYS_STATUS:
+            # The pre-arm bit, as the firmware reports it: healthy once its arming checks would pass.
+            ready = self._ekf_ready() and sim.battery_frac >= 0.1
             healthy = SENSORS | (M.MAV_SYS_STATUS_SENSOR_GPS if self._ekf_ready() else 0)
+            healthy |= M.MAV_SYS_STATUS_PREARM_CHECK if ready else 0
             pct = int(round(100 * sim.battery_frac))
             mav.sys_status_send(
-                SENSORS | M.MAV_SYS_STATUS_SENSOR_GPS,
-                SENSORS | M.MAV_SYS_STATUS_SENSOR_GPS,
+                SENSORS | M.MAV_SYS_STATUS_SENSOR_GPS | M.MAV_SYS_STATUS_PREARM_CHECK,
+                SENSORS | M.MAV_SYS_STATUS_SENSOR_GPS | M.MAV_SYS_STATUS_PREARM_CHECK,
                 healthy,
                 250,
                 int(self._voltage_v() * 1000),

@@ -108,6 +108,7 @@ class _State:
     signed_rx: int = 0
     signed_unverified: int = 0
     version: object | None = None
+    mav_type: int | None = None  # the HEARTBEAT's MAV_TYPE: ArduPilot's mode numbers depend on it
 
 
 class _Ramp:
@@ -183,6 +184,7 @@ class MavlinkVehicle(Vehicle):
         self.statustext: collections.deque[tuple[float, int, str]] = collections.deque(maxlen=200)
         self._new_statustext: collections.deque[tuple[float, int, str]] = collections.deque(maxlen=200)
         self.rx_counts: collections.Counter[str] = collections.Counter()
+        self._statustext_count = 0  # STATUSTEXT received so far (the deque above keeps only the last 200)
         self._acks: dict[int, tuple[int, int]] = {}
         self._lock = threading.RLock()
         self._cond = threading.Condition(self._lock)
@@ -190,12 +192,17 @@ class MavlinkVehicle(Vehicle):
         self._stop = threading.Event()
         self._kick_t = -math.inf
         self._last_hb_tx = -math.inf
+        self._first_hb_tx: float | None = None  # when our first heartbeat went out
         self._last_sp_tx = -math.inf
         self._stream: tuple[str, object] | None = None  # ("position", Setpoint) | ("velocity", (v, r)) | ramp
         self._ramp: _Ramp | None = None
         self._offboard_wanted = False
         self._last_offboard_ask = -math.inf
         self._gripper_closed = False
+        self._asked_mode: str | None = None  # the last mode the autopilot accepted from us
+        self._pending_mode: str | None = None  # the mode being asked for, until its answer
+        self.takeover_mode: str | None = None  # a mode we did not ask for, seen while armed
+        self.takeover_t: float | None = None
         self.stream_started_t: float | None = None  # when the current stream began (tests, vehicle check)
 
     # --- link --------------------------------------------------------------------------------------------
@@ -227,6 +234,15 @@ class MavlinkVehicle(Vehicle):
                         "connect()",
                         f"the vehicle's autopilot is "
                         f"{enum[self.state.unsupported].name}; dronevla drives PX4 and ArduPilot",
+                    )
+                dropped = self.signing_counts()
+                if dropped["unsigned_dropped"] or dropped["bad_signature"]:
+                    raise VehicleError(
+                        "unsigned" if dropped["unsigned_dropped"] else "bad signature",
+                        "connect()",
+                        f"the vehicle on {self.endpoint} is there, but its messages were dropped: "
+                        f"{dropped['unsigned_dropped']} unsigned, {dropped['bad_signature']} signed with "
+                        "another key; set up signing on it with this key, or leave the key out",
                     )
                 raise VehicleError(
                     "timeout",
@@ -308,6 +324,49 @@ class MavlinkVehicle(Vehicle):
         if self.dynamixel is not None:
             self.dynamixel.close()
 
+    def restart_clock(self) -> None:
+        """The clock was set back (the ArduPilot backend restarts sim time after its warm-up): forget the
+        times of the old timeline, so heartbeats, the stream and link ages go on from the new one."""
+        with self._lock:
+            now = self.clock.now()
+            self._kick_t = now
+            self._last_hb_tx = self._last_sp_tx = self._last_offboard_ask = -math.inf
+            self._first_hb_tx = now - 10.0 if self._first_hb_tx is not None else None  # heard long since
+            self.stream_started_t = None
+            if self.state.last_rx_t is not None:
+                self.state.last_rx_t = now
+
+    def anchor_world(self, p_world: np.ndarray) -> None:
+        """Anchor the world frame: the vehicle is at `p_world` now (local NED's origin follows from where
+        the autopilot's estimator says it is). Call it on the pad, before arming."""
+        with self._lock:
+            if self.state.p_ned is None:
+                raise VehicleError("no position", "anchor_world()", "no LOCAL_POSITION_NED yet to anchor to")
+            self.origin = np.asarray(p_world, dtype=float) - ned_to_enu(self.state.p_ned)
+
+    def _check_start_in_fence(self) -> None:
+        """Pre-arm: refuse a start outside the geofence (a wrong local_origin_world would otherwise fly
+        the vehicle to the fence as soon as a target is clamped). Without a position yet there is nothing
+        to check: the autopilot refuses to arm then, and says why."""
+        if self.state.p_ned is None:
+            return
+        p = self._position_world()
+        fence = self.geofence
+        if not (fence.x_min <= p[0] <= fence.x_max and fence.y_min <= p[1] <= fence.y_max):
+            raise VehicleError(
+                "denied", "arm()",
+                f"the vehicle is at ({p[0]:.2f}, {p[1]:.2f}) m in the world, outside the geofence "
+                f"x {fence.x_min:g}..{fence.x_max:g}, y {fence.y_min:g}..{fence.y_max:g}: check where it "
+                "stands and the world anchor (local_origin_world)",
+            )  # fmt: skip
+
+    def _statustext_since(self, n_before: int) -> str:
+        """The STATUSTEXT received after the `n_before`-th one (what the autopilot said about a command)."""
+        with self._lock:
+            new = self._statustext_count - n_before
+            texts = [text for _, _, text in list(self.statustext)[-new:]] if new > 0 else []
+        return "; ".join(texts[-3:]) if texts else "no STATUSTEXT since the command"
+
     def last_statustext(self) -> str:
         return self.statustext[-1][2] if self.statustext else "no STATUSTEXT received"
 
@@ -317,6 +376,16 @@ class MavlinkVehicle(Vehicle):
             out = list(self._new_statustext)
             self._new_statustext.clear()
         return out
+
+    def signing_counts(self) -> dict[str, int]:
+        """With a signing key: messages dropped for coming unsigned or signed with another key, and those
+        that passed (pymavlink counts a bad signature as a rejection too)."""
+        sig = getattr(getattr(self.link, "mav", None), "signing", None)
+        if sig is None or self.signing_key is None:
+            return {"unsigned_dropped": 0, "bad_signature": 0, "good": 0}
+        bad = int(sig.badsig_count)
+        return {"unsigned_dropped": max(int(sig.reject_count) - bad, 0), "bad_signature": bad,
+                "good": int(sig.goodsig_count)}  # fmt: skip
 
     @property
     def link_signed(self) -> bool:
@@ -350,6 +419,8 @@ class MavlinkVehicle(Vehicle):
             alive = now - self._kick_t <= self.loop_timeout_s
             if alive and now - self._last_hb_tx >= 1.0:
                 self._last_hb_tx = now
+                if self._first_hb_tx is None:
+                    self._first_hb_tx = now
                 link.mav.heartbeat_send(
                     mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, mavlink.MAV_STATE_ACTIVE
                 )
@@ -383,8 +454,10 @@ class MavlinkVehicle(Vehicle):
             if src != st.system:
                 return
             st.base_mode, st.custom_mode, st.system_status = msg.base_mode, msg.custom_mode, msg.system_status
-            st.mode = mode_name(msg.autopilot, msg.base_mode, msg.custom_mode)
+            st.mav_type = msg.type
+            st.mode = mode_name(msg.autopilot, msg.base_mode, msg.custom_mode, msg.type)
             st.armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+            self._watch_mode()
         elif st.autopilot is None or src != st.system:
             return
         elif kind == "LOCAL_POSITION_NED":
@@ -415,6 +488,7 @@ class MavlinkVehicle(Vehicle):
             item = (self.clock.now(), msg.severity, msg.text)
             self.statustext.append(item)
             self._new_statustext.append(item)
+            self._statustext_count += 1
         elif kind == "AUTOPILOT_VERSION":
             st.version = msg
         st.last_rx_t = self.clock.now()
@@ -423,6 +497,28 @@ class MavlinkVehicle(Vehicle):
         elif msg.get_header().incompat_flags & mavlink.MAVLINK_IFLAG_SIGNED:
             st.signed_unverified += 1  # signed, but we have no key to check it with
         self.rx_counts[kind] += 1
+
+    def _watch_mode(self) -> None:
+        """In the air, a mode we did not ask for (its failsafe's RTL or LAND, a pilot's LOITER) means the
+        autopilot has taken over: remember the first such mode for the mission, which then yields."""
+        st = self.state
+        if not st.armed or self._asked_mode is None or self.takeover_mode or st.mode in self._modes_asked():
+            return
+        if st.autopilot == "px4" and st.mode == "LOITER" and self._offboard_wanted:
+            return  # PX4's Hold on a late setpoint stream: ours to take back (see _follows)
+        self.takeover_mode = st.mode
+        self.takeover_t = self.clock.now()
+
+    def _modes_asked(self) -> tuple[str | None, ...]:
+        # A HEARTBEAT can show the new mode before its COMMAND_ACK arrives: the one being asked counts too.
+        return (self._asked_mode, self._pending_mode)
+
+    def yield_control(self) -> None:
+        """The autopilot has taken over: send no more targets and never ask for OFFBOARD again; the
+        heartbeat goes on (telemetry() keeps the link alive) so it sees that we are still watching."""
+        with self._lock:
+            self._offboard_wanted = False
+            self._stop_stream()
 
     def _kick(self) -> None:
         """The mission loop is alive: keep the stream and the heartbeat going."""
@@ -464,6 +560,7 @@ class MavlinkVehicle(Vehicle):
         accepted. An IN_PROGRESS answer extends the wait, up to `command_retries` more periods."""
         self._require(where)
         p = [float(x) for x in params] + [0.0] * (7 - len(params))
+        n_text0 = self._statustext_count
         now = self.clock.now()
         t_end = now + retry_for_s
         t_busy = now + 3 * self.command_timeout_s  # how long "temporarily rejected" is waited out
@@ -500,11 +597,22 @@ class MavlinkVehicle(Vehicle):
             if now < t_end or (result in RETRYABLE and now < max(t_end, t_busy)):
                 self._wait_for_time(0.2)
                 continue
-            raise VehicleError(result_name(result), where, f"{_cmd_name(cmd)}: {self.last_statustext()}")
+            said = self._statustext_since(n_text0)
+            raise VehicleError(result_name(result), where, f"{_cmd_name(cmd)}: {said}")
 
     def set_mode(self, name: str, where: str = "set_mode()", retry_for_s: float = 0.0) -> None:
         """MAV_CMD_DO_SET_MODE with the autopilot's numbers for mode `name` (pymavlink's names)."""
         self._require(where)
+        self._pending_mode = name
+        try:
+            self._send_set_mode(name, where, retry_for_s)
+        finally:
+            self._pending_mode = None
+        with self._lock:
+            self.state.mode = name
+            self._asked_mode = name
+
+    def _send_set_mode(self, name: str, where: str, retry_for_s: float) -> None:
         if self.state.autopilot == "px4":
             _, main, sub = px4_mode(name)
             self.command(
@@ -519,17 +627,17 @@ class MavlinkVehicle(Vehicle):
             self.command(
                 mavlink.MAV_CMD_DO_SET_MODE,
                 mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
-                ardupilot_mode(name),
+                ardupilot_mode(name, self.state.mav_type),
                 where=where,
                 retry_for_s=retry_for_s,
             )
-        with self._lock:
-            self.state.mode = name
 
     def arm(self) -> None:
         self._require("arm()")
         if self.require_signing and not self.link_signed:
             raise VehicleError("denied", "arm()", "the link is not signed and --require-signing is set")
+        self._check_start_in_fence()
+        self._wait_heard("arm()")
         if self.state.autopilot == "ardupilot":
             self.set_mode("GUIDED", "arm()")
         else:
@@ -538,6 +646,16 @@ class MavlinkVehicle(Vehicle):
         self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, where="arm()", retry_for_s=self.arm_timeout_s)
         with self._lock:
             self.state.armed = True
+
+    def _wait_heard(self, where: str, heard_s: float = 1.5) -> None:
+        """ArduPilot refuses to arm ("GCS failsafe on") until it has seen our heartbeat: wait until the
+        first one went out `heard_s` ago (the arm's own retry covers the rest)."""
+
+        def heard() -> bool:
+            return self._first_hb_tx is not None and self.clock.now() - self._first_hb_tx >= heard_s
+
+        if not heard() and not self._wait(heard, heard_s + 1.0):
+            raise VehicleError("timeout", where, "our heartbeat has not gone out: is the mission loop alive?")
 
     def disarm(self) -> None:
         self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, where="disarm()")
@@ -645,9 +763,13 @@ class MavlinkVehicle(Vehicle):
     def land(self) -> None:
         self._require("land()")
         if self.state.autopilot == "px4":
-            self.command(mavlink.MAV_CMD_NAV_LAND, where="land()")
+            self._pending_mode = "LAND"
+            try:
+                self.command(mavlink.MAV_CMD_NAV_LAND, where="land()")
+            finally:
+                self._pending_mode = None
             with self._lock:
-                self.state.mode = "LAND"
+                self.state.mode = self._asked_mode = "LAND"
         else:
             self.set_mode("LAND", "land()")
         with self._lock:
@@ -657,14 +779,27 @@ class MavlinkVehicle(Vehicle):
     def return_home(self) -> None:
         self._require("return_home()")
         if self.state.autopilot == "px4":
-            self.command(mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH, where="return_home()")
+            self._pending_mode = "RTL"
+            try:
+                self.command(mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH, where="return_home()")
+            finally:
+                self._pending_mode = None
             with self._lock:
-                self.state.mode = "RTL"
+                self.state.mode = self._asked_mode = "RTL"
         else:
             self.set_mode("RTL", "return_home()")
         with self._lock:
             self._offboard_wanted = False
             self._stop_stream()
+
+    def check_gripper(self) -> str | None:
+        """Pre-flight: open the gripper; why the mission cannot grasp (e.g. no gripper configured on the
+        autopilot, GRIP_ENABLE 0), or None."""
+        try:
+            self.gripper(GripperCommand.OPEN)
+        except VehicleError as exc:
+            return f"gripper pre-flight check failed: {exc} (is a gripper configured, GRIP_ENABLE 1?)"
+        return None
 
     def gripper(self, command: GripperCommand) -> None:
         closed = GripperCommand(command) == GripperCommand.CLOSE
