@@ -1,17 +1,34 @@
-"""Planning speed of the grid A* against a plain Dijkstra baseline, on the paper's room and synthetic grids.
+"""The project's grid search against pyastar2d (C++) and python-pathfinding, path costs checked by networkx.
 
-    .venv/bin/python benchmarks/bench_astar.py            # from the repository root; ~10-30 s
+    python benchmarks/bench_astar.py            # from the repository root; about 1-2 min on 2 cores
+    python benchmarks/bench_astar.py --json     # one JSON list of rows
+    python benchmarks/bench_astar.py --sizes 100,300   # quick
 
-Prints a markdown table: best-of-N wall time of `astar` alone, of the full `GridPlanner.plan`
-(projection + A* + line-of-sight smoothing) where the case is a room, and of a plain Dijkstra with
-the same move rules (8-connected, no corner cutting, costs 1 / sqrt(2)) written here as the baseline,
-plus the speed-up ratio and a check that both found the same cost.
+Needs the ``bench`` extra (``pip install -e '.[bench]'``). Each row is one grid, corner to corner:
+empty, 20% random obstacles, two walls (the detour case), at each size, plus the paper's room at
+5 / 2 / 1 cm. Times are medians of ``--repeats`` runs of the search alone (grids built beforehand):
+
+- ``project_ms``: ``planning.astar.astar`` (jump point search, numba), ``project_astar_ms`` its plain
+  A* kernel: our cost model (8-connected, 1 / sqrt(2), no corner cutting, octile heuristic);
+- ``pyastar2d_ms``: pyastar2d's C++ A*, the speed reference. It is not the same problem: it prices a
+  diagonal like an axial step and cuts corners, so its path cost differs (``pyastar2d_cost``);
+- ``pathfinding_ms``: python-pathfinding's ``AStarFinder`` with our rules (``only_when_no_obstacle``,
+  octile), median of ``--pf-repeats``; its cost must equal ours;
+- ``cost_networkx``: ``networkx.astar_path_length`` on the graph built by ``grid_graph`` below, on grids
+  up to ``--networkx-max-cells``; ``cost_equal`` says whether the project's (both kernels),
+  python-pathfinding's and (where checked) networkx's costs all agree.
+
+Ratios in the same run: ``vs_pyastar2d`` = project / pyastar2d time (the goal: at most 2),
+``pathfinding_speedup`` = python-pathfinding / project time (the goal: at least 10).
 """
 
 from __future__ import annotations
 
-import heapq
+import argparse
+import json
 import math
+import platform
+import statistics
 import sys
 import time
 from pathlib import Path as FsPath
@@ -20,57 +37,22 @@ import numpy as np
 
 sys.path.insert(0, str(FsPath(__file__).resolve().parents[1]))
 
+from dronevla_cli.planning import astar_jit  # noqa: E402
 from dronevla_cli.planning.astar import astar, path_cost  # noqa: E402
-from dronevla_cli.planning.planner import GridPlanner, build_room_grid  # noqa: E402
+from dronevla_cli.planning.planner import build_room_grid  # noqa: E402
 
 ROOM = (-3.0, 3.0, -3.0, 3.0)
 TABLE = ((0.0, 0.0), (1.2, 0.8), 0.3, 0.35)  # centre, size, yaw, inflation
 PERSON = ((1.5, 1.0), 0.75)  # centre, body radius + safety margin
 ROOM_START, ROOM_GOAL = (-2.5, -2.5, 0.2), (2.5, 2.5, 1.0)
+KINDS = ("empty", "20%", "two walls")
 
 
-def dijkstra(occ: np.ndarray, start: tuple[int, int], goal: tuple[int, int]) -> float | None:
-    """Baseline: textbook Dijkstra on (ix, iy) tuples with a dict of distances; returns the cost."""
-    nx, ny = occ.shape
-    free = ~occ
-    moves = [(dx, dy, math.sqrt(2.0) if dx and dy else 1.0)
-             for dx in (-1, 0, 1) for dy in (-1, 0, 1) if (dx, dy) != (0, 0)]  # fmt: skip
-    dist = {start: 0.0}
-    heap = [(0.0, start)]
-    done = set()
-    while heap:
-        d, (x, y) = heapq.heappop(heap)
-        if (x, y) in done:
-            continue
-        if (x, y) == goal:
-            return d
-        done.add((x, y))
-        for dx, dy, step in moves:
-            n = (x + dx, y + dy)
-            if not (0 <= n[0] < nx and 0 <= n[1] < ny) or not free[n]:
-                continue
-            if dx and dy and not (free[x + dx, y] and free[x, y + dy]):
-                continue
-            nd = d + step
-            if nd < dist.get(n, math.inf):
-                dist[n] = nd
-                heapq.heappush(heap, (nd, n))
-    return None
-
-
-def best_of(fn, repeats: int) -> tuple[float, object]:
-    best, out = math.inf, None
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        out = fn()
-        best = min(best, time.perf_counter() - t0)
-    return best, out
-
-
-def synthetic(kind: str, n: int) -> np.ndarray:
+def synthetic(kind: str, n: int, seed: int = 0) -> np.ndarray:
+    """An n x n grid: ``empty``, ``20%`` random obstacles (``seed``) or ``two walls``; corners kept free."""
     occ = np.zeros((n, n), dtype=bool)
-    if kind == "20% random":
-        occ = np.random.default_rng(0).random((n, n)) < 0.2
+    if kind == "20%":
+        occ = np.random.default_rng(seed).random((n, n)) < 0.2
     elif kind == "two walls":
         occ[n // 3, : int(0.8 * n)] = True  # open at the top
         occ[2 * n // 3, int(0.2 * n) :] = True  # open at the bottom
@@ -78,38 +60,168 @@ def synthetic(kind: str, n: int) -> np.ndarray:
     return occ
 
 
-def main() -> None:
-    rows = []
-    for res in (0.05, 0.025):
+def grid_graph(occ: np.ndarray):
+    """Graph of the free cells: 8-connected, weights 1 / sqrt(2), no diagonal past occupancy."""
+    import networkx as nx
+
+    free = ~occ
+    nx_, ny = occ.shape
+    ids = np.arange(nx_ * ny).reshape(nx_, ny)
+    edges = []
+    for dx, dy in ((1, 0), (0, 1), (1, 1), (1, -1)):
+        a = free[max(0, -dx) : nx_ - max(0, dx), max(0, -dy) : ny - max(0, dy)]
+        b = free[max(0, dx) : nx_ + min(0, dx), max(0, dy) : ny + min(0, dy)]
+        ok = a & b
+        ia = ids[max(0, -dx) : nx_ - max(0, dx), max(0, -dy) : ny - max(0, dy)]
+        ib = ids[max(0, dx) : nx_ + min(0, dx), max(0, dy) : ny + min(0, dy)]
+        if dx and dy:  # both axial cells beside the diagonal must be free
+            side_x = free[max(0, dx) : nx_ + min(0, dx), max(0, -dy) : ny - max(0, dy)]
+            side_y = free[max(0, -dx) : nx_ - max(0, dx), max(0, dy) : ny + min(0, dy)]
+            ok &= side_x & side_y
+        w = math.sqrt(2.0) if dx and dy else 1.0
+        edges.extend(zip(ia[ok].tolist(), ib[ok].tolist(), [w] * int(ok.sum()), strict=True))
+    graph = nx.Graph()
+    graph.add_nodes_from(ids[free].tolist())
+    graph.add_weighted_edges_from(edges)
+    return graph
+
+
+def networkx_cost(occ: np.ndarray, start: tuple[int, int], goal: tuple[int, int]) -> float | None:
+    """Shortest path cost by networkx's A* (octile heuristic) on ``grid_graph(occ)``; None if unreachable."""
+    import networkx as nx
+
+    ny = occ.shape[1]
+
+    def octile(a: int, b: int) -> float:
+        dx, dy = abs(a // ny - b // ny), abs(a % ny - b % ny)
+        return dx + dy + (math.sqrt(2.0) - 2.0) * min(dx, dy)
+
+    s, g = start[0] * ny + start[1], goal[0] * ny + goal[1]
+    try:
+        return float(nx.astar_path_length(grid_graph(occ), s, g, heuristic=octile))
+    except nx.NetworkXNoPath:
+        return None
+
+
+def median_ms(fn, repeats: int) -> tuple[float, object]:
+    times, out = [], None
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times) * 1e3, out
+
+
+def pyastar2d_search(occ: np.ndarray, start, goal):
+    import pyastar2d
+
+    weights = np.where(occ, np.inf, 1.0).astype(np.float32)  # inf: impassable; every free step costs 1
+
+    def run():
+        return pyastar2d.astar_path(weights, tuple(start), tuple(goal), allow_diagonal=True)
+
+    return run
+
+
+def pathfinding_search(occ: np.ndarray, start, goal):
+    from pathfinding.core.diagonal_movement import DiagonalMovement
+    from pathfinding.core.grid import Grid
+    from pathfinding.finder.a_star import AStarFinder
+
+    grid = Grid(matrix=(~occ).T.astype(int).tolist())  # its matrix is [y][x]; ours is [ix, iy]
+    finder = AStarFinder(diagonal_movement=DiagonalMovement.only_when_no_obstacle)
+
+    def run():
+        grid.cleanup()
+        path, _ = finder.find_path(grid.node(*start), grid.node(*goal), grid)
+        return [(node.x, node.y) for node in path]
+
+    return run
+
+
+def bench_grid(name: str, occ: np.ndarray, start, goal, args) -> dict:
+    """One row: the four searches on ``occ`` from ``start`` to ``goal``."""
+    project_ms, cells = median_ms(lambda: astar(occ, start, goal), args.repeats)
+    astar_ms, cells_a = median_ms(lambda: astar(occ, start, goal, method="astar"), args.repeats)
+    w = occ.shape[1] + 2
+    blocked = np.pad(occ, 1, constant_values=True).ravel()
+    s_flat, g_flat = (start[0] + 1) * w + start[1] + 1, (goal[0] + 1) * w + goal[1] + 1
+    py2d_ms, py2d_path = median_ms(pyastar2d_search(occ, start, goal), args.repeats)
+    pf_ms, pf_path = median_ms(pathfinding_search(occ, start, goal), args.pf_repeats)
+    cost = path_cost(cells) if cells else None
+    costs = [cost, path_cost(cells_a) if cells_a else None, path_cost(pf_path) if pf_path else None]
+    check_nx = occ.size <= args.networkx_max_cells
+    nx_cost = networkx_cost(occ, start, goal) if check_nx else None
+    if check_nx:
+        costs.append(nx_cost)
+    equal = all((c is None) == (cost is None) and (c is None or abs(c - cost) < 1e-6) for c in costs)
+    return {
+        "grid": name,
+        "cells": f"{occ.shape[0]}x{occ.shape[1]}",
+        "project_ms": round(project_ms, 3),
+        "project_astar_ms": round(astar_ms, 3),
+        "pyastar2d_ms": round(py2d_ms, 3),
+        "pathfinding_ms": round(pf_ms, 2),
+        "vs_pyastar2d": round(project_ms / py2d_ms, 2),
+        "pathfinding_speedup": round(pf_ms / project_ms, 1),
+        "expanded_jps": int(astar_jit.jps_flat(blocked, w, s_flat, g_flat)[1]),
+        "expanded_astar": int(astar_jit.astar_flat(blocked, w, s_flat, g_flat)[1]),
+        "cost": round(cost, 6) if cost is not None else None,
+        "cost_networkx": round(nx_cost, 6) if nx_cost is not None else None,
+        "pyastar2d_cost": round(path_cost(py2d_path), 6) if py2d_path is not None else None,
+        "networkx_checked": check_nx,
+        "cost_equal": equal,
+    }
+
+
+def rows(args) -> list[dict]:
+    out = []
+    for res in args.room_resolutions:
         grid = build_room_grid(ROOM, res, 0.3, table=TABLE, people=[PERSON])
         s, g = grid.world_to_cell(ROOM_START), grid.world_to_cell(ROOM_GOAL)
-        t_astar, cells = best_of(lambda grid=grid, s=s, g=g: astar(grid.occ, s, g), 5)
-        planner = GridPlanner()
-        t_plan, _ = best_of(lambda grid=grid, p=planner: p.plan(grid, ROOM_START, ROOM_GOAL, 1.2, "bench"), 5)
-        t_dij, ref = best_of(lambda grid=grid, s=s, g=g: dijkstra(grid.occ, s, g), 2)
-        name = f"6x6 m room, table + person, {res} m"
-        rows.append((name, grid.shape, t_astar, t_plan, t_dij, cells, ref))
-    for n in (100, 300):
-        for kind in ("empty", "20% random", "two walls"):
+        out.append(bench_grid(f"room {res * 100:g} cm", grid.occ, s, g, args))
+    for n in args.sizes:
+        for kind in KINDS:
             occ = synthetic(kind, n)
-            s, g = (0, 0), (n - 1, n - 1)
-            t_astar, cells = best_of(lambda occ=occ, s=s, g=g: astar(occ, s, g), 3)
-            t_dij, ref = best_of(lambda occ=occ, s=s, g=g: dijkstra(occ, s, g), 1 if n > 100 else 2)
-            rows.append((f"{n}x{n} {kind}, corner to corner", occ.shape, t_astar, None, t_dij, cells, ref))
+            out.append(bench_grid(f"{n}x{n} {kind}", occ, (0, 0), (n - 1, n - 1), args))
+    return out
 
-    print("| case | cells | A* ms | plan ms (A* + smoothing) | Dijkstra ms | Dijkstra / A* | same cost |")
-    print("|---|---|---|---|---|---|---|")
-    for name, shape, t_astar, t_plan, t_dij, cells, ref in rows:
-        if cells is None or ref is None:
-            same = "both none" if cells is None and ref is None else "MISMATCH"
-        else:
-            same = "yes" if abs(path_cost(cells) - ref) < 1e-9 else "MISMATCH"
-        plan = f"{t_plan * 1e3:.1f}" if t_plan is not None else "-"
-        print(
-            f"| {name} | {shape[0]}x{shape[1]} | {t_astar * 1e3:.1f} | {plan} | {t_dij * 1e3:.1f} "
-            f"| {t_dij / t_astar:.1f}x | {same} |"
-        )
-    print(f"\nPython {sys.version.split()[0]}, numpy {np.__version__}; best of 5 (rooms) / 3 (A*) runs.")
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--json", action="store_true", help="print one JSON list of rows")
+    parser.add_argument("--sizes", default="100,300,1000", help="comma-separated grid sizes")
+    parser.add_argument("--repeats", type=int, default=5, help="runs per timing of the fast searches")
+    parser.add_argument("--pf-repeats", type=int, default=1, help="runs per python-pathfinding timing")
+    parser.add_argument(
+        "--networkx-max-cells", type=int, default=300 * 300,
+        help="check costs with networkx on grids up to this many cells (its graph of 1000x1000 takes GBs)",
+    )  # fmt: skip
+    args = parser.parse_args()
+    try:
+        args.sizes = [int(v) for v in args.sizes.split(",") if v]
+    except ValueError:
+        parser.error(f"--sizes must be comma-separated integers, got {args.sizes!r}")
+    args.room_resolutions = (0.05, 0.02, 0.01)
+    t0 = time.perf_counter()
+    astar_jit.warm_up()
+    compile_s = time.perf_counter() - t0
+    table = rows(args)
+    if args.json:
+        print(json.dumps(table, indent=1))
+        return
+    cols = (
+        "grid", "project_ms", "project_astar_ms", "pyastar2d_ms", "pathfinding_ms", "vs_pyastar2d",
+        "pathfinding_speedup", "expanded_jps", "expanded_astar", "cost", "cost_networkx", "cost_equal",
+    )  # fmt: skip
+    print("| " + " | ".join(cols) + " |")
+    print("|" + "---|" * len(cols))
+    for row in table:
+        print("| " + " | ".join(str(row[c]) for c in cols) + " |")
+    print(
+        f"\n{platform.processor() or platform.machine()}, Python {sys.version.split()[0]}; medians of "
+        f"{args.repeats} (python-pathfinding {args.pf_repeats}); numba load/compile {compile_s:.1f} s."
+    )
 
 
 if __name__ == "__main__":

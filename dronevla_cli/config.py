@@ -290,6 +290,13 @@ class SafetySpec(Strict):
     failsafe: Literal["return", "land"] = "return"
 
 
+class PlanningSpec(Strict):
+    """The global planner's grid: cell size and search (both searches give paths of equal cost)."""
+
+    grid_resolution_m: Annotated[float, Field(ge=0.005, le=0.25)] = 0.05  # the paper's 5 cm
+    search: Literal["jps", "astar"] = "jps"  # jump point search, or plain A*
+
+
 class Retries(Strict):
     grasp: Annotated[int, Field(ge=0, le=10)] = 3
     reacquire: Annotated[int, Field(ge=0, le=10)] = 2
@@ -336,6 +343,7 @@ class MissionSpec(Strict):
     speeds: Speeds = Speeds()
     handover: HandoverSpec = HandoverSpec()
     safety: SafetySpec = SafetySpec()
+    planning: PlanningSpec = PlanningSpec()
     retries: Retries = Retries()
     timeouts_s: Timeouts = Timeouts()
     survey_views: Annotated[int, Field(ge=1, le=8)] = 2

@@ -67,9 +67,9 @@ class Phases:
             people.append((ctx.wm.person.p_xy, m.clearance_m + m.plan_margin_m))
         t = ctx.world.table
         inflate = m.table_margin_m + ctx.platform.vehicle.body_radius_m
-        return build_room_grid(
-            bounds, 0.05, m.geofence_margin_m, (t.center_m, t.size_m, 0.0, inflate), people
-        )
+        table = (t.center_m, t.size_m, 0.0, inflate)
+        res_m = ctx.mission.planning.grid_resolution_m
+        return build_room_grid(bounds, res_m, m.geofence_margin_m, table, people)
 
     def plan_leg(self, leg: str, goal_xy: np.ndarray, final_yaw: float | None = None) -> PathFollower | None:
         """Plan from here to `goal_xy` at transit altitude and start following it; None if impossible."""

@@ -179,8 +179,11 @@ class MissionRunner:
         hooks: list[Callable[[MissionRunner], None]] | None = None,
         queue: Any = None,
     ):
+        from dronevla_cli.planning import astar_jit
         from dronevla_cli.planning.planner import GridPlanner
         from dronevla_cli.vla.factory import build_grasp_policy
+
+        astar_jit.warm_up()  # numba compiles (or loads its cache) here, never inside the control loop
 
         self.platform, self.world, self.mission, self.task, self.seed = platform, world, mission, task, seed
         self.backend = backend
@@ -202,7 +205,7 @@ class MissionRunner:
             grasp_policy=build_grasp_policy(platform.perception.grasp_policy, platform.gripper, T_body_cam,
                                             # A real-time backend runs it on a worker thread.
                                             asynchronous=getattr(backend, "realtime", False)),
-            planner=GridPlanner(),
+            planner=GridPlanner(search=mission.planning.search),
             T_body_cam=T_body_cam, log_event=self.log_event, log_path=self.log_path, log_message=self._log,
             table=TableGeometry.from_world(world), model=self.model, queue=queue,
         )  # fmt: skip

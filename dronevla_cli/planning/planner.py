@@ -14,7 +14,7 @@ from collections.abc import Iterable, Sequence
 
 import numpy as np
 
-from dronevla_cli.planning.astar import astar
+from dronevla_cli.planning.astar import METHODS, astar
 from dronevla_cli.planning.grid import OccupancyGrid
 from dronevla_cli.planning.smoothing import smooth_line_of_sight
 from dronevla_cli.types import Path, Setpoint
@@ -63,11 +63,15 @@ class GridPlanner:
     ``max_snap_m`` bounds how far a start or goal that lies inside an obstacle may be moved to the
     nearest free cell; farther than that and the leg fails instead of silently going somewhere else
     (``None``: no bound). ``smooth=False`` keeps every grid cell (for debugging and comparisons).
+    ``search`` is ``"jps"`` (jump point search) or ``"astar"``: paths of equal cost, JPS faster.
     """
 
-    def __init__(self, max_snap_m: float | None = 1.5, smooth: bool = True) -> None:
+    def __init__(self, max_snap_m: float | None = 1.5, smooth: bool = True, search: str = "jps") -> None:
+        if search not in METHODS:
+            raise ValueError(f"unknown search {search!r}; choose one of {', '.join(METHODS)}")
         self.max_snap_m = max_snap_m
         self.smooth = smooth
+        self.search = search
 
     def _snap(self, grid: OccupancyGrid, xy: np.ndarray, what: str, leg: str) -> tuple[tuple[int, int], bool]:
         """The free cell to search from for ``xy`` and whether ``xy`` itself may be used as a waypoint.
@@ -113,7 +117,7 @@ class GridPlanner:
         goal_xy = np.asarray(goal_xyz, dtype=float)[:2]
         start_cell, start_ok = self._snap(grid, start_xy, "start", leg)
         goal_cell, goal_ok = self._snap(grid, goal_xy, "goal", leg)
-        cells = astar(grid.occ, start_cell, goal_cell)
+        cells = astar(grid.occ, start_cell, goal_cell, method=self.search)
         if cells is None:
             raise PlanningError(
                 leg,

@@ -1,11 +1,14 @@
-"""A*: optimal against an exhaustive Dijkstra, paths that never touch an occupied cell."""
+"""A* and jump point search: optimal against Dijkstra and networkx; paths never touch an obstacle."""
 
 import heapq
+import importlib.util
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+from dronevla_cli.planning import astar_jit
 from dronevla_cli.planning.astar import astar, path_cost
 from dronevla_cli.planning.grid import OccupancyGrid
 
@@ -126,3 +129,57 @@ def test_cells_outside_the_grid_raise():
         astar(occ, (-1, 0), (2, 2))
     with pytest.raises(ValueError, match="goal"):
         astar(occ, (0, 0), (3, 2))
+
+
+# --- the compiled searches against networkx on the benchmark's own grids -------------------------------
+
+
+_BENCH = Path(__file__).resolve().parents[2] / "benchmarks" / "bench_astar.py"
+_spec = importlib.util.spec_from_file_location("bench_astar", _BENCH)
+bench = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(bench)
+
+
+@pytest.mark.parametrize("kind", bench.KINDS)
+def test_costs_equal_networkx_on_the_benchmark_grids(kind):
+    rng = np.random.default_rng(7)
+    for seed in range(2):
+        occ = bench.synthetic(kind, 100, seed=seed)
+        free = np.argwhere(~occ)
+        picks = [rng.choice(len(free), 2, replace=False) for _ in range(2)]
+        pairs = [((0, 0), (99, 99))] + [(tuple(free[a].tolist()), tuple(free[b].tolist())) for a, b in picks]
+        for start, goal in pairs:
+            ref = bench.networkx_cost(occ, start, goal)
+            for method in ("jps", "astar"):
+                path = astar(occ, start, goal, method=method)
+                if ref is None:
+                    assert path is None
+                    continue
+                assert_valid_path(occ, path, start, goal)
+                assert path_cost(path) == pytest.approx(ref, abs=1e-9), (kind, seed, start, goal, method)
+
+
+def test_jump_point_search_expands_far_fewer_cells_than_astar():
+    occ = bench.synthetic("two walls", 300)
+    w = occ.shape[1] + 2
+    blocked = np.pad(occ, 1, constant_values=True).ravel()
+    start, goal = w + 1, 300 * w + 300
+    jps = astar_jit.jps_flat(blocked, w, start, goal)[1]
+    plain = astar_jit.astar_flat(blocked, w, start, goal)[1]
+    assert 0 < jps <= 10 and plain > 10_000  # measured: 5 and 68,835
+
+
+def test_a_wall_with_a_one_cell_gap_is_passed_only_through_the_gap():
+    # JPS's forced-neighbour rules are what find the gap; a missed rule shows as no path or a detour.
+    occ = np.zeros((20, 20), dtype=bool)
+    occ[10, :] = True
+    occ[10, 13] = False
+    for method in ("jps", "astar"):
+        path = astar(occ, (0, 0), (19, 0), method=method)
+        assert (10, 13) in path
+        assert path_cost(path) == pytest.approx(bench.networkx_cost(occ, (0, 0), (19, 0)))
+
+
+def test_unknown_method_is_refused():
+    with pytest.raises(ValueError, match="unknown search method"):
+        astar(np.zeros((3, 3), dtype=bool), (0, 0), (2, 2), method="dijkstra")
