@@ -32,4 +32,4 @@ gripper:                     # forward-mounted 1-DOF parallel gripper
 perception:
   detector: {type: oracle, box_noise_px: 1.5, miss_rate: 0.05, false_positive_rate: 0.02}
   pose_estimator: {type: sim, noise_px: 1.0, noise_world_m: 0.01}
-  grasp_policy: {type: vla, runtime: torch, veto: true, confirm_frames: 2}   # TinyVLA checked by geometry; or {type: geometric}
+  grasp_policy: {type: vla, runtime: auto, veto: true, confirm_frames: 2}   # TinyVLA checked by geometry; or {type: geometric}

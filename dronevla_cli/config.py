@@ -139,8 +139,9 @@ class PoseEstimatorConfig(Strict):
 
 
 # TinyVLA runtimes: torch (float32), torch-bf16 (bfloat16, compiled at start; about half the latency on
-# a CPU with bfloat16 units, e.g. AMX), onnx (onnxruntime, float32)
-GraspRuntime = Literal["torch", "torch-bf16", "onnx"]
+# a CPU with bfloat16 units, e.g. AMX), onnx (onnxruntime, float32), onnx-int8 (the grasp frame in int8
+# on onnxruntime, vla/int8.py), auto (vla/runtime.py: onnx-int8 where it is built for the checkpoint)
+GraspRuntime = Literal["auto", "torch", "torch-bf16", "onnx", "onnx-int8"]
 
 
 class GraspPolicyConfig(Strict):
@@ -149,7 +150,7 @@ class GraspPolicyConfig(Strict):
     missions and no Close was vetoed (README)."""
 
     type: Literal["vla", "geometric"] = "vla"
-    runtime: GraspRuntime = "torch"  # vla only
+    runtime: GraspRuntime = "auto"  # vla only
     checkpoint: str | None = None  # vla only; default: the checkpoint shipped in the package
     # vla: close at P(close) >= threshold; default: the checkpoint's, calibrated on its validation split
     threshold: Annotated[float, Field(gt=0, lt=1)] | None = None

@@ -8,6 +8,11 @@ per grasp, so a frame costs the vision encoder and the head): in float32 (runtim
 baseline) and in bfloat16 compiled by TorchInductor (runtime `torch-bf16`, `compiled.py`; its
 compile time is reported too); throughput at batch 1, 8 and 32 (re-running a log, evaluating a
 dataset), and the parameter counts of each part.
+
+`runtime_frames` then times one grasp frame as the flight policy computes it (`p_close` on a 224 x 224
+image: normalisation, the cached prompt latent, the model) for every runtime, with the CPU's choice
+(`auto`) named as `default_runtime` and its p50 as `default_frame_p50_ms`; with held-out data
+(`--data`) each runtime's accuracy on it stands beside its latency.
 """
 
 from __future__ import annotations
@@ -22,6 +27,7 @@ import numpy as np
 BATCHES = (1, 8, 32)
 PAPER_GPU_MS = 5.0  # the paper: sub-5 ms on a desktop RTX GPU
 GOAL_CPU_P50_MS = 10.0  # issue 5's goal on these 2 cores
+GOAL_DEFAULT_FRAME_P50_MS = 5.0  # issue 22's goal: the paper's GPU figure on this CPU
 
 
 def time_calls(fn, iters: int, warmup: int = 3) -> np.ndarray:
@@ -136,3 +142,41 @@ def run_bench(model, iters: int = 200, threads: int = 2, batches: tuple[int, ...
     report["goal_cpu_p50_ms"] = GOAL_CPU_P50_MS
     report["paper_gpu_ms"] = PAPER_GPU_MS
     return report
+
+
+def runtime_frames(iters: int = 200, threads: int = 1, bf16: bool = True, data: dict | None = None,
+                   checkpoint=None, onnx_path=None) -> dict:  # fmt: skip
+    """Per runtime: p50 / p99 of one flight-policy grasp frame, its start-up time, and (with `data`, a
+    held-out set from `dataset.load`) its accuracy there; plus what `auto` picks on this machine."""
+    from dronevla_cli.vla.policy import RUNTIMES, TinyVLAGraspPolicy
+    from dronevla_cli.vla.runtime import bf16_units
+
+    image = np.random.default_rng(0).integers(0, 256, (224, 224, 3), dtype=np.uint8)
+    rows: dict[str, dict] = {}
+    default_runtime, reason = None, ""
+    for runtime in RUNTIMES:
+        if runtime == "torch-bf16" and not bf16:
+            continue
+        t0 = time.perf_counter()
+        policy = TinyVLAGraspPolicy(checkpoint, runtime=runtime, threads=threads, onnx_path=onnx_path)
+        start_s = time.perf_counter() - t0
+        if runtime == "auto":
+            default_runtime, reason = policy.runtime, policy.runtime_reason
+            continue
+        t = time_calls(lambda policy=policy: policy.p_close(image, "bring me the red cup"), iters)
+        row = {"frame_p50_ms": float(np.percentile(t, 50)), "frame_p99_ms": float(np.percentile(t, 99)),
+               "start_s": round(start_s, 2)}  # fmt: skip
+        if data is not None:
+            pairs = zip(data["images"], data["prompts"], strict=True)
+            p = np.array([policy.p_close(img, prompt) for img, prompt in pairs])
+            row["accuracy"] = float(np.mean((p >= policy.threshold) == (data["labels"] == 1)))
+            row["frames"] = len(p)
+        rows[runtime] = row
+    out = {"runtimes": rows, "default_runtime": default_runtime, "default_runtime_reason": reason,
+           "default_frame_p50_ms": rows[default_runtime]["frame_p50_ms"], "bf16_units": bf16_units(),
+           "policy_threads": threads, "goal_default_frame_p50_ms": GOAL_DEFAULT_FRAME_P50_MS}  # fmt: skip
+    base = rows["torch"]["frame_p50_ms"]
+    out["default_vs_torch_frame_p50"] = base / out["default_frame_p50_ms"]
+    if data is not None:
+        out["default_accuracy_minus_float32"] = rows[default_runtime]["accuracy"] - rows["torch"]["accuracy"]
+    return out

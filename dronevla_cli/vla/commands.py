@@ -7,6 +7,7 @@ dronevla vla train --data data/grasp --data data/flight --out runs/tinyvla2 --co
 dronevla vla eval --data data/grasp-heldout [--checkpoint runs/tinyvla/best.safetensors] [--json]
 dronevla vla bench [--json]
 dronevla vla export --onnx tinyvla.onnx
+dronevla vla quantize --data data/grasp --out tinyvla-frame-int8.onnx   # int8, calibrated on training frames
 """
 
 from __future__ import annotations
@@ -258,10 +259,18 @@ def bench(
         bool,
         typer.Option(help="Also time the torch-bf16 runtime (bfloat16, compiled by TorchInductor: ~20 s)."),
     ] = True,
+    data: Annotated[
+        list[Path] | None,
+        typer.Option(help="A held-out dataset: each runtime's accuracy on it beside its latency."),
+    ] = None,
+    policy_threads: Annotated[
+        int, typer.Option(min=1, help="Threads of the flight policy's runtimes (its default: 1).")
+    ] = 1,
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
 ) -> None:
     """Batch-1 latency (p50 / p99) for torch, torch-bf16 and onnxruntime, throughput by batch size,
-    parameter counts."""
+    parameter counts; then one grasp frame through the flight policy for every runtime, the default
+    (`auto`) named, with accuracy on `--data`."""
     from dronevla_cli.vla.bench import run_bench
     from dronevla_cli.vla.report import print_bench
 
@@ -279,10 +288,16 @@ def bench(
     # A note, not a live bar: a redrawing thread would compete with torch's two for these cores.
     err.print(f"timing torch and onnxruntime{', then compiling torch-bf16 (about 20 s)' if bf16 else ''} ...",
               highlight=False)  # fmt: skip
+    from dronevla_cli.vla.bench import runtime_frames
+
+    held_out = _load_data(data) if data else None
     try:
         report = run_bench(model, iters=iters, threads=threads, batches=sizes, onnx_path=onnx, bf16=bf16)
+        report.update(runtime_frames(iters, policy_threads, bf16, held_out, checkpoint, onnx))
     except CompileError as exc:
         _fail(f"{exc} (or pass --no-bf16)")
+    if held_out is not None:
+        report["data"] = held_out["path"]
     _emit(report, as_json, print_bench)
 
 
@@ -303,3 +318,44 @@ def export(
         f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB); max |logit difference| vs torch {diff:.2e} "
         f"(tolerance {ONNX_ATOL:g})"
     )
+
+
+def _dataset_seed(path: Path) -> int | None:
+    try:
+        return json.loads((path / "meta" / "info.json").read_text()).get("dronevla", {}).get("seed")
+    except (OSError, ValueError):
+        return None
+
+
+@app.command()
+def quantize(
+    data: Annotated[
+        list[Path],
+        typer.Option(help="Calibration frames: a dataset of TRAINING scenes (e.g. `vla dataset --seed 0`)."),
+    ],
+    out: Annotated[Path, typer.Option(help="Where to write the int8 frame model (.onnx).")],
+    checkpoint: CheckpointOpt = None,
+    frames: Annotated[int, typer.Option(min=16, help="Calibration frames drawn from the data.")] = 200,
+    seed: Annotated[int, typer.Option(help="Seed of the draw.")] = 0,
+) -> None:
+    """Quantise TinyVLA's grasp frame (vision encoder + head) to int8 (onnxruntime, static, QDQ).
+
+    Refuses data of a held-out seed: calibrating on them would leak the evaluation scenes."""
+    import numpy as np
+
+    from dronevla_cli.vla.checkpoint import SHIPPED_CHECKPOINT
+    from dronevla_cli.vla.int8 import HELD_OUT_SEEDS, build_int8_frame, checkpoint_digest
+
+    for path in data:
+        if _dataset_seed(path) in HELD_OUT_SEEDS:
+            _fail(f"{path}: seed {_dataset_seed(path)} is a held-out seed ({HELD_OUT_SEEDS}); "
+                  "calibrate on training scenes")  # fmt: skip
+    model, meta = _load_model(checkpoint)
+    frames_data = _load_data(data)
+    n = len(frames_data["images"])
+    pick = np.sort(np.random.default_rng(seed).choice(n, min(frames, n), replace=False))
+    err.print(f"calibrating on {len(pick)} of {n} frames ...", highlight=False)
+    path = build_int8_frame(model, out, frames_data["images"][pick],
+                            [frames_data["prompts"][i] for i in pick],
+                            digest=checkpoint_digest(checkpoint or SHIPPED_CHECKPOINT))  # fmt: skip
+    typer.echo(f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB) from {len(pick)} calibration frames")

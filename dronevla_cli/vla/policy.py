@@ -24,20 +24,27 @@ from dronevla_cli.types import Detection, Frame, GraspAction, GripperCommand
 from dronevla_cli.vla.preprocess import to_model_image
 
 RUNTIMES = get_args(GraspRuntime)  # the runtimes a platform config may name
+# One intra-op thread: on these 2 shared cores a second one only waits for a core another process
+# holds (a float32 grasp frame took 161 ms p50 on 2 threads beside other work, 44 ms on 1).
+DEFAULT_THREADS = 1
 
 
 class TinyVLAGraspPolicy:
     """`GraspPolicy` from the image and the prompt alone: Close when P(close) >= `threshold`."""
 
-    def __init__(self, checkpoint: Path | str | None = None, runtime: str = "torch",
-                 threshold: float | None = None, threads: int = 2,
-                 onnx_path: Path | str | None = None):  # fmt: skip
-        """`threshold` None: the checkpoint's calibrated one (else 0.5). `runtime="onnx"` runs `onnx_path`
-        (exported from the same checkpoint), or exports one now; `runtime="torch-bf16"` compiles a
-        bfloat16 copy now (`compiled.CompiledFrame`: about 20 s, then about half float32's latency)."""
+    def __init__(self, checkpoint: Path | str | None = None, runtime: str = "auto",
+                 threshold: float | None = None, threads: int = DEFAULT_THREADS,
+                 onnx_path: Path | str | None = None, int8_path: Path | str | None = None):  # fmt: skip
+        """`threshold` None: the checkpoint's calibrated one (else 0.5). `runtime="auto"`: see
+        `runtime.resolve_runtime` (`self.runtime` says what it chose, `self.runtime_reason` why).
+        `runtime="onnx"` runs `onnx_path` (exported from the same checkpoint), or exports one now;
+        `"onnx-int8"` runs `int8_path` (default: the shipped int8 frame model; it must have been
+        quantised from this checkpoint); `"torch-bf16"` compiles a bfloat16 copy now
+        (`compiled.CompiledFrame`: about 20 s, then about half float32's latency)."""
         import torch
 
-        from dronevla_cli.vla.checkpoint import load_checkpoint
+        from dronevla_cli.vla.checkpoint import SHIPPED_CHECKPOINT, load_checkpoint
+        from dronevla_cli.vla.runtime import resolve_runtime
         from dronevla_cli.vla.tokenizer import ByteTokenizer
 
         if runtime not in RUNTIMES:
@@ -48,13 +55,20 @@ class TinyVLAGraspPolicy:
         self.threshold = float(
             threshold if threshold is not None else self.meta["train"].get("threshold", 0.5)
         )
-        self.runtime = runtime
+        self.runtime, self.runtime_reason = resolve_runtime(runtime, checkpoint, int8_path)
+        runtime = self.runtime
         self._onnx = None
         self._compiled = None
+        self._frame = None  # the int8 frame graph: image + text latent -> logits
         if runtime == "torch-bf16":
             from dronevla_cli.vla.compiled import CompiledFrame
 
             self._compiled = CompiledFrame(self.model)
+        if runtime == "onnx-int8":
+            from dronevla_cli.vla.int8 import SHIPPED_INT8, OnnxFrame, check_int8_model
+
+            path = check_int8_model(int8_path or SHIPPED_INT8, checkpoint or SHIPPED_CHECKPOINT)
+            self._frame = OnnxFrame(path, threads=threads)
         if runtime == "onnx":
             import tempfile
 
@@ -89,6 +103,8 @@ class TinyVLAGraspPolicy:
         x = np.ascontiguousarray(image.transpose(2, 0, 1)[None], dtype=np.float32) / 255.0
         if self._onnx is not None:
             logits = self._onnx(x, ids, mask)[0]
+        elif self._frame is not None:
+            logits = self._frame(x, text_latent.numpy())[0]
         else:
             with torch.inference_mode():
                 if self._compiled is not None:

@@ -67,3 +67,19 @@ def print_bench(console: Console, r: dict) -> None:
     for k in ("vision", "text", "head", "total"):
         p.add_row(k, f"{r['params'][k]:,}")
     console.print(p)
+    if "runtimes" in r:
+        f = Table(title=f"one grasp frame through the flight policy, {r['policy_threads']} thread(s)"
+                        + (f", accuracy on {r['data']}" if "data" in r else ""))  # fmt: skip
+        for col in ("runtime", "p50 ms", "p99 ms", "start s", "accuracy"):
+            f.add_column(col, justify="right" if col != "runtime" else "left")
+        for name, v in r["runtimes"].items():
+            acc = f"{100 * v['accuracy']:.2f}%" if "accuracy" in v else "-"
+            mark = " (default)" if name == r["default_runtime"] else ""
+            f.add_row(name + mark, f"{v['frame_p50_ms']:.2f}", f"{v['frame_p99_ms']:.2f}",
+                      f"{v['start_s']:.1f}", acc)  # fmt: skip
+        console.print(f)
+        console.print(
+            f"default runtime {r['default_runtime']} ({r['default_runtime_reason']}): "
+            f"{r['default_frame_p50_ms']:.2f} ms p50, {r['default_vs_torch_frame_p50']:.2f}x faster than "
+            f"float32 torch's frame (goal {r['goal_default_frame_p50_ms']:.0f} ms)", highlight=False,
+        )  # fmt: skip

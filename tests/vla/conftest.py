@@ -55,7 +55,7 @@ def approach_scene():
 def shipped_policy():
     from dronevla_cli.vla.policy import TinyVLAGraspPolicy
 
-    return TinyVLAGraspPolicy()
+    return TinyVLAGraspPolicy(runtime="torch")  # the float32 reference the other runtimes are held to
 
 
 @pytest.fixture(scope="session")

@@ -34,10 +34,10 @@ def test_eval_json_reports_the_required_keys(tiny_dataset):
     assert r.exit_code == 2 and "unknown runtime" in r.stderr
 
 
-def test_bench_json_has_latencies_device_and_params(shipped_onnx):
+def test_bench_json_has_latencies_device_and_params(shipped_onnx, tiny_dataset):
     r = runner.invoke(
         app, ["vla", "bench", "--json", "--iters", "10", "--batch-sizes", "1", "--onnx", str(shipped_onnx),
-              "--no-bf16"]  # the bf16 row: test_policy's bf16 test, which compiles the model once
+              "--no-bf16", "--data", str(tiny_dataset)]  # bf16: test_policy's test compiles the model once
     )
     assert r.exit_code == 0, r.output
     out = json.loads(r.stdout)
@@ -47,6 +47,13 @@ def test_bench_json_has_latencies_device_and_params(shipped_onnx):
     assert out["torch_p50_ms"] <= out["torch_p99_ms"]
     assert 0 < out["torch_frame_p50_ms"] <= out["torch_frame_p99_ms"]
     assert "torch_bf16_frame_p50_ms" not in out
+    # Every runtime through the flight policy, with its accuracy; the CPU's default named.
+    assert set(out["runtimes"]) == {"torch", "onnx", "onnx-int8"}
+    assert out["default_runtime"] == "onnx-int8" and out["default_frame_p50_ms"] > 0
+    for row in out["runtimes"].values():
+        assert 0 < row["frame_p50_ms"] <= row["frame_p99_ms"] and row["frames"] == 64
+        assert 0.9 <= row["accuracy"] <= 1.0
+    assert abs(out["runtimes"]["onnx"]["accuracy"] - out["runtimes"]["torch"]["accuracy"]) < 1e-9
 
 
 def test_bad_input_is_one_message_and_exit_2(tmp_path):
