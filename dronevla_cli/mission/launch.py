@@ -148,6 +148,7 @@ def launch(
         raise LaunchError(f"unknown place {task.place!r}; the world has: {', '.join(world.places) or 'none'}")
 
     from dronevla_cli.record.recorder import McapRecorder
+    from dronevla_cli.record.writer_thread import ThreadedRecorder
     from dronevla_cli.sim.gl import RenderBackendError
 
     out_dir = (
@@ -230,7 +231,8 @@ def launch(
         hooks = [*(hooks or []), *(build_fault(name, seed) for name in faults)]
     # Frees the GL context (and for sitl the sockets) at the end.
     sim_context = nullcontext() if sim_backend.sim is None else sim_backend.sim
-    with cleanup, sim_context, McapRecorder(log_path, metadata) as recorder:
+    # Camera images are encoded on a writer thread, off the mission loop (record/writer_thread.py).
+    with cleanup, sim_context, ThreadedRecorder(McapRecorder(log_path, metadata)) as recorder:
         if real_detector is not None:
             real_detector.on_result = lambda info: recorder.log("/perception/detector", info, info["frame_t"])
         panel = None
