@@ -139,8 +139,9 @@ class PoseEstimatorConfig(Strict):
 
 
 # TinyVLA runtimes: torch (float32), torch-bf16 (bfloat16, compiled at start; about half the latency on
-# a CPU with bfloat16 units, e.g. AMX), onnx (onnxruntime, float32)
-GraspRuntime = Literal["torch", "torch-bf16", "onnx"]
+# a CPU with bfloat16 units, e.g. AMX), onnx (onnxruntime, float32), onnx-int8 (the grasp frame in int8
+# on onnxruntime, vla/int8.py), auto (vla/runtime.py: onnx-int8 where it is built for the checkpoint)
+GraspRuntime = Literal["auto", "torch", "torch-bf16", "onnx", "onnx-int8"]
 
 
 class GraspPolicyConfig(Strict):
@@ -149,7 +150,7 @@ class GraspPolicyConfig(Strict):
     missions and no Close was vetoed (README)."""
 
     type: Literal["vla", "geometric"] = "vla"
-    runtime: GraspRuntime = "torch"  # vla only
+    runtime: GraspRuntime = "auto"  # vla only
     checkpoint: str | None = None  # vla only; default: the checkpoint shipped in the package
     # vla: close at P(close) >= threshold; default: the checkpoint's, calibrated on its validation split
     threshold: Annotated[float, Field(gt=0, lt=1)] | None = None
@@ -290,6 +291,13 @@ class SafetySpec(Strict):
     failsafe: Literal["return", "land"] = "return"
 
 
+class PlanningSpec(Strict):
+    """The global planner's grid: cell size and search (both searches give paths of equal cost)."""
+
+    grid_resolution_m: Annotated[float, Field(ge=0.005, le=0.25)] = 0.05  # the paper's 5 cm
+    search: Literal["jps", "astar"] = "jps"  # jump point search, or plain A*
+
+
 class Retries(Strict):
     grasp: Annotated[int, Field(ge=0, le=10)] = 3
     reacquire: Annotated[int, Field(ge=0, le=10)] = 2
@@ -336,6 +344,7 @@ class MissionSpec(Strict):
     speeds: Speeds = Speeds()
     handover: HandoverSpec = HandoverSpec()
     safety: SafetySpec = SafetySpec()
+    planning: PlanningSpec = PlanningSpec()
     retries: Retries = Retries()
     timeouts_s: Timeouts = Timeouts()
     survey_views: Annotated[int, Field(ge=1, le=8)] = 2

@@ -156,6 +156,7 @@ def launch(
         raise LaunchError(f"unknown place {task.place!r}; the world has: {', '.join(world.places) or 'none'}")
 
     from dronevla_cli.record.recorder import McapRecorder, RecorderError
+    from dronevla_cli.record.writer_thread import ThreadedRecorder
     from dronevla_cli.sim.gl import RenderBackendError
 
     out_dir = (
@@ -257,7 +258,8 @@ def launch(
     if recorder.live_port is not None and console is not None:
         url = f"ws://127.0.0.1:{recorder.live_port}"
         console.print(f"live view: in Foxglove, Open connection, {url}", highlight=False)
-    with cleanup, sim_context, recorder:
+    # Camera images are encoded on a writer thread, off the mission loop (record/writer_thread.py).
+    with cleanup, sim_context, ThreadedRecorder(recorder) as recorder:
         if real_detector is not None:
             real_detector.on_result = lambda info: recorder.log("/perception/detector", info, info["frame_t"])
         panel = None
