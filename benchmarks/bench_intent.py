@@ -30,6 +30,7 @@ from dronevla_cli.config import PROJECT_ROOT, WorldSpec, load_yaml_model  # noqa
 from dronevla_cli.mission.intent import IntentError, parse_prompt  # noqa: E402
 from dronevla_cli.mission.intent_queue import parse_queue  # noqa: E402
 from dronevla_cli.mission.intent_resolve import Scene, needs_matcher, resolve_queue, seen_from_layout  # noqa: E402
+from dronevla_cli.resources import CONFIG_DIR
 from dronevla_cli.sim.layout import sample_layout  # noqa: E402
 
 REPEATS = 5
@@ -52,7 +53,7 @@ def _rule(prompt: str) -> None:
 def main() -> None:
     data = yaml.safe_load((PROJECT_ROOT / "tests" / "mission" / "intent_prompts.yaml").read_text())
     prompts = [p for p, _ in data["prompts"]]
-    world = load_yaml_model(PROJECT_ROOT / "config" / "worlds" / "lab.yaml", WorldSpec)
+    world = load_yaml_model(CONFIG_DIR / "worlds" / "lab.yaml", WorldSpec)
     layout = sample_layout(world, np.random.default_rng(data["seed"]).spawn(3)[0])
     seen = seen_from_layout(world, layout)
     scene = Scene(tuple(layout.person_xy), tuple(world.table.center_m))
@@ -63,8 +64,9 @@ def main() -> None:
         "t = time.perf_counter()",
         "import dronevla_cli.cli",
         "from dronevla_cli.config import WorldSpec, load_yaml_model",
+        "from dronevla_cli.resources import shipped_world",
         "from dronevla_cli.mission.intent_plan import plan_tasks",
-        "w = load_yaml_model('config/worlds/lab.yaml', WorldSpec)",
+        "w = load_yaml_model(shipped_world('lab'), WorldSpec)",
         "assert plan_tasks('bring me the red cup', w) is None",
         "ms = round((time.perf_counter() - t) * 1e3)",
         "print(ms, 'sentence_transformers' in sys.modules, 'torch' in sys.modules)",

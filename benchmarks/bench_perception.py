@@ -22,7 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
-from dronevla_cli.config import PROJECT_ROOT, PlatformConfig, WorldSpec, load_yaml_model
+from dronevla_cli.config import PlatformConfig, WorldSpec, load_yaml_model
+from dronevla_cli.resources import CONFIG_DIR
 from dronevla_cli.types import Frame
 
 
@@ -42,7 +43,7 @@ def _sim_frame() -> tuple[Frame, object]:
     from dronevla_cli.sim.simulation import Simulation
 
     platform = PlatformConfig()
-    world = load_yaml_model(PROJECT_ROOT / "config" / "worlds" / "lab.yaml", WorldSpec)
+    world = load_yaml_model(CONFIG_DIR / "worlds" / "lab.yaml", WorldSpec)
     sim = Simulation(platform, world, seed=0)
     sim.teleport_drone(np.array([0.0, -1.6, 1.4]), math.pi / 2)  # facing the table
     sim.advance_to(0.5)

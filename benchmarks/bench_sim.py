@@ -15,7 +15,8 @@ import time
 
 import numpy as np
 
-from dronevla_cli.config import PROJECT_ROOT, PlatformConfig, WorldSpec, load_yaml_model
+from dronevla_cli.config import PlatformConfig, WorldSpec, load_yaml_model
+from dronevla_cli.resources import CONFIG_DIR
 from dronevla_cli.sim.simulation import Simulation
 from dronevla_cli.types import Setpoint
 
@@ -51,7 +52,7 @@ def _hover(platform: PlatformConfig, world: WorldSpec, seconds: float, render_hz
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--world", default=str(PROJECT_ROOT / "config" / "worlds" / "lab.yaml"))
+    parser.add_argument("--world", default=str(CONFIG_DIR / "worlds" / "lab.yaml"))
     parser.add_argument("--seconds", type=float, default=60.0, help="sim seconds of hover per RTF run")
     args = parser.parse_args()
     platform = PlatformConfig()

@@ -69,10 +69,11 @@ def run(
     prompt: Annotated[str, typer.Argument(help='What to do, e.g. "bring me the red cup".')],
     seed: Annotated[int, typer.Option(help="Fixes the object arrangement, the person and all noise.")] = 0,
     mission: Annotated[
-        Path | None, typer.Option(help="Mission file; default: chosen from the prompt (missions/*.yaml).")
+        Path | None,
+        typer.Option(help="Mission file, or a shipped mission's name (survey); default: chosen from the prompt."),
     ] = None,
     config: Annotated[
-        Path | None, typer.Option(help="Platform config; default: config/default.yaml.")
+        Path | None, typer.Option(help="Platform config; default: the shipped one (`dronevla init` copies it).")
     ] = None,
     world: Annotated[Path | None, typer.Option(help="World file; default: the config's world.")] = None,
     backend: Annotated[
@@ -97,7 +98,8 @@ def run(
     ] = None,
     require_signing: Annotated[bool, typer.Option(help="Refuse to arm on an unsigned link.")] = False,
     log_dir: Annotated[
-        Path | None, typer.Option(help="Folder for the mission log; default: the config's.")
+        Path | None,
+        typer.Option(help="Folder for the mission log; default: $DRONEVLA_LOG_DIR, the config's log_dir, ./logs."),
     ] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print exactly one JSON object on stdout.")] = False,
     live: Annotated[bool, typer.Option(help="Show the live panel (on a terminal).")] = True,
@@ -390,8 +392,12 @@ def eval_(
     except FaultError as exc:
         _fail_usage(str(exc))
         return
-    if mission is not None and not mission.exists():
-        _fail_usage(f"{mission}: file not found")
+    if mission is not None:
+        from dronevla_cli.resources import resolve_mission
+
+        mission = resolve_mission(mission)
+        if not mission.exists():
+            _fail_usage(f"{mission}: file not found")
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn, TimeRemainingColumn
 
     with Progress("[bold]trials", BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), TimeRemainingColumn(),
@@ -419,14 +425,35 @@ def eval_(
         raise typer.Exit(EXIT_FAILED)
 
 
+@app.command("init")
+def init(
+    folder: Annotated[Path, typer.Argument(help="Where to copy config/ and missions/.")] = Path("."),
+) -> None:
+    """Copy the shipped config/ (platform, worlds, affordances, training) and missions/ into FOLDER for
+    editing; then pass them by path (--config FOLDER/config/default.yaml). Never overwrites a file."""
+    from dronevla_cli.resources import InitError, copy_shipped
+
+    try:
+        written = copy_shipped(folder)
+    except InitError as exc:
+        _fail_usage(str(exc))
+        return
+    typer.echo(f"wrote {len(written)} files under {folder}: config/ and missions/")
+    typer.echo(f"fly with them: dronevla run \"bring me the red cup\" --config {folder / 'config' / 'default.yaml'}")
+
+
 @logs_app.command("list")
 def logs_list(
-    folder: Annotated[Path, typer.Option("--dir", help="Folder of mission logs.")] = Path("logs"),
+    folder: Annotated[
+        Path | None, typer.Option("--dir", help="Folder of mission logs; default: $DRONEVLA_LOG_DIR, else ./logs.")
+    ] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print a JSON list.")] = False,
 ) -> None:
     """One row per recorded mission: date, prompt, outcome, duration, size, path; broken files say why."""
     from dronevla_cli.record.catalog import list_logs
+    from dronevla_cli.resources import default_log_dir
 
+    folder = default_log_dir() if folder is None else folder
     if not folder.is_dir():
         _fail_usage(f"{folder}: no such folder")
     entries = list_logs(folder)

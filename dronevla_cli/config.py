@@ -13,11 +13,14 @@ from typing import Annotated, Any, Literal
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
+from dronevla_cli.resources import default_config_path, resolve_mission, resolve_shipped, shipped_mission
+
 PositiveFloat = Annotated[float, Field(gt=0)]
 NonNegFloat = Annotated[float, Field(ge=0)]
 Vec2 = tuple[float, float]
 Vec3 = tuple[float, float, float]
 
+# The folder above the package: a checkout's root (models/, tests/). Shipped files: dronevla_cli.resources.
 PROJECT_ROOT = FsPath(__file__).resolve().parent.parent
 
 
@@ -166,7 +169,7 @@ class PerceptionConfig(Strict):
 class PlatformConfig(Strict):
     backend: Literal["sim"] = "sim"
     world: str = "worlds/lab.yaml"  # relative to this config file's folder
-    log_dir: str = "logs"
+    log_dir: str | None = None  # relative to this config file's folder; None: $DRONEVLA_LOG_DIR, else ./logs
     rates: Rates = Rates()
     camera: CameraConfig = CameraConfig()
     vehicle: VehicleConfig = VehicleConfig()
@@ -418,25 +421,23 @@ def load_yaml_model(path: FsPath | str, model: type[BaseModel]) -> Any:
         raise ConfigError(path, problems) from None
 
 
-def default_config_path() -> FsPath:
-    return PROJECT_ROOT / "config" / "default.yaml"
-
-
 def load_platform(path: FsPath | str | None = None) -> tuple[PlatformConfig, FsPath]:
-    path = FsPath(path) if path else default_config_path()
+    path = resolve_shipped(path) if path else default_config_path()
     return load_yaml_model(path, PlatformConfig), path
 
 
 def load_world(
     platform: PlatformConfig, platform_path: FsPath, override: FsPath | str | None = None
 ) -> WorldSpec:
-    path = FsPath(override) if override else (platform_path.parent / platform.world)
+    path = resolve_shipped(override) if override else (platform_path.parent / platform.world)
     return load_yaml_model(path, WorldSpec)
 
 
 def load_mission(path: FsPath | str) -> MissionSpec:
-    return load_yaml_model(path, MissionSpec)
+    """A mission file by path, or a shipped one by name ("survey", "missions/survey.yaml")."""
+    return load_yaml_model(resolve_mission(path), MissionSpec)
 
 
 def default_mission_path() -> FsPath:
-    return PROJECT_ROOT / "missions" / "fetch_and_handover.yaml"
+    return shipped_mission("fetch_and_handover")
+

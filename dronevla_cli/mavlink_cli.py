@@ -83,7 +83,7 @@ def serve(
     if autopilot not in ("px4", "ardupilot"):
         _fail_usage(f"--autopilot must be px4 or ardupilot, not {autopilot!r}")
     key = signing_key_or_exit(signing_key_file)  # also: is pymavlink there
-    from dronevla_cli.config import PROJECT_ROOT, ConfigError, load_mission, load_platform, load_world
+    from dronevla_cli.config import ConfigError, default_mission_path, load_mission, load_platform, load_world
     from dronevla_cli.vehicle.mavlink_io import ConnectionStringError, parse_connection
 
     try:
@@ -92,7 +92,7 @@ def serve(
             parse_connection(mavlink_out)
         platform, platform_file = load_platform(config)
         world_spec = load_world(platform, platform_file, world)
-        mission = load_mission(PROJECT_ROOT / "missions" / "fetch_and_handover.yaml")
+        mission = load_mission(default_mission_path())
     except ConnectionStringError as exc:
         _fail_usage(str(exc))
         return

@@ -5,13 +5,13 @@ from pathlib import Path
 import pytest
 import yaml
 
-from dronevla_cli.config import PROJECT_ROOT
+from dronevla_cli.resources import MISSIONS_DIR
 
 
 @pytest.fixture(scope="session")
 def quick_mission(tmp_path_factory) -> Path:
     """The default mission with a single survey view: the same logic, about 15 s less to simulate."""
-    data = yaml.safe_load((PROJECT_ROOT / "missions" / "fetch_and_handover.yaml").read_text())
+    data = yaml.safe_load((MISSIONS_DIR / "fetch_and_handover.yaml").read_text())
     data["survey_views"] = 1
     path = tmp_path_factory.mktemp("missions") / "quick.yaml"
     path.write_text(yaml.safe_dump(data))

@@ -5,7 +5,6 @@ from pathlib import Path
 import pytest
 
 from dronevla_cli.config import (
-    PROJECT_ROOT,
     ConfigError,
     MissionSpec,
     Rates,
@@ -14,6 +13,7 @@ from dronevla_cli.config import (
     load_world,
     load_yaml_model,
 )
+from dronevla_cli.resources import MISSIONS_DIR
 
 
 def test_shipped_files_load():
@@ -24,9 +24,9 @@ def test_shipped_files_load():
     assert platform.rates.perception_hz == 15
     assert 20 <= platform.rates.control_hz <= 50
     for name in ("fetch_and_handover", "fetch_to_dropzone", "survey"):
-        m = load_mission(PROJECT_ROOT / "missions" / f"{name}.yaml")
+        m = load_mission(MISSIONS_DIR / f"{name}.yaml")
         assert m.name == name
-    m = load_mission(PROJECT_ROOT / "missions" / "fetch_and_handover.yaml")
+    m = load_mission(MISSIONS_DIR / "fetch_and_handover.yaml")
     assert m.handover.distance_m == 0.7 and m.handover.chest_height_m == 1.15
     assert m.safety.clearance_m == 1.0
 

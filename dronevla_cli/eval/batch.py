@@ -179,9 +179,9 @@ def run_trials(n: int, seed: int, selection, prompt: str = "bring me the red cup
                     results[spec.seed] = res
                     if progress:
                         progress(len(results), n)
-        from dronevla_cli.config import PROJECT_ROOT
+        from dronevla_cli.resources import default_log_dir
 
-        failed_dir = PROJECT_ROOT / "logs" / "eval-failures"  # kept: each failure's log, to replay it
+        failed_dir = default_log_dir() / "eval-failures"  # kept: each failure's log, to replay it
         for r in results.values():
             if not r["success"] and keep_logs is None and r["log"] and Path(r["log"]).exists():
                 failed_dir.mkdir(parents=True, exist_ok=True)

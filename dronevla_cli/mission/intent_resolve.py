@@ -30,13 +30,14 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from dronevla_cli.config import PROJECT_ROOT, WorldSpec
+from dronevla_cli.config import WorldSpec
 from dronevla_cli.mission.intent_queue import IntentPlan, TaskRequest
 from dronevla_cli.mission.intent_semantic import MatcherUnavailableError, SemanticMatcher, unavailable_reason
 from dronevla_cli.perception.oracle import query_matches
+from dronevla_cli.resources import affordances_path
 from dronevla_cli.types import ObjectInfo
 
-AFFORDANCES_PATH = PROJECT_ROOT / "config" / "affordances.yaml"
+AFFORDANCES_PATH = affordances_path()
 # Cosine similarity. In the prompt set (tests/mission/intent_prompts.yaml) nonsense peaks at 0.49
 # ("a laptop" ~ phone) and the weakest request missed, "ring my mom", scores 0.42.
 SEMANTIC_MIN_SCORE = 0.5

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 from rich.console import Console
 
-from dronevla_cli.config import PROJECT_ROOT, ConfigError, load_mission, load_platform, load_world
+from dronevla_cli.config import ConfigError, load_mission, load_platform, load_world
 from dronevla_cli.mission.intent import IntentError, parse_prompt
 from dronevla_cli.mission.intent_plan import plan_tasks
 from dronevla_cli.mission.runner import (
@@ -21,6 +21,7 @@ from dronevla_cli.mission.runner import (
     default_log_path,
     task_allowed,
 )
+from dronevla_cli.resources import resolve_log_dir, resolve_mission, shipped_mission
 from dronevla_cli.vehicle.base import VehicleError
 
 
@@ -129,8 +130,8 @@ def launch(
         world = load_world(platform, platform_file, world_path)
         planned = plan_tasks(prompt, world, console)
         task = parse_prompt(prompt, tuple(world.places)) if planned is None else planned.first_task
-        if mission_path is None:
-            mission_path = PROJECT_ROOT / "missions" / DEFAULT_MISSIONS[task.kind]
+        mission_path = shipped_mission(DEFAULT_MISSIONS[task.kind]) if mission_path is None else (
+            resolve_mission(mission_path))
         mission = load_mission(mission_path)
     except ConfigError as exc:
         raise LaunchError("\n".join(exc.problems)) from None
@@ -150,15 +151,7 @@ def launch(
     from dronevla_cli.record.recorder import McapRecorder
     from dronevla_cli.sim.gl import RenderBackendError
 
-    out_dir = (
-        Path(log_dir)
-        if log_dir is not None
-        else (
-            PROJECT_ROOT / platform.log_dir
-            if not Path(platform.log_dir).is_absolute()
-            else Path(platform.log_dir)
-        )
-    )
+    out_dir = resolve_log_dir(log_dir, platform.log_dir, platform_file)
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:

@@ -8,6 +8,7 @@ setpoint; record; sleep until the next tick on the mission Clock (sim time in a 
 from __future__ import annotations
 
 import math
+import re
 import signal
 import time
 from collections.abc import Callable
@@ -153,12 +154,21 @@ def build_sim_backend(
     return SimBackend(sim, vehicle, SimClock(sim), sim, detector, pose, HandoverActor(sim, mission.handover))
 
 
+def safe_file_stem(name: str, max_len: int = 64) -> str:
+    """`name` as one file-name part: letters, digits, `-`, `_` and `.` only (no path separators, no `..`),
+    at most `max_len` characters, never empty."""
+    stem = re.sub(r"[^A-Za-z0-9_.-]+", "-", name).strip(".-")
+    stem = re.sub(r"\.{2,}", ".", stem)[:max_len].strip(".-")
+    return stem or "mission"
+
+
 def default_log_path(log_dir: FsPath, mission: MissionSpec, seed: int) -> FsPath:
     stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
-    path = log_dir / f"{stamp}_{mission.name}_seed{seed}.mcap"
+    name = safe_file_stem(mission.name)
+    path = log_dir / f"{stamp}_{name}_seed{seed}.mcap"
     k = 1
     while path.exists():
-        path = log_dir / f"{stamp}_{mission.name}_seed{seed}_{k}.mcap"
+        path = log_dir / f"{stamp}_{name}_seed{seed}_{k}.mcap"
         k += 1
     return path
 

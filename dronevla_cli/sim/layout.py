@@ -2,8 +2,9 @@
 
     import numpy as np
     from dronevla_cli.config import WorldSpec, load_yaml_model
+    from dronevla_cli.resources import shipped_world
     from dronevla_cli.sim.layout import sample_layout
-    world = load_yaml_model("config/worlds/lab.yaml", WorldSpec)
+    world = load_yaml_model(shipped_world("lab"), WorldSpec)
     layout = sample_layout(world, np.random.default_rng(7))
     layout.object("red_cup").p_world, layout.person_xy, layout.person_yaw_rad
 

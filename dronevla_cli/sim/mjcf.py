@@ -2,9 +2,10 @@
 
     import numpy as np
     from dronevla_cli.config import PlatformConfig, WorldSpec, load_yaml_model
+    from dronevla_cli.resources import shipped_world
     from dronevla_cli.sim.layout import sample_layout
     from dronevla_cli.sim.mjcf import build_scene_xml
-    world = load_yaml_model("config/worlds/lab.yaml", WorldSpec)
+    world = load_yaml_model(shipped_world("lab"), WorldSpec)
     xml = build_scene_xml(PlatformConfig(), world, sample_layout(world, np.random.default_rng(0)))
 
 Names the simulation relies on (constants below): the drone body `drone` with free joint `drone_root`,

@@ -2,9 +2,10 @@
 
     import numpy as np
     from dronevla_cli.config import PlatformConfig, WorldSpec, load_yaml_model
+    from dronevla_cli.resources import shipped_world
     from dronevla_cli.sim.simulation import Simulation
     from dronevla_cli.types import Setpoint
-    sim = Simulation(PlatformConfig(), load_yaml_model("config/worlds/lab.yaml", WorldSpec), seed=7)
+    sim = Simulation(PlatformConfig(), load_yaml_model(shipped_world("lab"), WorldSpec), seed=7)
     sim.motors_enabled = True
     sim.set_position_setpoint(Setpoint(p_world=np.array([-2.2, -2.2, 1.5]), yaw_rad=0.0))
     sim.advance_to(5.0)

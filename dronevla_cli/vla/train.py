@@ -25,10 +25,11 @@ from typing import Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from dronevla_cli.config import PROJECT_ROOT, load_yaml_model
+from dronevla_cli.config import load_yaml_model
+from dronevla_cli.resources import resolve_shipped, train_config_path
 from dronevla_cli.vla.configuration_tinyvla import TinyVLAConfig
 
-DEFAULT_TRAIN_CONFIG = PROJECT_ROOT / "config" / "vla" / "train.yaml"
+DEFAULT_TRAIN_CONFIG = train_config_path()
 
 
 class TrainConfig(BaseModel):
@@ -56,7 +57,7 @@ class TrainConfig(BaseModel):
 
 
 def load_train_config(path: Path | None) -> TrainConfig:
-    return load_yaml_model(path or DEFAULT_TRAIN_CONFIG, TrainConfig)
+    return load_yaml_model(resolve_shipped(path) if path else DEFAULT_TRAIN_CONFIG, TrainConfig)
 
 
 def batches(images: np.ndarray, ids: np.ndarray, mask: np.ndarray, labels: np.ndarray, idx: np.ndarray,

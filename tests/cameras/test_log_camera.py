@@ -5,10 +5,10 @@ import pytest
 import yaml
 
 from dronevla_cli.cameras.log_camera import LogCamera
-from dronevla_cli.config import PROJECT_ROOT
 from dronevla_cli.perception.errors import UnavailableError
 from dronevla_cli.perception.oracle import OracleDetector
 from dronevla_cli.record.reader import read_log
+from dronevla_cli.resources import MISSIONS_DIR
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -35,7 +35,7 @@ def flown(tmp_path_factory):
     """(the read log, frames the mission perceived): a one-view survey, about 3 s of wall time."""
     from dronevla_cli.mission.launch import launch
 
-    data = yaml.safe_load((PROJECT_ROOT / "missions" / "survey.yaml").read_text())
+    data = yaml.safe_load((MISSIONS_DIR / "survey.yaml").read_text())
     data["survey_views"] = 1
     mission = tmp_path_factory.mktemp("missions") / "quick_survey.yaml"
     mission.write_text(yaml.safe_dump(data))

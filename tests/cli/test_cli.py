@@ -10,6 +10,7 @@ from typer.testing import CliRunner
 
 from dronevla_cli.cli import app
 from dronevla_cli.config import PROJECT_ROOT
+from dronevla_cli.resources import MISSIONS_DIR
 
 runner = CliRunner()
 
@@ -33,7 +34,7 @@ def test_version():
 def test_validate_reports_every_problem_with_file_line_and_field(tmp_path: Path):
     bad = tmp_path / "bad.yaml"
     bad.write_text("name: bad\nspeeds:\n  cruise_m_s: fast\nretries:\n  grsap: 2\ntimeouts_s:\n  land: -1\n")
-    r = runner.invoke(app, ["missions", "validate", str(bad), str(PROJECT_ROOT / "missions" / "survey.yaml")])
+    r = runner.invoke(app, ["missions", "validate", str(bad), str(MISSIONS_DIR / "survey.yaml")])
     assert r.exit_code == 2
     err = r.stderr
     assert f"{bad}:3: speeds.cruise_m_s" in err
@@ -43,14 +44,14 @@ def test_validate_reports_every_problem_with_file_line_and_field(tmp_path: Path)
 
 
 def test_validate_shipped_missions_ok():
-    files = [str(p) for p in sorted((PROJECT_ROOT / "missions").glob("*.yaml"))]
+    files = [str(p) for p in sorted((MISSIONS_DIR).glob("*.yaml"))]
     r = runner.invoke(app, ["missions", "validate", *files])
     assert r.exit_code == 0 and r.stdout.count("is valid") == len(files)
 
 
 def test_show_graph_is_mermaid():
     r = runner.invoke(
-        app, ["missions", "show", str(PROJECT_ROOT / "missions" / "fetch_and_handover.yaml"), "--graph"]
+        app, ["missions", "show", str(MISSIONS_DIR / "fetch_and_handover.yaml"), "--graph"]
     )
     assert r.exit_code == 0
     assert "stateDiagram-v2" in r.stdout and "handover_present" in r.stdout and "reacquire" in r.stdout

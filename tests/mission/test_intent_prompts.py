@@ -12,10 +12,11 @@ import numpy as np
 import pytest
 import yaml
 
-from dronevla_cli.config import PROJECT_ROOT, WorldSpec, load_yaml_model
+from dronevla_cli.config import WorldSpec, load_yaml_model
 from dronevla_cli.mission.intent_queue import parse_queue
 from dronevla_cli.mission.intent_resolve import Scene, resolve_queue, seen_from_layout
 from dronevla_cli.mission.intent_semantic import shared_matcher, unavailable_reason
+from dronevla_cli.resources import CONFIG_DIR
 from dronevla_cli.sim.layout import sample_layout
 
 pytestmark = [
@@ -33,7 +34,7 @@ def queue_for(prompt: str, world, layout, matcher) -> list[str | None]:
 
 @pytest.fixture(scope="module")
 def lab():
-    world = load_yaml_model(PROJECT_ROOT / "config" / "worlds" / "lab.yaml", WorldSpec)
+    world = load_yaml_model(CONFIG_DIR / "worlds" / "lab.yaml", WorldSpec)
     return world, sample_layout(world, np.random.default_rng(PROMPTS["seed"]).spawn(3)[0])
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from dronevla_cli.config import PROJECT_ROOT, WorldSpec, load_yaml_model
+from dronevla_cli.config import WorldSpec, load_yaml_model
 from dronevla_cli.mission.intent import IntentError
 from dronevla_cli.mission.intent_plan import plan_tasks
 from dronevla_cli.mission.intent_queue import Qualifier, parse_queue
@@ -16,12 +16,13 @@ from dronevla_cli.mission.intent_resolve import (
     resolve_queue,
     resolve_request,
 )
+from dronevla_cli.resources import CONFIG_DIR
 from dronevla_cli.types import TaskKind
 
 
 @pytest.fixture(scope="module")
 def world() -> WorldSpec:
-    return load_yaml_model(PROJECT_ROOT / "config" / "worlds" / "lab.yaml", WorldSpec)
+    return load_yaml_model(CONFIG_DIR / "worlds" / "lab.yaml", WorldSpec)
 
 
 def _seen(world, where: dict[str, tuple[float, float]]) -> list[SeenObject]:

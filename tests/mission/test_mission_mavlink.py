@@ -19,6 +19,7 @@ from dronevla_cli.cli import app
 from dronevla_cli.config import PROJECT_ROOT
 from dronevla_cli.mission.launch import launch
 from dronevla_cli.record.reader import read_log
+from dronevla_cli.resources import MISSIONS_DIR
 
 pytestmark = pytest.mark.timeout(90)
 runner = CliRunner()
@@ -37,7 +38,7 @@ def _free_udp_port() -> int:
 @pytest.fixture(scope="module")
 def fast_survey(tmp_path_factory):
     """One survey view, flown fast and low: about 14 s from take-off to landed."""
-    data = yaml.safe_load((PROJECT_ROOT / "missions" / "survey.yaml").read_text())
+    data = yaml.safe_load((MISSIONS_DIR / "survey.yaml").read_text())
     data.update(
         survey_views=1,
         altitudes={"takeoff_m": 1.0, "survey_m": 1.5, "transit_m": 1.0},

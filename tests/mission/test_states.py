@@ -2,12 +2,13 @@
 
 import pytest
 
-from dronevla_cli.config import PROJECT_ROOT, load_mission
+from dronevla_cli.config import load_mission
 from dronevla_cli.mission.states import MissionModel, build_machine, build_machine_spec, mermaid_diagram
+from dronevla_cli.resources import MISSIONS_DIR
 
 
 def _machine(name="fetch_and_handover"):
-    mission = load_mission(PROJECT_ROOT / "missions" / f"{name}.yaml")
+    mission = load_mission(MISSIONS_DIR / f"{name}.yaml")
     model = MissionModel()
     machine = build_machine(mission, model)
     return mission, model, machine
@@ -119,7 +120,7 @@ def test_object_not_found_returns_home():
 
 @pytest.mark.parametrize("name", ["fetch_and_handover", "fetch_to_dropzone", "survey"])
 def test_every_state_is_reachable_and_can_end(name):
-    mission = load_mission(PROJECT_ROOT / "missions" / f"{name}.yaml")
+    mission = load_mission(MISSIONS_DIR / f"{name}.yaml")
     spec = build_machine_spec(mission)
     edges: dict[str, set[str]] = {}
     for t in spec.transitions:
@@ -140,7 +141,7 @@ def test_every_state_is_reachable_and_can_end(name):
 
 
 def test_survey_mission_has_no_grasp_and_mermaid_draws():
-    mission = load_mission(PROJECT_ROOT / "missions" / "survey.yaml")
+    mission = load_mission(MISSIONS_DIR / "survey.yaml")
     assert not any(s.startswith("grasp") for s in build_machine_spec(mission).leaves)
     text = mermaid_diagram(mission)
     assert text.lstrip("-\n ").startswith("State Machine") or "stateDiagram-v2" in text
@@ -151,6 +152,6 @@ def test_survey_mission_has_no_grasp_and_mermaid_draws():
 def test_every_state_has_a_timeout(name):
     from dronevla_cli.mission.states import RECOVERY_STATES
 
-    mission = load_mission(PROJECT_ROOT / "missions" / f"{name}.yaml")
+    mission = load_mission(MISSIONS_DIR / f"{name}.yaml")
     for state in [*build_machine_spec(mission).leaves, *RECOVERY_STATES]:
         assert mission.timeouts_s.for_state(state) > 0

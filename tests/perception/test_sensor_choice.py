@@ -7,6 +7,7 @@ from dronevla_cli.cli import app
 from dronevla_cli.config import ConfigError, load_platform
 from dronevla_cli.perception.errors import UnavailableError
 from dronevla_cli.perception.factory import build_camera, build_pose_estimator, with_sensor_choices
+from dronevla_cli.resources import CONFIG_DIR, MISSIONS_DIR
 
 pytestmark = pytest.mark.timeout(60)
 runner = CliRunner()
@@ -87,19 +88,18 @@ def test_real_cameras_are_built_from_the_config_or_say_why_not(tmp_path):
 def test_a_dry_run_flies_with_grounding_dino_and_logs_its_latency(tiny_model, tmp_path):
     import yaml
 
-    from dronevla_cli.config import PROJECT_ROOT
     from dronevla_cli.mission.launch import launch
     from dronevla_cli.record.reader import read_log
 
-    platform = yaml.safe_load((PROJECT_ROOT / "config" / "default.yaml").read_text())
-    world = yaml.safe_load((PROJECT_ROOT / "config" / "worlds" / "lab.yaml").read_text())
+    platform = yaml.safe_load((CONFIG_DIR / "default.yaml").read_text())
+    world = yaml.safe_load((CONFIG_DIR / "worlds" / "lab.yaml").read_text())
     world["objects"] = world["objects"][:3]  # a short inventory prompt: one model pass per frame
     (tmp_path / "world.yaml").write_text(yaml.safe_dump(world))
     platform["world"] = str(tmp_path / "world.yaml")
     platform["rates"]["perception_hz"] = 1  # few frames: the random model takes ~0.1 s on each
     config = tmp_path / "platform.yaml"
     config.write_text(yaml.safe_dump(platform))
-    survey = yaml.safe_load((PROJECT_ROOT / "missions" / "survey.yaml").read_text())
+    survey = yaml.safe_load((MISSIONS_DIR / "survey.yaml").read_text())
     survey["survey_views"] = 1
     mission = tmp_path / "survey.yaml"
     mission.write_text(yaml.safe_dump(survey))

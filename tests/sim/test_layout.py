@@ -7,7 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from dronevla_cli.config import PROJECT_ROOT, WorldSpec, load_yaml_model
+from dronevla_cli.config import WorldSpec, load_yaml_model
+from dronevla_cli.resources import CONFIG_DIR
 from dronevla_cli.sim.layout import (
     HANDOVER_TABLE_MIN_M,
     PERSON_HOME_MIN_M,
@@ -23,7 +24,7 @@ CLEARANCE_M, HANDOVER_M, FENCE_M = 1.0, 0.7, 0.4
 
 @pytest.fixture(scope="module")
 def world() -> WorldSpec:
-    return load_yaml_model(PROJECT_ROOT / "config" / "worlds" / "lab.yaml", WorldSpec)
+    return load_yaml_model(CONFIG_DIR / "worlds" / "lab.yaml", WorldSpec)
 
 
 def test_same_seed_same_layout(world):

@@ -10,8 +10,9 @@ import math
 import numpy as np
 import pytest
 
-from dronevla_cli.config import PROJECT_ROOT, PlatformConfig, WorldSpec, load_yaml_model
+from dronevla_cli.config import PlatformConfig, WorldSpec, load_yaml_model
 from dronevla_cli.geometry import camera_mount_transform, transform_from_pose
+from dronevla_cli.resources import CONFIG_DIR, MISSIONS_DIR
 from dronevla_cli.sim.gl import RenderBackendError, check_renderer
 from dronevla_cli.sim.simulation import Simulation
 from dronevla_cli.types import LANDMARK_INDEX, Setpoint
@@ -21,7 +22,7 @@ PLATFORM = PlatformConfig()
 
 @pytest.fixture(scope="module")
 def world() -> WorldSpec:
-    return load_yaml_model(PROJECT_ROOT / "config" / "worlds" / "lab.yaml", WorldSpec)
+    return load_yaml_model(CONFIG_DIR / "worlds" / "lab.yaml", WorldSpec)
 
 
 @pytest.fixture(scope="module")
@@ -166,7 +167,7 @@ def test_physics_rate_must_divide_by_control_rate(world):
 def test_a_mission_sets_the_handover_rules(world):
     from dronevla_cli.config import load_mission
 
-    mission = load_mission(PROJECT_ROOT / "missions" / "fetch_and_handover.yaml")
+    mission = load_mission(MISSIONS_DIR / "fetch_and_handover.yaml")
     with Simulation(PLATFORM, world, seed=3, mission=mission) as s:
         assert s.handover_reach_m == mission.handover.release_reach_m
         hx, hy = s.layout.person_front_xy(mission.safety.clearance_m + 0.3)

@@ -10,6 +10,7 @@ import pytest
 
 from dronevla_cli.config import PROJECT_ROOT, load_mission, load_platform, load_world
 from dronevla_cli.mission.runner import build_sim_backend
+from dronevla_cli.resources import MISSIONS_DIR
 from dronevla_cli.sim.mavlink_bridge import LockstepClock, MavlinkBridge
 from dronevla_cli.sim.sitl import build_sitl_backend
 from dronevla_cli.types import GripperCommand
@@ -34,7 +35,7 @@ pytestmark = pytest.mark.timeout(60)
 def specs():
     platform, pf = load_platform(None)
     world = load_world(platform, pf, None)
-    mission = load_mission(PROJECT_ROOT / "missions" / "fetch_and_handover.yaml")
+    mission = load_mission(MISSIONS_DIR / "fetch_and_handover.yaml")
     return platform, world, mission
 
 

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from dronevla_cli.clock import Clock, SimClock, WallClock
-from dronevla_cli.config import PROJECT_ROOT, PlatformConfig, WorldSpec, load_yaml_model
+from dronevla_cli.config import PlatformConfig, WorldSpec, load_yaml_model
+from dronevla_cli.resources import CONFIG_DIR
 from dronevla_cli.sim.simulation import Simulation
 from dronevla_cli.types import GripperCommand
 from dronevla_cli.vehicle.base import Geofence, Vehicle, VehicleError
@@ -17,7 +18,7 @@ FENCE = (-2.6, 2.6, -2.6, 2.6, 2.6)
 
 @pytest.fixture(scope="module")
 def world() -> WorldSpec:
-    return load_yaml_model(PROJECT_ROOT / "config" / "worlds" / "lab.yaml", WorldSpec)
+    return load_yaml_model(CONFIG_DIR / "worlds" / "lab.yaml", WorldSpec)
 
 
 @pytest.fixture

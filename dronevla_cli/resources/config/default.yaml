@@ -2,7 +2,7 @@
 # Every key is optional (the defaults are these values); unknown keys are rejected.
 backend: sim                 # sim: the built-in MuJoCo simulation
 world: worlds/lab.yaml       # relative to this file
-log_dir: logs
+# log_dir: logs             # relative to this file; unset: $DRONEVLA_LOG_DIR, else ./logs where you run
 rates:
   control_hz: 50             # mission loop and setpoint stream (20-50 Hz)
   perception_hz: 15          # camera frames while a phase needs perception (the paper's 15-20 Hz)
