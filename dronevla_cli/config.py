@@ -10,10 +10,10 @@ from __future__ import annotations
 from pathlib import Path as FsPath
 from typing import Annotated, Any, Literal
 
-import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from dronevla_cli.resources import default_config_path, resolve_mission, resolve_shipped, shipped_mission
+from dronevla_cli.yaml_load import YamlError, read_yaml
 
 PositiveFloat = Annotated[float, Field(gt=0)]
 NonNegFloat = Annotated[float, Field(ge=0)]
@@ -34,7 +34,8 @@ class ConfigError(Exception):
 
 
 class Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    # allow_inf_nan=False: "inf" or "nan" (even quoted) is refused in every float field.
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 # --- platform config (config/default.yaml) -------------------------------------------------------
@@ -317,7 +318,7 @@ class Timeouts(Strict):
     return_: PositiveFloat = Field(45.0, alias="return")
     land: PositiveFloat = 20.0
 
-    model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=True, allow_inf_nan=False)
 
     def for_state(self, state: str) -> float:
         """The timeout of a state or its phase (`approach_align` falls back to `approach`)."""
@@ -364,20 +365,6 @@ class MissionSpec(Strict):
 # --- loading with file:line errors -------------------------------------------------------------------
 
 
-def _line_index(node: yaml.Node, prefix: tuple = ()) -> dict[tuple, int]:
-    """Map every key path in a composed YAML tree to its 1-based line (keys point at the key's line)."""
-    lines = {prefix: node.start_mark.line + 1}
-    if isinstance(node, yaml.MappingNode):
-        for key_node, value_node in node.value:
-            path = (*prefix, key_node.value)
-            lines.update(_line_index(value_node, path))
-            lines[path] = key_node.start_mark.line + 1
-    elif isinstance(node, yaml.SequenceNode):
-        for i, item in enumerate(node.value):
-            lines.update(_line_index(item, (*prefix, i)))
-    return lines
-
-
 def _line_for(lines: dict[tuple, int], loc: tuple) -> int:
     loc = tuple(str(p) if not isinstance(p, int) else p for p in loc)
     while loc and loc not in lines:
@@ -386,39 +373,35 @@ def _line_for(lines: dict[tuple, int], loc: tuple) -> int:
 
 
 def load_yaml_model(path: FsPath | str, model: type[BaseModel]) -> Any:
-    """Read `path` into `model`; raise ConfigError with file:line: field: message for every problem."""
+    """Read `path` (the bounded reader, dronevla_cli.yaml_load) into `model`; raise ConfigError with
+    `file:line: field: message` for every problem."""
     path = FsPath(path)
     try:
-        text = path.read_text()
-    except FileNotFoundError:
-        raise ConfigError(path, [f"{path}: file not found"]) from None
-    except OSError as exc:
-        raise ConfigError(path, [f"{path}: cannot read: {exc.strerror}"]) from None
+        doc = read_yaml(path)
+    except YamlError as exc:
+        raise ConfigError(path, exc.problems) from None
+    if not isinstance(doc.data, dict):
+        raise ConfigError(path, [f"{path}:1: (top level): expected a mapping of keys at the top level"])
     try:
-        node = yaml.compose(text, Loader=yaml.SafeLoader)
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        line = f":{mark.line + 1}" if mark else ""
-        problem = getattr(exc, "problem", None) or str(exc)
-        raise ConfigError(path, [f"{path}{line}: not valid YAML: {problem}"]) from None
-    if not isinstance(data, dict):
-        raise ConfigError(path, [f"{path}:1: expected a mapping of keys at the top level"])
-    lines = _line_index(node) if node is not None else {}
-    try:
-        return model.model_validate(data)
+        return model.model_validate(doc.data)
     except ValidationError as exc:
-        problems = []
-        for err in exc.errors():
-            loc = tuple(p for p in err["loc"] if not (isinstance(p, str) and p.startswith("function-")))
-            # Literal-list items carry a 'literal[...]' tag in the loc; keep only real keys/indices.
-            loc = tuple(p for p in loc if not (isinstance(p, str) and p.startswith("literal[")))
-            field = ".".join(str(p) for p in loc) or "(top level)"
-            msg = err["msg"]
-            if err["type"] == "extra_forbidden":
-                msg = "unknown key (misspelt?)"
-            problems.append(f"{path}:{_line_for(lines, loc)}: {field}: {msg}")
-        raise ConfigError(path, problems) from None
+        raise ConfigError(path, _problems(path, exc, doc.lines)) from None
+
+
+def _problems(path: FsPath, exc: ValidationError, lines: dict[tuple, int]) -> list[str]:
+    problems = []
+    for err in exc.errors():
+        loc = tuple(p for p in err["loc"] if not (isinstance(p, str) and p.startswith("function-")))
+        # Literal-list items carry a 'literal[...]' tag in the loc; keep only real keys/indices.
+        loc = tuple(p for p in loc if not (isinstance(p, str) and p.startswith("literal[")))
+        field = ".".join(str(p) for p in loc) or "(top level)"
+        msg = err["msg"]
+        if err["type"] == "extra_forbidden":
+            msg = "unknown key (misspelt?)"
+        elif err["type"] == "finite_number":
+            msg = "must be a finite number (not inf or nan)"
+        problems.append(f"{path}:{_line_for(lines, loc)}: {field}: {msg}")
+    return problems
 
 
 def load_platform(path: FsPath | str | None = None) -> tuple[PlatformConfig, FsPath]:

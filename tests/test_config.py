@@ -48,7 +48,7 @@ def test_misspelt_key_wrong_type_negative_timeout_each_reported_with_line(tmp_pa
 def test_broken_yaml_and_missing_file(tmp_path: Path):
     f = tmp_path / "b.yaml"
     f.write_text("name: [unclosed\n")
-    with pytest.raises(ConfigError, match=r"b\.yaml:\d+: not valid YAML"):
+    with pytest.raises(ConfigError, match=r"b\.yaml:\d+: \(yaml\): not valid YAML"):
         load_mission(f)
     with pytest.raises(ConfigError, match="file not found"):
         load_mission(tmp_path / "nope.yaml")

@@ -28,7 +28,6 @@ from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 from dronevla_cli.config import WorldSpec
 from dronevla_cli.mission.intent_queue import IntentPlan, TaskRequest
@@ -119,8 +118,12 @@ Chooser = Callable[[TaskRequest, list[Candidate]], int]
 @lru_cache(maxsize=4)
 def load_affordances(path: Path = AFFORDANCES_PATH) -> dict[str, tuple[str, ...]]:
     """Category -> phrases saying what such an object is for."""
-    data = yaml.safe_load(Path(path).read_text()) or {}
-    return {str(k): tuple(str(p) for p in v) for k, v in data.items()}
+    from pydantic import RootModel
+
+    from dronevla_cli.config import load_yaml_model
+
+    table = load_yaml_model(path, RootModel[dict[str, tuple[str, ...]]]).root
+    return {str(k): tuple(str(p) for p in v) for k, v in table.items()}
 
 
 def _describe(info: ObjectInfo) -> str:

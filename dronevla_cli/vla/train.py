@@ -35,7 +35,7 @@ DEFAULT_TRAIN_CONFIG = train_config_path()
 class TrainConfig(BaseModel):
     """Training hyper-parameters (config/vla/train.yaml); `model` overrides TinyVLAConfig fields."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
     seed: int = 0
     epochs: int = Field(3, gt=0)
