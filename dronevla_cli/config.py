@@ -17,6 +17,7 @@ from dronevla_cli.yaml_load import YamlError, read_yaml
 
 PositiveFloat = Annotated[float, Field(gt=0)]
 NonNegFloat = Annotated[float, Field(ge=0)]
+Unit = Annotated[float, Field(ge=0, le=1)]
 Vec2 = tuple[float, float]
 Vec3 = tuple[float, float, float]
 
@@ -190,8 +191,8 @@ class ObjectSpec(Strict):
     size_m: tuple[float, ...] = Field(
         min_length=1, max_length=3
     )  # cylinder (r, h); box (x, y, z); sphere (r,)
-    mass_kg: PositiveFloat = 0.1
-    rgba: tuple[float, float, float, float] = (0.5, 0.5, 0.5, 1.0)
+    mass_kg: Annotated[float, Field(gt=0, le=100)] = 0.1
+    rgba: tuple[Unit, Unit, Unit, Unit] = (0.5, 0.5, 0.5, 1.0)
     graspable: bool = True
 
     @model_validator(mode="after")
@@ -226,7 +227,7 @@ class PersonSpec(Strict):
     body_radius_m: PositiveFloat = 0.25
     distance_from_table_m: PositiveFloat = 2.0  # from the table's edge
     distance_jitter_m: NonNegFloat = 0.2
-    yaw_deg: float | None = None  # None: a random heading from the seed
+    yaw_deg: Annotated[float, Field(ge=-360, le=360)] | None = None  # None: a random heading from the seed
     reach_m: PositiveFloat = 0.65  # shoulder to fingertips
 
 
@@ -405,15 +406,24 @@ def _problems(path: FsPath, exc: ValidationError, lines: dict[tuple, int]) -> li
 
 
 def load_platform(path: FsPath | str | None = None) -> tuple[PlatformConfig, FsPath]:
+    from dronevla_cli.feasibility import check_platform
+
     path = resolve_shipped(path) if path else default_config_path()
-    return load_yaml_model(path, PlatformConfig), path
+    platform = load_yaml_model(path, PlatformConfig)
+    check_platform(platform, path)
+    return platform, path
 
 
 def load_world(
     platform: PlatformConfig, platform_path: FsPath, override: FsPath | str | None = None
 ) -> WorldSpec:
+    """The world (`override`, else the config's), checked against the platform: it can exist and be flown."""
+    from dronevla_cli.feasibility import check_world
+
     path = resolve_shipped(override) if override else (platform_path.parent / platform.world)
-    return load_yaml_model(path, WorldSpec)
+    world = load_yaml_model(path, WorldSpec)
+    check_world(platform, world, path)
+    return world
 
 
 def load_mission(path: FsPath | str) -> MissionSpec:

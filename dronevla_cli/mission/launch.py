@@ -11,6 +11,7 @@ import numpy as np
 from rich.console import Console
 
 from dronevla_cli.config import ConfigError, load_mission, load_platform, load_world
+from dronevla_cli.feasibility import check_mission
 from dronevla_cli.mission.intent import IntentError, parse_prompt
 from dronevla_cli.mission.intent_plan import plan_tasks
 from dronevla_cli.mission.runner import (
@@ -133,6 +134,7 @@ def launch(
         mission_path = shipped_mission(DEFAULT_MISSIONS[task.kind]) if mission_path is None else (
             resolve_mission(mission_path))
         mission = load_mission(mission_path)
+        check_mission(mission, world, platform, resolve_mission(mission_path))
     except ConfigError as exc:
         raise LaunchError("\n".join(exc.problems)) from None
     except IntentError as exc:
