@@ -42,6 +42,8 @@ app.add_typer(vla_app, name="vla")
 err = Console(stderr=True, soft_wrap=True)
 
 EXIT_OK, EXIT_NOT_DELIVERED, EXIT_USAGE, EXIT_FAILED = 0, 1, 2, 3
+EXIT_INTERNAL = 4  # a bug in dronevla: the one line says what; --debug shows the traceback
+_debug = {"on": False}
 
 
 def _version(value: bool) -> None:
@@ -55,8 +57,16 @@ def _main(
     version: Annotated[
         bool, typer.Option("--version", callback=_version, is_eager=True, help="Show the version.")
     ] = False,
+    debug: Annotated[
+        bool, typer.Option("--debug", help="On an unexpected error, show the Python traceback.")
+    ] = False,
 ) -> None:
-    """dronevla: dry-run in MuJoCo, fly over MAVLink, explain afterwards."""
+    """dronevla: dry-run in MuJoCo, fly over MAVLink, explain afterwards.
+
+    Exit codes: 0 done; 1 ended safely without delivering; 2 usage, config or input-file error;
+    3 the mission or the vehicle failed; 4 an internal error (please report it with --debug's output).
+    """
+    _debug["on"] = debug
 
 
 def _fail_usage(message: str) -> None:
@@ -67,13 +77,15 @@ def _fail_usage(message: str) -> None:
 @app.command()
 def run(
     prompt: Annotated[str, typer.Argument(help='What to do, e.g. "bring me the red cup".')],
-    seed: Annotated[int, typer.Option(help="Fixes the object arrangement, the person and all noise.")] = 0,
+    seed: Annotated[
+        int, typer.Option(min=0, max=2**32 - 1, help="Fixes the object arrangement, the person and all noise")
+    ] = 0,
     mission: Annotated[
         Path | None,
-        typer.Option(help="Mission file, or a shipped mission's name (survey); default: chosen from the prompt."),
+        typer.Option(help="Mission file, or a shipped mission's name (survey); default: from the prompt."),
     ] = None,
     config: Annotated[
-        Path | None, typer.Option(help="Platform config; default: the shipped one (`dronevla init` copies it).")
+        Path | None, typer.Option(help="Platform config; default: the shipped one (copy it: dronevla init)")
     ] = None,
     world: Annotated[Path | None, typer.Option(help="World file; default: the config's world.")] = None,
     backend: Annotated[
@@ -99,7 +111,7 @@ def run(
     require_signing: Annotated[bool, typer.Option(help="Refuse to arm on an unsigned link.")] = False,
     log_dir: Annotated[
         Path | None,
-        typer.Option(help="Folder for the mission log; default: $DRONEVLA_LOG_DIR, the config's log_dir, ./logs."),
+        typer.Option(help="Folder for the mission log; default: $DRONEVLA_LOG_DIR, config's log_dir, ./logs"),
     ] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print exactly one JSON object on stdout.")] = False,
     live: Annotated[bool, typer.Option(help="Show the live panel (on a terminal).")] = True,
@@ -275,16 +287,23 @@ def replay(
         return
     analysis = analyse(mission_log)
     out = analysis_json(analysis)
+    for target in (plot, video):
+        if target is not None:
+            _output_folder(target)
     if plot is not None:
         from dronevla_cli.record.plot import plot_log
 
         out["plot"] = str(plot_log(mission_log, plot))
         err.print(f"wrote {out['plot']}", highlight=False)
     if video is not None:
-        from dronevla_cli.record.video import write_video
+        from dronevla_cli.record.video import VideoError, write_video
 
-        with _Progress("video") as bar:
-            path, n = write_video(mission_log, video, progress=bar)
+        try:
+            with _Progress("video") as bar:
+                path, n = write_video(mission_log, video, progress=bar)
+        except VideoError as exc:
+            _fail_usage(str(exc))
+            return
         out["video"] = str(path)
         err.print(f"wrote {path} ({n} camera frames)", highlight=False)
     if reprocess:
@@ -319,6 +338,16 @@ def replay(
         print_reprocess(console, r)
 
 
+def _output_folder(target: Path) -> None:
+    """Create the folder a figure or video goes into; a path that cannot be written is a usage error."""
+    if target.is_dir():
+        _fail_usage(f"{target}: is a folder; give a file name (e.g. {target / 'out.png'})")
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        _fail_usage(f"cannot create the folder {target.parent}: {exc.strerror}")
+
+
 class _Progress:
     """A rich progress bar on stderr for long replay work; `bar(done, total)` updates it."""
 
@@ -344,7 +373,9 @@ class _Progress:
 @app.command("eval")
 def eval_(
     trials: Annotated[int, typer.Option(min=1, help="How many missions (seeds seed..seed+trials-1).")] = 100,
-    seed: Annotated[int, typer.Option(help="The first trial's seed.")] = 0,
+    seed: Annotated[
+        int, typer.Option(min=0, max=2**32 - 1, help="The first trial's seed.")
+    ] = 0,
     mission: Annotated[Path | None, typer.Option(help="Mission file; default: fetch and handover.")] = None,
     faults: Annotated[
         str,
@@ -439,13 +470,14 @@ def init(
         _fail_usage(str(exc))
         return
     typer.echo(f"wrote {len(written)} files under {folder}: config/ and missions/")
-    typer.echo(f"fly with them: dronevla run \"bring me the red cup\" --config {folder / 'config' / 'default.yaml'}")
+    config = folder / "config" / "default.yaml"
+    typer.echo(f'fly with them: dronevla run "bring me the red cup" --config {config}')
 
 
 @logs_app.command("list")
 def logs_list(
     folder: Annotated[
-        Path | None, typer.Option("--dir", help="Folder of mission logs; default: $DRONEVLA_LOG_DIR, else ./logs.")
+        Path | None, typer.Option("--dir", help="Folder of mission logs; default: $DRONEVLA_LOG_DIR or ./logs")
     ] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print a JSON list.")] = False,
 ) -> None:
@@ -477,6 +509,43 @@ def logs_list(
 
 
 app.command("intent")(intent_cli.intent)
+
+
+def _guarded(command):
+    """`command` with every exception it lets escape turned into one line and an exit code: an OSError
+    (a file or folder the user named) is a usage error (2); anything else is a bug (4). `--debug`
+    re-raises, for the traceback."""
+    import functools
+
+    @functools.wraps(command)
+    def run_guarded(*args, **kwargs):
+        try:
+            return command(*args, **kwargs)
+        except (typer.Exit, typer.Abort, KeyboardInterrupt, SystemExit):
+            raise
+        except Exception as exc:
+            import click
+
+            if isinstance(exc, click.ClickException) or _debug["on"]:
+                raise
+            if isinstance(exc, OSError):
+                where = f"{exc.filename}: " if exc.filename else ""
+                _fail_usage(f"{where}{exc.strerror or exc}")
+            err.print(f"[bold red]internal error:[/] {type(exc).__name__}: {escape(str(exc))[:300]} "
+                      f"(run with --debug for the traceback)", highlight=False)  # fmt: skip
+            raise typer.Exit(EXIT_INTERNAL) from None
+
+    return run_guarded
+
+
+def _guard_all(typer_app: typer.Typer) -> None:
+    for info in typer_app.registered_commands:
+        info.callback = _guarded(info.callback)
+    for group in typer_app.registered_groups:
+        _guard_all(group.typer_instance)
+
+
+_guard_all(app)
 
 
 def main() -> None:

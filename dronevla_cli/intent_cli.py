@@ -77,7 +77,9 @@ def interactive(console: Console, yes: bool, as_json: bool) -> bool:
 def intent(
     prompt: Annotated[str, typer.Argument(help='What the person says, e.g. "bring me something to drink".')],
     world: Annotated[Path | None, typer.Option(help="World file; default: the config's world.")] = None,
-    seed: Annotated[int, typer.Option(help="The layout seed: where objects and the person are.")] = 0,
+    seed: Annotated[
+        int, typer.Option(min=0, max=2**32 - 1, help="The layout seed: where objects and the person are.")
+    ] = 0,
     config: Annotated[
         Path | None, typer.Option(help="Platform config; default: config/default.yaml.")
     ] = None,

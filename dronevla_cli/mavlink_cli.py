@@ -58,7 +58,9 @@ KeyFile = Annotated[
 @sim_app.command("serve")
 def serve(
     autopilot: Annotated[str, typer.Option(help="Which autopilot to imitate: px4 or ardupilot.")] = "px4",
-    seed: Annotated[int, typer.Option(help="Fixes the world, as for `dronevla run`.")] = 0,
+    seed: Annotated[
+        int, typer.Option(min=0, max=2**32 - 1, help="Fixes the world, as for `dronevla run`.")
+    ] = 0,
     mavlink: Annotated[
         str,
         typer.Option(help="Where the vehicle talks: udpout:HOST:PORT (to a GCS), udpin:HOST:PORT, tcpin:..."),

@@ -92,11 +92,15 @@ class MissionMetrics:
     @classmethod
     def for_mission(cls, mission: dict) -> MissionMetrics:
         """From a mission spec as logged (its `handover` section sets the ideal handover pose)."""
-        h = (mission or {}).get("handover", {})
-        return cls(
-            handover_distance_m=float(h.get("distance_m", 0.7)),
-            chest_height_m=float(h.get("chest_height_m", 1.15)),
-        )
+        h = mission.get("handover") if isinstance(mission, dict) else None
+        h = h if isinstance(h, dict) else {}  # a damaged log's metadata: the defaults
+
+        def num(key: str, default: float) -> float:
+            v = h.get(key, default)
+            ok = isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+            return float(v) if ok else default
+
+        return cls(handover_distance_m=num("distance_m", 0.7), chest_height_m=num("chest_height_m", 1.15))
 
     def on_message(self, topic: str, msg: dict) -> None:
         """Take one non-tick message (paths, events, truth snapshots)."""

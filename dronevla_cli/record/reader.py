@@ -113,6 +113,7 @@ class MissionLog:
     error: str | None
     start_epoch_ns: int
     mcap_metadata: dict[str, dict[str, str]] = field(default_factory=dict)
+    gaps: dict[str, int] = field(default_factory=dict)  # topic -> messages dropped as unreadable (shapes.py)
 
     def topics(self) -> list[str]:
         """Topics with at least one message, sorted."""
@@ -237,9 +238,11 @@ def _mission_metadata(
     rec = mcap_metadata.get(METADATA_NAME)
     if rec and "metadata_json" in rec:
         try:
-            return json.loads(rec["metadata_json"])
+            meta = json.loads(rec["metadata_json"])
         except ValueError:
-            pass
+            meta = None
+        if isinstance(meta, dict):  # anything else is not ours: fall back to the /meta message
+            return meta
     meta = raw.get(META_TOPIC)
     if meta and isinstance(meta[0][1], dict):
         return meta[0][1]

@@ -14,6 +14,7 @@ from typing import Any
 
 from dronevla_cli.record import metrics as log_metrics
 from dronevla_cli.record.reader import LogError, MissionLog, read_log
+from dronevla_cli.record.shapes import drop_malformed
 
 FORMAT_PREFIX = "dronevla-mcap/"
 FORMAT_VERSION = 1
@@ -52,6 +53,7 @@ def open_log(path: str | Path) -> MissionLog:
     if version > FORMAT_VERSION:
         raise ReplayError(f"{path}: written by a newer dronevla (log format {version}; this one reads up to "
                           f"{FORMAT_VERSION}): upgrade dronevla to replay it")  # fmt: skip
+    log.gaps = drop_malformed(log)
     return log
 
 
@@ -171,7 +173,8 @@ def analyse(log: MissionLog) -> Analysis:
         "prompt": meta.get("prompt"), "mission_file": meta.get("mission_file"), "backend": meta.get("backend"),
         "seed": meta.get("seed"), "start_time": _start_time(log), "outcome": outcome, "duration_s": round(end_t, 2),
     }  # fmt: skip
-    return Analysis(summary, header, timeline, faults, phase_times, log.truncated, log.error, end_t)
+    return Analysis(summary, header, timeline, faults, phase_times, log.truncated, log.error, end_t,
+                    extra={"gaps": dict(log.gaps)})
 
 
 def _tasks_from_events(events: list[dict]) -> list[dict]:
@@ -207,4 +210,5 @@ def as_json(a: Analysis) -> dict:
     out["truncated"] = a.truncated
     out["truncated_at_s"] = round(a.end_t, 3) if a.truncated else None
     out["read_error"] = a.error
+    out["gaps"] = a.extra.get("gaps", {})
     return out

@@ -27,6 +27,9 @@ def print_replay(console: Console, a: Analysis) -> None:
         console.print(
             f"[bold red]truncated log[/]: read up to t = {a.end_t:.2f} s; {a.error}", highlight=False
         )
+    for topic, n in a.extra.get("gaps", {}).items():
+        console.print(f"[bold red]gap[/]: {n} message(s) on {topic} could not be read (left out)",
+                      highlight=False)  # fmt: skip
 
     tl = Table(title="state timeline", header_style="bold")
     for col, just in (("t enter", "right"), ("state", "left"), ("duration", "right"), ("ended by", "left")):

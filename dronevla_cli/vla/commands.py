@@ -50,7 +50,9 @@ def _bar(what: str):
 def dataset(
     out: Annotated[Path, typer.Option(help="Folder to write (must not hold a dataset yet).")],
     episodes: Annotated[int, typer.Option(min=1, help="Approaches to render.")] = 640,
-    seed: Annotated[int, typer.Option(help="Fixes scenes, targets, prompts and poses.")] = 0,
+    seed: Annotated[
+        int, typer.Option(min=0, max=2**32 - 1, help="Fixes scenes, targets, prompts and poses.")
+    ] = 0,
     frames_per_episode: Annotated[int, typer.Option(min=2, help="Frames along each approach.")] = 16,
     edge_share: Annotated[
         float,

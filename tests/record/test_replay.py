@@ -85,6 +85,7 @@ def test_replay_json_gives_the_runs_metrics_exactly(mission_run):
     states = [s["state"] for s in replayed["timeline"]]
     assert states[0] == "preflight" and states[-1] == "done" and "handover_present" in states
     assert replayed["truncated"] is False
+    assert replayed["gaps"] == {}  # every message a real run writes has the shape replay reads
 
 
 def test_replay_report_plot_and_video(mission_run, tmp_path):
