@@ -99,6 +99,7 @@ def intent(
     from dronevla_cli.mission.intent_resolve import Scene, needs_matcher, resolve_queue, seen_from_layout
     from dronevla_cli.mission.intent_semantic import shared_matcher, unavailable_reason
     from dronevla_cli.sim.layout import LayoutError
+    from dronevla_cli.types import TaskKind
 
     err = Console(stderr=True, soft_wrap=True)
     try:
@@ -115,19 +116,22 @@ def intent(
     seen = seen_from_layout(world_spec, layout)
     scene = Scene(tuple(layout.person_xy), tuple(world_spec.table.center_m))
     matcher, note = None, None
-    if needs_matcher(plan, world_spec):
-        note = unavailable_reason()
-        matcher = None if note else shared_matcher()
-    chooser = terminal_chooser(err) if interactive(err, yes, as_json) else None
-    resolutions = resolve_queue(plan, seen, scene, matcher, chooser)
-    found = all(r.label is not None for r in resolutions)
+    if plan.kind == TaskKind.SURVEY:  # fetches nothing: what a survey would report is the answer
+        queue, found = [_survey_entry(plan.requests[0], seen)], True
+    else:
+        if needs_matcher(plan, world_spec):
+            note = unavailable_reason()
+            matcher = None if note else shared_matcher()
+        chooser = terminal_chooser(err) if interactive(err, yes, as_json) else None
+        resolutions = resolve_queue(plan, seen, scene, matcher, chooser)
+        queue, found = [r.as_dict() for r in resolutions], all(r.label is not None for r in resolutions)
     out = {
         "prompt": prompt,
         "seed": seed,
         "world": str(world or platform.world),
         "seen_from": f"the world's seeded layout (seed {seed}): every object, as if a survey saw them all",
         "person_xy": [round(v, 3) for v in layout.person_xy],
-        "queue": [r.as_dict() for r in resolutions],
+        "queue": queue,
         "matcher": None if matcher is None else {"model": "all-MiniLM-L6-v2", "load_s": matcher.load_s},
     }
     if note:
@@ -139,12 +143,26 @@ def intent(
     raise typer.Exit(0 if found else 1)
 
 
+def _survey_entry(request, seen) -> dict:
+    """The queue entry of a survey prompt: no object to fetch; the survey reports every object it sees."""
+    labels = sorted(s.label for s in seen)
+    return {"priority": request.priority, "why_priority": request.why_priority, "request": "",
+            "clause": request.clause, "task_kind": "survey", "place": None, "qualifier": None, "label": None,
+            "method": "survey", "ambiguous": False, "asked": False, "alternatives": [], "candidates": [],
+            "seen": labels, "reason": f"a survey fetches nothing: it flies over the table and reports the "
+            f"{len(labels)} objects it sees"}  # fmt: skip
+
+
 def _print_queue(console: Console, out: dict) -> None:
     console.print(f"[bold]{escape(out['prompt'])}[/]", highlight=False)
     console.print(f"seen: {escape(out['seen_from'])}", highlight=False)
     for r in out["queue"]:
         q = r["qualifier"]
         qual = "" if q is None else f"  ({q['kind']}" + (f" {q['anchor']}" if q.get("anchor") else "") + ")"
+        if r["method"] == "survey":
+            console.print(f"{r['priority']}. {escape(r['clause'])} -> survey: {escape(', '.join(r['seen']))}",
+                          highlight=False)  # fmt: skip
+            continue
         obj = f"[green]{r['label']}[/]" if r["label"] else "[red]not found[/]"
         console.print(f"{r['priority']}. {escape(r['clause'])}{escape(qual)} -> {obj}  \\[{r['method']}]",
                       highlight=False)  # fmt: skip

@@ -40,8 +40,31 @@ class IntentError(ValueError):
     """The prompt could not be turned into a task."""
 
 
+# "don't bring me the red cup": a prohibition, nothing to fly.
+_PROHIBIT = re.compile(r"^(?:(?:i\s+)?(?:don't|dont|do\s+not|never|no\s+need\s+to|stop|cancel|please\s+don't)\b)")
+# An object named by what it is not: "a cup, not the red one", "anything but the cup", "except the apple".
+_EXCLUDE = re.compile(
+    r"\b(?:not|isn't|aren't|except|excluding|other\s+than|but\s+not|(?:anything|everything|all|any\s+\w+)\s+but"
+    r"|without|instead\s+of|rather\s+than|apart\s+from)\b"
+)
+
+
+def refuse_negation(text: str) -> None:
+    """IntentError for a prompt that says what not to do or names an object by exclusion: such a prompt is
+    never turned into a fetch of the object it mentions. `text` is normalised (lower case)."""
+    text = text.replace("\u2019", "'")
+    if _PROHIBIT.match(text):
+        raise IntentError(f"the prompt says what not to do ({text!r}): nothing to fetch, so nothing flies; "
+                          'say what to bring, e.g. "bring me the blue cup"')  # fmt: skip
+    match = _EXCLUDE.search(text)
+    if match:
+        raise IntentError(f"the prompt names an object by what it is not ({match.group(0)!r} in {text!r}), "
+                          'which dronevla cannot honour safely; name the object itself, e.g. "bring me the blue '
+                          'cup"')  # fmt: skip
+
+
 def _normalise(prompt: str) -> str:
-    text = prompt.strip().lower()
+    text = prompt.strip().lower().replace("\u2019", "'")
     text = re.sub(r"^(?:please|drone|hey drone|could you|can you|would you)[\s,]+", "", text)
     text = re.sub(r"^(?:please)[\s,]+", "", text)
     text = re.sub(r"[\s,]*(?:please)?[.!?]*$", "", text)
@@ -53,6 +76,7 @@ def parse_prompt(prompt: str, places: tuple[str, ...] = ("dropzone",)) -> Task:
     text = _normalise(prompt)
     if not text:
         raise IntentError("the prompt is empty; try e.g. " + " / ".join(f'"{e}"' for e in EXAMPLES))
+    refuse_negation(text)
     if _SURVEY.match(text):
         return Task(TaskKind.SURVEY, None, prompt=prompt)
     known_places = {p.replace("_", " "): p for p in places}

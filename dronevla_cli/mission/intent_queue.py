@@ -22,6 +22,7 @@ from dronevla_cli.mission.intent import (
     IntentError,
     _normalise,
     parse_prompt,
+    refuse_negation,
 )
 from dronevla_cli.types import Task, TaskKind
 
@@ -132,10 +133,12 @@ def _clauses(text: str) -> list[str]:
 
 
 def parse_queue(prompt: str, places: tuple[str, ...] = ("dropzone",)) -> IntentPlan:
-    """Parse `prompt` into an IntentPlan; IntentError only for an empty prompt or an unknown place."""
+    """Parse `prompt` into an IntentPlan; IntentError for an empty prompt, an unknown place or a negation
+    ("don't bring ...", "anything but the cup": refused, never fetched)."""
     text = _normalise(prompt)
     if not text:
         raise IntentError("the prompt is empty; try e.g. " + " / ".join(f'"{e}"' for e in EXAMPLES))
+    refuse_negation(text)
     try:
         whole = parse_prompt(text, places)
     except IntentError:  # e.g. "put X on the dropzone and then ..." reads as one unknown place

@@ -126,6 +126,17 @@ class SimBackend:
     actor: Any
 
 
+INTERRUPTED_RETURN = "interrupted by the user: returned and landed"
+INTERRUPTED_LAND = "interrupted by the user twice: landed where it was"
+
+
+def _interrupt_reason(reason: str | None, action: str) -> str:
+    """The summary's reason after a Ctrl-C: the first returns and lands, a second lands at once."""
+    if action == "abort":
+        return reason or INTERRUPTED_RETURN
+    return INTERRUPTED_LAND if reason in (None, "", INTERRUPTED_RETURN) else reason
+
+
 def build_sim_backend(
     platform: PlatformConfig, world: WorldSpec, mission: MissionSpec, seed: int
 ) -> SimBackend:
@@ -497,6 +508,7 @@ class MissionRunner:
                 pending = self.interrupts.pending()
                 if pending:
                     self.log_event("interrupt", action=pending)
+                    self.model.reason = _interrupt_reason(self.model.reason, pending)
                     fired = self.fire(pending, "operator")
                 if not fired and ctx.t > self.mission.max_mission_s and state not in ("land",):
                     self.model.reason = (

@@ -229,6 +229,18 @@ def test_ctrl_c_aborts_to_return_and_a_second_lands_now(tmp_path, quick_mission)
     assert r.outcome == "aborted" and r.final_state == "aborted"
     kinds = [e for e in _events(r.log) if e["kind"] == "interrupt"]
     assert [k["action"] for k in kinds] == ["abort", "land_now"]
+    assert r.reason == "interrupted by the user twice: landed where it was"
+
+
+def test_one_ctrl_c_says_so_in_the_summary(tmp_path, quick_mission):
+    def press(runner):
+        runner.interrupts.count += 1
+
+    r = launch("bring me the red cup", seed=0, log_dir=tmp_path, mission_path=quick_mission,
+               policy="geometric", hooks=[OnceInState("approach_transit", press, 1.0)])  # fmt: skip
+    assert r.outcome == "aborted" and r.final_state == "aborted"
+    assert r.reason == "interrupted by the user: returned and landed"
+    assert r.as_dict()["reason"] == r.reason
 
 
 def test_link_loss_holds_then_resumes(tmp_path, quick_mission):
