@@ -178,9 +178,10 @@ def read_yaml(path: Path | str) -> YamlDoc:
     except OSError as exc:
         raise YamlError(path, [f"{path}: cannot read: {exc.strerror}"]) from None
     text = _decode(path, raw)
-    loader = _BoundedLoader(text)
+    loader = None
     lines: dict[tuple, int] = {}
     try:
+        loader = _BoundedLoader(text)  # its reader refuses control characters at once
         node = loader.get_single_node()
         if node is None:
             return YamlDoc(None, {})
@@ -189,11 +190,17 @@ def read_yaml(path: Path | str) -> YamlDoc:
     except _Refused as exc:
         field = exc.field or _field_at(lines, exc.line)
         raise YamlError(path, [f"{path}:{exc.line}: {field}: {exc.message}"]) from None
+    except yaml.reader.ReaderError as exc:
+        line = text[: exc.position].count("\n") + 1
+        ch = f"U+{exc.character:04X}" if isinstance(exc.character, int) else repr(exc.character)
+        raise YamlError(path, [f"{path}:{line}: (yaml): the control character {ch} is not allowed in YAML "
+                               "text"]) from None  # fmt: skip
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None) or getattr(exc, "context_mark", None)
         line = mark.line + 1 if mark else 1
         problem = getattr(exc, "problem", None) or str(exc)
         raise YamlError(path, [f"{path}:{line}: (yaml): not valid YAML: {problem}"]) from None
     finally:
-        loader.dispose()
+        if loader is not None:
+            loader.dispose()
     return YamlDoc(data, lines)

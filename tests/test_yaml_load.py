@@ -42,6 +42,7 @@ BAD = {
     "a list": (b"- 1\n- 2\n", ":1: (top level):", "mapping"),
     "bad syntax": (b"name: x\nspeeds: {cruise_m_s: 1\n", ":", "not valid YAML"),
     "undefined alias": (b"name: *nope\n", ":1: (yaml):", "not valid YAML"),
+    "control character": (b"name: x\nspeeds: \x08\n", ":2: (yaml):", "control character"),
 }  # fmt: skip
 
 
