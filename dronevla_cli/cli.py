@@ -477,7 +477,7 @@ def init(
 @logs_app.command("list")
 def logs_list(
     folder: Annotated[
-        Path | None, typer.Option("--dir", help="Folder of mission logs; default: $DRONEVLA_LOG_DIR or ./logs")
+        Path | None, typer.Option("--dir", help="Folder of mission logs; default: $DRONEVLA_LOG_DIR, ./logs")
     ] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print a JSON list.")] = False,
 ) -> None:

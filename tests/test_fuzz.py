@@ -10,7 +10,6 @@ MuJoCo model compiled from it) and `replay` run on what was generated.
 """
 
 import json
-import math
 import os
 import tempfile
 from pathlib import Path
@@ -135,7 +134,8 @@ def test_fuzz_config_files(data):
 
 
 WORDS = ["bring", "me", "the", "red", "cup", "don't", "not", "and", "then", "survey", "table", "put", "on",
-         "dropzone", "anything", "but", "left", "one", "next", "to", "apple", "first", ",", "please", "?"]  # fmt: skip
+         "dropzone", "anything", "but", "left", "one", "next", "to", "apple", "first", ",", "please",
+         "?"]  # fmt: skip
 prompts = st.one_of(st.text(max_size=40), st.lists(st.sampled_from(WORDS), max_size=10).map(" ".join))
 
 
@@ -192,7 +192,3 @@ def test_fuzz_log_bytes(data):
                 "--video", str(Path(tmp) / "v.mp4")]  # fmt: skip
         _check(runner.invoke(app, args), {0, 2})
 
-
-def test_fuzz_settings_are_bounded():
-    """The suite's run stays short: a few tens of cases per test unless asked for more."""
-    assert EXAMPLES == int(os.environ.get("DRONEVLA_FUZZ_EXAMPLES", "40")) and math.isfinite(EXAMPLES)

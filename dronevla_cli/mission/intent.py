@@ -41,11 +41,13 @@ class IntentError(ValueError):
 
 
 # "don't bring me the red cup": a prohibition, nothing to fly.
-_PROHIBIT = re.compile(r"^(?:(?:i\s+)?(?:don't|dont|do\s+not|never|no\s+need\s+to|stop|cancel|please\s+don't)\b)")
+_PROHIBIT = re.compile(
+    r"^(?:(?:i\s+)?(?:don't|dont|do\s+not|never|no\s+need\s+to|stop|cancel|please\s+don't)\b)"
+)
 # An object named by what it is not: "a cup, not the red one", "anything but the cup", "except the apple".
 _EXCLUDE = re.compile(
-    r"\b(?:not|isn't|aren't|except|excluding|other\s+than|but\s+not|(?:anything|everything|all|any\s+\w+)\s+but"
-    r"|without|instead\s+of|rather\s+than|apart\s+from)\b"
+    r"\b(?:not|isn't|aren't|except|excluding|other\s+than|but\s+not"
+    r"|(?:anything|everything|all|any\s+\w+)\s+but|without|instead\s+of|rather\s+than|apart\s+from)\b"
 )
 
 
@@ -59,8 +61,8 @@ def refuse_negation(text: str) -> None:
     match = _EXCLUDE.search(text)
     if match:
         raise IntentError(f"the prompt names an object by what it is not ({match.group(0)!r} in {text!r}), "
-                          'which dronevla cannot honour safely; name the object itself, e.g. "bring me the blue '
-                          'cup"')  # fmt: skip
+                          "which dronevla cannot honour safely; name the object itself, e.g. "
+                          '"bring me the blue cup"')  # fmt: skip
 
 
 def _normalise(prompt: str) -> str:

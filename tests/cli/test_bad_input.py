@@ -53,8 +53,11 @@ def test_replay_reports_junk_messages_as_gaps(tmp_path):
     assert r.exit_code == 0 and (tmp_path / "new" / "p.png").stat().st_size > 10_000
 
 
-@pytest.mark.parametrize("meta", [[1, 2], {"format": "dronevla-mcap/1", "mission": "x", "world": [1]},
-                                  {"format": "dronevla-mcap/1", "mission": {"handover": {"distance_m": "far"}}}])
+TAG = {"format": "dronevla-mcap/1"}
+
+
+@pytest.mark.parametrize("meta", [[1, 2], {**TAG, "mission": "x", "world": [1]},
+                                  {**TAG, "mission": {"handover": {"distance_m": "far"}}}])
 def test_replay_of_junk_metadata(tmp_path, meta):
     log = _raw_log(tmp_path / "m.mcap", [("/mission/state", b'{"to": "land", "event": null}')], meta)
     r = runner.invoke(app, ["replay", str(log), "--json"])

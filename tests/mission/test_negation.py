@@ -27,8 +27,11 @@ def test_negations_are_refused_by_both_parsers(prompt):
         parse_queue(prompt)
 
 
-@pytest.mark.parametrize("prompt", ["bring me the red cup", "bring me the notebook", "get the cup beside the book",
-                                    "bring me the apple, but first the red cup", "fetch the knotted rope"])
+LOOK_NEGATIVE = ["bring me the red cup", "bring me the notebook", "get the cup beside the book",
+                 "bring me the apple, but first the red cup", "fetch the knotted rope"]  # fmt: skip
+
+
+@pytest.mark.parametrize("prompt", LOOK_NEGATIVE)
 def test_words_that_only_look_negative_still_parse(prompt):
     assert parse_queue(prompt).requests
 
