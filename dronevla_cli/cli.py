@@ -204,15 +204,29 @@ def _json_default(obj):
 
 @missions_app.command("validate")
 def missions_validate(
-    files: Annotated[list[Path], typer.Argument(help="Mission files to check.")],
+    files: Annotated[list[Path], typer.Argument(help="Mission files (or shipped missions' names) to check.")],
+    config: Annotated[
+        Path | None, typer.Option(help="Platform config to check against; default: the shipped one.")
+    ] = None,
+    world: Annotated[Path | None, typer.Option(help="World to check against; default: the config's.")] = None,
 ) -> None:
-    """Check mission files: every problem with file:line and field; exit 2 if any is wrong."""
-    from dronevla_cli.config import ConfigError, load_mission
+    """Check mission files, alone and against a platform and world (geofence, altitudes): every problem
+    with file:line and field; exit 2 if any is wrong."""
+    from dronevla_cli.config import ConfigError, load_mission, load_platform, load_world
+    from dronevla_cli.feasibility import check_mission
+    from dronevla_cli.resources import resolve_mission
 
+    try:
+        platform, platform_file = load_platform(config)
+        world_spec = load_world(platform, platform_file, world)
+    except ConfigError as exc:
+        _fail_usage("\n".join(exc.problems))
+        return
     bad = 0
     for f in files:
         try:
             m = load_mission(f)
+            check_mission(m, world_spec, platform, resolve_mission(f))
         except ConfigError as exc:
             bad += 1
             for problem in exc.problems:

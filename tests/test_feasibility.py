@@ -125,3 +125,10 @@ def test_the_shipped_files_pass():
 
     world = load_yaml_model(shipped_world("lab"), WorldSpec)
     assert list(world_problems(world, PlatformConfig())) == []
+
+
+def test_validate_checks_a_mission_against_the_world(tmp_path):
+    f = tmp_path / "m.yaml"
+    f.write_text("name: x\nsafety: {geofence_margin_m: 3.5}\n")
+    r = runner.invoke(app, ["missions", "validate", str(f), "survey"])
+    assert r.exit_code == 2 and f"{f}:2: safety.geofence_margin_m:" in r.stderr and "'survey'" in r.stdout
