@@ -154,7 +154,7 @@ def _field_at(lines: dict[tuple, int], line: int) -> str:
 
 def _decode(path: Path, raw: bytes) -> str:
     if len(raw) > MAX_BYTES:
-        raise YamlError(path, [f"{path}:1: (file): {len(raw)} bytes is larger than the {MAX_BYTES} allowed"])
+        raise YamlError(path, [f"{path}:1: (file): larger than the {MAX_BYTES} bytes allowed"])
     try:
         return raw.decode("utf-8")
     except UnicodeDecodeError as exc:
@@ -167,10 +167,8 @@ def read_yaml(path: Path | str) -> YamlDoc:
     """Read and check one YAML document; YamlError (file:line: field: message) on any problem."""
     path = Path(path)
     try:
-        if path.is_file() and path.stat().st_size > MAX_BYTES:  # refuse before reading it all
-            raise YamlError(path, [f"{path}:1: (file): {path.stat().st_size} bytes is larger than the "
-                                   f"{MAX_BYTES} allowed"])  # fmt: skip
-        raw = path.read_bytes()
+        with path.open("rb") as f:  # at most one byte over the limit: /dev/zero or a FIFO cannot hang it
+            raw = f.read(MAX_BYTES + 1)
     except FileNotFoundError:
         raise YamlError(path, [f"{path}: file not found"]) from None
     except IsADirectoryError:

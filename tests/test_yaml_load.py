@@ -91,3 +91,8 @@ def test_not_a_file(tmp_path, what):
     f = tmp_path if what == "folder" else tmp_path / "nope.yaml"
     r = runner.invoke(app, ["missions", "validate", str(f)])
     assert r.exit_code == 2 and ("is a folder" in r.stderr or "file not found" in r.stderr)
+
+
+def test_an_endless_file_is_read_only_to_the_limit():
+    r = runner.invoke(app, ["missions", "validate", "/dev/zero"])
+    assert r.exit_code == 2 and "larger than" in r.stderr
