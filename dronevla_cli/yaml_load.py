@@ -166,6 +166,8 @@ def _decode(path: Path, raw: bytes) -> str:
 def read_yaml(path: Path | str) -> YamlDoc:
     """Read and check one YAML document; YamlError (file:line: field: message) on any problem."""
     path = Path(path)
+    if path.is_fifo():
+        raise YamlError(path, [f"{path}: a pipe, not a file"])  # opening it would wait for a writer
     try:
         with path.open("rb") as f:  # at most one byte over the limit: /dev/zero or a FIFO cannot hang it
             raw = f.read(MAX_BYTES + 1)

@@ -37,6 +37,8 @@ def open_log(path: str | Path) -> MissionLog:
         raise ReplayError(
             f"{path}: is a folder; give a .mcap file (or use `dronevla logs list --dir {path}`)"
         )
+    if not path.is_file():  # a FIFO or a device would block or never end
+        raise ReplayError(f"{path}: not a regular file")
     try:
         log = read_log(path)
     except LogError as exc:

@@ -119,3 +119,14 @@ def test_an_os_error_on_a_user_path_is_a_usage_error(tmp_path):
     r = runner.invoke(app, ["eval", "--trials", "1", "--report", str(tmp_path / "no" / "r.md"), "--mission",
                             str(tmp_path / "missing.yaml")])  # fmt: skip
     assert r.exit_code == 2 and "file not found" in r.stderr
+
+
+def test_pipes_and_devices_never_hang(tmp_path):
+    import os
+
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)
+    for args in (["missions", "validate", str(fifo)], ["replay", str(fifo)], ["replay", "/dev/zero"],
+                 ["run", "x", "--world", str(fifo)]):  # fmt: skip
+        r = runner.invoke(app, args)
+        assert r.exit_code == 2 and ("pipe" in r.stderr or "regular file" in r.stderr), (args, r.output)
