@@ -51,9 +51,30 @@ def platform_problems(p: PlatformConfig) -> Iterator[Problem]:
         yield ("vehicle", "body_radius_m"), f"{v.body_radius_m:g} m is more than {BODY_RADIUS_MAX_M:g} m"
     if not v.arm_length_m <= v.body_radius_m:
         yield ("vehicle", "arm_length_m"), f"{v.arm_length_m:g} m is longer than body_radius_m"
+    yield from _frame_problems(p)
     near, far = p.camera.depth_range_m
     if not 0 < near < far:
         yield ("camera", "depth_range_m"), f"needs 0 < near < far, got [{near:g}, {far:g}]"
+
+
+def _frame_problems(p: PlatformConfig) -> Iterator[Problem]:
+    """The gripper where the frame can carry it: ahead of the body, and close enough that the simulated
+    frame's mass distribution exists (its inertia satisfies the triangle inequality, as MuJoCo requires)."""
+    from dronevla_cli.sim.mjcf import DroneGeometry
+
+    gx = p.gripper.offset_m[0]
+    if not 0 < gx <= 0.6:
+        yield ("gripper", "offset_m"), f"the grasp point must be 0-0.6 m ahead of the body, not {gx:g} m"
+        return
+    try:
+        g = DroneGeometry.from_config(p.vehicle, p.gripper, p.camera)
+    except ValueError as exc:
+        yield ("vehicle", "mass_kg"), str(exc)
+        return
+    a, b, c = g.body_inertia
+    if not (a + b >= c and b + c >= a and a + c >= b):
+        yield (("gripper", "offset_m"), f"{list(p.gripper.offset_m)} m is too far from the body for a "
+                                        f"{p.vehicle.mass_kg:g} kg frame (no such mass distribution)")
 
 
 def world_problems(w: WorldSpec, p: PlatformConfig) -> Iterator[Problem]:

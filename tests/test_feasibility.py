@@ -54,6 +54,9 @@ PLATFORMS = {
     "0.01 N motors": ("vehicle.max_thrust_per_motor_n", 0.01, "vehicle.max_thrust_per_motor_n"),
     "5 m body": ("vehicle.body_radius_m", 5.0, "vehicle.body_radius_m"),
     "depth range backwards": ("camera.depth_range_m", [6.0, 0.1], "camera.depth_range_m"),
+    "gripper behind": ("gripper.offset_m", [-1.0, 0.0, -0.06], "gripper.offset_m"),
+    "gripper far out (found by the fuzz test)": ("gripper.offset_m", [0.4, 0.0, -0.06], "gripper.offset_m"),
+    "gripper far below": ("gripper.offset_m", [0.24, 0.0, -0.4], "gripper.offset_m"),
 }
 MISSIONS = {
     "geofence bigger than the room": ("safety.geofence_margin_m", 3.5, "safety.geofence_margin_m"),
