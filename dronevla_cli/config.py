@@ -10,14 +10,18 @@ from __future__ import annotations
 from pathlib import Path as FsPath
 from typing import Annotated, Any, Literal
 
-import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from dronevla_cli.resources import default_config_path, resolve_mission, resolve_shipped, shipped_mission
+from dronevla_cli.yaml_load import YamlError, read_yaml
 
 PositiveFloat = Annotated[float, Field(gt=0)]
 NonNegFloat = Annotated[float, Field(ge=0)]
+Unit = Annotated[float, Field(ge=0, le=1)]
 Vec2 = tuple[float, float]
 Vec3 = tuple[float, float, float]
 
+# The folder above the package: a checkout's root (models/, tests/). Shipped files: dronevla_cli.resources.
 PROJECT_ROOT = FsPath(__file__).resolve().parent.parent
 
 
@@ -31,7 +35,8 @@ class ConfigError(Exception):
 
 
 class Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    # allow_inf_nan=False: "inf" or "nan" (even quoted) is refused in every float field.
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 # --- platform config (config/default.yaml) -------------------------------------------------------
@@ -167,7 +172,7 @@ class PerceptionConfig(Strict):
 class PlatformConfig(Strict):
     backend: Literal["sim"] = "sim"
     world: str = "worlds/lab.yaml"  # relative to this config file's folder
-    log_dir: str = "logs"
+    log_dir: str | None = None  # relative to this config file's folder; None: $DRONEVLA_LOG_DIR, else ./logs
     rates: Rates = Rates()
     camera: CameraConfig = CameraConfig()
     vehicle: VehicleConfig = VehicleConfig()
@@ -187,8 +192,8 @@ class ObjectSpec(Strict):
     size_m: tuple[float, ...] = Field(
         min_length=1, max_length=3
     )  # cylinder (r, h); box (x, y, z); sphere (r,)
-    mass_kg: PositiveFloat = 0.1
-    rgba: tuple[float, float, float, float] = (0.5, 0.5, 0.5, 1.0)
+    mass_kg: Annotated[float, Field(gt=0, le=100)] = 0.1
+    rgba: tuple[Unit, Unit, Unit, Unit] = (0.5, 0.5, 0.5, 1.0)
     graspable: bool = True
 
     @model_validator(mode="after")
@@ -223,7 +228,7 @@ class PersonSpec(Strict):
     body_radius_m: PositiveFloat = 0.25
     distance_from_table_m: PositiveFloat = 2.0  # from the table's edge
     distance_jitter_m: NonNegFloat = 0.2
-    yaw_deg: float | None = None  # None: a random heading from the seed
+    yaw_deg: Annotated[float, Field(ge=-360, le=360)] | None = None  # None: a random heading from the seed
     reach_m: PositiveFloat = 0.65  # shoulder to fingertips
 
 
@@ -322,7 +327,7 @@ class Timeouts(Strict):
     return_: PositiveFloat = Field(45.0, alias="return")
     land: PositiveFloat = 20.0
 
-    model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=True, allow_inf_nan=False)
 
     def for_state(self, state: str) -> float:
         """The timeout of a state or its phase (`approach_align` falls back to `approach`)."""
@@ -370,20 +375,6 @@ class MissionSpec(Strict):
 # --- loading with file:line errors -------------------------------------------------------------------
 
 
-def _line_index(node: yaml.Node, prefix: tuple = ()) -> dict[tuple, int]:
-    """Map every key path in a composed YAML tree to its 1-based line (keys point at the key's line)."""
-    lines = {prefix: node.start_mark.line + 1}
-    if isinstance(node, yaml.MappingNode):
-        for key_node, value_node in node.value:
-            path = (*prefix, key_node.value)
-            lines.update(_line_index(value_node, path))
-            lines[path] = key_node.start_mark.line + 1
-    elif isinstance(node, yaml.SequenceNode):
-        for i, item in enumerate(node.value):
-            lines.update(_line_index(item, (*prefix, i)))
-    return lines
-
-
 def _line_for(lines: dict[tuple, int], loc: tuple) -> int:
     loc = tuple(str(p) if not isinstance(p, int) else p for p in loc)
     while loc and loc not in lines:
@@ -392,60 +383,63 @@ def _line_for(lines: dict[tuple, int], loc: tuple) -> int:
 
 
 def load_yaml_model(path: FsPath | str, model: type[BaseModel]) -> Any:
-    """Read `path` into `model`; raise ConfigError with file:line: field: message for every problem."""
+    """Read `path` (the bounded reader, dronevla_cli.yaml_load) into `model`; raise ConfigError with
+    `file:line: field: message` for every problem."""
     path = FsPath(path)
     try:
-        text = path.read_text()
-    except FileNotFoundError:
-        raise ConfigError(path, [f"{path}: file not found"]) from None
-    except OSError as exc:
-        raise ConfigError(path, [f"{path}: cannot read: {exc.strerror}"]) from None
+        doc = read_yaml(path)
+    except YamlError as exc:
+        raise ConfigError(path, exc.problems) from None
+    if not isinstance(doc.data, dict):
+        raise ConfigError(path, [f"{path}:1: (top level): expected a mapping of keys at the top level"])
     try:
-        node = yaml.compose(text, Loader=yaml.SafeLoader)
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        line = f":{mark.line + 1}" if mark else ""
-        problem = getattr(exc, "problem", None) or str(exc)
-        raise ConfigError(path, [f"{path}{line}: not valid YAML: {problem}"]) from None
-    if not isinstance(data, dict):
-        raise ConfigError(path, [f"{path}:1: expected a mapping of keys at the top level"])
-    lines = _line_index(node) if node is not None else {}
-    try:
-        return model.model_validate(data)
+        return model.model_validate(doc.data)
     except ValidationError as exc:
-        problems = []
-        for err in exc.errors():
-            loc = tuple(p for p in err["loc"] if not (isinstance(p, str) and p.startswith("function-")))
-            # Literal-list items carry a 'literal[...]' tag in the loc; keep only real keys/indices.
-            loc = tuple(p for p in loc if not (isinstance(p, str) and p.startswith("literal[")))
-            field = ".".join(str(p) for p in loc) or "(top level)"
-            msg = err["msg"]
-            if err["type"] == "extra_forbidden":
-                msg = "unknown key (misspelt?)"
-            problems.append(f"{path}:{_line_for(lines, loc)}: {field}: {msg}")
-        raise ConfigError(path, problems) from None
+        raise ConfigError(path, _problems(path, exc, doc.lines)) from None
 
 
-def default_config_path() -> FsPath:
-    return PROJECT_ROOT / "config" / "default.yaml"
+def _problems(path: FsPath, exc: ValidationError, lines: dict[tuple, int]) -> list[str]:
+    problems = []
+    for err in exc.errors():
+        loc = tuple(p for p in err["loc"] if not (isinstance(p, str) and p.startswith("function-")))
+        # Literal-list items carry a 'literal[...]' tag in the loc; keep only real keys/indices.
+        loc = tuple(p for p in loc if not (isinstance(p, str) and p.startswith("literal[")))
+        field = ".".join(str(p) for p in loc) or "(top level)"
+        msg = err["msg"]
+        if err["type"] == "extra_forbidden":
+            msg = "unknown key (misspelt?)"
+        elif err["type"] == "finite_number":
+            msg = "must be a finite number (not inf or nan)"
+        problems.append(f"{path}:{_line_for(lines, loc)}: {field}: {msg}")
+    return problems
 
 
 def load_platform(path: FsPath | str | None = None) -> tuple[PlatformConfig, FsPath]:
-    path = FsPath(path) if path else default_config_path()
-    return load_yaml_model(path, PlatformConfig), path
+    from dronevla_cli.feasibility import check_platform
+
+    path = resolve_shipped(path) if path else default_config_path()
+    platform = load_yaml_model(path, PlatformConfig)
+    check_platform(platform, path)
+    return platform, path
 
 
 def load_world(
     platform: PlatformConfig, platform_path: FsPath, override: FsPath | str | None = None
 ) -> WorldSpec:
-    path = FsPath(override) if override else (platform_path.parent / platform.world)
-    return load_yaml_model(path, WorldSpec)
+    """The world (`override`, else the config's), checked against the platform: it can exist and be flown."""
+    from dronevla_cli.feasibility import check_world
+
+    path = resolve_shipped(override) if override else (platform_path.parent / platform.world)
+    world = load_yaml_model(path, WorldSpec)
+    check_world(platform, world, path)
+    return world
 
 
 def load_mission(path: FsPath | str) -> MissionSpec:
-    return load_yaml_model(path, MissionSpec)
+    """A mission file by path, or a shipped one by name ("survey", "missions/survey.yaml")."""
+    return load_yaml_model(resolve_mission(path), MissionSpec)
 
 
 def default_mission_path() -> FsPath:
-    return PROJECT_ROOT / "missions" / "fetch_and_handover.yaml"
+    return shipped_mission("fetch_and_handover")
+

@@ -28,15 +28,15 @@ from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
-import yaml
 
-from dronevla_cli.config import PROJECT_ROOT, WorldSpec
+from dronevla_cli.config import WorldSpec
 from dronevla_cli.mission.intent_queue import IntentPlan, TaskRequest
 from dronevla_cli.mission.intent_semantic import MatcherUnavailableError, SemanticMatcher, unavailable_reason
 from dronevla_cli.perception.oracle import query_matches
+from dronevla_cli.resources import affordances_path
 from dronevla_cli.types import ObjectInfo
 
-AFFORDANCES_PATH = PROJECT_ROOT / "config" / "affordances.yaml"
+AFFORDANCES_PATH = affordances_path()
 # Cosine similarity. In the prompt set (tests/mission/intent_prompts.yaml) nonsense peaks at 0.49
 # ("a laptop" ~ phone) and the weakest request missed, "ring my mom", scores 0.42.
 SEMANTIC_MIN_SCORE = 0.5
@@ -118,8 +118,12 @@ Chooser = Callable[[TaskRequest, list[Candidate]], int]
 @lru_cache(maxsize=4)
 def load_affordances(path: Path = AFFORDANCES_PATH) -> dict[str, tuple[str, ...]]:
     """Category -> phrases saying what such an object is for."""
-    data = yaml.safe_load(Path(path).read_text()) or {}
-    return {str(k): tuple(str(p) for p in v) for k, v in data.items()}
+    from pydantic import RootModel
+
+    from dronevla_cli.config import load_yaml_model
+
+    table = load_yaml_model(path, RootModel[dict[str, tuple[str, ...]]]).root
+    return {str(k): tuple(str(p) for p in v) for k, v in table.items()}
 
 
 def _describe(info: ObjectInfo) -> str:

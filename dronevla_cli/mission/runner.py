@@ -8,6 +8,7 @@ setpoint; record; sleep until the next tick on the mission Clock (sim time in a 
 from __future__ import annotations
 
 import math
+import re
 import signal
 import time
 from collections.abc import Callable
@@ -125,6 +126,17 @@ class SimBackend:
     actor: Any
 
 
+INTERRUPTED_RETURN = "interrupted by the user: returned and landed"
+INTERRUPTED_LAND = "interrupted by the user twice: landed where it was"
+
+
+def _interrupt_reason(reason: str | None, action: str) -> str:
+    """The summary's reason after a Ctrl-C: the first returns and lands, a second lands at once."""
+    if action == "abort":
+        return reason or INTERRUPTED_RETURN
+    return INTERRUPTED_LAND if reason in (None, "", INTERRUPTED_RETURN) else reason
+
+
 def build_sim_backend(
     platform: PlatformConfig, world: WorldSpec, mission: MissionSpec, seed: int
 ) -> SimBackend:
@@ -153,12 +165,21 @@ def build_sim_backend(
     return SimBackend(sim, vehicle, SimClock(sim), sim, detector, pose, HandoverActor(sim, mission.handover))
 
 
+def safe_file_stem(name: str, max_len: int = 64) -> str:
+    """`name` as one file-name part: letters, digits, `-`, `_` and `.` only (no path separators, no `..`),
+    at most `max_len` characters, never empty."""
+    stem = re.sub(r"[^A-Za-z0-9_.-]+", "-", name).strip(".-")
+    stem = re.sub(r"\.{2,}", ".", stem)[:max_len].strip(".-")
+    return stem or "mission"
+
+
 def default_log_path(log_dir: FsPath, mission: MissionSpec, seed: int) -> FsPath:
     stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
-    path = log_dir / f"{stamp}_{mission.name}_seed{seed}.mcap"
+    name = safe_file_stem(mission.name)
+    path = log_dir / f"{stamp}_{name}_seed{seed}.mcap"
     k = 1
     while path.exists():
-        path = log_dir / f"{stamp}_{mission.name}_seed{seed}_{k}.mcap"
+        path = log_dir / f"{stamp}_{name}_seed{seed}_{k}.mcap"
         k += 1
     return path
 
@@ -490,6 +511,7 @@ class MissionRunner:
                 pending = self.interrupts.pending()
                 if pending:
                     self.log_event("interrupt", action=pending)
+                    self.model.reason = _interrupt_reason(self.model.reason, pending)
                     fired = self.fire(pending, "operator")
                 # Landing, or watching the autopilot land: only the state's own bound may end it.
                 on_the_way_down = state in ("land", "yielded")

@@ -5,7 +5,8 @@ from __future__ import annotations
 
 import pytest
 
-from dronevla_cli.config import PROJECT_ROOT, load_mission, load_platform, load_world
+from dronevla_cli.config import load_mission, load_platform, load_world
+from dronevla_cli.resources import MISSIONS_DIR
 from dronevla_cli.sim.ardupilot_sitl import find_sitl_binary
 
 
@@ -19,4 +20,4 @@ def airframe():
     """(platform, world, mission): the default config and the fetch mission."""
     platform, platform_file = load_platform(None)
     world = load_world(platform, platform_file, None)
-    return platform, world, load_mission(PROJECT_ROOT / "missions" / "fetch_and_handover.yaml")
+    return platform, world, load_mission(MISSIONS_DIR / "fetch_and_handover.yaml")

@@ -17,6 +17,7 @@ import yaml
 
 from dronevla_cli.mission.launch import launch
 from dronevla_cli.record.reader import read_log
+from dronevla_cli.resources import MISSIONS_DIR
 from dronevla_cli.sim.ardupilot_backend import build_ardupilot_backend
 from dronevla_cli.vehicle.base import VehicleError
 
@@ -44,9 +45,8 @@ def _scratch_dirs() -> set[str]:
 
 
 def _mission(tmp_path: Path, phases=("preflight", "takeoff", "survey", "land"), **changes) -> Path:
-    from dronevla_cli.config import PROJECT_ROOT
 
-    data = yaml.safe_load((PROJECT_ROOT / "missions" / "survey.yaml").read_text())
+    data = yaml.safe_load((MISSIONS_DIR / "survey.yaml").read_text())
     data.update(phases=list(phases), survey_views=1)
     for key, value in changes.items():
         data.setdefault(key, {}).update(value) if isinstance(value, dict) else data.update({key: value})

@@ -6,10 +6,10 @@ from __future__ import annotations
 import pytest
 import yaml
 
-from dronevla_cli.config import PROJECT_ROOT
 from dronevla_cli.mission.guards import LAND_DESCENT_M_S, LAND_SETTLE_S, landing_bound_s
 from dronevla_cli.mission.launch import launch
 from dronevla_cli.record.reader import read_log
+from dronevla_cli.resources import MISSIONS_DIR
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -21,7 +21,7 @@ def test_the_bound_grows_with_height_but_never_below_the_mission_timeout():
 
 
 def test_a_landing_that_never_comes_is_given_up_on_with_the_reason(tmp_path):
-    data = yaml.safe_load((PROJECT_ROOT / "missions" / "survey.yaml").read_text())
+    data = yaml.safe_load((MISSIONS_DIR / "survey.yaml").read_text())
     data.update(phases=["preflight", "takeoff", "land"])  # straight up and down
     path = tmp_path / "hop.yaml"
     path.write_text(yaml.safe_dump(data))

@@ -10,10 +10,10 @@ import yaml
 from typer.testing import CliRunner
 
 from dronevla_cli.cli import app
-from dronevla_cli.config import PROJECT_ROOT
 from dronevla_cli.mission.json_schema import MODELINE, SCHEMA_FILE
+from dronevla_cli.resources import MISSIONS_DIR
 
-MISSIONS = sorted((PROJECT_ROOT / "missions").glob("*.yaml"))
+MISSIONS = sorted((MISSIONS_DIR).glob("*.yaml"))
 
 
 @pytest.fixture(scope="module")
@@ -24,7 +24,7 @@ def schema():
 
 
 def test_the_shipped_schema_file_is_the_commands_output(schema):
-    assert json.loads((PROJECT_ROOT / "missions" / SCHEMA_FILE).read_text()) == schema
+    assert json.loads((MISSIONS_DIR / SCHEMA_FILE).read_text()) == schema
 
 
 @pytest.mark.parametrize("path", MISSIONS, ids=lambda p: p.name)

@@ -11,8 +11,9 @@ import struct
 import numpy as np
 import pytest
 
-from dronevla_cli.config import PROJECT_ROOT, load_mission, load_platform, load_world
+from dronevla_cli.config import load_mission, load_platform, load_world
 from dronevla_cli.geometry import quat_enu_flu_to_ned_frd
+from dronevla_cli.resources import MISSIONS_DIR
 from dronevla_cli.sim.ardupilot_backend import _platform_400hz
 from dronevla_cli.sim.json_physics import SERVO_MAGIC, JsonPhysics, PwmMotors, state_json
 from dronevla_cli.sim.mjcf import ROTORS
@@ -46,7 +47,7 @@ def test_the_answer_is_formatted_as_sim_json_parses_it():
 def sim():
     platform, pf = load_platform(None)
     world = load_world(platform, pf, None)
-    mission = load_mission(PROJECT_ROOT / "missions" / "fetch_and_handover.yaml")
+    mission = load_mission(MISSIONS_DIR / "fetch_and_handover.yaml")
     s = Simulation(_platform_400hz(platform), world, 0, mission=mission)
     yield s
     s.close()

@@ -12,8 +12,9 @@ import pytest
 from typer.testing import CliRunner
 
 from dronevla_cli.cli import app
-from dronevla_cli.config import PROJECT_ROOT, load_mission, load_platform, load_world
+from dronevla_cli.config import load_mission, load_platform, load_world
 from dronevla_cli.mission.runner import build_sim_backend
+from dronevla_cli.resources import MISSIONS_DIR
 from dronevla_cli.sim.mavlink_bridge import LockstepClock, MavlinkBridge
 from dronevla_cli.sim.sitl import build_sitl_backend
 from dronevla_cli.vehicle.base import VehicleError
@@ -27,7 +28,7 @@ pytestmark = pytest.mark.timeout(60)
 def specs():
     platform, pf = load_platform(None)
     world = load_world(platform, pf, None)
-    return platform, world, load_mission(PROJECT_ROOT / "missions" / "fetch_and_handover.yaml")
+    return platform, world, load_mission(MISSIONS_DIR / "fetch_and_handover.yaml")
 
 
 @pytest.fixture
