@@ -38,7 +38,9 @@ def test_words_that_only_look_negative_still_parse(prompt):
 
 def test_dont_bring_the_red_cup_does_not_fly(tmp_path):
     r = runner.invoke(app, ["run", "don't bring me the red cup", "--json", "--log-dir", str(tmp_path / "l")])
-    assert r.exit_code == 2 and "nothing flies" in r.stderr and r.stdout == ""
+    assert r.exit_code == 2 and "nothing flies" in r.stderr
+    refused = json.loads(r.stdout)  # --json: exactly one object, also when the run is refused
+    assert r.stdout.count("\n") == 1 and refused["outcome"] == "refused" and refused["exit_code"] == 2
     assert not (tmp_path / "l").exists()
 
 

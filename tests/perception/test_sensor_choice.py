@@ -1,5 +1,7 @@
 """Choosing the real detector, pose estimator and camera from the config and the command line."""
 
+import json
+
 import pytest
 from typer.testing import CliRunner
 
@@ -54,7 +56,9 @@ def test_the_yaml_config_selects_them_and_a_bad_choice_names_its_line(tmp_path):
 
 def test_cli_refuses_what_the_sim_backend_cannot_do(tmp_path):
     r = _run("--camera", "realsense", tmp_path=tmp_path)
-    assert r.exit_code == 2 and "needs a real vehicle backend" in r.stderr and r.stdout == ""
+    assert r.exit_code == 2 and "needs a real vehicle backend" in r.stderr
+    refused = json.loads(r.stdout)  # --json: exactly one object, also when the run is refused
+    assert refused["outcome"] == "refused" and refused["exit_code"] == 2
     r = _run("--camera", "log", tmp_path=tmp_path)
     assert r.exit_code == 2 and "--camera log:logs/<mission>.mcap" in r.stderr
     r = _run("--detector", "yolo", tmp_path=tmp_path)
