@@ -16,9 +16,11 @@ What it imitates, with each autopilot's numbers (see NOTES.md):
   EXTENDED_SYS_STATE, SYS_STATUS, BATTERY_STATUS; STATUSTEXT saying why a command was refused;
 - arming rules: no arming before the estimator is ready (`ekf_ready_s`), on an empty battery, or in a
   mode that is not armable; no disarming in flight unless forced;
-- PX4: OFFBOARD refused unless SET_POSITION_TARGET_LOCAL_NED has streamed for more than 1 s at 2 Hz or
-  more; COM_OF_LOSS_T (1 s) without setpoints in OFFBOARD -> Hold; COM_DL_LOSS_T without a GCS
-  heartbeat -> NAV_DLL_ACT (RTL or Land);
+- PX4: OFFBOARD refused unless a SET_POSITION_TARGET_LOCAL_NED came within COM_OF_LOSS_T (PX4's
+  offboardCheck.cpp: one recent setpoint is enough); COM_OF_LOSS_T (1 s) without setpoints in
+  OFFBOARD -> Hold; COM_DL_LOSS_T without a GCS heartbeat -> NAV_DLL_ACT (RTL or Land); on disarming,
+  back to the last armable mode asked for (the next arm works);
+- the PARAM protocol for the parameters modelled (sim/autopilot_params.py);
 - ArduCopter: GUIDED holds a single target; a velocity target stops after GUID_TIMEOUT (3 s);
   FS_GCS_TIMEOUT (5 s) without a GCS heartbeat -> FS_GCS_ENABLE's action (RTL, SmartRTL or Land);
 - MAVLink 2 signing: with a key, unsigned or wrongly signed messages are dropped, ours are signed.
@@ -42,6 +44,7 @@ from dronevla_cli.geometry import (
     yaw_enu_to_ned,
     yaw_ned_to_enu,
 )
+from dronevla_cli.sim.autopilot_params import ParamServer
 from dronevla_cli.types import GripperCommand
 from dronevla_cli.vehicle.base import VehicleError
 from dronevla_cli.vehicle.mavlink_io import (
@@ -68,11 +71,28 @@ TELEMETRY = {
     M.MAVLINK_MSG_ID_BATTERY_STATUS: {"px4": 1.0, "ardupilot": None},
     M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: {"px4": 5.0, "ardupilot": None},
     M.MAVLINK_MSG_ID_HOME_POSITION: {"px4": 0.5, "ardupilot": None},
+    M.MAVLINK_MSG_ID_GPS_RAW_INT: {"px4": 1.0, "ardupilot": None},
+}
+# ArduCopter's REQUEST_DATA_STREAM groups (GCS_Mavlink.cpp's STREAM_* lists) of the messages modelled.
+AP_STREAM_GROUPS = {
+    M.MAV_DATA_STREAM_EXTENDED_STATUS: (
+        M.MAVLINK_MSG_ID_SYS_STATUS,
+        M.MAVLINK_MSG_ID_GPS_RAW_INT,
+        M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE,
+    ),
+    M.MAV_DATA_STREAM_POSITION: (M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED),
+    M.MAV_DATA_STREAM_EXTRA1: (M.MAVLINK_MSG_ID_ATTITUDE,),
+    M.MAV_DATA_STREAM_EXTRA3: (M.MAVLINK_MSG_ID_BATTERY_STATUS,),
 }
 # Where the local origin is on the Earth (PX4 SITL's default home), for the global messages a stock
 # client (MAVSDK, QGroundControl) needs: flat-earth offsets are exact enough for a room.
 HOME_LAT_DEG, HOME_LON_DEG, HOME_ALT_M = 47.397742, 8.545594, 488.0
 EARTH_RADIUS_M = 6_378_137.0
+PARAM_MESSAGES = ("PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET")
+PARAM_ENCODING = {  # how PARAM_VALUE carries integers (sim/autopilot_params.py)
+    "px4": M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE,
+    "ardupilot": M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST,
+}
 FIRMWARE = {"px4": (1, 15, 0), "ardupilot": (4, 5, 0)}  # the versions whose behaviour is imitated
 SENSORS = (
     M.MAV_SYS_STATUS_SENSOR_3D_GYRO
@@ -118,7 +138,9 @@ class BridgeParams:
     # firmware flies plain RTL for 1 (tests/ardupilot/test_contract.py).
     fs_gcs_enable: str = "RTL"
     guid_timeout: float = 3.0  # ArduCopter: a velocity target lapses after this long
-    offboard_min_stream_s: float = 1.0  # PX4 engages OFFBOARD only after this long of setpoints
+    # PX4 engages OFFBOARD once a setpoint is younger than COM_OF_LOSS_T (offboardCheck.cpp); a longer
+    # stream can be demanded here, as PX4's docs advise clients (0: PX4's own rule)
+    offboard_min_stream_s: float = 0.0
     mis_takeoff_alt: float = 2.5  # PX4: the take-off height when NAV_TAKEOFF's param7 is NaN (MAVSDK's)
 
 
@@ -155,8 +177,11 @@ class MavlinkBridge:
         self.mirror = open_link(parse_connection(mirror), system, component) if mirror else None
         if self.mirror is not None:
             self.link.mav.set_send_callback(self._copy_to_mirror)
+        self.param_server = ParamServer(autopilot, self.params, self._set_stream_rate)
         self.vehicle.connect()
         self.mode = "LOITER" if autopilot == "px4" else "STABILIZE"
+        self._mode_after_disarm = self.mode  # PX4 leaves a landing mode on disarm; ArduPilot stays
+        self._was_armed = False
         self._failsafe_rtl = False
         self.intervals: dict[int, float | None] = {
             k: (1.0 / v[autopilot] if v[autopilot] else None) for k, v in TELEMETRY.items()
@@ -167,6 +192,7 @@ class MavlinkBridge:
         self._stream_since = -math.inf
         self._velocity_since: float | None = None
         self._last_gcs_t: float | None = None
+        self._cmd_frame: int | None = None  # the frame of the COMMAND_INT being handled (None: COMMAND_LONG)
         self._link_loss: tuple[float, float] | None = None
         self.events: list[tuple[float, str]] = []  # what happened, for tests and the serve console
         self.rx_counts: dict[str, int] = {}
@@ -256,16 +282,22 @@ class MavlinkBridge:
                     self._last_gcs_t = self.sim.t
             elif kind == "COMMAND_LONG":
                 if self._for_me(msg):
+                    self._cmd_frame = None
                     self._command(msg, (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5,
                                         msg.param6, msg.param7))  # fmt: skip
             elif kind == "COMMAND_INT":  # the same commands; x, y arrive as integers (degE7 for lat/lon)
                 if self._for_me(msg):
+                    self._cmd_frame = msg.frame
                     self._command(msg, (msg.param1, msg.param2, msg.param3, msg.param4, float(msg.x),
                                         float(msg.y), msg.z))  # fmt: skip
             elif kind == "SET_MODE" and msg.target_system in (0, self.system):
                 self._set_mode_numbers(msg.custom_mode)
             elif kind == "SET_POSITION_TARGET_LOCAL_NED" and self._for_me(msg):
                 self._setpoint(msg)
+            elif kind == "REQUEST_DATA_STREAM" and self._for_me(msg):
+                self._request_data_stream(msg)
+            elif kind in PARAM_MESSAGES and self._for_me(msg):
+                self.param_server.handle(self.link.mav, msg)
         if self.mirror is not None:
             while self.mirror.recv_match(blocking=False) is not None:
                 pass  # a watching ground station; it does not command
@@ -282,6 +314,7 @@ class MavlinkBridge:
             M.MAV_CMD_NAV_LAND: lambda p: self._enter_mode("LAND"),
             M.MAV_CMD_NAV_RETURN_TO_LAUNCH: lambda p: self._enter_mode("RTL"),
             M.MAV_CMD_DO_GRIPPER: self._cmd_gripper,
+            M.MAV_CMD_DO_REPOSITION: self._cmd_reposition,
             M.MAV_CMD_SET_MESSAGE_INTERVAL: self._cmd_interval,
             M.MAV_CMD_REQUEST_MESSAGE: self._cmd_request_message,
             M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: lambda p: self._cmd_request_message((148.0,)),
@@ -334,6 +367,8 @@ class MavlinkBridge:
         if name in ("LAND", "RTL", "SMART_RTL") and not armed and self.autopilot == "px4":
             return M.MAV_RESULT_DENIED  # PX4 will not start a landing on the ground
         self._failsafe_rtl = False
+        if name not in ("LAND", "RTL", "TAKEOFF"):  # PX4's _nav_state_after_disarming (UserModeIntention)
+            self._mode_after_disarm = name
         self._set_mode(name)
         return M.MAV_RESULT_ACCEPTED
 
@@ -414,6 +449,30 @@ class MavlinkBridge:
             self._event("mode -> TAKEOFF")
         return M.MAV_RESULT_ACCEPTED
 
+    def _cmd_reposition(self, p) -> int:
+        """DO_REPOSITION (MAVSDK's goto_location): fly to a latitude / longitude / altitude; PX4 flies it in
+        Hold (navigator's reposition), ArduCopter in GUIDED. NaN keeps that coordinate (and the yaw)."""
+        if not self._in_air() or not self._ekf_ready():
+            return M.MAV_RESULT_DENIED
+        s = self.sim.drone_state()
+        scale = 1e-7 if self._cmd_frame is not None else 1.0  # COMMAND_INT carries degE7
+        relative = self._cmd_frame in (M.MAV_FRAME_GLOBAL_RELATIVE_ALT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
+        if self.autopilot == "ardupilot" and self._cmd_frame is None:
+            relative = False
+        target = s.p_world.copy()
+        if math.isfinite(p[4]) and math.isfinite(p[5]) and not (p[4] == 0 and p[5] == 0):
+            target[:2] = enu_from_global(p[4] * scale, p[5] * scale)
+        if math.isfinite(p[6]):
+            target[2] = p[6] if relative else p[6] - HOME_ALT_M
+        yaw = yaw_ned_to_enu(p[3]) if self.autopilot == "px4" and math.isfinite(p[3]) else s.yaw_rad
+        self._failsafe_rtl = False
+        mode = "LOITER" if self.autopilot == "px4" else "GUIDED"
+        if self.mode != mode:
+            self._set_mode(mode)
+        self.vehicle.guided()  # a take-off still climbing gives way (ArduCopter's guided set_destination)
+        self.vehicle.set_position_target(target, yaw)
+        return M.MAV_RESULT_ACCEPTED
+
     def _cmd_gripper(self, p) -> int:
         closed = int(p[1]) == M.GRIPPER_ACTION_GRAB
         self.vehicle.gripper(GripperCommand.CLOSE if closed else GripperCommand.OPEN)
@@ -432,6 +491,22 @@ class MavlinkBridge:
             self.intervals[msg_id] = max(interval_us * 1e-6, self.sim.control_dt)
         self._next_tx[msg_id] = self.sim.t
         return M.MAV_RESULT_ACCEPTED
+
+    def _request_data_stream(self, msg) -> None:
+        """ArduPilot sets a group's rate (SRn_*; rate 0 or start_stop 0 stops it); PX4 ignores the message."""
+        if self.autopilot != "ardupilot":
+            return
+        groups = AP_STREAM_GROUPS if msg.req_stream_id == M.MAV_DATA_STREAM_ALL else {}
+        groups = groups or {msg.req_stream_id: AP_STREAM_GROUPS.get(msg.req_stream_id, ())}
+        rate_hz = msg.req_message_rate if msg.start_stop else 0
+        for stream_id in groups:
+            self._set_stream_rate(stream_id, rate_hz)
+
+    def _set_stream_rate(self, stream_id: int, rate_hz: float) -> None:
+        """An ArduPilot stream group at `rate_hz` (0 stops it), from REQUEST_DATA_STREAM or SR0_*."""
+        for msg_id in AP_STREAM_GROUPS.get(stream_id, ()):
+            self.intervals[msg_id] = 1.0 / rate_hz if rate_hz > 0 else None
+            self._next_tx[msg_id] = self.sim.t
 
     def _cmd_request_message(self, p) -> int:
         msg_id = int(p[0])
@@ -465,16 +540,24 @@ class MavlinkBridge:
     def _stream_ok(self) -> bool:
         t = self.sim.t
         return (
-            t - self._last_sp_t <= min(0.5, self.params.com_of_loss_t)
-            and t - self._stream_since > self.params.offboard_min_stream_s
+            t - self._last_sp_t < self.params.com_of_loss_t
+            and t - self._stream_since >= self.params.offboard_min_stream_s
         )
 
     # --- the autopilot's own decisions -------------------------------------------------------------------
 
     def _follow_vehicle_mode(self) -> None:
-        """Mode changes the flight code made by itself: PX4's take-off ends in Hold."""
-        if self.autopilot == "px4" and self.mode == "TAKEOFF" and self.vehicle.mode == "GUIDED":
+        """Mode changes the flight code made by itself: PX4's take-off ends in Hold; on disarming (a landing
+        ends with it) PX4 goes back to the last mode the user chose that allows arming, so the next arm
+        works (UserModeIntention::onDisarm); ArduCopter stays in LAND or RTL."""
+        armed = self.sim.motors_enabled
+        disarmed_now, self._was_armed = self._was_armed and not armed, armed
+        if self.autopilot != "px4":
+            return
+        if self.mode == "TAKEOFF" and self.vehicle.mode == "GUIDED":
             self._set_mode("LOITER")
+        elif disarmed_now and self.mode != self._mode_after_disarm:
+            self._set_mode(self._mode_after_disarm)
 
     def _failsafes(self) -> None:
         t, p = self.sim.t, self.params
@@ -540,6 +623,19 @@ class MavlinkBridge:
                                      int(-d * 1000), int(vn * 100), int(ve * 100), int(vd * 100),
                                      heading)  # fmt: skip
 
+    def _send_gps(self, t_ms: int, s) -> None:
+        """GPS_RAW_INT: a 3D fix once the estimator is ready (none before), at the drone's position."""
+        n, e, d = enu_to_ned(s.p_world)
+        lat = HOME_LAT_DEG + math.degrees(n / EARTH_RADIUS_M)
+        lon = HOME_LON_DEG + math.degrees(e / (EARTH_RADIUS_M * math.cos(math.radians(HOME_LAT_DEG))))
+        ready = self._ekf_ready()
+        fix = M.GPS_FIX_TYPE_3D_FIX if ready else M.GPS_FIX_TYPE_NO_FIX
+        speed_cm_s = int(100 * math.hypot(s.v_world[0], s.v_world[1]))
+        self.link.mav.gps_raw_int_send(int(t_ms * 1000), fix, int(lat * 1e7), int(lon * 1e7),
+                                       int((HOME_ALT_M - d) * 1000), 80 if ready else 9999,
+                                       120 if ready else 9999, speed_cm_s, 65535,
+                                       12 if ready else 0)  # fmt: skip
+
     def custom_mode(self) -> int:
         return px4_custom_mode(self.mode) if self.autopilot == "px4" else ardupilot_mode(self.mode)
 
@@ -574,6 +670,8 @@ class MavlinkBridge:
         elif msg_id in (M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, M.MAVLINK_MSG_ID_HOME_POSITION):
             if self._ekf_ready():  # no global position before the estimator has one
                 self._send_global(msg_id, t_ms, s)
+        elif msg_id == M.MAVLINK_MSG_ID_GPS_RAW_INT:
+            self._send_gps(t_ms, s)
         elif msg_id == M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE:
             mav.extended_sys_state_send(M.MAV_VTOL_STATE_UNDEFINED, self._landed_state(s))
         elif msg_id == M.MAVLINK_MSG_ID_SYS_STATUS:
@@ -618,6 +716,7 @@ class MavlinkBridge:
                 M.MAV_PROTOCOL_CAPABILITY_MAVLINK2
                 | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
                 | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+                | PARAM_ENCODING[self.autopilot]
             )
             mav.autopilot_version_send(caps, version, 0, 0, 0, b"dvlasitl", b"\0" * 8, b"\0" * 8, 0, 0, 0)
 
@@ -632,6 +731,13 @@ class MavlinkBridge:
 
     def _voltage_v(self) -> float:
         return CELLS * (CELL_EMPTY_V + (CELL_FULL_V - CELL_EMPTY_V) * self.sim.battery_frac)
+
+
+def enu_from_global(lat_deg: float, lon_deg: float) -> tuple[float, float]:
+    """East and north of the local origin (m) for a latitude / longitude, flat-earth."""
+    north_m = math.radians(lat_deg - HOME_LAT_DEG) * EARTH_RADIUS_M
+    east_m = math.radians(lon_deg - HOME_LON_DEG) * EARTH_RADIUS_M * math.cos(math.radians(HOME_LAT_DEG))
+    return east_m, north_m
 
 
 class LockstepClock:

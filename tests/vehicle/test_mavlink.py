@@ -196,7 +196,11 @@ def test_scripted_arm_takeoff_goto_land(specs, autopilot):
         assert abs(tel.yaw_rad - 0.5) < 0.05 and tel.link_age_s < 0.05
         v.land()
         assert _until(clock, lambda: v.telemetry().landed and not v.telemetry().armed, 12.0)
-        assert v.telemetry().mode == "LAND" and not sim.motors_enabled
+        assert not sim.motors_enabled
+        # On disarming PX4 goes back to the last armable mode asked for (UserModeIntention::onDisarm), so
+        # the next arm works; ArduCopter stays in LAND.
+        after = "OFFBOARD" if autopilot == "px4" else "LAND"
+        assert _until(clock, lambda: v.telemetry().mode == after, 2.5)
         events = [text for _, text in bridge.events]
         assert any("-> LAND" in e for e in events)
     finally:
@@ -214,14 +218,15 @@ def test_offboard_needs_a_stream_and_the_driver_starts_it_first(specs):
             v.set_mode("OFFBOARD")
         assert "Offboard is currently not available" in info.value.detail
         assert bridge.mode == "LOITER" and bridge.rx_counts.get("SET_POSITION_TARGET_LOCAL_NED", 0) == 0
-        # The driver streams from arming on, so its switch is accepted after > 1 s of setpoints.
+        # The driver streams from arming on, so its switch is accepted: PX4 needs one setpoint younger than
+        # COM_OF_LOSS_T (offboardCheck.cpp), not a long stream.
         v.arm()
         assert v.stream_started_t is not None
         v.takeoff(1.0)
         switched = [t for t, e in bridge.events if e.endswith("-> OFFBOARD")]
         assert v.telemetry().mode == "OFFBOARD" and len(switched) == 1
-        assert switched[0] - v.stream_started_t > 1.0
-        assert bridge.rx_counts["SET_POSITION_TARGET_LOCAL_NED"] >= 20
+        assert 0.0 <= switched[0] - v.stream_started_t < 0.5
+        assert bridge.rx_counts["SET_POSITION_TARGET_LOCAL_NED"] >= 1
     finally:
         backend.close()
         sim.close()

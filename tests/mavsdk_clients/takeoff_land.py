@@ -1,0 +1,40 @@
+"""MAVSDK take-off and land: arm, action.takeoff (MIS_TAKEOFF_ALT), hover, land, wait landed + disarmed."""
+
+from __future__ import annotations
+
+import asyncio
+
+from common import connect, run
+from mavsdk.telemetry import LandedState
+
+
+async def main(args, result: dict) -> None:
+    result["step"] = "connect"
+    drone = await connect(args)
+    await drone.action.set_takeoff_altitude(2.0)
+    result["step"] = "arm"
+    await drone.action.arm()
+    result["step"] = "takeoff"
+    await drone.action.takeoff()
+    result["max_rel_alt_m"] = 0.0
+    async for pos in drone.telemetry.position():
+        result["max_rel_alt_m"] = max(result["max_rel_alt_m"], round(pos.relative_altitude_m, 2))
+        if pos.relative_altitude_m > 1.8:
+            break
+    async for state in drone.telemetry.landed_state():
+        if state == LandedState.IN_AIR:
+            break
+    await asyncio.sleep(1.0)
+    result["step"] = "land"
+    await drone.action.land()
+    async for state in drone.telemetry.landed_state():
+        if state == LandedState.ON_GROUND:
+            break
+    async for armed in drone.telemetry.armed():
+        if not armed:
+            break
+    result["landed_disarmed"] = True
+
+
+if __name__ == "__main__":
+    run(main)
