@@ -21,6 +21,7 @@ CASES = [
     for script in ("takeoff_land", "offboard_square", "goto")
 ]
 CLIENT_TIMEOUT_S = 40.0
+pytestmark = [pytest.mark.mavsdk, pytest.mark.timeout(120)]
 
 
 def _serve(autopilot: str, port: int) -> subprocess.Popen:
@@ -68,8 +69,8 @@ def test_mavsdk_flies_sim_serve(mavsdk_python, autopilot, script):
     assert result["landed_disarmed"]
     assert "Traceback" not in log
     if script == "takeoff_land":
-        # action.set_takeoff_altitude(2.0): MIS_TAKEOFF_ALT on PX4 (PARAM_SET), param7 on ArduPilot
-        assert 1.8 < result["max_rel_alt_m"] < 2.3
+        # action.set_takeoff_altitude(1.5): MIS_TAKEOFF_ALT on PX4 (PARAM_SET), param7 on ArduPilot
+        assert 1.3 < result["max_rel_alt_m"] < 1.7
     elif script == "offboard_square":
         assert max(result["corner_miss_m"]) < 0.05
         assert ("mode LOITER -> OFFBOARD" if autopilot == "px4" else "mode STABILIZE -> GUIDED") in log

@@ -8,7 +8,7 @@ import math
 
 from common import connect, run, wait_landed_disarmed
 
-NORTH_M, EAST_M, REL_ALT_M = 2.0, 1.0, 2.0
+NORTH_M, EAST_M, REL_ALT_M = 2.0, 1.0, 1.5
 EARTH_RADIUS_M = 6_378_137.0
 
 
@@ -34,7 +34,7 @@ async def main(args, result: dict) -> None:
         miss_m = math.dist((p.north_m, p.east_m), (NORTH_M, EAST_M))
         if miss_m < 0.2:
             break
-    await asyncio.sleep(1.0)
+    await asyncio.sleep(0.5)
     p = (await anext(drone.telemetry.position_velocity_ned())).position
     miss_m = math.dist((p.north_m, p.east_m, p.down_m), (NORTH_M, EAST_M, -REL_ALT_M))
     result["goal_miss_m"] = round(miss_m, 3)

@@ -9,7 +9,7 @@ import math
 from common import connect, run, wait_landed_disarmed
 from mavsdk.offboard import PositionNedYaw
 
-ALT_M, SIDE_M, HOLD_S = 1.5, 1.0, 2.0
+ALT_M, SIDE_M, HOLD_S = 1.2, 1.0, 1.5
 CORNERS_NE = [(0.0, 0.0), (SIDE_M, 0.0), (SIDE_M, SIDE_M), (0.0, SIDE_M), (0.0, 0.0)]
 
 

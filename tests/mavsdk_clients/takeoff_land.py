@@ -7,11 +7,13 @@ import asyncio
 from common import connect, run
 from mavsdk.telemetry import LandedState
 
+TAKEOFF_ALT_M = 1.5
+
 
 async def main(args, result: dict) -> None:
     result["step"] = "connect"
     drone = await connect(args)
-    await drone.action.set_takeoff_altitude(2.0)
+    await drone.action.set_takeoff_altitude(TAKEOFF_ALT_M)
     result["step"] = "arm"
     await drone.action.arm()
     result["step"] = "takeoff"
@@ -19,12 +21,12 @@ async def main(args, result: dict) -> None:
     result["max_rel_alt_m"] = 0.0
     async for pos in drone.telemetry.position():
         result["max_rel_alt_m"] = max(result["max_rel_alt_m"], round(pos.relative_altitude_m, 2))
-        if pos.relative_altitude_m > 1.8:
+        if pos.relative_altitude_m > TAKEOFF_ALT_M - 0.2:
             break
     async for state in drone.telemetry.landed_state():
         if state == LandedState.IN_AIR:
             break
-    await asyncio.sleep(1.0)
+    await asyncio.sleep(0.5)
     result["step"] = "land"
     await drone.action.land()
     async for state in drone.telemetry.landed_state():
