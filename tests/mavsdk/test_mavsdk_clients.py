@@ -13,6 +13,7 @@ import sys
 import pytest
 
 from dronevla_cli.config import PROJECT_ROOT
+from tests.mavsdk.mavsdk_venv import MavsdkVenvError, make_mavsdk_venv
 
 CLIENTS = PROJECT_ROOT / "tests" / "mavsdk_clients"
 CASES = [
@@ -78,3 +79,11 @@ def test_mavsdk_flies_sim_serve(mavsdk_python, autopilot, script):
         assert result["goal_miss_m"] < 0.05
     if autopilot == "px4":  # PX4 leaves LAND on disarming, so the next arm would work
         assert log.rstrip().splitlines()[-1].endswith("mode LAND -> LOITER")
+
+
+def test_an_unreachable_package_index_is_one_clear_error(tmp_path):
+    env = dict(os.environ, PIP_CONFIG_FILE=os.devnull, PIP_INDEX_URL="http://127.0.0.1:9/simple",
+               PIP_RETRIES="0", PIP_TIMEOUT="2", PIP_NO_CACHE_DIR="1")  # fmt: skip
+    with pytest.raises(MavsdkVenvError, match="is the package index reachable") as info:
+        make_mavsdk_venv(tmp_path / "venv", env=env, pip_timeout_s=60)
+    assert "mavsdk==3.17.4" in str(info.value) and "\n" not in str(info.value)
