@@ -703,11 +703,11 @@ class MavlinkBridge:
                 M.MAV_BATTERY_TYPE_LIPO,
                 2500,
                 cells,
-                -1,
-                -1,
-                -1,
-                -1,
-                int(round(100 * sim.battery_frac)),
+                -1,  # current_battery (cA): not measured
+                -1,  # current_consumed (mAh)
+                -1,  # energy_consumed (hJ)
+                int(round(100 * sim.battery_frac)),  # battery_remaining (%)
+                0,  # time_remaining (s): 0, not known
             )
         elif msg_id == M.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
             major, minor, patch = FIRMWARE[self.autopilot]

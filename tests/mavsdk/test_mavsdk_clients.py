@@ -72,6 +72,8 @@ def test_mavsdk_flies_sim_serve(mavsdk_python, autopilot, script):
     if script == "takeoff_land":
         # action.set_takeoff_altitude(1.5): MIS_TAKEOFF_ALT on PX4 (PARAM_SET), param7 on ArduPilot
         assert 1.3 < result["max_rel_alt_m"] < 1.7
+        # BATTERY_STATUS read by MAVSDK: a full 4S pack (remaining in its own field, not time_remaining)
+        assert 95.0 <= result["battery_pct"] <= 100.0 and 16.5 < result["battery_v"] <= 16.8
     elif script == "offboard_square":
         assert max(result["corner_miss_m"]) < 0.05
         assert ("mode LOITER -> OFFBOARD" if autopilot == "px4" else "mode STABILIZE -> GUIDED") in log

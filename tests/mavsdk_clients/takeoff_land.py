@@ -14,6 +14,11 @@ async def main(args, result: dict) -> None:
     result["step"] = "connect"
     drone = await connect(args)
     await drone.action.set_takeoff_altitude(TAKEOFF_ALT_M)
+    battery = await anext(drone.telemetry.battery())  # BATTERY_STATUS
+    result["battery_pct"], result["battery_v"] = (
+        round(battery.remaining_percent, 1),
+        round(battery.voltage_v, 2),
+    )
     result["step"] = "arm"
     await drone.action.arm()
     result["step"] = "takeoff"

@@ -196,3 +196,13 @@ def test_do_reposition_flies_to_a_latitude_longitude(specs, autopilot):
         assert gcs.bridge.mode == ("LOITER" if autopilot == "px4" else "GUIDED")
     finally:
         gcs.close()
+
+
+def test_battery_status_remaining_is_in_its_own_field(px4):
+    msgs = [m for m in px4.run(1.5) if m.get_type() in ("BATTERY_STATUS", "SYS_STATUS")]
+    battery = next(m for m in msgs if m.get_type() == "BATTERY_STATUS")
+    sys_status = next(m for m in msgs if m.get_type() == "SYS_STATUS")
+    pct = round(100 * px4.base.sim.battery_frac)
+    assert battery.battery_remaining == pct and battery.time_remaining == 0
+    assert battery.current_battery == -1 and sys_status.battery_remaining == pct
+    assert sum(v for v in battery.voltages if v != 65535) == pytest.approx(sys_status.voltage_battery, abs=4)
