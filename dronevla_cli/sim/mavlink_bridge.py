@@ -9,11 +9,13 @@
 What it imitates, with each autopilot's numbers (see NOTES.md):
 - HEARTBEAT 1 Hz (MAV_TYPE_QUADROTOR; MAV_AUTOPILOT_PX4 or _ARDUPILOTMEGA; base_mode armed flag; the
   custom_mode numbers: PX4 main mode << 16 | sub mode << 24, ArduCopter GUIDED 4, RTL 6, LAND 9);
-- COMMAND_LONG -> COMMAND_ACK: DO_SET_MODE, COMPONENT_ARM_DISARM, NAV_TAKEOFF, NAV_LAND,
-  NAV_RETURN_TO_LAUNCH, DO_GRIPPER, SET_MESSAGE_INTERVAL, REQUEST_MESSAGE; the SET_MODE message;
-- telemetry at the rates asked for (PX4 streams by default, ArduPilot sends nothing unasked):
+- COMMAND_LONG / COMMAND_INT -> COMMAND_ACK: DO_SET_MODE, COMPONENT_ARM_DISARM, NAV_TAKEOFF, NAV_LAND,
+  NAV_RETURN_TO_LAUNCH, DO_REPOSITION, DO_GRIPPER, SET_MESSAGE_INTERVAL, REQUEST_MESSAGE; SET_MODE;
+- telemetry at the rates asked for (PX4 streams by default, ArduPilot sends nothing unasked and is
+  asked by SET_MESSAGE_INTERVAL, REQUEST_DATA_STREAM or its SR0_* parameters):
   LOCAL_POSITION_NED (only once the estimator has a position), ATTITUDE_QUATERNION, ATTITUDE,
-  EXTENDED_SYS_STATE, SYS_STATUS, BATTERY_STATUS; STATUSTEXT saying why a command was refused;
+  EXTENDED_SYS_STATE, SYS_STATUS, BATTERY_STATUS, GPS_RAW_INT, GLOBAL_POSITION_INT, HOME_POSITION;
+  STATUSTEXT saying why a command was refused;
 - arming rules: no arming before the estimator is ready (`ekf_ready_s`), on an empty battery, or in a
   mode that is not armable; no disarming in flight unless forced;
 - PX4: OFFBOARD refused unless a SET_POSITION_TARGET_LOCAL_NED came within COM_OF_LOSS_T (PX4's
