@@ -51,11 +51,13 @@ class ArdupilotBackend(SimBackend):
     physics: Any = None
     warmup_sim_s: float = 0.0
     realtime: bool = False  # lockstep: the mission loop never waits for the wall clock
+    mocap_feed: Any = None  # --position-source mocap: the simulated Vicon feeding the EKF (mocap.sitl_feed)
     _closers: list = field(default_factory=list)
 
     def close(self) -> None:
         """Driver, firmware (its whole process group, its scratch folder), physics socket, GL context."""
-        for fn in (self.vehicle.close, self.sitl.close, self.physics.close, self.sim.close):
+        feed_close = self.mocap_feed.close if self.mocap_feed is not None else (lambda: None)
+        for fn in (self.vehicle.close, feed_close, self.sitl.close, self.physics.close, self.sim.close):
             with contextlib.suppress(Exception):  # close the rest whatever one of them raises
                 fn()
 
@@ -84,13 +86,15 @@ def build_ardupilot_backend(
     progress: Callable[[str], None] | None = None,
     local_origin_world: tuple[float, float, float] | None = None,
     warm: bool = True,
+    position_source: str = "gps",
 ) -> ArdupilotBackend:
     """Start the firmware on our physics, warm its EKF up and connect the driver; ArdupilotBackendError.
 
     `local_origin_world`: a configured world <- local NED transform (where local NED's origin is in the
     world) instead of anchoring the world frame where the drone stands after the warm-up.
     `warm` False: only start the firmware and open its port (tests of what it does before it is ready;
-    `warm_up(backend)` later)."""
+    `warm_up(backend)` later).
+    `position_source` "mocap": GPS off on the firmware, its EKF fed by the simulated Vicon (mocap.sitl_feed)."""
     from dronevla_cli.vehicle.mavlink_vehicle import MavlinkVehicle
 
     try:
@@ -102,7 +106,12 @@ def build_ardupilot_backend(
     sim = base.sim
     # RTL (its GCS failsafe's action) at the mission's take-off height: the stock 15 m is above the ceiling.
     room_params = {"RTL_ALT": round(100 * min(mission.altitudes.takeoff_m, world.room.height_m - 0.8))}
-    sitl = ArdupilotSitl(binary, params={**room_params, **(params or {})})
+    if position_source not in ("gps", "mocap"):
+        raise ArdupilotBackendError(f"--position-source {position_source!r}: use gps or mocap", exit_code=2)
+    from dronevla_cli.mocap.sitl_feed import MOCAP_PARAMS
+
+    source_params = MOCAP_PARAMS if position_source == "mocap" else {}
+    sitl = ArdupilotSitl(binary, params={**room_params, **source_params, **(params or {})})
     physics = vehicle = None
     try:
         physics = JsonPhysics(sim, sitl.json_port)
@@ -116,6 +125,9 @@ def build_ardupilot_backend(
         clock.services.append(vehicle.service)
         backend = ArdupilotBackend(sim, vehicle, clock, base.camera, base.detector, base.pose_estimator,
                                    base.actor, sitl=sitl, physics=physics)  # fmt: skip
+        if position_source == "mocap":
+            backend.mocap_feed = _mocap_feed(sim, sitl, physics, vehicle, seed)
+            clock.services.append(backend.mocap_feed.service)
     except BaseException:
         for fn in (sitl.close, *(x.close for x in (physics, sim) if x is not None)):
             fn()
@@ -135,6 +147,14 @@ def build_ardupilot_backend(
             raise ArdupilotBackendError(f"ArduPilot SITL did not get ready: {exc}{said}") from None
         raise
     return backend
+
+
+def _mocap_feed(sim, sitl, physics, vehicle, seed: int):
+    from dronevla_cli.mocap.sitl_feed import SitlMocapFeed
+    from dronevla_cli.sim.ardupilot_sitl import HOME
+
+    lat, lon, alt_m = (float(x) for x in HOME.split(",")[:3])
+    return SitlMocapFeed(sim, sitl, physics, vehicle, seed, home=(lat, lon, alt_m))
 
 
 def _connect_tcp(vehicle, sitl, timeout_s: float = 10.0) -> None:
@@ -173,6 +193,8 @@ def warm_up(
         vehicle.pause(0.1)  # the link serviced, and our heartbeat going out (else: "GCS failsafe on")
     warmup_s = backend.physics.restart_sim_clock()
     vehicle.restart_clock()
+    if backend.mocap_feed is not None:
+        backend.mocap_feed.restart_clock()
     if anchor:  # the world frame where the drone stands: local NED's origin is wherever the EKF put it
         vehicle.anchor_world(np.asarray(sim.drone_state().p_world, dtype=float))
     if progress is not None:
