@@ -136,6 +136,11 @@ def run(
         typer.Option(help="For --backend ardupilot: the arducopter SITL binary (default: "
                      "$DRONEVLA_ARDUPILOT_SITL, else ../shared/sitl/arducopter)."),
     ] = None,
+    position_source: Annotated[
+        str,
+        typer.Option(help="Where the autopilot's position comes from: gps (its own sensors) or, for "
+                     "--backend ardupilot, mocap (GPS off, the EKF fed by the simulated Vicon)."),
+    ] = "gps",
 ) -> None:
     """Fly one mission: take off, survey, find the object, fetch it, hand it over, return and land.
 
@@ -157,7 +162,8 @@ def run(
                         faults=fault_names, choose=choose, autopilot=autopilot, mavlink_out=mavlink_out,
                         signing_key=key, require_signing=require_signing, connect=connect,
                         sensors=_sensor_choices(detector, detector_model, pose, pose_model, camera),
-                        policy=policy, ardupilot_sitl=ardupilot_sitl)  # fmt: skip
+                        policy=policy, ardupilot_sitl=ardupilot_sitl,
+                        position_source=position_source)  # fmt: skip
     except FaultError as exc:
         _refused_json(as_json, str(exc), EXIT_USAGE)
         _fail_usage(str(exc))

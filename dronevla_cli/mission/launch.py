@@ -86,6 +86,7 @@ def launch(
     policy: str | None = None,
     ardupilot_sitl: str | None = None,
     sitl_params: dict | None = None,
+    position_source: str = "gps",
 ) -> RunResult:
     """Load everything, fly the mission and return its result; LaunchError before anything flies.
 
@@ -104,6 +105,11 @@ def launch(
             "flying the simulation) or 'mavlink' (a real vehicle, with --connect)"
         )
     _check_ardupilot_args(backend, autopilot, ardupilot_sitl, bool(faults or mavlink_out))
+    if position_source not in ("gps", "mocap"):
+        raise LaunchError(f"--position-source {position_source!r}: use gps or mocap")
+    if position_source == "mocap" and backend != "ardupilot":
+        raise LaunchError("--position-source mocap flies the simulated Vicon into the real firmware: "
+                          "use it with --backend ardupilot (a lab forwards its own: dronevla mocap forward)")
     if (backend == "mavlink") != (connect is not None):
         raise LaunchError(
             "--backend mavlink needs --connect (e.g. udpin:0.0.0.0:14550)"
@@ -200,7 +206,8 @@ def launch(
             from dronevla_cli.sim.sitl import statustext_hook
 
             sim_backend = _ardupilot_backend(platform, world, mission, seed, console, ardupilot_sitl,
-                                             sitl_params, signing_key, require_signing)  # fmt: skip
+                                             sitl_params, signing_key, require_signing,
+                                             position_source)  # fmt: skip
             cleanup.callback(sim_backend.close)
             hooks = [*(hooks or []), statustext_hook]
         elif backend == "sitl":
@@ -235,7 +242,8 @@ def launch(
     if backend in ("sitl", "mavlink"):
         metadata["autopilot"] = autopilot
     if backend == "ardupilot":
-        metadata.update(autopilot="ardupilot", ardupilot_warmup_sim_s=round(sim_backend.warmup_sim_s, 3))
+        metadata.update(autopilot="ardupilot", ardupilot_warmup_sim_s=round(sim_backend.warmup_sim_s, 3),
+                        position_source=position_source)
     if backend == "mavlink":
         metadata["connect"] = connect
         metadata["preflight"] = sim_backend.check.as_dict()
@@ -260,8 +268,24 @@ def launch(
                                queue=queue)  # fmt: skip
         if panel:
             with panel:
-                return runner.run()
-        return runner.run()
+                result = runner.run()
+        else:
+            result = runner.run()
+        _report_mocap(sim_backend, result, recorder, console)
+        return result
+
+
+def _report_mocap(backend, result, recorder, console) -> None:
+    """--position-source mocap: the EKF's error against the truth into the metrics and the log."""
+    feed = getattr(backend, "mocap_feed", None)
+    if feed is None:
+        return
+    report = {**feed.meter.report(), "odometry_sent": feed.forwarder.stats.sent if feed.forwarder else 0}
+    result.metrics["ekf_error_vs_truth"] = report
+    recorder.log("/mocap/ekf_error", report, result.sim_time_s)
+    if console is not None and report.get("samples"):
+        console.print(f"EKF vs truth (mocap, GPS off): {report['rms_m'] * 100:.1f} cm RMS, "
+                      f"{report['max_m'] * 100:.1f} cm max over {report['samples']} samples", highlight=False)
 
 
 def _check_ardupilot_args(backend: str, autopilot: str, sitl_path: str | None, sim_only: bool) -> None:
@@ -284,7 +308,7 @@ def _check_ardupilot_args(backend: str, autopilot: str, sitl_path: str | None, s
 
 
 def _ardupilot_backend(platform, world, mission, seed, console, sitl_path, params, signing_key,
-                       require_signing):  # fmt: skip
+                       require_signing, position_source="gps"):  # fmt: skip
     """The real firmware on the sim, warmed up (progress on the console); LaunchError if it cannot be."""
     from dronevla_cli.sim.ardupilot_backend import ArdupilotBackendError, build_ardupilot_backend
 
@@ -292,7 +316,7 @@ def _ardupilot_backend(platform, world, mission, seed, console, sitl_path, param
     try:
         return build_ardupilot_backend(
             platform, world, mission, seed, sitl_path=sitl_path, params=params, signing_key=signing_key,
-            require_signing=require_signing, progress=progress,
+            require_signing=require_signing, progress=progress, position_source=position_source,
         )  # fmt: skip
     except ArdupilotBackendError as exc:
         raise LaunchError(str(exc), exc.exit_code) from None
