@@ -8,7 +8,8 @@ ArduPilot's "Non-GPS Position Estimation" page says must be done.
 Parameters (ArduPilot docs: "Non-GPS Navigation", "Non-GPS Position Estimation", EK3_SRC options):
 GPS1_TYPE 0 (no GPS driver) and SIM_GPS1_ENABLE 0 (no simulated receiver); EK3_SRC1_POSXY / VELXY / POSZ
 / VELZ / YAW = 6 (ExternalNav); VISO_TYPE 1 (MAVLink), VISO_DELAY_MS the stream's latency; COMPASS_USE 0
-(magnetometers are useless indoors; yaw comes from the mocap).
+(magnetometers are useless indoors; yaw comes from the mocap); FS_EKF_ACTION 1: when the mocap stalls the
+EKF failsafe lands the copter.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ MOCAP_PARAMS = {
     "EK3_SRC1_POSXY": EXTNAV, "EK3_SRC1_VELXY": EXTNAV, "EK3_SRC1_POSZ": EXTNAV, "EK3_SRC1_VELZ": EXTNAV,
     "EK3_SRC1_YAW": EXTNAV, "VISO_TYPE": 1, "VISO_DELAY_MS": round(1000 * VICON_LATENCY_S),
     "COMPASS_USE": 0, "COMPASS_USE2": 0, "COMPASS_USE3": 0,
+    "FS_EKF_ACTION": 1,  # a stalled mocap: the EKF failsafe lands (the stock action, set so it is stated)
 }  # fmt: skip
 MOCAP_SOURCE_COMPONENT = 197  # MAV_COMP_ID_VISUAL_INERTIAL_ODOMETRY
 # The simulated room is rotated and shifted against the world, so the configured transform is exercised.
