@@ -39,6 +39,10 @@ from dronevla_cli.vla.commands import app as vla_app  # noqa: E402 - no torch on
 
 app.add_typer(vla_app, name="vla")
 
+from dronevla_cli.mocap_cli import mocap_app  # noqa: E402 - indoor flight (issue 24)
+
+app.add_typer(mocap_app, name="mocap")
+
 err = Console(stderr=True, soft_wrap=True)
 
 EXIT_OK, EXIT_NOT_DELIVERED, EXIT_USAGE, EXIT_FAILED = 0, 1, 2, 3
