@@ -154,12 +154,17 @@ def check(
         bool, typer.Option(help="Fail unless the vehicle's messages are signed.")
     ] = False,
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout.")] = False,
+    position_source: Annotated[
+        str, typer.Option(help="gps, or mocap: also check the external-navigation parameters (read only).")
+    ] = "gps",
 ) -> None:
     """A pre-flight report: autopilot, firmware, mode, armed, estimator, battery, message rates, signing.
 
     Exit codes: [bold]0[/] every check passed; [bold]2[/] usage errors; [bold]3[/] a check failed or the
     vehicle did not answer.
     """
+    if position_source not in ("gps", "mocap"):
+        _fail_usage(f"--position-source {position_source!r}: use gps or mocap")
     key = signing_key_or_exit(signing_key_file)  # also: is pymavlink there
     from dronevla_cli.vehicle.check import run_check
     from dronevla_cli.vehicle.mavlink_io import ConnectionStringError
@@ -174,6 +179,7 @@ def check(
             min_rate_hz=min_rate_hz,
             signing_key=key,
             require_signing=require_signing,
+            position_source=position_source,
         )
     except (ConnectionStringError, ValueError) as exc:
         _fail_usage(str(exc))

@@ -16,8 +16,10 @@ import typer
 from rich.console import Console
 from rich.markup import escape
 
-mocap_app = typer.Typer(rich_markup_mode="rich", no_args_is_help=True,
-                        help="Motion capture as the autopilot's position source (indoor flight).")  # fmt: skip
+mocap_app = typer.Typer(
+    rich_markup_mode="rich", no_args_is_help=True,
+    help="Motion capture as the autopilot's position source (indoor flight).",
+)  # fmt: skip
 err = Console(stderr=True, soft_wrap=True)
 EXIT_USAGE, EXIT_FAILED = 2, 3
 

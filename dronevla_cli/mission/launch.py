@@ -109,7 +109,7 @@ def launch(
         raise LaunchError(f"--position-source {position_source!r}: use gps or mocap")
     if position_source == "mocap" and backend != "ardupilot":
         raise LaunchError("--position-source mocap flies the simulated Vicon into the real firmware: "
-                          "use it with --backend ardupilot (a lab forwards its own: dronevla mocap forward)")
+                          "use it with --backend ardupilot (a lab runs: dronevla mocap forward)")
     if (backend == "mavlink") != (connect is not None):
         raise LaunchError(
             "--backend mavlink needs --connect (e.g. udpin:0.0.0.0:14550)"
@@ -285,7 +285,8 @@ def _report_mocap(backend, result, recorder, console) -> None:
     recorder.log("/mocap/ekf_error", report, result.sim_time_s)
     if console is not None and report.get("samples"):
         console.print(f"EKF vs truth (mocap, GPS off): {report['rms_m'] * 100:.1f} cm RMS, "
-                      f"{report['max_m'] * 100:.1f} cm max over {report['samples']} samples", highlight=False)
+                      f"{report['max_m'] * 100:.1f} cm max over {report['samples']} samples",
+                      highlight=False)  # fmt: skip
 
 
 def _check_ardupilot_args(backend: str, autopilot: str, sitl_path: str | None, sim_only: bool) -> None:

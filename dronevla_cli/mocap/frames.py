@@ -13,7 +13,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dronevla_cli.geometry import enu_to_ned, quat_enu_flu_to_ned_frd, quat_from_yaw, quat_multiply, quat_rotate
+from dronevla_cli.geometry import (
+    enu_to_ned,
+    quat_enu_flu_to_ned_frd,
+    quat_from_yaw,
+    quat_multiply,
+    quat_rotate,
+)
 
 
 @dataclass(frozen=True)
@@ -31,7 +37,8 @@ class RoomTransform:
     def to_room(self, p_world, q_world_body) -> tuple[np.ndarray, np.ndarray]:
         """The inverse (the simulated mocap produces room-frame poses from the world's truth)."""
         q_inv = quat_from_yaw(-self.yaw_rad)
-        p_room = quat_rotate(q_inv, np.asarray(p_world, dtype=float) - np.asarray(self.t_world_room, dtype=float))
+        d_world = np.asarray(p_world, dtype=float) - np.asarray(self.t_world_room, dtype=float)
+        p_room = quat_rotate(q_inv, d_world)
         return p_room, quat_multiply(q_inv, np.asarray(q_world_body, dtype=float))
 
 

@@ -15,6 +15,7 @@ EKF failsafe lands the copter.
 from __future__ import annotations
 
 import math
+
 import numpy as np
 
 from dronevla_cli.mocap.forward import OdometryForwarder
@@ -59,7 +60,8 @@ class EkfErrorMeter:
         if e.size == 0:
             return {"samples": 0}
         return {"samples": int(e.size), "rms_m": round(float(np.sqrt(np.mean(e**2))), 4),
-                "p95_m": round(float(np.percentile(e, 95)), 4), "max_m": round(float(e.max()), 4)}  # fmt: skip
+                "p95_m": round(float(np.percentile(e, 95)), 4),
+                "max_m": round(float(e.max()), 4)}  # fmt: skip
 
 
 class SitlMocapFeed:
@@ -87,8 +89,9 @@ class SitlMocapFeed:
         except ConnectionStringError:
             return False
         self.forwarder = OdometryForwarder(self.link.mav, room=SIM_ROOM, rate_hz=50.0)
-        self.mocap = SimulatedMocap(self.sim, self.forwarder, np.random.default_rng([self.seed, 24]),
-                                    now_s=self.firmware_time_s)
+        self.mocap = SimulatedMocap(
+            self.sim, self.forwarder, np.random.default_rng([self.seed, 24]), now_s=self.firmware_time_s
+        )
         return True
 
     def firmware_time_s(self) -> float:

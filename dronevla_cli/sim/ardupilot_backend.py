@@ -94,7 +94,8 @@ def build_ardupilot_backend(
     world) instead of anchoring the world frame where the drone stands after the warm-up.
     `warm` False: only start the firmware and open its port (tests of what it does before it is ready;
     `warm_up(backend)` later).
-    `position_source` "mocap": GPS off on the firmware, its EKF fed by the simulated Vicon (mocap.sitl_feed)."""
+    `position_source` "mocap": GPS off on the firmware, its EKF fed by the simulated Vicon (mocap.sitl_feed).
+    """
     from dronevla_cli.vehicle.mavlink_vehicle import MavlinkVehicle
 
     try:

@@ -92,6 +92,7 @@ def run_check(
     min_rate_hz: float = 10.0,
     signing_key: bytes | None = None,
     require_signing: bool = False,
+    position_source: str = "gps",
 ) -> CheckReport:
     """Connect (without waiting for a position), listen `listen_s`, and judge what came in."""
     from dronevla_cli.vehicle.mavlink_vehicle import MavlinkVehicle
@@ -107,7 +108,8 @@ def run_check(
             report.add("heartbeat", "none", False, exc.detail or str(exc))
             return report
         return check_vehicle(vehicle, report, listen_s=listen_s, min_battery=min_battery,
-                             min_rate_hz=min_rate_hz, require_signing=require_signing)  # fmt: skip
+                             min_rate_hz=min_rate_hz, require_signing=require_signing,
+                             position_source=position_source)  # fmt: skip
     finally:
         vehicle.close()
 
@@ -120,6 +122,7 @@ def check_vehicle(
     min_battery: float = 0.3,
     min_rate_hz: float = 10.0,
     require_signing: bool = False,
+    position_source: str = "gps",
 ) -> CheckReport:
     """Judge a connected MavlinkVehicle into `report` after listening `listen_s`; the link stays open
     (`dronevla run --backend mavlink` flies on it when every check passes)."""
@@ -186,5 +189,10 @@ def check_vehicle(
             signed,
             "the vehicle's messages are not signed with this key",
         )
+    if position_source == "mocap":  # the external-navigation parameters, read (never written)
+        from dronevla_cli.mocap.param_check import check_extnav
+
+        for name, value, ok, why in check_extnav(vehicle):
+            report.add(f"param {name}", value, ok, why)
     report.statustext = [text for _, _, text in vehicle.statustext]
     return report

@@ -184,6 +184,7 @@ class MavlinkVehicle(Vehicle):
         self.statustext: collections.deque[tuple[float, int, str]] = collections.deque(maxlen=200)
         self._new_statustext: collections.deque[tuple[float, int, str]] = collections.deque(maxlen=200)
         self.rx_counts: collections.Counter[str] = collections.Counter()
+        self.params: dict[str, float] = {}  # PARAM_VALUE answers, by name
         self._statustext_count = 0  # STATUSTEXT received so far (the deque above keeps only the last 200)
         self._acks: dict[int, tuple[int, int]] = {}
         self._lock = threading.RLock()
@@ -460,6 +461,8 @@ class MavlinkVehicle(Vehicle):
             self._watch_mode()
         elif st.autopilot is None or src != st.system:
             return
+        elif kind == "PARAM_VALUE":  # answers to PARAM_REQUEST_READ (vehicle check reads, never writes)
+            self.params[msg.param_id] = float(msg.param_value)
         elif kind == "LOCAL_POSITION_NED":
             st.p_ned = np.array([msg.x, msg.y, msg.z], dtype=float)
             st.v_ned = np.array([msg.vx, msg.vy, msg.vz], dtype=float)

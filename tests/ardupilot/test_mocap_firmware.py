@@ -50,3 +50,27 @@ def test_mocap_stopped_in_flight_lands_and_disarms(tmp_path, sitl_binary):
     # Until the stop the EKF tracked the truth to about a centimetre (measured 0.8 cm RMS on seed 0).
     err = r.metrics["ekf_error_vs_truth"]
     assert err["samples"] > 20
+
+
+WRONG_POSXY = {"EK3_SRC1_POSXY": 3}  # GPS: the stock value
+
+
+@pytest.mark.parametrize(("wrong", "expect_failing"), [({}, set()), (WRONG_POSXY, {"EK3_SRC1_POSXY"})])
+def test_vehicle_check_reads_the_extnav_parameters_and_names_the_wrong_one(airframe, sitl_binary, wrong,
+                                                                            expect_failing):  # fmt: skip
+    from dronevla_cli.mocap.param_check import read_params
+    from dronevla_cli.sim.ardupilot_backend import build_ardupilot_backend
+    from dronevla_cli.vehicle.check import CheckReport, check_vehicle
+
+    with build_ardupilot_backend(*airframe, seed=0, sitl_path=str(sitl_binary), params=wrong,
+                                 position_source="mocap", warm=False) as backend:  # fmt: skip
+        vehicle = backend.vehicle
+        vehicle.connect(wait_for_position=False)
+        report = check_vehicle(vehicle, CheckReport("sitl"), listen_s=0.5, position_source="mocap")
+        params = {i.name[len("param ") :]: i for i in report.items if i.name.startswith("param ")}
+        assert len(params) == 6 and params["GPS1_TYPE"].value == "0"  # the firmware's GPS is off
+        assert {n for n, i in params.items() if not i.ok} == expect_failing
+        if expect_failing:
+            assert "ExternalNav (6)" in params["EK3_SRC1_POSXY"].why
+        # Read only: the wrong value is still there after the check.
+        assert read_params(vehicle, ["EK3_SRC1_POSXY"])["EK3_SRC1_POSXY"] == (3 if wrong else 6)
