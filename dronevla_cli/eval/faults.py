@@ -31,14 +31,17 @@ FAULTS: dict[str, str] = {
     "person_moves": "the person walks 1-2 m during approach or delivery -> replan, clearance kept",
     "battery_drain": "the pack drains 1.5-6x faster than expected -> return home and land when at the reserve",
     "frame_drops": "30% of camera frames never arrive -> the mission copes with fewer frames",
+    "mocap_dropout": "the mocap stream (the autopilot's position source) stalls in flight -> hold, then land",
 }
 # Outcomes that count as recovered for a fault: most must still deliver; some may only end safely.
-SAFE_ABORT_OK = {"link_loss_long", "gripper_slip", "battery_drain"}
+SAFE_ABORT_OK = {"link_loss_long", "gripper_slip", "battery_drain", "mocap_dropout"}
 
 # How often each fault occurs in one trial under `--faults all`: rare faults are rare.
 ALL_PROFILE: dict[str, float] = {
     "detection_dropout": 0.3, "false_positive": 0.2, "depth_holes": 0.3, "link_loss": 0.25, "link_loss_long": 0.03,
     "gripper_slip": 0.03, "wind_gust": 0.3, "person_moves": 0.3, "battery_drain": 0.1, "frame_drops": 0.3,
+    # Last, so the draws of the faults above stay what they were for every seed.
+    "mocap_dropout": 0.05,
 }  # fmt: skip
 
 
@@ -203,6 +206,16 @@ class LinkLoss(Fault):
         target.inject_link_loss(runner.ctx.t, self.duration_s)
 
 
+class MocapDropout(Fault):
+    def start(self, runner) -> None:
+        # With the real firmware the simulated Vicon stops; in the sim the vehicle loses its position.
+        feed = getattr(runner.backend, "mocap_feed", None)
+        if feed is not None and feed.mocap is not None:
+            feed.mocap.stop()
+        else:
+            runner.backend.vehicle.inject_position_loss(runner.ctx.t)
+
+
 class GripperSlip(Fault):
     def start(self, runner) -> None:
         self.params["object"] = runner.backend.sim.slip()
@@ -304,6 +317,8 @@ def build_fault(name: str, seed: int) -> Fault:
         return LinkLoss(name, seed, TRANSIT[int(rng.integers(2)) :][:1], u(1.0, 4.0), u(0.3, 2.0))
     if name == "link_loss_long":
         return LinkLoss(name, seed, TRANSIT[int(rng.integers(2)) :][:1], u(1.0, 4.0), u(8.0, 15.0))
+    if name == "mocap_dropout":  # for ever once it starts: a stalled mocap does not come back mid-flight
+        return MocapDropout(name, seed, TRANSIT[int(rng.integers(2)) :][:1], u(1.0, 4.0), 1e9)
     if name == "gripper_slip":
         return GripperSlip(name, seed, ("deliver_transit",), u(1.0, 4.0), 0.1)
     if name == "wind_gust":

@@ -92,6 +92,10 @@ class SimVehicle(Vehicle):
         self._ramp: _Ramp | None = None
         self._landed_since: float | None = None
         self._link_loss: tuple[float, float] | None = None
+        # A stalled position source (mocap): hold on the IMU alone, then the EKF failsafe lands. 8 s is
+        # what the real ArduCopter took from the mocap stopping to LAND (tests/ardupilot/test_mocap_firmware).
+        self._position_lost_t: float | None = None
+        self.ekf_failsafe_s = 8.0
         self._frozen: Telemetry | None = None
         self._last_target_t = 0.0
         self._breadcrumbs: list[np.ndarray] = []  # where GUIDED flight went, for the failsafe's SmartRTL
@@ -113,6 +117,13 @@ class SimVehicle(Vehicle):
     def inject_link_loss(self, start_t: float, duration_s: float) -> None:
         """Lose the link from sim time `start_t` for `duration_s` (see the module docstring)."""
         self._link_loss = (float(start_t), float(start_t) + float(duration_s))
+
+    def inject_position_loss(self, start_t: float) -> None:
+        """The autopilot's position source (mocap) stops at sim time `start_t`, for the rest of the flight."""
+        self._position_lost_t = float(start_t)
+
+    def _position_lost(self, t: float) -> bool:
+        return self._position_lost_t is not None and t >= self._position_lost_t
 
     def _link_down(self) -> bool:
         if self._link_loss is None:
@@ -178,6 +189,8 @@ class SimVehicle(Vehicle):
         return True
 
     def _follows_targets(self) -> bool:
+        if self._position_lost(self.sim.t):  # no position: targets mean nothing to the autopilot
+            return False
         return self.sim.motors_enabled and self._mode in ("GUIDED", "HOLD")
 
     def hold(self) -> None:
@@ -294,6 +307,15 @@ class SimVehicle(Vehicle):
         target, _ = self.geofence.clamp(self._rtl_queue.pop(0))
         self._start_ramp(target, self.rtl_speed_m_s, s.yaw_rad)
 
+    def _position_failsafe(self, t: float) -> None:
+        """Position lost in flight: hold where it is, then (EKF failsafe) land."""
+        if self._mode in ("GUIDED", "TAKEOFF", "RTL"):
+            self._mode = "HOLD"
+            self._hold_here()
+            self.takeover_mode = "HOLD"  # not asked for: the mission yields and watches it land
+        elif self._mode == "HOLD" and t - self._position_lost_t >= self.ekf_failsafe_s:
+            self._begin_land()
+
     def _begin_land(self) -> None:
         s = self.sim.drone_state()
         self._mode = "LAND"
@@ -303,6 +325,8 @@ class SimVehicle(Vehicle):
         self._start_ramp(ground, self.land_speed_m_s, s.yaw_rad)
 
     def _tick(self, t: float) -> None:
+        if self._position_lost(t) and self.sim.motors_enabled:
+            self._position_failsafe(t)
         if self._link_down():
             if self._frozen is None:
                 self._frozen = self._fresh_telemetry()

@@ -193,3 +193,22 @@ def test_clocks(sim):
     wall = WallClock()
     wall.sleep_until(wall.now() + 0.01)
     assert wall.now() >= 0.01
+
+
+def test_a_stalled_mocap_holds_then_lands_and_disarms(sim, vehicle):
+    # The sim's mocap_dropout fault: the autopilot's position source stops in flight.
+    clock = SimClock(sim)
+    airborne(vehicle, clock)
+    here = vehicle.telemetry().p_world.copy()
+    t0 = clock.now()
+    vehicle.inject_position_loss(t0)
+    clock.sleep_until(t0 + 0.2)
+    assert vehicle.telemetry().mode == "HOLD" and vehicle.takeover_mode == "HOLD"
+    assert not vehicle.set_position_target(here + [1.0, 0.0, 0.0], 0.0).accepted  # no position to fly to
+    clock.sleep_until(t0 + vehicle.ekf_failsafe_s - 0.2)
+    assert vehicle.telemetry().mode == "HOLD" and np.linalg.norm(sim.drone_state().p_world - here) < 0.05
+    clock.sleep_until(t0 + vehicle.ekf_failsafe_s + 0.2)
+    assert vehicle.telemetry().mode == "LAND"
+    while clock.now() < t0 + 30.0 and sim.motors_enabled:
+        clock.sleep_until(clock.now() + 0.2)
+    assert sim.drone_state().landed and not sim.motors_enabled
