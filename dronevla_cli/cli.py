@@ -41,6 +41,10 @@ from dronevla_cli.vla.commands import app as vla_app  # noqa: E402 - no torch on
 
 app.add_typer(vla_app, name="vla")
 
+from dronevla_cli.mocap_cli import mocap_app  # noqa: E402 - indoor flight (issue 24)
+
+app.add_typer(mocap_app, name="mocap")
+
 err = Console(stderr=True, soft_wrap=True)
 
 EXIT_OK, EXIT_NOT_DELIVERED, EXIT_USAGE, EXIT_FAILED = 0, 1, 2, 3
@@ -156,6 +160,11 @@ def run(
         typer.Option(help="For --backend ardupilot: the arducopter SITL binary (default: "
                      "$DRONEVLA_ARDUPILOT_SITL, else ../shared/sitl/arducopter)."),
     ] = None,
+    position_source: Annotated[
+        str,
+        typer.Option(help="Where the autopilot's position comes from: gps (its own sensors) or, for "
+                     "--backend ardupilot, mocap (GPS off, the EKF fed by the simulated Vicon)."),
+    ] = "gps",
 ) -> None:
     """Fly one mission: take off, survey, find the object, fetch it, hand it over, return and land.
 
@@ -178,7 +187,8 @@ def run(
                         signing_key=key, require_signing=require_signing, connect=connect,
                         sensors=_sensor_choices(detector, detector_model, pose, pose_model, camera),
                         policy=policy, foxglove_port=foxglove_port if foxglove else None,
-                        ardupilot_sitl=ardupilot_sitl)  # fmt: skip
+                        ardupilot_sitl=ardupilot_sitl,
+                        position_source=position_source)  # fmt: skip
     except FaultError as exc:
         _refused_json(as_json, str(exc), EXIT_USAGE)
         _fail_usage(str(exc))
