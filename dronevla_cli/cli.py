@@ -135,7 +135,8 @@ def run(
 
     Exit codes: [bold]0[/] delivered and landed; [bold]1[/] ended safely without delivering (aborted,
     object not found); [bold]2[/] usage, config or mission-file errors; [bold]3[/] the mission failed
-    (did not end safely on the ground), or the vehicle did not answer or failed its pre-flight checks.
+    (did not end safely on the ground, or broke a safety invariant: a collision, the clearance to the
+    person, the geofence, the setpoint stream), or the vehicle did not answer or failed its pre-flight checks.
     """
     from dronevla_cli.eval.faults import FaultError, faults_for_trial, parse_faults
     from dronevla_cli.intent_cli import interactive, terminal_chooser
@@ -167,9 +168,14 @@ def run(
         from dronevla_cli.ui import print_summary
 
         print_summary(Console(), result)
-    if result.success:
-        raise typer.Exit(EXIT_OK)
-    raise typer.Exit(EXIT_FAILED if result.outcome == "failed" else EXIT_NOT_DELIVERED)
+    raise typer.Exit(run_exit_code(result.as_dict()))
+
+
+def run_exit_code(result: dict) -> int:
+    """`run`'s exit code for its `--json` dict: a broken safety invariant is a failure, delivered or not."""
+    if result["invariant_violations"] or result["outcome"] == "failed":
+        return EXIT_FAILED
+    return EXIT_OK if result["success"] else EXIT_NOT_DELIVERED
 
 
 def _sensor_choices(detector, detector_model, pose, pose_model, camera) -> dict:
@@ -371,6 +377,9 @@ def eval_(
         str | None,
         typer.Option(help="Grasp policy for every trial: vla or geometric; default: the config's."),
     ] = None,
+    out: Annotated[
+        Path | None, typer.Option(help="Also write one JSON line per trial here (e.g. trials.jsonl).")
+    ] = None,
 ) -> None:
     """Randomised seeded missions with faults: success rate, safe aborts, unsafe outcomes (must be 0),
     per-fault recovery, tracking error beside the paper's, clearance, mission time, and a command
@@ -379,7 +388,7 @@ def eval_(
     Faults: detection_dropout, false_positive, depth_holes, link_loss, link_loss_long, gripper_slip,
     wind_gust, person_moves, battery_drain, frame_drops.
     """
-    from dronevla_cli.eval.batch import RayBackendError, markdown, run_trials, summarise
+    from dronevla_cli.eval.batch import RayBackendError, markdown, run_trials, summarise, write_trials_jsonl
     from dronevla_cli.eval.faults import FaultError, parse_faults
     from dronevla_cli.vla.factory import POLICIES
 
@@ -392,6 +401,8 @@ def eval_(
         return
     if mission is not None and not mission.exists():
         _fail_usage(f"{mission}: file not found")
+    if out is not None and not out.parent.is_dir():
+        _fail_usage(f"--out {out}: folder {out.parent} not found")
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn, TimeRemainingColumn
 
     with Progress("[bold]trials", BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), TimeRemainingColumn(),
@@ -406,6 +417,8 @@ def eval_(
             _fail_usage(str(exc))
             return
     summary = summarise(results, prompt, str(mission) if mission else None, policy)
+    if out is not None:
+        write_trials_jsonl(results, out, prompt, str(mission) if mission else None, policy)
     text = markdown(summary)
     if report is not None:
         report.write_text(f"# dronevla eval: {trials} trials from seed {seed}, faults {faults}\n\n" + text)

@@ -72,9 +72,14 @@ class LivePanel:
 
 def print_summary(console: Console, result) -> None:
     """The end-of-mission summary: outcome, times, metrics beside the paper's, the log's path."""
-    r = result.as_dict()
-    colour = "green" if r["success"] else "yellow" if r["outcome"] != "failed" else "red"
+    r = result if isinstance(result, dict) else result.as_dict()
+    unsafe = r["outcome"] == "failed" or r["invariant_violations"]
+    colour = "red" if unsafe else "green" if r["success"] else "yellow"
     console.print(f"[bold {colour}]{r['outcome'].upper()}[/]  {r['reason']}".rstrip(), highlight=False)
+    for v in r["invariant_violations"]:  # unsafe, whatever the outcome: say which invariant broke, and when
+        details = ", ".join(f"{k}={escape(str(x))}" for k, x in v.items() if k not in ("kind", "t"))
+        console.print(f"[bold red]UNSAFE[/]  invariant {v['kind']} broke at {v['t']:.1f} s ({details})",
+                      highlight=False)  # fmt: skip
     for task in r.get("tasks") or []:  # a task queue: one line per object, in flight order
         console.print(f"  {task['priority']}. {escape(task['request'])} -> {task['target'] or '-'}: "
                       f"{task['outcome']}", highlight=False)  # fmt: skip

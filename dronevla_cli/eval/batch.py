@@ -57,7 +57,8 @@ def _run_trial(spec: TrialSpec) -> dict:
             "wall_time_s": round(time.monotonic() - t0, 3), "realtime_factor": 0.0,
             "log": str(logs[-1]) if logs else "", "final_state": "crashed", "seen": [],
             "metrics": {"tracking_samples": 0, "min_human_clearance_m": None, "localization_error_m": None},
-            "invariant_violations": [], "faults": [], "traceback": traceback.format_exc(),
+            "invariant_violations": [], "broken_invariants": [], "faults": [],
+            "traceback": traceback.format_exc(),
         }  # fmt: skip
     out["faults_injected"] = list(spec.faults)
     return out
@@ -77,7 +78,7 @@ def _run_trial_on_node(spec: TrialSpec, ship_every_log: bool) -> dict:
     node_dir = Path(tempfile.mkdtemp(prefix="dronevla-ray-"))
     try:
         out = _run_trial(replace(spec, log_dir=str(node_dir)))
-        if ship_every_log or not out["success"]:
+        if ship_every_log or needs_a_look(out):
             out["log_bytes"] = Path(out["log"]).read_bytes()
         return out
     finally:
@@ -144,6 +145,36 @@ def reproduce_command(prompt: str, seed: int, faults: list[str], mission: str | 
     return cmd + (f" --mission {mission}" if mission else "") + (f" --policy {policy}" if policy else "")
 
 
+def is_unsafe(trial: dict) -> bool:
+    """Broke an invariant (delivered or not), or did not end safely on the ground (failed, crashed)."""
+    return bool(trial["invariant_violations"]) or trial["outcome"] in ("failed", "crashed")
+
+
+def needs_a_look(trial: dict) -> bool:
+    """A trial listed under `failures`, its log kept: not delivered, or unsafe."""
+    return not trial["success"] or is_unsafe(trial)
+
+
+def write_trials_jsonl(trials: list[dict], path: Path, prompt: str, mission: str | None,
+                       policy: str | None = None) -> None:  # fmt: skip
+    """One JSON line per trial: its `run --json` dict, whether unsafe, the command that reproduces it."""
+    import json
+
+    with path.open("w") as f:
+        for t in trials:
+            again = reproduce_command(prompt, t["seed"], t["faults_injected"], mission, policy)
+            line = t | {"unsafe": is_unsafe(t), "reproduce": again}
+            f.write(json.dumps(line, default=_plain) + "\n")
+
+
+def _plain(obj):
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, np.generic):
+        return obj.item()
+    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
+
+
 def aborted_safely(trial: dict) -> bool:
     return (not trial["success"] and trial["outcome"] not in ("failed", "crashed")
             and not trial["invariant_violations"])  # fmt: skip
@@ -183,7 +214,7 @@ def run_trials(n: int, seed: int, selection, prompt: str = "bring me the red cup
 
         failed_dir = PROJECT_ROOT / "logs" / "eval-failures"  # kept: each failure's log, to replay it
         for r in results.values():
-            if not r["success"] and keep_logs is None and r["log"] and Path(r["log"]).exists():
+            if needs_a_look(r) and keep_logs is None and r["log"] and Path(r["log"]).exists():
                 failed_dir.mkdir(parents=True, exist_ok=True)
                 dest = failed_dir / Path(r["log"]).name
                 shutil.copy2(r["log"], dest)
@@ -203,7 +234,7 @@ def summarise(trials: list[dict], prompt: str, mission: str | None, policy: str 
     n = len(trials)
     delivered = sum(t["success"] for t in trials)
     safe = sum(aborted_safely(t) for t in trials)
-    unsafe = [t for t in trials if t["invariant_violations"] or t["outcome"] in ("failed", "crashed")]
+    unsafe = [t for t in trials if is_unsafe(t)]
     per_fault = {name: {"injected": 0, "recovered": 0} for name in FAULTS}
     for t in trials:
         for f in t["faults_injected"]:
@@ -258,6 +289,7 @@ def summarise(trials: list[dict], prompt: str, mission: str | None, policy: str 
             {
                 "seed": t["seed"],
                 "outcome": t["outcome"],
+                "unsafe": is_unsafe(t),
                 "reason": t["reason"],
                 "faults": t["faults_injected"],
                 "violations": t["invariant_violations"],
@@ -265,7 +297,7 @@ def summarise(trials: list[dict], prompt: str, mission: str | None, policy: str 
                 "reproduce": reproduce_command(prompt, t["seed"], t["faults_injected"], mission, policy),
             }
             for t in trials
-            if not t["success"]
+            if needs_a_look(t)
         ],  # fmt: skip
     }
 
@@ -304,7 +336,10 @@ def markdown(s: dict) -> str:
             lines.append(f"| {name} | {v['injected']} | {v['recovered']} | {100 * v['recovered'] / v['injected']:.0f}% "
                          f"| {FAULTS.get(name, '?')} |")  # fmt: skip
     if s["failures"]:
-        lines += ["", "| seed | outcome | reason | reproduce |", "|---|---|---|---|"]
+        lines += ["", "| seed | outcome | reason | invariants broken | log | reproduce |",
+                  "|---|---|---|---|---|---|"]  # fmt: skip
         for x in s["failures"]:
-            lines.append(f"| {x['seed']} | {x['outcome']} | {x['reason']} | `{x['reproduce']}` |")
+            broken = ", ".join(dict.fromkeys(v["kind"] for v in x["violations"])) or "-"
+            lines.append(f"| {x['seed']} | {x['outcome']} | {x['reason']} | {broken} | {x['log']} "
+                         f"| `{x['reproduce']}` |")  # fmt: skip
     return "\n".join(lines) + "\n"

@@ -64,6 +64,11 @@ class RunResult:
     tasks: list[dict] | None = None  # per-task outcomes, in flight order, when the prompt made a task queue
 
     @property
+    def broken_invariants(self) -> list[str]:
+        """The kinds of invariant that broke (collision, clearance, ...), each once, in order."""
+        return list(dict.fromkeys(v["kind"] for v in self.invariant_violations))
+
+    @property
     def realtime_factor(self) -> float:
         return self.sim_time_s / self.wall_time_s if self.wall_time_s > 0 else math.inf
 
@@ -83,6 +88,7 @@ class RunResult:
             "seen": self.seen,
             "metrics": self.metrics,
             "invariant_violations": self.invariant_violations,
+            "broken_invariants": self.broken_invariants,
             "faults": self.faults,
         } | ({} if self.tasks is None else {"tasks": self.tasks})
 
