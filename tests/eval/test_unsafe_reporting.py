@@ -43,4 +43,7 @@ def test_a_delivered_trial_that_broke_an_invariant_is_unsafe_everywhere(tmp_path
     assert lines[1]["reproduce"] == only["reproduce"]
     buf = io.StringIO()
     print_summary(Console(file=buf, width=200), unsafe)
-    assert "UNSAFE  invariant clearance broke at 57.8 s (state=deliver_transit, distance_m=0.996" in buf.getvalue()
+    assert (
+        "UNSAFE  invariant clearance broke at 57.8 s (state=deliver_transit, distance_m=0.996"
+        in buf.getvalue()
+    )
