@@ -15,6 +15,7 @@ from dronevla_cli.control.pbvs import pbvs_velocity
 from dronevla_cli.control.trajectory import PathFollower
 from dronevla_cli.geometry import quat_to_rotmat, transform_points, wrap_angle
 from dronevla_cli.mission.context import MissionContext
+from dronevla_cli.mission.graspability import refusal_for_label, refusal_for_query
 from dronevla_cli.mission.world_model import box_half_width_m
 from dronevla_cli.perception.human import handover_pose, torso_center
 from dronevla_cli.perception.localize import deproject, robust_box_depth
@@ -190,6 +191,11 @@ class Phases:
         if ctx.tel.battery_frac <= reserve + 0.05:
             ctx.log_event("preflight_failed", reason=f"battery {ctx.tel.battery_frac:.0%} is at the reserve")
             return "abort"
+        if ctx.queue is None and ctx.task.target_query:  # the world's layout names the object: check it now
+            why = refusal_for_query(ctx.task.target_query, ctx.world, ctx.platform)
+            if why is not None:
+                ctx.log_event("refused", target=ctx.task.target_query, reason=why)
+                return self._refuse(why)
         ctx.home_xy = ctx.p[:2].copy()
         ctx.vehicle.arm()
         return "next"
@@ -302,6 +308,13 @@ class Phases:
             ctx.model.reason = (f"nothing seen matches {ctx.task.target_query!r}; seen: "
                                 + (", ".join(seen) if seen else "nothing"))  # fmt: skip
             return "not_found"
+        why = refusal_for_label(label, ctx.world, ctx.platform)
+        if why is not None:  # seen now, and not an object the gripper can take: no approach is flown
+            ctx.log_event("refused", target=label, reason=why)
+            if queue is not None and queue.finish_current(ctx, "refused"):
+                ctx.model.reason = ctx.model.reason or why
+                return None  # locate the next task on the next tick
+            return self._refuse(why)
         if queue is not None:
             ctx.task = queue.task_for(ctx, label)
         needs_person = ctx.task.kind == TaskKind.FETCH_TO_PERSON
@@ -318,6 +331,12 @@ class Phases:
         ctx.log_event("target_located", label=label, query=ctx.task.target_query, p_world=est[0],
                       views=est[1], sigma_m=round(est[2], 4))  # fmt: skip
         return "next"
+
+    def _refuse(self, why: str) -> str:
+        ctx = self.ctx
+        ctx.model.outcome = ctx.model.outcome or "refused"
+        ctx.model.reason = ctx.model.reason or why
+        return "abort"
 
     def enter_plan(self) -> None:
         pass
@@ -520,10 +539,12 @@ class Phases:
         ctx = self.ctx
         ctx.grasp_failures += 1
         ctx.vehicle.gripper(GripperCommand.OPEN)
+        # `attempt` counts tries (a try may miss before the fingers ever close); `closes` the closings.
         ctx.log_event(
             "grasp_missed",
-            attempt=ctx.grasp_attempts,
-            retries_left=ctx.mission.retries.grasp - ctx.grasp_failures,
+            attempt=ctx.grasp_failures,
+            closes=ctx.grasp_attempts,
+            retries_left=max(0, ctx.mission.retries.grasp - ctx.grasp_failures),
         )
         pre = self.pre_grasp()
         ctx.scratch["goal"] = (pre[0] + np.array([0, 0, 0.1])) if pre else ctx.p + np.array([0, 0, 0.2])
