@@ -39,7 +39,7 @@ def why_not_graspable(spec: ObjectSpec, platform: PlatformConfig) -> str | None:
     if need_m > g.max_opening_m + 1e-9:
         band_m = g.capture_zone.lateral_m
         reasons.append(f"it is {width_m(spec):.3f} m wide: with the capture zone's +-{band_m:.3f} m "
-                       f"the fingers would need {need_m:.3f} m, they open {g.max_opening_m:.3f} m")  # fmt: skip
+                       f"the fingers would need {need_m:.3f} m, they open {g.max_opening_m:.3f} m")
     v = platform.vehicle
     twr = N_MOTORS * v.max_thrust_per_motor_n / ((v.mass_kg + spec.mass_kg) * G_M_S2)
     if twr < MIN_THRUST_TO_WEIGHT:
