@@ -31,6 +31,8 @@ FAULTS: dict[str, str] = {
     "person_moves": "the person walks 1-2 m during approach or delivery -> replan, clearance kept",
     "battery_drain": "the pack drains 1.5-6x faster than expected -> return home and land when at the reserve",
     "frame_drops": "30% of camera frames never arrive -> the mission copes with fewer frames",
+    "person_walks_at_drone": "the person walks at the drone at 0.5-1.5 m/s as it delivers -> back off at the "
+    "separation distance, clearance kept, then deliver",
 }
 # Outcomes that count as recovered for a fault: most must still deliver; some may only end safely.
 SAFE_ABORT_OK = {"link_loss_long", "gripper_slip", "battery_drain"}
@@ -39,6 +41,7 @@ SAFE_ABORT_OK = {"link_loss_long", "gripper_slip", "battery_drain"}
 ALL_PROFILE: dict[str, float] = {
     "detection_dropout": 0.3, "false_positive": 0.2, "depth_holes": 0.3, "link_loss": 0.25, "link_loss_long": 0.03,
     "gripper_slip": 0.03, "wind_gust": 0.3, "person_moves": 0.3, "battery_drain": 0.1, "frame_drops": 0.3,
+    "person_walks_at_drone": 0.1,  # last: the draws of the faults before it stay what they were
 }  # fmt: skip
 
 
@@ -280,6 +283,49 @@ class PersonMoves(Fault):
         runner.backend.sim.move_person(self.p0 + (self.p1 - self.p0) * s, yaw)
 
 
+class PersonWalksAtDrone(Fault):
+    """The person walks at the drone (toward where it is now, every tick) at 0.5-1.5 m/s for 2-4 s,
+    stopping `stop_m` short of it and at the table's margin. Drawn during the delivery leg, once the
+    drone faces the person (a forward camera cannot guard against someone it does not see)."""
+
+    IN_VIEW_RAD = math.radians(25.0)  # the camera's half field of view, less a margin
+    TABLE_MARGIN_M = 0.35  # a person stops this short of the table
+
+    def __call__(self, runner) -> None:
+        # Wait until the drone faces the person: a forward camera cannot guard against someone unseen.
+        if self.state == "waiting" and self.t_start is None and runner.model.state in self.trigger_states:
+            gap = np.asarray(runner.backend.sim.person_position(), dtype=float) - runner.ctx.p[:2]
+            bearing = math.atan2(gap[1], gap[0])
+            if abs(math.remainder(bearing - runner.ctx.yaw, math.tau)) < self.IN_VIEW_RAD:
+                self.t_start = runner.ctx.t + self.delay_s
+            else:
+                return
+        super().__call__(runner)
+
+    def start(self, runner) -> None:
+        self.params["from_xy"] = [round(float(v), 3) for v in runner.backend.sim.person_position()]
+        self._t_last = runner.ctx.t
+
+    def tick(self, runner) -> None:
+        sim, ctx = runner.backend.sim, runner.ctx
+        dt, self._t_last = ctx.t - self._t_last, ctx.t
+        p = np.asarray(sim.person_position(), dtype=float)
+        gap = ctx.p[:2] - p
+        dist = float(np.linalg.norm(gap))
+        if dist <= self.params["stop_m"]:
+            return
+        u = gap / dist
+        q = p + u * min(self.params["speed_m_s"] * dt, dist - self.params["stop_m"])
+        t, m = ctx.table, self.TABLE_MARGIN_M
+        if t.x_min - m < q[0] < t.x_max + m and t.y_min - m < q[1] < t.y_max + m:
+            return  # never through the table: they stop at its margin
+        sim.move_person(q, math.atan2(u[1], u[0]))
+
+    def stop(self, runner) -> None:
+        self.params["to_xy"] = [round(float(v), 3) for v in runner.backend.sim.person_position()]
+        runner.log_event("fault", fault=self.name, phase="stopped", to_xy=self.params["to_xy"])
+
+
 class BatteryDrain(Fault):
     def start(self, runner) -> None:
         runner.backend.sim.battery_drain_factor = self.params["factor"]
@@ -317,6 +363,9 @@ def build_fault(name: str, seed: int) -> Fault:
         )
     if name == "person_moves":
         return PersonMoves(name, seed, TRANSIT[int(rng.integers(2)) :][:1], u(1.0, 3.0), 0.0)
+    if name == "person_walks_at_drone":
+        params = {"speed_m_s": round(u(0.5, 1.5), 3), "stop_m": round(u(0.3, 0.6), 3)}
+        return PersonWalksAtDrone(name, seed, ("deliver_transit",), u(0.2, 1.0), u(2.0, 4.0), params=params)
     if name == "battery_drain":
         return BatteryDrain(name, seed, ("takeoff",), 0.0, 1e9, params={"factor": round(u(1.5, 6.0), 3)})
     raise FaultError(f"unknown fault {name!r}; known: {', '.join(FAULTS)}")

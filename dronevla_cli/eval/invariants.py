@@ -4,7 +4,10 @@
   never less than the handover distance minus 0.1 m;
 - the drone inside the geofence (the room minus its margin), within 0.1 m for tracking;
 - no collision;
-- setpoints keep flowing until landed or in failsafe (no airborne tick without a command);
+- setpoints keep flowing until landed or in failsafe, measured where the vehicle receives them: while
+  the link is up and the mission (not the autopilot) flies, the newest setpoint the vehicle took is
+  never older than SETPOINT_GAP_MAX_S (the runner's own "I sent one" flag only where the vehicle
+  cannot say);
 - the mission ends with the drone landed and disarmed.
 """
 
@@ -14,6 +17,8 @@ import math
 from dataclasses import dataclass, field
 
 GEOFENCE_TOLERANCE_M = 0.1
+SETPOINT_GAP_MAX_S = 0.1  # five 50 Hz control periods
+LINK_UP_MAX_AGE_S = 0.1  # telemetry older than this: the link is down, its guards (hold, failsafe) apply
 HANDOVER_STATES = ("handover_align", "handover_present", "handover_release", "handover_retreat")
 # States in which the autopilot, not the mission's setpoint stream, flies the vehicle.
 AUTOPILOT_STATES = ("preflight", "takeoff", "land", "failsafe", "done", "aborted")
@@ -36,8 +41,10 @@ class InvariantChecker:
         self.violations.append({"kind": kind, "t": round(t, 3), **details})
 
     def tick(
-        self, t: float, state: str, p_world, landed: bool, person_xy, commanded: bool, collisions: int
-    ) -> None:
+        self, t: float, state: str, p_world, landed: bool, person_xy, commanded: bool, collisions: int,
+        setpoint_age_s: float | None = None, link_age_s: float = 0.0,
+    ) -> None:  # fmt: skip
+        """One control tick; `setpoint_age_s` is the age of the newest setpoint the vehicle received."""
         if collisions:
             self._violate("collision", t, state=state, count=collisions)
         if landed:
@@ -50,8 +57,13 @@ class InvariantChecker:
         tol = GEOFENCE_TOLERANCE_M
         if not (x0 - tol <= p_world[0] <= x1 + tol and y0 - tol <= p_world[1] <= y1 + tol):
             self._violate("geofence", t, state=state, p_world=[round(float(v), 3) for v in p_world])
-        if not commanded and state not in AUTOPILOT_STATES:
-            self._violate("setpoint_gap", t, state=state)
+        if state in AUTOPILOT_STATES:
+            return
+        if setpoint_age_s is None:
+            if not commanded:
+                self._violate("setpoint_gap", t, state=state)
+        elif setpoint_age_s > SETPOINT_GAP_MAX_S and link_age_s <= LINK_UP_MAX_AGE_S:
+            self._violate("setpoint_gap", t, state=state, age_s=round(setpoint_age_s, 3))
 
     def finish(self, t: float, landed: bool, armed: bool) -> None:
         if not landed or armed:

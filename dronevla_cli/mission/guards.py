@@ -6,6 +6,7 @@ priority: a lost link outranks everything, then a low battery, then a person too
 
 from __future__ import annotations
 
+from dronevla_cli.mission import separation
 from dronevla_cli.mission.context import MissionContext
 
 DROPPED_GAP_M = 0.008  # fingers closed this far: nothing between them
@@ -46,9 +47,13 @@ def check_guards(ctx: MissionContext, accepted: set[str]) -> tuple[str, dict] | 
         return "object_dropped", {"gripper_gap_m": round(gap, 4)}
     if "person_too_close" in accepted:
         d = ctx.person_distance()
-        # A margin over the clearance: the estimate lags a person who walks, by up to a frame or two.
-        if d < s.clearance_m + GUARD_MARGIN_M:
-            return "person_too_close", {"distance_m": round(d, 3), "clearance_m": s.clearance_m}
+        # At the speed-and-separation distance S (mission/separation.py): the clearance, a margin for the
+        # pose estimate's error, and what the person and the drone close before the drone has stopped.
+        sep = separation.for_context(ctx, GUARD_MARGIN_M)
+        s_m = s.clearance_m + GUARD_MARGIN_M if sep is None else sep.s_m
+        if d < s_m:
+            details = {} if sep is None else sep.as_dict()
+            return "person_too_close", {"distance_m": round(d, 3), "clearance_m": s.clearance_m, **details}
     return None
 
 

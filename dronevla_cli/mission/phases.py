@@ -16,6 +16,9 @@ from dronevla_cli.control.trajectory import PathFollower
 from dronevla_cli.geometry import quat_to_rotmat, transform_points, wrap_angle
 from dronevla_cli.mission.context import MissionContext
 from dronevla_cli.mission.graspability import refusal_for_label, refusal_for_query
+from dronevla_cli.mission.guards import GUARD_MARGIN_M
+from dronevla_cli.mission.separation import back_off_velocity
+from dronevla_cli.mission.separation import for_context as separation_for
 from dronevla_cli.mission.world_model import box_half_width_m
 from dronevla_cli.perception.human import handover_pose, torso_center
 from dronevla_cli.perception.localize import deproject, robust_box_depth
@@ -801,6 +804,8 @@ class Phases:
         away = ctx.p[:2] - where
         dist = float(np.linalg.norm(away))
         want = ctx.mission.safety.clearance_m + ctx.mission.safety.plan_margin_m + 0.1
+        sep = separation_for(ctx, GUARD_MARGIN_M)
+        want = want if sep is None else max(want, sep.s_m + 0.1)  # never resume while the guard would fire
         if dist >= want:
             ctx.scratch.pop("hold_p", None)
             if ctx.back_off_count > MAX_BACK_OFFS and ctx.model.resume_state != "return_transit":
@@ -810,9 +815,9 @@ class Phases:
                 )
                 return "abort"
             return "clear"
-        u = away / max(dist, 1e-6)
+        v_xy = back_off_velocity(ctx, where)  # faster than the person closes, along the safest direction
         climb = 0.3 if ctx.p[2] < ctx.mission.altitudes.transit_m - 0.1 else 0.0
-        ctx.velocity_cmd = (np.array([u[0] * 0.5, u[1] * 0.5, climb]), 0.0)
+        ctx.velocity_cmd = (np.array([v_xy[0], v_xy[1], climb]), 0.0)
         return None
 
     def enter_hold(self) -> None:

@@ -428,8 +428,10 @@ class MissionRunner:
         person = {"p_xy": np.asarray(sim.person_position(), dtype=float), "yaw": float(sim.person_yaw())}
         self.recorder.log(log_metrics.TRUTH_PERSON, person, ctx.t)
         self.metrics.on_tick(telemetry, person)
+        # Measured on the vehicle side where it can say (the sim vehicle), not from our own flag.
+        age_s = getattr(self.backend.vehicle, "setpoint_age_s", None)
         self.invariants.tick(ctx.t, state, tel.p_world, tel.landed, person["p_xy"], self._commanded,
-                             len(sim.collisions))  # fmt: skip
+                             len(sim.collisions), setpoint_age_s=age_s, link_age_s=tel.link_age_s)  # fmt: skip
         if ctx.t + 1e-9 >= self._next_truth_t:
             self._next_truth_t = ctx.t + 1.0 / TRUTH_HZ
             self.recorder.log(

@@ -16,6 +16,27 @@ from dronevla_cli.perception.human import human_yaw, torso_center
 from dronevla_cli.perception.localize import ObjectFuser, robust_box_depth
 from dronevla_cli.types import Detection, Frame, HumanPose
 
+# The person's velocity: the least-squares slope of the raw views over the last PERSON_V_WINDOW_S
+# (a longer baseline than two frames: the pose noise of a few cm would read as half a metre per second).
+PERSON_V_WINDOW_S = 1.0
+PERSON_V_MIN_SPAN_S = 0.3
+PERSON_V_DEADBAND_M_S = 0.2  # a standing person sways; slower than this is standing
+PERSON_MAX_SPEED_M_S = 2.5  # a walking person's limit (ISO 13855 assumes 1.6 m/s)
+
+
+def track_velocity(track: list[tuple[float, np.ndarray]]) -> np.ndarray:
+    """(2,) m/s from [(t, p_xy)]: the least-squares slope, zero when too short or within the deadband."""
+    if len(track) < 3 or track[-1][0] - track[0][0] < PERSON_V_MIN_SPAN_S:
+        return np.zeros(2)
+    t = np.array([x[0] for x in track])
+    p = np.array([x[1] for x in track])
+    t = t - t.mean()
+    v = (t[:, None] * (p - p.mean(axis=0))).sum(axis=0) / float((t * t).sum())
+    speed = float(np.linalg.norm(v))
+    if speed < PERSON_V_DEADBAND_M_S:
+        return np.zeros(2)
+    return v * min(1.0, PERSON_MAX_SPEED_M_S / speed)
+
 
 def box_half_width_m(frame: Frame, det: Detection) -> float:
     """Half the box's width in metres at its depth: a radius estimate for aiming at the centre."""
@@ -37,6 +58,8 @@ class PersonEstimate:
     pose: HumanPose | None = None
     last_xy: np.ndarray | None = None  # the latest observation, unsmoothed: what the safety guard uses
     last_t: float = -math.inf
+    v_xy: np.ndarray = field(default_factory=lambda: np.zeros(2))  # m/s, from the recent raw views
+    track: list = field(default_factory=list)  # [(t, p_xy)] of the raw views in the last PERSON_V_WINDOW_S
 
 
 @dataclass
@@ -115,9 +138,11 @@ class WorldModel:
             self.person = PersonEstimate(p_xy=p_xy.copy(), facing_yaw=yaw, t=pose.t, pose=pose,
                                          last_xy=p_xy.copy(), last_t=pose.t)  # fmt: skip
             return
+        est = self.person
+        est.track = [x for x in est.track if pose.t - x[0] <= PERSON_V_WINDOW_S] + [(pose.t, p_xy.copy())]
+        est.v_xy = track_velocity(est.track)
         self.person.last_xy, self.person.last_t = p_xy.copy(), pose.t
         a = self.person_alpha
-        est = self.person
         est.p_xy = (1 - a) * est.p_xy + a * p_xy
         if yaw is not None:
             est.facing_yaw = (

@@ -177,6 +177,11 @@ class SimVehicle(Vehicle):
             self.sim.set_velocity_setpoint(v_world, yaw_rate_rad_s)
         return True
 
+    @property
+    def setpoint_age_s(self) -> float:
+        """Seconds since this vehicle last took a position or velocity target (for the safety invariant)."""
+        return self.sim.t - self._last_target_t
+
     def _follows_targets(self) -> bool:
         return self.sim.motors_enabled and self._mode in ("GUIDED", "HOLD")
 

@@ -1,0 +1,112 @@
+"""The speed-and-separation distance to the person, every tick (ISO 13855 / ISO/TS 15066 in spirit).
+
+    S = v_h * (T_a + T_r + T_s) + v_r * T_r + B + C + Z
+
+- v_h: the person's speed toward the drone, from the filtered pose track (WorldModel.person.v_xy);
+- v_r: the drone's speed toward the person (telemetry);
+- T_a: the age of the person observation the guard acts on (at least one perception period): the
+  person may have walked on since; the drone's own position is current, so only v_h takes it;
+- T_r, the reaction time: one control period + the vehicle's response (VEHICLE_RESPONSE_S);
+- T_s, the stopping time, and B, the braking distance, of the drone's closing speed at BRAKE_M_S2;
+- C: the mission's clearance (the invariant); Z: GUARD_MARGIN_M, the position uncertainty of the
+  pose estimate (mission/guards.py).
+
+With both still, S = C + Z (the guard's old fixed distance); a person who walks at the drone, or a
+drone that flies at the person, moves it out by the distance closed before the drone has stopped.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+# The sim controller's cascade: velocity loop 1/vel_p_xy = 0.2 s plus attitude loop 1/att_p_rp = 0.1 s.
+VEHICLE_RESPONSE_S = 0.3
+# Braking at half of what the tilt limit allows (g tan 25 deg = 4.6 m/s^2): the rest is margin.
+BRAKE_M_S2 = 2.3
+MAX_OBSERVATION_AGE_S = 1.0  # an older observation is stale: taken as this old
+
+
+@dataclass(frozen=True)
+class Separation:
+    """The separation distance S (m) and its terms, for the guard and its log."""
+
+    s_m: float
+    v_person_m_s: float
+    v_drone_m_s: float
+    observation_age_s: float
+    reaction_s: float
+    stopping_s: float
+    braking_m: float
+
+    def as_dict(self) -> dict:
+        return {k: round(v, 3) for k, v in vars(self).items()}
+
+
+def separation_distance(
+    p_drone_xy: np.ndarray, v_drone_xy: np.ndarray, p_person_xy: np.ndarray, v_person_xy: np.ndarray,
+    observation_age_s: float, perception_hz: float, control_hz: float, clearance_m: float, margin_m: float,
+) -> Separation:  # fmt: skip
+    """S for the drone at `p_drone_xy` moving at `v_drone_xy`, the person at `p_person_xy`, `v_person_xy`."""
+    gap = np.asarray(p_person_xy, dtype=float) - np.asarray(p_drone_xy, dtype=float)
+    d = float(np.linalg.norm(gap))
+    u = gap / d if d > 1e-6 else np.zeros(2)
+    v_h = max(0.0, -float(np.dot(v_person_xy, u)))  # the person's speed toward the drone
+    v_r = max(0.0, float(np.dot(v_drone_xy, u)))  # the drone's speed toward the person
+    age_s = min(max(observation_age_s, 1.0 / perception_hz), MAX_OBSERVATION_AGE_S)
+    t_r = 1.0 / control_hz + VEHICLE_RESPONSE_S
+    t_s = v_r / BRAKE_M_S2
+    b = v_r * v_r / (2.0 * BRAKE_M_S2)
+    s = v_h * (age_s + t_r + t_s) + v_r * t_r + b + clearance_m + margin_m
+    return Separation(s, v_h, v_r, age_s, t_r, t_s, b)
+
+
+def for_context(ctx, margin_m: float) -> Separation | None:
+    """S from the mission's current beliefs (None while no person is known)."""
+    person = ctx.wm.person
+    where = ctx.person_xy_nearest()
+    if person is None or where is None:
+        return None
+    v_person = getattr(person, "v_xy", None)
+    v_person = np.zeros(2) if v_person is None else v_person
+    age_s = ctx.t - person.last_t if math.isfinite(person.last_t) else MAX_OBSERVATION_AGE_S
+    rates = ctx.platform.rates
+    v_drone = np.asarray(ctx.tel.v_world, dtype=float)[:2]
+    return separation_distance(ctx.p[:2], v_drone, where, v_person, age_s, rates.perception_hz,
+                               rates.control_hz, ctx.mission.safety.clearance_m, margin_m)  # fmt: skip
+
+
+BACK_OFF_MIN_M_S = 0.5
+BACK_OFF_EXTRA_M_S = 0.3  # backs off this much faster than the person closes
+BACK_OFF_LOOKAHEAD_S = 1.0
+
+
+def back_off_velocity(ctx, where_xy: np.ndarray) -> np.ndarray:
+    """(2,) the back-off's horizontal velocity: faster than the person closes, along the direction (within
+    90 degrees of straight away) that ends furthest from where the person will be, inside the geofence
+    and, when low, clear of the table."""
+    person = ctx.wm.person
+    v_person = np.zeros(2) if person is None else np.asarray(person.v_xy, dtype=float)
+    away = ctx.p[:2] - where_xy
+    d = max(float(np.linalg.norm(away)), 1e-6)
+    v_h = max(0.0, -float(np.dot(v_person, away / d)))
+    speed = float(np.clip(v_h + BACK_OFF_EXTRA_M_S, BACK_OFF_MIN_M_S, ctx.platform.vehicle.max_speed_m_s))
+    person_then = where_xy + v_person * BACK_OFF_LOOKAHEAD_S
+    room = np.asarray(ctx.world.room.size_m, dtype=float) / 2 - ctx.mission.safety.geofence_margin_m
+    t = ctx.table
+    low = t is not None and ctx.p[2] < t.top_z + 0.5
+    a0 = math.atan2(away[1], away[0])
+    best, best_score = away / d, -math.inf
+    for a in a0 + np.radians(np.linspace(-90.0, 90.0, 13)):
+        u = np.array([math.cos(a), math.sin(a)])
+        q = ctx.p[:2] + u * speed * BACK_OFF_LOOKAHEAD_S
+        if np.any(np.abs(q) > room):
+            continue
+        if low and t.x_min - 0.2 < q[0] < t.x_max + 0.2 and t.y_min - 0.2 < q[1] < t.y_max + 0.2:
+            continue
+        score = float(np.linalg.norm(q - person_then))
+        if score > best_score + 1e-6:
+            best, best_score = u, score
+    return best * speed

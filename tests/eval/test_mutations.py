@@ -1,0 +1,73 @@
+"""Mutation tests of the invariant checker: a deliberately broken safety feature, flown through `eval`,
+must come out unsafe, with the invariant it broke named, its log kept and its line in --out."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+
+import pytest
+from typer.testing import CliRunner
+
+from dronevla_cli.cli import app
+from dronevla_cli.mission import guards, runner
+from dronevla_cli.record.reader import read_log
+
+pytestmark = pytest.mark.timeout(300)
+# Seed 206 (default mission, the faults `--faults all` draws for it): the person walks into the delivery
+# leg unseen; the guard at the separation distance backs off twice and keeps 1.098 m (the old fixed
+# 1.08 m guard let it come to 0.948 m).
+SEED, FAULT = 206, "wind_gust,person_moves"
+
+
+def _guard_disabled(monkeypatch):
+    real = runner.check_guards
+    monkeypatch.setattr(runner, "check_guards", lambda ctx, on: real(ctx, on - {"person_too_close"}))
+
+
+def _guard_at_half_distance(monkeypatch):
+    real = guards.separation.for_context
+
+    def half(ctx, margin_m):
+        sep = real(ctx, margin_m)
+        return None if sep is None else replace(sep, s_m=sep.s_m / 2)
+
+    monkeypatch.setattr(guards.separation, "for_context", half)
+
+
+def _eval(tmp_path, mission=None, fault=FAULT, seed=SEED):
+    out = tmp_path / "trials.jsonl"
+    args = ["eval", "--trials", "1", "--seed", str(seed), "--faults", fault, "--json", "--out", str(out),
+            "--keep-logs", str(tmp_path), *(["--mission", str(mission)] if mission else [])]  # fmt: skip
+    r = CliRunner().invoke(app, args)
+    assert r.exit_code == 3, r.output  # unsafe: eval fails
+    summary = json.loads(r.stdout)
+    (line,) = [json.loads(x) for x in out.read_text().splitlines()]
+    (failure,) = summary["failures"]
+    assert summary["unsafe"] == 1 and failure["unsafe"] and line["unsafe"]
+    assert failure["violations"] == line["invariant_violations"]
+    assert read_log(failure["log"]).json("/mission/state")  # the kept log reads
+    return failure
+
+
+@pytest.mark.parametrize("mutant", [_guard_disabled, _guard_at_half_distance], ids=["disabled", "half"])
+def test_a_broken_person_guard_comes_out_unsafe(tmp_path, monkeypatch, mutant):
+    mutant(monkeypatch)
+    failure = _eval(tmp_path)
+    kinds = {v["kind"] for v in failure["violations"]}
+    assert "clearance" in kinds, failure["violations"]
+
+
+def test_setpoints_lost_before_the_vehicle_are_caught_on_its_side(tmp_path, quick_mission, monkeypatch):
+    # The runner still believes it commands every tick (its own flag stays True); only the vehicle knows.
+    real = runner.MissionRunner._send
+
+    def lossy(self):
+        if self.model.state == "approach_transit" and int(self.ctx.t * 50) % 10 < 7:
+            return None
+        return real(self)
+
+    monkeypatch.setattr(runner.MissionRunner, "_send", lossy)
+    failure = _eval(tmp_path, quick_mission, fault="none", seed=3)
+    gaps = [v for v in failure["violations"] if v["kind"] == "setpoint_gap"]
+    assert gaps and gaps[0]["state"] == "approach_transit" and 0.1 <= gaps[0]["age_s"] <= 0.16

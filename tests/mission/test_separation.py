@@ -1,0 +1,37 @@
+"""The speed-and-separation distance and the person's velocity from the pose track, with numbers."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from dronevla_cli.mission.separation import separation_distance
+from dronevla_cli.mission.world_model import track_velocity
+
+
+def _s(v_drone=(0.0, 0.0), v_person=(0.0, 0.0), age_s=0.1):
+    # The drone at the origin, the person 2 m east of it; 15 Hz pose, 50 Hz control, 1 m clearance + 0.08 m.
+    return separation_distance(np.zeros(2), np.array(v_drone), np.array([2.0, 0.0]), np.array(v_person),
+                               age_s, 15.0, 50.0, 1.0, 0.08)  # fmt: skip
+
+
+def test_separation_distance_terms():
+    assert _s().s_m == pytest.approx(1.08)  # both still: the clearance and the margin
+    walk = _s(v_person=(-1.5, 0.0))  # walks at the drone: 1.5 m/s x (0.1 s age + 0.02 + 0.30 s)
+    assert walk.v_person_m_s == 1.5 and walk.s_m == pytest.approx(1.08 + 1.5 * 0.42)
+    assert _s(v_person=(1.5, 0.0)).s_m == pytest.approx(1.08)  # walks away: closes nothing
+    fly = _s(v_drone=(0.8, 0.0))  # flies at the person: 0.8 x 0.32 s + 0.8^2 / (2 x 2.3) braking
+    assert fly.s_m == pytest.approx(1.08 + 0.256 + 0.64 / 4.6) and fly.stopping_s == pytest.approx(0.8 / 2.3)
+    assert _s(v_drone=(0.0, 0.8)).s_m == pytest.approx(1.08)  # flies past, not toward
+    assert _s(v_person=(-1.0, 0.0), age_s=5.0).observation_age_s == 1.0  # a stale view counts 1 s at most
+
+
+def test_person_velocity_from_the_track_ignores_sway_and_reads_a_walk():
+    rng = np.random.default_rng(0)
+    t = np.arange(0.0, 1.0, 1 / 15)
+    standing = [(ti, np.array([1.0, 2.0]) + rng.normal(0, 0.03, 2)) for ti in t]  # 3 cm pose noise
+    assert np.all(track_velocity(standing) == 0.0)
+    walking = [(ti, np.array([1.0 - 1.2 * ti, 2.0]) + rng.normal(0, 0.03, 2)) for ti in t]
+    v = track_velocity(walking)
+    assert v[0] == pytest.approx(-1.2, abs=0.15) and abs(v[1]) < 0.15
+    assert np.all(track_velocity(walking[:2]) == 0.0)  # two views are not a track
