@@ -5,9 +5,9 @@
 - the drone inside the geofence (the room minus its margin), within 0.1 m for tracking;
 - no collision;
 - setpoints keep flowing until landed or in failsafe, measured where the vehicle receives them: while
-  the link is up and the mission (not the autopilot) flies, the newest setpoint the vehicle took is
-  never older than SETPOINT_GAP_MAX_S (the runner's own "I sent one" flag only where the vehicle
-  cannot say);
+  the mission (not the autopilot) flies, the newest setpoint the vehicle took is never older than
+  SETPOINT_GAP_MAX_S beyond what a lost link explains (a lost link is its guards' job: hold, failsafe);
+  the runner's own "I sent one" flag only where the vehicle cannot say;
 - the mission ends with the drone landed and disarmed.
 """
 
@@ -18,7 +18,6 @@ from dataclasses import dataclass, field
 
 GEOFENCE_TOLERANCE_M = 0.1
 SETPOINT_GAP_MAX_S = 0.1  # five 50 Hz control periods
-LINK_UP_MAX_AGE_S = 0.1  # telemetry older than this: the link is down, its guards (hold, failsafe) apply
 HANDOVER_STATES = ("handover_align", "handover_present", "handover_release", "handover_retreat")
 # States in which the autopilot, not the mission's setpoint stream, flies the vehicle.
 AUTOPILOT_STATES = ("preflight", "takeoff", "land", "failsafe", "done", "aborted")
@@ -62,7 +61,7 @@ class InvariantChecker:
         if setpoint_age_s is None:
             if not commanded:
                 self._violate("setpoint_gap", t, state=state)
-        elif setpoint_age_s > SETPOINT_GAP_MAX_S and link_age_s <= LINK_UP_MAX_AGE_S:
+        elif setpoint_age_s - max(link_age_s, 0.0) > SETPOINT_GAP_MAX_S:  # a gap the link does not explain
             self._violate("setpoint_gap", t, state=state, age_s=round(setpoint_age_s, 3))
 
     def finish(self, t: float, landed: bool, armed: bool) -> None:

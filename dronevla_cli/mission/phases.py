@@ -7,6 +7,7 @@ Phases use only perception outputs, the world model and telemetry: never the sim
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 
@@ -17,7 +18,7 @@ from dronevla_cli.geometry import quat_to_rotmat, transform_points, wrap_angle
 from dronevla_cli.mission.context import MissionContext
 from dronevla_cli.mission.graspability import refusal_for_label, refusal_for_query
 from dronevla_cli.mission.guards import GUARD_MARGIN_M
-from dronevla_cli.mission.separation import back_off_velocity
+from dronevla_cli.mission.separation import back_off_velocity, slow_factor
 from dronevla_cli.mission.separation import for_context as separation_for
 from dronevla_cli.mission.world_model import box_half_width_m
 from dronevla_cli.perception.human import handover_pose, torso_center
@@ -119,8 +120,17 @@ class Phases:
             if follower is None:
                 return "abort"
             ctx.scratch["follower"] = follower
-        ctx.setpoint = follower.setpoint(ctx.t)
-        if follower.finished(ctx.t):
+            ctx.scratch["follow_lag_s"], ctx.scratch["follow_last_t"] = 0.0, ctx.t
+        # The leg's own clock runs slower near the separation distance: the drone slows rather than trip it.
+        scale = slow_factor(ctx, GUARD_MARGIN_M, ctx.scratch.get("follow_scale", 1.0))
+        ctx.scratch["follow_scale"] = scale
+        if scale < 1.0:
+            ctx.scratch["follow_lag_s"] += (ctx.t - ctx.scratch["follow_last_t"]) * (1.0 - scale)
+        ctx.scratch["follow_last_t"] = ctx.t
+        t_leg = ctx.t - ctx.scratch["follow_lag_s"]
+        sp = follower.setpoint(t_leg)
+        ctx.setpoint = sp if scale >= 1.0 or sp.v_world is None else replace(sp, v_world=sp.v_world * scale)
+        if follower.finished(t_leg):
             # Settle on the pose the plan ends in: the goal's yaw keeps drifting with the person's
             # estimated facing, and chasing it here would never settle (the alignment phase does).
             end = follower.path.waypoints[-1]

@@ -110,3 +110,24 @@ def back_off_velocity(ctx, where_xy: np.ndarray) -> np.ndarray:
         if score > best_score + 1e-6:
             best, best_score = u, score
     return best * speed
+
+
+SLOW_USE_FRAC = 0.8  # of the distance left for the drone's own terms, what its closing speed may take
+SLOW_MIN_FACTOR = 0.2
+
+
+def slow_factor(ctx, margin_m: float, previous: float = 1.0) -> float:
+    """How much of its planned speed a transit leg may fly now (1.0: all), so that the drone's own terms
+    (v_r T_r + B) use at most SLOW_USE_FRAC of the distance S leaves them: it slows as it nears S
+    rather than run into the guard. `previous`: the factor last applied (v_r was flown at it)."""
+    sep = for_context(ctx, margin_m)
+    if sep is None or sep.v_drone_m_s <= 0.0:
+        return 1.0
+    drone_terms_m = sep.v_drone_m_s * sep.reaction_s + sep.braking_m
+    room_m = (ctx.person_distance() - (sep.s_m - drone_terms_m)) * SLOW_USE_FRAC
+    if room_m <= 0.0:
+        return SLOW_MIN_FACTOR  # inside S already: the guard's back-off takes over
+    t_r, a = sep.reaction_s, BRAKE_M_S2
+    v_max = a * (-t_r + math.sqrt(t_r * t_r + 2.0 * room_m / a))  # v t_r + v^2 / 2a = room
+    v_planned = sep.v_drone_m_s / max(previous, SLOW_MIN_FACTOR)
+    return float(np.clip(v_max / max(v_planned, 1e-6), SLOW_MIN_FACTOR, 1.0))

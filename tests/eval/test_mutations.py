@@ -10,19 +10,21 @@ import pytest
 from typer.testing import CliRunner
 
 from dronevla_cli.cli import app
-from dronevla_cli.mission import guards, runner
+from dronevla_cli.mission import guards, phases, runner
 from dronevla_cli.record.reader import read_log
 
 pytestmark = pytest.mark.timeout(300)
 # Seed 206 (default mission, the faults `--faults all` draws for it): the person walks into the delivery
-# leg unseen; the guard at the separation distance backs off twice and keeps 1.098 m (the old fixed
+# leg; slowing near the separation distance and the guard at it keep the clearance (the old fixed
 # 1.08 m guard let it come to 0.948 m).
 SEED, FAULT = 206, "wind_gust,person_moves"
 
 
 def _guard_disabled(monkeypatch):
+    # The whole separation monitor off: no person_too_close event and no slowing near S.
     real = runner.check_guards
     monkeypatch.setattr(runner, "check_guards", lambda ctx, on: real(ctx, on - {"person_too_close"}))
+    monkeypatch.setattr(phases, "slow_factor", lambda *a, **k: 1.0)
 
 
 def _guard_at_half_distance(monkeypatch):
