@@ -386,7 +386,7 @@ def eval_(
     that reproduces every failed trial.
 
     Faults: detection_dropout, false_positive, depth_holes, link_loss, link_loss_long, gripper_slip,
-    wind_gust, person_moves, battery_drain, frame_drops.
+    wind_gust, person_moves, battery_drain, frame_drops, person_walks_at_drone.
     """
     from dronevla_cli.eval.batch import RayBackendError, markdown, run_trials, summarise, write_trials_jsonl
     from dronevla_cli.eval.faults import FaultError, parse_faults
