@@ -7,6 +7,7 @@ Phases use only perception outputs, the world model and telemetry: never the sim
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 
@@ -15,7 +16,10 @@ from dronevla_cli.control.pbvs import pbvs_velocity
 from dronevla_cli.control.trajectory import PathFollower
 from dronevla_cli.geometry import quat_to_rotmat, transform_points, wrap_angle
 from dronevla_cli.mission.context import MissionContext
-from dronevla_cli.mission.guards import landing_bound_s, takeover_bound_s
+from dronevla_cli.mission.graspability import refusal_for_label, refusal_for_query
+from dronevla_cli.mission.guards import GUARD_MARGIN_M, landing_bound_s, takeover_bound_s
+from dronevla_cli.mission.separation import back_off_velocity, slow_factor
+from dronevla_cli.mission.separation import for_context as separation_for
 from dronevla_cli.mission.world_model import box_half_width_m
 from dronevla_cli.perception.human import handover_pose, torso_center
 from dronevla_cli.perception.localize import deproject, robust_box_depth
@@ -116,8 +120,17 @@ class Phases:
             if follower is None:
                 return "abort"
             ctx.scratch["follower"] = follower
-        ctx.setpoint = follower.setpoint(ctx.t)
-        if follower.finished(ctx.t):
+            ctx.scratch["follow_lag_s"], ctx.scratch["follow_last_t"] = 0.0, ctx.t
+        # The leg's own clock runs slower near the separation distance: the drone slows rather than trip it.
+        scale = slow_factor(ctx, GUARD_MARGIN_M, ctx.scratch.get("follow_scale", 1.0))
+        ctx.scratch["follow_scale"] = scale
+        if scale < 1.0:
+            ctx.scratch["follow_lag_s"] += (ctx.t - ctx.scratch["follow_last_t"]) * (1.0 - scale)
+        ctx.scratch["follow_last_t"] = ctx.t
+        t_leg = ctx.t - ctx.scratch["follow_lag_s"]
+        sp = follower.setpoint(t_leg)
+        ctx.setpoint = sp if scale >= 1.0 or sp.v_world is None else replace(sp, v_world=sp.v_world * scale)
+        if follower.finished(t_leg):
             # Settle on the pose the plan ends in: the goal's yaw keeps drifting with the person's
             # estimated facing, and chasing it here would never settle (the alignment phase does).
             end = follower.path.waypoints[-1]
@@ -191,6 +204,11 @@ class Phases:
         if ctx.tel.battery_frac <= reserve + 0.05:
             ctx.log_event("preflight_failed", reason=f"battery {ctx.tel.battery_frac:.0%} is at the reserve")
             return "abort"
+        if ctx.queue is None and ctx.task.target_query:  # the world's layout names the object: check it now
+            why = refusal_for_query(ctx.task.target_query, ctx.world, ctx.platform)
+            if why is not None:
+                ctx.log_event("refused", target=ctx.task.target_query, reason=why)
+                return self._refuse(why)
         ctx.home_xy = ctx.p[:2].copy()
         check_gripper = getattr(ctx.vehicle, "check_gripper", None)
         if check_gripper is not None and not ctx.scratch.get("gripper_checked"):
@@ -311,6 +329,13 @@ class Phases:
             ctx.model.reason = (f"nothing seen matches {ctx.task.target_query!r}; seen: "
                                 + (", ".join(seen) if seen else "nothing"))  # fmt: skip
             return "not_found"
+        why = refusal_for_label(label, ctx.world, ctx.platform)
+        if why is not None:  # seen now, and not an object the gripper can take: no approach is flown
+            ctx.log_event("refused", target=label, reason=why)
+            if queue is not None and queue.finish_current(ctx, "refused"):
+                ctx.model.reason = ctx.model.reason or why
+                return None  # locate the next task on the next tick
+            return self._refuse(why)
         if queue is not None:
             ctx.task = queue.task_for(ctx, label)
         needs_person = ctx.task.kind == TaskKind.FETCH_TO_PERSON
@@ -327,6 +352,12 @@ class Phases:
         ctx.log_event("target_located", label=label, query=ctx.task.target_query, p_world=est[0],
                       views=est[1], sigma_m=round(est[2], 4))  # fmt: skip
         return "next"
+
+    def _refuse(self, why: str) -> str:
+        ctx = self.ctx
+        ctx.model.outcome = ctx.model.outcome or "refused"
+        ctx.model.reason = ctx.model.reason or why
+        return "abort"
 
     def enter_plan(self) -> None:
         pass
@@ -528,10 +559,12 @@ class Phases:
     def enter_grasp_back_off(self) -> None:
         ctx = self.ctx
         ctx.grasp_failures += 1
+        # `attempt` counts tries (a try may miss before the fingers ever close); `closes` the closings.
         ctx.log_event(
             "grasp_missed",
-            attempt=ctx.grasp_attempts,
-            retries_left=ctx.mission.retries.grasp - ctx.grasp_failures,
+            attempt=ctx.grasp_failures,
+            closes=ctx.grasp_attempts,
+            retries_left=max(0, ctx.mission.retries.grasp - ctx.grasp_failures),
         )
         pre = self.pre_grasp()
         ctx.scratch["goal"] = (pre[0] + np.array([0, 0, 0.1])) if pre else ctx.p + np.array([0, 0, 0.2])
@@ -815,6 +848,8 @@ class Phases:
         away = ctx.p[:2] - where
         dist = float(np.linalg.norm(away))
         want = ctx.mission.safety.clearance_m + ctx.mission.safety.plan_margin_m + 0.1
+        sep = separation_for(ctx, GUARD_MARGIN_M)
+        want = want if sep is None else max(want, sep.s_m + 0.1)  # never resume while the guard would fire
         if dist >= want:
             ctx.scratch.pop("hold_p", None)
             if ctx.back_off_count > MAX_BACK_OFFS and ctx.model.resume_state != "return_transit":
@@ -824,9 +859,9 @@ class Phases:
                 )
                 return "abort"
             return "clear"
-        u = away / max(dist, 1e-6)
+        v_xy = back_off_velocity(ctx, where)  # faster than the person closes, along the safest direction
         climb = 0.3 if ctx.p[2] < ctx.mission.altitudes.transit_m - 0.1 else 0.0
-        ctx.velocity_cmd = (np.array([u[0] * 0.5, u[1] * 0.5, climb]), 0.0)
+        ctx.velocity_cmd = (np.array([v_xy[0], v_xy[1], climb]), 0.0)
         return None
 
     def enter_hold(self) -> None:

@@ -65,6 +65,11 @@ class RunResult:
     tasks: list[dict] | None = None  # per-task outcomes, in flight order, when the prompt made a task queue
 
     @property
+    def broken_invariants(self) -> list[str]:
+        """The kinds of invariant that broke (collision, clearance, ...), each once, in order."""
+        return list(dict.fromkeys(v["kind"] for v in self.invariant_violations))
+
+    @property
     def realtime_factor(self) -> float:
         return self.sim_time_s / self.wall_time_s if self.wall_time_s > 0 else math.inf
 
@@ -84,6 +89,7 @@ class RunResult:
             "seen": self.seen,
             "metrics": self.metrics,
             "invariant_violations": self.invariant_violations,
+            "broken_invariants": self.broken_invariants,
             "faults": self.faults,
         } | ({} if self.tasks is None else {"tasks": self.tasks})
 
@@ -446,8 +452,10 @@ class MissionRunner:
         person = {"p_xy": np.asarray(sim.person_position(), dtype=float), "yaw": float(sim.person_yaw())}
         self.recorder.log(log_metrics.TRUTH_PERSON, person, ctx.t)
         self.metrics.on_tick(telemetry, person)
+        # Measured on the vehicle side where it can say (the sim vehicle), not from our own flag.
+        age_s = getattr(self.backend.vehicle, "setpoint_age_s", None)
         self.invariants.tick(ctx.t, state, tel.p_world, tel.landed, person["p_xy"], self._commanded,
-                             len(sim.collisions))  # fmt: skip
+                             len(sim.collisions), setpoint_age_s=age_s, link_age_s=tel.link_age_s)  # fmt: skip
         if ctx.t + 1e-9 >= self._next_truth_t:
             self._next_truth_t = ctx.t + 1.0 / TRUTH_HZ
             self.recorder.log(

@@ -9,7 +9,15 @@ from typer.testing import CliRunner
 
 from dronevla_cli.cli import app
 from dronevla_cli.eval.batch import run_trials, summarise
-from dronevla_cli.eval.faults import FAULTS, FaultError, build_fault, faults_for_trial, parse_faults
+from dronevla_cli.eval.faults import (
+    ALL_PROFILE,
+    FAULTS,
+    NOT_IN_ALL,
+    FaultError,
+    build_fault,
+    faults_for_trial,
+    parse_faults,
+)
 from dronevla_cli.mission.launch import launch
 from dronevla_cli.record.reader import read_log
 
@@ -153,7 +161,8 @@ def test_fault_names_and_the_all_profile():
         parse_faults("gremlins")
     drawn = [faults_for_trial("all", s) for s in range(200)]
     assert drawn == [faults_for_trial("all", s) for s in range(200)]  # seeded
-    assert {f for d in drawn for f in d} == set(FAULTS)
+    assert {f for d in drawn for f in d} == set(FAULTS) - set(NOT_IN_ALL)
+    assert set(ALL_PROFILE) | set(NOT_IN_ALL) == set(FAULTS) and not set(ALL_PROFILE) & set(NOT_IN_ALL)
     assert build_fault("link_loss", 4).duration_s == build_fault("link_loss", 4).duration_s
     assert (
         0.3
