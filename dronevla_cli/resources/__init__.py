@@ -95,7 +95,8 @@ def copy_shipped(dest: Path) -> list[Path]:
     is already there."""
     dest = Path(dest)
     pairs = [(src, dest / src.relative_to(RESOURCES_DIR))
-             for folder in (CONFIG_DIR, MISSIONS_DIR) for src in sorted(folder.rglob("*.yaml"))]  # fmt: skip
+             for folder in (CONFIG_DIR, MISSIONS_DIR)
+             for src in sorted([*folder.rglob("*.yaml"), *folder.rglob("*.json")])]  # the schema the missions name
     there = [d for _, d in pairs if d.exists()]
     if there:
         more = f" (and {len(there) - 1} more)" if len(there) > 1 else ""
