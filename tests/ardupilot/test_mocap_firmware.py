@@ -8,14 +8,14 @@ import yaml
 
 from dronevla_cli.mission.launch import launch
 from dronevla_cli.record.reader import read_log
+from dronevla_cli.resources import MISSIONS_DIR
 
 pytestmark = [pytest.mark.timeout(150), pytest.mark.ardupilot]
 
 
 def _survey(tmp_path):
-    from dronevla_cli.config import PROJECT_ROOT
 
-    data = yaml.safe_load((PROJECT_ROOT / "missions" / "survey.yaml").read_text())
+    data = yaml.safe_load((MISSIONS_DIR / "survey.yaml").read_text())
     data.update(phases=["preflight", "takeoff", "survey", "land"], survey_views=2)
     path = tmp_path / "mission.yaml"
     path.write_text(yaml.safe_dump(data))

@@ -14,10 +14,10 @@ from dronevla_cli.mission import guards, phases, runner
 from dronevla_cli.record.reader import read_log
 
 pytestmark = pytest.mark.timeout(300)
-# Seed 206 (default mission, the faults `--faults all` draws for it): the person walks into the delivery
-# leg; slowing near the separation distance and the guard at it keep the clearance (the old fixed
-# 1.08 m guard let it come to 0.948 m).
-SEED, FAULT = 206, "wind_gust,person_moves"
+# Seed 203, person_moves (default mission): the person walks toward the drone's path; with the guard at
+# the separation distance the trial ends safely (clearance 1.22 m, measured), with the guard off or at half
+# of S the clearance falls to 0.88 m.
+SEED, FAULT = 203, "person_moves"
 
 
 def _guard_disabled(monkeypatch):
@@ -50,6 +50,13 @@ def _eval(tmp_path, mission=None, fault=FAULT, seed=SEED):
     assert failure["violations"] == line["invariant_violations"]
     assert read_log(failure["log"]).json("/mission/state")  # the kept log reads
     return failure
+
+
+def test_the_intact_guard_keeps_that_trial_safe(tmp_path):
+    r = CliRunner().invoke(app, ["eval", "--trials", "1", "--seed", str(SEED), "--faults", FAULT, "--json",
+                                 "--keep-logs", str(tmp_path)])  # fmt: skip
+    summary = json.loads(r.stdout)
+    assert r.exit_code != 3 and summary["unsafe"] == 0 and summary["min_human_clearance_m"] >= 1.0, r.output
 
 
 @pytest.mark.parametrize("mutant", [_guard_disabled, _guard_at_half_distance], ids=["disabled", "half"])

@@ -10,8 +10,9 @@ import struct
 
 import pytest
 
-from dronevla_cli.config import PROJECT_ROOT, load_mission, load_platform, load_world
+from dronevla_cli.config import load_mission, load_platform, load_world
 from dronevla_cli.mission.runner import build_sim_backend
+from dronevla_cli.resources import MISSIONS_DIR
 from dronevla_cli.sim.mavlink_bridge import HOME_ALT_M, HOME_LAT_DEG, HOME_LON_DEG, MavlinkBridge
 from dronevla_cli.vehicle.mavlink_io import mavlink, mavutil
 
@@ -23,7 +24,7 @@ pytestmark = pytest.mark.timeout(60)
 def specs():
     platform, pf = load_platform(None)
     world = load_world(platform, pf, None)
-    return platform, world, load_mission(PROJECT_ROOT / "missions" / "fetch_and_handover.yaml")
+    return platform, world, load_mission(MISSIONS_DIR / "fetch_and_handover.yaml")
 
 
 class Gcs:
