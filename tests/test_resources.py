@@ -59,7 +59,8 @@ def test_log_dir_order(tmp_path, monkeypatch):
 def test_init_copies_and_never_overwrites(tmp_path):
     r = runner.invoke(app, ["init", str(tmp_path / "mine")])
     assert r.exit_code == 0, r.output
-    copied = sorted(p.relative_to(tmp_path / "mine").as_posix() for p in (tmp_path / "mine").rglob("*") if p.is_file())
+    mine = tmp_path / "mine"
+    copied = sorted(p.relative_to(mine).as_posix() for p in mine.rglob("*") if p.is_file())
     assert "config/default.yaml" in copied and "config/worlds/lab.yaml" in copied
     assert "missions/fetch_and_handover.yaml" in copied and "missions/mission.schema.json" in copied
     assert len(copied) == 12
