@@ -166,8 +166,11 @@ def test_threaded_detector_never_makes_the_caller_wait(detector):
             frames_sent += 1
         assert got, "the worker gave no result within 60 s"
         assert len(got) == 30 and all(d.query == "red cup" for d in got)
-        assert threaded.result_frame is first  # boxes belong to the frame they were computed on
-        assert results[0]["frame_t"] == 0.0 and results[0]["n"] == 30 and results[0]["latency_ms"] > 0
+        # Boxes belong to the frame they were computed on: the first one, or (a fast CPU finishes a frame
+        # between two polls) a later frame that replaced it before it was handed out.
+        (info,) = results
+        assert info["frame_t"] == threaded.result_frame.t and info["n"] == 30 and info["latency_ms"] > 0
+        assert threaded.result_frame is first or threaded.result_frame.t < 0.1 * frames_sent
     assert not threaded._thread.is_alive()
 
 
