@@ -5,7 +5,16 @@ from pathlib import Path
 import pytest
 import yaml
 
+from dronevla_cli.config import load_mission, load_platform, load_world
 from dronevla_cli.resources import MISSIONS_DIR
+
+
+@pytest.fixture(scope="module")
+def specs():
+    """(platform, world, mission): the shipped default config, its world and the fetch mission."""
+    platform, platform_file = load_platform(None)
+    world = load_world(platform, platform_file, None)
+    return platform, world, load_mission(MISSIONS_DIR / "fetch_and_handover.yaml")
 
 
 @pytest.fixture(scope="session")

@@ -5,8 +5,6 @@ from __future__ import annotations
 
 import pytest
 
-from dronevla_cli.config import load_mission, load_platform, load_world
-from dronevla_cli.resources import MISSIONS_DIR
 from dronevla_cli.sim.ardupilot_sitl import find_sitl_binary
 
 
@@ -15,9 +13,7 @@ def sitl_binary():
     return find_sitl_binary(None)
 
 
-@pytest.fixture(scope="session")
-def airframe():
-    """(platform, world, mission): the default config and the fetch mission."""
-    platform, platform_file = load_platform(None)
-    world = load_world(platform, platform_file, None)
-    return platform, world, load_mission(MISSIONS_DIR / "fetch_and_handover.yaml")
+@pytest.fixture(scope="module")
+def airframe(specs):
+    """(platform, world, mission): the default config and the fetch mission (tests/conftest.py's specs)."""
+    return specs

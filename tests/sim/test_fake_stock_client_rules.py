@@ -10,21 +10,12 @@ import struct
 
 import pytest
 
-from dronevla_cli.config import load_mission, load_platform, load_world
 from dronevla_cli.mission.runner import build_sim_backend
-from dronevla_cli.resources import MISSIONS_DIR
 from dronevla_cli.sim.mavlink_bridge import HOME_ALT_M, HOME_LAT_DEG, HOME_LON_DEG, MavlinkBridge
 from dronevla_cli.vehicle.mavlink_io import mavlink, mavutil
 
 M = mavlink
 pytestmark = pytest.mark.timeout(60)
-
-
-@pytest.fixture(scope="module")
-def specs():
-    platform, pf = load_platform(None)
-    world = load_world(platform, pf, None)
-    return platform, world, load_mission(MISSIONS_DIR / "fetch_and_handover.yaml")
 
 
 class Gcs:

@@ -10,22 +10,12 @@ import numpy as np
 import pytest
 
 from dronevla_cli.clock import WallClock
-from dronevla_cli.config import load_mission, load_platform, load_world
 from dronevla_cli.mission.runner import build_sim_backend
-from dronevla_cli.resources import MISSIONS_DIR
 from dronevla_cli.sim.mavlink_bridge import BridgeParams, MavlinkBridge
 from dronevla_cli.sim.sitl import build_sitl_backend
 from dronevla_cli.vehicle.mavlink_vehicle import MavlinkVehicle
 
 pytestmark = pytest.mark.timeout(60)
-
-
-@pytest.fixture(scope="module")
-def specs():
-    platform, pf = load_platform(None)
-    world = load_world(platform, pf, None)
-    mission = load_mission(MISSIONS_DIR / "fetch_and_handover.yaml")
-    return platform, world, mission
 
 
 def _wait(cond, limit_s: float, every=None) -> bool:

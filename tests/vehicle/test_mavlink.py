@@ -8,9 +8,8 @@ import time
 import numpy as np
 import pytest
 
-from dronevla_cli.config import PROJECT_ROOT, load_mission, load_platform, load_world
+from dronevla_cli.config import PROJECT_ROOT
 from dronevla_cli.mission.runner import build_sim_backend
-from dronevla_cli.resources import MISSIONS_DIR
 from dronevla_cli.sim.mavlink_bridge import LockstepClock, MavlinkBridge
 from dronevla_cli.sim.sitl import build_sitl_backend
 from dronevla_cli.types import GripperCommand
@@ -29,14 +28,6 @@ from dronevla_cli.vehicle.mavlink_vehicle import MavlinkVehicle
 
 TLOG = PROJECT_ROOT / "tests" / "fixtures" / "arducopter-sitl-guided-flight.tlog"  # see its README.md
 pytestmark = pytest.mark.timeout(60)
-
-
-@pytest.fixture(scope="module")
-def specs():
-    platform, pf = load_platform(None)
-    world = load_world(platform, pf, None)
-    mission = load_mission(MISSIONS_DIR / "fetch_and_handover.yaml")
-    return platform, world, mission
 
 
 def _sitl(specs, autopilot: str, **kw):

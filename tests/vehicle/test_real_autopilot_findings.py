@@ -12,9 +12,7 @@ import pytest
 from typer.testing import CliRunner
 
 from dronevla_cli.cli import app
-from dronevla_cli.config import load_mission, load_platform, load_world
 from dronevla_cli.mission.runner import build_sim_backend
-from dronevla_cli.resources import MISSIONS_DIR
 from dronevla_cli.sim.mavlink_bridge import LockstepClock, MavlinkBridge
 from dronevla_cli.sim.sitl import build_sitl_backend
 from dronevla_cli.vehicle.base import VehicleError
@@ -22,13 +20,6 @@ from dronevla_cli.vehicle.mavlink_io import ardupilot_mode, mavlink, mode_name, 
 from dronevla_cli.vehicle.mavlink_vehicle import MavlinkVehicle
 
 pytestmark = pytest.mark.timeout(60)
-
-
-@pytest.fixture(scope="module")
-def specs():
-    platform, pf = load_platform(None)
-    world = load_world(platform, pf, None)
-    return platform, world, load_mission(MISSIONS_DIR / "fetch_and_handover.yaml")
 
 
 @pytest.fixture
