@@ -151,12 +151,9 @@ class OnnxFrame:
     """An onnxruntime CPU session over a frame graph (float32 or int8): (images, text_latent) -> logits."""
 
     def __init__(self, path: Path | str, threads: int = 2):
-        import onnxruntime as ort
+        from dronevla_cli.vla.onnx_export import cpu_session
 
-        opts = ort.SessionOptions()
-        opts.intra_op_num_threads = threads
-        opts.inter_op_num_threads = 1
-        self.session = ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
+        self.session = cpu_session(path, threads)
 
     def __call__(self, images: np.ndarray, text_latent: np.ndarray) -> np.ndarray:
         feeds = {"image": images.astype(np.float32, copy=False),

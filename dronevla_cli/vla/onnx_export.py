@@ -42,16 +42,21 @@ def export_onnx(model, path: Path | str) -> Path:
     return path
 
 
+def cpu_session(path: Path | str, threads: int):
+    """An onnxruntime session on the CPU with `threads` intra-op threads (one inter-op: a frame at a time)."""
+    import onnxruntime as ort
+
+    opts = ort.SessionOptions()
+    opts.intra_op_num_threads = threads
+    opts.inter_op_num_threads = 1
+    return ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
+
+
 class OnnxTinyVLA:
     """An onnxruntime CPU session over an exported TinyVLA; called like the torch model, on numpy."""
 
     def __init__(self, path: Path | str, threads: int = 2):
-        import onnxruntime as ort
-
-        opts = ort.SessionOptions()
-        opts.intra_op_num_threads = threads
-        opts.inter_op_num_threads = 1
-        self.session = ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
+        self.session = cpu_session(path, threads)
 
     def __call__(self, images: np.ndarray, ids: np.ndarray, mask: np.ndarray) -> np.ndarray:
         """Logits (N, 2); `ids` and `mask` as `ByteTokenizer.encode` returns them (full length)."""
