@@ -23,10 +23,16 @@ async def main(args, result: dict) -> None:
     await drone.action.arm()
     result["step"] = "takeoff"
     await drone.action.takeoff()
+    # Sample the climb and a settled second of hover: stopping at the first sample near the target
+    # would record that sample, not the height the take-off reached.
     result["max_rel_alt_m"] = 0.0
+    loop = asyncio.get_running_loop()
+    deadline, near_since = loop.time() + 15.0, None
     async for pos in drone.telemetry.position():
         result["max_rel_alt_m"] = max(result["max_rel_alt_m"], round(pos.relative_altitude_m, 2))
-        if pos.relative_altitude_m > TAKEOFF_ALT_M - 0.2:
+        if near_since is None and pos.relative_altitude_m > TAKEOFF_ALT_M - 0.1:
+            near_since = loop.time()
+        if (near_since is not None and loop.time() - near_since > 1.0) or loop.time() > deadline:
             break
     async for state in drone.telemetry.landed_state():
         if state == LandedState.IN_AIR:
