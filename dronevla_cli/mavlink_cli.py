@@ -101,11 +101,11 @@ def serve(
     except ConfigError as exc:
         _fail_usage("\n".join(exc.problems))
         return
-    from dronevla_cli.mission.runner import build_sim_backend
+    from dronevla_cli.backends.sim import sim_parts
+    from dronevla_cli.backends.sitl import bridge_params_for
     from dronevla_cli.sim.mavlink_bridge import MavlinkBridge
-    from dronevla_cli.sim.sitl import bridge_params_for
 
-    backend = build_sim_backend(platform, world_spec, mission, seed)
+    backend = sim_parts(platform, world_spec, mission, seed)  # the sim's parts: no mission flies here
     try:
         bridge = MavlinkBridge(
             backend.sim,

@@ -2,22 +2,29 @@
 
     dronevla run "bring me the red cup" --seed 17 --faults link_loss
 
-A fault is a per-tick hook on the mission runner. It waits for its trigger (a state, plus a delay),
-changes the world or wraps a component (the detector, the camera, the vehicle) for its duration,
-and logs `fault` events with `phase: start` and `phase: end`. Parameters (when, how long, how
+A fault is a `Disturbance` (backends/base.py) handed to `build_backend`, which wires it into the
+components it builds: camera and detector faults filter what the backend's FaultyCamera and
+FaultyDetector pass on, the others act on the `Seams` (the sim, the vehicle, the radio link, the
+mocap feed). Stepped by the backend before each tick perceives, a fault waits for its trigger (a
+state, plus a delay), acts for its duration, and logs `fault` events with `phase: start` and `phase: end`. Parameters (when, how long, how
 strong) are drawn from a generator seeded by the mission seed and the fault's name, so a trial
 replays exactly.
 """
 
 from __future__ import annotations
 
+import itertools
 import math
 import zlib
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
-from dronevla_cli.types import Detection
+from dronevla_cli.backends.base import MissionLog, Seams
+from dronevla_cli.types import Detection, Telemetry
+
+_STARTS = itertools.count()  # the order faults start in: active filters apply in that order
 
 # name -> what must happen (shown in `dronevla eval` and checked by its recovery rule)
 FAULTS: dict[str, str] = {
@@ -96,51 +103,47 @@ class Fault:
     t_end: float | None = None
     state: str = "waiting"  # waiting -> active -> done
     params: dict = field(default_factory=dict)
+    started_order: int = -1
+    seams: Seams | None = None
 
-    def __call__(self, runner) -> None:
-        t, current = runner.ctx.t, runner.model.state
+    def attach(self, seams: Seams) -> None:
+        self.seams = seams
+
+    @property
+    def sim(self) -> Any:
+        assert self.seams is not None and self.seams.sim is not None, f"{self.name} needs the simulation"
+        return self.seams.sim
+
+    def step(self, t: float, state: str, telemetry: Telemetry, log: MissionLog) -> None:
+        """One tick (before perception), with the mission's state and the vehicle's telemetry."""
         if self.state == "waiting":
-            if self.t_start is None and (not self.trigger_states or current in self.trigger_states):
+            if self.t_start is None and (not self.trigger_states or state in self.trigger_states):
                 self.t_start = t + self.delay_s
             if self.t_start is not None and t >= self.t_start:
-                self.state = "active"
+                self.state, self.started_order = "active", next(_STARTS)
                 self.t_end = t + self.duration_s
-                self.start(runner)
-                runner.log_event("fault", fault=self.name, phase="start", duration_s=round(self.duration_s, 3),
-                                 **self.params)  # fmt: skip
+                self.start(t, telemetry, log)
+                log.log_event("fault", fault=self.name, phase="start", duration_s=round(self.duration_s, 3),
+                              **self.params)  # fmt: skip
         elif self.state == "active":
-            self.tick(runner)
+            self.tick(t, telemetry)
             if t >= self.t_end:
                 self.state = "done"
-                self.stop(runner)
-                runner.log_event("fault", fault=self.name, phase="end")
+                self.stop(log)
+                log.log_event("fault", fault=self.name, phase="end")
 
-    def start(self, runner) -> None: ...
+    def start(self, t: float, telemetry: Telemetry, log: MissionLog) -> None: ...
 
-    def tick(self, runner) -> None: ...
+    def tick(self, t: float, telemetry: Telemetry) -> None: ...
 
-    def stop(self, runner) -> None: ...
+    def stop(self, log: MissionLog) -> None: ...
 
     @property
     def active(self) -> bool:
         return self.state == "active"
 
 
-class _DetectorWrapper:
-    """Wraps the mission's detector; the fault decides what it lets through."""
-
-    def __init__(self, inner, fault):
-        self.inner, self.fault = inner, fault
-
-    def detect(self, frame, queries):
-        dets = self.inner.detect(frame, queries)
-        return self.fault.filter(frame, queries, dets) if self.fault.active else dets
-
-
 class DetectionDropout(Fault):
-    def start(self, runner) -> None:
-        runner.ctx.detector = _DetectorWrapper(runner.ctx.detector, self)
-
     def filter(self, frame, queries, dets):
         return [d for d in dets if d.query not in queries or not queries]
 
@@ -148,9 +151,8 @@ class DetectionDropout(Fault):
 class FalsePositive(Fault):
     """In a share of frames, another visible object is also reported as the target, with a fair score."""
 
-    def start(self, runner) -> None:
+    def start(self, t: float, telemetry: Telemetry, log: MissionLog) -> None:
         self.rng = _rng(self.seed, self.name + "/frames")
-        runner.ctx.detector = _DetectorWrapper(runner.ctx.detector, self)
 
     def filter(self, frame, queries, dets):
         if not queries or frame.segmentation is None or self.rng.random() > self.params["share"]:
@@ -172,20 +174,9 @@ class FalsePositive(Fault):
         return sorted([*dets, fake], key=lambda d: -d.score)
 
 
-class _CameraWrapper:
-    def __init__(self, inner, fault):
-        self.inner, self.fault = inner, fault
-
-    def render(self, segmentation: bool = True):
-        frame = self.inner.render(segmentation=segmentation)
-        # An inner wrapper (frame drops) may have dropped the frame already.
-        return self.fault.filter_frame(frame) if self.fault.active and frame is not None else frame
-
-
 class DepthHoles(Fault):
-    def start(self, runner) -> None:
+    def start(self, t: float, telemetry: Telemetry, log: MissionLog) -> None:
         self.rng = _rng(self.seed, self.name + "/holes")
-        runner.backend.camera = _CameraWrapper(runner.backend.camera, self)
 
     def filter_frame(self, frame):
         depth = frame.depth_m
@@ -198,57 +189,72 @@ class DepthHoles(Fault):
 
 
 class FrameDrops(Fault):
-    def start(self, runner) -> None:
+    def start(self, t: float, telemetry: Telemetry, log: MissionLog) -> None:
         self.rng = _rng(self.seed, self.name + "/drops")
-        runner.backend.camera = _CameraWrapper(runner.backend.camera, self)
 
     def filter_frame(self, frame):
         return None if self.rng.random() < self.params["share"] else frame
 
 
 class LinkLoss(Fault):
-    def start(self, runner) -> None:
+    def start(self, t: float, telemetry: Telemetry, log: MissionLog) -> None:
         # Over SITL the radio link itself drops (in the bridge); in the sim the vehicle imitates it.
-        target = getattr(runner.backend, "bridge", None) or runner.backend.vehicle
-        target.inject_link_loss(runner.ctx.t, self.duration_s)
+        assert self.seams is not None
+        self.seams.link.inject_link_loss(t, self.duration_s)
 
 
 class MocapDropout(Fault):
-    def start(self, runner) -> None:
+    def start(self, t: float, telemetry: Telemetry, log: MissionLog) -> None:
         # With the real firmware the simulated Vicon stops; in the sim the vehicle loses its position.
-        feed = getattr(runner.backend, "mocap_feed", None)
+        assert self.seams is not None
+        feed = self.seams.mocap_feed
         if feed is not None and feed.mocap is not None:
             feed.mocap.stop()
         else:
-            runner.backend.vehicle.inject_position_loss(runner.ctx.t)
+            self.seams.vehicle.inject_position_loss(t)
 
 
 class GripperSlip(Fault):
-    def start(self, runner) -> None:
-        self.params["object"] = runner.backend.sim.slip()
+    def start(self, t: float, telemetry: Telemetry, log: MissionLog) -> None:
+        self.params["object"] = self.sim.slip()
 
 
 class WindGust(Fault):
-    def start(self, runner) -> None:
+    def start(self, t: float, telemetry: Telemetry, log: MissionLog) -> None:
         a = self.params["direction_rad"]
         f = self.params["force_n"]
-        runner.backend.sim.set_external_force(np.array([f * math.cos(a), f * math.sin(a), 0.0]))
+        self.sim.set_external_force(np.array([f * math.cos(a), f * math.sin(a), 0.0]))
 
-    def stop(self, runner) -> None:
-        runner.backend.sim.set_external_force(np.zeros(3))
+    def stop(self, log: MissionLog) -> None:
+        self.sim.set_external_force(np.zeros(3))
+
+
+@dataclass(frozen=True)
+class _Table:
+    """The table's rectangle on the floor (m, world frame)."""
+
+    x_min: float
+    x_max: float
+    y_min: float
+    y_max: float
+
+    @classmethod
+    def of(cls, world: Any) -> _Table:
+        (cx, cy), (sx, sy) = world.table.center_m, world.table.size_m
+        return cls(cx - sx / 2, cx + sx / 2, cy - sy / 2, cy + sy / 2)
 
 
 class PersonMoves(Fault):
     """The person walks 1-2 m at 0.5 m/s, keeping 1.8 m from the drone, in the room and clear of the table,
     to a spot that still leaves room in front of them for the handover."""
 
-    def start(self, runner) -> None:
-        sim = runner.backend.sim
+    def start(self, t: float, telemetry: Telemetry, log: MissionLog) -> None:
+        sim = self.sim
         rng = _rng(self.seed, self.name + "/walk")
         p0 = np.asarray(sim.person_position(), dtype=float)
-        drone = runner.ctx.p[:2]
+        drone = np.asarray(telemetry.p_world, dtype=float)[:2]
         half = np.array(sim.world.room.size_m) / 2 - 0.6
-        table = runner.ctx.table
+        table = _Table.of(sim.world)
         best = None
         for _ in range(400):
             a = float(rng.uniform(-math.pi, math.pi))
@@ -276,7 +282,7 @@ class PersonMoves(Fault):
         self.yaw1 = best[1] if best is not None else None
         self.p0, self.p1 = p0, (best[0] if best is not None else p0)
         self.duration_s = float(np.linalg.norm(self.p1 - self.p0)) / 0.5
-        self.t_end = runner.ctx.t + self.duration_s
+        self.t_end = t + self.duration_s
         self.params["to_xy"] = self.p1.round(3).tolist()
 
     @staticmethod
@@ -294,10 +300,10 @@ class PersonMoves(Fault):
             return float(yaw)
         return None
 
-    def tick(self, runner) -> None:
-        s = 1.0 if self.duration_s <= 0 else min(1.0, (runner.ctx.t - self.t_start) / self.duration_s)
+    def tick(self, t: float, telemetry: Telemetry) -> None:
+        s = 1.0 if self.duration_s <= 0 else min(1.0, (t - self.t_start) / self.duration_s)
         yaw = self.yaw1 if s >= 1.0 else None  # turns to face the new way as they arrive
-        runner.backend.sim.move_person(self.p0 + (self.p1 - self.p0) * s, yaw)
+        self.sim.move_person(self.p0 + (self.p1 - self.p0) * s, yaw)
 
 
 class PersonWalksAtDrone(Fault):
@@ -308,44 +314,44 @@ class PersonWalksAtDrone(Fault):
     IN_VIEW_RAD = math.radians(25.0)  # the camera's half field of view, less a margin
     TABLE_MARGIN_M = 0.35  # a person stops this short of the table
 
-    def __call__(self, runner) -> None:
+    def step(self, t: float, state: str, telemetry: Telemetry, log: MissionLog) -> None:
         # Wait until the drone faces the person: a forward camera cannot guard against someone unseen.
-        if self.state == "waiting" and self.t_start is None and runner.model.state in self.trigger_states:
-            gap = np.asarray(runner.backend.sim.person_position(), dtype=float) - runner.ctx.p[:2]
+        if self.state == "waiting" and self.t_start is None and state in self.trigger_states:
+            gap = np.asarray(self.sim.person_position(), dtype=float) - np.asarray(telemetry.p_world)[:2]
             bearing = math.atan2(gap[1], gap[0])
-            if abs(math.remainder(bearing - runner.ctx.yaw, math.tau)) < self.IN_VIEW_RAD:
-                self.t_start = runner.ctx.t + self.delay_s
+            if abs(math.remainder(bearing - float(telemetry.yaw_rad), math.tau)) < self.IN_VIEW_RAD:
+                self.t_start = t + self.delay_s
             else:
                 return
-        super().__call__(runner)
+        super().step(t, state, telemetry, log)
 
-    def start(self, runner) -> None:
-        self.params["from_xy"] = [round(float(v), 3) for v in runner.backend.sim.person_position()]
-        self._t_last = runner.ctx.t
+    def start(self, t: float, telemetry: Telemetry, log: MissionLog) -> None:
+        self.params["from_xy"] = [round(float(v), 3) for v in self.sim.person_position()]
+        self._t_last = t
 
-    def tick(self, runner) -> None:
-        sim, ctx = runner.backend.sim, runner.ctx
-        dt, self._t_last = ctx.t - self._t_last, ctx.t
+    def tick(self, t: float, telemetry: Telemetry) -> None:
+        sim = self.sim
+        dt, self._t_last = t - self._t_last, t
         p = np.asarray(sim.person_position(), dtype=float)
-        gap = ctx.p[:2] - p
+        gap = np.asarray(telemetry.p_world, dtype=float)[:2] - p
         dist = float(np.linalg.norm(gap))
         if dist <= self.params["stop_m"]:
             return
         u = gap / dist
         q = p + u * min(self.params["speed_m_s"] * dt, dist - self.params["stop_m"])
-        t, m = ctx.table, self.TABLE_MARGIN_M
-        if t.x_min - m < q[0] < t.x_max + m and t.y_min - m < q[1] < t.y_max + m:
+        tb, m = _Table.of(sim.world), self.TABLE_MARGIN_M
+        if tb.x_min - m < q[0] < tb.x_max + m and tb.y_min - m < q[1] < tb.y_max + m:
             return  # never through the table: they stop at its margin
         sim.move_person(q, math.atan2(u[1], u[0]))
 
-    def stop(self, runner) -> None:
-        self.params["to_xy"] = [round(float(v), 3) for v in runner.backend.sim.person_position()]
-        runner.log_event("fault", fault=self.name, phase="stopped", to_xy=self.params["to_xy"])
+    def stop(self, log: MissionLog) -> None:
+        self.params["to_xy"] = [round(float(v), 3) for v in self.sim.person_position()]
+        log.log_event("fault", fault=self.name, phase="stopped", to_xy=self.params["to_xy"])
 
 
 class BatteryDrain(Fault):
-    def start(self, runner) -> None:
-        runner.backend.sim.battery_drain_factor = self.params["factor"]
+    def start(self, t: float, telemetry: Telemetry, log: MissionLog) -> None:
+        self.sim.battery_drain_factor = self.params["factor"]
 
 
 TRANSIT = ("approach_transit", "deliver_transit")

@@ -5,12 +5,25 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from rich.console import Console
 
-from dronevla_cli.config import ConfigError, load_mission, load_platform, load_world
+from dronevla_cli.backends import build_backend
+from dronevla_cli.backends.base import Backend, BackendError
+from dronevla_cli.backends.config import (
+    BACKENDS,
+    ArdupilotBackendConfig,
+    BackendConfig,
+    MavlinkBackendConfig,
+    SimBackendConfig,
+    SitlBackendConfig,
+)
+from dronevla_cli.config import ConfigError, MissionSpec, PlatformConfig, WorldSpec, load_mission, load_platform, load_world
 from dronevla_cli.feasibility import check_mission
 from dronevla_cli.mission.intent import IntentError, parse_prompt
 from dronevla_cli.mission.intent_plan import plan_tasks
@@ -18,11 +31,13 @@ from dronevla_cli.mission.runner import (
     DEFAULT_MISSIONS,
     MissionRunner,
     RunResult,
-    build_sim_backend,
     default_log_path,
     task_allowed,
 )
+from dronevla_cli.record import topics as T
+from dronevla_cli.record.writer_thread import ThreadedRecorder
 from dronevla_cli.resources import resolve_log_dir, resolve_mission, shipped_mission
+from dronevla_cli.types import Task
 from dronevla_cli.vehicle.base import VehicleError
 
 
@@ -33,14 +48,6 @@ class LaunchError(Exception):
     def __init__(self, message: str, exit_code: int = 2):
         super().__init__(message)
         self.exit_code = exit_code
-
-
-def _metadata(prompt, task, seed, backend, mission_path, platform, world, mission) -> dict:
-    return {
-        "prompt": prompt, "task": task.kind.value, "target_query": task.target_query, "place": task.place,
-        "seed": seed, "backend": backend, "mission_file": str(mission_path), "mission": mission.model_dump(mode="json"),
-        "platform": platform.model_dump(mode="json"), "world": world.model_dump(mode="json"),
-    }  # fmt: skip
 
 
 def _with_policy(platform, policy: str | None):
@@ -66,222 +73,271 @@ def _with_policy(platform, policy: str | None):
     return platform
 
 
-def launch(
-    prompt: str,
-    seed: int = 0,
-    mission_path: Path | None = None,
-    config_path: Path | None = None,
-    world_path: Path | None = None,
-    backend: str = "sim",
-    log_dir: Path | None = None,
-    live: bool = False,
-    console: Console | None = None,
-    hooks: list | None = None,
-    faults: list[str] | None = None,
-    choose=None,
-    autopilot: str = "auto",
-    mavlink_out: str | None = None,
-    signing_key: bytes | None = None,
-    require_signing: bool = False,
-    sensors: dict | None = None,
-    connect: str | None = None,
-    policy: str | None = None,
-    foxglove_port: int | None = None,
-    ardupilot_sitl: str | None = None,
-    sitl_params: dict | None = None,
-    position_source: str = "gps",
-) -> RunResult:
+@dataclass
+class LaunchRequest:
+    """What the user asked for: the prompt and every `dronevla run` option (see `launch`)."""
+
+    prompt: str
+    seed: int = 0
+    mission_path: Path | None = None
+    config_path: Path | None = None
+    world_path: Path | None = None
+    backend: str = "sim"
+    log_dir: Path | None = None
+    live: bool = False
+    console: Console | None = None
+    hooks: list | None = None  # per-tick callables on the runner (tests)
+    faults: list[str] | None = None
+    choose: Callable | None = None  # asks which object was meant (the terminal chooser)
+    autopilot: str = "auto"
+    mavlink_out: str | None = None
+    signing_key: bytes | None = None
+    require_signing: bool = False
+    sensors: dict | None = None
+    connect: str | None = None
+    policy: str | None = None
+    foxglove_port: int | None = None
+    ardupilot_sitl: str | None = None
+    sitl_params: dict | None = None
+    position_source: str = "gps"
+
+
+@dataclass
+class _Plan:
+    """The loaded specs and the task, before anything is built."""
+
+    platform: PlatformConfig
+    platform_file: Path | None
+    world: WorldSpec
+    mission: MissionSpec
+    mission_path: Path
+    task: Task
+    planned: Any  # intent_plan's PlannedTasks, or None for a single task
+
+
+def launch(prompt: str, seed: int = 0, **options: Any) -> RunResult:
     """Load everything, fly the mission and return its result; LaunchError before anything flies.
 
     `backend` "sitl" flies the sim through the MAVLink bridge imitating `autopilot` (px4 | ardupilot).
     `sensors` holds the command line's perception choices (detector, detector_model, pose,
     pose_model, camera: see `perception.factory.with_sensor_choices`).
-    `backend` "mavlink" flies the real vehicle on `connect` in real time (see mission.real_backend).
+    `backend` "mavlink" flies the real vehicle on `connect` in real time (see backends.mavlink).
     `policy` ("vla" or "geometric") overrides the platform config's grasp policy.
     `foxglove_port`: stream the log live over Foxglove's WebSocket protocol on that port.
     `backend` "ardupilot" has the real ArduCopter SITL firmware (`ardupilot_sitl`, else
-    $DRONEVLA_ARDUPILOT_SITL) fly the sim drone (sim.ardupilot_backend); `sitl_params` are set on it.
+    $DRONEVLA_ARDUPILOT_SITL) fly the sim drone (backends.ardupilot); `sitl_params` are set on it.
     """
-    if backend not in ("sim", "sitl", "ardupilot", "mavlink"):
+    return fly(LaunchRequest(prompt, seed, **options))
+
+
+def fly(req: LaunchRequest) -> RunResult:
+    """The composition root: check, load, build the backend with its faults, record, run."""
+    _check_usage(req)
+    plan = _load_plan(req)
+    out_dir = _log_folder(req, plan)
+    faults = _faults(req)
+    backend = _build_backend(req, plan, faults)
+    metadata = _metadata(req, plan, backend)
+    queue = None
+    if plan.planned is not None:
+        from dronevla_cli.mission.task_queue import TaskQueue
+
+        queue = TaskQueue(plan.planned.plan, plan.planned.matcher)
+    with backend:
+        recorder = _open_recorder(req, default_log_path(out_dir, plan.mission, req.seed), metadata)
+        # Camera images are encoded on a writer thread, off the mission loop (record/writer_thread.py).
+        with ThreadedRecorder(recorder) as recorder:
+            return _run(req, plan, backend, recorder, queue)
+
+
+def _check_usage(req: LaunchRequest) -> None:
+    """Usage errors of the backend options, before anything is loaded."""
+    backend, faults = req.backend, bool(req.faults)
+    if backend not in BACKENDS:
         raise LaunchError(
             f"backend {backend!r} is not available; use 'sim' (the built-in MuJoCo simulation), 'sitl' "
             "(the same, through a real MAVLink socket), 'ardupilot' (the real ArduCopter SITL firmware "
             "flying the simulation) or 'mavlink' (a real vehicle, with --connect)"
         )
-    _check_ardupilot_args(backend, autopilot, ardupilot_sitl, bool(faults or mavlink_out))
-    if position_source not in ("gps", "mocap"):
-        raise LaunchError(f"--position-source {position_source!r}: use gps or mocap")
-    if position_source == "mocap" and backend != "ardupilot":
+    _check_ardupilot_args(backend, req.autopilot, req.ardupilot_sitl, bool(faults or req.mavlink_out))
+    if req.position_source not in ("gps", "mocap"):
+        raise LaunchError(f"--position-source {req.position_source!r}: use gps or mocap")
+    if req.position_source == "mocap" and backend != "ardupilot":
         raise LaunchError("--position-source mocap flies the simulated Vicon into the real firmware: "
                           "use it with --backend ardupilot (a lab runs: dronevla mocap forward)")
-    if (backend == "mavlink") != (connect is not None):
+    if (backend == "mavlink") != (req.connect is not None):
         raise LaunchError(
             "--backend mavlink needs --connect (e.g. udpin:0.0.0.0:14550)"
             if backend == "mavlink"
             else "--connect is for --backend mavlink (a real vehicle)"
         )
-    if backend == "mavlink" and (faults or mavlink_out):
+    if backend == "mavlink" and (faults or req.mavlink_out):
         raise LaunchError(
             "--faults are injected into the simulation" if faults else "--mavlink-out is for --backend sitl"
         )
-    if backend == "sitl" and autopilot not in ("px4", "ardupilot"):
+    if backend == "sitl" and req.autopilot not in ("px4", "ardupilot"):
         raise LaunchError("--backend sitl imitates an autopilot: add --autopilot px4 or ardupilot")
-    if mavlink_out is not None:
+    if req.mavlink_out is not None:
         from dronevla_cli.vehicle.mavlink_io import ConnectionStringError, parse_connection
 
         try:
-            parse_connection(mavlink_out)
+            parse_connection(req.mavlink_out)
         except ConnectionStringError as exc:
             raise LaunchError(f"--mavlink-out: {exc}") from None
+
+
+def _load_plan(req: LaunchRequest) -> _Plan:
+    """Config, world, prompt and mission file, checked against each other; LaunchError if they do not fit."""
     try:
-        platform, platform_file = load_platform(config_path)
-        if sensors:
+        platform, platform_file = load_platform(req.config_path)
+        if req.sensors:
             from dronevla_cli.perception.factory import with_sensor_choices
 
             try:
-                platform = with_sensor_choices(platform, **sensors)
+                platform = with_sensor_choices(platform, **req.sensors)
             except ValueError as exc:
                 raise LaunchError(str(exc)) from None
-        world = load_world(platform, platform_file, world_path)
-        planned = plan_tasks(prompt, world, console)
-        task = parse_prompt(prompt, tuple(world.places)) if planned is None else planned.first_task
-        mission_path = shipped_mission(DEFAULT_MISSIONS[task.kind]) if mission_path is None else (
-            resolve_mission(mission_path))
+        world = load_world(platform, platform_file, req.world_path)
+        planned = plan_tasks(req.prompt, world, req.console)
+        task = parse_prompt(req.prompt, tuple(world.places)) if planned is None else planned.first_task
+        mission_path = shipped_mission(DEFAULT_MISSIONS[task.kind]) if req.mission_path is None else (
+            resolve_mission(req.mission_path))
         mission = load_mission(mission_path)
         check_mission(mission, world, platform, resolve_mission(mission_path))
     except ConfigError as exc:
         raise LaunchError("\n".join(exc.problems)) from None
     except IntentError as exc:
         raise LaunchError(str(exc)) from None
-    platform = _with_policy(platform, policy)
+    platform = _with_policy(platform, req.policy)
     why_not = task_allowed(mission, task)
     if why_not:
         raise LaunchError(why_not)
     if task.place is None and mission.place is not None:
-        from dataclasses import replace
-
         task = replace(task, place=mission.place)
     if task.place is not None and task.place not in world.places:
         raise LaunchError(f"unknown place {task.place!r}; the world has: {', '.join(world.places) or 'none'}")
+    return _Plan(platform, platform_file, world, mission, mission_path, task, planned)
 
-    from dronevla_cli.record.recorder import McapRecorder, RecorderError
-    from dronevla_cli.record.writer_thread import ThreadedRecorder
-    from dronevla_cli.sim.gl import RenderBackendError
 
-    out_dir = resolve_log_dir(log_dir, platform.log_dir, platform_file)
+def _log_folder(req: LaunchRequest, plan: _Plan) -> Path:
+    out_dir = resolve_log_dir(req.log_dir, plan.platform.log_dir, plan.platform_file)
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise LaunchError(f"cannot create the log folder {out_dir}: {exc.strerror}") from None
-    if platform.camera.type != "sim" and backend != "mavlink":
+    if plan.platform.camera.type != "sim" and req.backend != "mavlink":
         raise LaunchError(
-            f"camera {platform.camera.type!r} needs a real vehicle backend: the sim backend renders its own "
+            f"camera {plan.platform.camera.type!r} needs a real vehicle backend: the sim backend renders its own "
             "camera (to run perception on a recorded flight: dronevla replay LOG --reprocess --detector ...)"
         )
-    from contextlib import ExitStack, nullcontext
+    return out_dir
 
-    real_detector = real_pose = None
-    if backend != "mavlink":
-        real_detector, real_pose = _real_perception(platform)  # before the sim: a missing model fails fast
-    cleanup = ExitStack()
+
+def _faults(req: LaunchRequest) -> list:
+    """The named faults, each drawn from (seed, name): built before the backend, which wires them in."""
+    if not req.faults:
+        return []
+    from dronevla_cli.eval.faults import build_fault
+
+    return [build_fault(name, req.seed) for name in req.faults]
+
+
+def _backend_config(req: LaunchRequest) -> BackendConfig:
+    if req.backend == "sitl":
+        return SitlBackendConfig(autopilot=req.autopilot, mavlink_out=req.mavlink_out,  # type: ignore[arg-type]
+                                 signing_key=req.signing_key, require_signing=req.require_signing)  # fmt: skip
+    if req.backend == "ardupilot":
+        return ArdupilotBackendConfig(sitl_path=req.ardupilot_sitl, params=req.sitl_params,
+                                      signing_key=req.signing_key, require_signing=req.require_signing,
+                                      position_source=req.position_source)  # type: ignore[arg-type]  # fmt: skip
+    if req.backend == "mavlink":
+        return MavlinkBackendConfig(connect=req.connect, autopilot=req.autopilot,  # type: ignore[arg-type]
+                                    signing_key=req.signing_key, require_signing=req.require_signing)  # fmt: skip
+    return SimBackendConfig()
+
+
+def _build_backend(req: LaunchRequest, plan: _Plan, faults: list) -> Backend:
+    """The backend, with the real models the config names in place of the sim's; LaunchError if it cannot be."""
+    from dronevla_cli.sim.gl import RenderBackendError
+
+    detector = pose = None
+    if req.backend != "mavlink":
+        detector, pose = _real_perception(plan.platform)  # before the sim: a missing model fails fast
+    console = req.console
+    progress = (lambda line: console.print(line, highlight=False)) if console is not None else None
     try:
-        if backend == "mavlink":
-            from dronevla_cli.mission.real_backend import RealBackendError, build_real_backend
-
-            try:
-                sim_backend = build_real_backend(
-                    platform, world, mission, connect, autopilot=autopilot, seed=seed,
-                    signing_key=signing_key, require_signing=require_signing,
-                )  # fmt: skip
-            except RealBackendError as exc:
-                raise LaunchError(str(exc), exc.exit_code) from None
-            cleanup.callback(sim_backend.close)
-            from dronevla_cli.sim.sitl import statustext_hook
-
-            hooks = [*(hooks or []), statustext_hook]
-            real_detector = sim_backend.detector if hasattr(sim_backend.detector, "on_result") else None
-        elif backend == "ardupilot":
-            from dronevla_cli.sim.sitl import statustext_hook
-
-            sim_backend = _ardupilot_backend(platform, world, mission, seed, console, ardupilot_sitl,
-                                             sitl_params, signing_key, require_signing,
-                                             position_source)  # fmt: skip
-            cleanup.callback(sim_backend.close)
-            hooks = [*(hooks or []), statustext_hook]
-        elif backend == "sitl":
-            from dronevla_cli.sim.sitl import build_sitl_backend, statustext_hook
-
-            sim_backend = build_sitl_backend(
-                platform, world, mission, seed, autopilot,
-                mavlink_out=mavlink_out, signing_key=signing_key, require_signing=require_signing,
-            )  # fmt: skip
-            cleanup.callback(sim_backend.close)
-            sim_backend.vehicle.connect()
-            hooks = [*(hooks or []), statustext_hook]
-        else:
-            sim_backend = build_sim_backend(platform, world, mission, seed)
-    except RenderBackendError as exc:
-        cleanup.close()
+        return build_backend(_backend_config(req), (plan.platform, plan.world, plan.mission), req.seed, faults,
+                             detector=detector, pose_estimator=pose, progress=progress)  # fmt: skip
+    except BackendError as exc:
+        raise LaunchError(str(exc), exc.exit_code) from None
+    except (RenderBackendError, ValueError, VehicleError) as exc:  # a malformed --mavlink-out, a silent bridge
         raise LaunchError(str(exc)) from None
-    except (ValueError, VehicleError) as exc:  # a malformed --mavlink-out, a bridge that does not answer
-        cleanup.close()
-        raise LaunchError(str(exc)) from None
-    sim_backend.detector = real_detector or sim_backend.detector
-    sim_backend.pose_estimator = real_pose or sim_backend.pose_estimator
-    log_path = default_log_path(out_dir, mission, seed)
-    metadata = _metadata(prompt, task, seed, backend, mission_path, platform, world, mission)
-    metadata["faults"] = list(faults or [])
-    queue = None
-    if planned is not None:
-        from dronevla_cli.mission.task_queue import TaskQueue
+    except KeyboardInterrupt:  # Ctrl-C on the pad (the firmware's warm-up): everything is stopped, nothing flew
+        raise LaunchError(f"interrupted during the {req.backend} start-up: nothing flew", 1) from None
 
-        metadata["intent"] = {"requests": [r.as_dict() for r in planned.plan.requests]}
-        queue = TaskQueue(planned.plan, planned.matcher)
-    if backend in ("sitl", "mavlink"):
-        metadata["autopilot"] = autopilot
-    if backend == "ardupilot":
-        metadata.update(autopilot="ardupilot", ardupilot_warmup_sim_s=round(sim_backend.warmup_sim_s, 3),
-                        position_source=position_source)
-    if backend == "mavlink":
-        metadata["connect"] = connect
-        metadata["preflight"] = sim_backend.check.as_dict()
-    if faults:
-        from dronevla_cli.eval.faults import build_fault
 
-        hooks = [*(hooks or []), *(build_fault(name, seed) for name in faults)]
-    # Frees the GL context (and for sitl the sockets) at the end.
-    sim_context = nullcontext() if sim_backend.sim is None else sim_backend.sim
+def _metadata(req: LaunchRequest, plan: _Plan, backend: Backend) -> dict:
+    task, mission = plan.task, plan.mission
+    metadata = {
+        "prompt": req.prompt, "task": task.kind.value, "target_query": task.target_query, "place": task.place,
+        "seed": req.seed, "backend": req.backend, "mission_file": str(plan.mission_path),
+        "mission": mission.model_dump(mode="json"), "platform": plan.platform.model_dump(mode="json"),
+        "world": plan.world.model_dump(mode="json"), "faults": list(req.faults or []),
+    }  # fmt: skip
+    if plan.planned is not None:
+        metadata["intent"] = {"requests": [r.as_dict() for r in plan.planned.plan.requests]}
+    if req.backend in ("sitl", "mavlink"):
+        metadata["autopilot"] = req.autopilot
+    if req.backend == "ardupilot":
+        from dronevla_cli.backends.ardupilot import ArdupilotBackend
+
+        assert isinstance(backend, ArdupilotBackend)
+        metadata.update(autopilot="ardupilot", ardupilot_warmup_sim_s=round(backend.warmup_sim_s, 3),
+                        position_source=req.position_source)  # fmt: skip
+    if req.backend == "mavlink":
+        from dronevla_cli.backends.mavlink import MavlinkBackend
+
+        assert isinstance(backend, MavlinkBackend)
+        metadata.update(connect=req.connect, preflight=backend.check.as_dict())
+    return metadata
+
+
+def _open_recorder(req: LaunchRequest, log_path: Path, metadata: dict) -> Any:
+    from dronevla_cli.record.recorder import McapRecorder, RecorderError
+
     try:
-        recorder = McapRecorder(log_path, metadata, live_port=foxglove_port)
+        recorder = McapRecorder(log_path, metadata, live_port=req.foxglove_port)
     except RecorderError as exc:
-        cleanup.close()
-        if sim_backend.sim is not None:
-            sim_backend.sim.close()
         raise LaunchError(str(exc)) from None
-    if recorder.live_port is not None and console is not None:
+    if recorder.live_port is not None and req.console is not None:
         url = f"ws://127.0.0.1:{recorder.live_port}"
-        console.print(f"live view: in Foxglove, Open connection, {url}", highlight=False)
-    # Camera images are encoded on a writer thread, off the mission loop (record/writer_thread.py).
-    with cleanup, sim_context, ThreadedRecorder(recorder) as recorder:
-        if real_detector is not None:
-            real_detector.on_result = lambda info: recorder.log("/perception/detector", info, info["frame_t"])
-        panel = None
-        if live and console is not None and console.is_terminal:
-            from dronevla_cli.ui import LivePanel
+        req.console.print(f"live view: in Foxglove, Open connection, {url}", highlight=False)
+    return recorder
 
-            panel = LivePanel(console, prompt, seed)
-        if queue is not None and choose is not None:
-            queue.choose = _paused(panel, choose)
-        runner = MissionRunner(platform, world, mission, task, seed, sim_backend, recorder,
-                               on_status=panel.update if panel else None, hooks=hooks,
-                               queue=queue)  # fmt: skip
-        if panel:
-            with panel:
-                result = runner.run()
-        else:
+
+def _run(req: LaunchRequest, plan: _Plan, backend: Backend, recorder: Any, queue: Any) -> RunResult:
+    """The runner on `backend`, with the live panel when asked for; the mocap report after it."""
+    from dronevla_cli.backends.faulty import FaultyDetector
+
+    raw_detector = backend.detector.inner if isinstance(backend.detector, FaultyDetector) else backend.detector
+    if hasattr(raw_detector, "on_result"):  # a real model's timings and failures into the log
+        raw_detector.on_result = lambda info: recorder.log(T.DETECTOR, info, info["frame_t"])
+    panel = None
+    if req.live and req.console is not None and req.console.is_terminal:
+        from dronevla_cli.ui import LivePanel
+
+        panel = LivePanel(req.console, req.prompt, req.seed)
+    if queue is not None and req.choose is not None:
+        queue.choose = _paused(panel, req.choose)
+    runner = MissionRunner(plan.platform, plan.world, plan.mission, plan.task, req.seed, backend, recorder,
+                           on_status=panel.update if panel else None, hooks=req.hooks, queue=queue)  # fmt: skip
+    if panel:
+        with panel:
             result = runner.run()
-        _report_mocap(sim_backend, result, recorder, console)
-        return result
+    else:
+        result = runner.run()
+    _report_mocap(backend, result, recorder, req.console)
+    return result
 
 
 def _report_mocap(backend, result, recorder, console) -> None:
@@ -315,23 +371,6 @@ def _check_ardupilot_args(backend: str, autopilot: str, sitl_path: str | None, s
         find_sitl_binary(sitl_path)
     except SitlError as exc:
         raise LaunchError(str(exc)) from None
-
-
-def _ardupilot_backend(platform, world, mission, seed, console, sitl_path, params, signing_key,
-                       require_signing, position_source="gps"):  # fmt: skip
-    """The real firmware on the sim, warmed up (progress on the console); LaunchError if it cannot be."""
-    from dronevla_cli.sim.ardupilot_backend import ArdupilotBackendError, build_ardupilot_backend
-
-    progress = (lambda line: console.print(line, highlight=False)) if console is not None else None
-    try:
-        return build_ardupilot_backend(
-            platform, world, mission, seed, sitl_path=sitl_path, params=params, signing_key=signing_key,
-            require_signing=require_signing, progress=progress, position_source=position_source,
-        )  # fmt: skip
-    except ArdupilotBackendError as exc:
-        raise LaunchError(str(exc), exc.exit_code) from None
-    except KeyboardInterrupt:  # Ctrl-C on the pad: the firmware is already stopped, nothing flew
-        raise LaunchError("interrupted during the ArduPilot start-up: nothing flew", 1) from None
 
 
 def _paused(panel, choose):

@@ -1,8 +1,11 @@
-"""The mission loop: the one place that wires vehicle, camera, perception, planner, machine and log.
+"""The mission loop: perceive, tick the state machine, send the setpoint, record.
 
 One loop at the control rate: read telemetry and (when the state needs it and a frame is due) a
 camera frame; run the safety guards and the state timeout; tick the state's behaviour; send the
 setpoint; record; sleep until the next tick on the mission Clock (sim time in a dry-run).
+
+The runner flies a `Backend` (backends/) and knows nothing of what is behind it: ground truth, the
+metrics and the safety invariants are the backend's observers, fed every tick and every message.
 """
 
 from __future__ import annotations
@@ -19,15 +22,15 @@ from typing import Any
 
 import numpy as np
 
+from dronevla_cli.backends.base import Backend
 from dronevla_cli.config import MissionSpec, PlatformConfig, WorldSpec
-from dronevla_cli.eval.invariants import InvariantChecker
 from dronevla_cli.geometry import camera_mount_transform
 from dronevla_cli.mission.context import MissionContext, TableGeometry
 from dronevla_cli.mission.guards import check_guards, state_timeout_s, timeout_event
 from dronevla_cli.mission.phases import Phases
 from dronevla_cli.mission.states import RESUMABLE, TERMINAL_STATES, MissionModel, build_machine
-from dronevla_cli.record import metrics as log_metrics
-from dronevla_cli.types import Path, Task, TaskKind
+from dronevla_cli.record import topics as T
+from dronevla_cli.types import Path, Task, TaskKind, Telemetry
 from dronevla_cli.vehicle.base import VehicleError
 
 # Which states need camera frames: at the perception rate, or at a slower rate that only watches
@@ -39,7 +42,6 @@ WATCH_PERCEPTION = {"survey_move", "approach_transit", "deliver_lift", "deliver_
 DETECT_TARGET = {"survey_scan", "approach_align", "grasp_servo", "grasp_close", "grasp_verify", "reacquire"}
 WATCH_HZ = 5.0
 TRANSIT_LEGS = {"approach_transit": "home_to_object", "deliver_transit": None, "return_transit": "to_home"}
-TRUTH_HZ = 10.0
 OVERRUN_LOG_S = 1.0  # a real-time loop that runs late logs it at most this often
 
 
@@ -119,19 +121,6 @@ class Interrupts:
         return None
 
 
-@dataclass
-class SimBackend:
-    """The in-process MuJoCo world and everything built on it for one seeded mission."""
-
-    sim: Any
-    vehicle: Any
-    clock: Any
-    camera: Any
-    detector: Any
-    pose_estimator: Any
-    actor: Any
-
-
 INTERRUPTED_RETURN = "interrupted by the user: returned and landed"
 INTERRUPTED_LAND = "interrupted by the user twice: landed where it was"
 
@@ -141,34 +130,6 @@ def _interrupt_reason(reason: str | None, action: str) -> str:
     if action == "abort":
         return reason or INTERRUPTED_RETURN
     return INTERRUPTED_LAND if reason in (None, "", INTERRUPTED_RETURN) else reason
-
-
-def build_sim_backend(
-    platform: PlatformConfig, world: WorldSpec, mission: MissionSpec, seed: int
-) -> SimBackend:
-    """Construct the simulation, its vehicle, clock, camera, detector and pose estimator."""
-    from dronevla_cli.clock import SimClock
-    from dronevla_cli.perception.human import SimPoseEstimator
-    from dronevla_cli.perception.oracle import OracleDetector
-    from dronevla_cli.sim.actors import HandoverActor
-    from dronevla_cli.sim.simulation import Simulation
-    from dronevla_cli.vehicle.sim_vehicle import SimVehicle
-
-    sim = Simulation(platform, world, seed, handover_reach_m=mission.handover.release_reach_m)
-    rngs = np.random.default_rng([seed, 1]).spawn(2)  # [1]: the pose estimator's noise
-    det_cfg = platform.perception.detector
-    # Seeded per frame (not one stream): `dronevla replay --reprocess` can re-run it on logged frames.
-    detector = OracleDetector(seed=seed, box_noise_px=det_cfg.box_noise_px, miss_rate=det_cfg.miss_rate,
-                              false_positive_rate=det_cfg.false_positive_rate)  # fmt: skip
-    pose_cfg = platform.perception.pose_estimator
-    pose = SimPoseEstimator(sim.person_keypoints_world, rngs[1], noise_px=pose_cfg.noise_px,
-                            noise_world_m=pose_cfg.noise_world_m)  # fmt: skip
-    half = np.array(world.room.size_m) / 2 - mission.safety.geofence_margin_m
-    geofence = (-half[0], half[0], -half[1], half[1], world.room.height_m - 0.5)
-    vehicle = SimVehicle(
-        sim, geofence=geofence, gcs_failsafe_action="RTL" if mission.safety.failsafe == "return" else "LAND"
-    )
-    return SimBackend(sim, vehicle, SimClock(sim), sim, detector, pose, HandoverActor(sim, mission.handover))
 
 
 def safe_file_stem(name: str, max_len: int = 64) -> str:
@@ -200,7 +161,7 @@ class MissionRunner:
         mission: MissionSpec,
         task: Task,
         seed: int,
-        backend: SimBackend,
+        backend: Backend,
         recorder: Any,
         on_status: Callable[[dict], None] | None = None,
         hooks: list[Callable[[MissionRunner], None]] | None = None,
@@ -217,11 +178,7 @@ class MissionRunner:
         self.recorder = recorder
         self.on_status = on_status
         self.hooks = hooks or []
-        self.metrics = log_metrics.MissionMetrics.for_mission(mission.model_dump(mode="json"))
-        half = np.array(world.room.size_m) / 2 - mission.safety.geofence_margin_m
-        self.invariants = InvariantChecker(mission.safety.clearance_m, mission.handover.distance_m,
-                                           (-half[0], half[0], -half[1], half[1]))  # fmt: skip
-        self._commanded = False
+        self.observers = list(backend.observers)
         self.model = MissionModel(RESUMABLE)
         self.machine = build_machine(mission, self.model)
         mount = platform.camera.mount
@@ -231,9 +188,9 @@ class MissionRunner:
             detector=backend.detector, pose_estimator=backend.pose_estimator,
             grasp_policy=build_grasp_policy(platform.perception.grasp_policy, platform.gripper, T_body_cam,
                                             # A real-time backend runs it on a worker thread.
-                                            asynchronous=getattr(backend, "realtime", False)),
+                                            asynchronous=backend.realtime),
             planner=GridPlanner(search=mission.planning.search),
-            T_body_cam=T_body_cam, log_event=self.log_event, log_path=self.log_path, log_message=self._log,
+            T_body_cam=T_body_cam, log_event=self.log_event, log_path=self.log_path, log_message=self.log,
             table=TableGeometry.from_world(world), model=self.model, queue=queue,
         )  # fmt: skip
         self.phases = Phases(self.ctx)
@@ -243,45 +200,32 @@ class MissionRunner:
         self._last_command: Any = None
         self._frames = 0
         self._next_frame_t = 0.0
-        self._next_truth_t = 0.0
         self._ignored: set[tuple[str, str]] = set()
-        self._collisions_seen = 0
         self._triggers: dict[str, set[str]] = {}
-        self._truth_target_logged: str | None = None  # the label whose truth was logged (a queue has several)
-        self._truth_handover_logged: dict | None = None  # the release it was logged for
-        # A real vehicle (no simulation): no ground truth, and the loop keeps to the wall clock.
-        self.realtime = backend.sim is None
+        # A real vehicle: the loop keeps to the wall clock, and says when it runs late.
+        self.realtime = backend.realtime
         self._overruns = 0
         self._overrun_max_s = 0.0
         self._next_overrun_log_t = 0.0
 
     # ---- recording -----------------------------------------------------------------------------
 
-    def _log(self, topic: str, msg: dict) -> None:
-        """Record a message and let the metrics see exactly what the log holds."""
-        self.recorder.log(topic, msg, self.ctx.t)
-        self.metrics.on_message(topic, msg)
-        if topic == log_metrics.GRASP_DECISION:
-            self._log_grasp_truth(msg)
-
-    def _log_grasp_truth(self, decision: dict) -> None:
-        """Whether the target really was in the capture zone when the grasp policy decided (metrics only)."""
-        sim, label = self.backend.sim, self.ctx.wm.target_label
-        known = label in sim.object_names
-        self._log(log_metrics.TRUTH_GRASP, {
-            "frame_t": decision["frame_t"], "label": label, "command": decision["command"],
-            "vla_command": decision.get("vla_command"), "veto": decision.get("veto"),
-            "in_zone": bool(known and sim.capture_zone_contains(label)),
-            "margin_m": sim.capture_margin_m(label) if known else None})  # fmt: skip
+    def log(self, topic: str, msg: dict, t: float | None = None) -> None:
+        """Record a message (at the mission's time unless `t`) and show it to every observer: the metrics
+        see exactly what the log holds."""
+        t = self.ctx.t if t is None else t
+        self.recorder.log(topic, msg, t)
+        for observer in self.observers:
+            observer.on_message(topic, msg, t)
 
     def log_event(self, kind: str, **details: Any) -> None:
         msg = {"kind": kind, "state": self.model.state, **details}
         self.events.append({"t": self.ctx.t, **msg})
         self.last_event = kind
-        self._log(log_metrics.EVENT, msg)
+        self.log(T.EVENT, msg)
 
     def log_path(self, path: Path) -> None:
-        self._log(log_metrics.PATH, {"leg": path.leg, "waypoints": path.waypoints, "length_m": path.length_m})
+        self.log(T.PLANNED_PATH, {"leg": path.leg, "waypoints": path.waypoints, "length_m": path.length_m})
 
     # ---- the loop -------------------------------------------------------------------------------
 
@@ -380,7 +324,7 @@ class MissionRunner:
                 "T_world_cam": frame.T_world_cam}  # fmt: skip
         if k.distortion != "none":  # a real camera's lens model, for LogCamera and replay
             info.update(distortion=k.distortion, coeffs=k.coeffs)
-        rec.log("/camera/info", info, frame.t)
+        self.log(T.CAMERA_INFO, info, frame.t)
         if self._frames % 3 == 1:
             rec.log_depth("/camera/depth", frame.depth_m, frame.t, decimate=2)
         if state == "grasp_servo":
@@ -405,16 +349,15 @@ class MissionRunner:
                 "estimate_xy": None if est is None else est.p_xy,
                 "facing_yaw": None if est is None else est.facing_yaw}, frame.t)  # fmt: skip
 
-    def _send(self) -> None:
+    def _send(self) -> Any:
+        """Send this tick's command (or hold); what was sent."""
         ctx = self.ctx
         if ctx.velocity_cmd is not None:
             v, yaw_rate = ctx.velocity_cmd
             self.backend.vehicle.set_velocity_target(np.asarray(v, dtype=float), float(yaw_rate))
             self._last_command = ("velocity", np.asarray(v, dtype=float), float(yaw_rate))
-            self.recorder.log(
-                "/vehicle/setpoint", {"mode": "velocity", "v_world": v, "yaw_rate": yaw_rate}, ctx.t
-            )
-            return
+            self.recorder.log(T.SETPOINT, {"mode": "velocity", "v_world": v, "yaw_rate": yaw_rate}, ctx.t)
+            return self._last_command
         sp = ctx.setpoint
         if sp is None:
             # A tick that changed state set nothing: hold where we are rather than stop streaming.
@@ -429,45 +372,22 @@ class MissionRunner:
         if clamped:
             self.log_event("setpoint_clamped", requested=sp.p_world, sent=sp_sent.p_world)
         self._last_command = ("position", sp_sent)
-        self.recorder.log("/vehicle/setpoint", {"mode": "position", "p_world": sp_sent.p_world,
-                                                "v_world": sp_sent.v_world, "yaw": sp_sent.yaw_rad,
-                                                "clamped": clamped}, ctx.t)  # fmt: skip
+        self.recorder.log(T.SETPOINT, {"mode": "position", "p_world": sp_sent.p_world, "v_world": sp_sent.v_world,
+                                       "yaw": sp_sent.yaw_rad, "clamped": clamped}, ctx.t)  # fmt: skip
+        return sp_sent
 
-    def _record_tick(self, state: str) -> None:
-        ctx, tel, sim = self.ctx, self.ctx.tel, self.backend.sim
-        self.recorder.log_pose("/vehicle/pose", tel.p_world, tel.q_world_body, ctx.t)
+    def _record_tick(self, state: str, sent: Any) -> None:
+        """The tick into the log, then to the observers (`sent`: the command sent, None if none was)."""
+        ctx, tel = self.ctx, self.ctx.tel
+        self.recorder.log_pose(T.POSE, tel.p_world, tel.q_world_body, ctx.t)
         leg = ctx.active_leg[0] if state in TRANSIT_LEGS and ctx.active_leg is not None else None
         telemetry = {
             "p_world": tel.p_world, "v_world": tel.v_world, "yaw": tel.yaw_rad, "armed": tel.armed,
             "mode": tel.mode, "landed": tel.landed, "battery_frac": tel.battery_frac, "link_age_s": tel.link_age_s,
             "gripper_closed": tel.gripper_closed, "state": state, "leg": leg}  # fmt: skip
-        self.recorder.log(log_metrics.TELEMETRY, telemetry, ctx.t)
-        if sim is None:  # a real flight: no truth; of the invariants only the geofence can be checked
-            self.metrics.on_tick(telemetry, None)
-            self.invariants.tick(
-                ctx.t, state, tel.p_world, tel.landed, (math.inf, math.inf), self._commanded, 0
-            )
-            return
-        # Ground truth from the simulator: for metrics and replay only, never for decisions.
-        person = {"p_xy": np.asarray(sim.person_position(), dtype=float), "yaw": float(sim.person_yaw())}
-        self.recorder.log(log_metrics.TRUTH_PERSON, person, ctx.t)
-        self.metrics.on_tick(telemetry, person)
-        # Measured on the vehicle side where it can say (the sim vehicle), not from our own flag.
-        age_s = getattr(self.backend.vehicle, "setpoint_age_s", None)
-        self.invariants.tick(ctx.t, state, tel.p_world, tel.landed, person["p_xy"], self._commanded,
-                             len(sim.collisions), setpoint_age_s=age_s, link_age_s=tel.link_age_s)  # fmt: skip
-        if ctx.t + 1e-9 >= self._next_truth_t:
-            self._next_truth_t = ctx.t + 1.0 / TRUTH_HZ
-            self.recorder.log(
-                "/truth/person_keypoints", {"keypoints_world": sim.person_keypoints_world()}, ctx.t
-            )
-            if self._frames % 5 == 0:
-                self.recorder.log("/truth/objects", {"objects": {n: sim.object_position(n) for n in sim.object_names},
-                                                     "held": sim.held_object()}, ctx.t)  # fmt: skip
-        collisions = sim.collisions
-        for c in collisions[self._collisions_seen :]:
-            self.log_event("collision", **(c if isinstance(c, dict) else vars(c)))
-        self._collisions_seen = len(collisions)
+        self.log(T.TELEMETRY, telemetry)
+        for observer in self.observers:
+            observer.on_tick(ctx.t, state, tel, sent)
 
     def status(self) -> dict:
         ctx, tel = self.ctx, self.ctx.tel
@@ -491,89 +411,85 @@ class MissionRunner:
             vehicle.connect()
             ctx.t = clock.now()
             ctx.tel = vehicle.telemetry()
-            if self.backend.sim is not None:
-                self.recorder.log("/truth/objects", {"objects": {n: self.backend.sim.object_position(n)
-                                                                 for n in self.backend.sim.object_names}}, ctx.t)  # fmt: skip
-            self.recorder.log(
-                "/mission/state", {"from": None, "to": self.model.state, "event": "start"}, ctx.t
-            )
+            for observer in self.observers:
+                observer.on_start(ctx.t, self)
+            self.recorder.log(T.STATE, {"from": None, "to": self.model.state, "event": "start"}, ctx.t)
             if ctx.queue is not None:
                 ctx.queue.log_queue(ctx)
             self._enter(self.model.state)
             tick = 0
-            hard_stop = self.mission.max_mission_s + 60.0
             while self.model.state not in TERMINAL_STATES:
                 ctx.t = clock.now()
                 ctx.tel = vehicle.telemetry()
-                ctx.setpoint = None
-                ctx.velocity_cmd = None
-                state = self.model.state
-                for hook in self.hooks:
-                    hook(self)
-                if self.backend.actor is not None:
-                    self.backend.actor.update(ctx.t)
-                if self.realtime and hasattr(self.backend.camera, "add_pose"):
-                    self.backend.camera.add_pose(ctx.t, ctx.tel.p_world, ctx.tel.q_world_body)
-                self._perceive(state)
-                fired = False
-                pending = self.interrupts.pending()
-                if pending:
-                    self.log_event("interrupt", action=pending)
-                    self.model.reason = _interrupt_reason(self.model.reason, pending)
-                    fired = self.fire(pending, "operator")
-                # Landing, or watching the autopilot land: only the state's own bound may end it.
-                on_the_way_down = state in ("land", "yielded")
-                if not fired and ctx.t > self.mission.max_mission_s and not on_the_way_down:
-                    self.model.reason = (
-                        self.model.reason or f"mission time limit {self.mission.max_mission_s:g} s"
-                    )
-                    fired = self.fire("land_now", "mission_timeout")
-                if not fired and ctx.t > hard_stop and not on_the_way_down:
-                    fired = self.fire("fail", "mission_timeout")
-                if not fired:
-                    guard = check_guards(ctx, self.triggers(state))
-                    if guard is not None:
-                        self.log_event("guard", event=guard[0], **guard[1])
-                        fired = self.fire(guard[0], "guard", **guard[1])
-                if not fired:
-                    event = timeout_event(ctx, state)
-                    if event is not None and event not in self.triggers(state):
-                        event = "abort"  # a timeout must always end the state
-                    if event is not None:
-                        limit = round(state_timeout_s(ctx, state), 1)
-                        self.log_event("timeout", timeout_s=limit, fires=event)
-                        if event == "fail" and on_the_way_down:  # the one way out while maybe armed
-                            self.model.reason = _gave_up(self.model.reason, limit, ctx.tel)
-                        elif not self.model.reason and event in ("abort", "land_now", "fail"):
-                            self.model.reason = f"state {state} timed out after {limit:g} s"
-                        fired = self.fire(event, "timeout")
-                if not fired:
-                    tick_fn = getattr(self.phases, f"tick_{state}", None)
-                    event = self._call_phase(tick_fn, state) if tick_fn is not None else None
-                    if event is not None:
-                        self.fire(event, "phase")
-                # On the ground before take-off and while landing, the autopilot flies its own mode.
-                idle = (
-                    ctx.setpoint is None
-                    and ctx.velocity_cmd is None
-                    and state in ("preflight", "takeoff", "land", "yielded")
-                )
-                self._commanded = self.model.state not in TERMINAL_STATES and not idle
-                if self._commanded:
-                    self._send()
-                self._record_tick(state)
-                self.capture_truth()
+                self._tick()
                 if self.on_status is not None and tick % status_every == 0:
                     self.on_status(self.status())
                 tick += 1
                 if self.realtime:
-                    self._check_overrun(clock.now() - (ctx.t + dt), state)
+                    self._check_overrun(clock.now() - (ctx.t + dt), self.model.state)
                 clock.sleep_until(ctx.t + dt)
         finally:
             self.interrupts.restore()
             if hasattr(ctx.grasp_policy, "close"):  # an asynchronous policy's worker thread
                 ctx.grasp_policy.close(timeout_s=2.0)
         return self._finish(time.perf_counter() - wall0)
+
+    def _tick(self) -> None:
+        """One control tick: the world steps, the state perceives and decides, the command goes out."""
+        ctx = self.ctx
+        ctx.setpoint = None
+        ctx.velocity_cmd = None
+        state = self.model.state
+        for hook in self.hooks:
+            hook(self)
+        self.backend.step(ctx.t, state, ctx.tel, self)
+        self._perceive(state)
+        self._decide(state)
+        # On the ground before take-off and while landing, the autopilot flies its own mode.
+        idle = ctx.setpoint is None and ctx.velocity_cmd is None and state in ("preflight", "takeoff", "land", "yielded")
+        commanded = self.model.state not in TERMINAL_STATES and not idle
+        sent = self._send() if commanded else None
+        self._record_tick(state, sent)
+
+    def _decide(self, state: str) -> None:
+        """The operator, the mission's time limit, the guards, the state's timeout, then the state's own tick:
+        the first that fires an event ends the decision."""
+        ctx = self.ctx
+        fired = False
+        pending = self.interrupts.pending()
+        if pending:
+            self.log_event("interrupt", action=pending)
+            self.model.reason = _interrupt_reason(self.model.reason, pending)
+            fired = self.fire(pending, "operator")
+        # Landing, or watching the autopilot land: only the state's own bound may end it.
+        on_the_way_down = state in ("land", "yielded")
+        if not fired and ctx.t > self.mission.max_mission_s and not on_the_way_down:
+            self.model.reason = self.model.reason or f"mission time limit {self.mission.max_mission_s:g} s"
+            fired = self.fire("land_now", "mission_timeout")
+        if not fired and ctx.t > self.mission.max_mission_s + 60.0 and not on_the_way_down:
+            fired = self.fire("fail", "mission_timeout")
+        if not fired:
+            guard = check_guards(ctx, self.triggers(state))
+            if guard is not None:
+                self.log_event("guard", event=guard[0], **guard[1])
+                fired = self.fire(guard[0], "guard", **guard[1])
+        if not fired:
+            event = timeout_event(ctx, state)
+            if event is not None and event not in self.triggers(state):
+                event = "abort"  # a timeout must always end the state
+            if event is not None:
+                limit = round(state_timeout_s(ctx, state), 1)
+                self.log_event("timeout", timeout_s=limit, fires=event)
+                if event == "fail" and on_the_way_down:  # the one way out while maybe armed
+                    self.model.reason = _gave_up(self.model.reason, limit, ctx.tel)
+                elif not self.model.reason and event in ("abort", "land_now", "fail"):
+                    self.model.reason = f"state {state} timed out after {limit:g} s"
+                fired = self.fire(event, "timeout")
+        if not fired:
+            tick_fn = getattr(self.phases, f"tick_{state}", None)
+            event = self._call_phase(tick_fn, state) if tick_fn is not None else None
+            if event is not None:
+                self.fire(event, "phase")
 
     def _check_overrun(self, late_s: float, state: str) -> None:
         """A tick that took longer than the control period: counted, logged at most every OVERRUN_LOG_S."""
@@ -591,12 +507,13 @@ class MissionRunner:
         outcome = model.outcome or ("delivered" if model.state == "done" else "aborted")
         if model.state == "done" and outcome in ("aborted", None):
             outcome = "delivered"
-        metrics = self.metrics.as_dict()
         if self.realtime:
             self.log_event("loop_timing", control_hz=self.platform.rates.control_hz, overruns=self._overruns,
                            max_late_s=round(self._overrun_max_s, 4))  # fmt: skip
-        final = self.backend.vehicle.telemetry()
-        self.invariants.finish(ctx.t, bool(final.landed), bool(final.armed))
+        final: Telemetry = self.backend.vehicle.telemetry()
+        report: dict[str, Any] = {"metrics": {}, "invariant_violations": []}
+        for observer in self.observers:  # the metrics, the invariants broken
+            report.update(observer.on_finish(ctx.t, final))
         success = model.state == "done" and outcome in ("delivered", "surveyed")
         tasks = None
         if ctx.queue is not None:
@@ -608,36 +525,13 @@ class MissionRunner:
         result = RunResult(
             outcome=outcome, reason=model.reason, success=success, seed=self.seed, prompt=self.task.prompt,
             target=ctx.wm.target_label, sim_time_s=ctx.t, wall_time_s=wall_s, log=str(self.recorder.path),
-            metrics=metrics, final_state=model.state, seen=ctx.wm.seen_summary(), events=len(self.events),
-            invariant_violations=self.invariants.violations,
+            metrics=report["metrics"], final_state=model.state, seen=ctx.wm.seen_summary(), events=len(self.events),
+            invariant_violations=report["invariant_violations"],
             faults=[e for e in self.events if e["kind"] == "fault"], tasks=tasks,
         )  # fmt: skip
-        self.recorder.log("/metrics", metrics, ctx.t)
-        self.recorder.log("/mission/summary", result.as_dict(), ctx.t)
+        self.recorder.log(T.METRICS, result.metrics, ctx.t)
+        self.recorder.log(T.SUMMARY, result.as_dict(), ctx.t)
         return result
-
-    def capture_truth(self) -> None:
-        """Log the ground truth the metrics compare against: the target when located, the person at release."""
-        sim, ctx = self.backend.sim, self.ctx
-        if sim is None:
-            return
-        label = ctx.wm.target_label
-        if self._truth_target_logged != label and ctx.target_estimate_at_locate is not None and label:
-            self._truth_target_logged = label
-            if label not in sim.object_names:  # the mission took a false positive for the target
-                self._log(log_metrics.TRUTH_TARGET, {"label": label, "p_world": None, "exists": False})
-                return
-            self._log(
-                log_metrics.TRUTH_TARGET,
-                {
-                    "label": ctx.wm.target_label,
-                    "p_world": np.asarray(sim.object_position(ctx.wm.target_label), dtype=float),
-                },
-            )
-        if ctx.released_at is not None and self._truth_handover_logged is not ctx.released_at:
-            self._truth_handover_logged = ctx.released_at
-            self._log(log_metrics.TRUTH_HANDOVER, {"p_xy": np.asarray(sim.person_position(), dtype=float),
-                                         "yaw": float(sim.person_yaw())})  # fmt: skip
 
 
 def _gave_up(reason: str, limit_s: float, tel) -> str:

@@ -176,3 +176,35 @@ class MissionMetrics:
             "first_vla_close_in_zone": self.first_vla_close_in_zone,
             "grasp_vetoes": self.grasp_vetoes,
         }
+
+
+class MetricsCapture:
+    """A mission observer: MissionMetrics fed the messages the mission logs, as it logs them.
+
+    With `person_truth` (a simulated flight) a tick's telemetry is scored when the person's truth
+    for that tick arrives; without (a real flight) at once, with no clearance measured."""
+
+    def __init__(self, metrics: MissionMetrics, person_truth: bool) -> None:
+        self.metrics, self.person_truth = metrics, person_truth
+        self._telemetry: dict | None = None
+
+    def on_start(self, t: float, log: object) -> None:
+        pass
+
+    def on_tick(self, t: float, state: str, telemetry: object, setpoint: object | None) -> None:
+        pass
+
+    def on_message(self, topic: str, msg: dict, t: float) -> None:
+        if topic == TELEMETRY:
+            if self.person_truth:
+                self._telemetry = msg
+            else:
+                self.metrics.on_tick(msg, None)
+        elif topic == TRUTH_PERSON and self._telemetry is not None:
+            self.metrics.on_tick(self._telemetry, msg)
+            self._telemetry = None
+        else:
+            self.metrics.on_message(topic, msg)
+
+    def on_finish(self, t: float, final: object) -> dict:
+        return {"metrics": self.metrics.as_dict()}

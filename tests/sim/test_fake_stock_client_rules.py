@@ -10,7 +10,7 @@ import struct
 
 import pytest
 
-from dronevla_cli.mission.runner import build_sim_backend
+from dronevla_cli.backends.sim import build_sim_backend
 from dronevla_cli.sim.mavlink_bridge import HOME_ALT_M, HOME_LAT_DEG, HOME_LON_DEG, MavlinkBridge
 from dronevla_cli.vehicle.mavlink_io import mavlink, mavutil
 

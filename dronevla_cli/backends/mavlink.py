@@ -1,10 +1,11 @@
 """The `--backend mavlink` flight: a real vehicle over MAVLink, a real camera and models, on the wall clock.
 
-    backend = build_real_backend(platform, world, mission, "udpin:0.0.0.0:14550", autopilot="auto")
-    ...  # MissionRunner(..., backend, ...).run(); then backend.close()
+    with build_mavlink_backend(platform, world, mission, "udpin:0.0.0.0:14550", autopilot="auto") as backend:
+        MissionRunner(..., backend, ...).run()
 
-There is no simulation behind it (`backend.sim` is None): the runner then logs no ground truth and
-checks no collisions. Perception is built before the link opens, so a missing model or camera fails
+There is no simulation behind it (`backend.sim` is None): no ground truth is logged and of the safety
+invariants only the geofence and the setpoint stream are checked. It flies on the wall clock
+(`realtime`): the grasp policy and the detector run on worker threads. Perception is built before the link opens, so a missing model or camera fails
 before anything talks to the vehicle; then the driver connects and the pre-flight checks of
 `dronevla vehicle check` run on the same link, and a failing one refuses the mission.
 """
@@ -12,32 +13,50 @@ before anything talks to the vehicle; then the driver connects and the pre-fligh
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from typing import Any
 
-from dronevla_cli.clock import WallClock
+from dronevla_cli.backends.base import (
+    Backend,
+    BackendError,
+    Camera,
+    Detector,
+    MissionLog,
+    PoseEstimator,
+    drain_statustext,
+)
+from dronevla_cli.backends.sim import mission_geofence, mission_observers
+from dronevla_cli.clock import Clock, WallClock
 from dronevla_cli.config import MissionSpec, PlatformConfig, WorldSpec
 from dronevla_cli.geometry import camera_mount_transform
-from dronevla_cli.mission.runner import SimBackend
+from dronevla_cli.types import Telemetry
+from dronevla_cli.vehicle.base import Vehicle
 
 PREFLIGHT_LISTEN_S = 2.0  # long enough to measure 50 Hz telemetry rates, short enough to wait for
 HEARTBEAT_TIMEOUT_S = 10.0  # as `dronevla vehicle check`
 
 
-class RealBackendError(Exception):
+class MavlinkBackendError(BackendError):
     """The real backend cannot be built: a bad sensor choice (usage, `exit_code` 2) or a vehicle that
     does not answer or fails a pre-flight check (`exit_code` 3)."""
 
-    def __init__(self, message: str, exit_code: int = 2):
-        super().__init__(message)
-        self.exit_code = exit_code
 
+class MavlinkBackend(Backend):
+    """A real vehicle: a MavlinkVehicle, a real camera and real perception, on the wall clock."""
 
-@dataclass
-class RealBackend(SimBackend):
-    """A SimBackend with no simulation: a MavlinkVehicle, a real camera and real perception."""
+    realtime = True
 
-    check: Any = None  # the pre-flight CheckReport
+    def __init__(self, vehicle: Vehicle, clock: Clock, camera: Camera, detector: Detector,
+                 pose_estimator: PoseEstimator) -> None:  # fmt: skip
+        super().__init__(vehicle, clock, camera, detector, pose_estimator)
+        self.check: Any = None  # the pre-flight CheckReport
+
+    def poll(self, log: MissionLog) -> None:
+        drain_statustext(self.vehicle, log)
+
+    def advance(self, t: float, telemetry: Telemetry) -> None:
+        add_pose = getattr(self.camera, "add_pose", None)  # a camera that stamps frames with the pose
+        if add_pose is not None:
+            add_pose(t, telemetry.p_world, telemetry.q_world_body)
 
     def close(self) -> None:
         for part in (self.detector, self.camera, self.vehicle):
@@ -68,24 +87,24 @@ def check_sensor_choices(platform: PlatformConfig) -> None:
     """A clear usage error for a camera or model that needs the simulation."""
     cam, det, pose = platform.camera, platform.perception.detector, platform.perception.pose_estimator
     if cam.type == "sim":
-        raise RealBackendError(
+        raise MavlinkBackendError(
             "--backend mavlink flies a real vehicle: the sim camera does not exist there; "
             "use --camera realsense or --camera log:PATH"
         )
     if det.type == "oracle" and cam.type != "log":
-        raise RealBackendError(
+        raise MavlinkBackendError(
             "the oracle detector reads the simulator's segmentation, which a RealSense does not give: "
             "use --detector grounding-dino (or --camera log:PATH of a dry-run log)"
         )
     if pose.type == "sim":
-        raise RealBackendError(
+        raise MavlinkBackendError(
             "the sim pose estimator reads the simulated person: with --backend mavlink use --pose mediapipe"
         )
 
 
 def build_perception(platform: PlatformConfig, clock: Any, seed: int) -> tuple[Any, Any, Any]:
     """(camera, detector, pose estimator) as the config names them, the camera on `clock`;
-    RealBackendError when one is missing or cannot work with the others."""
+    MavlinkBackendError when one is missing or cannot work with the others."""
     from dronevla_cli.perception.errors import UnavailableError
     from dronevla_cli.perception.factory import build_camera, build_detector, build_pose_estimator
     from dronevla_cli.perception.threaded import ThreadedDetector
@@ -97,7 +116,7 @@ def build_perception(platform: PlatformConfig, clock: Any, seed: int) -> tuple[A
     try:
         camera = build_camera(platform.camera, T_body_cam, clock)
         if platform.perception.detector.type == "oracle" and not getattr(camera, "has_segmentation", False):
-            raise RealBackendError(
+            raise MavlinkBackendError(
                 f"{platform.camera.log}: the oracle detector needs the log's segmentation "
                 "(/truth/segmentation, in sim dry-run logs); use --detector grounding-dino"
             )
@@ -112,7 +131,7 @@ def build_perception(platform: PlatformConfig, clock: Any, seed: int) -> tuple[A
             if part is not None and hasattr(part, "close"):
                 part.close()
         if isinstance(exc, UnavailableError):
-            raise RealBackendError(str(exc)) from None
+            raise MavlinkBackendError(str(exc)) from None
         raise
     return camera, detector, pose
 
@@ -124,7 +143,7 @@ def preflight_failure(report) -> str:
     return f"pre-flight check on {report.connect} failed, not arming: " + "; ".join(failed)
 
 
-def build_real_backend(
+def build_mavlink_backend(
     platform: PlatformConfig,
     world: WorldSpec,
     mission: MissionSpec,
@@ -135,21 +154,18 @@ def build_real_backend(
     signing_key: bytes | None = None,
     require_signing: bool = False,
     listen_s: float = PREFLIGHT_LISTEN_S,
-) -> RealBackend:
-    """Perception, the vehicle on `connect`, then the pre-flight checks; RealBackendError if one fails."""
-    import numpy as np
-
+) -> MavlinkBackend:
+    """Perception, the vehicle on `connect`, then the pre-flight checks; MavlinkBackendError if one fails."""
     from dronevla_cli.vehicle.base import VehicleError
     from dronevla_cli.vehicle.check import CheckReport, check_vehicle
     from dronevla_cli.vehicle.mavlink_io import ConnectionStringError
     from dronevla_cli.vehicle.mavlink_vehicle import MavlinkVehicle
 
     if autopilot not in ("auto", "px4", "ardupilot"):
-        raise RealBackendError(f"--autopilot must be auto, px4 or ardupilot, not {autopilot!r}")
+        raise MavlinkBackendError(f"--autopilot must be auto, px4 or ardupilot, not {autopilot!r}")
     clock = WallClock()  # the driver's I/O thread; the camera and the mission loop read `mission_clock`
     mission_clock = _Since(clock)
-    half = np.array(world.room.size_m) / 2 - mission.safety.geofence_margin_m
-    geofence = (-half[0], half[0], -half[1], half[1], world.room.height_m - 0.5)
+    geofence = mission_geofence(world, mission)
     try:
         vehicle = MavlinkVehicle(
             connect,
@@ -163,20 +179,21 @@ def build_real_backend(
             require_signing=require_signing,
         )
     except (ConnectionStringError, ValueError) as exc:
-        raise RealBackendError(f"--connect: {exc}") from None
+        raise MavlinkBackendError(f"--connect: {exc}") from None
     camera, detector, pose = build_perception(platform, mission_clock, seed)
-    backend = RealBackend(None, vehicle, mission_clock, camera, detector, pose, None)
+    backend = MavlinkBackend(vehicle, mission_clock, camera, detector, pose)
+    backend.observers = mission_observers(backend, mission, world)
     try:
         try:
             vehicle.connect(wait_for_position=False)
         except VehicleError as exc:
-            raise RealBackendError(str(exc), exit_code=3) from None
+            raise MavlinkBackendError(str(exc), exit_code=3) from None
         report = check_vehicle(
             vehicle, CheckReport(connect), listen_s=listen_s, require_signing=require_signing
         )
         backend.check = report
         if not report.passed:
-            raise RealBackendError(preflight_failure(report), exit_code=3)
+            raise MavlinkBackendError(preflight_failure(report), exit_code=3)
     except BaseException:
         backend.close()
         raise

@@ -19,13 +19,20 @@ from __future__ import annotations
 
 import contextlib
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
+from dronevla_cli.backends.base import (
+    BackendError,
+    Detector,
+    MissionLog,
+    PoseEstimator,
+    Seams,
+    drain_statustext,
+)
+from dronevla_cli.backends.sim import SimBackend, mission_observers, sim_parts
 from dronevla_cli.config import MissionSpec, PlatformConfig, WorldSpec
-from dronevla_cli.mission.runner import SimBackend, build_sim_backend
 from dronevla_cli.sim.ardupilot_sitl import ArdupilotSitl, SitlError, find_sitl_binary
 from dronevla_cli.sim.json_physics import ArdupilotClock, JsonPhysics, PhysicsError
 from dronevla_cli.vehicle.base import VehicleError
@@ -35,24 +42,27 @@ PREARM_OK = 1 << 28  # MAV_SYS_STATUS_PREARM_CHECK in SYS_STATUS health: the pre
 WARMUP_LIMIT_S = 150.0  # sim seconds the EKF may take to be ready (measured: ~41 s)
 
 
-class ArdupilotBackendError(RuntimeError):
+class ArdupilotBackendError(BackendError):
     """The firmware could not be found, started or brought to ready; `exit_code` 2 (setup) or 3."""
 
-    def __init__(self, message: str, exit_code: int = 3):
-        super().__init__(message)
-        self.exit_code = exit_code
+    def __init__(self, message: str, exit_code: int = 3) -> None:
+        super().__init__(message, exit_code)
 
 
-@dataclass
 class ArdupilotBackend(SimBackend):
-    """A SimBackend whose vehicle is the real firmware; `close()` stops everything it started."""
+    """The sim world flown by the real firmware (lockstep on sim time: not `realtime`); `close()` stops
+    everything it started."""
 
     sitl: Any = None
     physics: Any = None
     warmup_sim_s: float = 0.0
-    realtime: bool = False  # lockstep: the mission loop never waits for the wall clock
     mocap_feed: Any = None  # --position-source mocap: the simulated Vicon feeding the EKF (mocap.sitl_feed)
-    _closers: list = field(default_factory=list)
+
+    def seams(self) -> Seams:
+        return Seams(vehicle=self.vehicle, link=self.vehicle, sim=self.sim, mocap_feed=self.mocap_feed)
+
+    def poll(self, log: MissionLog) -> None:
+        drain_statustext(self.vehicle, log)
 
     def close(self) -> None:
         """Driver, firmware (its whole process group, its scratch folder), physics socket, GL context."""
@@ -60,12 +70,6 @@ class ArdupilotBackend(SimBackend):
         for fn in (self.vehicle.close, feed_close, self.sitl.close, self.physics.close, self.sim.close):
             with contextlib.suppress(Exception):  # close the rest whatever one of them raises
                 fn()
-
-    def __enter__(self) -> ArdupilotBackend:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
 
 def _platform_400hz(platform: PlatformConfig) -> PlatformConfig:
@@ -87,6 +91,8 @@ def build_ardupilot_backend(
     local_origin_world: tuple[float, float, float] | None = None,
     warm: bool = True,
     position_source: str = "gps",
+    detector: Detector | None = None,
+    pose_estimator: PoseEstimator | None = None,
 ) -> ArdupilotBackend:
     """Start the firmware on our physics, warm its EKF up and connect the driver; ArdupilotBackendError.
 
@@ -103,7 +109,7 @@ def build_ardupilot_backend(
     except SitlError as exc:
         raise ArdupilotBackendError(str(exc), exit_code=2) from None
     platform = _platform_400hz(platform)
-    base = build_sim_backend(platform, world, mission, seed)
+    base = sim_parts(platform, world, mission, seed, detector, pose_estimator)
     sim = base.sim
     # RTL (its GCS failsafe's action) at the mission's take-off height: the stock 15 m is above the ceiling.
     room_params = {"RTL_ALT": round(100 * min(mission.altitudes.takeoff_m, world.room.height_m - 0.8))}
@@ -125,7 +131,9 @@ def build_ardupilot_backend(
         )  # fmt: skip
         clock.services.append(vehicle.service)
         backend = ArdupilotBackend(sim, vehicle, clock, base.camera, base.detector, base.pose_estimator,
-                                   base.actor, sitl=sitl, physics=physics)  # fmt: skip
+                                   base.actor)  # fmt: skip
+        backend.sitl, backend.physics = sitl, physics
+        backend.observers = mission_observers(backend, mission, world)
         if position_source == "mocap":
             backend.mocap_feed = _mocap_feed(sim, sitl, physics, vehicle, seed)
             clock.services.append(backend.mocap_feed.service)

@@ -12,25 +12,34 @@ faster than real time, like the `sim` backend; `dronevla sim serve` runs the sam
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
+from dronevla_cli.backends.base import Detector, MissionLog, PoseEstimator, Seams, drain_statustext
+from dronevla_cli.backends.sim import SimBackend, mission_observers, sim_parts
 from dronevla_cli.config import MissionSpec, PlatformConfig, WorldSpec
-from dronevla_cli.mission.runner import SimBackend, build_sim_backend
+
+if TYPE_CHECKING:
+    from dronevla_cli.sim.mavlink_bridge import BridgeParams, MavlinkBridge
 
 
-@dataclass
 class SitlBackend(SimBackend):
-    """A SimBackend whose vehicle is a MavlinkVehicle talking to `bridge` over UDP."""
+    """The sim world flown by a MavlinkVehicle talking to `bridge` (the imitated autopilot) over UDP."""
 
-    bridge: Any = None
+    bridge: MavlinkBridge
+
+    def seams(self) -> Seams:
+        return Seams(vehicle=self.vehicle, link=self.bridge, sim=self.sim)  # a link loss drops the radio
+
+    def poll(self, log: MissionLog) -> None:
+        drain_statustext(self.vehicle, log)
 
     def close(self) -> None:
         self.vehicle.close()
         self.bridge.close()
+        super().close()
 
 
-def bridge_params_for(mission: MissionSpec, autopilot: str):
+def bridge_params_for(mission: MissionSpec, autopilot: str) -> BridgeParams:
     """The autopilot's link-loss action set as the mission's failsafe says (return or land)."""
     from dronevla_cli.sim.mavlink_bridge import BridgeParams
 
@@ -49,6 +58,8 @@ def build_sitl_backend(
     signing_key: bytes | None = None,
     require_signing: bool = False,
     ekf_ready_s: float = 1.0,
+    detector: Detector | None = None,
+    pose_estimator: PoseEstimator | None = None,
 ) -> SitlBackend:
     """Build the sim world, the bridge imitating `autopilot` (px4 | ardupilot) and the driver on it."""
     from dronevla_cli.sim.mavlink_bridge import LockstepClock, MavlinkBridge
@@ -56,8 +67,8 @@ def build_sitl_backend(
 
     if autopilot not in ("px4", "ardupilot"):
         raise ValueError("--backend sitl needs --autopilot px4 or ardupilot")
-    base = build_sim_backend(platform, world, mission, seed)
-    sim_vehicle = base.vehicle
+    base = sim_parts(platform, world, mission, seed, detector, pose_estimator)
+    sim_vehicle: Any = base.vehicle
     clock = LockstepClock(base.sim)
     # The driver listens on a free port; the bridge (the autopilot) sends to it, as PX4's SITL does.
     vehicle = MavlinkVehicle(
@@ -87,12 +98,7 @@ def build_sitl_backend(
         raise
     clock.bridge = bridge
     clock.services.append(vehicle.service)
-    return SitlBackend(
-        base.sim, vehicle, clock, base.camera, base.detector, base.pose_estimator, base.actor, bridge=bridge
-    )
-
-
-def statustext_hook(runner) -> None:
-    """A runner hook: the vehicle's STATUSTEXT messages into the mission log (and the live panel)."""
-    for _, severity, text in runner.backend.vehicle.drain_statustext():
-        runner.log_event("statustext", severity=int(severity), text=text)
+    backend = SitlBackend(base.sim, vehicle, clock, base.camera, base.detector, base.pose_estimator, base.actor)
+    backend.bridge = bridge
+    backend.observers = mission_observers(backend, mission, world)
+    return backend

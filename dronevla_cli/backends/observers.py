@@ -1,0 +1,136 @@
+"""The observers a backend attaches: the simulator's ground truth and the safety invariants.
+
+Ground truth is for metrics and replay only, never for decisions: it goes into the log (`/truth/*`),
+where the metrics capture (`record.metrics.MetricsCapture`) reads it like any other message.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from dronevla_cli.backends.base import MissionLog
+from dronevla_cli.backends.invariants import InvariantChecker
+from dronevla_cli.record import topics as T
+from dronevla_cli.types import Telemetry
+
+if TYPE_CHECKING:
+    from dronevla_cli.backends.base import Backend
+    from dronevla_cli.sim.simulation import Simulation
+
+TRUTH_HZ = 10.0
+TRUTH_OBJECTS_EVERY_FRAMES = 5  # the objects' truth: on every fifth camera frame's truth tick
+
+
+class _Quiet:
+    """The observer methods that do nothing."""
+
+    def on_start(self, t: float, log: MissionLog) -> None:
+        pass
+
+    def on_tick(self, t: float, state: str, telemetry: Telemetry, setpoint: object | None) -> None:
+        pass
+
+    def on_message(self, topic: str, msg: dict[str, Any], t: float) -> None:
+        pass
+
+    def on_finish(self, t: float, final: Telemetry) -> dict[str, Any]:
+        return {}
+
+
+class GroundTruth(_Quiet):
+    """The simulator's truth into the log: the person every tick, keypoints and objects at TRUTH_HZ,
+    the target when the mission locates one, the person at a release, the capture zone at each grasp
+    decision, and each collision as an event."""
+
+    def __init__(self, sim: Simulation) -> None:
+        self.sim = sim
+        self._log: MissionLog | None = None
+        self._frames = 0
+        self._next_truth_t = 0.0
+        self._collisions_seen = 0
+        self._target: str | None = None  # the label the mission last located
+        self._target_logged: str | None = None  # whose truth was logged (a task queue has several)
+
+    @property
+    def log(self) -> MissionLog:
+        assert self._log is not None, "on_start first"
+        return self._log
+
+    def _objects(self) -> dict[str, Any]:
+        return {n: self.sim.object_position(n) for n in self.sim.object_names}
+
+    def on_start(self, t: float, log: MissionLog) -> None:
+        self._log = log
+        log.log(T.TRUTH_OBJECTS, {"objects": self._objects()})
+
+    def on_message(self, topic: str, msg: dict[str, Any], t: float) -> None:
+        if topic == T.CAMERA_INFO:
+            self._frames += 1
+        elif topic == T.GRASP_DECISION:
+            self._grasp_truth(msg)
+        elif topic == T.EVENT and msg.get("kind") == "target_located":
+            self._target_truth(msg["label"])
+        elif topic == T.EVENT and msg.get("kind") == "released" and msg.get("where") == "person":
+            self.log.log(T.TRUTH_HANDOVER, {"p_xy": np.asarray(self.sim.person_position(), dtype=float),
+                                            "yaw": float(self.sim.person_yaw())})  # fmt: skip
+
+    def _target_truth(self, label: str) -> None:
+        self._target = label
+        if self._target_logged == label or not label:
+            return
+        self._target_logged = label
+        if label not in self.sim.object_names:  # the mission took a false positive for the target
+            self.log.log(T.TRUTH_TARGET, {"label": label, "p_world": None, "exists": False})
+            return
+        self.log.log(T.TRUTH_TARGET, {"label": label, "p_world": np.asarray(self.sim.object_position(label),
+                                                                            dtype=float)})  # fmt: skip
+
+    def _grasp_truth(self, decision: dict[str, Any]) -> None:
+        """Whether the target really was in the capture zone when the grasp policy decided."""
+        sim, label = self.sim, self._target
+        known = label is not None and label in sim.object_names
+        self.log.log(T.TRUTH_GRASP, {
+            "frame_t": decision["frame_t"], "label": label, "command": decision["command"],
+            "vla_command": decision.get("vla_command"), "veto": decision.get("veto"),
+            "in_zone": bool(known and sim.capture_zone_contains(label)),
+            "margin_m": sim.capture_margin_m(label) if known else None})  # fmt: skip
+
+    def on_tick(self, t: float, state: str, telemetry: Telemetry, setpoint: object | None) -> None:
+        sim, log = self.sim, self.log
+        log.log(T.TRUTH_PERSON, {"p_xy": np.asarray(sim.person_position(), dtype=float),
+                                 "yaw": float(sim.person_yaw())})  # fmt: skip
+        if t + 1e-9 >= self._next_truth_t:
+            self._next_truth_t = t + 1.0 / TRUTH_HZ
+            log.log(T.TRUTH_KEYPOINTS, {"keypoints_world": sim.person_keypoints_world()})
+            if self._frames % TRUTH_OBJECTS_EVERY_FRAMES == 0:
+                log.log(T.TRUTH_OBJECTS, {"objects": self._objects(), "held": sim.held_object()})
+        collisions = sim.collisions
+        for c in collisions[self._collisions_seen :]:
+            log.log_event("collision", **(c if isinstance(c, dict) else vars(c)))
+        self._collisions_seen = len(collisions)
+
+
+class SafetyInvariants(_Quiet):
+    """The InvariantChecker, fed every tick: against the simulator's truth (the person, collisions) when
+    the backend has one; on a real flight only the geofence and the setpoint stream can be checked."""
+
+    def __init__(self, checker: InvariantChecker, backend: Backend) -> None:
+        self.checker, self.backend = checker, backend
+
+    def on_tick(self, t: float, state: str, telemetry: Telemetry, setpoint: object | None) -> None:
+        sim, tel, commanded = self.backend.sim, telemetry, setpoint is not None
+        if sim is None:
+            self.checker.tick(t, state, tel.p_world, tel.landed, (math.inf, math.inf), commanded, 0)
+            return
+        # Measured on the vehicle side where it can say, not from the runner's own flag.
+        age_s = getattr(self.backend.vehicle, "setpoint_age_s", None)
+        person_xy = np.asarray(sim.person_position(), dtype=float)
+        self.checker.tick(t, state, tel.p_world, tel.landed, person_xy, commanded, len(sim.collisions),
+                          setpoint_age_s=age_s, link_age_s=tel.link_age_s)  # fmt: skip
+
+    def on_finish(self, t: float, final: Telemetry) -> dict[str, Any]:
+        self.checker.finish(t, bool(final.landed), bool(final.armed))
+        return {"invariant_violations": self.checker.violations}

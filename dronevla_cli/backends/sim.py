@@ -1,0 +1,103 @@
+"""`--backend sim`: the in-process MuJoCo world and everything built on it for one seeded mission.
+
+    backend = build_sim_backend(platform, world, mission, seed=3)
+
+The sim backend attaches the observers that need the simulator: ground truth into the log, the
+metrics capture that reads it, and the safety invariants checked against it.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from dronevla_cli.backends.base import Backend, Camera, Detector, PoseEstimator, Seams
+from dronevla_cli.backends.invariants import InvariantChecker
+from dronevla_cli.backends.observers import GroundTruth, SafetyInvariants
+from dronevla_cli.clock import Clock
+from dronevla_cli.config import MissionSpec, PlatformConfig, WorldSpec
+from dronevla_cli.record.metrics import MetricsCapture, MissionMetrics
+from dronevla_cli.types import Telemetry
+from dronevla_cli.vehicle.base import Vehicle
+
+if TYPE_CHECKING:
+    from dronevla_cli.sim.actors import HandoverActor
+    from dronevla_cli.sim.simulation import Simulation
+
+
+def mission_geofence(world: WorldSpec, mission: MissionSpec) -> tuple[float, float, float, float, float]:
+    """(x_min, x_max, y_min, y_max, z_max) of the vehicle's geofence: the room less the mission's margin."""
+    half = np.array(world.room.size_m) / 2 - mission.safety.geofence_margin_m
+    return (-half[0], half[0], -half[1], half[1], world.room.height_m - 0.5)
+
+
+def mission_observers(backend: Backend, mission: MissionSpec, world: WorldSpec) -> list[Any]:
+    """The metrics capture and the safety invariants of a mission; ground truth first when there is a sim."""
+    x0, x1, y0, y1, _ = mission_geofence(world, mission)
+    checker = InvariantChecker(mission.safety.clearance_m, mission.handover.distance_m, (x0, x1, y0, y1))
+    metrics = MissionMetrics.for_mission(mission.model_dump(mode="json"))
+    # The capture first: it sees each message before any truth that message causes.
+    observers: list[Any] = [MetricsCapture(metrics, person_truth=backend.sim is not None)]
+    if backend.sim is not None:
+        observers.append(GroundTruth(backend.sim))
+    return [*observers, SafetyInvariants(checker, backend)]
+
+
+class SimBackend(Backend):
+    """The MuJoCo world, its vehicle, clock and camera, the sim's perception and the person who takes the
+    object; `close()` frees the GL context."""
+
+    def __init__(self, sim: Simulation, vehicle: Vehicle, clock: Clock, camera: Camera, detector: Detector,
+                 pose_estimator: PoseEstimator, actor: HandoverActor | None) -> None:  # fmt: skip
+        super().__init__(vehicle, clock, camera, detector, pose_estimator)
+        self.sim: Simulation = sim
+        self.actor = actor
+
+    def seams(self) -> Seams:
+        return Seams(vehicle=self.vehicle, link=self.vehicle, sim=self.sim)
+
+    def advance(self, t: float, telemetry: Telemetry) -> None:
+        if self.actor is not None:
+            self.actor.update(t)
+
+    def close(self) -> None:
+        self.sim.close()
+
+
+def sim_parts(platform: PlatformConfig, world: WorldSpec, mission: MissionSpec, seed: int,
+              detector: Detector | None = None, pose_estimator: PoseEstimator | None = None) -> SimBackend:  # fmt: skip
+    """The simulation, its vehicle, clock, camera, detector and pose estimator; no observers yet.
+
+    `detector` / `pose_estimator`: real models to run on the rendered frames instead of the sim's."""
+    from dronevla_cli.clock import SimClock
+    from dronevla_cli.perception.human import SimPoseEstimator
+    from dronevla_cli.perception.oracle import OracleDetector
+    from dronevla_cli.sim.actors import HandoverActor
+    from dronevla_cli.sim.simulation import Simulation
+    from dronevla_cli.vehicle.sim_vehicle import SimVehicle
+
+    sim = Simulation(platform, world, seed, handover_reach_m=mission.handover.release_reach_m)
+    rngs = np.random.default_rng([seed, 1]).spawn(2)  # [1]: the pose estimator's noise
+    if detector is None:
+        det_cfg = platform.perception.detector
+        # Seeded per frame (not one stream): `dronevla replay --reprocess` can re-run it on logged frames.
+        detector = OracleDetector(seed=seed, box_noise_px=det_cfg.box_noise_px, miss_rate=det_cfg.miss_rate,
+                                  false_positive_rate=det_cfg.false_positive_rate)  # fmt: skip
+    if pose_estimator is None:
+        pose_cfg = platform.perception.pose_estimator
+        pose_estimator = SimPoseEstimator(sim.person_keypoints_world, rngs[1], noise_px=pose_cfg.noise_px,
+                                          noise_world_m=pose_cfg.noise_world_m)  # fmt: skip
+    failsafe = "RTL" if mission.safety.failsafe == "return" else "LAND"
+    vehicle = SimVehicle(sim, geofence=mission_geofence(world, mission), gcs_failsafe_action=failsafe)
+    actor = HandoverActor(sim, mission.handover)
+    return SimBackend(sim, vehicle, SimClock(sim), sim, detector, pose_estimator, actor)
+
+
+def build_sim_backend(platform: PlatformConfig, world: WorldSpec, mission: MissionSpec, seed: int,
+                      detector: Detector | None = None,
+                      pose_estimator: PoseEstimator | None = None) -> SimBackend:  # fmt: skip
+    """The sim backend with its observers attached (see `sim_parts`)."""
+    backend = sim_parts(platform, world, mission, seed, detector, pose_estimator)
+    backend.observers = mission_observers(backend, mission, world)
+    return backend

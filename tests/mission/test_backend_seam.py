@@ -1,0 +1,64 @@
+"""The Backend seam: what the runner does on a backend with no simulation behind it (a real vehicle)."""
+
+from __future__ import annotations
+
+import pytest
+
+from dronevla_cli.backends.mavlink import MavlinkBackend
+from dronevla_cli.backends.sim import mission_observers, sim_parts
+from dronevla_cli.mission.runner import MissionRunner
+from dronevla_cli.record import topics as T
+from dronevla_cli.record.metrics import MetricsCapture
+from dronevla_cli.types import Task, TaskKind
+
+pytestmark = pytest.mark.timeout(60)
+
+
+class ListRecorder:
+    """Keeps what the runner logs (topic, message), in order."""
+
+    path = "memory"
+
+    def __init__(self) -> None:
+        self.logged: list[tuple[str, dict]] = []
+
+    def log(self, topic: str, msg: dict, t: float) -> None:  # noqa: ARG002
+        self.logged.append((topic, msg))
+
+
+def _simless_runner(specs):
+    """A runner on the real-vehicle backend (`--backend mavlink`), here over the sim's vehicle, clock and
+    camera: the backend holds no simulation, as on a real flight."""
+    platform, world, mission = specs
+    base = sim_parts(platform, world, mission, 0)
+    backend = MavlinkBackend(base.vehicle, base.clock, base.camera, base.detector, base.pose_estimator)
+    backend.observers = mission_observers(backend, mission, world)
+    task = Task(TaskKind.FETCH_TO_PERSON, "red cup", prompt="bring me the red cup")
+    return MissionRunner(platform, world, mission, task, 0, backend, ListRecorder()), base.sim
+
+
+def test_a_grasp_decision_without_a_simulation_is_logged_without_truth(specs):
+    # Bug 1 of issue 21: the runner read `backend.sim.object_names` on every grasp decision, so the
+    # first one on --backend mavlink raised AttributeError in flight.
+    runner, sim = _simless_runner(specs)
+    try:
+        runner.ctx.log_message(T.GRASP_DECISION, {"frame_t": 1.0, "command": "close"})
+        topics = [topic for topic, _ in runner.recorder.logged]
+        assert topics == [T.GRASP_DECISION]
+        capture = next(o for o in runner.observers if isinstance(o, MetricsCapture))
+        assert capture.metrics.as_dict()["first_close_in_zone"] is None  # no truth: not judged
+    finally:
+        sim.close()
+
+
+def test_a_real_time_backend_decides_grasps_on_a_worker_thread(specs):
+    # Bug 2 of issue 21: the threaded grasp policy was chosen on `getattr(backend, "realtime", False)`, a
+    # field no backend had: on a real vehicle the policy ran inside the 50 Hz loop.
+    from dronevla_cli.vla.policy import AsyncGraspPolicy
+
+    runner, sim = _simless_runner(specs)
+    try:
+        assert isinstance(runner.ctx.grasp_policy, AsyncGraspPolicy)
+    finally:
+        runner.ctx.grasp_policy.close(timeout_s=2.0) if hasattr(runner.ctx.grasp_policy, "close") else None
+        sim.close()
