@@ -80,91 +80,120 @@ def _fail_usage(message: str) -> None:
     raise typer.Exit(EXIT_USAGE)
 
 
+# The options of `dronevla run` (kept out of its signature, so the command reads as what it does).
+RunPrompt = Annotated[str, typer.Argument(help='What to do, e.g. "bring me the red cup".')]
+RunSeed = Annotated[
+    int, typer.Option(min=0, max=2**32 - 1, help="Fixes the object arrangement, the person and all noise")
+]
+RunMission = Annotated[
+    Path | None,
+    typer.Option(help="Mission file, or a shipped mission's name (survey); default: from the prompt."),
+]
+RunConfig = Annotated[
+    Path | None, typer.Option(help="Platform config; default: the shipped one (copy it: dronevla init)")
+]
+RunWorld = Annotated[Path | None, typer.Option(help="World file; default: the config's world.")]
+RunBackend = Annotated[
+    str,
+    typer.Option(
+        help="Where to fly: 'sim' (the MuJoCo dry-run), 'sitl' (the same, over MAVLink), 'ardupilot' "
+        "(the real ArduCopter SITL firmware flying the MuJoCo drone) or 'mavlink' (a real vehicle on "
+        "--connect, in real time)."
+    ),
+]
+RunConnect = Annotated[
+    str | None, typer.Option(help="For --backend mavlink: the vehicle's link, e.g. udpin:0.0.0.0:14550.")
+]
+RunAutopilot = Annotated[
+    str,
+    typer.Option(help="For --backend sitl: px4 or ardupilot; for mavlink also auto (the heartbeat's)."),
+]
+RunMavlinkOut = Annotated[
+    str | None, typer.Option(help="For --backend sitl: copy the MAVLink stream here (udpout:HOST:PORT).")
+]
+RunSigningKeyFile = Annotated[
+    Path | None, typer.Option(help="MAVLink 2 signing key file (default: $DRONEVLA_MAVLINK_KEY).")
+]
+RunRequireSigning = Annotated[bool, typer.Option(help="Refuse to arm on an unsigned link.")]
+RunLogDir = Annotated[
+    Path | None,
+    typer.Option(help="Folder for the mission log; default: $DRONEVLA_LOG_DIR, config's log_dir, ./logs"),
+]
+RunAsJson = Annotated[bool, typer.Option("--json", help="Print exactly one JSON object on stdout.")]
+RunLive = Annotated[bool, typer.Option(help="Show the live panel (on a terminal).")]
+RunFaults = Annotated[
+    str,
+    typer.Option(
+        help="Faults to inject in the sim: none, all, or a list "
+        "(detection_dropout,link_loss,...); see `dronevla eval --help`."
+    ),
+]
+RunYes = Annotated[
+    bool, typer.Option("--yes", help="Never ask which object was meant: take the best match.")
+]
+RunDetector = Annotated[
+    str | None, typer.Option(help="Object detector: oracle (sim) or grounding-dino.")
+]
+RunDetectorModel = Annotated[
+    str | None, typer.Option(help="Grounding DINO weights: a folder or a hub id.")
+]
+RunPose = Annotated[str | None, typer.Option(help="Human pose: sim or mediapipe.")]
+RunPoseModel = Annotated[
+    str | None, typer.Option(help="MediaPipe PoseLandmarker .task file; default: the bundled model.")
+]
+RunCamera = Annotated[
+    str | None, typer.Option(help="Camera: sim, or realsense / log:PATH (real backends).")
+]
+RunPolicy = Annotated[
+    str | None,
+    typer.Option(
+        help="Grasp policy: vla (TinyVLA, checked by geometry) or geometric; default: the config's."
+    ),
+]
+RunFoxglove = Annotated[
+    bool, typer.Option("--foxglove", help="Stream the log live to Foxglove (WebSocket, 127.0.0.1).")
+]
+RunFoxglovePort = Annotated[int, typer.Option(min=0, max=65535, help="Port for --foxglove.")]
+RunArdupilotSitl = Annotated[
+    str | None,
+    typer.Option(help="For --backend ardupilot: the arducopter SITL binary (default: "
+                 "$DRONEVLA_ARDUPILOT_SITL, else ../shared/sitl/arducopter)."),
+]
+RunPositionSource = Annotated[
+    str,
+    typer.Option(help="Where the autopilot's position comes from: gps (its own sensors) or, for "
+                 "--backend ardupilot, mocap (GPS off, the EKF fed by the simulated Vicon)."),
+]
+
+
 @app.command()
 def run(
-    prompt: Annotated[str, typer.Argument(help='What to do, e.g. "bring me the red cup".')],
-    seed: Annotated[
-        int, typer.Option(min=0, max=2**32 - 1, help="Fixes the object arrangement, the person and all noise")
-    ] = 0,
-    mission: Annotated[
-        Path | None,
-        typer.Option(help="Mission file, or a shipped mission's name (survey); default: from the prompt."),
-    ] = None,
-    config: Annotated[
-        Path | None, typer.Option(help="Platform config; default: the shipped one (copy it: dronevla init)")
-    ] = None,
-    world: Annotated[Path | None, typer.Option(help="World file; default: the config's world.")] = None,
-    backend: Annotated[
-        str,
-        typer.Option(
-            help="Where to fly: 'sim' (the MuJoCo dry-run), 'sitl' (the same, over MAVLink), 'ardupilot' "
-            "(the real ArduCopter SITL firmware flying the MuJoCo drone) or 'mavlink' (a real vehicle on "
-            "--connect, in real time)."
-        ),
-    ] = "sim",
-    connect: Annotated[
-        str | None, typer.Option(help="For --backend mavlink: the vehicle's link, e.g. udpin:0.0.0.0:14550.")
-    ] = None,
-    autopilot: Annotated[
-        str,
-        typer.Option(help="For --backend sitl: px4 or ardupilot; for mavlink also auto (the heartbeat's)."),
-    ] = "auto",
-    mavlink_out: Annotated[
-        str | None, typer.Option(help="For --backend sitl: copy the MAVLink stream here (udpout:HOST:PORT).")
-    ] = None,
-    signing_key_file: Annotated[
-        Path | None, typer.Option(help="MAVLink 2 signing key file (default: $DRONEVLA_MAVLINK_KEY).")
-    ] = None,
-    require_signing: Annotated[bool, typer.Option(help="Refuse to arm on an unsigned link.")] = False,
-    log_dir: Annotated[
-        Path | None,
-        typer.Option(help="Folder for the mission log; default: $DRONEVLA_LOG_DIR, config's log_dir, ./logs"),
-    ] = None,
-    as_json: Annotated[bool, typer.Option("--json", help="Print exactly one JSON object on stdout.")] = False,
-    live: Annotated[bool, typer.Option(help="Show the live panel (on a terminal).")] = True,
-    faults: Annotated[
-        str,
-        typer.Option(
-            help="Faults to inject in the sim: none, all, or a list "
-            "(detection_dropout,link_loss,...); see `dronevla eval --help`."
-        ),
-    ] = "none",
-    yes: Annotated[
-        bool, typer.Option("--yes", help="Never ask which object was meant: take the best match.")
-    ] = False,
-    detector: Annotated[
-        str | None, typer.Option(help="Object detector: oracle (sim) or grounding-dino.")
-    ] = None,
-    detector_model: Annotated[
-        str | None, typer.Option(help="Grounding DINO weights: a folder or a hub id.")
-    ] = None,
-    pose: Annotated[str | None, typer.Option(help="Human pose: sim or mediapipe.")] = None,
-    pose_model: Annotated[
-        str | None, typer.Option(help="MediaPipe PoseLandmarker .task file; default: the bundled model.")
-    ] = None,
-    camera: Annotated[
-        str | None, typer.Option(help="Camera: sim, or realsense / log:PATH (real backends).")
-    ] = None,
-    policy: Annotated[
-        str | None,
-        typer.Option(
-            help="Grasp policy: vla (TinyVLA, checked by geometry) or geometric; default: the config's."
-        ),
-    ] = None,
-    foxglove: Annotated[
-        bool, typer.Option("--foxglove", help="Stream the log live to Foxglove (WebSocket, 127.0.0.1).")
-    ] = False,
-    foxglove_port: Annotated[int, typer.Option(min=0, max=65535, help="Port for --foxglove.")] = 8765,
-    ardupilot_sitl: Annotated[
-        str | None,
-        typer.Option(help="For --backend ardupilot: the arducopter SITL binary (default: "
-                     "$DRONEVLA_ARDUPILOT_SITL, else ../shared/sitl/arducopter)."),
-    ] = None,
-    position_source: Annotated[
-        str,
-        typer.Option(help="Where the autopilot's position comes from: gps (its own sensors) or, for "
-                     "--backend ardupilot, mocap (GPS off, the EKF fed by the simulated Vicon)."),
-    ] = "gps",
+    prompt: RunPrompt,
+    seed: RunSeed = 0,
+    mission: RunMission = None,
+    config: RunConfig = None,
+    world: RunWorld = None,
+    backend: RunBackend = "sim",
+    connect: RunConnect = None,
+    autopilot: RunAutopilot = "auto",
+    mavlink_out: RunMavlinkOut = None,
+    signing_key_file: RunSigningKeyFile = None,
+    require_signing: RunRequireSigning = False,
+    log_dir: RunLogDir = None,
+    as_json: RunAsJson = False,
+    live: RunLive = True,
+    faults: RunFaults = "none",
+    yes: RunYes = False,
+    detector: RunDetector = None,
+    detector_model: RunDetectorModel = None,
+    pose: RunPose = None,
+    pose_model: RunPoseModel = None,
+    camera: RunCamera = None,
+    policy: RunPolicy = None,
+    foxglove: RunFoxglove = False,
+    foxglove_port: RunFoxglovePort = 8765,
+    ardupilot_sitl: RunArdupilotSitl = None,
+    position_source: RunPositionSource = "gps",
 ) -> None:
     """Fly one mission: take off, survey, find the object, fetch it, hand it over, return and land.
 
@@ -430,43 +459,58 @@ class _Progress:
         self._progress.__exit__(*exc)
 
 
+# The options of `dronevla eval` (out of its signature, so the command reads as what it does).
+EvalTrials = Annotated[int, typer.Option(min=1, help="How many missions (seeds seed..seed+trials-1).")]
+EvalSeed = Annotated[
+    int, typer.Option(min=0, max=2**32 - 1, help="The first trial's seed.")
+]
+EvalMission = Annotated[Path | None, typer.Option(help="Mission file; default: fetch and handover.")]
+EvalFaults = Annotated[
+    str,
+    typer.Option(
+        help="none, all (each fault at its usual rate), or a comma list: one of them per trial."
+    ),
+]
+EvalPrompt = Annotated[str, typer.Option(help="What every trial is asked to do.")]
+EvalWorkers = Annotated[int, typer.Option(min=1, help="Local worker processes.")]
+EvalAsJson = Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout.")]
+EvalReport = Annotated[Path | None, typer.Option(help="Also write the tables as Markdown here.")]
+EvalKeepLogs = Annotated[
+    Path | None,
+    typer.Option(
+        help="Keep every trial's log in this folder (default: only failures, under logs/eval-failures)."
+    ),
+]
+EvalRay = Annotated[
+    str | None,
+    typer.Option(
+        help="Run the trials on a Ray cluster instead of local processes: auto, ray://HOST:10001, or "
+        "local (start one here). Needs the [ray] extra, and dronevla installed on every node."
+    ),
+]
+EvalPolicy = Annotated[
+    str | None,
+    typer.Option(help="Grasp policy for every trial: vla or geometric; default: the config's."),
+]
+EvalOut = Annotated[
+    Path | None, typer.Option(help="Also write one JSON line per trial here (e.g. trials.jsonl).")
+]
+
+
 @app.command("eval")
 def eval_(
-    trials: Annotated[int, typer.Option(min=1, help="How many missions (seeds seed..seed+trials-1).")] = 100,
-    seed: Annotated[
-        int, typer.Option(min=0, max=2**32 - 1, help="The first trial's seed.")
-    ] = 0,
-    mission: Annotated[Path | None, typer.Option(help="Mission file; default: fetch and handover.")] = None,
-    faults: Annotated[
-        str,
-        typer.Option(
-            help="none, all (each fault at its usual rate), or a comma list: one of them per trial."
-        ),
-    ] = "none",
-    prompt: Annotated[str, typer.Option(help="What every trial is asked to do.")] = "bring me the red cup",
-    workers: Annotated[int, typer.Option(min=1, help="Local worker processes.")] = 1,
-    as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout.")] = False,
-    report: Annotated[Path | None, typer.Option(help="Also write the tables as Markdown here.")] = None,
-    keep_logs: Annotated[
-        Path | None,
-        typer.Option(
-            help="Keep every trial's log in this folder (default: only failures, under logs/eval-failures)."
-        ),
-    ] = None,
-    ray: Annotated[
-        str | None,
-        typer.Option(
-            help="Run the trials on a Ray cluster instead of local processes: auto, ray://HOST:10001, or "
-            "local (start one here). Needs the [ray] extra, and dronevla installed on every node."
-        ),
-    ] = None,
-    policy: Annotated[
-        str | None,
-        typer.Option(help="Grasp policy for every trial: vla or geometric; default: the config's."),
-    ] = None,
-    out: Annotated[
-        Path | None, typer.Option(help="Also write one JSON line per trial here (e.g. trials.jsonl).")
-    ] = None,
+    trials: EvalTrials = 100,
+    seed: EvalSeed = 0,
+    mission: EvalMission = None,
+    faults: EvalFaults = "none",
+    prompt: EvalPrompt = "bring me the red cup",
+    workers: EvalWorkers = 1,
+    as_json: EvalAsJson = False,
+    report: EvalReport = None,
+    keep_logs: EvalKeepLogs = None,
+    ray: EvalRay = None,
+    policy: EvalPolicy = None,
+    out: EvalOut = None,
 ) -> None:
     """Randomised seeded missions with faults: success rate, safe aborts, unsafe outcomes (must be 0),
     per-fault recovery, tracking error beside the paper's, clearance, mission time, and a command

@@ -45,12 +45,11 @@ def build_backend(
     Raises what the implementation raises when it cannot be built (a BackendError with its exit code,
     a VehicleError for a bridge that does not answer)."""
     platform, world, mission = specs
-    perception = {"detector": detector, "pose_estimator": pose_estimator}
     backend: Backend
     if isinstance(config, SimBackendConfig):
         from dronevla_cli.backends.sim import build_sim_backend
 
-        backend = build_sim_backend(platform, world, mission, seed, **perception)
+        backend = build_sim_backend(platform, world, mission, seed, detector, pose_estimator)
     elif isinstance(config, SitlBackendConfig):
         backend = _sitl(config, specs, seed, detector, pose_estimator)
     elif isinstance(config, ArdupilotBackendConfig):
@@ -59,7 +58,7 @@ def build_backend(
         backend = build_ardupilot_backend(
             platform, world, mission, seed, sitl_path=config.sitl_path, params=config.params,
             signing_key=config.signing_key, require_signing=config.require_signing, progress=progress,
-            position_source=config.position_source, **perception,
+            position_source=config.position_source, detector=detector, pose_estimator=pose_estimator,
         )  # fmt: skip
     elif isinstance(config, MavlinkBackendConfig):
         from dronevla_cli.backends.mavlink import build_mavlink_backend

@@ -158,7 +158,7 @@ def build_ardupilot_backend(
     return backend
 
 
-def _mocap_feed(sim, sitl, physics, vehicle, seed: int):
+def _mocap_feed(sim: Any, sitl: ArdupilotSitl, physics: JsonPhysics, vehicle: Any, seed: int) -> Any:
     from dronevla_cli.mocap.sitl_feed import SitlMocapFeed
     from dronevla_cli.sim.ardupilot_sitl import HOME
 
@@ -166,7 +166,7 @@ def _mocap_feed(sim, sitl, physics, vehicle, seed: int):
     return SitlMocapFeed(sim, sitl, physics, vehicle, seed, home=(lat, lon, alt_m))
 
 
-def _connect_tcp(vehicle, sitl, timeout_s: float = 10.0) -> None:
+def _connect_tcp(vehicle: Any, sitl: ArdupilotSitl, timeout_s: float = 10.0) -> None:
     """The firmware listens on its TCP port shortly after it starts: open it, retrying until then."""
     import time
 
@@ -188,7 +188,8 @@ def warm_up(
 ) -> float:
     """Fly the pad (motors off) until the EKF has a position and the pre-arm checks pass; then restart
     sim time at 0 and anchor the world frame. The sim seconds it took."""
-    vehicle, sim = backend.vehicle, backend.sim
+    vehicle: Any = backend.vehicle  # the MavlinkVehicle on the firmware's port
+    sim = backend.sim
     _connect_tcp(vehicle, backend.sitl)
     vehicle.connect(wait_for_position=False)  # the loop below waits for the position, with progress
     next_report = 0.0
@@ -200,7 +201,7 @@ def warm_up(
             next_report = sim.t + 5.0
             progress(f"ArduPilot EKF warm-up: {sim.t:4.0f} s of sim time ({vehicle.last_statustext()})")
         vehicle.pause(0.1)  # the link serviced, and our heartbeat going out (else: "GCS failsafe on")
-    warmup_s = backend.physics.restart_sim_clock()
+    warmup_s = float(backend.physics.restart_sim_clock())
     vehicle.restart_clock()
     if backend.mocap_feed is not None:
         backend.mocap_feed.restart_clock()

@@ -1,6 +1,6 @@
 """One config class per backend, chosen by its `type:` (a pydantic discriminated union).
 
-    cfg = backend_config({"type": "sitl", "autopilot": "px4"})
+cfg = backend_config({"type": "sitl", "autopilot": "px4"})
 """
 
 from __future__ import annotations

@@ -15,6 +15,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+Point = tuple[float, ...] | np.ndarray[Any, Any]  # (x, y[, z]) m, world frame
 
 GEOFENCE_TOLERANCE_M = 0.1
 SETPOINT_GAP_MAX_S = 0.1  # five 50 Hz control periods
@@ -25,13 +30,15 @@ AUTOPILOT_STATES = ("preflight", "takeoff", "land", "failsafe", "yielded", "done
 
 @dataclass
 class InvariantChecker:
+    """The violations of one mission, each kind once per state (`violations`, in the order they happened)."""
+
     clearance_m: float
     handover_distance_m: float
     fence: tuple[float, float, float, float]  # x_min, x_max, y_min, y_max
-    violations: list[dict] = field(default_factory=list)
-    _seen: set = field(default_factory=set)
+    violations: list[dict[str, Any]] = field(default_factory=list)
+    _seen: set[tuple[str, Any]] = field(default_factory=set)
 
-    def _violate(self, kind: str, t: float, **details) -> None:
+    def _violate(self, kind: str, t: float, **details: Any) -> None:
         # One entry per kind per state: a violation that lasts many ticks is one problem, not many.
         key = (kind, details.get("state"))
         if key in self._seen:
@@ -40,7 +47,8 @@ class InvariantChecker:
         self.violations.append({"kind": kind, "t": round(t, 3), **details})
 
     def tick(
-        self, t: float, state: str, p_world, landed: bool, person_xy, commanded: bool, collisions: int,
+        self, t: float, state: str, p_world: Point, landed: bool, person_xy: Point,
+        commanded: bool, collisions: int,
         setpoint_age_s: float | None = None, link_age_s: float = 0.0,
     ) -> None:  # fmt: skip
         """One control tick; `setpoint_age_s` is the age of the newest setpoint the vehicle received."""

@@ -5,7 +5,9 @@
 
 There is no simulation behind it (`backend.sim` is None): no ground truth is logged and of the safety
 invariants only the geofence and the setpoint stream are checked. It flies on the wall clock
-(`realtime`): the grasp policy and the detector run on worker threads. Perception is built before the link opens, so a missing model or camera fails
+(`realtime`): the grasp policy and the detector run on worker threads.
+
+Perception is built before the link opens, so a missing model or camera fails
 before anything talks to the vehicle; then the driver connects and the pre-flight checks of
 `dronevla vehicle check` run on the same link, and a failing one refuses the mission.
 """
@@ -70,7 +72,7 @@ class _Since:
     checks, so a log camera plays its flight from the mission's first tick and the mission time limit
     does not count the checks. The driver keeps the underlying clock: its timeouts are its own."""
 
-    def __init__(self, clock: Any):
+    def __init__(self, clock: Clock) -> None:
         self._clock, self._t0 = clock, clock.now()
 
     def restart(self) -> None:
@@ -136,7 +138,7 @@ def build_perception(platform: PlatformConfig, clock: Any, seed: int) -> tuple[A
     return camera, detector, pose
 
 
-def preflight_failure(report) -> str:
+def preflight_failure(report: Any) -> str:
     """One line: every failed check and why."""
     failed = [f"{i.name} {i.value} ({i.why})" if i.why else f"{i.name} {i.value}" for i in report.items
               if i.ok is False]  # fmt: skip

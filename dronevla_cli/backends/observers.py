@@ -13,7 +13,7 @@ import numpy as np
 
 from dronevla_cli.backends.base import MissionLog
 from dronevla_cli.backends.invariants import InvariantChecker
-from dronevla_cli.record import topics as T
+from dronevla_cli.record import topics as T  # noqa: N812 - the project's name for it
 from dronevla_cli.types import Telemetry
 
 if TYPE_CHECKING:
@@ -91,12 +91,12 @@ class GroundTruth(_Quiet):
     def _grasp_truth(self, decision: dict[str, Any]) -> None:
         """Whether the target really was in the capture zone when the grasp policy decided."""
         sim, label = self.sim, self._target
-        known = label is not None and label in sim.object_names
+        known = label if label is not None and label in sim.object_names else None
         self.log.log(T.TRUTH_GRASP, {
             "frame_t": decision["frame_t"], "label": label, "command": decision["command"],
             "vla_command": decision.get("vla_command"), "veto": decision.get("veto"),
-            "in_zone": bool(known and sim.capture_zone_contains(label)),
-            "margin_m": sim.capture_margin_m(label) if known else None})  # fmt: skip
+            "in_zone": bool(known is not None and sim.capture_zone_contains(known)),
+            "margin_m": sim.capture_margin_m(known) if known is not None else None})  # fmt: skip
 
     def on_tick(self, t: float, state: str, telemetry: Telemetry, setpoint: object | None) -> None:
         sim, log = self.sim, self.log

@@ -66,7 +66,8 @@ class SimBackend(Backend):
 
 
 def sim_parts(platform: PlatformConfig, world: WorldSpec, mission: MissionSpec, seed: int,
-              detector: Detector | None = None, pose_estimator: PoseEstimator | None = None) -> SimBackend:  # fmt: skip
+              detector: Detector | None = None,
+              pose_estimator: PoseEstimator | None = None) -> SimBackend:  # fmt: skip
     """The simulation, its vehicle, clock, camera, detector and pose estimator; no observers yet.
 
     `detector` / `pose_estimator`: real models to run on the rendered frames instead of the sim's."""

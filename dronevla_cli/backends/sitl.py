@@ -98,7 +98,9 @@ def build_sitl_backend(
         raise
     clock.bridge = bridge
     clock.services.append(vehicle.service)
-    backend = SitlBackend(base.sim, vehicle, clock, base.camera, base.detector, base.pose_estimator, base.actor)
+    backend = SitlBackend(
+        base.sim, vehicle, clock, base.camera, base.detector, base.pose_estimator, base.actor
+    )
     backend.bridge = bridge
     backend.observers = mission_observers(backend, mission, world)
     return backend

@@ -15,15 +15,16 @@ from rich.console import Console
 
 from dronevla_cli.backends import build_backend
 from dronevla_cli.backends.base import Backend, BackendError
-from dronevla_cli.backends.config import (
-    BACKENDS,
-    ArdupilotBackendConfig,
-    BackendConfig,
-    MavlinkBackendConfig,
-    SimBackendConfig,
-    SitlBackendConfig,
+from dronevla_cli.backends.config import BACKENDS, BackendConfig, backend_config
+from dronevla_cli.config import (
+    ConfigError,
+    MissionSpec,
+    PlatformConfig,
+    WorldSpec,
+    load_mission,
+    load_platform,
+    load_world,
 )
-from dronevla_cli.config import ConfigError, MissionSpec, PlatformConfig, WorldSpec, load_mission, load_platform, load_world
 from dronevla_cli.feasibility import check_mission
 from dronevla_cli.mission.intent import IntentError, parse_prompt
 from dronevla_cli.mission.intent_plan import plan_tasks
@@ -34,7 +35,7 @@ from dronevla_cli.mission.runner import (
     default_log_path,
     task_allowed,
 )
-from dronevla_cli.record import topics as T
+from dronevla_cli.record import topics as T  # noqa: N812 - the project's name for it
 from dronevla_cli.record.writer_thread import ThreadedRecorder
 from dronevla_cli.resources import resolve_log_dir, resolve_mission, shipped_mission
 from dronevla_cli.types import Task
@@ -66,8 +67,10 @@ def _with_policy(platform, policy: str | None):
         try:
             build_grasp_policy(platform.perception.grasp_policy, platform.gripper, np.eye(4))
         except ImportError as exc:
-            raise LaunchError(f"the TinyVLA grasp policy needs the vla extra (pip install 'dronevla[vla]'), "
-                              f"or use --policy geometric: {exc}") from None
+            raise LaunchError(
+                f"the TinyVLA grasp policy needs the vla extra (pip install 'dronevla[vla]'), "
+                f"or use --policy geometric: {exc}"
+            ) from None
         except (ValueError, OSError, CompileError) as exc:
             raise LaunchError(f"cannot load the TinyVLA grasp policy: {exc}") from None
     return platform
@@ -163,8 +166,10 @@ def _check_usage(req: LaunchRequest) -> None:
     if req.position_source not in ("gps", "mocap"):
         raise LaunchError(f"--position-source {req.position_source!r}: use gps or mocap")
     if req.position_source == "mocap" and backend != "ardupilot":
-        raise LaunchError("--position-source mocap flies the simulated Vicon into the real firmware: "
-                          "use it with --backend ardupilot (a lab runs: dronevla mocap forward)")
+        raise LaunchError(
+            "--position-source mocap flies the simulated Vicon into the real firmware: "
+            "use it with --backend ardupilot (a lab runs: dronevla mocap forward)"
+        )
     if (backend == "mavlink") != (req.connect is not None):
         raise LaunchError(
             "--backend mavlink needs --connect (e.g. udpin:0.0.0.0:14550)"
@@ -177,6 +182,8 @@ def _check_usage(req: LaunchRequest) -> None:
         )
     if backend == "sitl" and req.autopilot not in ("px4", "ardupilot"):
         raise LaunchError("--backend sitl imitates an autopilot: add --autopilot px4 or ardupilot")
+    if backend == "mavlink" and req.autopilot not in ("auto", "px4", "ardupilot"):
+        raise LaunchError(f"--autopilot must be auto, px4 or ardupilot, not {req.autopilot!r}")
     if req.mavlink_out is not None:
         from dronevla_cli.vehicle.mavlink_io import ConnectionStringError, parse_connection
 
@@ -200,8 +207,11 @@ def _load_plan(req: LaunchRequest) -> _Plan:
         world = load_world(platform, platform_file, req.world_path)
         planned = plan_tasks(req.prompt, world, req.console)
         task = parse_prompt(req.prompt, tuple(world.places)) if planned is None else planned.first_task
-        mission_path = shipped_mission(DEFAULT_MISSIONS[task.kind]) if req.mission_path is None else (
-            resolve_mission(req.mission_path))
+        mission_path = (
+            shipped_mission(DEFAULT_MISSIONS[task.kind])
+            if req.mission_path is None
+            else (resolve_mission(req.mission_path))
+        )
         mission = load_mission(mission_path)
         check_mission(mission, world, platform, resolve_mission(mission_path))
     except ConfigError as exc:
@@ -227,8 +237,9 @@ def _log_folder(req: LaunchRequest, plan: _Plan) -> Path:
         raise LaunchError(f"cannot create the log folder {out_dir}: {exc.strerror}") from None
     if plan.platform.camera.type != "sim" and req.backend != "mavlink":
         raise LaunchError(
-            f"camera {plan.platform.camera.type!r} needs a real vehicle backend: the sim backend renders its own "
-            "camera (to run perception on a recorded flight: dronevla replay LOG --reprocess --detector ...)"
+            f"camera {plan.platform.camera.type!r} needs a real vehicle backend: the sim backend renders "
+            "its own camera (to run perception on a recorded flight: dronevla replay LOG --reprocess "
+            "--detector ...)"
         )
     return out_dir
 
@@ -243,21 +254,20 @@ def _faults(req: LaunchRequest) -> list:
 
 
 def _backend_config(req: LaunchRequest) -> BackendConfig:
-    if req.backend == "sitl":
-        return SitlBackendConfig(autopilot=req.autopilot, mavlink_out=req.mavlink_out,  # type: ignore[arg-type]
-                                 signing_key=req.signing_key, require_signing=req.require_signing)  # fmt: skip
-    if req.backend == "ardupilot":
-        return ArdupilotBackendConfig(sitl_path=req.ardupilot_sitl, params=req.sitl_params,
-                                      signing_key=req.signing_key, require_signing=req.require_signing,
-                                      position_source=req.position_source)  # type: ignore[arg-type]  # fmt: skip
-    if req.backend == "mavlink":
-        return MavlinkBackendConfig(connect=req.connect, autopilot=req.autopilot,  # type: ignore[arg-type]
-                                    signing_key=req.signing_key, require_signing=req.require_signing)  # fmt: skip
-    return SimBackendConfig()
+    """The typed config of the backend the options name (checked by `_check_usage` already)."""
+    link = {"signing_key": req.signing_key, "require_signing": req.require_signing}
+    options: dict[str, dict[str, Any]] = {
+        "sim": {},
+        "sitl": {"autopilot": req.autopilot, "mavlink_out": req.mavlink_out, **link},
+        "ardupilot": {"sitl_path": req.ardupilot_sitl, "params": req.sitl_params,
+                      "position_source": req.position_source, **link},
+        "mavlink": {"connect": req.connect, "autopilot": req.autopilot, **link},
+    }  # fmt: skip
+    return backend_config({"type": req.backend, **options[req.backend]})
 
 
 def _build_backend(req: LaunchRequest, plan: _Plan, faults: list) -> Backend:
-    """The backend, with the real models the config names in place of the sim's; LaunchError if it cannot be."""
+    """The backend, the config's real models in place of the sim's; LaunchError if it cannot be built."""
     from dronevla_cli.sim.gl import RenderBackendError
 
     detector = pose = None
@@ -266,13 +276,20 @@ def _build_backend(req: LaunchRequest, plan: _Plan, faults: list) -> Backend:
     console = req.console
     progress = (lambda line: console.print(line, highlight=False)) if console is not None else None
     try:
-        return build_backend(_backend_config(req), (plan.platform, plan.world, plan.mission), req.seed, faults,
-                             detector=detector, pose_estimator=pose, progress=progress)  # fmt: skip
+        specs = (plan.platform, plan.world, plan.mission)
+        return build_backend(_backend_config(req), specs, req.seed, faults, detector=detector,
+                             pose_estimator=pose, progress=progress)  # fmt: skip
     except BackendError as exc:
         raise LaunchError(str(exc), exc.exit_code) from None
-    except (RenderBackendError, ValueError, VehicleError) as exc:  # a malformed --mavlink-out, a silent bridge
+    except (
+        RenderBackendError,
+        ValueError,
+        VehicleError,
+    ) as exc:  # a malformed --mavlink-out, a silent bridge
         raise LaunchError(str(exc)) from None
-    except KeyboardInterrupt:  # Ctrl-C on the pad (the firmware's warm-up): everything is stopped, nothing flew
+    except (
+        KeyboardInterrupt
+    ):  # Ctrl-C on the pad (the firmware's warm-up): everything is stopped, nothing flew
         raise LaunchError(f"interrupted during the {req.backend} start-up: nothing flew", 1) from None
 
 
@@ -319,7 +336,9 @@ def _run(req: LaunchRequest, plan: _Plan, backend: Backend, recorder: Any, queue
     """The runner on `backend`, with the live panel when asked for; the mocap report after it."""
     from dronevla_cli.backends.faulty import FaultyDetector
 
-    raw_detector = backend.detector.inner if isinstance(backend.detector, FaultyDetector) else backend.detector
+    raw_detector = (
+        backend.detector.inner if isinstance(backend.detector, FaultyDetector) else backend.detector
+    )
     if hasattr(raw_detector, "on_result"):  # a real model's timings and failures into the log
         raw_detector.on_result = lambda info: recorder.log(T.DETECTOR, info, info["frame_t"])
     panel = None
@@ -330,7 +349,8 @@ def _run(req: LaunchRequest, plan: _Plan, backend: Backend, recorder: Any, queue
     if queue is not None and req.choose is not None:
         queue.choose = _paused(panel, req.choose)
     runner = MissionRunner(plan.platform, plan.world, plan.mission, plan.task, req.seed, backend, recorder,
-                           on_status=panel.update if panel else None, hooks=req.hooks, queue=queue)  # fmt: skip
+                           on_status=panel.update if panel else None, hooks=req.hooks,
+                           queue=queue)  # fmt: skip
     if panel:
         with panel:
             result = runner.run()
@@ -361,8 +381,10 @@ def _check_ardupilot_args(backend: str, autopilot: str, sitl_path: str | None, s
     if backend != "ardupilot":
         return
     if autopilot not in ("auto", "ardupilot"):
-        raise LaunchError(f"--backend ardupilot is the real ArduCopter firmware: --autopilot {autopilot} "
-                          "does not apply (use --backend sitl --autopilot px4 for the PX4 imitation)")
+        raise LaunchError(
+            f"--backend ardupilot is the real ArduCopter firmware: --autopilot {autopilot} "
+            "does not apply (use --backend sitl --autopilot px4 for the PX4 imitation)"
+        )
     if sim_only:
         raise LaunchError("--faults and --mavlink-out are for --backend sim / sitl")
     from dronevla_cli.sim.ardupilot_sitl import SitlError, find_sitl_binary

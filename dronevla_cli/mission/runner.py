@@ -29,7 +29,7 @@ from dronevla_cli.mission.context import MissionContext, TableGeometry
 from dronevla_cli.mission.guards import check_guards, state_timeout_s, timeout_event
 from dronevla_cli.mission.phases import Phases
 from dronevla_cli.mission.states import RESUMABLE, TERMINAL_STATES, MissionModel, build_machine
-from dronevla_cli.record import topics as T
+from dronevla_cli.record import topics as T  # noqa: N812 - the project's name for it
 from dronevla_cli.types import Path, Task, TaskKind, Telemetry
 from dronevla_cli.vehicle.base import VehicleError
 
@@ -42,6 +42,7 @@ WATCH_PERCEPTION = {"survey_move", "approach_transit", "deliver_lift", "deliver_
 DETECT_TARGET = {"survey_scan", "approach_align", "grasp_servo", "grasp_close", "grasp_verify", "reacquire"}
 WATCH_HZ = 5.0
 TRANSIT_LEGS = {"approach_transit": "home_to_object", "deliver_transit": None, "return_transit": "to_home"}
+AUTOPILOT_FLIES = ("preflight", "takeoff", "land", "yielded")  # states that may send no setpoint
 OVERRUN_LOG_S = 1.0  # a real-time loop that runs late logs it at most this often
 
 
@@ -372,8 +373,9 @@ class MissionRunner:
         if clamped:
             self.log_event("setpoint_clamped", requested=sp.p_world, sent=sp_sent.p_world)
         self._last_command = ("position", sp_sent)
-        self.recorder.log(T.SETPOINT, {"mode": "position", "p_world": sp_sent.p_world, "v_world": sp_sent.v_world,
-                                       "yaw": sp_sent.yaw_rad, "clamped": clamped}, ctx.t)  # fmt: skip
+        self.recorder.log(T.SETPOINT, {"mode": "position", "p_world": sp_sent.p_world,
+                                       "v_world": sp_sent.v_world, "yaw": sp_sent.yaw_rad,
+                                       "clamped": clamped}, ctx.t)  # fmt: skip
         return sp_sent
 
     def _record_tick(self, state: str, sent: Any) -> None:
@@ -446,7 +448,7 @@ class MissionRunner:
         self._perceive(state)
         self._decide(state)
         # On the ground before take-off and while landing, the autopilot flies its own mode.
-        idle = ctx.setpoint is None and ctx.velocity_cmd is None and state in ("preflight", "takeoff", "land", "yielded")
+        idle = ctx.setpoint is None and ctx.velocity_cmd is None and state in AUTOPILOT_FLIES
         commanded = self.model.state not in TERMINAL_STATES and not idle
         sent = self._send() if commanded else None
         self._record_tick(state, sent)
@@ -525,7 +527,8 @@ class MissionRunner:
         result = RunResult(
             outcome=outcome, reason=model.reason, success=success, seed=self.seed, prompt=self.task.prompt,
             target=ctx.wm.target_label, sim_time_s=ctx.t, wall_time_s=wall_s, log=str(self.recorder.path),
-            metrics=report["metrics"], final_state=model.state, seen=ctx.wm.seen_summary(), events=len(self.events),
+            metrics=report["metrics"], final_state=model.state, seen=ctx.wm.seen_summary(),
+            events=len(self.events),
             invariant_violations=report["invariant_violations"],
             faults=[e for e in self.events if e["kind"] == "fault"], tasks=tasks,
         )  # fmt: skip

@@ -6,7 +6,7 @@
 
 Each raises `UnavailableError` (one line: why, and how to fix it) when its library, model or
 device is missing. The sim's own oracle detector and pose estimator are built with the simulation
-(`mission.runner.build_sim_backend`); these are the real ones that replace them.
+(`backends.sim.build_sim_backend`); these are the real ones that replace them.
 """
 
 from __future__ import annotations

@@ -62,3 +62,46 @@ def test_a_real_time_backend_decides_grasps_on_a_worker_thread(specs):
     finally:
         runner.ctx.grasp_policy.close(timeout_s=2.0) if hasattr(runner.ctx.grasp_policy, "close") else None
         sim.close()
+
+
+class EventLog:
+    """A MissionLog that keeps the events."""
+
+    def __init__(self) -> None:
+        self.events: list[dict] = []
+
+    def log(self, topic: str, msg: dict, t: float | None = None) -> None:
+        pass
+
+    def log_event(self, kind: str, **details) -> None:
+        self.events.append({"kind": kind, **details})
+
+
+def test_a_camera_fault_is_wired_into_the_camera_the_backend_builds(specs):
+    from dronevla_cli.backends import build_backend
+    from dronevla_cli.backends.config import SimBackendConfig
+    from dronevla_cli.backends.faulty import FaultyCamera
+    from dronevla_cli.eval.faults import build_fault
+
+    fault = build_fault("frame_drops", 3)
+    with build_backend(SimBackendConfig(), specs, 3, [fault]) as backend:
+        assert isinstance(backend.camera, FaultyCamera) and fault.seams.sim is backend.sim
+        tel, log = backend.vehicle.telemetry(), EventLog()
+        assert all(backend.camera.render(segmentation=False) is not None for _ in range(10))  # not started
+        backend.step(0.0, "survey_scan", tel, log)  # its trigger state: it starts
+        assert [e["phase"] for e in log.events] == ["start"]
+        dropped = sum(backend.camera.render(segmentation=False) is None for _ in range(60))
+        assert 8 <= dropped <= 30, dropped  # 30 % of 60 frames, seeded
+
+
+def test_a_backend_config_is_chosen_by_its_type():
+    from pydantic import ValidationError
+
+    from dronevla_cli.backends.config import SitlBackendConfig, backend_config
+
+    cfg = backend_config({"type": "sitl", "autopilot": "px4"})
+    assert isinstance(cfg, SitlBackendConfig) and cfg.mavlink_out is None
+    with pytest.raises(ValidationError):
+        backend_config({"type": "sitl", "autopilot": "inav"})
+    with pytest.raises(ValidationError):
+        backend_config({"type": "gazebo"})
