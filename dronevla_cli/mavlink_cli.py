@@ -105,7 +105,10 @@ def serve(
     from dronevla_cli.backends.sitl import bridge_params_for
     from dronevla_cli.sim.mavlink_bridge import MavlinkBridge
 
+    from dronevla_cli.vehicle.sim_vehicle import SimVehicle
+
     backend = sim_parts(platform, world_spec, mission, seed)  # the sim's parts: no mission flies here
+    assert isinstance(backend.vehicle, SimVehicle)
     try:
         bridge = MavlinkBridge(
             backend.sim,
@@ -230,6 +233,7 @@ def gripper(
             from dronevla_cli.vehicle.mavlink_io import ConnectionStringError
             from dronevla_cli.vehicle.mavlink_vehicle import MavlinkVehicle
 
+            assert connect is not None  # exactly one of the two, checked above
             try:
                 vehicle = MavlinkVehicle(connect, heartbeat_timeout_s=timeout)
             except ConnectionStringError as exc:

@@ -189,7 +189,8 @@ def run_trials(n: int, seed: int, selection, prompt: str = "bring me the red cup
     "local" to start one on this machine). From Ray, failed trials' logs come back, and every log when
     `keep_logs` is given."""
     tmp = None if keep_logs is not None else Path(tempfile.mkdtemp(prefix="dronevla-eval-"))
-    log_dir = keep_logs or tmp
+    log_dir = keep_logs if keep_logs is not None else tmp
+    assert log_dir is not None
     specs = [TrialSpec(s, prompt, tuple(faults_for_trial(selection, s)), mission, str(log_dir), policy)
              for s in range(seed, seed + n)]  # fmt: skip
     results: dict[int, dict] = {}

@@ -127,7 +127,7 @@ class Fault:
                               **self.params)  # fmt: skip
         elif self.state == "active":
             self.tick(t, telemetry)
-            if t >= self.t_end:
+            if self.t_end is not None and t >= self.t_end:
                 self.state = "done"
                 self.stop(log)
                 log.log_event("fault", fault=self.name, phase="end")
@@ -211,7 +211,8 @@ class MocapDropout(Fault):
         if feed is not None and feed.mocap is not None:
             feed.mocap.stop()
         else:
-            self.seams.vehicle.inject_position_loss(t)
+            vehicle: Any = self.seams.vehicle  # the sim vehicle imitates it
+            vehicle.inject_position_loss(t)
 
 
 class GripperSlip(Fault):
@@ -301,7 +302,8 @@ class PersonMoves(Fault):
         return None
 
     def tick(self, t: float, telemetry: Telemetry) -> None:
-        s = 1.0 if self.duration_s <= 0 else min(1.0, (t - self.t_start) / self.duration_s)
+        t0 = t if self.t_start is None else self.t_start  # set when it started
+        s = 1.0 if self.duration_s <= 0 else min(1.0, (t - t0) / self.duration_s)
         yaw = self.yaw1 if s >= 1.0 else None  # turns to face the new way as they arrive
         self.sim.move_person(self.p0 + (self.p1 - self.p0) * s, yaw)
 

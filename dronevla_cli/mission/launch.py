@@ -110,7 +110,7 @@ class _Plan:
     """The loaded specs and the task, before anything is built."""
 
     platform: PlatformConfig
-    platform_file: Path | None
+    platform_file: Path
     world: WorldSpec
     mission: MissionSpec
     mission_path: Path
@@ -295,7 +295,7 @@ def _build_backend(req: LaunchRequest, plan: _Plan, faults: list) -> Backend:
 
 def _metadata(req: LaunchRequest, plan: _Plan, backend: Backend) -> dict:
     task, mission = plan.task, plan.mission
-    metadata = {
+    metadata: dict[str, Any] = {
         "prompt": req.prompt, "task": task.kind.value, "target_query": task.target_query, "place": task.place,
         "seed": req.seed, "backend": req.backend, "mission_file": str(plan.mission_path),
         "mission": mission.model_dump(mode="json"), "platform": plan.platform.model_dump(mode="json"),

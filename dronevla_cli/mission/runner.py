@@ -367,6 +367,7 @@ class MissionRunner:
                 sp = ctx.setpoint
             else:
                 sp = self._last_command[1]
+        assert sp is not None  # hold_here always sets one
         sent = self.backend.vehicle.set_position_target(sp.p_world, sp.yaw_rad, sp.v_world)
         clamped = bool(getattr(sent, "clamped", False))
         sp_sent = getattr(sent, "setpoint", sp)
@@ -423,12 +424,12 @@ class MissionRunner:
             while self.model.state not in TERMINAL_STATES:
                 ctx.t = clock.now()
                 ctx.tel = vehicle.telemetry()
-                self._tick()
+                state = self._tick()
                 if self.on_status is not None and tick % status_every == 0:
                     self.on_status(self.status())
                 tick += 1
                 if self.realtime:
-                    self._check_overrun(clock.now() - (ctx.t + dt), self.model.state)
+                    self._check_overrun(clock.now() - (ctx.t + dt), state)
                 clock.sleep_until(ctx.t + dt)
         finally:
             self.interrupts.restore()
@@ -436,8 +437,9 @@ class MissionRunner:
                 ctx.grasp_policy.close(timeout_s=2.0)
         return self._finish(time.perf_counter() - wall0)
 
-    def _tick(self) -> None:
-        """One control tick: the world steps, the state perceives and decides, the command goes out."""
+    def _tick(self) -> str:
+        """One control tick: the world steps, the state perceives and decides, the command goes out; the state
+        the tick began in."""
         ctx = self.ctx
         ctx.setpoint = None
         ctx.velocity_cmd = None
@@ -452,6 +454,7 @@ class MissionRunner:
         commanded = self.model.state not in TERMINAL_STATES and not idle
         sent = self._send() if commanded else None
         self._record_tick(state, sent)
+        return state
 
     def _decide(self, state: str) -> None:
         """The operator, the mission's time limit, the guards, the state's timeout, then the state's own tick:
