@@ -104,7 +104,6 @@ def serve(
     from dronevla_cli.backends.sim import sim_parts
     from dronevla_cli.backends.sitl import bridge_params_for
     from dronevla_cli.sim.mavlink_bridge import MavlinkBridge
-
     from dronevla_cli.vehicle.sim_vehicle import SimVehicle
 
     backend = sim_parts(platform, world_spec, mission, seed)  # the sim's parts: no mission flies here

@@ -31,7 +31,8 @@ from dronevla_cli.backends.base import (
     Seams,
     drain_statustext,
 )
-from dronevla_cli.backends.sim import SimBackend, mission_observers, sim_parts
+from dronevla_cli.backends.observers import mission_observers
+from dronevla_cli.backends.sim import SimBackend, sim_parts
 from dronevla_cli.config import MissionSpec, PlatformConfig, WorldSpec
 from dronevla_cli.sim.ardupilot_sitl import ArdupilotSitl, SitlError, find_sitl_binary
 from dronevla_cli.sim.json_physics import ArdupilotClock, JsonPhysics, PhysicsError

@@ -26,7 +26,7 @@ from dronevla_cli.backends.base import (
     PoseEstimator,
     drain_statustext,
 )
-from dronevla_cli.backends.sim import mission_geofence, mission_observers
+from dronevla_cli.backends.observers import mission_geofence, mission_observers
 from dronevla_cli.clock import Clock, WallClock
 from dronevla_cli.config import MissionSpec, PlatformConfig, WorldSpec
 from dronevla_cli.geometry import camera_mount_transform

@@ -11,9 +11,11 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from dronevla_cli.backends.base import MissionLog
+from dronevla_cli.backends.base import MissionLog, Observer
 from dronevla_cli.backends.invariants import InvariantChecker
+from dronevla_cli.config import MissionSpec, WorldSpec
 from dronevla_cli.record import topics as T  # noqa: N812 - the project's name for it
+from dronevla_cli.record.metrics import MetricsCapture, MissionMetrics
 from dronevla_cli.types import Telemetry
 
 if TYPE_CHECKING:
@@ -134,3 +136,21 @@ class SafetyInvariants(_Quiet):
     def on_finish(self, t: float, final: Telemetry) -> dict[str, Any]:
         self.checker.finish(t, bool(final.landed), bool(final.armed))
         return {"invariant_violations": self.checker.violations}
+
+
+def mission_geofence(world: WorldSpec, mission: MissionSpec) -> tuple[float, float, float, float, float]:
+    """(x_min, x_max, y_min, y_max, z_max) of the vehicle's geofence: the room less the mission's margin."""
+    half = np.array(world.room.size_m) / 2 - mission.safety.geofence_margin_m
+    return (-half[0], half[0], -half[1], half[1], world.room.height_m - 0.5)
+
+
+def mission_observers(backend: Backend, mission: MissionSpec, world: WorldSpec) -> list[Observer]:
+    """The metrics capture and the safety invariants of a mission; ground truth first when there is a sim."""
+    x0, x1, y0, y1, _ = mission_geofence(world, mission)
+    checker = InvariantChecker(mission.safety.clearance_m, mission.handover.distance_m, (x0, x1, y0, y1))
+    metrics = MissionMetrics.for_mission(mission.model_dump(mode="json"))
+    # The capture first: it sees each message before any truth that message causes.
+    observers: list[Observer] = [MetricsCapture(metrics, person_truth=backend.sim is not None)]
+    if backend.sim is not None:
+        observers.append(GroundTruth(backend.sim))
+    return [*observers, SafetyInvariants(checker, backend)]

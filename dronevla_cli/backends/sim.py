@@ -8,40 +8,20 @@ metrics capture that reads it, and the safety invariants checked against it.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from dronevla_cli.backends.base import Backend, Camera, Detector, PoseEstimator, Seams
-from dronevla_cli.backends.invariants import InvariantChecker
-from dronevla_cli.backends.observers import GroundTruth, SafetyInvariants
+from dronevla_cli.backends.observers import mission_geofence, mission_observers
 from dronevla_cli.clock import Clock
 from dronevla_cli.config import MissionSpec, PlatformConfig, WorldSpec
-from dronevla_cli.record.metrics import MetricsCapture, MissionMetrics
 from dronevla_cli.types import Telemetry
 from dronevla_cli.vehicle.base import Vehicle
 
 if TYPE_CHECKING:
     from dronevla_cli.sim.actors import HandoverActor
     from dronevla_cli.sim.simulation import Simulation
-
-
-def mission_geofence(world: WorldSpec, mission: MissionSpec) -> tuple[float, float, float, float, float]:
-    """(x_min, x_max, y_min, y_max, z_max) of the vehicle's geofence: the room less the mission's margin."""
-    half = np.array(world.room.size_m) / 2 - mission.safety.geofence_margin_m
-    return (-half[0], half[0], -half[1], half[1], world.room.height_m - 0.5)
-
-
-def mission_observers(backend: Backend, mission: MissionSpec, world: WorldSpec) -> list[Any]:
-    """The metrics capture and the safety invariants of a mission; ground truth first when there is a sim."""
-    x0, x1, y0, y1, _ = mission_geofence(world, mission)
-    checker = InvariantChecker(mission.safety.clearance_m, mission.handover.distance_m, (x0, x1, y0, y1))
-    metrics = MissionMetrics.for_mission(mission.model_dump(mode="json"))
-    # The capture first: it sees each message before any truth that message causes.
-    observers: list[Any] = [MetricsCapture(metrics, person_truth=backend.sim is not None)]
-    if backend.sim is not None:
-        observers.append(GroundTruth(backend.sim))
-    return [*observers, SafetyInvariants(checker, backend)]
 
 
 class SimBackend(Backend):

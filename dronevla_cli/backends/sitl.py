@@ -15,7 +15,8 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any
 
 from dronevla_cli.backends.base import Detector, MissionLog, PoseEstimator, Seams, drain_statustext
-from dronevla_cli.backends.sim import SimBackend, mission_observers, sim_parts
+from dronevla_cli.backends.observers import mission_observers
+from dronevla_cli.backends.sim import SimBackend, sim_parts
 from dronevla_cli.config import MissionSpec, PlatformConfig, WorldSpec
 
 if TYPE_CHECKING:

@@ -5,9 +5,10 @@ from __future__ import annotations
 import pytest
 
 from dronevla_cli.backends.mavlink import MavlinkBackend
-from dronevla_cli.backends.sim import mission_observers, sim_parts
+from dronevla_cli.backends.observers import mission_observers
+from dronevla_cli.backends.sim import sim_parts
 from dronevla_cli.mission.runner import MissionRunner
-from dronevla_cli.record import topics as T
+from dronevla_cli.record import topics as T  # noqa: N812
 from dronevla_cli.record.metrics import MetricsCapture
 from dronevla_cli.types import Task, TaskKind
 
