@@ -109,16 +109,9 @@ def serve(
     backend = sim_parts(platform, world_spec, mission, seed)  # the sim's parts: no mission flies here
     assert isinstance(backend.vehicle, SimVehicle)
     try:
-        bridge = MavlinkBridge(
-            backend.sim,
-            backend.vehicle,
-            autopilot,
-            mavlink,
-            params=bridge_params_for(mission, autopilot),
-            ekf_ready_s=ekf_ready_s,
-            signing_key=key,
-            mirror=mavlink_out,
-        )
+        bridge = MavlinkBridge(backend.sim, backend.vehicle, autopilot, mavlink,
+                               params=bridge_params_for(mission, autopilot), ekf_ready_s=ekf_ready_s,
+                               signing_key=key, mirror=mavlink_out)  # fmt: skip
     except ConnectionStringError as exc:
         backend.sim.close()
         _fail_usage(str(exc))
