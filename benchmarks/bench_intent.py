@@ -27,9 +27,9 @@ import yaml
 sys.path.insert(0, str(FsPath(__file__).resolve().parents[1]))
 
 from dronevla_cli.config import PROJECT_ROOT, WorldSpec, load_yaml_model  # noqa: E402
-from dronevla_cli.mission.intent import IntentError, parse_prompt  # noqa: E402
-from dronevla_cli.mission.intent_queue import parse_queue  # noqa: E402
-from dronevla_cli.mission.intent_resolve import Scene, needs_matcher, resolve_queue, seen_from_layout  # noqa: E402
+from dronevla_cli.intent.grammar import IntentError, parse_prompt  # noqa: E402
+from dronevla_cli.intent.plan import parse_plan  # noqa: E402
+from dronevla_cli.intent.resolve import Scene, needs_matcher, resolve_queue, seen_from_layout  # noqa: E402
 from dronevla_cli.resources import CONFIG_DIR
 from dronevla_cli.sim.layout import sample_layout  # noqa: E402
 
@@ -65,7 +65,7 @@ def main() -> None:
         "import dronevla_cli.cli",
         "from dronevla_cli.config import WorldSpec, load_yaml_model",
         "from dronevla_cli.resources import shipped_world",
-        "from dronevla_cli.mission.intent_plan import plan_tasks",
+        "from dronevla_cli.intent.preflight import plan_tasks",
         "w = load_yaml_model(shipped_world('lab'), WorldSpec)",
         "assert plan_tasks('bring me the red cup', w) is None",
         "ms = round((time.perf_counter() - t) * 1e3)",
@@ -79,15 +79,15 @@ def main() -> None:
           f"{st_loaded}, torch imported: {torch_loaded}")  # fmt: skip
 
     t0 = time.perf_counter()
-    from dronevla_cli.mission.intent_semantic import shared_matcher
+    from dronevla_cli.intent.semantic import shared_matcher
 
     matcher = shared_matcher()
     matcher.load()
     load_s = time.perf_counter() - t0
-    semantic = [p for p in prompts if needs_matcher(parse_queue(p), world)]
+    semantic = [p for p in prompts if needs_matcher(parse_plan(p), world)]
     names = [p for p in prompts if p not in semantic]
     t0 = time.perf_counter()
-    first = resolve_queue(parse_queue(semantic[0]), seen, scene, matcher)  # embeds every object phrase once
+    first = resolve_queue(parse_plan(semantic[0]), seen, scene, matcher)  # embeds every object phrase once
     first_ms = (time.perf_counter() - t0) * 1e3
     assert first
 
@@ -95,14 +95,14 @@ def main() -> None:
 
     def semantic_uncached(p: str) -> None:
         matcher.cache = dict(object_cache)  # the request's own text is encoded afresh every time
-        resolve_queue(parse_queue(p), seen, scene, matcher)
+        resolve_queue(parse_plan(p), seen, scene, matcher)
 
     def names_only(p: str) -> None:
-        resolve_queue(parse_queue(p), seen, scene, matcher)
+        resolve_queue(parse_plan(p), seen, scene, matcher)
 
     rows = [
         ("rule-based parse_prompt (baseline)", prompts, _rule),
-        ("parse_queue", prompts, parse_queue),
+        ("parse_plan", prompts, parse_plan),
         ("queue + match, names decide", names, names_only),
         ("queue + match, semantic model", semantic, semantic_uncached),
     ]

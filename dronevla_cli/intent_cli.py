@@ -94,10 +94,10 @@ def intent(
     objects seen are listed); [bold]2[/] usage, config or prompt errors.
     """
     from dronevla_cli.config import ConfigError, load_platform, load_world
-    from dronevla_cli.mission.intent import IntentError
-    from dronevla_cli.mission.intent_queue import parse_queue
-    from dronevla_cli.mission.intent_resolve import Scene, needs_matcher, resolve_queue, seen_from_layout
-    from dronevla_cli.mission.intent_semantic import shared_matcher, unavailable_reason
+    from dronevla_cli.intent.grammar import IntentError
+    from dronevla_cli.intent.plan import parse_plan
+    from dronevla_cli.intent.resolve import Scene, needs_matcher, resolve_queue, seen_from_layout
+    from dronevla_cli.intent.semantic import shared_matcher, unavailable_reason
     from dronevla_cli.sim.layout import LayoutError
     from dronevla_cli.types import TaskKind
 
@@ -105,7 +105,7 @@ def intent(
     try:
         platform, platform_file = load_platform(config)
         world_spec = load_world(platform, platform_file, world)
-        plan = parse_queue(prompt, tuple(world_spec.places))
+        plan = parse_plan(prompt, tuple(world_spec.places))
         layout = seeded_layout(world_spec, seed)
     except ConfigError as exc:
         err.print(f"[bold red]error:[/] {escape(chr(10).join(exc.problems))}", highlight=False)

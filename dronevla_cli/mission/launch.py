@@ -12,8 +12,8 @@ from rich.console import Console
 
 from dronevla_cli.config import ConfigError, load_mission, load_platform, load_world
 from dronevla_cli.feasibility import check_mission
-from dronevla_cli.mission.intent import IntentError, parse_prompt
-from dronevla_cli.mission.intent_plan import plan_tasks
+from dronevla_cli.intent.grammar import IntentError, parse_prompt
+from dronevla_cli.intent.preflight import plan_tasks
 from dronevla_cli.mission.runner import (
     DEFAULT_MISSIONS,
     MissionRunner,

@@ -16,7 +16,7 @@ from dronevla_cli.control.pbvs import pbvs_velocity
 from dronevla_cli.control.trajectory import PathFollower
 from dronevla_cli.geometry import quat_to_rotmat, transform_points, wrap_angle
 from dronevla_cli.mission.context import MissionContext
-from dronevla_cli.mission.graspability import refusal_for_label, refusal_for_query
+from dronevla_cli.control.graspability import refusal_for_label, refusal_for_query
 from dronevla_cli.mission.guards import GUARD_MARGIN_M, landing_bound_s, takeover_bound_s
 from dronevla_cli.mission.separation import back_off_velocity, slow_factor
 from dronevla_cli.mission.separation import for_context as separation_for

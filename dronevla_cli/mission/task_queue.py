@@ -14,8 +14,8 @@ import math
 from dataclasses import dataclass, field, replace
 from typing import Any
 
-from dronevla_cli.mission.intent_queue import IntentPlan, TaskRequest
-from dronevla_cli.mission.intent_resolve import (
+from dronevla_cli.intent.plan import IntentPlan, TaskRequest
+from dronevla_cli.intent.resolve import (
     Chooser,
     Resolution,
     Scene,

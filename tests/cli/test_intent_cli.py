@@ -8,7 +8,7 @@ import pytest
 from typer.testing import CliRunner
 
 from dronevla_cli.cli import app
-from dronevla_cli.mission.intent_semantic import unavailable_reason
+from dronevla_cli.intent.semantic import unavailable_reason
 
 pytestmark = pytest.mark.timeout(120)
 runner = CliRunner()
@@ -59,10 +59,10 @@ def test_terminal_chooser_reads_a_number_and_times_out_to_the_best(monkeypatch):
     from rich.console import Console
 
     from dronevla_cli.intent_cli import terminal_chooser
-    from dronevla_cli.mission.intent_queue import parse_queue
-    from dronevla_cli.mission.intent_resolve import Candidate
+    from dronevla_cli.intent.plan import parse_plan
+    from dronevla_cli.intent.resolve import Candidate
 
-    request = parse_queue("bring me a cup").requests[0]
+    request = parse_plan("bring me a cup").requests[0]
     options = [Candidate("red_cup", "red cup", 1.0, "any"), Candidate("blue_cup", "blue cup", 1.0, "any")]
     shown = io.StringIO()
     read_end, write_end = os.pipe()

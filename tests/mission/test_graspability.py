@@ -9,7 +9,7 @@ from typer.testing import CliRunner
 
 from dronevla_cli.cli import app
 from dronevla_cli.config import ObjectSpec, load_platform, load_world
-from dronevla_cli.mission.graspability import refusal_for_query, why_not_graspable
+from dronevla_cli.control.graspability import refusal_for_query, why_not_graspable
 from dronevla_cli.record.reader import read_log
 
 pytestmark = pytest.mark.timeout(180)

@@ -2,7 +2,7 @@
 
 import pytest
 
-from dronevla_cli.mission.intent import IntentError, parse_prompt
+from dronevla_cli.intent.grammar import IntentError, parse_prompt
 from dronevla_cli.types import TaskKind
 
 

@@ -13,9 +13,9 @@ import pytest
 import yaml
 
 from dronevla_cli.config import WorldSpec, load_yaml_model
-from dronevla_cli.mission.intent_queue import parse_queue
-from dronevla_cli.mission.intent_resolve import Scene, resolve_queue, seen_from_layout
-from dronevla_cli.mission.intent_semantic import shared_matcher, unavailable_reason
+from dronevla_cli.intent.plan import parse_plan
+from dronevla_cli.intent.resolve import Scene, resolve_queue, seen_from_layout
+from dronevla_cli.intent.semantic import shared_matcher, unavailable_reason
 from dronevla_cli.resources import CONFIG_DIR
 from dronevla_cli.sim.layout import sample_layout
 
@@ -27,7 +27,7 @@ PROMPTS = yaml.safe_load((Path(__file__).parent / "intent_prompts.yaml").read_te
 
 
 def queue_for(prompt: str, world, layout, matcher) -> list[str | None]:
-    plan = parse_queue(prompt, tuple(world.places))
+    plan = parse_plan(prompt, tuple(world.places))
     scene = Scene(tuple(layout.person_xy), tuple(world.table.center_m))
     return [r.label for r in resolve_queue(plan, seen_from_layout(world, layout), scene, matcher)]
 

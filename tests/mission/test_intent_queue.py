@@ -5,10 +5,10 @@ from __future__ import annotations
 import pytest
 
 from dronevla_cli.config import WorldSpec, load_yaml_model
-from dronevla_cli.mission.intent import IntentError
-from dronevla_cli.mission.intent_plan import plan_tasks
-from dronevla_cli.mission.intent_queue import Qualifier, parse_queue
-from dronevla_cli.mission.intent_resolve import (
+from dronevla_cli.intent.grammar import IntentError
+from dronevla_cli.intent.preflight import plan_tasks
+from dronevla_cli.intent.plan import Qualifier, parse_plan
+from dronevla_cli.intent.resolve import (
     Scene,
     SeenObject,
     catalogue,
@@ -32,24 +32,24 @@ def _seen(world, where: dict[str, tuple[float, float]]) -> list[SeenObject]:
 
 
 def _phrases(prompt: str) -> list[tuple[int, str, Qualifier | None]]:
-    return [(r.priority, r.phrase, r.qualifier) for r in parse_queue(prompt).requests]
+    return [(r.priority, r.phrase, r.qualifier) for r in parse_plan(prompt).requests]
 
 
 def test_two_objects_in_the_order_asked_and_first_moves_to_the_front():
     assert _phrases("bring me the red cup and then the apple") == [(1, "red cup", None), (2, "apple", None)]
-    plan = parse_queue("fetch the apple, but first the red cup")
+    plan = parse_plan("fetch the apple, but first the red cup")
     assert [r.phrase for r in plan.requests] == ["red cup", "apple"]
     assert (
         "first" in plan.requests[0].why_priority
         and "after what was asked for first" in plan.requests[1].why_priority
     )
-    three = parse_queue("bring me the book, the banana and then the phone")
+    three = parse_plan("bring me the book, the banana and then the phone")
     assert [r.phrase for r in three.requests] == ["book", "banana", "phone"]
     assert all(r.kind == TaskKind.FETCH_TO_PERSON and r.rule_parsed for r in three.requests)
 
 
 def test_each_clause_keeps_its_own_verb_and_place():
-    plan = parse_queue("put the book on the dropzone and then put the apple on the dropzone")
+    plan = parse_plan("put the book on the dropzone and then put the apple on the dropzone")
     to_place = TaskKind.FETCH_TO_PLACE
     got = [(r.kind, r.phrase, r.place) for r in plan.requests]
     assert got == [(to_place, "book", "dropzone"), (to_place, "apple", "dropzone")]
@@ -68,17 +68,17 @@ def test_each_clause_keeps_its_own_verb_and_place():
     ],
 )
 def test_spatial_qualifiers_are_split_from_the_noun(prompt, phrase, qualifier):
-    (req,) = parse_queue(prompt).requests
+    (req,) = parse_plan(prompt).requests
     assert (req.phrase, req.qualifier) == (phrase, qualifier)
 
 
 def test_unreadable_clause_becomes_an_intent_and_bad_input_is_an_error():
-    (req,) = parse_queue("I need to tighten a screw").requests
+    (req,) = parse_plan("I need to tighten a screw").requests
     assert not req.rule_parsed and req.phrase == "i need to tighten a screw"
     with pytest.raises(IntentError, match="empty"):
-        parse_queue("  ")
+        parse_plan("  ")
     with pytest.raises(IntentError, match="unknown place 'moon'"):
-        parse_queue("put the book on the moon")
+        parse_plan("put the book on the moon")
 
 
 def test_plain_prompts_keep_the_single_task_path(world):
@@ -88,7 +88,7 @@ def test_plain_prompts_keep_the_single_task_path(world):
     planned = plan_tasks("bring me the red cup and then the apple", world)
     assert planned is not None and planned.matcher is None  # names only: no model is loaded
     assert planned.first_task.kind == TaskKind.FETCH_TO_PERSON
-    assert not needs_matcher(planned.plan, world) and needs_matcher(parse_queue("bring me a drink"), world)
+    assert not needs_matcher(planned.plan, world) and needs_matcher(parse_plan("bring me a drink"), world)
     with pytest.raises(IntentError, match="one kind of task"):
         plan_tasks("bring me the red cup and then put the book on the dropzone", world)
 
@@ -98,7 +98,7 @@ def test_left_and_right_are_the_persons_and_next_to_measures_from_the_anchor(wor
     seen = _seen(world, {"red_cup": (-0.5, -0.3), "green_cup": (0.1, -0.3), "blue_cup": (0.6, 0.3),
                          "plant": (0.5, 0.0), "apple": (-0.4, 0.3)})  # fmt: skip
     scene = Scene((0.0, -2.5), (0.0, 0.0))
-    labels = lambda prompt: [r.label for r in resolve_queue(parse_queue(prompt), seen, scene)]  # noqa: E731
+    labels = lambda prompt: [r.label for r in resolve_queue(parse_plan(prompt), seen, scene)]  # noqa: E731
     assert labels("bring me the leftmost cup") == ["red_cup"]
     assert labels("bring me the rightmost cup") == ["blue_cup"]
     assert labels("get me the cup next to the plant") == ["blue_cup"]
@@ -107,13 +107,13 @@ def test_left_and_right_are_the_persons_and_next_to_measures_from_the_anchor(wor
     assert labels("bring me the leftmost cup and then the leftmost cup") == ["red_cup", "green_cup"]
     # Seen from the other side of the table, left and right swap.
     north = Scene((0.0, 2.5), (0.0, 0.0))
-    assert resolve_queue(parse_queue("bring me the leftmost cup"), seen, north)[0].label == "blue_cup"
+    assert resolve_queue(parse_plan("bring me the leftmost cup"), seen, north)[0].label == "blue_cup"
 
 
 def test_ties_ask_the_chooser_or_take_the_best_and_list_the_others(world):
     seen = _seen(world, {"red_cup": (-0.5, -0.3), "green_cup": (0.1, -0.3), "apple": (0.3, 0.3)})
     scene = Scene((0.0, -2.5), (0.0, 0.0))
-    (req,) = parse_queue("bring me a cup").requests
+    (req,) = parse_plan("bring me a cup").requests
     best = resolve_request(req, seen, scene)
     assert best.ambiguous and best.label == "green_cup" and best.alternatives == ["red_cup"]
     asked = []
@@ -124,17 +124,17 @@ def test_ties_ask_the_chooser_or_take_the_best_and_list_the_others(world):
 
     chosen = resolve_request(req, seen, scene, choose=choose)
     assert asked == [["green_cup", "red_cup"]] and chosen.asked and chosen.label == "red_cup"
-    clear = resolve_request(parse_queue("bring me the red cup").requests[0], seen, scene, choose=choose)
+    clear = resolve_request(parse_plan("bring me the red cup").requests[0], seen, scene, choose=choose)
     assert not clear.ambiguous and len(asked) == 1
 
 
 def test_nothing_matching_says_what_was_seen(world):
     seen = _seen(world, {"red_cup": (-0.5, -0.3), "apple": (0.3, 0.3)})
     res = resolve_request(
-        parse_queue("bring me the cup next to the bowl").requests[0], seen, Scene(None, (0, 0))
+        parse_plan("bring me the cup next to the bowl").requests[0], seen, Scene(None, (0, 0))
     )
     assert res.label is None and "bowl" in res.reason
-    res = resolve_request(parse_queue("bring me the unicorn").requests[0], seen, Scene(None, (0, 0)))
+    res = resolve_request(parse_plan("bring me the unicorn").requests[0], seen, Scene(None, (0, 0)))
     assert res.label is None and "unicorn" in res.reason and "red cup" in res.reason
 
 
@@ -151,7 +151,7 @@ def test_intent_command_sees_the_layout_the_simulator_builds(world):
 
 def test_without_the_intent_extra_vague_prompts_are_refused_before_flight(world, monkeypatch):
     # The packages are installed here; this is what an install without the `intent` extra does.
-    monkeypatch.setattr("dronevla_cli.mission.intent_plan.unavailable_reason", lambda: "needs the extra")
+    monkeypatch.setattr("dronevla_cli.intent.preflight.unavailable_reason", lambda: "needs the extra")
     with pytest.raises(IntentError, match="cannot understand.*needs the extra"):
         plan_tasks("I need to tighten a screw", world)
     planned = plan_tasks("bring me the unicorn", world)  # a name: it flies, and says what it saw

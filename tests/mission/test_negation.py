@@ -6,8 +6,8 @@ import pytest
 from typer.testing import CliRunner
 
 from dronevla_cli.cli import app
-from dronevla_cli.mission.intent import IntentError, parse_prompt
-from dronevla_cli.mission.intent_queue import parse_queue
+from dronevla_cli.intent.grammar import IntentError, parse_prompt
+from dronevla_cli.intent.plan import parse_plan
 
 runner = CliRunner()
 
@@ -24,7 +24,7 @@ def test_negations_are_refused_by_both_parsers(prompt):
     with pytest.raises(IntentError, match="what not to do|by what it is not"):
         parse_prompt(prompt)
     with pytest.raises(IntentError, match="what not to do|by what it is not"):
-        parse_queue(prompt)
+        parse_plan(prompt)
 
 
 LOOK_NEGATIVE = ["bring me the red cup", "bring me the notebook", "get the cup beside the book",
@@ -33,7 +33,7 @@ LOOK_NEGATIVE = ["bring me the red cup", "bring me the notebook", "get the cup b
 
 @pytest.mark.parametrize("prompt", LOOK_NEGATIVE)
 def test_words_that_only_look_negative_still_parse(prompt):
-    assert parse_queue(prompt).requests
+    assert parse_plan(prompt).requests
 
 
 def test_dont_bring_the_red_cup_does_not_fly(tmp_path):

@@ -30,8 +30,8 @@ from pathlib import Path
 import numpy as np
 
 from dronevla_cli.config import WorldSpec
-from dronevla_cli.mission.intent_queue import IntentPlan, TaskRequest
-from dronevla_cli.mission.intent_semantic import MatcherUnavailableError, SemanticMatcher, unavailable_reason
+from dronevla_cli.intent.plan import IntentPlan, TaskRequest
+from dronevla_cli.intent.semantic import MatcherUnavailableError, SemanticMatcher, unavailable_reason
 from dronevla_cli.perception.oracle import query_matches
 from dronevla_cli.resources import affordances_path
 from dronevla_cli.types import ObjectInfo

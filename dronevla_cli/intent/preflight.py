@@ -15,10 +15,10 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 from dronevla_cli.config import WorldSpec
-from dronevla_cli.mission.intent import EXAMPLES, IntentError
-from dronevla_cli.mission.intent_queue import IntentPlan, parse_queue
-from dronevla_cli.mission.intent_resolve import Scene, SeenObject, catalogue, needs_matcher, resolve_request
-from dronevla_cli.mission.intent_semantic import shared_matcher, unavailable_reason
+from dronevla_cli.intent.grammar import EXAMPLES, IntentError
+from dronevla_cli.intent.plan import IntentPlan, parse_plan
+from dronevla_cli.intent.resolve import Scene, SeenObject, catalogue, needs_matcher, resolve_request
+from dronevla_cli.intent.semantic import shared_matcher, unavailable_reason
 from dronevla_cli.types import Task, TaskKind
 
 
@@ -34,7 +34,7 @@ class Planned:
 def plan_tasks(prompt: str, world: WorldSpec, console=None) -> Planned | None:
     """The queue for `prompt`, or None when the rule-based single-task path decides it; IntentError if
     the prompt is empty, names an unknown place, mixes task kinds, or means nothing in this world."""
-    plan = parse_queue(prompt, tuple(world.places))
+    plan = parse_plan(prompt, tuple(world.places))
     if plan.kind == TaskKind.SURVEY:
         return None
     semantic = needs_matcher(plan, world)

@@ -1,13 +1,13 @@
 """From one prompt to an ordered list of fetch requests: split, parse each clause, find spatial qualifiers.
 
->>> plan = parse_queue("bring me the red cup and then the apple")
+>>> plan = parse_plan("bring me the red cup and then the apple")
 >>> [(r.priority, r.phrase) for r in plan.requests]
 [(1, 'red cup'), (2, 'apple')]
 
-Each clause goes through the rule-based parser (`intent.parse_prompt`) first; a clause it cannot
+Each clause goes through the rule-based parser (`grammar.parse_prompt`) first; a clause it cannot
 read ("I need to tighten a screw") becomes a request whose whole text is the intent, for the
 semantic matcher to rank the seen objects against. Nothing here knows what is on the table: the
-requests are matched to seen objects later (`intent_resolve`).
+requests are matched to seen objects later (`resolve`).
 """
 
 from __future__ import annotations
@@ -15,12 +15,12 @@ from __future__ import annotations
 import re
 from dataclasses import asdict, dataclass
 
-from dronevla_cli.mission.intent import (
-    _RECIPIENT,
-    _TO_PERSON_VERBS,
+from dronevla_cli.intent.grammar import (
+    RECIPIENT,
+    TO_PERSON_VERBS,
     EXAMPLES,
     IntentError,
-    _normalise,
+    normalise,
     parse_prompt,
     refuse_negation,
 )
@@ -36,7 +36,7 @@ _LEAD = re.compile(
     r"(?P<order>first(?:\s+of\s+all)?|firstly|before\s+that|finally|lastly|last)?[\s,]*"
 )
 _TRAIL_FIRST = re.compile(r"\s+(?:first|first\s+of\s+all|before\s+anything\s+else)$")
-_VERB_HEAD = re.compile(rf"^(?P<head>{_TO_PERSON_VERBS}(?:\s+{_RECIPIENT})?)\s+")
+_VERB_HEAD = re.compile(rf"^(?P<head>{TO_PERSON_VERBS}(?:\s+{RECIPIENT})?)\s+")
 _PERSON_ANCHOR = re.compile(
     r"^(?:me|us|myself|the\s+person|the\s+human|the\s+user|the\s+operator|him|her|them)$"
 )
@@ -132,10 +132,10 @@ def _clauses(text: str) -> list[str]:
     return [p.strip() for p in _SPLIT.split(text) if p and p.strip()]
 
 
-def parse_queue(prompt: str, places: tuple[str, ...] = ("dropzone",)) -> IntentPlan:
+def parse_plan(prompt: str, places: tuple[str, ...] = ("dropzone",)) -> IntentPlan:
     """Parse `prompt` into an IntentPlan; IntentError for an empty prompt, an unknown place or a negation
     ("don't bring ...", "anything but the cup": refused, never fetched)."""
-    text = _normalise(prompt)
+    text = normalise(prompt)
     if not text:
         raise IntentError("the prompt is empty; try e.g. " + " / ".join(f'"{e}"' for e in EXAMPLES))
     refuse_negation(text)

@@ -19,8 +19,8 @@ EXAMPLES = (
 )
 
 _ARTICLES = r"(?:the|a|an|my|that|this|some)"
-_TO_PERSON_VERBS = r"(?:bring|fetch|get|grab|hand|give|pass|deliver|pick\s+up|take)"
-_RECIPIENT = r"(?:me|us|him|her|them|the\s+person|the\s+human|the\s+user|the\s+operator|person|human)"
+TO_PERSON_VERBS = r"(?:bring|fetch|get|grab|hand|give|pass|deliver|pick\s+up|take)"
+RECIPIENT = r"(?:me|us|him|her|them|the\s+person|the\s+human|the\s+user|the\s+operator|person|human)"
 _PLACE_VERBS = r"(?:put|place|drop|set|leave|move|take|bring|deliver|carry)"
 
 _SURVEY = re.compile(
@@ -31,8 +31,8 @@ _TO_PLACE = re.compile(
     rf"(?P<place>[a-z_ ]+?)$"
 )
 _TO_PERSON = re.compile(
-    rf"^{_TO_PERSON_VERBS}\s+(?:{_RECIPIENT}\s+)?(?:{_ARTICLES}\s+)?(?P<obj>.+?)"
-    rf"(?:\s+(?:to|for)\s+{_RECIPIENT})?$"
+    rf"^{TO_PERSON_VERBS}\s+(?:{RECIPIENT}\s+)?(?:{_ARTICLES}\s+)?(?P<obj>.+?)"
+    rf"(?:\s+(?:to|for)\s+{RECIPIENT})?$"
 )
 
 
@@ -65,7 +65,7 @@ def refuse_negation(text: str) -> None:
                           '"bring me the blue cup"')  # fmt: skip
 
 
-def _normalise(prompt: str) -> str:
+def normalise(prompt: str) -> str:
     text = prompt.strip().lower().replace("\u2019", "'")
     text = re.sub(r"^(?:please|drone|hey drone|could you|can you|would you)[\s,]+", "", text)
     text = re.sub(r"^(?:please)[\s,]+", "", text)
@@ -75,7 +75,7 @@ def _normalise(prompt: str) -> str:
 
 def parse_prompt(prompt: str, places: tuple[str, ...] = ("dropzone",)) -> Task:
     """Parse `prompt` into a Task; `places` are the named places of the world (for "put X on Y")."""
-    text = _normalise(prompt)
+    text = normalise(prompt)
     if not text:
         raise IntentError("the prompt is empty; try e.g. " + " / ".join(f'"{e}"' for e in EXAMPLES))
     refuse_negation(text)
