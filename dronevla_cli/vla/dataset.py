@@ -127,7 +127,7 @@ class _Scene:
     """One sampled layout in the simulator, and how to put the gripper anywhere on an approach line."""
 
     def __init__(self, platform, world, seed: int):
-        from dronevla_cli.mission.context import TableGeometry
+        from dronevla_cli.control.grasp_geometry import TableGeometry
         from dronevla_cli.sim.simulation import Simulation
 
         self.sim = Simulation(platform, world, seed)
