@@ -88,7 +88,8 @@ def parse_prompt(prompt: str, places: tuple[str, ...] = ("dropzone",)) -> Task:
         return Task(TaskKind.FETCH_TO_PLACE, match.group("obj").strip(), place=place, prompt=prompt)
     if match and not text.startswith(("bring", "deliver", "take")):
         raise IntentError(
-            f"unknown place {match.group('place').strip()!r}; the world's places are: {', '.join(places) or 'none'}"
+            f"unknown place {match.group('place').strip()!r}; "
+            f"the world's places are: {', '.join(places) or 'none'}"
         )
     match = _TO_PERSON.match(text)
     if match and match.group("obj").strip() not in {"", "it", "something", "me", "us", "him", "her", "them"}:

@@ -14,11 +14,12 @@ from __future__ import annotations
 
 import re
 from dataclasses import asdict, dataclass
+from typing import Any
 
 from dronevla_cli.intent.grammar import (
+    EXAMPLES,
     RECIPIENT,
     TO_PERSON_VERBS,
-    EXAMPLES,
     IntentError,
     normalise,
     parse_prompt,
@@ -75,7 +76,7 @@ class TaskRequest:
     clause: str  # the part of the prompt it came from
     rule_parsed: bool  # the rule-based grammar read the clause; else the whole clause is the intent
 
-    def as_dict(self) -> dict:
+    def as_dict(self) -> dict[str, Any]:
         d = asdict(self)
         d["kind"] = self.kind.value
         return d

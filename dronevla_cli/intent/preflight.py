@@ -12,14 +12,17 @@ that matches nothing in the world's catalogue is refused here with the parser's 
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from dronevla_cli.config import WorldSpec
 from dronevla_cli.intent.grammar import EXAMPLES, IntentError
 from dronevla_cli.intent.plan import IntentPlan, parse_plan
 from dronevla_cli.intent.resolve import Scene, SeenObject, catalogue, needs_matcher, resolve_request
-from dronevla_cli.intent.semantic import shared_matcher, unavailable_reason
+from dronevla_cli.intent.semantic import SemanticMatcher, shared_matcher, unavailable_reason
 from dronevla_cli.types import Task, TaskKind
+
+if TYPE_CHECKING:
+    from rich.console import Console
 
 
 @dataclass(frozen=True)
@@ -31,7 +34,7 @@ class Planned:
     first_task: Task
 
 
-def plan_tasks(prompt: str, world: WorldSpec, console=None) -> Planned | None:
+def plan_tasks(prompt: str, world: WorldSpec, console: Console | None = None) -> Planned | None:
     """The queue for `prompt`, or None when the rule-based single-task path decides it; IntentError if
     the prompt is empty, names an unknown place, mixes task kinds, or means nothing in this world."""
     plan = parse_plan(prompt, tuple(world.places))
@@ -68,13 +71,14 @@ def plan_tasks(prompt: str, world: WorldSpec, console=None) -> Planned | None:
     return Planned(plan, matcher, Task(first.kind, None, place=first.place, prompt=prompt))
 
 
-def _check_meaningful(plan: IntentPlan, world: WorldSpec, matcher) -> None:
+def _check_meaningful(plan: IntentPlan, world: WorldSpec, matcher: SemanticMatcher | None) -> None:
     """Refuse clauses the grammar could not read that match no object the world knows of."""
     known = [
         SeenObject(label, label.replace("_", " "), (0.0, 0.0, 0.0), info, graspable)
         for label, (info, graspable) in catalogue(world).items()
     ]
-    scene = Scene(None, tuple(world.table.center_m))
+    cx, cy = world.table.center_m
+    scene = Scene(None, (float(cx), float(cy)))
     for req in plan.requests:
         if req.rule_parsed:
             continue

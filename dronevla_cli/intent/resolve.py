@@ -26,6 +26,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -35,6 +36,15 @@ from dronevla_cli.intent.semantic import MatcherUnavailableError, SemanticMatche
 from dronevla_cli.perception.oracle import query_matches
 from dronevla_cli.resources import affordances_path
 from dronevla_cli.types import ObjectInfo
+
+if TYPE_CHECKING:
+    from dronevla_cli.mission.world_model import WorldModel
+    from dronevla_cli.sim.layout import SceneLayout
+
+
+def _xyz(p: Any) -> tuple[float, float, float]:
+    return float(p[0]), float(p[1]), float(p[2])
+
 
 AFFORDANCES_PATH = affordances_path()
 # Cosine similarity. In the prompt set (tests/mission/intent_prompts.yaml) nonsense peaks at 0.49
@@ -93,7 +103,7 @@ class Resolution:
         """The other candidates as good as the chosen one within the margin."""
         return [c.label for c in self.candidates[: self.n_close] if c.label != self.label]
 
-    def as_dict(self) -> dict:
+    def as_dict(self) -> dict[str, Any]:
         return {
             "priority": self.request.priority,
             "why_priority": self.request.why_priority,
@@ -139,16 +149,16 @@ def catalogue(world: WorldSpec) -> dict[str, tuple[ObjectInfo, bool]]:
     }
 
 
-def seen_from_layout(world: WorldSpec, layout) -> list[SeenObject]:
+def seen_from_layout(world: WorldSpec, layout: SceneLayout) -> list[SeenObject]:
     """Every object of a seeded layout as if the survey had seen it: `dronevla intent`'s stand-in."""
     cat = catalogue(world)
     return [
-        SeenObject(p.name, _describe(cat[p.name][0]), tuple(p.p_world), cat[p.name][0], cat[p.name][1])
+        SeenObject(p.name, _describe(cat[p.name][0]), _xyz(p.p_world), cat[p.name][0], cat[p.name][1])
         for p in layout.objects
     ]
 
 
-def seen_from_world_model(wm, world: WorldSpec, min_views: int = 3) -> list[SeenObject]:
+def seen_from_world_model(wm: WorldModel, world: WorldSpec, min_views: int = 3) -> list[SeenObject]:
     """What the survey's inventory saw in at least `min_views` frames, with fused positions."""
     cat = catalogue(world)
     out = []
@@ -157,9 +167,7 @@ def seen_from_world_model(wm, world: WorldSpec, min_views: int = 3) -> list[Seen
         if est is None or est[1] < min_views:
             continue
         info, graspable = cat.get(label, (ObjectInfo(label, description.split()[-1]), True))
-        out.append(
-            SeenObject(label, description, tuple(float(v) for v in est[0]), info, graspable, int(est[1]))
-        )
+        out.append(SeenObject(label, description, _xyz(est[0]), info, graspable, int(est[1])))
     return out
 
 
@@ -232,13 +240,15 @@ def _order_spatially(
     seen: dict[str, SeenObject],
     scene: Scene,
     all_seen: list[SeenObject],
-    matcher,
-    affordances,
+    matcher: SemanticMatcher | None,
+    affordances: dict[str, tuple[str, ...]],
 ) -> tuple[list[Candidate], str]:
     """Matches re-ranked by the qualifier, with the metric in each `why`; a note when it cannot apply."""
     q = req.qualifier
+    assert q is not None  # only qualified requests are ordered
     xy = {c.label: np.array(seen[c.label].p_world[:2]) for c in matches}
     if q.kind == "next_to":
+        assert q.anchor is not None  # the grammar gives next_to its anchor
         method, anchors, note = _match(q.anchor, all_seen, matcher, affordances)
         if not anchors:
             return [], f"nothing seen matches {q.anchor!r} (the object it should be next to)" + (
