@@ -10,170 +10,101 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 from transitions.extensions import HierarchicalGraphMachine, HierarchicalMachine
 
 from dronevla_cli.config import MissionSpec
+from dronevla_cli.mission.state_table import (
+    FAILSAFE_ACTION,
+    RECOVERY_STATES,
+    RESUMABLE,
+    RESUME,
+    RETURN,
+    STATE_TABLE,
+    TERMINAL_STATES,
+    TRANSITIONS,
+    YIELDED,
+    StateSpec,
+)
 
-# Sub-states of each phase, in the order `next` walks them. Phases not listed have none.
-SUBSTATES: dict[str, tuple[str, ...]] = {
-    "survey": ("scan", "move"),
-    "approach": ("transit", "align"),
-    "grasp": ("servo", "close", "verify", "back_off"),
-    "deliver": ("lift", "transit", "place"),
-    "handover": ("align", "present", "release", "retreat"),
-    "return": ("transit",),
-}
-RECOVERY_STATES = ("reacquire", "back_off", "hold", "failsafe")
-TERMINAL_STATES = ("done", "aborted")
-# States the "person too close" guard does not apply to: inside the handover the drone is meant to be
-# closer than the clearance, and on the ground it cannot back off.
-# The autopilot took over (a failsafe, a pilot): the mission only watches until landed and disarmed.
-YIELDED = "yielded"
-CLEARANCE_EXEMPT = ("preflight", "takeoff", "land", YIELDED, "handover_align", "handover_present",
-                    "handover_release", "handover_retreat", "back_off", "failsafe", *TERMINAL_STATES)  # fmt: skip
-# States the back-off and link-hold recoveries may resume.
-RESUMABLE = ("survey_scan", "survey_move", "approach_transit", "approach_align", "deliver_transit",
-             "return_transit", "grasp_servo")  # fmt: skip
-
-
-def _leaf_names(phase: str, task: str) -> list[str]:
-    subs = SUBSTATES.get(phase, ())
-    if phase == "deliver":
-        # Only a fetch-to-place mission sets the object down; a handover mission delivers to the person.
-        subs = ("lift", "transit", "place") if task == "fetch_to_place" else ("lift", "transit")
-    if phase == "survey" and not subs:
-        return [phase]
-    return [f"{phase}_{s}" for s in subs] if subs else [phase]
+# Re-exported: the runner and the tests name these from here.
+__all__ = ["RECOVERY_STATES", "RESUMABLE", "TERMINAL_STATES", "YIELDED", "MachineSpec", "MissionModel",
+           "build_machine", "build_machine_spec", "mermaid_diagram"]  # fmt: skip
 
 
 @dataclass
 class MachineSpec:
     """States and transitions as `transitions` data, plus the flat list of leaf states."""
 
-    states: list[dict | str]
-    transitions: list[dict]
+    states: list[dict[str, Any] | str]
+    transitions: list[dict[str, Any]]
     leaves: list[str]
     initial: str = "preflight"
     airborne: list[str] = field(default_factory=list)
 
 
-def build_machine_spec(mission: MissionSpec) -> MachineSpec:
-    """Turn the mission's phase list into state and transition definitions."""
-    states: list[dict | str] = []
-    leaves: list[str] = []
-    task = mission.task
-    for phase in mission.phases:
-        names = _leaf_names(phase, task)
-        leaves += names
-        if names == [phase]:
-            states.append(phase)
+def mission_states(mission: MissionSpec) -> list[StateSpec]:
+    """The table's rows this mission has: its phases' states (for its task), then the ones always present."""
+    return [
+        s
+        for s in STATE_TABLE.values()
+        if (s.phase is None or s.phase in mission.phases) and (s.tasks is None or mission.task in s.tasks)
+    ]
+
+
+def _hierarchy(rows: list[StateSpec]) -> list[dict[str, Any] | str]:
+    """`transitions`' nested states: a phase with sub-states becomes {name, children, initial}."""
+    states: list[dict[str, Any] | str] = []
+    for s in rows:
+        parent = s.substate_of
+        if parent is None:
+            states.append(s.name)
+        elif states and isinstance(states[-1], dict) and states[-1]["name"] == parent:
+            states[-1]["children"].append(s.child_name)
         else:
-            children = [n[len(phase) + 1 :] for n in names]
-            states.append({"name": phase, "children": children, "initial": children[0]})
-    states += list(RECOVERY_STATES) + [YIELDED] + list(TERMINAL_STATES)
+            states.append({"name": parent, "children": [s.child_name], "initial": s.child_name})
+    return states
 
-    t: list[dict] = []
-    # `next`: each leaf to the following one. For a survey task, survey hands over to return.
-    for a, b in zip(leaves, leaves[1:], strict=False):
-        t.append({"trigger": "next", "source": a, "dest": b})
-    airborne = [s for s in leaves if s not in ("preflight",)]
-    if "survey" in mission.phases:
-        survey_leaves = [s for s in leaves if s.startswith("survey")]
-        # After each scan the survey either moves to its next view or is finished.
-        t.append({"trigger": "surveyed", "source": survey_leaves, "dest": _first_after(leaves, "survey")})
-        t.append({"trigger": "next_view", "source": "survey_move", "dest": "survey_scan"})
+
+def resolve_dest(dest: str, mission: MissionSpec, leaves: list[str]) -> list[tuple[str, dict[str, str]]]:
+    """A transition's destination(s) for this mission, each with the extra condition it needs."""
     ret = "return_transit" if "return" in mission.phases else "land"
-    if "locate" in mission.phases:
-        t.append({"trigger": "not_found", "source": "locate", "dest": ret, "before": "mark_not_found"})
-        # A resurvey first flies to a fresh viewpoint clear of the table, then scans from there.
-        t.append({"trigger": "resurvey", "source": ["locate", "reacquire"], "dest": "survey_move"})
-        # A task queue: after a delivery, locate the next object instead of returning (one per leg).
-        done_with_one = [s for s in ("handover_retreat", "deliver_place") if s in leaves]
-        if done_with_one:
-            t.append({"trigger": "next_task", "source": done_with_one, "dest": "locate"})
-    if "approach" in mission.phases:
-        lose_from = ["approach_align", "grasp_servo"]
-        t.append({"trigger": "target_lost", "source": lose_from, "dest": "reacquire"})
-        t.append({"trigger": "reacquired", "source": "reacquire", "dest": "approach_align"})
-    if "grasp" in mission.phases:
-        t.append(
-            {"trigger": "grasp_missed", "source": ["grasp_servo", "grasp_close", "grasp_verify"], "dest": "grasp_back_off"}
-        )
-        t.append({"trigger": "retry", "source": "grasp_back_off", "dest": "approach_align"})
-        t.append({"trigger": "give_up", "source": "grasp_back_off", "dest": ret, "before": "mark_aborted"})
-        # `next` out of grasp_verify skips the back-off (it only runs after a miss).
-        t = [x for x in t if not (x["trigger"] == "next" and x["source"] == "grasp_verify")]
-        t.append({"trigger": "next", "source": "grasp_verify", "dest": _first_after(leaves, "grasp")})
-        t = [x for x in t if not (x["trigger"] == "next" and x["source"] == "grasp_back_off")]
-    holding = [
-        s for s in ("deliver_lift", "deliver_transit", "handover_align", "handover_present") if s in leaves
-    ]
-    if holding:
-        # Finger feedback says the object is gone: it slipped. Never go on to the person without it.
-        t.append({"trigger": "object_dropped", "source": holding, "dest": ret, "before": "mark_dropped"})
-    if "handover" in mission.phases and "deliver" in mission.phases:
-        t.append({"trigger": "person_moved", "source": "handover_align", "dest": "deliver_transit"})
-    if "handover" in mission.phases:
-        t.append({"trigger": "no_hand", "source": "handover_present", "dest": "handover_retreat",
-                  "before": "mark_no_hand"})  # fmt: skip
-    # Safety guards and recoveries.
-    exposed = [s for s in airborne if s not in CLEARANCE_EXEMPT]
-    t.append({"trigger": "person_too_close", "source": exposed, "dest": "back_off"})
-    for dest in [s for s in RESUMABLE if s in leaves]:
-        t.append({"trigger": "clear", "source": "back_off", "dest": dest, "conditions": f"resume_is_{dest}"})
-        t.append(
-            {"trigger": "link_restored", "source": "hold", "dest": dest, "conditions": f"resume_is_{dest}"}
-        )
-    t.append({"trigger": "clear", "source": "back_off", "dest": ret, "unless": "has_resume"})
-    t.append({"trigger": "link_restored", "source": "hold", "dest": ret, "unless": "has_resume"})
-    no_return = ("return_transit", "land")
-    t.append({"trigger": "battery_low", "source": [s for s in airborne if s not in (*no_return, "takeoff")]
-              + ["back_off", "hold", "reacquire"], "dest": ret, "before": "mark_battery_low"})  # fmt: skip
-    t.append({"trigger": "link_degraded", "source": [s for s in airborne if s != "land"] + ["reacquire"],
-              "dest": "hold"})  # fmt: skip
-    t.append({"trigger": "link_lost", "source": [*airborne, "back_off", "hold", "reacquire"], "dest": "failsafe",
-              "before": "mark_aborted"})  # fmt: skip
-    t.append(
-        {
-            "trigger": "next",
-            "source": "failsafe",
-            "dest": ret if mission.safety.failsafe == "return" else "land",
-        }
-    )
-    t.append({"trigger": "abort", "source": "preflight", "dest": "aborted", "before": "mark_aborted"})
-    t.append({"trigger": "abort", "source": "takeoff", "dest": "land", "before": "mark_aborted"})
-    t.append({"trigger": "abort", "source": [s for s in airborne if s not in (*no_return, "takeoff")]
-              + list(RECOVERY_STATES), "dest": ret, "before": "mark_aborted"})  # fmt: skip
-    if ret != "land":
-        t.append({"trigger": "abort", "source": "return_transit", "dest": "land", "before": "mark_aborted"})
-    t.append(
-        {
-            "trigger": "land_now",
-            "source": [*airborne, *RECOVERY_STATES],
-            "dest": "land",
-            "before": "mark_aborted",
-        }
-    )
-    t.append({"trigger": "landed", "source": "land", "dest": "done", "conditions": "succeeded"})
-    t.append({"trigger": "landed", "source": "land", "dest": "aborted", "unless": "succeeded"})
-    t.append(
-        {"trigger": "fail", "source": [*leaves, *RECOVERY_STATES], "dest": "aborted", "before": "mark_failed"}
-    )
-    # Outranks everything in the air: never fight the autopilot; it ends only on the ground, disarmed.
-    t.append({"trigger": "autopilot_took_over", "source": [*airborne, *RECOVERY_STATES], "dest": YIELDED,
-              "before": "mark_took_over"})  # fmt: skip
-    t.append({"trigger": "landed", "source": YIELDED, "dest": "aborted"})
-    t.append({"trigger": "fail", "source": YIELDED, "dest": "aborted", "before": "mark_failed"})
-    return MachineSpec(states=states, transitions=t, leaves=leaves, airborne=airborne)
+    if dest == RETURN:
+        return [(ret, {})]
+    if dest == FAILSAFE_ACTION:
+        return [(ret if mission.safety.failsafe == "return" else "land", {})]
+    if dest == RESUME:
+        resumable = [(s, {"conditions": f"resume_is_{s}"}) for s in RESUMABLE if s in leaves]
+        return [*resumable, (ret, {"unless": "has_resume"})]
+    if dest.startswith("<after "):
+        phase = dest[len("<after ") : -1]
+        last = max(i for i, s in enumerate(leaves) if STATE_TABLE[s].phase == phase)
+        return [(leaves[last + 1] if last + 1 < len(leaves) else "land", {})]
+    return [(dest, {})]
 
 
-def _first_after(leaves: list[str], phase: str) -> str:
-    rest = [s for s in leaves if not (s == phase or s.startswith(phase + "_"))]
-    after = [
-        s for s in rest if leaves.index(s) > max(i for i, s2 in enumerate(leaves) if s2.startswith(phase))
+def build_machine_spec(mission: MissionSpec) -> MachineSpec:
+    """The table filtered by the mission's phases: its states and transitions as `transitions` data."""
+    rows = mission_states(mission)
+    leaves = [s.name for s in rows if s.kind == "phase"]
+    present = {s.name for s in rows}
+    sequence = [s for s in leaves if STATE_TABLE[s].in_sequence]
+    t: list[dict[str, Any]] = [
+        {"trigger": "next", "source": a, "dest": b} for a, b in zip(sequence, sequence[1:], strict=False)
     ]
-    return after[0] if after else "land"
+    for tr in TRANSITIONS:
+        sources = [s for s in tr.source if s in present]
+        if not sources or not all(p in mission.phases for p in tr.requires_phases):
+            continue
+        callbacks = {k: v for k, v in (("before", tr.before), ("conditions", tr.conditions),
+                                       ("unless", tr.unless)) if v is not None}  # fmt: skip
+        for dest, extra in resolve_dest(tr.dest, mission, leaves):
+            if dest in present:
+                source: str | list[str] = sources[0] if len(sources) == 1 else sources
+                t.append({"trigger": tr.trigger, "source": source, "dest": dest, **callbacks, **extra})
+    airborne = [s for s in leaves if s != "preflight"]
+    return MachineSpec(states=_hierarchy(rows), transitions=t, leaves=leaves, airborne=airborne)
 
 
 class MissionModel:
