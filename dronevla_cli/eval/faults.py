@@ -139,7 +139,7 @@ class _DetectorWrapper:
 
 class DetectionDropout(Fault):
     def start(self, runner) -> None:
-        runner.ctx.detector = _DetectorWrapper(runner.ctx.detector, self)
+        runner.ctx.parts.detector = _DetectorWrapper(runner.ctx.parts.detector, self)
 
     def filter(self, frame, queries, dets):
         return [d for d in dets if d.query not in queries or not queries]
@@ -150,7 +150,7 @@ class FalsePositive(Fault):
 
     def start(self, runner) -> None:
         self.rng = _rng(self.seed, self.name + "/frames")
-        runner.ctx.detector = _DetectorWrapper(runner.ctx.detector, self)
+        runner.ctx.parts.detector = _DetectorWrapper(runner.ctx.parts.detector, self)
 
     def filter(self, frame, queries, dets):
         if not queries or frame.segmentation is None or self.rng.random() > self.params["share"]:
@@ -248,7 +248,7 @@ class PersonMoves(Fault):
         p0 = np.asarray(sim.person_position(), dtype=float)
         drone = runner.ctx.p[:2]
         half = np.array(sim.world.room.size_m) / 2 - 0.6
-        table = runner.ctx.table
+        table = runner.ctx.parts.table
         best = None
         for _ in range(400):
             a = float(rng.uniform(-math.pi, math.pi))
@@ -333,7 +333,7 @@ class PersonWalksAtDrone(Fault):
             return
         u = gap / dist
         q = p + u * min(self.params["speed_m_s"] * dt, dist - self.params["stop_m"])
-        t, m = ctx.table, self.TABLE_MARGIN_M
+        t, m = ctx.parts.table, self.TABLE_MARGIN_M
         if t.x_min - m < q[0] < t.x_max + m and t.y_min - m < q[1] < t.y_max + m:
             return  # never through the table: they stop at its margin
         sim.move_person(q, math.atan2(u[1], u[0]))

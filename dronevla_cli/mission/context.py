@@ -1,17 +1,34 @@
-"""Everything a phase behaviour may use: the components, the beliefs and the mission's bookkeeping."""
+"""Everything a phase behaviour may use, in typed parts: components, beliefs, bookkeeping, this tick.
+
+ctx.parts.vehicle.land()                 # components: built once, by the composition root
+ctx.beliefs.wm.target_position()         # beliefs: what the mission thinks is where
+ctx.book.grasp_failures += 1             # bookkeeping: counters over the whole mission
+ctx.entry.t0                             # the current state: when it was entered, its hold pose
+ctx.t, ctx.telemetry, ctx.frame          # this tick's inputs; ctx.setpoint / ctx.velocity_cmd its output
+"""
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
 from dronevla_cli.config import MissionSpec, PlatformConfig, WorldSpec
+from dronevla_cli.control.grasp_geometry import TableGeometry
 from dronevla_cli.mission.world_model import WorldModel
-from dronevla_cli.types import Detection, Frame, HumanPose, Path, Setpoint, Task
+from dronevla_cli.planning.grid import OccupancyGrid
+from dronevla_cli.types import Detection, Frame, GraspAction, HumanPose, Path, Setpoint, Task, Telemetry
+from dronevla_cli.vehicle.base import Vehicle
+
+if TYPE_CHECKING:
+    from dronevla_cli.mission.states import MissionModel
+    from dronevla_cli.mission.task_queue import TaskQueue
+
+__all__ = ["Beliefs", "Bookkeeping", "Components", "MissionContext", "MissionLog", "Release", "StateEntry",
+           "TableGeometry"]  # fmt: skip
 
 
 class Detector(Protocol):
@@ -23,35 +40,77 @@ class PoseEstimator(Protocol):
 
 
 class Planner(Protocol):
-    def plan(self, grid: Any, start_xyz: Any, goal_xyz: Any, altitude_m: float, leg: str) -> Path: ...
+    def plan(self, grid: OccupancyGrid, start_xyz: np.ndarray, goal_xyz: np.ndarray, altitude_m: float,
+             leg: str) -> Path: ...  # fmt: skip
+
+
+class GraspPolicy(Protocol):
+    def act(self, frame: Frame, prompt: str, detection: Detection | None = None) -> GraspAction: ...
+
+
+@dataclass
+class Components:
+    """What the mission acts and perceives through; built once by the composition root."""
+
+    vehicle: Vehicle
+    detector: Detector
+    pose_estimator: PoseEstimator
+    grasp_policy: GraspPolicy
+    planner: Planner
+    T_body_cam: np.ndarray  # noqa: N815  (4, 4) camera pose in the body frame
+    table: TableGeometry  # the known room map
 
 
 @dataclass(frozen=True)
-class TableGeometry:
-    """The known room map: the table as an axis-aligned rectangle (x_min, x_max, y_min, y_max, top z)."""
+class MissionLog:
+    """Where phases record: an event, a planned path, or a message on a topic of its own."""
 
-    x_min: float
-    x_max: float
-    y_min: float
-    y_max: float
-    top_z: float
+    event: Callable[..., None]  # (kind, **details)
+    path: Callable[[Path], None]
+    message: Callable[[str, dict[str, Any]], None]  # (topic, message)
 
-    @classmethod
-    def from_world(cls, world: WorldSpec) -> TableGeometry:
-        (cx, cy), (sx, sy) = world.table.center_m, world.table.size_m
-        return cls(cx - sx / 2, cx + sx / 2, cy - sy / 2, cy + sy / 2, world.table.height_m)
 
-    def nearest_edges(self, p_xy: np.ndarray) -> list[tuple[float, np.ndarray]]:
-        """(distance inside from the edge, outward normal) of the two long edges, nearest first.
+@dataclass(frozen=True, eq=False)
+class Release:
+    """The drone's pose when it let go of the object at the handover (for the handover metric)."""
 
-        Objects are fetched across a long edge only: across a short one, near a corner, the drone
-        would hover alongside the row of objects on the long edge and brush them with its rotors."""
-        x, y = float(p_xy[0]), float(p_xy[1])
-        if self.x_max - self.x_min >= self.y_max - self.y_min:
-            edges = [(y - self.y_min, np.array([0.0, -1.0])), (self.y_max - y, np.array([0.0, 1.0]))]
-        else:
-            edges = [(x - self.x_min, np.array([-1.0, 0.0])), (self.x_max - x, np.array([1.0, 0.0]))]
-        return sorted(edges, key=lambda e: e[0])
+    t: float
+    p_world: np.ndarray
+    yaw_rad: float
+
+
+@dataclass
+class Beliefs:
+    """What the mission believes: the world model (objects, target, person) and where things are."""
+
+    wm: WorldModel = field(default_factory=WorldModel)
+    home_xy: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    target_at_locate: np.ndarray | None = None  # the target's estimate when it was located
+    approach_normal: np.ndarray | None = None  # outward normal of the table edge the grasp approaches across
+    released_at: Release | None = None
+
+
+@dataclass
+class Bookkeeping:
+    """Counters over the whole mission (bounded retries) and the transit leg being flown."""
+
+    grasp_attempts: int = 0  # closings of the fingers
+    grasp_failures: int = 0  # missed grasps of the current target
+    reacquire_count: int = 0
+    back_off_count: int = 0  # person-too-close back-offs this mission (bounded: safety.MAX_BACK_OFFS)
+    resurvey_count: int = 0
+    survey_view: int = 0
+    active_leg: tuple[str, np.ndarray] | None = None  # (leg name, waypoints) while flying a transit leg
+
+
+@dataclass
+class StateEntry:
+    """The current state's own memory shared by every phase: set afresh on every state entry."""
+
+    t0: float = 0.0  # when it was entered (s, mission clock)
+    hold: tuple[np.ndarray, float] | None = None  # (p_world, yaw_rad) it holds at, once asked to hold
+    timeout_s: float | None = None  # a limit its phase set on entry (landing, yielding) over the mission's
+    descent: tuple[float, float] | None = None  # (z_m, in_state_s) of the last 5 cm of descent progress
 
 
 @dataclass
@@ -61,57 +120,46 @@ class MissionContext:
     mission: MissionSpec
     platform: PlatformConfig
     world: WorldSpec
-    task: Task
-    vehicle: Any  # dronevla_cli.vehicle.base.Vehicle
-    detector: Detector
-    pose_estimator: PoseEstimator
-    grasp_policy: Any  # GraspPolicy
-    planner: Planner
-    T_body_cam: np.ndarray  # noqa: N815
-    log_event: Callable[..., None]
-    log_path: Callable[[Path], None]
-    log_message: Callable[[str, dict], None]  # (topic, message): record on a topic of its own
-    wm: WorldModel = field(default_factory=WorldModel)
-    table: TableGeometry | None = None
-    home_xy: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    task: Task  # the task flown now (a task queue changes it per object)
+    parts: Components
+    log: MissionLog
+    model: MissionModel  # the object the machine drives: outcome, reason, resume state
+    queue: TaskQueue | None = None  # when the prompt asks for more than one named object (task_queue.py)
+    beliefs: Beliefs = field(default_factory=Beliefs)
+    book: Bookkeeping = field(default_factory=Bookkeeping)
+    entry: StateEntry = field(default_factory=StateEntry)
+    # This tick: its inputs (set by the runner) and what the current phase wants flown.
     t: float = 0.0
-    tel: Any = None  # latest Telemetry
+    tel: Telemetry | None = None  # None only before the vehicle was first read
     frame: Frame | None = None  # the frame processed this tick, if any
-    detections: list[Detection] = field(default_factory=list)
-    setpoint: Setpoint | None = None  # what the current phase wants flown this tick
+    setpoint: Setpoint | None = None
     velocity_cmd: tuple[np.ndarray, float] | None = None  # or a velocity command (v_world, yaw_rate)
-    state_t0: float = 0.0  # when the current state was entered
-    scratch: dict = field(default_factory=dict)  # per-state memory, cleared on every state entry
-    active_leg: tuple[str, np.ndarray] | None = None  # (leg name, waypoints) while flying a transit leg
-    grasp_attempts: int = 0
-    grasp_failures: int = 0
-    reacquire_count: int = 0
-    back_off_count: int = 0  # person-too-close back-offs this mission (bounded: see phases.MAX_BACK_OFFS)
-    resurvey_count: int = 0
-    survey_view: int = 0
-    released_at: dict | None = None  # drone pose at handover release, for the handover metric
-    target_estimate_at_locate: np.ndarray | None = None
-    approach_normal: np.ndarray | None = None  # outward normal of the table edge the grasp approaches across
-    model: Any = None  # the MissionModel the machine drives (outcome, reason, resume state)
-    queue: Any = None  # a TaskQueue when the prompt asks for more than one named object (task_queue.py)
+
+    @property
+    def telemetry(self) -> Telemetry:
+        """The latest telemetry (the runner reads it before entering the first state)."""
+        if self.tel is None:
+            raise RuntimeError("no telemetry read yet")
+        return self.tel
 
     @property
     def in_state_s(self) -> float:
-        return self.t - self.state_t0
+        return self.t - self.entry.t0
 
     @property
     def p(self) -> np.ndarray:
-        return np.asarray(self.tel.p_world, dtype=float)
+        return np.asarray(self.telemetry.p_world, dtype=float)
 
     @property
     def yaw(self) -> float:
-        return float(self.tel.yaw_rad)
+        return float(self.telemetry.yaw_rad)
 
     def hold_here(self, yaw: float | None = None) -> None:
-        if "hold_p" not in self.scratch:
-            self.scratch["hold_p"] = self.p.copy()
-            self.scratch["hold_yaw"] = self.yaw if yaw is None else yaw
-        self.setpoint = Setpoint(self.scratch["hold_p"].copy(), self.scratch["hold_yaw"])
+        """Fly to (and keep) where the drone was when the current state first asked to hold."""
+        if self.entry.hold is None:
+            self.entry.hold = (self.p.copy(), self.yaw if yaw is None else yaw)
+        p_hold, yaw_hold = self.entry.hold
+        self.setpoint = Setpoint(p_hold.copy(), yaw_hold)
 
     def person_distance(self, p_xy: np.ndarray | None = None) -> float:
         """Distance (m) from `p_xy` (default: the drone) to the person: the nearer of the smoothed
@@ -122,12 +170,16 @@ class MissionContext:
 
     def person_xy_nearest(self, p_xy: np.ndarray | None = None) -> np.ndarray | None:
         """The person's position to keep clear of: the smoothed estimate or, if nearer, the latest view."""
-        person = self.wm.person
+        person = self.beliefs.wm.person
         if person is None:
             return None
         p_xy = self.p[:2] if p_xy is None else p_xy
         best = person.p_xy
         fresh = person.last_xy is not None and self.t - person.last_t < 1.0
-        if fresh and np.hypot(*(p_xy - person.last_xy)) < np.hypot(*(p_xy - best)):
+        if (
+            fresh
+            and person.last_xy is not None
+            and np.hypot(*(p_xy - person.last_xy)) < np.hypot(*(p_xy - best))
+        ):
             best = person.last_xy
         return best

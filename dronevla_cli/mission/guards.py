@@ -6,31 +6,15 @@ priority: a lost link outranks everything, then a low battery, then a person too
 
 from __future__ import annotations
 
+from typing import Any
+
 from dronevla_cli.mission import separation
 from dronevla_cli.mission.context import MissionContext
+from dronevla_cli.mission.state_table import STATE_TABLE
 
 DROPPED_GAP_M = 0.008  # fingers closed this far: nothing between them
 GUARD_MARGIN_M = 0.08
 
-# What a state's timeout fires. States not listed abort; `reacquire` times itself (bounded retries).
-TIMEOUT_EVENTS: dict[str, str | None] = {
-    "survey_scan": "surveyed",
-    "survey_move": "surveyed",
-    "approach_align": "target_lost",
-    "grasp_servo": "grasp_missed",
-    "grasp_close": "grasp_missed",
-    "grasp_verify": "grasp_missed",
-    "grasp_back_off": "give_up",
-    "handover_present": "no_hand",
-    "handover_release": "next",
-    "handover_retreat": "next",
-    "return_transit": "land_now",
-    "land": "fail",
-    "hold": "link_lost",
-    "failsafe": "land_now",
-    "reacquire": None,
-    "yielded": "fail",
-}
 # Landing: the time allowed follows from the height and a slow descent (ArduCopter's LAND_SPEED is
 # 0.5 m/s, PX4's MPC_LAND_SPEED 0.7 m/s), plus touchdown and the autopilot's disarm delay. Past it, the
 # wait goes on while the vehicle still comes down; without progress for LANDING_STALL_S it gives up.
@@ -42,11 +26,11 @@ TAKEOVER_CLIMB_M = 15.0
 TAKEOVER_HOME_S = 30.0
 
 
-def check_guards(ctx: MissionContext, accepted: set[str]) -> tuple[str, dict] | None:
+def check_guards(ctx: MissionContext, accepted: set[str]) -> tuple[str, dict[str, Any]] | None:
     """(event, details) of the first guard that trips and that the current state accepts."""
-    tel = ctx.tel
+    tel = ctx.telemetry
     s = ctx.mission.safety
-    took_over = getattr(ctx.vehicle, "takeover_mode", None)
+    took_over = getattr(ctx.parts.vehicle, "takeover_mode", None)
     if took_over and "autopilot_took_over" in accepted:
         return "autopilot_took_over", {"mode": took_over}
     if tel.link_age_s > s.link_timeout_s and "link_lost" in accepted:
@@ -72,7 +56,7 @@ def check_guards(ctx: MissionContext, accepted: set[str]) -> tuple[str, dict] | 
 
 def state_timeout_s(ctx: MissionContext, state: str) -> float:
     """The state's time limit: the mission's, or one a phase set on entry (landing, yielding)."""
-    limit = ctx.scratch.get("timeout_s")
+    limit = ctx.entry.timeout_s
     return float(limit) if limit is not None else ctx.mission.timeouts_s.for_state(state)
 
 
@@ -87,19 +71,19 @@ def takeover_bound_s(height_m: float) -> float:
 
 
 def still_descending(ctx: MissionContext) -> bool:
-    """Whether the vehicle came down by 5 cm within the last LANDING_STALL_S (tracked in ctx.scratch)."""
-    z = float(ctx.tel.p_world[2])
-    s = ctx.scratch
-    if "progress_z" not in s or z < s["progress_z"] - 0.05:
-        s["progress_z"], s["progress_t"] = z, ctx.in_state_s
-    return ctx.in_state_s - s["progress_t"] < LANDING_STALL_S
+    """Whether the vehicle came down by 5 cm within the last LANDING_STALL_S (tracked in ctx.entry)."""
+    z = float(ctx.telemetry.p_world[2])
+    if ctx.entry.descent is None or z < ctx.entry.descent[0] - 0.05:
+        ctx.entry.descent = (z, ctx.in_state_s)
+    return ctx.in_state_s - ctx.entry.descent[1] < LANDING_STALL_S
 
 
 def timeout_event(ctx: MissionContext, state: str) -> str | None:
     """The event a state's timeout fires, or None while within it."""
-    if state in ("done", "aborted") or TIMEOUT_EVENTS.get(state, "abort") is None:
+    event = STATE_TABLE[state].timeout_event
+    if event is None:
         return None
     descending = still_descending(ctx) if state in ("land", "yielded") and ctx.tel is not None else False
     if ctx.in_state_s <= state_timeout_s(ctx, state) or descending:
         return None
-    return TIMEOUT_EVENTS.get(state, "abort")
+    return event

@@ -22,23 +22,22 @@ import numpy as np
 from dronevla_cli.config import MissionSpec, PlatformConfig, WorldSpec
 from dronevla_cli.eval.invariants import InvariantChecker
 from dronevla_cli.geometry import camera_mount_transform
-from dronevla_cli.mission.context import MissionContext, TableGeometry
+from dronevla_cli.mission.context import Components, MissionContext, MissionLog, Release, TableGeometry
 from dronevla_cli.mission.guards import check_guards, state_timeout_s, timeout_event
 from dronevla_cli.mission.phases import Phases
+from dronevla_cli.mission.state_table import STATE_TABLE
 from dronevla_cli.mission.states import RESUMABLE, TERMINAL_STATES, MissionModel, build_machine
 from dronevla_cli.record import metrics as log_metrics
 from dronevla_cli.types import Path, Task, TaskKind
 from dronevla_cli.vehicle.base import VehicleError
 
-# Which states need camera frames: at the perception rate, or at a slower rate that only watches
-# for people (transit legs). Other states render nothing: the sim is faster for it.
-FULL_PERCEPTION = {"survey_scan", "approach_align", "grasp_servo", "grasp_close", "grasp_verify", "reacquire",
-                   "handover_align", "handover_present", "handover_release"}  # fmt: skip
-WATCH_PERCEPTION = {"survey_move", "approach_transit", "deliver_lift", "deliver_transit", "deliver_place",
-                    "handover_retreat", "return_transit", "back_off", "hold", "failsafe"}  # fmt: skip
-DETECT_TARGET = {"survey_scan", "approach_align", "grasp_servo", "grasp_close", "grasp_verify", "reacquire"}
+# Which states need camera frames (mission/state_table.py): at the perception rate, or at a slower rate
+# that only watches for people (transit legs). Other states render nothing: the sim is faster for it.
+FULL_PERCEPTION = {s.name for s in STATE_TABLE.values() if s.perception == "full"}
+WATCH_PERCEPTION = {s.name for s in STATE_TABLE.values() if s.perception == "watch"}
+DETECT_TARGET = {s.name for s in STATE_TABLE.values() if s.detects_target}
 WATCH_HZ = 5.0
-TRANSIT_LEGS = {"approach_transit": "home_to_object", "deliver_transit": None, "return_transit": "to_home"}
+TRANSIT_LEGS = {s.name for s in STATE_TABLE.values() if s.transit}  # telemetry names the leg flown
 TRUTH_HZ = 10.0
 OVERRUN_LOG_S = 1.0  # a real-time loop that runs late logs it at most this often
 
@@ -226,16 +225,17 @@ class MissionRunner:
         self.machine = build_machine(mission, self.model)
         mount = platform.camera.mount
         T_body_cam = camera_mount_transform(mount.offset_m, math.radians(mount.pitch_down_deg))  # noqa: N806
-        self.ctx = MissionContext(
-            mission=mission, platform=platform, world=world, task=task, vehicle=backend.vehicle,
-            detector=backend.detector, pose_estimator=backend.pose_estimator,
+        parts = Components(
+            vehicle=backend.vehicle, detector=backend.detector, pose_estimator=backend.pose_estimator,
             grasp_policy=build_grasp_policy(platform.perception.grasp_policy, platform.gripper, T_body_cam,
                                             # A real-time backend runs it on a worker thread.
                                             asynchronous=getattr(backend, "realtime", False)),
-            planner=GridPlanner(search=mission.planning.search),
-            T_body_cam=T_body_cam, log_event=self.log_event, log_path=self.log_path, log_message=self._log,
-            table=TableGeometry.from_world(world), model=self.model, queue=queue,
+            planner=GridPlanner(search=mission.planning.search), T_body_cam=T_body_cam,
+            table=TableGeometry.from_world(world),
         )  # fmt: skip
+        self.ctx = MissionContext(mission=mission, platform=platform, world=world, task=task, parts=parts,
+                                  log=MissionLog(self.log_event, self.log_path, self._log), model=self.model,
+                                  queue=queue)  # fmt: skip
         self.phases = Phases(self.ctx)
         self.interrupts = Interrupts()
         self.events: list[dict] = []
@@ -248,7 +248,7 @@ class MissionRunner:
         self._collisions_seen = 0
         self._triggers: dict[str, set[str]] = {}
         self._truth_target_logged: str | None = None  # the label whose truth was logged (a queue has several)
-        self._truth_handover_logged: dict | None = None  # the release it was logged for
+        self._truth_handover_logged: Release | None = None  # the release it was logged for
         # A real vehicle (no simulation): no ground truth, and the loop keeps to the wall clock.
         self.realtime = backend.sim is None
         self._overruns = 0
@@ -266,7 +266,7 @@ class MissionRunner:
 
     def _log_grasp_truth(self, decision: dict) -> None:
         """Whether the target really was in the capture zone when the grasp policy decided (metrics only)."""
-        sim, label = self.backend.sim, self.ctx.wm.target_label
+        sim, label = self.backend.sim, self.ctx.beliefs.wm.target_label
         known = label in sim.object_names
         self._log(log_metrics.TRUTH_GRASP, {
             "frame_t": decision["frame_t"], "label": label, "command": decision["command"],
@@ -311,12 +311,7 @@ class MissionRunner:
         return self._triggers[state]
 
     def _enter(self, state: str) -> None:
-        ctx = self.ctx
-        ctx.state_t0 = ctx.t
-        ctx.scratch = {}
-        enter = getattr(self.phases, f"enter_{state}", None)
-        if enter is not None:
-            self._call_phase(enter, state)
+        self._call_phase(lambda: self.phases.enter(state), state)
 
     def _call_phase(self, fn: Callable[[], str | None], state: str) -> str | None:
         """Run a phase callback; a command the vehicle refused is logged, and the guards and state
@@ -330,7 +325,6 @@ class MissionRunner:
     def _perceive(self, state: str) -> None:
         ctx = self.ctx
         ctx.frame = None
-        ctx.detections = []
         if state in FULL_PERCEPTION:
             period = 1.0 / self.platform.rates.perception_hz
         elif state in WATCH_PERCEPTION:
@@ -351,25 +345,25 @@ class MissionRunner:
         dets = []
         det_frame = frame
         if state in DETECT_TARGET and query:
-            dets = ctx.detector.detect(frame, [query])
+            dets = ctx.parts.detector.detect(frame, [query])
             # A detector in a worker thread answers for an earlier frame: localise with that one.
-            det_frame = getattr(ctx.detector, "result_frame", None) or frame
+            det_frame = getattr(ctx.parts.detector, "result_frame", None) or frame
             calls.append(([query], dets))
         if state == "survey_scan":
-            inventory = ctx.detector.detect(frame, [])
+            inventory = ctx.parts.detector.detect(frame, [])
             calls.append(([], inventory))
-            ctx.wm.add_detections(getattr(ctx.detector, "result_frame", None) or frame, inventory, None)
+            inventory_frame = getattr(ctx.parts.detector, "result_frame", None) or frame
+            ctx.beliefs.wm.add_detections(inventory_frame, inventory, None)
         if state in DETECT_TARGET and dets:
-            if ctx.wm.target_label is None:
-                ctx.wm.add_detections(det_frame, dets, query)
+            if ctx.beliefs.wm.target_label is None:
+                ctx.beliefs.wm.add_detections(det_frame, dets, query)
             else:
                 # Near the target, fuse only its own views: they refine the grasp pose.
-                mine = [d for d in dets if d.label == ctx.wm.target_label]
-                ctx.wm.add_detections(det_frame, mine, query)
-                ctx.wm.update_target(det_frame, dets)
-        ctx.detections = dets
-        poses = ctx.pose_estimator.estimate(frame)
-        ctx.wm.add_person(poses)
+                mine = [d for d in dets if d.label == ctx.beliefs.wm.target_label]
+                ctx.beliefs.wm.add_detections(det_frame, mine, query)
+                ctx.beliefs.wm.update_target(det_frame, dets)
+        poses = ctx.parts.pose_estimator.estimate(frame)
+        ctx.beliefs.wm.add_person(poses)
         self._record_frame(state, frame, calls, poses)
 
     def _record_frame(self, state: str, frame, calls, poses) -> None:
@@ -399,7 +393,7 @@ class MissionRunner:
             "calls": [{"queries": q, "detections": [det_json(d) for d in ds]} for q, ds in calls]}, frame.t)  # fmt: skip
         if poses:
             p = poses[0]
-            est = ctx.wm.person
+            est = ctx.beliefs.wm.person
             rec.log("/perception/human", {
                 "keypoints_world": p.keypoints_world, "keypoints_px": p.keypoints_px, "visibility": p.visibility,
                 "estimate_xy": None if est is None else est.p_xy,
@@ -436,7 +430,7 @@ class MissionRunner:
     def _record_tick(self, state: str) -> None:
         ctx, tel, sim = self.ctx, self.ctx.tel, self.backend.sim
         self.recorder.log_pose("/vehicle/pose", tel.p_world, tel.q_world_body, ctx.t)
-        leg = ctx.active_leg[0] if state in TRANSIT_LEGS and ctx.active_leg is not None else None
+        leg = ctx.book.active_leg[0] if state in TRANSIT_LEGS and ctx.book.active_leg is not None else None
         telemetry = {
             "p_world": tel.p_world, "v_world": tel.v_world, "yaw": tel.yaw_rad, "armed": tel.armed,
             "mode": tel.mode, "landed": tel.landed, "battery_frac": tel.battery_frac, "link_age_s": tel.link_age_s,
@@ -473,7 +467,7 @@ class MissionRunner:
         ctx, tel = self.ctx, self.ctx.tel
         return {
             "state": self.model.state, "t": ctx.t, "p_world": None if tel is None else tel.p_world,
-            "target": ctx.wm.target_label, "target_p": ctx.wm.target_position(),
+            "target": ctx.beliefs.wm.target_label, "target_p": ctx.beliefs.wm.target_position(),
             "person_distance_m": ctx.person_distance() if tel is not None else math.inf,
             "link_age_s": None if tel is None else tel.link_age_s,
             "battery_frac": None if tel is None else tel.battery_frac, "last_event": self.last_event,
@@ -548,8 +542,7 @@ class MissionRunner:
                             self.model.reason = f"state {state} timed out after {limit:g} s"
                         fired = self.fire(event, "timeout")
                 if not fired:
-                    tick_fn = getattr(self.phases, f"tick_{state}", None)
-                    event = self._call_phase(tick_fn, state) if tick_fn is not None else None
+                    event = self._call_phase(lambda: self.phases.tick(state), state)
                     if event is not None:
                         self.fire(event, "phase")
                 # On the ground before take-off and while landing, the autopilot flies its own mode.
@@ -571,8 +564,8 @@ class MissionRunner:
                 clock.sleep_until(ctx.t + dt)
         finally:
             self.interrupts.restore()
-            if hasattr(ctx.grasp_policy, "close"):  # an asynchronous policy's worker thread
-                ctx.grasp_policy.close(timeout_s=2.0)
+            if hasattr(ctx.parts.grasp_policy, "close"):  # an asynchronous policy's worker thread
+                ctx.parts.grasp_policy.close(timeout_s=2.0)
         return self._finish(time.perf_counter() - wall0)
 
     def _check_overrun(self, late_s: float, state: str) -> None:
@@ -607,8 +600,8 @@ class MissionRunner:
                 model.reason = model.reason or "not every task was delivered"
         result = RunResult(
             outcome=outcome, reason=model.reason, success=success, seed=self.seed, prompt=self.task.prompt,
-            target=ctx.wm.target_label, sim_time_s=ctx.t, wall_time_s=wall_s, log=str(self.recorder.path),
-            metrics=metrics, final_state=model.state, seen=ctx.wm.seen_summary(), events=len(self.events),
+            target=ctx.beliefs.wm.target_label, sim_time_s=ctx.t, wall_time_s=wall_s, log=str(self.recorder.path),
+            metrics=metrics, final_state=model.state, seen=ctx.beliefs.wm.seen_summary(), events=len(self.events),
             invariant_violations=self.invariants.violations,
             faults=[e for e in self.events if e["kind"] == "fault"], tasks=tasks,
         )  # fmt: skip
@@ -621,8 +614,8 @@ class MissionRunner:
         sim, ctx = self.backend.sim, self.ctx
         if sim is None:
             return
-        label = ctx.wm.target_label
-        if self._truth_target_logged != label and ctx.target_estimate_at_locate is not None and label:
+        label = ctx.beliefs.wm.target_label
+        if self._truth_target_logged != label and ctx.beliefs.target_at_locate is not None and label:
             self._truth_target_logged = label
             if label not in sim.object_names:  # the mission took a false positive for the target
                 self._log(log_metrics.TRUTH_TARGET, {"label": label, "p_world": None, "exists": False})
@@ -630,12 +623,12 @@ class MissionRunner:
             self._log(
                 log_metrics.TRUTH_TARGET,
                 {
-                    "label": ctx.wm.target_label,
-                    "p_world": np.asarray(sim.object_position(ctx.wm.target_label), dtype=float),
+                    "label": ctx.beliefs.wm.target_label,
+                    "p_world": np.asarray(sim.object_position(ctx.beliefs.wm.target_label), dtype=float),
                 },
             )
-        if ctx.released_at is not None and self._truth_handover_logged is not ctx.released_at:
-            self._truth_handover_logged = ctx.released_at
+        if ctx.beliefs.released_at is not None and self._truth_handover_logged is not ctx.beliefs.released_at:
+            self._truth_handover_logged = ctx.beliefs.released_at
             self._log(log_metrics.TRUTH_HANDOVER, {"p_xy": np.asarray(sim.person_position(), dtype=float),
                                          "yaw": float(sim.person_yaw())})  # fmt: skip
 

@@ -19,8 +19,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from dronevla_cli.mission.context import MissionContext
 
 # The sim controller's cascade: velocity loop 1/vel_p_xy = 0.2 s plus attitude loop 1/att_p_rp = 0.1 s.
 VEHICLE_RESPONSE_S = 0.3
@@ -63,9 +67,9 @@ def separation_distance(
     return Separation(s, v_h, v_r, age_s, t_r, t_s, b)
 
 
-def for_context(ctx, margin_m: float) -> Separation | None:
+def for_context(ctx: MissionContext, margin_m: float) -> Separation | None:
     """S from the mission's current beliefs (None while no person is known)."""
-    person = ctx.wm.person
+    person = ctx.beliefs.wm.person
     where = ctx.person_xy_nearest()
     if person is None or where is None:
         return None
@@ -73,7 +77,7 @@ def for_context(ctx, margin_m: float) -> Separation | None:
     v_person = np.zeros(2) if v_person is None else v_person
     age_s = ctx.t - person.last_t if math.isfinite(person.last_t) else MAX_OBSERVATION_AGE_S
     rates = ctx.platform.rates
-    v_drone = np.asarray(ctx.tel.v_world, dtype=float)[:2]
+    v_drone = np.asarray(ctx.telemetry.v_world, dtype=float)[:2]
     return separation_distance(ctx.p[:2], v_drone, where, v_person, age_s, rates.perception_hz,
                                rates.control_hz, ctx.mission.safety.clearance_m, margin_m)  # fmt: skip
 
@@ -83,11 +87,11 @@ BACK_OFF_EXTRA_M_S = 0.3  # backs off this much faster than the person closes
 BACK_OFF_LOOKAHEAD_S = 1.0
 
 
-def back_off_velocity(ctx, where_xy: np.ndarray) -> np.ndarray:
+def back_off_velocity(ctx: MissionContext, where_xy: np.ndarray) -> np.ndarray:
     """(2,) the back-off's horizontal velocity: faster than the person closes, along the direction (within
     90 degrees of straight away) that ends furthest from where the person will be, inside the geofence
     and, when low, clear of the table."""
-    person = ctx.wm.person
+    person = ctx.beliefs.wm.person
     v_person = np.zeros(2) if person is None else np.asarray(person.v_xy, dtype=float)
     away = ctx.p[:2] - where_xy
     d = max(float(np.linalg.norm(away)), 1e-6)
@@ -95,7 +99,7 @@ def back_off_velocity(ctx, where_xy: np.ndarray) -> np.ndarray:
     speed = float(np.clip(v_h + BACK_OFF_EXTRA_M_S, BACK_OFF_MIN_M_S, ctx.platform.vehicle.max_speed_m_s))
     person_then = where_xy + v_person * BACK_OFF_LOOKAHEAD_S
     room = np.asarray(ctx.world.room.size_m, dtype=float) / 2 - ctx.mission.safety.geofence_margin_m
-    t = ctx.table
+    t = ctx.parts.table
     low = t is not None and ctx.p[2] < t.top_z + 0.5
     a0 = math.atan2(away[1], away[0])
     best, best_score = away / d, -math.inf
@@ -116,7 +120,7 @@ SLOW_USE_FRAC = 0.8  # of the distance left for the drone's own terms, what its 
 SLOW_MIN_FACTOR = 0.2
 
 
-def slow_factor(ctx, margin_m: float, previous: float = 1.0) -> float:
+def slow_factor(ctx: MissionContext, margin_m: float, previous: float = 1.0) -> float:
     """How much of its planned speed a transit leg may fly now (1.0: all), so that the drone's own terms
     (v_r T_r + B) use at most SLOW_USE_FRAC of the distance S leaves them: it slows as it nears S
     rather than run into the guard. `previous`: the factor last applied (v_r was flown at it)."""

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from dronevla_cli.intent.plan import IntentPlan, TaskRequest
 from dronevla_cli.intent.resolve import (
@@ -23,6 +23,9 @@ from dronevla_cli.intent.resolve import (
     seen_from_world_model,
 )
 from dronevla_cli.types import Task
+
+if TYPE_CHECKING:
+    from dronevla_cli.mission.context import MissionContext
 
 
 @dataclass
@@ -79,7 +82,7 @@ class TaskQueue:
             if r.resolution is not None and r.outcome == "delivered"
         )
 
-    def locate(self, ctx) -> str | None:
+    def locate(self, ctx: MissionContext) -> str | None:
         """Resolve the current request against the survey's inventory; its label, or None (reason logged)."""
         rec = self.current
         if rec is None:
@@ -87,27 +90,29 @@ class TaskQueue:
         if rec.t_start is None:
             rec.t_start = ctx.t
         rec.outcome = "active"
-        seen = seen_from_world_model(ctx.wm, ctx.world)
-        person = None if ctx.wm.person is None else tuple(float(v) for v in ctx.wm.person.p_xy)
+        seen = seen_from_world_model(ctx.beliefs.wm, ctx.world)
+        person = (
+            None if ctx.beliefs.wm.person is None else tuple(float(v) for v in ctx.beliefs.wm.person.p_xy)
+        )
         scene = Scene(person, tuple(ctx.world.table.center_m), viewer_xy=tuple(float(v) for v in ctx.p[:2]))
         res = resolve_request(rec.request, seen, scene, self.matcher, self.choose, self.taken())
         rec.resolution = res
-        ctx.log_event("task_resolved", **res.as_dict())
+        ctx.log.event("task_resolved", **res.as_dict())
         return res.label
 
-    def task_for(self, ctx, label: str) -> Task:
+    def task_for(self, ctx: MissionContext, label: str) -> Task:
         """The Task the fetch phases fly for the current request: the detector's query is its description."""
         req = self.current.request
-        description = ctx.wm.seen_descriptions.get(label, label.replace("_", " "))
+        description = ctx.beliefs.wm.seen_descriptions.get(label, label.replace("_", " "))
         return Task(req.kind, description, place=req.place or ctx.mission.place, prompt=self.plan.prompt)
 
-    def finish_current(self, ctx, outcome: str) -> bool:
+    def finish_current(self, ctx: MissionContext, outcome: str) -> bool:
         """Close the current task; True when another one follows (the mission goes on to it)."""
         rec = self.current
         if rec is None:
             return False
         rec.outcome, rec.t_end = outcome, ctx.t
-        ctx.log_event(
+        ctx.log.event(
             "task_finished",
             priority=rec.request.priority,
             outcome=outcome,
@@ -134,17 +139,17 @@ class TaskQueue:
     def summary(self) -> list[dict]:
         return [r.as_dict() for r in self.records]
 
-    def log_queue(self, ctx) -> None:
-        ctx.log_event("task_queue", tasks=[r.as_dict() for r in self.plan.requests])
+    def log_queue(self, ctx: MissionContext) -> None:
+        ctx.log.event("task_queue", tasks=[r.as_dict() for r in self.plan.requests])
 
 
-def _reset_target(ctx) -> None:
+def _reset_target(ctx: MissionContext) -> None:
     """Forget the delivered target so `locate` and the fetch phases start afresh for the next object."""
-    wm = ctx.wm
+    wm = ctx.beliefs.wm
     wm.target_label, wm.target_detection, wm.target_frame = None, None, None
     wm.target_last_seen_t = -math.inf
     wm.target_hits.clear()
-    ctx.grasp_failures = 0
-    ctx.reacquire_count = 0
-    ctx.approach_normal = None
+    ctx.book.grasp_failures = 0
+    ctx.book.reacquire_count = 0
+    ctx.beliefs.approach_normal = None
     ctx.task = replace(ctx.task, target_query=None)

@@ -132,7 +132,7 @@ def test_a_person_who_stands_by_the_object_ends_the_fetch_after_bounded_back_off
     # Seed 74 (default mission): the person walks to within the clearance of the pre-grasp pose. The drone
     # backs off (climbing, clear of the table) and, after MAX_BACK_OFFS, gives up and returns; it once
     # looped approach / back-off for minutes, scraping the table, until the mission time limit.
-    from dronevla_cli.mission.phases import MAX_BACK_OFFS
+    from dronevla_cli.mission.phases.safety import MAX_BACK_OFFS
 
     r = launch("bring me the red cup", seed=74, log_dir=tmp_path, faults=["person_moves"])
     events = [m for _, m in read_log(r.log).json("/mission/event")]

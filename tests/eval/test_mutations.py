@@ -10,7 +10,8 @@ import pytest
 from typer.testing import CliRunner
 
 from dronevla_cli.cli import app
-from dronevla_cli.mission import guards, phases, runner
+from dronevla_cli.mission import guards, runner
+from dronevla_cli.mission.phases import transit
 from dronevla_cli.record.reader import read_log
 
 pytestmark = pytest.mark.timeout(300)
@@ -24,7 +25,7 @@ def _guard_disabled(monkeypatch):
     # The whole separation monitor off: no person_too_close event and no slowing near S.
     real = runner.check_guards
     monkeypatch.setattr(runner, "check_guards", lambda ctx, on: real(ctx, on - {"person_too_close"}))
-    monkeypatch.setattr(phases, "slow_factor", lambda *a, **k: 1.0)
+    monkeypatch.setattr(transit, "slow_factor", lambda *a, **k: 1.0)
 
 
 def _guard_at_half_distance(monkeypatch):

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from dronevla_cli.mission.launch import launch
-from dronevla_cli.mission.phases import HAND_KEYPOINTS
+from dronevla_cli.mission.phases.handover import HAND_KEYPOINTS
 from dronevla_cli.record.reader import read_log
 from dronevla_cli.types import LANDMARK_INDEX
 

@@ -111,9 +111,9 @@ def test_a_wrong_first_fix_gives_way_to_close_views(tmp_path):
 
 def test_lost_detection_reacquires_and_still_delivers(tmp_path, quick_mission):
     def lose(runner):
-        wrapper = DropDetections(runner.ctx.detector)
+        wrapper = DropDetections(runner.ctx.parts.detector)
         wrapper.until = runner.ctx.t + 2.5
-        runner.ctx.detector = wrapper
+        runner.ctx.parts.detector = wrapper
 
     r = launch("bring me the red cup", seed=0, log_dir=tmp_path, mission_path=quick_mission,
                policy="geometric", hooks=[OnceInState("approach_align", lose, delay_s=0.3)])  # fmt: skip
@@ -126,9 +126,9 @@ def test_lost_detection_reacquires_and_still_delivers(tmp_path, quick_mission):
 
 def test_lost_target_for_good_resurveys_then_aborts_safely(tmp_path, quick_mission):
     def lose_forever(runner):
-        wrapper = DropDetections(runner.ctx.detector)
+        wrapper = DropDetections(runner.ctx.parts.detector)
         wrapper.until = 1e9
-        runner.ctx.detector = wrapper
+        runner.ctx.parts.detector = wrapper
 
     r = launch("bring me the red cup", seed=0, log_dir=tmp_path, mission_path=quick_mission,
                hooks=[OnceInState("approach_align", lose_forever, delay_s=0.3)])  # fmt: skip
@@ -141,8 +141,8 @@ def test_lost_target_for_good_resurveys_then_aborts_safely(tmp_path, quick_missi
 def test_missed_grasp_backs_off_retries_and_delivers(tmp_path, quick_mission):
     def nudge(runner):
         sim = runner.backend.sim
-        label = runner.ctx.wm.target_label
-        n = runner.ctx.approach_normal
+        label = runner.ctx.beliefs.wm.target_label
+        n = runner.ctx.beliefs.approach_normal
         # Push the cup 6 cm further into the table just as the fingers close: the close comes too early.
         p = sim.object_position(label) - np.array([n[0], n[1], 0.0]) * 0.06
         sim.place_object(label, p)

@@ -6,7 +6,7 @@ from types import SimpleNamespace
 import pytest
 
 from dronevla_cli.config import ConfigError, MissionSpec, load_mission, load_platform, load_world
-from dronevla_cli.mission.phases import Phases
+from dronevla_cli.mission.phases.base import room_grid
 from dronevla_cli.planning.planner import GridPlanner
 
 
@@ -14,8 +14,8 @@ def _grid(planning: dict):
     platform, path = load_platform()
     world = load_world(platform, path)
     ctx = SimpleNamespace(mission=MissionSpec(name="x", planning=planning), world=world, platform=platform,
-                          wm=SimpleNamespace(person=None))  # fmt: skip
-    return Phases(ctx).grid()
+                          beliefs=SimpleNamespace(wm=SimpleNamespace(person=None)))  # fmt: skip
+    return room_grid(ctx)
 
 
 def test_the_default_grid_is_the_papers_5_cm_and_a_mission_may_choose_another():

@@ -1,0 +1,96 @@
+"""Approach: fly the leg to the pre-grasp pose, align on it with PBVS; reacquire a target lost on the way."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from dronevla_cli.control.pbvs import pbvs_velocity
+from dronevla_cli.geometry import wrap_angle
+from dronevla_cli.mission.context import MissionContext
+from dronevla_cli.mission.phases.base import Behaviour, pre_grasp, settled, target_seen_recently, yaw_to
+from dronevla_cli.mission.phases.transit import LegFollower
+from dronevla_cli.types import Setpoint
+
+REACQUIRE_SWEEP_RAD = 0.4  # scan this far either side of the last known bearing
+
+
+class ApproachTransit(Behaviour):
+    """The planned leg from where the drone is to the pre-grasp pose."""
+
+    def __init__(self, ctx: MissionContext) -> None:
+        super().__init__(ctx)
+        self.leg = LegFollower(ctx)
+
+    def enter(self) -> None:
+        self.leg.reset()
+
+    def tick(self) -> str | None:
+        pre = pre_grasp(self.ctx)
+        if pre is None:
+            return "abort"
+        return self.leg.tick("home_to_object", pre[0][:2], final_yaw=pre[1])
+
+
+class ApproachAlign(Behaviour):
+    """PBVS to the pre-grasp pose, refining the target's position from every fresh view."""
+
+    def tick(self) -> str | None:
+        ctx = self.ctx
+        if not target_seen_recently(ctx) and ctx.in_state_s > ctx.mission.safety.detection_stale_s:
+            return "target_lost"
+        pre = pre_grasp(ctx)
+        if pre is None:
+            return "target_lost"
+        p_goal, yaw_goal = pre
+        ctx.velocity_cmd = pbvs_velocity(ctx.p, ctx.yaw, p_goal, yaw_goal, gain=1.2,
+                                         max_speed_m_s=ctx.mission.speeds.approach_m_s)  # fmt: skip
+        if settled(ctx, p_goal, yaw_goal) and target_seen_recently(ctx, 0.5):
+            return "next"
+        return None
+
+
+@dataclass
+class ReacquireState:
+    p: np.ndarray  # where it hovers: the pre-grasp pose, clear of the table and its objects
+    yaw_center: float  # the last known bearing to the target
+    hits: int = 0  # frames that saw the target again
+
+
+class Reacquire(Behaviour):
+    """Hover and scan around the last known bearing; bounded by count and time, then resurvey or abort."""
+
+    def enter(self) -> None:
+        ctx = self.ctx
+        ctx.book.reacquire_count += 1
+        ctx.log.event("reacquire", attempt=ctx.book.reacquire_count)
+        # Back out to the pre-grasp pose (clear of the table and its objects) and scan from there.
+        pre = pre_grasp(ctx)
+        p = pre[0] if pre is not None else ctx.p.copy()
+        p_obj = ctx.beliefs.wm.target_position()
+        self.s = ReacquireState(p, yaw_to(p, p_obj) if p_obj is not None else ctx.yaw)
+
+    def tick(self) -> str | None:
+        ctx, s = self.ctx, self.s
+        yaw = s.yaw_center + REACQUIRE_SWEEP_RAD * math.sin(0.8 * ctx.in_state_s)
+        ctx.setpoint = Setpoint(s.p, float(wrap_angle(yaw)))
+        if ctx.frame is not None and target_seen_recently(ctx, 0.05):
+            s.hits += 1
+            if s.hits >= 2:
+                return "reacquired"
+        if ctx.in_state_s <= ctx.mission.timeouts_s.reacquire:
+            return None
+        if ctx.book.reacquire_count <= ctx.mission.retries.reacquire:
+            ctx.log.event("reacquire_timeout", attempt=ctx.book.reacquire_count)
+            self.enter()
+            ctx.entry.t0 = ctx.t
+            return None
+        if ctx.book.resurvey_count < ctx.mission.retries.resurvey:
+            ctx.book.resurvey_count += 1
+            ctx.book.reacquire_count = 0
+            ctx.beliefs.wm.target_hits.clear()
+            return "resurvey"
+        ctx.model.reason = "lost the target and could not find it again"
+        return "abort"

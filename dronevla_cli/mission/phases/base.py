@@ -1,0 +1,148 @@
+"""What every state behaviour is, and the helpers several phases share.
+
+A behaviour's `enter()` runs once when its state is entered, `tick()` every control tick after: a tick
+sets `ctx.setpoint` (or `ctx.velocity_cmd`) and returns the event to fire, or None. Memory a state
+keeps between ticks lives in the behaviour's own small dataclass, made afresh by `enter()`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import cast
+
+import numpy as np
+
+from dronevla_cli.control.grasp_geometry import grasp_pose, pre_grasp_position
+from dronevla_cli.geometry import quat_to_rotmat, wrap_angle
+from dronevla_cli.mission.context import MissionContext
+from dronevla_cli.perception.human import handover_pose
+from dronevla_cli.planning.grid import OccupancyGrid
+from dronevla_cli.planning.planner import build_room_grid
+from dronevla_cli.types import TaskKind
+
+POS_TOL_M = 0.05
+YAW_TOL_RAD = math.radians(6)
+PRE_HANDOVER_EXTRA_M = 0.3  # deliver leg ends this far beyond the clearance, in front of the person
+
+
+class Behaviour:
+    """One state's behaviour over the shared mission context."""
+
+    def __init__(self, ctx: MissionContext) -> None:
+        self.ctx = ctx
+
+    def enter(self) -> None:
+        """Once, on entering the state (after ctx.entry was reset)."""
+
+    def tick(self) -> str | None:
+        """Every control tick in the state: the event to fire, or None."""
+        return None
+
+
+def yaw_to(p_from: np.ndarray, p_to: np.ndarray) -> float:
+    d = np.asarray(p_to[:2]) - np.asarray(p_from[:2])
+    return math.atan2(d[1], d[0])
+
+
+def settled(
+    ctx: MissionContext, p_goal: np.ndarray, yaw_goal: float | None, tol_m: float = POS_TOL_M
+) -> bool:
+    """At `p_goal` (within `tol_m`), nearly still and, when given, facing `yaw_goal`."""
+    ok = bool(np.linalg.norm(ctx.p - p_goal) < tol_m and np.linalg.norm(ctx.telemetry.v_world) < 0.12)
+    if yaw_goal is not None:
+        ok = ok and abs(float(wrap_angle(ctx.yaw - yaw_goal))) < YAW_TOL_RAD
+    return ok
+
+
+def room_grid(ctx: MissionContext) -> OccupancyGrid:
+    """The occupancy grid every leg is planned on: room, table (inflated by the body) and the person."""
+    m = ctx.mission.safety
+    room = ctx.world.room.size_m
+    bounds = (-room[0] / 2, room[0] / 2, -room[1] / 2, room[1] / 2)
+    people: list[tuple[Sequence[float], float]] = []
+    person = ctx.beliefs.wm.person
+    if person is not None:
+        people.append((cast("Sequence[float]", person.p_xy), m.clearance_m + m.plan_margin_m))
+    t = ctx.world.table
+    inflate = m.table_margin_m + ctx.platform.vehicle.body_radius_m
+    table = (t.center_m, t.size_m, 0.0, inflate)
+    return build_room_grid(bounds, ctx.mission.planning.grid_resolution_m, m.geofence_margin_m, table, people)
+
+
+def target_seen_recently(ctx: MissionContext, within_s: float | None = None) -> bool:
+    within = ctx.mission.safety.detection_stale_s if within_s is None else within_s
+    return ctx.t - ctx.beliefs.wm.target_last_seen_t <= within
+
+
+def grasp_geometry(ctx: MissionContext) -> tuple[np.ndarray, np.ndarray, float] | None:
+    """(grasp pose p (3,), outward normal of the approach edge (2,), approach yaw) for the target."""
+    p_obj = ctx.beliefs.wm.target_position()
+    if p_obj is None:
+        return None
+    if ctx.beliefs.approach_normal is None:
+        # Across the nearer long edge: the other one is out of the gripper's reach.
+        ctx.beliefs.approach_normal = ctx.parts.table.nearest_edges(p_obj[:2])[0][1]
+    n = ctx.beliefs.approach_normal
+    p_grasp, yaw = grasp_pose(p_obj, n, ctx.platform.gripper.offset_m)
+    return p_grasp, n, yaw
+
+
+def pre_grasp(ctx: MissionContext) -> tuple[np.ndarray, float] | None:
+    """(pre-grasp position (3,), yaw): the grasp pose backed off along the approach."""
+    geo = grasp_geometry(ctx)
+    if geo is None:
+        return None
+    p_grasp, n, yaw = geo
+    return pre_grasp_position(p_grasp, n), yaw
+
+
+def handover_target(ctx: MissionContext) -> tuple[np.ndarray, float] | None:
+    """The paper's handover pose in front of the person, or None while their facing is unknown."""
+    person = ctx.beliefs.wm.person
+    if person is None or person.facing_yaw is None:
+        return None
+    h = ctx.mission.handover
+    return handover_pose(person.p_xy, person.facing_yaw, h.distance_m, h.chest_height_m)
+
+
+def pre_handover(ctx: MissionContext) -> tuple[np.ndarray, float] | None:
+    """Where the delivery leg ends: in front of the person, beyond the clearance, at transit altitude."""
+    person = ctx.beliefs.wm.person
+    if person is None or person.facing_yaw is None:
+        return None
+    d = ctx.mission.safety.clearance_m + ctx.mission.safety.plan_margin_m + PRE_HANDOVER_EXTRA_M
+    return handover_pose(person.p_xy, person.facing_yaw, d, ctx.mission.altitudes.transit_m)
+
+
+def place_xy(ctx: MissionContext) -> np.ndarray:
+    """Where a fetch-to-place task sets the object down (the launch checks the place exists)."""
+    if ctx.task.place is None:
+        raise KeyError("the fetch-to-place task names no place")
+    return np.array(ctx.world.places[ctx.task.place])
+
+
+def held_object_world(ctx: MissionContext) -> np.ndarray:
+    """Where the held object is: the grasp point, from the vehicle's pose."""
+    R = quat_to_rotmat(ctx.telemetry.q_world_body)  # noqa: N806
+    return np.asarray(ctx.p + R @ np.asarray(ctx.platform.gripper.offset_m), dtype=float)
+
+
+def refuse(ctx: MissionContext, why: str) -> str:
+    """End a mission that must not fly (or fly on) for `why`: outcome `refused`, then abort."""
+    ctx.model.outcome = ctx.model.outcome or "refused"
+    ctx.model.reason = ctx.model.reason or why
+    return "abort"
+
+
+def after_delivery(ctx: MissionContext) -> str:
+    """`next_task` when the queue has another object and this one was released, else `next`."""
+    queue = ctx.queue
+    if queue is None:
+        return "next"
+    t0 = queue.current.t_start if queue.current is not None else None
+    released = ctx.beliefs.released_at is not None and t0 is not None and ctx.beliefs.released_at.t >= t0
+    if ctx.task.kind == TaskKind.FETCH_TO_PLACE:
+        released = True  # deliver_place only ends after opening the gripper at the place
+    more = queue.finish_current(ctx, "delivered" if released else "aborted")
+    return "next_task" if more and released else "next"

@@ -1,0 +1,159 @@
+"""Handover: align on the person's handover pose, present the object, release it to their hand, retreat."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from dronevla_cli.control.pbvs import pbvs_velocity
+from dronevla_cli.mission.context import MissionContext, Release
+from dronevla_cli.mission.phases.base import (
+    Behaviour,
+    after_delivery,
+    handover_target,
+    held_object_world,
+    pre_handover,
+    settled,
+)
+from dronevla_cli.perception.human import torso_center
+from dronevla_cli.types import GripperCommand, Setpoint
+
+HAND_KEYPOINTS = tuple(
+    f"{side}_{part}" for side in ("left", "right") for part in ("wrist", "index", "pinky", "thumb")
+)
+
+
+class TorsoYaw:
+    """Small yaw offset that puts the torso centre on the image's centre column (bounded); per state."""
+
+    def __init__(self, ctx: MissionContext) -> None:
+        self.ctx = ctx
+        self.correction_rad = 0.0
+
+    def reset(self) -> None:
+        self.correction_rad = 0.0
+
+    def __call__(self) -> float:
+        ctx = self.ctx
+        person = ctx.beliefs.wm.person
+        if ctx.frame is None or person is None or person.pose is None or person.pose.t != ctx.frame.t:
+            return self.correction_rad
+        centre = torso_center(person.pose)
+        if centre is None or not np.all(np.isfinite(centre[1])):
+            return self.correction_rad
+        err_px = centre[1][0] - ctx.frame.intrinsics.cx
+        self.correction_rad = float(np.clip(-0.5 * math.atan2(err_px, ctx.frame.intrinsics.fx), -0.1, 0.1))
+        return self.correction_rad
+
+
+class HandoverAlign(Behaviour):
+    """PBVS to the paper's handover pose; IBVS on the torso keeps the person centred in yaw.
+
+    If the person has moved since the delivery leg was planned (the approach no longer starts
+    from in front of them), plan the leg again rather than cut across to them."""
+
+    def __init__(self, ctx: MissionContext) -> None:
+        super().__init__(ctx)
+        self.torso_yaw = TorsoYaw(ctx)
+
+    def enter(self) -> None:
+        self.torso_yaw.reset()
+
+    def tick(self) -> str | None:
+        ctx = self.ctx
+        pre = pre_handover(ctx)
+        if pre is not None and ctx.in_state_s < 0.5 and np.linalg.norm(ctx.p[:2] - pre[0][:2]) > 0.4:
+            ctx.log.event("replan", leg="object_to_person", reason="the person moved")
+            return "person_moved"
+        target = handover_target(ctx)
+        if target is None:
+            return "abort"
+        p_goal, yaw_goal = target
+        yaw_cmd = yaw_goal + self.torso_yaw()
+        ctx.velocity_cmd = pbvs_velocity(ctx.p, ctx.yaw, p_goal, yaw_cmd, gain=1.0,
+                                         max_speed_m_s=ctx.mission.speeds.approach_m_s)  # fmt: skip
+        return "next" if settled(ctx, p_goal, yaw_goal, tol_m=0.06) else None
+
+
+class HandoverPresent(Behaviour):
+    """Hold the handover pose; release when the person's hand reaches the object.
+
+    The hand is its wrist or finger keypoints (MediaPipe's index, pinky, thumb): a hand closing on
+    the object often hides the wrist behind it while the fingers around it stay in view."""
+
+    def __init__(self, ctx: MissionContext) -> None:
+        super().__init__(ctx)
+        self.torso_yaw = TorsoYaw(ctx)
+
+    def enter(self) -> None:
+        self.torso_yaw.reset()
+        self.ctx.log.event("presenting", p_world=self.ctx.p.round(3).tolist())
+
+    def _hand_at_object(self) -> bool:
+        ctx = self.ctx
+        person = ctx.beliefs.wm.person
+        if person is None or person.pose is None or ctx.t - person.pose.t >= 0.5:
+            return False
+        p_obj = held_object_world(ctx)
+        for keypoint in HAND_KEYPOINTS:
+            if person.pose.visible(keypoint):
+                d = float(np.linalg.norm(person.pose.world(keypoint) - p_obj))
+                if d <= ctx.mission.handover.release_reach_m + 0.05:
+                    ctx.log.event("hand_at_object", keypoint=keypoint, distance_m=round(d, 3))
+                    return True
+        return False
+
+    def tick(self) -> str | None:
+        ctx = self.ctx
+        target = handover_target(ctx)
+        if target is None:
+            return "abort"
+        ctx.setpoint = Setpoint(target[0], target[1] + self.torso_yaw())
+        if self._hand_at_object():
+            return "next"
+        if ctx.in_state_s > ctx.mission.timeouts_s.handover_release:
+            return "no_hand"
+        return None
+
+
+class HandoverRelease(Behaviour):
+    """Open the gripper and hold still a moment: the object is the person's."""
+
+    def enter(self) -> None:
+        ctx = self.ctx
+        ctx.parts.vehicle.gripper(GripperCommand.OPEN)
+        ctx.beliefs.released_at = Release(ctx.t, ctx.p.copy(), ctx.yaw)
+        ctx.log.event("released", where="person", p_world=ctx.p.copy(), yaw=ctx.yaw)
+
+    def tick(self) -> str | None:
+        ctx = self.ctx
+        ctx.hold_here()
+        if ctx.in_state_s > 0.8:
+            ctx.model.delivered = True
+            ctx.model.outcome = ctx.model.outcome or "delivered"
+            return "next"
+        return None
+
+
+@dataclass
+class RetreatState:
+    goal: np.ndarray
+    yaw: float
+
+
+class HandoverRetreat(Behaviour):
+    """Back away to the pre-handover pose (with the object, when no hand came)."""
+
+    def enter(self) -> None:
+        ctx = self.ctx
+        pre = pre_handover(ctx)
+        self.s = RetreatState(pre[0], pre[1]) if pre else RetreatState(ctx.p + np.array([0, 0, 0.2]), ctx.yaw)
+
+    def tick(self) -> str | None:
+        ctx = self.ctx
+        ctx.velocity_cmd = pbvs_velocity(ctx.p, ctx.yaw, self.s.goal, self.s.yaw, max_speed_m_s=0.3)
+        if not settled(ctx, self.s.goal, None, tol_m=0.1):
+            return None
+        return after_delivery(ctx)

@@ -1,0 +1,111 @@
+"""Flying a planned leg at transit altitude: plan, follow, replan when the person or the goal moved.
+
+leg = LegFollower(ctx)          # one per transit state, reset on entry
+event = leg.tick("to_home", ctx.beliefs.home_xy)   # "next" once settled at the end, "abort" if unplannable
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from dronevla_cli.control.trajectory import PathFollower
+from dronevla_cli.mission.context import MissionContext
+from dronevla_cli.mission.guards import GUARD_MARGIN_M
+from dronevla_cli.mission.phases.base import room_grid, settled
+from dronevla_cli.mission.separation import slow_factor
+from dronevla_cli.planning.planner import PlanningError
+from dronevla_cli.types import Path
+
+REPLAN_MOVED_M = 0.3  # the person or the goal moved this far since the plan: plan again
+
+
+@dataclass
+class LegState:
+    """The leg being flown: its follower, what it was planned for, and how far its clock lags."""
+
+    follower: PathFollower | None = None
+    person_at_plan: np.ndarray | None = None
+    goal_at_plan: np.ndarray | None = None
+    lag_s: float = 0.0  # the leg's own clock runs this far behind the mission's (slowed near people)
+    last_t: float = 0.0
+    scale: float = 1.0  # the speed factor last applied
+
+
+class LegFollower:
+    """One transit state's leg: `reset()` on entry, `tick(leg, goal_xy)` every tick."""
+
+    def __init__(self, ctx: MissionContext) -> None:
+        self.ctx = ctx
+        self.s = LegState()
+
+    def reset(self) -> None:
+        self.s = LegState()
+
+    def plan(self, leg: str, goal_xy: np.ndarray, final_yaw: float | None = None) -> PathFollower | None:
+        """Plan from here to `goal_xy` at transit altitude and start following it; None if impossible."""
+        ctx = self.ctx
+        alt = ctx.mission.altitudes.transit_m
+        start = np.array([ctx.p[0], ctx.p[1], alt])
+        goal = np.array([goal_xy[0], goal_xy[1], alt])
+        try:
+            path = ctx.parts.planner.plan(room_grid(ctx), start, goal, alt, leg)
+        except PlanningError as exc:
+            ctx.log.event("planning_failed", leg=leg, reason=str(exc))
+            ctx.model.reason = ctx.model.reason or f"no safe path for the {leg} leg: {exc}"
+            return None
+        # The planned polyline starts at transit altitude; begin it from where the drone is.
+        far = np.linalg.norm(ctx.p - path.waypoints[0]) > 0.02
+        wps = np.vstack([ctx.p, path.waypoints]) if far else path.waypoints
+        path = Path(leg=leg, waypoints=wps, cost_m=path.cost_m)
+        ctx.log.path(path)
+        person = ctx.beliefs.wm.person
+        self.s.person_at_plan = None if person is None else person.p_xy.copy()
+        ctx.book.active_leg = (leg, path.waypoints)
+        return PathFollower(path, ctx.t, ctx.mission.speeds.cruise_m_s, final_yaw_rad=final_yaw)
+
+    def _moved(self, goal_xy: np.ndarray) -> tuple[bool, bool]:
+        """(the person moved, the goal moved) since the leg was planned."""
+        s, person = self.s, self.ctx.beliefs.wm.person
+        if s.follower is None:
+            return False, False
+        moved = False
+        if person is not None:
+            moved = (
+                s.person_at_plan is None
+                or float(np.linalg.norm(person.p_xy - s.person_at_plan)) > REPLAN_MOVED_M
+            )
+        # The goal itself can move (the person turned, so the point in front of them did).
+        assert s.goal_at_plan is not None
+        return moved, float(np.linalg.norm(s.goal_at_plan - goal_xy)) > REPLAN_MOVED_M
+
+    def tick(self, leg: str, goal_xy: np.ndarray, final_yaw: float | None = None) -> str | None:
+        """Follow the plan, replan when the person or goal moved, `next` once settled at the end."""
+        ctx, s = self.ctx, self.s
+        moved, goal_moved = self._moved(goal_xy)
+        if s.follower is None or moved or goal_moved:
+            if moved or goal_moved:
+                ctx.log.event("replan", leg=leg, reason="the person moved" if moved else "the goal moved")
+            s.goal_at_plan = np.asarray(goal_xy, dtype=float).copy()
+            follower = self.plan(leg, goal_xy, final_yaw)
+            if follower is None:
+                return "abort"
+            s.follower, s.lag_s, s.last_t = follower, 0.0, ctx.t
+        follower = s.follower
+        # The leg's own clock runs slower near the separation distance: the drone slows rather than trip it.
+        s.scale = slow_factor(ctx, GUARD_MARGIN_M, s.scale)
+        if s.scale < 1.0:
+            s.lag_s += (ctx.t - s.last_t) * (1.0 - s.scale)
+        s.last_t = ctx.t
+        t_leg = ctx.t - s.lag_s
+        sp = follower.setpoint(t_leg)
+        slow = s.scale < 1.0 and sp.v_world is not None
+        ctx.setpoint = replace(sp, v_world=sp.v_world * s.scale) if slow else sp
+        # Settle on the pose the plan ends in: the goal's yaw keeps drifting with the person's
+        # estimated facing, and chasing it here would never settle (the alignment phase does).
+        end = follower.path.waypoints[-1]
+        if follower.finished(t_leg) and settled(ctx, end, follower.final_yaw, tol_m=0.08):
+            ctx.book.active_leg = None
+            return "next"
+        return None
