@@ -27,8 +27,7 @@ if TYPE_CHECKING:
     from dronevla_cli.mission.states import MissionModel
     from dronevla_cli.mission.task_queue import TaskQueue
 
-__all__ = ["Beliefs", "Bookkeeping", "Components", "MissionContext", "MissionLog", "Release", "StateEntry",
-           "TableGeometry"]  # fmt: skip
+__all__ = ["Beliefs", "Bookkeeping", "Components", "MissionContext", "MissionLog", "Release", "StateEntry"]
 
 
 class Detector(Protocol):

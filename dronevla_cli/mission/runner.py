@@ -14,15 +14,17 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from datetime import datetime
+from functools import partial
 from pathlib import Path as FsPath
 from typing import Any
 
 import numpy as np
 
 from dronevla_cli.config import MissionSpec, PlatformConfig, WorldSpec
+from dronevla_cli.control.grasp_geometry import TableGeometry
 from dronevla_cli.eval.invariants import InvariantChecker
 from dronevla_cli.geometry import camera_mount_transform
-from dronevla_cli.mission.context import Components, MissionContext, MissionLog, Release, TableGeometry
+from dronevla_cli.mission.context import Components, MissionContext, MissionLog, Release
 from dronevla_cli.mission.guards import check_guards, state_timeout_s, timeout_event
 from dronevla_cli.mission.phases import Phases
 from dronevla_cli.mission.state_table import STATE_TABLE
@@ -311,7 +313,7 @@ class MissionRunner:
         return self._triggers[state]
 
     def _enter(self, state: str) -> None:
-        self._call_phase(lambda: self.phases.enter(state), state)
+        self._call_phase(partial(self.phases.enter, state), state)
 
     def _call_phase(self, fn: Callable[[], str | None], state: str) -> str | None:
         """Run a phase callback; a command the vehicle refused is logged, and the guards and state
@@ -542,7 +544,7 @@ class MissionRunner:
                             self.model.reason = f"state {state} timed out after {limit:g} s"
                         fired = self.fire(event, "timeout")
                 if not fired:
-                    event = self._call_phase(lambda: self.phases.tick(state), state)
+                    event = self._call_phase(partial(self.phases.tick, state), state)
                     if event is not None:
                         self.fire(event, "phase")
                 # On the ground before take-off and while landing, the autopilot flies its own mode.
@@ -600,8 +602,9 @@ class MissionRunner:
                 model.reason = model.reason or "not every task was delivered"
         result = RunResult(
             outcome=outcome, reason=model.reason, success=success, seed=self.seed, prompt=self.task.prompt,
-            target=ctx.beliefs.wm.target_label, sim_time_s=ctx.t, wall_time_s=wall_s, log=str(self.recorder.path),
-            metrics=metrics, final_state=model.state, seen=ctx.beliefs.wm.seen_summary(), events=len(self.events),
+            target=ctx.beliefs.wm.target_label, sim_time_s=ctx.t, wall_time_s=wall_s,
+            log=str(self.recorder.path), metrics=metrics, final_state=model.state,
+            seen=ctx.beliefs.wm.seen_summary(), events=len(self.events),
             invariant_violations=self.invariants.violations,
             faults=[e for e in self.events if e["kind"] == "fault"], tasks=tasks,
         )  # fmt: skip
