@@ -12,7 +12,7 @@ that matches nothing in the world's catalogue is refused here with the parser's 
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 from dronevla_cli.config import WorldSpec
 from dronevla_cli.intent.grammar import EXAMPLES, IntentError
@@ -30,7 +30,7 @@ class Planned:
     """A prompt that runs as a task queue: its plan, the matcher it needs (or None) and the first Task."""
 
     plan: IntentPlan
-    matcher: Any
+    matcher: SemanticMatcher | None
     first_task: Task
 
 

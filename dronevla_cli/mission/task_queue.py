@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 from dronevla_cli.intent.plan import IntentPlan, TaskRequest
 from dronevla_cli.intent.resolve import (
@@ -22,6 +22,7 @@ from dronevla_cli.intent.resolve import (
     resolve_request,
     seen_from_world_model,
 )
+from dronevla_cli.intent.semantic import SemanticMatcher
 from dronevla_cli.types import Task
 
 if TYPE_CHECKING:
@@ -63,7 +64,7 @@ class TaskQueue:
     """The requests of one prompt and which one the mission is working on."""
 
     plan: IntentPlan
-    matcher: Any = None  # SemanticMatcher, or None when semantic matching is off
+    matcher: SemanticMatcher | None = None  # None when semantic matching is off
     choose: Chooser | None = None
     records: list[TaskRecord] = field(default_factory=list)
     index: int = 0

@@ -155,9 +155,11 @@ class WorldModel:
         est.pose = pose
 
     def seen_summary(self, min_views: int = 2) -> list[str]:
-        """What was seen in at least `min_views` frames (one-off false positives drop out), most confident first."""
+        """What was seen in at least `min_views` frames (one-off false positives drop out), most confident
+        first."""
         # Only what the survey's inventory saw: a target query's false positives have no description.
         labels = [lbl for lbl in self.objects.labels()
-                  if lbl in self.seen_descriptions and self.objects.estimate(lbl)[1] >= min_views]  # fmt: skip
+                  if lbl in self.seen_descriptions
+                  and self.objects.estimate(lbl)[1] >= min_views]  # fmt: skip
         labels = sorted(labels, key=lambda lbl: -self.seen_scores.get(lbl, 0.0))
         return [self.seen_descriptions.get(lbl, lbl.replace("_", " ")) for lbl in labels]

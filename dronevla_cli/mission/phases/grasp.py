@@ -18,7 +18,7 @@ from dronevla_cli.mission.phases.base import (
 )
 from dronevla_cli.mission.world_model import box_half_width_m
 from dronevla_cli.perception.localize import deproject, robust_box_depth
-from dronevla_cli.record.metrics import GRASP_DECISION
+from dronevla_cli.record import topics as T  # noqa: N812  (the project's name for the topics module)
 from dronevla_cli.types import Detection, Frame, GraspAction, GripperCommand, Setpoint
 
 OVERSHOOT_GRASP_POSE_M = 0.04  # crept this far past the grasp pose the map gives: a miss
@@ -75,7 +75,7 @@ class GraspServo(Behaviour):
         """Ask the grasp policy on this frame, and record what it said and why."""
         ctx = self.ctx
         action = ctx.parts.grasp_policy.act(frame, ctx.task.target_query or "", detection=det)
-        ctx.log.message(GRASP_DECISION, {"frame_t": frame.t, "command": action.command.value,
+        ctx.log.message(T.GRASP_DECISION, {"frame_t": frame.t, "command": action.command.value,
                                          "confidence": action.confidence, "reason": action.reason,
                                          "box_xyxy": det.box_xyxy, "label": det.label, "score": det.score,
                                          "query": det.query, **action.details})  # fmt: skip
