@@ -17,6 +17,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from datetime import datetime
+from functools import partial
 from pathlib import Path as FsPath
 from typing import Any
 
@@ -25,23 +26,23 @@ import numpy as np
 from dronevla_cli.backends.base import Backend
 from dronevla_cli.config import MissionSpec, PlatformConfig, WorldSpec
 from dronevla_cli.geometry import camera_mount_transform
-from dronevla_cli.mission.context import MissionContext, TableGeometry
+from dronevla_cli.control.grasp_geometry import TableGeometry
+from dronevla_cli.mission.context import Components, MissionContext, MissionLog
 from dronevla_cli.mission.guards import check_guards, state_timeout_s, timeout_event
 from dronevla_cli.mission.phases import Phases
+from dronevla_cli.mission.state_table import STATE_TABLE
 from dronevla_cli.mission.states import RESUMABLE, TERMINAL_STATES, MissionModel, build_machine
 from dronevla_cli.record import topics as T  # noqa: N812 - the project's name for it
 from dronevla_cli.types import Path, Task, TaskKind, Telemetry
 from dronevla_cli.vehicle.base import VehicleError
 
-# Which states need camera frames: at the perception rate, or at a slower rate that only watches
-# for people (transit legs). Other states render nothing: the sim is faster for it.
-FULL_PERCEPTION = {"survey_scan", "approach_align", "grasp_servo", "grasp_close", "grasp_verify", "reacquire",
-                   "handover_align", "handover_present", "handover_release"}  # fmt: skip
-WATCH_PERCEPTION = {"survey_move", "approach_transit", "deliver_lift", "deliver_transit", "deliver_place",
-                    "handover_retreat", "return_transit", "back_off", "hold", "failsafe"}  # fmt: skip
-DETECT_TARGET = {"survey_scan", "approach_align", "grasp_servo", "grasp_close", "grasp_verify", "reacquire"}
+# Which states need camera frames (mission/state_table.py): at the perception rate, or at a slower rate
+# that only watches for people (transit legs). Other states render nothing: the sim is faster for it.
+FULL_PERCEPTION = {s.name for s in STATE_TABLE.values() if s.perception == "full"}
+WATCH_PERCEPTION = {s.name for s in STATE_TABLE.values() if s.perception == "watch"}
+DETECT_TARGET = {s.name for s in STATE_TABLE.values() if s.detects_target}
 WATCH_HZ = 5.0
-TRANSIT_LEGS = {"approach_transit": "home_to_object", "deliver_transit": None, "return_transit": "to_home"}
+TRANSIT_LEGS = {s.name for s in STATE_TABLE.values() if s.transit}  # telemetry names the leg flown
 AUTOPILOT_FLIES = ("preflight", "takeoff", "land", "yielded")  # states that may send no setpoint
 OVERRUN_LOG_S = 1.0  # a real-time loop that runs late logs it at most this often
 
@@ -184,16 +185,17 @@ class MissionRunner:
         self.machine = build_machine(mission, self.model)
         mount = platform.camera.mount
         T_body_cam = camera_mount_transform(mount.offset_m, math.radians(mount.pitch_down_deg))  # noqa: N806
-        self.ctx = MissionContext(
-            mission=mission, platform=platform, world=world, task=task, vehicle=backend.vehicle,
-            detector=backend.detector, pose_estimator=backend.pose_estimator,
+        parts = Components(
+            vehicle=backend.vehicle, detector=backend.detector, pose_estimator=backend.pose_estimator,
             grasp_policy=build_grasp_policy(platform.perception.grasp_policy, platform.gripper, T_body_cam,
                                             # A real-time backend runs it on a worker thread.
                                             asynchronous=backend.realtime),
-            planner=GridPlanner(search=mission.planning.search),
-            T_body_cam=T_body_cam, log_event=self.log_event, log_path=self.log_path, log_message=self.log,
-            table=TableGeometry.from_world(world), model=self.model, queue=queue,
+            planner=GridPlanner(search=mission.planning.search), T_body_cam=T_body_cam,
+            table=TableGeometry.from_world(world),
         )  # fmt: skip
+        self.ctx = MissionContext(mission=mission, platform=platform, world=world, task=task, parts=parts,
+                                  log=MissionLog(self.log_event, self.log_path, self.log), model=self.model,
+                                  queue=queue)  # fmt: skip
         self.phases = Phases(self.ctx)
         self.interrupts = Interrupts()
         self.events: list[dict] = []
@@ -256,12 +258,7 @@ class MissionRunner:
         return self._triggers[state]
 
     def _enter(self, state: str) -> None:
-        ctx = self.ctx
-        ctx.state_t0 = ctx.t
-        ctx.scratch = {}
-        enter = getattr(self.phases, f"enter_{state}", None)
-        if enter is not None:
-            self._call_phase(enter, state)
+        self._call_phase(partial(self.phases.enter, state), state)
 
     def _call_phase(self, fn: Callable[[], str | None], state: str) -> str | None:
         """Run a phase callback; a command the vehicle refused is logged, and the guards and state
@@ -275,7 +272,6 @@ class MissionRunner:
     def _perceive(self, state: str) -> None:
         ctx = self.ctx
         ctx.frame = None
-        ctx.detections = []
         if state in FULL_PERCEPTION:
             period = 1.0 / self.platform.rates.perception_hz
         elif state in WATCH_PERCEPTION:
@@ -296,25 +292,25 @@ class MissionRunner:
         dets = []
         det_frame = frame
         if state in DETECT_TARGET and query:
-            dets = ctx.detector.detect(frame, [query])
+            dets = ctx.parts.detector.detect(frame, [query])
             # A detector in a worker thread answers for an earlier frame: localise with that one.
-            det_frame = getattr(ctx.detector, "result_frame", None) or frame
+            det_frame = getattr(ctx.parts.detector, "result_frame", None) or frame
             calls.append(([query], dets))
         if state == "survey_scan":
-            inventory = ctx.detector.detect(frame, [])
+            inventory = ctx.parts.detector.detect(frame, [])
             calls.append(([], inventory))
-            ctx.wm.add_detections(getattr(ctx.detector, "result_frame", None) or frame, inventory, None)
+            inventory_frame = getattr(ctx.parts.detector, "result_frame", None) or frame
+            ctx.beliefs.wm.add_detections(inventory_frame, inventory, None)
         if state in DETECT_TARGET and dets:
-            if ctx.wm.target_label is None:
-                ctx.wm.add_detections(det_frame, dets, query)
+            if ctx.beliefs.wm.target_label is None:
+                ctx.beliefs.wm.add_detections(det_frame, dets, query)
             else:
                 # Near the target, fuse only its own views: they refine the grasp pose.
-                mine = [d for d in dets if d.label == ctx.wm.target_label]
-                ctx.wm.add_detections(det_frame, mine, query)
-                ctx.wm.update_target(det_frame, dets)
-        ctx.detections = dets
-        poses = ctx.pose_estimator.estimate(frame)
-        ctx.wm.add_person(poses)
+                mine = [d for d in dets if d.label == ctx.beliefs.wm.target_label]
+                ctx.beliefs.wm.add_detections(det_frame, mine, query)
+                ctx.beliefs.wm.update_target(det_frame, dets)
+        poses = ctx.parts.pose_estimator.estimate(frame)
+        ctx.beliefs.wm.add_person(poses)
         self._record_frame(state, frame, calls, poses)
 
     def _record_frame(self, state: str, frame, calls, poses) -> None:
@@ -344,7 +340,7 @@ class MissionRunner:
             "calls": [{"queries": q, "detections": [det_json(d) for d in ds]} for q, ds in calls]}, frame.t)  # fmt: skip
         if poses:
             p = poses[0]
-            est = ctx.wm.person
+            est = ctx.beliefs.wm.person
             rec.log("/perception/human", {
                 "keypoints_world": p.keypoints_world, "keypoints_px": p.keypoints_px, "visibility": p.visibility,
                 "estimate_xy": None if est is None else est.p_xy,
@@ -383,7 +379,7 @@ class MissionRunner:
         """The tick into the log, then to the observers (`sent`: the command sent, None if none was)."""
         ctx, tel = self.ctx, self.ctx.tel
         self.recorder.log_pose(T.POSE, tel.p_world, tel.q_world_body, ctx.t)
-        leg = ctx.active_leg[0] if state in TRANSIT_LEGS and ctx.active_leg is not None else None
+        leg = ctx.book.active_leg[0] if state in TRANSIT_LEGS and ctx.book.active_leg is not None else None
         telemetry = {
             "p_world": tel.p_world, "v_world": tel.v_world, "yaw": tel.yaw_rad, "armed": tel.armed,
             "mode": tel.mode, "landed": tel.landed, "battery_frac": tel.battery_frac, "link_age_s": tel.link_age_s,
@@ -396,7 +392,7 @@ class MissionRunner:
         ctx, tel = self.ctx, self.ctx.tel
         return {
             "state": self.model.state, "t": ctx.t, "p_world": None if tel is None else tel.p_world,
-            "target": ctx.wm.target_label, "target_p": ctx.wm.target_position(),
+            "target": ctx.beliefs.wm.target_label, "target_p": ctx.beliefs.wm.target_position(),
             "person_distance_m": ctx.person_distance() if tel is not None else math.inf,
             "link_age_s": None if tel is None else tel.link_age_s,
             "battery_frac": None if tel is None else tel.battery_frac, "last_event": self.last_event,
@@ -433,8 +429,8 @@ class MissionRunner:
                 clock.sleep_until(ctx.t + dt)
         finally:
             self.interrupts.restore()
-            if hasattr(ctx.grasp_policy, "close"):  # an asynchronous policy's worker thread
-                ctx.grasp_policy.close(timeout_s=2.0)
+            if hasattr(ctx.parts.grasp_policy, "close"):  # an asynchronous policy's worker thread
+                ctx.parts.grasp_policy.close(timeout_s=2.0)
         return self._finish(time.perf_counter() - wall0)
 
     def _tick(self) -> str:
@@ -491,8 +487,7 @@ class MissionRunner:
                     self.model.reason = f"state {state} timed out after {limit:g} s"
                 fired = self.fire(event, "timeout")
         if not fired:
-            tick_fn = getattr(self.phases, f"tick_{state}", None)
-            event = self._call_phase(tick_fn, state) if tick_fn is not None else None
+            event = self._call_phase(partial(self.phases.tick, state), state)
             if event is not None:
                 self.fire(event, "phase")
 
@@ -529,8 +524,8 @@ class MissionRunner:
                 model.reason = model.reason or "not every task was delivered"
         result = RunResult(
             outcome=outcome, reason=model.reason, success=success, seed=self.seed, prompt=self.task.prompt,
-            target=ctx.wm.target_label, sim_time_s=ctx.t, wall_time_s=wall_s, log=str(self.recorder.path),
-            metrics=report["metrics"], final_state=model.state, seen=ctx.wm.seen_summary(),
+            target=ctx.beliefs.wm.target_label, sim_time_s=ctx.t, wall_time_s=wall_s, log=str(self.recorder.path),
+            metrics=report["metrics"], final_state=model.state, seen=ctx.beliefs.wm.seen_summary(),
             events=len(self.events),
             invariant_violations=report["invariant_violations"],
             faults=[e for e in self.events if e["kind"] == "fault"], tasks=tasks,
