@@ -25,8 +25,8 @@ import numpy as np
 
 from dronevla_cli.backends.base import Backend
 from dronevla_cli.config import MissionSpec, PlatformConfig, WorldSpec
-from dronevla_cli.geometry import camera_mount_transform
 from dronevla_cli.control.grasp_geometry import TableGeometry
+from dronevla_cli.geometry import camera_mount_transform
 from dronevla_cli.mission.context import Components, MissionContext, MissionLog
 from dronevla_cli.mission.guards import check_guards, state_timeout_s, timeout_event
 from dronevla_cli.mission.phases import Phases

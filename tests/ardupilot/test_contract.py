@@ -8,10 +8,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dronevla_cli.backends.sim import build_sim_backend
 from dronevla_cli.backends.ardupilot import PREARM_OK, build_ardupilot_backend, warm_up
-from dronevla_cli.sim.mavlink_bridge import BridgeParams, LockstepClock, MavlinkBridge
+from dronevla_cli.backends.sim import build_sim_backend
 from dronevla_cli.backends.sitl import build_sitl_backend
+from dronevla_cli.sim.mavlink_bridge import BridgeParams, LockstepClock, MavlinkBridge
 from dronevla_cli.vehicle.base import VehicleError
 from dronevla_cli.vehicle.mavlink_io import signing_key_from_text
 from dronevla_cli.vehicle.mavlink_vehicle import MavlinkVehicle

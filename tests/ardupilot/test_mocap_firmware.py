@@ -58,8 +58,8 @@ WRONG_POSXY = {"EK3_SRC1_POSXY": 3}  # GPS: the stock value
 @pytest.mark.parametrize(("wrong", "expect_failing"), [({}, set()), (WRONG_POSXY, {"EK3_SRC1_POSXY"})])
 def test_vehicle_check_reads_the_extnav_parameters_and_names_the_wrong_one(airframe, sitl_binary, wrong,
                                                                             expect_failing):  # fmt: skip
-    from dronevla_cli.mocap.param_check import read_params
     from dronevla_cli.backends.ardupilot import build_ardupilot_backend
+    from dronevla_cli.mocap.param_check import read_params
     from dronevla_cli.vehicle.check import CheckReport, check_vehicle
 
     with build_ardupilot_backend(*airframe, seed=0, sitl_path=str(sitl_binary), params=wrong,

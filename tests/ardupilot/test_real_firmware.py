@@ -15,10 +15,10 @@ from pathlib import Path
 import pytest
 import yaml
 
+from dronevla_cli.backends.ardupilot import build_ardupilot_backend
 from dronevla_cli.mission.launch import launch
 from dronevla_cli.record.reader import read_log
 from dronevla_cli.resources import MISSIONS_DIR
-from dronevla_cli.backends.ardupilot import build_ardupilot_backend
 from dronevla_cli.vehicle.base import VehicleError
 
 pytestmark = [pytest.mark.timeout(120), pytest.mark.ardupilot]

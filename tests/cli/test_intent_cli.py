@@ -58,9 +58,9 @@ def test_terminal_chooser_reads_a_number_and_times_out_to_the_best(monkeypatch):
 
     from rich.console import Console
 
-    from dronevla_cli.intent_cli import terminal_chooser
     from dronevla_cli.intent.plan import parse_plan
     from dronevla_cli.intent.resolve import Candidate
+    from dronevla_cli.intent_cli import terminal_chooser
 
     request = parse_plan("bring me a cup").requests[0]
     options = [Candidate("red_cup", "red cup", 1.0, "any"), Candidate("blue_cup", "blue cup", 1.0, "any")]

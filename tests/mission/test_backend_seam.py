@@ -43,7 +43,7 @@ def test_a_grasp_decision_without_a_simulation_is_logged_without_truth(specs):
     # first one on --backend mavlink raised AttributeError in flight.
     runner, sim = _simless_runner(specs)
     try:
-        runner.ctx.log_message(T.GRASP_DECISION, {"frame_t": 1.0, "command": "close"})
+        runner.ctx.log.message(T.GRASP_DECISION, {"frame_t": 1.0, "command": "close"})
         topics = [topic for topic, _ in runner.recorder.logged]
         assert topics == [T.GRASP_DECISION]
         capture = next(o for o in runner.observers if isinstance(o, MetricsCapture))
@@ -59,9 +59,9 @@ def test_a_real_time_backend_decides_grasps_on_a_worker_thread(specs):
 
     runner, sim = _simless_runner(specs)
     try:
-        assert isinstance(runner.ctx.grasp_policy, AsyncGraspPolicy)
+        assert isinstance(runner.ctx.parts.grasp_policy, AsyncGraspPolicy)
     finally:
-        runner.ctx.grasp_policy.close(timeout_s=2.0) if hasattr(runner.ctx.grasp_policy, "close") else None
+        runner.ctx.parts.grasp_policy.close(timeout_s=2.0) if hasattr(runner.ctx.parts.grasp_policy, "close") else None
         sim.close()
 
 

@@ -6,8 +6,8 @@ import pytest
 
 from dronevla_cli.config import WorldSpec, load_yaml_model
 from dronevla_cli.intent.grammar import IntentError
-from dronevla_cli.intent.preflight import plan_tasks
 from dronevla_cli.intent.plan import Qualifier, parse_plan
+from dronevla_cli.intent.preflight import plan_tasks
 from dronevla_cli.intent.resolve import (
     Scene,
     SeenObject,

@@ -11,10 +11,10 @@ import struct
 import numpy as np
 import pytest
 
+from dronevla_cli.backends.ardupilot import _platform_400hz
 from dronevla_cli.config import load_mission, load_platform, load_world
 from dronevla_cli.geometry import quat_enu_flu_to_ned_frd
 from dronevla_cli.resources import MISSIONS_DIR
-from dronevla_cli.backends.ardupilot import _platform_400hz
 from dronevla_cli.sim.json_physics import SERVO_MAGIC, JsonPhysics, PwmMotors, state_json
 from dronevla_cli.sim.mjcf import ROTORS
 from dronevla_cli.sim.simulation import Simulation

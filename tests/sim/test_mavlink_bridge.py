@@ -9,10 +9,10 @@ import time
 import numpy as np
 import pytest
 
-from dronevla_cli.clock import WallClock
 from dronevla_cli.backends.sim import build_sim_backend
-from dronevla_cli.sim.mavlink_bridge import BridgeParams, MavlinkBridge
 from dronevla_cli.backends.sitl import build_sitl_backend
+from dronevla_cli.clock import WallClock
+from dronevla_cli.sim.mavlink_bridge import BridgeParams, MavlinkBridge
 from dronevla_cli.vehicle.mavlink_vehicle import MavlinkVehicle
 
 pytestmark = pytest.mark.timeout(60)

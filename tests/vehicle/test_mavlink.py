@@ -8,10 +8,10 @@ import time
 import numpy as np
 import pytest
 
-from dronevla_cli.config import PROJECT_ROOT
 from dronevla_cli.backends.sim import build_sim_backend
-from dronevla_cli.sim.mavlink_bridge import LockstepClock, MavlinkBridge
 from dronevla_cli.backends.sitl import build_sitl_backend
+from dronevla_cli.config import PROJECT_ROOT
+from dronevla_cli.sim.mavlink_bridge import LockstepClock, MavlinkBridge
 from dronevla_cli.types import GripperCommand
 from dronevla_cli.vehicle.base import VehicleError
 from dronevla_cli.vehicle.mavlink_io import (

@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from dronevla_cli.cli import app
 from dronevla_cli.backends.sim import build_sim_backend
-from dronevla_cli.sim.mavlink_bridge import LockstepClock, MavlinkBridge
 from dronevla_cli.backends.sitl import build_sitl_backend
+from dronevla_cli.cli import app
+from dronevla_cli.sim.mavlink_bridge import LockstepClock, MavlinkBridge
 from dronevla_cli.vehicle.base import VehicleError
 from dronevla_cli.vehicle.mavlink_io import ardupilot_mode, mavlink, mode_name, signing_key_from_text
 from dronevla_cli.vehicle.mavlink_vehicle import MavlinkVehicle
