@@ -35,13 +35,14 @@ def _octile(dr: int, dc: int) -> float:
 # The open list is a binary min-heap of rows (f, h, node) in one (capacity, 3) float64 array: one cache
 # line per entry (three parallel arrays cost three), which made the search about 1.5x faster. Node
 # indices are exact in a float64 up to 2**53. Ties on f go to the smaller h (the deeper node).
+# The heap grows only in the search loop, before an expansion, by as much as one expansion can push
+# (``_heap_room``): helpers that may return a new array made numba keep and release references on
+# every push, and the jump point search took 25% longer (55 ms against 43 on 1000 x 1000, 20%).
 
 
 @njit(cache=True, inline="always")
 def _heap_push(heap, size, f, h, node):
-    """Push (f, h, node); returns the heap (a new, doubled array when it was full) and its size."""
-    if size == heap.shape[0]:
-        heap = np.concatenate((heap, np.empty_like(heap)))
+    """Push (f, h, node) into ``heap`` (the caller keeps room for it); returns the new size."""
     i = size
     while i > 0:
         p = (i - 1) >> 1
@@ -50,7 +51,17 @@ def _heap_push(heap, size, f, h, node):
         heap[i, 0], heap[i, 1], heap[i, 2] = heap[p, 0], heap[p, 1], heap[p, 2]
         i = p
     heap[i, 0], heap[i, 1], heap[i, 2] = f, h, node
-    return heap, size + 1
+    return size + 1
+
+
+@njit(cache=True)
+def _heap_room(heap, size, room):
+    """``heap``, or a copy twice as long, so that ``room`` more entries fit after ``size``."""
+    if size + room <= heap.shape[0]:
+        return heap
+    grown = np.empty((2 * heap.shape[0] + room, 3))
+    grown[:size] = heap[:size]
+    return grown
 
 
 @njit(cache=True, inline="always")
@@ -94,9 +105,10 @@ def astar_flat(blocked, w, start, goal):
     g[start] = 0.0
     state[start] = _OPEN
     h0 = _octile(start // w - g_row, start % w - g_col)
-    heap, size = _heap_push(heap, 0, h0, h0, start)
+    size = _heap_push(heap, 0, h0, h0, start)
     expanded = 0
     while size > 0:
+        heap = _heap_room(heap, size, 8)
         cur, size = _heap_pop(heap, size)
         if state[cur] == _CLOSED:
             continue
@@ -118,7 +130,7 @@ def astar_flat(blocked, w, start, goal):
             g[n] = ng
             parent[n] = cur
             h = _octile(r + d_row[k] - g_row, c + d_col[k] - g_col)
-            heap, size = _heap_push(heap, size, ng + h, h, n)
+            size = _heap_push(heap, size, ng + h, h, n)
     return parent, -1
 
 
@@ -174,9 +186,9 @@ def _successor_dirs(blocked, cur, dr, dc, w, dirs):
 
 @njit(cache=True, inline="always")
 def _relax(state, g, parent, arrival, heap, size, cur, jp, ng, code, h):
-    """Open ``jp`` at cost ``ng`` from ``cur`` unless it already has as good a cost; returns the heap."""
+    """Open ``jp`` at cost ``ng`` from ``cur`` unless it already has as good a cost; returns the heap's size."""
     if state[jp] == _CLOSED or (state[jp] == _OPEN and ng >= g[jp]):
-        return heap, size
+        return size
     state[jp] = _OPEN
     g[jp] = ng
     parent[jp] = cur
@@ -207,9 +219,12 @@ def jps_flat(blocked, w, start, goal):
     g[start] = 0.0
     state[start] = _OPEN
     h0 = _octile(start // w - g_row, start % w - g_col)
-    heap, size = _heap_push(heap, 0, h0, h0, start)
+    size = _heap_push(heap, 0, h0, h0, start)
+    # One expansion pushes at most one node per straight scan and two per step of a diagonal run.
+    room = 2 * (n_cells // w + w) + 8
     expanded = 0
     while size > 0:
+        heap = _heap_room(heap, size, room)
         cur, size = _heap_pop(heap, size)
         if state[cur] == _CLOSED:
             continue
@@ -228,7 +243,7 @@ def jps_flat(blocked, w, start, goal):
                 m = _scan_straight(blocked, cur, d, w if dr == 0 else 1, goal)
                 if m > 0:
                     h = _octile(r + m * dr - g_row, c + m * dc - g_col)
-                    heap, size = _relax(
+                    size = _relax(
                         state,
                         g,
                         parent,
@@ -252,20 +267,20 @@ def jps_flat(blocked, w, start, goal):
                 nr, nc = r + k * dr, c + k * dc
                 g_n = g_cur + k * SQRT2
                 if n == goal:
-                    heap, size = _relax(
+                    size = _relax(
                         state, g, parent, arrival, heap, size, cur, n, g_n, 3 * (dr + 1) + (dc + 1), 0.0
                     )
                     break
                 m = _scan_straight(blocked, n, a, 1, goal)
                 if m > 0:
                     h = _octile(nr + m * dr - g_row, nc - g_col)
-                    heap, size = _relax(
+                    size = _relax(
                         state, g, parent, arrival, heap, size, cur, n + m * a, g_n + m, 3 * (dr + 1) + 1, h
                     )
                 m = _scan_straight(blocked, n, b, w, goal)
                 if m > 0:
                     h = _octile(nr - g_row, nc + m * dc - g_col)
-                    heap, size = _relax(
+                    size = _relax(
                         state, g, parent, arrival, heap, size, cur, n + m * b, g_n + m, 3 + (dc + 1), h
                     )
     return parent, -1
