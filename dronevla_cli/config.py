@@ -146,7 +146,7 @@ class PoseEstimatorConfig(Strict):
 # TinyVLA runtimes: torch (float32), torch-bf16 (bfloat16, compiled at start; about half the latency on
 # a CPU with bfloat16 units, e.g. AMX), onnx (onnxruntime, float32), onnx-int8 (the grasp frame in int8
 # on onnxruntime, vla/int8.py), auto (vla/runtime.py: onnx-int8 where it is built for the checkpoint)
-GraspRuntime = Literal["auto", "torch", "torch-bf16", "onnx", "onnx-int8"]
+GraspRuntime = Literal["auto", "torch", "torch-bf16", "onnx", "onnx-int8", "openvino-bf16"]
 
 
 class GraspPolicyConfig(Strict):

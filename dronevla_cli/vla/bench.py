@@ -10,8 +10,9 @@ compile time is reported too); throughput at batch 1, 8 and 32 (re-running a log
 dataset), and the parameter counts of each part.
 
 `runtime_frames` then times one grasp frame as the flight policy computes it (`p_close` on a 224 x 224
-image: normalisation, the cached prompt latent, the model) for every runtime, with the CPU's choice
-(`auto`) named as `default_runtime` and its p50 as `default_frame_p50_ms`; with held-out data
+image: normalisation, the cached prompt latent, the model) for every runtime (`openvino-bf16` where
+openvino is installed), with the CPU's choice (`auto`, `runtime.py`) named as `default_runtime`, its
+p50 as `default_frame_p50_ms` and the CPU with its bfloat16 units beside; with held-out data
 (`--data`) each runtime's accuracy on it stands beside its latency.
 """
 
@@ -148,14 +149,20 @@ def runtime_frames(iters: int = 200, threads: int = 1, bf16: bool = True, data: 
                    checkpoint=None, onnx_path=None) -> dict:  # fmt: skip
     """Per runtime: p50 / p99 of one flight-policy grasp frame, its start-up time, and (with `data`, a
     held-out set from `dataset.load`) its accuracy there; plus what `auto` picks on this machine."""
+    from dronevla_cli.vla.openvino_frame import openvino_available
     from dronevla_cli.vla.policy import RUNTIMES, TinyVLAGraspPolicy
-    from dronevla_cli.vla.runtime import bf16_units
+    from dronevla_cli.vla.runtime import bf16_flags, bf16_units, cpu_name
 
     image = np.random.default_rng(0).integers(0, 256, (224, 224, 3), dtype=np.uint8)
     rows: dict[str, dict] = {}
+    skipped: dict[str, str] = {}
     default_runtime, reason = None, ""
     for runtime in RUNTIMES:
         if runtime == "torch-bf16" and not bf16:
+            skipped[runtime] = "--no-bf16"
+            continue
+        if runtime == "openvino-bf16" and not openvino_available():
+            skipped[runtime] = "openvino is not installed"
             continue
         t0 = time.perf_counter()
         policy = TinyVLAGraspPolicy(checkpoint, runtime=runtime, threads=threads, onnx_path=onnx_path)
@@ -172,8 +179,9 @@ def runtime_frames(iters: int = 200, threads: int = 1, bf16: bool = True, data: 
             row["accuracy"] = float(np.mean((p >= policy.threshold) == (data["labels"] == 1)))
             row["frames"] = len(p)
         rows[runtime] = row
-    out = {"runtimes": rows, "default_runtime": default_runtime, "default_runtime_reason": reason,
-           "default_frame_p50_ms": rows[default_runtime]["frame_p50_ms"], "bf16_units": bf16_units(),
+    out = {"runtimes": rows, "skipped_runtimes": skipped, "default_runtime": default_runtime,
+           "default_runtime_reason": reason, "default_frame_p50_ms": rows[default_runtime]["frame_p50_ms"],
+           "cpu": cpu_name(), "bf16_units": bf16_units(), "bf16_flags": sorted(bf16_flags()),
            "policy_threads": threads, "goal_default_frame_p50_ms": GOAL_DEFAULT_FRAME_P50_MS}  # fmt: skip
     base = rows["torch"]["frame_p50_ms"]
     out["default_vs_torch_frame_p50"] = base / out["default_frame_p50_ms"]

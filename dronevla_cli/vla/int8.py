@@ -135,15 +135,22 @@ def build_int8_frame(model, path: Path | str, images: np.ndarray, prompts: list[
 
 def check_int8_model(path: Path | str, checkpoint: Path | str) -> Path:
     """``path`` if it exists and was quantised from ``checkpoint``; else Int8ModelError saying what to do."""
+    how = "`dronevla vla quantize --checkpoint ...`"
+    return check_frame_model(path, checkpoint, "int8 frame model", how, made="quantised")
+
+
+def check_frame_model(path: Path | str, checkpoint: Path | str, what: str, how: str,
+                      made: str = "made") -> Path:  # fmt: skip
+    """``path`` if it exists and is stamped with ``checkpoint``'s digest; else Int8ModelError naming
+    ``what`` it is and ``how`` to build one."""
     import onnx
 
     path = Path(path)
     if not path.is_file():
-        raise Int8ModelError(f"{path}: no int8 frame model; build one with `dronevla vla quantize`")
+        raise Int8ModelError(f"{path}: no {what}; build one with {how}")
     props = {p.key: p.value for p in onnx.load(str(path), load_external_data=False).metadata_props}
     if props.get(DIGEST_KEY) != checkpoint_digest(checkpoint):
-        raise Int8ModelError(f"{path} was not quantised from {checkpoint}; build one for it with "
-                             "`dronevla vla quantize --checkpoint ...`")  # fmt: skip
+        raise Int8ModelError(f"{path} was not {made} from {checkpoint}; build one for it with {how}")
     return path
 
 

@@ -39,7 +39,8 @@ class TinyVLAGraspPolicy:
         `runtime.resolve_runtime` (`self.runtime` says what it chose, `self.runtime_reason` why).
         `runtime="onnx"` runs `onnx_path` (exported from the same checkpoint), or exports one now;
         `"onnx-int8"` runs `int8_path` (default: the shipped int8 frame model; it must have been
-        quantised from this checkpoint); `"torch-bf16"` compiles a bfloat16 copy now
+        quantised from this checkpoint); `"openvino-bf16"` the shipped float32 frame graph of this
+        checkpoint on OpenVINO in bfloat16 (`openvino_frame.py`); `"torch-bf16"` compiles a bfloat16 copy now
         (`compiled.CompiledFrame`: about 20 s, then about half float32's latency)."""
         import torch
 
@@ -59,7 +60,7 @@ class TinyVLAGraspPolicy:
         runtime = self.runtime
         self._onnx = None
         self._compiled = None
-        self._frame = None  # the int8 frame graph: image + text latent -> logits
+        self._frame = None  # a frame graph (int8 or OpenVINO): image + text latent -> logits
         if runtime == "torch-bf16":
             from dronevla_cli.vla.compiled import CompiledFrame
 
@@ -69,6 +70,11 @@ class TinyVLAGraspPolicy:
 
             path = check_int8_model(int8_path or SHIPPED_INT8, checkpoint or SHIPPED_CHECKPOINT)
             self._frame = OnnxFrame(path, threads=threads)
+        if runtime == "openvino-bf16":
+            from dronevla_cli.vla.openvino_frame import SHIPPED_FLOAT_FRAME, OpenVinoFrame, check_float_frame
+
+            path = check_float_frame(SHIPPED_FLOAT_FRAME, checkpoint or SHIPPED_CHECKPOINT)
+            self._frame = OpenVinoFrame(path, threads=threads)
         if runtime == "onnx":
             import tempfile
 

@@ -1,13 +1,15 @@
 """Which TinyVLA runtime `auto` means on this machine, and why.
 
-    runtime, why = resolve_runtime("auto")      # e.g. ("onnx-int8", "int8 frame model shipped; ...")
+    runtime, why = resolve_runtime("auto")      # e.g. ("openvino-bf16", "auto: ... AMX ...")
 
-`auto` is the int8 frame model on onnxruntime (`int8.py`) wherever it is available for the
-checkpoint: it starts in a fraction of a second and measured fastest of the runtimes that do. The
-bfloat16 runtime is faster still on a CPU with AMX or AVX-512 BF16, but compiles for 20-30 s when a
-mission starts (a whole dry-run takes less), so `auto` never picks it; name `torch-bf16` for a long
-real flight on such a CPU (`bf16_units()` says whether this one has them). Without onnxruntime, or
-for a checkpoint no int8 model was built from, `auto` is float32 torch.
+`auto` chooses by the CPU it finds. With bfloat16 units (AMX, or AVX-512 BF16) and OpenVINO
+installed it is `openvino-bf16` (`openvino_frame.py`): the float32 frame graph of the checkpoint run
+in bfloat16, which compiles in about a second and measured the fastest grasp frame there (about 6 ms
+of CPU against int8's 10). Without them it is the int8 frame model on onnxruntime (`int8.py`),
+wherever one was built for the checkpoint: int8 products pay on any x86 CPU with AVX2 / VNNI, while
+bfloat16 without AMX or AVX-512 BF16 is emulated and slower than float32. The compiled torch-bf16
+runtime is never `auto`'s choice (it compiles for 20-30 s when a mission starts). Without either
+model for the checkpoint, or without onnxruntime, `auto` is float32 torch.
 """
 
 from __future__ import annotations
@@ -26,10 +28,28 @@ def cpu_flags() -> set[str]:
     return set()
 
 
+BF16_FLAGS = frozenset({"amx_bf16", "avx512_bf16"})
+
+
+def bf16_flags(flags: set[str] | None = None) -> set[str]:
+    """The bfloat16 units among the CPU's flags (AMX's amx_bf16, AVX-512 BF16's avx512_bf16)."""
+    return BF16_FLAGS & (cpu_flags() if flags is None else flags)
+
+
 def bf16_units(flags: set[str] | None = None) -> bool:
     """True where bfloat16 matrix products pay: AMX (amx_bf16) or AVX-512 BF16."""
-    flags = cpu_flags() if flags is None else flags
-    return bool({"amx_bf16", "avx512_bf16"} & flags)
+    return bool(bf16_flags(flags))
+
+
+def cpu_name() -> str:
+    """The CPU's model name from /proc/cpuinfo ("unknown CPU" where there is none)."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return "unknown CPU"
 
 
 def resolve_runtime(runtime: str, checkpoint: Path | str | None = None,
@@ -40,13 +60,33 @@ def resolve_runtime(runtime: str, checkpoint: Path | str | None = None,
     from dronevla_cli.vla.checkpoint import SHIPPED_CHECKPOINT
     from dronevla_cli.vla.int8 import SHIPPED_INT8, Int8ModelError, check_int8_model
 
+    checkpoint = checkpoint or SHIPPED_CHECKPOINT
+    cpu = cpu_name()
+    if bf16_units():
+        why = _openvino_unusable(checkpoint)
+        if why is None:
+            return "openvino-bf16", f"auto: {cpu} has bfloat16 units ({', '.join(sorted(bf16_flags()))})"
     try:
         import onnxruntime  # noqa: F401
     except ImportError:
         return "torch", "auto: onnxruntime is not installed"
     try:
-        check_int8_model(int8_path or SHIPPED_INT8, checkpoint or SHIPPED_CHECKPOINT)
+        check_int8_model(int8_path or SHIPPED_INT8, checkpoint)
     except Int8ModelError as exc:
         return "torch", f"auto: {exc}"
-    units = "has" if bf16_units() else "has no"
-    return "onnx-int8", f"auto: the int8 frame model of this checkpoint (this CPU {units} bfloat16 units)"
+    units = f"has bfloat16 units but {why}" if bf16_units() else "has no bfloat16 units"
+    return "onnx-int8", f"auto: the int8 frame model of this checkpoint ({cpu} {units})"
+
+
+def _openvino_unusable(checkpoint: Path | str) -> str | None:
+    """Why `openvino-bf16` cannot run `checkpoint` here, or None if it can."""
+    from dronevla_cli.vla.int8 import Int8ModelError
+    from dronevla_cli.vla.openvino_frame import SHIPPED_FLOAT_FRAME, check_float_frame, openvino_available
+
+    if not openvino_available():
+        return "openvino is not installed"
+    try:
+        check_float_frame(SHIPPED_FLOAT_FRAME, checkpoint)
+    except Int8ModelError as exc:
+        return str(exc)
+    return None

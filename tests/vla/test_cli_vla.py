@@ -48,8 +48,12 @@ def test_bench_json_has_latencies_device_and_params(shipped_onnx, tiny_dataset):
     assert 0 < out["torch_frame_p50_ms"] <= out["torch_frame_p99_ms"]
     assert "torch_bf16_frame_p50_ms" not in out
     # Every runtime through the flight policy, with its accuracy; the CPU's default named.
-    assert set(out["runtimes"]) == {"torch", "onnx", "onnx-int8"}
-    assert out["default_runtime"] == "onnx-int8" and out["default_frame_p50_ms"] > 0
+    from dronevla_cli.vla.runtime import resolve_runtime
+
+    assert set(out["runtimes"]) == {"torch", "onnx", "onnx-int8", "openvino-bf16"}
+    assert out["skipped_runtimes"] == {"torch-bf16": "--no-bf16"}
+    assert out["default_runtime"] == resolve_runtime("auto")[0] and out["default_frame_p50_ms"] > 0
+    assert out["cpu"] and out["bf16_units"] == bool(out["bf16_flags"])
     for row in out["runtimes"].values():
         assert 0 < row["frame_p50_ms"] <= row["frame_p99_ms"] and row["frames"] == 64
         assert 0.9 <= row["accuracy"] <= 1.0

@@ -36,14 +36,18 @@ def test_int8_decides_as_float32_on_approach_frames(approach_scene, shipped_poli
         assert abs(a.details["vla_p_close"] - b.details["vla_p_close"]) < 0.15
 
 
-def test_auto_is_the_int8_frame_for_the_shipped_checkpoint_and_torch_for_another(tmp_path, shipped_policy):
+def test_auto_is_the_int8_frame_without_bfloat16_units_and_torch_for_another_checkpoint(
+    tmp_path, shipped_policy, monkeypatch
+):
+    from dronevla_cli.vla import runtime as rt
     from dronevla_cli.vla.checkpoint import save_checkpoint
-    from dronevla_cli.vla.runtime import resolve_runtime
 
-    assert resolve_runtime("auto")[0] == "onnx-int8"
-    assert resolve_runtime("torch") == ("torch", "named in the config")
+    monkeypatch.setattr(rt, "cpu_flags", lambda: {"avx2", "avx512f", "avx512_vnni"})  # no bf16 units
+    runtime, why = rt.resolve_runtime("auto")
+    assert runtime == "onnx-int8" and "has no bfloat16 units" in why
+    assert rt.resolve_runtime("torch") == ("torch", "named in the config")
     other = save_checkpoint(shipped_policy.model, tmp_path / "other.safetensors")  # another file
-    runtime, why = resolve_runtime("auto", other)
+    runtime, why = rt.resolve_runtime("auto", other)
     assert runtime == "torch" and "was not quantised from" in why
     with pytest.raises(Int8ModelError, match="vla quantize"):
         check_int8_model(SHIPPED_INT8, other)

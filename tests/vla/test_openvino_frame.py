@@ -1,0 +1,81 @@
+"""The OpenVINO bfloat16 grasp frame: decides as float32 on real approach frames, is tied to its
+checkpoint, runs any batch, and is what `auto` picks on a CPU with bfloat16 units."""
+
+import numpy as np
+import pytest
+
+from dronevla_cli.types import GripperCommand
+from dronevla_cli.vla.int8 import Int8ModelError
+
+CASES = [  # as in test_int8.py: open far out and near, close in the zone, open on the wrong name
+    ("red_cup", 0.20, "red cup", GripperCommand.OPEN),
+    ("red_cup", 0.10, "bring me the red cup", GripperCommand.OPEN),
+    ("red_cup", 0.0, "red cup", GripperCommand.CLOSE),
+    ("red_cup", 0.0, "the screwdriver", GripperCommand.OPEN),
+    ("banana", 0.0, "banana", GripperCommand.CLOSE),
+    ("banana", 0.15, "fetch the banana", GripperCommand.OPEN),
+]
+
+
+@pytest.fixture(scope="module")
+def ov_policy():
+    from dronevla_cli.vla.policy import TinyVLAGraspPolicy
+
+    return TinyVLAGraspPolicy(runtime="openvino-bf16")
+
+
+def test_openvino_bf16_decides_as_float32_on_approach_frames(approach_scene, shipped_policy, ov_policy):
+    assert ov_policy._frame.precision == "bf16"
+    for target, along, prompt, expected in CASES:
+        frame, _ = approach_scene.frame_at(target, along)
+        a, b = shipped_policy.act(frame, prompt), ov_policy.act(frame, prompt)
+        assert b.command == a.command == expected, (target, along, prompt)
+        assert abs(a.details["vla_p_close"] - b.details["vla_p_close"]) < 0.02
+
+
+def test_any_batch_gives_the_logits_of_one_frame_at_a_time(ov_policy, shipped_policy):
+    import torch
+
+    rng = np.random.default_rng(0)
+    x = rng.random((3, 3, 224, 224), dtype=np.float32)
+    latent = rng.standard_normal((3, 256)).astype(np.float32)
+    batch = ov_policy._frame(x, latent)
+    single = np.concatenate([ov_policy._frame(x[i : i + 1], latent[i : i + 1]) for i in range(3)])
+    model = shipped_policy.model
+    with torch.inference_mode():
+        ref = model.head(model.vision(torch.from_numpy(x)), torch.from_numpy(latent)).numpy()
+    assert batch.shape == (3, 2)
+    np.testing.assert_allclose(batch, single, atol=1e-3)
+    # bfloat16 keeps 8 bits of mantissa: logits of a few units differ from float32 by ~0.01 (measured 0.008).
+    assert np.abs(batch - ref).max() < 0.05
+
+
+def test_auto_picks_openvino_with_bfloat16_units_and_not_for_another_checkpoint(
+    tmp_path, shipped_policy, monkeypatch
+):
+    from dronevla_cli.vla import runtime as rt
+    from dronevla_cli.vla.checkpoint import save_checkpoint
+    from dronevla_cli.vla.openvino_frame import SHIPPED_FLOAT_FRAME, check_float_frame
+
+    monkeypatch.setattr(rt, "cpu_flags", lambda: {"avx512f", "amx_bf16", "amx_tile"})
+    runtime, why = rt.resolve_runtime("auto")
+    assert runtime == "openvino-bf16" and "amx_bf16" in why
+    monkeypatch.setattr(rt, "cpu_flags", lambda: {"avx512f", "avx512_bf16"})  # AVX-512 BF16 alone counts
+    assert rt.resolve_runtime("auto")[0] == "openvino-bf16"
+    other = save_checkpoint(shipped_policy.model, tmp_path / "other.safetensors")
+    runtime, why = rt.resolve_runtime("auto", other)
+    assert runtime == "torch" and "was not quantised from" in why  # neither frame model is of `other`
+    with pytest.raises(Int8ModelError, match="was not made from .*build_float_frame"):
+        check_float_frame(SHIPPED_FLOAT_FRAME, other)
+    with pytest.raises(Int8ModelError, match="no float32 frame graph"):
+        check_float_frame(tmp_path / "missing.onnx", other)
+
+
+def test_build_float_frame_stamps_the_checkpoint(tmp_path, shipped_policy):
+    from dronevla_cli.vla.checkpoint import SHIPPED_CHECKPOINT
+    from dronevla_cli.vla.int8 import checkpoint_digest
+    from dronevla_cli.vla.openvino_frame import build_float_frame, check_float_frame
+
+    digest = checkpoint_digest(SHIPPED_CHECKPOINT)
+    path = build_float_frame(shipped_policy.model, tmp_path / "frame.onnx", digest)
+    assert check_float_frame(path, SHIPPED_CHECKPOINT) == path
