@@ -186,7 +186,7 @@ def _successor_dirs(blocked, cur, dr, dc, w, dirs):
 
 @njit(cache=True, inline="always")
 def _relax(state, g, parent, arrival, heap, size, cur, jp, ng, code, h):
-    """Open ``jp`` at cost ``ng`` from ``cur`` unless it already has as good a cost; returns the heap's size."""
+    """Open ``jp`` at cost ``ng`` from ``cur`` unless it already has as good a cost; returns the heap size."""
     if state[jp] == _CLOSED or (state[jp] == _OPEN and ng >= g[jp]):
         return size
     state[jp] = _OPEN
