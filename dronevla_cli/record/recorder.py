@@ -169,6 +169,15 @@ class McapRecorder:
         lossless: bool = False,
     ) -> None:
         """Logs an (H, W, 3) uint8 RGB image as a JPEG `foxglove.CompressedImage` (PNG if `lossless`)."""
+        data, fmt = self.encode_image(topic, rgb, quality=quality, lossless=lossless)
+        self.log_encoded_image(topic, data, fmt, t, frame_id)
+
+    @staticmethod
+    def encode_image(
+        topic: str, rgb: np.ndarray, quality: int = 80, lossless: bool = False
+    ) -> tuple[bytes, str]:
+        """(bytes, "jpeg" or "png") of an (H, W, 3) uint8 RGB image; touches no recorder state, so a
+        writer thread may run it outside the recorder's lock (`writer_thread.py`)."""
         if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
             raise RecorderError(
                 f"{topic}: expected an (H, W, 3) uint8 RGB image, got {rgb.shape} {rgb.dtype}"
@@ -177,14 +186,19 @@ class McapRecorder:
             ok, png = cv2.imencode(".png", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), _PNG_PARAMS)
             if not ok:
                 raise RecorderError(f"{topic}: PNG encoding failed for an image of shape {rgb.shape}")
-            self._log_compressed(topic, _KIND_IMAGE, png.tobytes(), "png", frame_id, t)
-            return
+            return png.tobytes(), "png"
         ok, jpeg = cv2.imencode(
             ".jpg", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, int(quality)]
         )
         if not ok:
             raise RecorderError(f"{topic}: JPEG encoding failed for an image of shape {rgb.shape}")
-        self._log_compressed(topic, _KIND_IMAGE, jpeg.tobytes(), "jpeg", frame_id, t)
+        return jpeg.tobytes(), "jpeg"
+
+    def log_encoded_image(
+        self, topic: str, data: bytes, fmt: str, t: float, frame_id: str = "camera"
+    ) -> None:
+        """Logs an image `encode_image` made as a `foxglove.CompressedImage`."""
+        self._log_compressed(topic, _KIND_IMAGE, data, fmt, frame_id, t)
 
     def log_depth(
         self, topic: str, depth_m: np.ndarray, t: float, frame_id: str = "camera", decimate: int = 2

@@ -8,7 +8,10 @@ JPEG / PNG encoding (about 1.5 ms a frame here) is what the mission loop paid fo
 OpenCV releases the GIL while it encodes, so on a second core it overlaps the physics and control.
 Small JSON messages are written on the caller's thread (their dicts may hold live arrays, and a copy
 would cost what the write does). One lock keeps the two writers off the file at the same time, and
-each topic's messages stay in order. A full queue waits at most `put_timeout_s`, then raises.
+each topic's messages stay in order. The worker encodes an image *outside* that lock
+(`McapRecorder.encode_image`) and takes it only to write the bytes: while it held the lock through
+the encode, the control thread's JSON writes waited behind it (0.45 s of a 42 s loop in a profile of
+seed 0). A full queue waits at most `put_timeout_s`, then raises.
 """
 
 from __future__ import annotations
@@ -107,12 +110,22 @@ class ThreadedRecorder:
                     return
                 call, topic, array, t, kwargs = item
                 if self._error is None:
-                    with self._lock:
-                        getattr(self._rec, call)(topic, array, t, **kwargs)
+                    self._write(call, topic, array, t, kwargs)
             except BaseException as exc:  # kept for the caller: a worker must not die silently
                 self._error = exc
             finally:
                 self._queue.task_done()
+
+    def _write(self, call: str, topic: str, array: np.ndarray, t: float, kwargs: dict) -> None:
+        """One queued image into the log; a colour image is encoded before the lock is taken."""
+        if call == "log_image" and hasattr(self._rec, "encode_image"):
+            frame_id = kwargs.pop("frame_id", "camera")
+            data, fmt = self._rec.encode_image(topic, array, **kwargs)
+            with self._lock:
+                self._rec.log_encoded_image(topic, data, fmt, t, frame_id)
+            return
+        with self._lock:
+            getattr(self._rec, call)(topic, array, t, **kwargs)
 
     def _drain(self) -> None:
         """Waits until the worker has written everything queued (at most `drain_timeout_s`)."""

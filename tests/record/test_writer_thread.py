@@ -46,9 +46,10 @@ def test_a_stuck_writer_makes_the_caller_wait_only_put_timeout_s(tmp_path):
     gate = threading.Event()
 
     class Slow(McapRecorder):
-        def log_image(self, *a, **k):
+        @staticmethod
+        def encode_image(*a, **k):
             gate.wait(5.0)
-            super().log_image(*a, **k)
+            return McapRecorder.encode_image(*a, **k)
 
     rec = ThreadedRecorder(Slow(tmp_path / "m.mcap", {}), max_queue=1, put_timeout_s=0.2)
     img = np.zeros((4, 4, 3), np.uint8)
@@ -59,3 +60,28 @@ def test_a_stuck_writer_makes_the_caller_wait_only_put_timeout_s(tmp_path):
     gate.set()
     rec.close()
     assert len(read_log(tmp_path / "m.mcap").images("/a")) == 2
+
+
+def test_json_writes_do_not_wait_for_an_image_being_encoded(tmp_path):
+    encoding, release = threading.Event(), threading.Event()
+
+    class SlowEncode(McapRecorder):
+        @staticmethod
+        def encode_image(*a, **k):
+            encoding.set()
+            release.wait(5.0)  # the encode ends only after the JSON write below has returned
+            return McapRecorder.encode_image(*a, **k)
+
+    rec = ThreadedRecorder(SlowEncode(tmp_path / "m.mcap", {}))
+    rec.log_image("/camera/rgb", np.zeros((8, 8, 3), np.uint8), 0.0)
+    assert encoding.wait(5.0)
+    writer = threading.Thread(target=rec.log, args=("/mission/state", {"i": 1}, 0.0))
+    writer.start()
+    writer.join(2.0)
+    done = not writer.is_alive()  # False if the worker held the recorder's lock while encoding
+    release.set()
+    writer.join(5.0)
+    rec.close()
+    assert done
+    log = read_log(tmp_path / "m.mcap")
+    assert len(log.images("/camera/rgb")) == 1 and log.json("/mission/state")[0][1] == {"i": 1}
