@@ -18,8 +18,10 @@ empty, 20% random obstacles, two walls (the detour case), at each size, plus the
   up to ``--networkx-max-cells``; ``cost_equal`` says whether the project's (both kernels),
   python-pathfinding's and (where checked) networkx's costs all agree.
 
-Ratios in the same run: ``vs_pyastar2d`` = project / pyastar2d time (the goal: at most 2),
-``pathfinding_speedup`` = python-pathfinding / project time (the goal: at least 10).
+Times are the calling thread's CPU time by default (``--clock cpu``: each search runs on one thread,
+and on a shared machine other processes inflate wall time far more than CPU time); ``--clock wall``
+measures elapsed time. Ratios in the same run: ``vs_pyastar2d`` = project / pyastar2d time (the goal:
+at most 2), ``pathfinding_speedup`` = python-pathfinding / project time (the goal: at least 10).
 """
 
 from __future__ import annotations
@@ -103,12 +105,17 @@ def networkx_cost(occ: np.ndarray, start: tuple[int, int], goal: tuple[int, int]
         return None
 
 
+CLOCKS = {"cpu": time.thread_time, "wall": time.perf_counter}
+CLOCK = CLOCKS["cpu"]  # set by --clock
+
+
 def median_ms(fn, repeats: int) -> tuple[float, object]:
+    """Median time of ``repeats`` calls of ``fn`` (ms, on ``CLOCK``) and the last call's result."""
     times, out = [], None
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0 = CLOCK()
         out = fn()
-        times.append(time.perf_counter() - t0)
+        times.append(CLOCK() - t0)
     return statistics.median(times) * 1e3, out
 
 
@@ -158,6 +165,7 @@ def bench_grid(name: str, occ: np.ndarray, start, goal, args) -> dict:
     return {
         "grid": name,
         "cells": f"{occ.shape[0]}x{occ.shape[1]}",
+        "clock": args.clock,
         "project_ms": round(project_ms, 3),
         "project_astar_ms": round(astar_ms, 3),
         "pyastar2d_ms": round(py2d_ms, 3),
@@ -194,6 +202,11 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=5, help="runs per timing of the fast searches")
     parser.add_argument("--pf-repeats", type=int, default=1, help="runs per python-pathfinding timing")
     parser.add_argument(
+        "--clock", choices=sorted(CLOCKS), default="cpu",
+        help="cpu: the calling thread's CPU time (what a free core takes; every search here runs on one "
+             "thread), wall: elapsed time, which other processes on a shared machine inflate",
+    )  # fmt: skip
+    parser.add_argument(
         "--networkx-max-cells", type=int, default=300 * 300,
         help="check costs with networkx on grids up to this many cells (its graph of 1000x1000 takes GBs)",
     )  # fmt: skip
@@ -203,6 +216,8 @@ def main() -> None:
     except ValueError:
         parser.error(f"--sizes must be comma-separated integers, got {args.sizes!r}")
     args.room_resolutions = (0.05, 0.02, 0.01)
+    global CLOCK
+    CLOCK = CLOCKS[args.clock]
     t0 = time.perf_counter()
     astar_jit.warm_up()
     compile_s = time.perf_counter() - t0
@@ -220,7 +235,8 @@ def main() -> None:
         print("| " + " | ".join(str(row[c]) for c in cols) + " |")
     print(
         f"\n{platform.processor() or platform.machine()}, Python {sys.version.split()[0]}; medians of "
-        f"{args.repeats} (python-pathfinding {args.pf_repeats}); numba load/compile {compile_s:.1f} s."
+        f"{args.repeats} (python-pathfinding {args.pf_repeats}), {args.clock} time; numba load/compile "
+        f"{compile_s:.1f} s."
     )
 
 
