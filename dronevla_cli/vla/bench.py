@@ -31,15 +31,19 @@ GOAL_CPU_P50_MS = 10.0  # issue 5's goal on these 2 cores
 GOAL_DEFAULT_FRAME_P50_MS = 5.0  # issue 22's goal: the paper's GPU figure on this CPU
 
 
-def time_calls(fn, iters: int, warmup: int = 3) -> np.ndarray:
-    """Wall time of each of `iters` calls of `fn` (ms), after `warmup` untimed ones."""
+def time_calls(fn, iters: int, warmup: int = 3, cpu: np.ndarray | None = None) -> np.ndarray:
+    """Wall time of each of `iters` calls of `fn` (ms), after `warmup` untimed ones; `cpu`, if given
+    (length `iters`), receives each call's process CPU time (ms), which other processes on a shared
+    machine inflate far less than wall time."""
     for _ in range(warmup):
         fn()
     out = np.empty(iters)
     for i in range(iters):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         fn()
         out[i] = (time.perf_counter() - t) * 1e3
+        if cpu is not None:
+            cpu[i] = (time.process_time() - c) * 1e3
     return out
 
 
@@ -170,9 +174,10 @@ def runtime_frames(iters: int = 200, threads: int = 1, bf16: bool = True, data: 
         if runtime == "auto":
             default_runtime, reason = policy.runtime, policy.runtime_reason
             continue
-        t = time_calls(lambda policy=policy: policy.p_close(image, "bring me the red cup"), iters)
+        cpu = np.empty(iters)
+        t = time_calls(lambda policy=policy: policy.p_close(image, "bring me the red cup"), iters, cpu=cpu)
         row = {"frame_p50_ms": float(np.percentile(t, 50)), "frame_p99_ms": float(np.percentile(t, 99)),
-               "start_s": round(start_s, 2)}  # fmt: skip
+               "frame_cpu_p50_ms": float(np.percentile(cpu, 50)), "start_s": round(start_s, 2)}  # fmt: skip
         if data is not None:
             pairs = zip(data["images"], data["prompts"], strict=True)
             p = np.array([policy.p_close(img, prompt) for img, prompt in pairs])
@@ -181,6 +186,7 @@ def runtime_frames(iters: int = 200, threads: int = 1, bf16: bool = True, data: 
         rows[runtime] = row
     out = {"runtimes": rows, "skipped_runtimes": skipped, "default_runtime": default_runtime,
            "default_runtime_reason": reason, "default_frame_p50_ms": rows[default_runtime]["frame_p50_ms"],
+           "default_frame_cpu_p50_ms": rows[default_runtime]["frame_cpu_p50_ms"],
            "cpu": cpu_name(), "bf16_units": bf16_units(), "bf16_flags": sorted(bf16_flags()),
            "policy_threads": threads, "goal_default_frame_p50_ms": GOAL_DEFAULT_FRAME_P50_MS}  # fmt: skip
     base = rows["torch"]["frame_p50_ms"]

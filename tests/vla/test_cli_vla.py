@@ -56,6 +56,7 @@ def test_bench_json_has_latencies_device_and_params(shipped_onnx, tiny_dataset):
     assert out["cpu"] and out["bf16_units"] == bool(out["bf16_flags"])
     for row in out["runtimes"].values():
         assert 0 < row["frame_p50_ms"] <= row["frame_p99_ms"] and row["frames"] == 64
+        assert 0 < row["frame_cpu_p50_ms"] < 4 * row["frame_p50_ms"]  # one thread: CPU time ~ wall time
         assert 0.9 <= row["accuracy"] <= 1.0
     assert abs(out["runtimes"]["onnx"]["accuracy"] - out["runtimes"]["torch"]["accuracy"]) < 1e-9
 
