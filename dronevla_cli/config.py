@@ -145,7 +145,9 @@ class PoseEstimatorConfig(Strict):
 
 # TinyVLA runtimes: torch (float32), torch-bf16 (bfloat16, compiled at start; about half the latency on
 # a CPU with bfloat16 units, e.g. AMX), onnx (onnxruntime, float32), onnx-int8 (the grasp frame in int8
-# on onnxruntime, vla/int8.py), auto (vla/runtime.py: onnx-int8 where it is built for the checkpoint)
+# on onnxruntime, vla/int8.py), openvino-bf16 (the grasp frame in bfloat16 on OpenVINO,
+# vla/openvino_frame.py), auto (vla/runtime.py: openvino-bf16 on a CPU with bfloat16 units, else
+# onnx-int8, where built for the checkpoint)
 GraspRuntime = Literal["auto", "torch", "torch-bf16", "onnx", "onnx-int8", "openvino-bf16"]
 
 
