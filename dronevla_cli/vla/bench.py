@@ -10,8 +10,9 @@ compile time is reported too); throughput at batch 1, 8 and 32 (re-running a log
 dataset), and the parameter counts of each part.
 
 `runtime_frames` then times one grasp frame as the flight policy computes it (`p_close` on a 224 x 224
-image: normalisation, the cached prompt latent, the model) for every runtime, with the CPU's choice
-(`auto`) named as `default_runtime` and its p50 as `default_frame_p50_ms`; with held-out data
+image: normalisation, the cached prompt latent, the model) for every runtime (`openvino-bf16` where
+openvino is installed), with the CPU's choice (`auto`, `runtime.py`) named as `default_runtime`, its
+p50 as `default_frame_p50_ms` and the CPU with its bfloat16 units beside; with held-out data
 (`--data`) each runtime's accuracy on it stands beside its latency.
 """
 
@@ -30,15 +31,19 @@ GOAL_CPU_P50_MS = 10.0  # issue 5's goal on these 2 cores
 GOAL_DEFAULT_FRAME_P50_MS = 5.0  # issue 22's goal: the paper's GPU figure on this CPU
 
 
-def time_calls(fn, iters: int, warmup: int = 3) -> np.ndarray:
-    """Wall time of each of `iters` calls of `fn` (ms), after `warmup` untimed ones."""
+def time_calls(fn, iters: int, warmup: int = 3, cpu: np.ndarray | None = None) -> np.ndarray:
+    """Wall time of each of `iters` calls of `fn` (ms), after `warmup` untimed ones; `cpu`, if given
+    (length `iters`), receives each call's process CPU time (ms), which other processes on a shared
+    machine inflate far less than wall time."""
     for _ in range(warmup):
         fn()
     out = np.empty(iters)
     for i in range(iters):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         fn()
         out[i] = (time.perf_counter() - t) * 1e3
+        if cpu is not None:
+            cpu[i] = (time.process_time() - c) * 1e3
     return out
 
 
@@ -148,14 +153,20 @@ def runtime_frames(iters: int = 200, threads: int = 1, bf16: bool = True, data: 
                    checkpoint=None, onnx_path=None) -> dict:  # fmt: skip
     """Per runtime: p50 / p99 of one flight-policy grasp frame, its start-up time, and (with `data`, a
     held-out set from `dataset.load`) its accuracy there; plus what `auto` picks on this machine."""
+    from dronevla_cli.vla.openvino_frame import openvino_available
     from dronevla_cli.vla.policy import RUNTIMES, TinyVLAGraspPolicy
-    from dronevla_cli.vla.runtime import bf16_units
+    from dronevla_cli.vla.runtime import bf16_flags, bf16_units, cpu_name
 
     image = np.random.default_rng(0).integers(0, 256, (224, 224, 3), dtype=np.uint8)
     rows: dict[str, dict] = {}
+    skipped: dict[str, str] = {}
     default_runtime, reason = None, ""
     for runtime in RUNTIMES:
         if runtime == "torch-bf16" and not bf16:
+            skipped[runtime] = "--no-bf16"
+            continue
+        if runtime == "openvino-bf16" and not openvino_available():
+            skipped[runtime] = "openvino is not installed"
             continue
         t0 = time.perf_counter()
         policy = TinyVLAGraspPolicy(checkpoint, runtime=runtime, threads=threads, onnx_path=onnx_path)
@@ -163,17 +174,20 @@ def runtime_frames(iters: int = 200, threads: int = 1, bf16: bool = True, data: 
         if runtime == "auto":
             default_runtime, reason = policy.runtime, policy.runtime_reason
             continue
-        t = time_calls(lambda policy=policy: policy.p_close(image, "bring me the red cup"), iters)
+        cpu = np.empty(iters)
+        t = time_calls(lambda policy=policy: policy.p_close(image, "bring me the red cup"), iters, cpu=cpu)
         row = {"frame_p50_ms": float(np.percentile(t, 50)), "frame_p99_ms": float(np.percentile(t, 99)),
-               "start_s": round(start_s, 2)}  # fmt: skip
+               "frame_cpu_p50_ms": float(np.percentile(cpu, 50)), "start_s": round(start_s, 2)}  # fmt: skip
         if data is not None:
             pairs = zip(data["images"], data["prompts"], strict=True)
             p = np.array([policy.p_close(img, prompt) for img, prompt in pairs])
             row["accuracy"] = float(np.mean((p >= policy.threshold) == (data["labels"] == 1)))
             row["frames"] = len(p)
         rows[runtime] = row
-    out = {"runtimes": rows, "default_runtime": default_runtime, "default_runtime_reason": reason,
-           "default_frame_p50_ms": rows[default_runtime]["frame_p50_ms"], "bf16_units": bf16_units(),
+    out = {"runtimes": rows, "skipped_runtimes": skipped, "default_runtime": default_runtime,
+           "default_runtime_reason": reason, "default_frame_p50_ms": rows[default_runtime]["frame_p50_ms"],
+           "default_frame_cpu_p50_ms": rows[default_runtime]["frame_cpu_p50_ms"],
+           "cpu": cpu_name(), "bf16_units": bf16_units(), "bf16_flags": sorted(bf16_flags()),
            "policy_threads": threads, "goal_default_frame_p50_ms": GOAL_DEFAULT_FRAME_P50_MS}  # fmt: skip
     base = rows["torch"]["frame_p50_ms"]
     out["default_vs_torch_frame_p50"] = base / out["default_frame_p50_ms"]
