@@ -52,9 +52,12 @@ def _with_policy(platform, policy: str | None):
     if policy is not None:
         if policy not in POLICIES:
             raise LaunchError(f"unknown grasp policy {policy!r}; choose one of: {', '.join(POLICIES)}")
+        from dronevla_cli.config import grasp_policy_config
+
         per = platform.perception
-        platform = platform.model_copy(update={"perception": per.model_copy(
-            update={"grasp_policy": per.grasp_policy.model_copy(update={"type": policy})})})  # fmt: skip
+        if policy != per.grasp_policy.type:  # one config class per policy: the other one's defaults
+            per = per.model_copy(update={"grasp_policy": grasp_policy_config(policy)})
+            platform = platform.model_copy(update={"perception": per})
     if platform.perception.grasp_policy.type == "vla":
         try:
             build_grasp_policy(platform.perception.grasp_policy, platform.gripper, np.eye(4))

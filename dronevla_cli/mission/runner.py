@@ -156,11 +156,11 @@ def build_sim_backend(
 
     sim = Simulation(platform, world, seed, handover_reach_m=mission.handover.release_reach_m)
     rngs = np.random.default_rng([seed, 1]).spawn(2)  # [1]: the pose estimator's noise
-    det_cfg = platform.perception.detector
+    det_cfg = platform.perception.sim_detector
     # Seeded per frame (not one stream): `dronevla replay --reprocess` can re-run it on logged frames.
     detector = OracleDetector(seed=seed, box_noise_px=det_cfg.box_noise_px, miss_rate=det_cfg.miss_rate,
                               false_positive_rate=det_cfg.false_positive_rate)  # fmt: skip
-    pose_cfg = platform.perception.pose_estimator
+    pose_cfg = platform.perception.sim_pose_estimator
     pose = SimPoseEstimator(sim.person_keypoints_world, rngs[1], noise_px=pose_cfg.noise_px,
                             noise_world_m=pose_cfg.noise_world_m)  # fmt: skip
     half = np.array(world.room.size_m) / 2 - mission.safety.geofence_margin_m

@@ -96,32 +96,33 @@ def with_sensor_choices(
     """
     from pydantic import ValidationError
 
-    from dronevla_cli.config import PlatformConfig
+    from dronevla_cli.config import PlatformConfig, field_error, with_type
 
     data = platform.model_dump(mode="json")
     perception = data["perception"]
     if detector is not None:
-        perception["detector"]["type"] = detector
+        perception["detector"] = with_type("detector", perception["detector"], detector)
     if detector_model is not None:
         perception["detector"]["model"] = detector_model
     if pose is not None:
-        perception["pose_estimator"]["type"] = pose
+        perception["pose_estimator"] = with_type("pose_estimator", perception["pose_estimator"], pose)
     if pose_model is not None:
         perception["pose_estimator"]["model"] = pose_model
     if camera is not None:
         kind, _, path = camera.partition(":")
         if kind == "log" and not path:
             raise ValueError("--camera log needs the log to play back: --camera log:logs/<mission>.mcap")
-        data["camera"]["type"] = kind
-        data["camera"]["log"] = path or None
+        data["camera"] = with_type("camera", data["camera"], kind)
+        if kind == "log":
+            data["camera"]["log"] = path
     try:
         return PlatformConfig.model_validate(data)
     except ValidationError as exc:
-        e = exc.errors()[0]
-        field = ".".join(str(p) for p in e["loc"])
+        loc, msg = field_error(exc.errors()[0])
+        field = ".".join(str(p) for p in loc)
         choices = {
             "perception.detector.type": "--detector",
             "perception.pose_estimator.type": "--pose",
             "camera.type": "--camera",
         }
-        raise ValueError(f"{choices.get(field, field)}: {e['msg']}") from None
+        raise ValueError(f"{choices.get(field, field)}: {msg}") from None

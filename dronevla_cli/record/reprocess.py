@@ -175,25 +175,25 @@ def reprocess_detector(
 
 def logged_policy(log: MissionLog) -> str:
     """The grasp policy the mission in `log` flew with (its platform config's)."""
-    from dronevla_cli.config import PlatformConfig
+    from dronevla_cli.config import platform_from_dump
 
-    return PlatformConfig.model_validate(log.metadata.get("platform", {})).perception.grasp_policy.type
+    return platform_from_dump(log.metadata.get("platform", {})).perception.grasp_policy.type
 
 
 def reprocess_policy(log: MissionLog, name: str = "geometric", progress=None) -> ReprocessReport:
     """Run grasp policy `name` on every frame where the mission's policy decided, with the same target box."""
     if name not in POLICIES:
         raise ReprocessError(f"unknown grasp policy {name!r}; available: {', '.join(POLICIES)}")
-    from dronevla_cli.config import GraspPolicyConfig, PlatformConfig
+    from dronevla_cli.config import grasp_policy_config, platform_from_dump
     from dronevla_cli.geometry import camera_mount_transform
     from dronevla_cli.vla.compiled import CompileError
     from dronevla_cli.vla.factory import build_grasp_policy
 
-    platform = PlatformConfig.model_validate(log.metadata.get("platform", {}))
+    platform = platform_from_dump(log.metadata.get("platform", {}))
     mount = platform.camera.mount
     logged = platform.perception.grasp_policy
     # The logged settings when the log's policy is the one asked for, else that policy's defaults.
-    cfg = logged if logged.type == name else GraspPolicyConfig(type=name)
+    cfg = logged if logged.type == name else grasp_policy_config(name)
     try:
         policy = build_grasp_policy(cfg, platform.gripper,
                                     camera_mount_transform(mount.offset_m, math.radians(mount.pitch_down_deg)))  # fmt: skip
