@@ -37,7 +37,7 @@ class ObjectSpec(Strict):
 
     @property
     def height_m(self) -> float:
-        return {"cylinder": self.size_m[-1], "box": self.size_m[-1], "sphere": 2 * self.size_m[0]}[self.shape]
+        return self.size_m[-1] if self.shape != "sphere" else 2 * self.size_m[0]
 
     @property
     def footprint_radius_m(self) -> float:

@@ -94,7 +94,7 @@ class CascadedController:
         self.mode = "off"
         self._t = 0.0  # time of this controller's own steps, for the acceleration feed-forward
         self._sp_t = 0.0
-        self._a_ff = (0.0, 0.0, 0.0)
+        self._a_ff: tuple[float, ...] = (0.0, 0.0, 0.0)
         self._a_ff_until = 0.0
         self._p_sp = (0.0, 0.0, 0.0)
         self._v_ff = (0.0, 0.0, 0.0)
@@ -112,7 +112,7 @@ class CascadedController:
         self._w_prev = (0.0, 0.0, 0.0)
         self.last_thrust_n = 0.0
         self.last_tilt_sp_rad = 0.0
-        self.last_motors_n = (0.0, 0.0, 0.0, 0.0)
+        self.last_motors_n: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0)
 
     def set_off(self) -> None:
         self.mode = "off"
@@ -313,5 +313,5 @@ class CascadedController:
                 scale = min(scale, -f[i] / yaw[i])
         scale = max(scale, 0.0)
         out = tuple(min(max(f[i] + scale * yaw[i], 0.0), fmax) for i in range(4))
-        self.last_motors_n = out  # type: ignore[assignment]
+        self.last_motors_n = out
         return out  # type: ignore[return-value]
