@@ -11,10 +11,7 @@ This module is the one place that reads wall time for flight control; nothing el
 from __future__ import annotations
 
 import time
-from typing import TYPE_CHECKING, Protocol, runtime_checkable
-
-if TYPE_CHECKING:  # importing the simulation pulls in MuJoCo; a real flight needs neither
-    from dronevla_cli.sim.simulation import Simulation
+from typing import Protocol, runtime_checkable
 
 
 @runtime_checkable
@@ -26,10 +23,19 @@ class Clock(Protocol):
     def sleep_until(self, t: float) -> None: ...
 
 
+class SteppedSim(Protocol):
+    """What a SimClock needs of the simulation (sim/simulation.py's Simulation): its time and a step."""
+
+    @property
+    def t(self) -> float: ...
+
+    def advance_to(self, t: float) -> None: ...
+
+
 class SimClock:
     """Sim time of a Simulation; `sleep_until` steps the physics to `t` (faster than real time)."""
 
-    def __init__(self, sim: Simulation):
+    def __init__(self, sim: SteppedSim):
         self._sim = sim
 
     def now(self) -> float:

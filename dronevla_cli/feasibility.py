@@ -60,7 +60,7 @@ def platform_problems(p: PlatformConfig) -> Iterator[Problem]:
 def _frame_problems(p: PlatformConfig) -> Iterator[Problem]:
     """The gripper where the frame can carry it: ahead of the body, and close enough that the simulated
     frame's mass distribution exists (its inertia satisfies the triangle inequality, as MuJoCo requires)."""
-    from dronevla_cli.sim.mjcf import DroneGeometry
+    from dronevla_cli.airframe import DroneGeometry
 
     gx = p.gripper.offset_m[0]
     if not 0 < gx <= 0.6:
@@ -107,7 +107,7 @@ def _table_problems(w: WorldSpec, p: PlatformConfig) -> Iterator[Problem]:
                f"{t.height_m:g} m leaves less than 1 m under the {w.room.height_m:g} m ceiling")  # fmt: skip
     if not t.edge_band_m < min(tx, ty) / 2:
         yield ("table", "edge_band_m"), f"{t.edge_band_m:g} m is more than half the table's depth"
-    from dronevla_cli.sim.layout import distance_to_rectangle
+    from dronevla_cli.geometry import distance_to_rectangle
 
     if not distance_to_rectangle(w.home_m, t.center_m, t.size_m) > p.vehicle.body_radius_m:
         yield ("home_m",), "home is under (or touching) the table"

@@ -247,3 +247,12 @@ def quat_ned_frd_to_enu_flu(q_ned_frd: ArrayLike) -> np.ndarray:
     q_enu_ned = quat_conjugate(_Q_NED_ENU)
     q_frd_flu = quat_conjugate(_Q_FLU_FRD)
     return quat_multiply(quat_multiply(q_enu_ned, np.asarray(q_ned_frd, dtype=float)), q_frd_flu)
+
+
+def distance_to_rectangle(
+    xy: tuple[float, float], center: tuple[float, float], size: tuple[float, float]
+) -> float:
+    """Horizontal distance (m) from a point to an axis-aligned rectangle (0 inside it)."""
+    dx = max(abs(xy[0] - center[0]) - 0.5 * size[0], 0.0)
+    dy = max(abs(xy[1] - center[1]) - 0.5 * size[1], 0.0)
+    return math.hypot(dx, dy)

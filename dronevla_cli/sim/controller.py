@@ -2,7 +2,7 @@
 
     from dronevla_cli.config import PlatformConfig
     from dronevla_cli.sim.controller import CascadedController
-    from dronevla_cli.sim.mjcf import DroneGeometry
+    from dronevla_cli.airframe import DroneGeometry
     cfg = PlatformConfig()
     geometry = DroneGeometry.from_config(cfg.vehicle, cfg.gripper, cfg.camera)
     ctl = CascadedController(cfg.vehicle, geometry, dt=0.002)
@@ -26,8 +26,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from dronevla_cli.airframe import DroneGeometry
 from dronevla_cli.config import VehicleConfig
-from dronevla_cli.sim.mjcf import YAW_MOMENT_PER_N, DroneGeometry
+from dronevla_cli.sim.mjcf import YAW_MOMENT_PER_N
 from dronevla_cli.types import Setpoint
 
 GRAVITY_M_S2 = 9.81

@@ -56,6 +56,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from dronevla_cli.config import ObjectSpec, WorldSpec
+from dronevla_cli.geometry import distance_to_rectangle
 
 PERSON_ROOM_MARGIN_M = 0.45  # a person may stand this close to a wall
 PERSON_HOME_MIN_M = 1.5
@@ -112,15 +113,6 @@ class SceneLayout:
             x + distance_m * math.cos(self.person_yaw_rad),
             y + distance_m * math.sin(self.person_yaw_rad),
         )
-
-
-def distance_to_rectangle(
-    xy: tuple[float, float], center: tuple[float, float], size: tuple[float, float]
-) -> float:
-    """Horizontal distance (m) from a point to an axis-aligned rectangle (0 inside it)."""
-    dx = max(abs(xy[0] - center[0]) - 0.5 * size[0], 0.0)
-    dy = max(abs(xy[1] - center[1]) - 0.5 * size[1], 0.0)
-    return math.hypot(dx, dy)
 
 
 def _inside_room(xy: tuple[float, float], room_size: tuple[float, float], margin_m: float) -> bool:

@@ -27,14 +27,16 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numpy as np
-
+from dronevla_cli.airframe import (
+    FINGER_HALF_HEIGHT_M,
+    FINGER_MASS_KG,
+    FINGER_THICKNESS_M,
+    PALM_MASS_KG,
+    DroneGeometry,
+)
 from dronevla_cli.config import (
-    CameraConfig,
-    GripperConfig,
     PersonSpec,
     PlatformConfig,
-    VehicleConfig,
     WorldSpec,
 )
 from dronevla_cli.geometry import camera_mount_transform, quat_from_yaw
@@ -53,14 +55,6 @@ PERSON_HAND_BODY = {"l": "person_hand_l", "r": "person_hand_r"}
 CONTACT_SENSOR = "drone_contacts"
 YAW_MOMENT_PER_N = 0.0201  # rotor drag torque per newton of thrust (Menagerie's Skydio X2)
 MOTOR_TIME_CONSTANT_S = 0.02
-
-# Inertia of a 250-mm class quadrotor of 1 kg (kg m^2), about its centre of mass; scaled with mass.
-_REFERENCE_INERTIA = (0.008, 0.008, 0.014)
-_FINGER_MASS_KG = 0.015
-_PALM_MASS_KG = 0.04
-_FINGER_THICKNESS_M = 0.005  # half thickness
-_FINGER_HALF_HEIGHT_M = 0.02
-_FINGER_CLOSED_GAP_M = 0.004  # half the gap left between closed, empty fingers
 
 _GROUP_WORLD, _GROUP_DRONE, _GROUP_OBJECT, _GROUP_PERSON = 1, 2, 4, 8
 
@@ -83,84 +77,6 @@ def keypoint_site(landmark: str) -> str:
 
 def _f(*values: float) -> str:
     return " ".join(f"{float(v):.6g}" for v in values)
-
-
-# --------------------------------------------------------------------------------------------------
-# Quadrotor geometry
-# --------------------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class DroneGeometry:
-    """Where the quadrotor's parts are, in body FLU metres; derived from the platform config."""
-
-    rotor_xy: tuple[tuple[float, float], ...]  # in ROTORS order
-    rotor_yaw_sign: tuple[float, ...]  # +1: a CW prop, whose drag turns the body CCW (+z)
-    rotor_z: float
-    frame_half_x: float  # the frame box stops short of the camera
-    rotor_radius: float
-    leg_bottom_z: float  # the body origin is this far above the floor when landed (negative)
-    palm_pos: tuple[float, float, float]
-    palm_face_x: float  # forward face of the palm, in the palm frame
-    finger_travel: float  # slide of each finger from open to closed-on-nothing
-    finger_open_y: float  # inner face of an open finger, |y| in the palm frame
-    grasp_pos: tuple[float, float, float]  # the capture-zone centre (GripperConfig.offset_m)
-    body_mass: float  # everything but palm and fingers
-    body_com: tuple[float, float, float]
-    body_inertia: tuple[float, float, float]
-    inertia: tuple[float, float, float]  # of the whole vehicle about its centre of mass (the body origin)
-
-    @staticmethod
-    def from_config(vehicle: VehicleConfig, gripper: GripperConfig, camera: CameraConfig) -> DroneGeometry:
-        d = vehicle.arm_length_m / math.sqrt(2.0)
-        rotor_xy = ((d, d), (d, -d), (-d, d), (-d, -d))
-        # Quad X (PX4 numbering): front-right and rear-left spin CCW, front-left and rear-right CW.
-        yaw_sign = (1.0, -1.0, -1.0, 1.0)
-        rotor_radius = max(vehicle.body_radius_m - vehicle.arm_length_m, 0.03)
-        gx, gy, gz = gripper.offset_m
-        palm_face = gx - 0.5 * gripper.finger_length_m - 0.004
-        palm_pos = (palm_face - 0.008, gy, gz)
-        finger_open_y = 0.5 * gripper.max_opening_m
-        travel = finger_open_y - _FINGER_CLOSED_GAP_M
-        # The legs reach just below the fingers: low enough to land on, high enough to pass over the table
-        # top while the fingers are at an object's centre.
-        leg_bottom = min(gz - _FINGER_HALF_HEIGHT_M, -0.03) - 0.01
-
-        # The battery sits where it balances the gripper, so the vehicle's centre of mass is the body origin.
-        finger_y = finger_open_y + _FINGER_THICKNESS_M
-        parts = [
-            (_PALM_MASS_KG, np.array(palm_pos)),
-            (_FINGER_MASS_KG, np.array([gx - 0.004, gy + finger_y, gz])),
-            (_FINGER_MASS_KG, np.array([gx - 0.004, gy - finger_y, gz])),
-        ]
-        body_mass = vehicle.mass_kg - sum(m for m, _ in parts)
-        if body_mass <= 0.2 * vehicle.mass_kg:
-            raise ValueError(f"vehicle.mass_kg {vehicle.mass_kg} kg is too small for the gripper")
-        body_com = -sum(m * p for m, p in parts) / body_mass
-        target = np.array(_REFERENCE_INERTIA) * vehicle.mass_kg
-        # Parallel-axis terms of the point masses (and of the body's own offset), about the origin.
-        extra = np.zeros(3)
-        for m, p in [*parts, (body_mass, body_com)]:
-            extra += m * np.array([p[1] ** 2 + p[2] ** 2, p[0] ** 2 + p[2] ** 2, p[0] ** 2 + p[1] ** 2])
-        body_inertia = np.maximum(target - extra, 0.25 * target)
-        return DroneGeometry(
-            rotor_xy=rotor_xy,
-            rotor_yaw_sign=yaw_sign,
-            # Props above the camera, so they stay out of its view.
-            rotor_z=max(0.03, camera.mount.offset_m[2] + 0.03),
-            frame_half_x=min(max(camera.mount.offset_m[0] - 0.006, 0.03), 0.07),
-            rotor_radius=rotor_radius,
-            leg_bottom_z=leg_bottom,
-            palm_pos=palm_pos,
-            palm_face_x=palm_face - palm_pos[0],
-            finger_travel=travel,
-            finger_open_y=finger_open_y,
-            grasp_pos=(gx, gy, gz),
-            body_mass=float(body_mass),
-            body_com=tuple(float(v) for v in body_com),
-            body_inertia=tuple(float(v) for v in body_inertia),
-            inertia=tuple(float(v) for v in body_inertia + extra),
-        )
 
 
 # --------------------------------------------------------------------------------------------------
@@ -502,7 +418,7 @@ def _drone(platform: PlatformConfig, layout: SceneLayout) -> str:
             'size="0.006"/>'
         )
     px, py, pz = g.palm_pos
-    strut = _f(0.6 * g.frame_half_x, py, -0.015, px - 0.006, py, pz + _FINGER_HALF_HEIGHT_M - 0.006)
+    strut = _f(0.6 * g.frame_half_x, py, -0.015, px - 0.006, py, pz + FINGER_HALF_HEIGHT_M - 0.006)
     parts.append(
         f'<geom name="drone_gripper_arm" class="drone" type="capsule" fromto="{strut}" size="0.005"/>'
     )
@@ -514,12 +430,12 @@ def _drone(platform: PlatformConfig, layout: SceneLayout) -> str:
         f'<camera name="{CAMERA}" pos="{_f(cx, cy, cz)}" xyaxes="{xyaxes}" fovy="{cam.fovy_deg:.6g}"/>'
     )
 
-    ft, fh = _FINGER_THICKNESS_M, _FINGER_HALF_HEIGHT_M
+    ft, fh = FINGER_THICKNESS_M, FINGER_HALF_HEIGHT_M
     fingers = []
     for name, sign in zip(FINGERS, (1.0, -1.0), strict=True):
         fingers.append(
             f'<body name="{name}" pos="{_f(g.palm_face_x, sign * (g.finger_open_y + ft), 0)}">'
-            f'<inertial pos="{_f(0.5 * grip.finger_length_m, 0, 0)}" mass="{_FINGER_MASS_KG}" '
+            f'<inertial pos="{_f(0.5 * grip.finger_length_m, 0, 0)}" mass="{FINGER_MASS_KG}" '
             'diaginertia="1e-5 1e-5 1e-5"/>'
             f'<joint name="{name}" type="slide" axis="{_f(0, -sign, 0)}" range="{_f(0, g.finger_travel)}" '
             'damping="4" armature="0.01"/>'
@@ -533,7 +449,7 @@ def _drone(platform: PlatformConfig, layout: SceneLayout) -> str:
         )
     palm = (
         f'<body name="{PALM_BODY}" pos="{_f(px, py, pz)}">'
-        f'<inertial pos="0 0 0" mass="{_PALM_MASS_KG}" diaginertia="2e-5 2e-5 2e-5"/>'
+        f'<inertial pos="0 0 0" mass="{PALM_MASS_KG}" diaginertia="2e-5 2e-5 2e-5"/>'
         # A slim rail along the fingers' tops: the camera above looks past it at what is being grasped.
         f'<geom name="drone_palm" class="drone" type="box" pos="{_f(0, 0, fh - 0.006)}" '
         f'size="{_f(0.008, g.finger_open_y + 2 * ft + 0.004, 0.006)}" rgba="0.3 0.3 0.32 1"/>'

@@ -51,6 +51,7 @@ ensure_gl_backend()  # MuJoCo reads MUJOCO_GL once, on import
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
+from dronevla_cli.airframe import DroneGeometry  # noqa: E402
 from dronevla_cli.config import MissionSpec, PlatformConfig, WorldSpec  # noqa: E402
 from dronevla_cli.sim.camera import SimCamera  # noqa: E402
 from dronevla_cli.sim.controller import GRAVITY_M_S2, CascadedController  # noqa: E402
@@ -69,7 +70,6 @@ from dronevla_cli.sim.mjcf import (  # noqa: E402
     PERSON_BODY,
     PERSON_HAND_BODY,
     ROTORS,
-    DroneGeometry,
     PersonGeometry,
     arm_joint,
     arm_ranges,
