@@ -15,13 +15,13 @@ from contextlib import suppress
 from pathlib import Path
 
 from dronevla_cli.config import ConfigError, MissionSpec, ObjectSpec, PlatformConfig, WorldSpec
+from dronevla_cli.geometry import FENCE_CEILING_M, Geofence
 from dronevla_cli.yaml_load import YamlError, read_yaml
 
 GRAVITY_M_S2 = 9.81
 THRUST_MARGIN = 1.5  # the motors' total thrust over the loaded weight: room to climb, tilt and reject a gust
 ROOM_MIN_M, ROOM_MAX_M = 2.5, 200.0  # each side of the room
 ROOM_HEIGHT_MIN_M = 1.8
-CEILING_CLEARANCE_M = 0.3  # the drone's top stays this far under the ceiling
 BODY_RADIUS_MAX_M = 1.0
 VEHICLE_MASS_MAX_KG = 25.0  # a "small UAV": the sim and controller are tuned for 0.5-5 kg
 OBJECT_HEIGHT_MAX_M = 0.6
@@ -73,8 +73,11 @@ def _frame_problems(p: PlatformConfig) -> Iterator[Problem]:
         return
     a, b, c = g.body_inertia
     if not (a + b >= c and b + c >= a and a + c >= b):
-        yield (("gripper", "offset_m"), f"{list(p.gripper.offset_m)} m is too far from the body for a "
-                                        f"{p.vehicle.mass_kg:g} kg frame (no such mass distribution)")
+        yield (
+            ("gripper", "offset_m"),
+            f"{list(p.gripper.offset_m)} m is too far from the body for a "
+            f"{p.vehicle.mass_kg:g} kg frame (no such mass distribution)",
+        )
 
 
 def world_problems(w: WorldSpec, p: PlatformConfig) -> Iterator[Problem]:
@@ -139,13 +142,17 @@ def mission_problems(m: MissionSpec, w: WorldSpec, p: PlatformConfig) -> Iterato
     if not fence + p.vehicle.body_radius_m < min(sx, sy) / 2 - 0.5:
         yield (("safety", "geofence_margin_m"),
                f"{fence:g} m leaves less than 1 m of the {sx:g} x {sy:g} m room to fly in")  # fmt: skip
-    elif not _inside(w.home_m, sx / 2 - fence, sy / 2 - fence):
+    elif not Geofence.from_world(w, m).contains_xy(w.home_m):
         yield ("safety", "geofence_margin_m"), f"home {list(w.home_m)} is outside the fence ({fence:g} m in)"
-    top = w.room.height_m - CEILING_CLEARANCE_M
+    # The geofence's top, not the ceiling: an altitude above it would be clamped down in flight.
+    top = Geofence.from_world(w, m).z_max
     for key in ("takeoff_m", "survey_m", "transit_m"):
         z = getattr(m.altitudes, key)
         if not z <= top:
-            yield ("altitudes", key), f"{z:g} m is not {CEILING_CLEARANCE_M:g} m under the ceiling"
+            yield (
+                ("altitudes", key),
+                f"{z:g} m is above the geofence's top, {FENCE_CEILING_M:g} m under the ceiling",
+            )
     if not m.altitudes.survey_m > w.table.height_m + 0.3:
         yield ("altitudes", "survey_m"), f"{m.altitudes.survey_m:g} m is not 0.3 m above the table"
 
@@ -177,4 +184,3 @@ def check_world(p: PlatformConfig, w: WorldSpec, path: Path | str | None) -> Non
 
 def check_mission(m: MissionSpec, w: WorldSpec, p: PlatformConfig, path: Path | str | None) -> None:
     _raise(list(mission_problems(m, w, p)), path)
-

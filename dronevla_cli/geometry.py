@@ -1,11 +1,11 @@
 """Poses, quaternions and frame conversions.
 
-Conventions (see DESIGN.md): world ENU (x east, y north, z up), body FLU (x forward, y left, z up),
+Conventions (docs/ARCHITECTURE.md): world ENU (x east, y north, z up), body FLU (x forward, y left, z up),
 camera optical (x right, y down, z forward). A transform `T_<to>_<from>` is a 4x4 homogeneous matrix
 with `p_to = T_to_from @ p_from`. Quaternions are (w, x, y, z), Hamilton convention, and
 `q_<to>_<from>` rotates vectors of `<from>` into `<to>` (as `R_<to>_<from>` does).
 
-ENU <-> NED (the autopilot's frames) lives here and only here; nothing outside `vehicle/mavlink.py`
+ENU <-> NED (the autopilot's frames) lives here and only here; nothing outside `vehicle/mavlink_vehicle.py`
 should need it.
 
     >>> from dronevla_cli.geometry import yaw_enu_to_ned
@@ -16,9 +16,17 @@ should need it.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike
+
+if TYPE_CHECKING:
+    from dronevla_cli.config import MissionSpec, RoomSpec, WorldSpec
+
+# The fence's top is this far under the ceiling, whatever the walls' margin: every backend flies it.
+FENCE_CEILING_M = 0.5
 
 _SQRT_HALF = math.sqrt(0.5)
 
@@ -256,3 +264,72 @@ def distance_to_rectangle(
     dx = max(abs(xy[0] - center[0]) - 0.5 * size[0], 0.0)
     dy = max(abs(xy[1] - center[1]) - 0.5 * size[1], 0.0)
     return math.hypot(dx, dy)
+
+
+@dataclass(frozen=True)
+class Geofence:
+    """An axis-aligned box (m, world ENU) the vehicle is kept inside."""
+
+    x_min: float
+    x_max: float
+    y_min: float
+    y_max: float
+    z_max: float
+    z_min: float = 0.2
+
+    @staticmethod
+    def from_room(room: RoomSpec, margin_m: float) -> Geofence:
+        """The room (centred on the origin) shrunk by `margin_m` on every side, its top FENCE_CEILING_M
+        under the ceiling."""
+        hx, hy = 0.5 * room.size_m[0] - margin_m, 0.5 * room.size_m[1] - margin_m
+        return Geofence(-hx, hx, -hy, hy, room.height_m - FENCE_CEILING_M)
+
+    @staticmethod
+    def from_world(world: WorldSpec, mission: MissionSpec) -> Geofence:
+        """The fence a mission flies in: the world's room less the mission's `safety.geofence_margin_m`."""
+        return Geofence.from_room(world.room, mission.safety.geofence_margin_m)
+
+    @property
+    def xy_box(self) -> tuple[float, float, float, float]:
+        """(x_min, x_max, y_min, y_max), m."""
+        return self.x_min, self.x_max, self.y_min, self.y_max
+
+    def contains_xy(self, p_xy: ArrayLike, inset_m: float = 0.0) -> bool:
+        """Whether the horizontal point is inside the fence shrunk by `inset_m` (False for NaN)."""
+        x, y = (float(v) for v in np.asarray(p_xy, dtype=float)[:2])
+        return (self.x_min + inset_m <= x <= self.x_max - inset_m) and (
+            self.y_min + inset_m <= y <= self.y_max - inset_m
+        )
+
+    @staticmethod
+    def of(box: Geofence | tuple[float, float, float, float, float]) -> Geofence:
+        return box if isinstance(box, Geofence) else Geofence(*(float(v) for v in box))
+
+    def contains(self, p_world: np.ndarray) -> bool:
+        x, y, z = (float(v) for v in p_world)
+        return (
+            self.x_min <= x <= self.x_max and self.y_min <= y <= self.y_max and self.z_min <= z <= self.z_max
+        )
+
+    def clamp(self, p_world: np.ndarray) -> tuple[np.ndarray, bool]:
+        """The nearest point inside the box, and whether it differs from `p_world`."""
+        p = np.asarray(p_world, dtype=float)
+        q = np.clip(p, [self.x_min, self.y_min, self.z_min], [self.x_max, self.y_max, self.z_max])
+        return q, bool(np.any(q != p))
+
+    def limit_velocity(
+        self, p_world: np.ndarray, v_world: np.ndarray, tolerance_m: float = 0.05
+    ) -> tuple[np.ndarray, bool]:
+        """`v_world` without the components that would carry a vehicle at (within `tolerance_m`) or past a
+        face further out, and whether any was removed."""
+        v = np.array(v_world, dtype=float)
+        lo = (self.x_min, self.y_min, self.z_min)
+        hi = (self.x_max, self.y_max, self.z_max)
+        clamped = False
+        for i in range(3):
+            if (p_world[i] >= hi[i] - tolerance_m and v[i] > 0.0) or (
+                p_world[i] <= lo[i] + tolerance_m and v[i] < 0.0
+            ):
+                v[i] = 0.0
+                clamped = True
+        return v, clamped

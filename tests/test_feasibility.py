@@ -61,6 +61,8 @@ PLATFORMS = {
 MISSIONS = {
     "geofence bigger than the room": ("safety.geofence_margin_m", 3.5, "safety.geofence_margin_m"),
     "home outside the fence": ("safety.geofence_margin_m", 1.5, "safety.geofence_margin_m"),
+    # 3 m room: the fence's top is 2.5 m; the fence would clamp a 2.6 m survey down in flight
+    "altitude above the fence's top": ("altitudes.survey_m", 2.6, "altitudes.survey_m"),
     "timeout inf": ("timeouts_s.survey", INF, "timeouts_s.survey"),
     "speed inf": ("speeds.cruise_m_s", INF, "speeds.cruise_m_s"),
     "clearance inf": ("safety.clearance_m", INF, "safety.clearance_m"),

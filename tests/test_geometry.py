@@ -171,3 +171,19 @@ def test_camera_mount_level_and_pitched():
     assert np.allclose(z_axis, [math.cos(math.radians(30)), 0, -math.sin(math.radians(30))])
     assert np.allclose(R @ [1, 0, 0], [0, -1, 0])
     assert np.linalg.det(R) == pytest.approx(1.0)
+
+
+def test_the_one_geofence_of_a_world_and_mission(specs):
+    """Every backend's fence: the room less the mission's margin, its top 0.5 m under the ceiling."""
+    from dronevla_cli.geometry import Geofence
+
+    _, world, mission = specs
+    fence = Geofence.from_world(world, mission)
+    half_x, half_y = world.room.size_m[0] / 2 - 0.4, world.room.size_m[1] / 2 - 0.4
+    assert fence == Geofence(-half_x, half_x, -half_y, half_y, world.room.height_m - 0.5)
+    assert fence.xy_box == (-half_x, half_x, -half_y, half_y)
+    assert fence.contains_xy((half_x, -half_y)) and not fence.contains_xy((half_x + 1e-9, 0.0))
+    assert not fence.contains_xy((half_x - 0.1, 0.0), inset_m=0.2) and fence.contains_xy((0.0, 0.0), 0.2)
+    assert not fence.contains_xy((float("nan"), 0.0))
+    clamped, moved = fence.clamp(np.array([9.0, 0.0, 9.0]))
+    assert moved and clamped.tolist() == [half_x, 0.0, world.room.height_m - 0.5]

@@ -14,7 +14,7 @@ import numpy as np
 from dronevla_cli.control.ibvs import ibvs_velocity
 from dronevla_cli.control.pbvs import pbvs_velocity
 from dronevla_cli.control.trajectory import PathFollower
-from dronevla_cli.geometry import quat_to_rotmat, transform_points, wrap_angle
+from dronevla_cli.geometry import Geofence, quat_to_rotmat, transform_points, wrap_angle
 from dronevla_cli.mission.context import MissionContext
 from dronevla_cli.mission.graspability import refusal_for_label, refusal_for_query
 from dronevla_cli.mission.guards import GUARD_MARGIN_M, landing_bound_s, takeover_bound_s
@@ -276,12 +276,12 @@ class Phases:
         """The next survey viewpoint: 1.8 m from the table centre, clear of the person, far from views so far."""
         ctx = self.ctx
         c = np.array(ctx.world.table.center_m)
-        half = np.array(ctx.world.room.size_m) / 2 - ctx.mission.safety.geofence_margin_m - 0.2
+        fence = Geofence.from_world(ctx.world, ctx.mission)
         candidates = []
         for k in range(16):
             a = 2 * math.pi * k / 16
             p = c + 1.9 * np.array([math.cos(a), math.sin(a)])
-            if np.any(np.abs(p) > half):
+            if not fence.contains_xy(p, inset_m=0.2):
                 continue
             if (
                 ctx.person_distance(p)

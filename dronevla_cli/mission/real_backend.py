@@ -17,7 +17,7 @@ from typing import Any
 
 from dronevla_cli.clock import WallClock
 from dronevla_cli.config import MissionSpec, PlatformConfig, WorldSpec
-from dronevla_cli.geometry import camera_mount_transform
+from dronevla_cli.geometry import Geofence, camera_mount_transform
 from dronevla_cli.mission.runner import SimBackend
 
 PREFLIGHT_LISTEN_S = 2.0  # long enough to measure 50 Hz telemetry rates, short enough to wait for
@@ -137,8 +137,6 @@ def build_real_backend(
     listen_s: float = PREFLIGHT_LISTEN_S,
 ) -> RealBackend:
     """Perception, the vehicle on `connect`, then the pre-flight checks; RealBackendError if one fails."""
-    import numpy as np
-
     from dronevla_cli.vehicle.base import VehicleError
     from dronevla_cli.vehicle.check import CheckReport, check_vehicle
     from dronevla_cli.vehicle.mavlink_io import ConnectionStringError
@@ -148,8 +146,7 @@ def build_real_backend(
         raise RealBackendError(f"--autopilot must be auto, px4 or ardupilot, not {autopilot!r}")
     clock = WallClock()  # the driver's I/O thread; the camera and the mission loop read `mission_clock`
     mission_clock = _Since(clock)
-    half = np.array(world.room.size_m) / 2 - mission.safety.geofence_margin_m
-    geofence = (-half[0], half[0], -half[1], half[1], world.room.height_m - 0.5)
+    geofence = Geofence.from_world(world, mission)
     try:
         vehicle = MavlinkVehicle(
             connect,

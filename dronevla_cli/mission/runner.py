@@ -21,7 +21,7 @@ import numpy as np
 
 from dronevla_cli.config import MissionSpec, PlatformConfig, WorldSpec
 from dronevla_cli.eval.invariants import InvariantChecker
-from dronevla_cli.geometry import camera_mount_transform
+from dronevla_cli.geometry import Geofence, camera_mount_transform
 from dronevla_cli.mission.context import MissionContext, TableGeometry
 from dronevla_cli.mission.guards import check_guards, state_timeout_s, timeout_event
 from dronevla_cli.mission.phases import Phases
@@ -163,11 +163,8 @@ def build_sim_backend(
     pose_cfg = platform.perception.sim_pose_estimator
     pose = SimPoseEstimator(sim.person_keypoints_world, rngs[1], noise_px=pose_cfg.noise_px,
                             noise_world_m=pose_cfg.noise_world_m)  # fmt: skip
-    half = np.array(world.room.size_m) / 2 - mission.safety.geofence_margin_m
-    geofence = (-half[0], half[0], -half[1], half[1], world.room.height_m - 0.5)
-    vehicle = SimVehicle(
-        sim, geofence=geofence, gcs_failsafe_action="RTL" if mission.safety.failsafe == "return" else "LAND"
-    )
+    failsafe = "RTL" if mission.safety.failsafe == "return" else "LAND"
+    vehicle = SimVehicle(sim, geofence=Geofence.from_world(world, mission), gcs_failsafe_action=failsafe)
     return SimBackend(sim, vehicle, SimClock(sim), sim, detector, pose, HandoverActor(sim, mission.handover))
 
 
@@ -218,9 +215,8 @@ class MissionRunner:
         self.on_status = on_status
         self.hooks = hooks or []
         self.metrics = log_metrics.MissionMetrics.for_mission(mission.model_dump(mode="json"))
-        half = np.array(world.room.size_m) / 2 - mission.safety.geofence_margin_m
         self.invariants = InvariantChecker(mission.safety.clearance_m, mission.handover.distance_m,
-                                           (-half[0], half[0], -half[1], half[1]))  # fmt: skip
+                                           Geofence.from_world(world, mission).xy_box)  # fmt: skip
         self._commanded = False
         self.model = MissionModel(RESUMABLE)
         self.machine = build_machine(mission, self.model)

@@ -22,6 +22,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from dronevla_cli.geometry import Geofence
+
 # The sim controller's cascade: velocity loop 1/vel_p_xy = 0.2 s plus attitude loop 1/att_p_rp = 0.1 s.
 VEHICLE_RESPONSE_S = 0.3
 # Braking at half of what the tilt limit allows (g tan 25 deg = 4.6 m/s^2): the rest is margin.
@@ -94,7 +96,7 @@ def back_off_velocity(ctx, where_xy: np.ndarray) -> np.ndarray:
     v_h = max(0.0, -float(np.dot(v_person, away / d)))
     speed = float(np.clip(v_h + BACK_OFF_EXTRA_M_S, BACK_OFF_MIN_M_S, ctx.platform.vehicle.max_speed_m_s))
     person_then = where_xy + v_person * BACK_OFF_LOOKAHEAD_S
-    room = np.asarray(ctx.world.room.size_m, dtype=float) / 2 - ctx.mission.safety.geofence_margin_m
+    fence = Geofence.from_world(ctx.world, ctx.mission)
     t = ctx.table
     low = t is not None and ctx.p[2] < t.top_z + 0.5
     a0 = math.atan2(away[1], away[0])
@@ -102,7 +104,7 @@ def back_off_velocity(ctx, where_xy: np.ndarray) -> np.ndarray:
     for a in a0 + np.radians(np.linspace(-90.0, 90.0, 13)):
         u = np.array([math.cos(a), math.sin(a)])
         q = ctx.p[:2] + u * speed * BACK_OFF_LOOKAHEAD_S
-        if np.any(np.abs(q) > room):
+        if not fence.contains_xy(q):
             continue
         if low and t.x_min - 0.2 < q[0] < t.x_max + 0.2 and t.y_min - 0.2 < q[1] < t.y_max + 0.2:
             continue

@@ -19,7 +19,7 @@ from types import TracebackType
 
 import numpy as np
 
-from dronevla_cli.config import RoomSpec
+from dronevla_cli.geometry import Geofence  # noqa: F401  (re-exported: vehicles are built with one)
 from dronevla_cli.types import GripperCommand, Setpoint, Telemetry
 
 
@@ -31,57 +31,6 @@ class VehicleError(Exception):
         self.where = where
         self.detail = detail
         super().__init__(f"{where}: {result}" + (f" ({detail})" if detail else ""))
-
-
-@dataclass(frozen=True)
-class Geofence:
-    """An axis-aligned box (m, world ENU) the vehicle is kept inside."""
-
-    x_min: float
-    x_max: float
-    y_min: float
-    y_max: float
-    z_max: float
-    z_min: float = 0.2
-
-    @staticmethod
-    def from_room(room: RoomSpec, margin_m: float) -> Geofence:
-        """The room (centred on the origin) shrunk by `margin_m` on every side and below the ceiling."""
-        hx, hy = 0.5 * room.size_m[0] - margin_m, 0.5 * room.size_m[1] - margin_m
-        return Geofence(-hx, hx, -hy, hy, room.height_m - margin_m)
-
-    @staticmethod
-    def of(box: Geofence | tuple[float, float, float, float, float]) -> Geofence:
-        return box if isinstance(box, Geofence) else Geofence(*(float(v) for v in box))
-
-    def contains(self, p_world: np.ndarray) -> bool:
-        x, y, z = (float(v) for v in p_world)
-        return (
-            self.x_min <= x <= self.x_max and self.y_min <= y <= self.y_max and self.z_min <= z <= self.z_max
-        )
-
-    def clamp(self, p_world: np.ndarray) -> tuple[np.ndarray, bool]:
-        """The nearest point inside the box, and whether it differs from `p_world`."""
-        p = np.asarray(p_world, dtype=float)
-        q = np.clip(p, [self.x_min, self.y_min, self.z_min], [self.x_max, self.y_max, self.z_max])
-        return q, bool(np.any(q != p))
-
-    def limit_velocity(
-        self, p_world: np.ndarray, v_world: np.ndarray, tolerance_m: float = 0.05
-    ) -> tuple[np.ndarray, bool]:
-        """`v_world` without the components that would carry a vehicle at (within `tolerance_m`) or past a
-        face further out, and whether any was removed."""
-        v = np.array(v_world, dtype=float)
-        lo = (self.x_min, self.y_min, self.z_min)
-        hi = (self.x_max, self.y_max, self.z_max)
-        clamped = False
-        for i in range(3):
-            if (p_world[i] >= hi[i] - tolerance_m and v[i] > 0.0) or (
-                p_world[i] <= lo[i] + tolerance_m and v[i] < 0.0
-            ):
-                v[i] = 0.0
-                clamped = True
-        return v, clamped
 
 
 @dataclass(frozen=True, eq=False)

@@ -55,7 +55,7 @@ def test_is_a_vehicle_and_a_context_manager(sim):
     with v:
         assert v.is_connected
     assert not v.is_connected
-    assert v.geofence == Geofence(-2.6, 2.6, -2.6, 2.6, 2.6)  # the room less 0.4 m by default
+    assert v.geofence == Geofence(-2.6, 2.6, -2.6, 2.6, 2.5)  # the room less 0.4 m, 0.5 m under the ceiling
     with pytest.raises(VehicleError, match="not connected"):
         v.arm()
 
