@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from dronevla_cli.perception.errors import UnavailableError
+from dronevla_cli.errors import UnavailableError
 from dronevla_cli.record.reader import LogError, MissionLog, read_log, time_key
 from dronevla_cli.types import CameraIntrinsics, Frame, ObjectInfo
 

@@ -21,7 +21,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from dronevla_cli.cameras.timing import DeviceClockMapper, PoseHistory
-from dronevla_cli.perception.errors import UnavailableError
+from dronevla_cli.errors import UnavailableError
 from dronevla_cli.types import CameraIntrinsics, Frame
 
 # librealsense's rs2_distortion names -> ours (cameras/distortion.py)
