@@ -65,6 +65,25 @@ class ControllerGains:
     idle_thrust_frac: float = 0.05  # of a motor's maximum, while armed on the ground
 
 
+_Rotation = tuple[float, float, float, float, float, float, float, float, float]
+
+
+def _rotation(q: tuple | list) -> _Rotation:
+    """The rotation matrix of a unit quaternion (w, x, y, z), row-major (r00, r01, ..., r22)."""
+    qw, qx, qy, qz = q
+    return (
+        1.0 - 2.0 * (qy * qy + qz * qz),
+        2.0 * (qx * qy - qw * qz),
+        2.0 * (qx * qz + qw * qy),
+        2.0 * (qx * qy + qw * qz),
+        1.0 - 2.0 * (qx * qx + qz * qz),
+        2.0 * (qy * qz - qw * qx),
+        2.0 * (qx * qz - qw * qy),
+        2.0 * (qy * qz + qw * qx),
+        1.0 - 2.0 * (qx * qx + qy * qy),
+    )
+
+
 class CascadedController:
     """Turns a position or velocity setpoint into four motor thrusts, one `update` per physics step.
 
@@ -181,44 +200,45 @@ class CascadedController:
             f = self.gains.idle_thrust_frac * self.max_motor_n
             self.last_motors_n = (f, f, f, f)
             return self.last_motors_n
-        g = self.gains
-        dt = self.dt
-        self._t += dt
-        qw, qx, qy, qz = q
-        r00 = 1.0 - 2.0 * (qy * qy + qz * qz)
-        r01 = 2.0 * (qx * qy - qw * qz)
-        r02 = 2.0 * (qx * qz + qw * qy)
-        r10 = 2.0 * (qx * qy + qw * qz)
-        r11 = 1.0 - 2.0 * (qx * qx + qz * qz)
-        r12 = 2.0 * (qy * qz - qw * qx)
-        r20 = 2.0 * (qx * qz - qw * qy)
-        r21 = 2.0 * (qy * qz + qw * qx)
-        r22 = 1.0 - 2.0 * (qx * qx + qy * qy)
-        yaw = math.atan2(r10, r00)
+        self._t += self.dt
+        r = _rotation(q)
+        vc = self._velocity_command(p)
+        thrust, zd = self._thrust(v, vc, r)
+        wd = self._rate_command(r, zd)
+        return self._mix(thrust, *self._torques(w, wd))
 
-        # Position -> velocity.
-        if mode == "position":
+    def _velocity_command(self, p: tuple | list) -> tuple[float, float, float]:
+        """Position -> velocity: the P loop (or the velocity setpoint), speed and climb limited."""
+        g = self.gains
+        if self.mode == "position":
             ps, vf = self._p_sp, self._v_ff
             vcx = vf[0] + g.pos_p_xy * (ps[0] - p[0])
             vcy = vf[1] + g.pos_p_xy * (ps[1] - p[1])
             vcz = vf[2] + g.pos_p_z * (ps[2] - p[2])
         else:
             vcx, vcy, vcz = self._v_sp
-            self._yaw_sp = math.remainder(self._yaw_sp + self._yaw_rate_sp * dt, math.tau)
+            self._yaw_sp = math.remainder(self._yaw_sp + self._yaw_rate_sp * self.dt, math.tau)
         vh = math.hypot(vcx, vcy)
         if vh > self.max_speed_m_s:
             s = self.max_speed_m_s / vh
             vcx *= s
             vcy *= s
         vcz = min(max(vcz, -g.max_descent_m_s), g.max_climb_m_s)
+        return vcx, vcy, vcz
 
-        # Velocity -> acceleration (PI; the integral is clamped and frozen while the tilt saturates).
+    def _thrust(
+        self, v: tuple | list, vc: tuple[float, float, float], r: _Rotation
+    ) -> tuple[float, tuple[float, float, float]]:
+        """Velocity -> acceleration (PI; the integral is clamped and frozen while the tilt saturates) ->
+        the collective thrust (N) and the desired body z (world, unit)."""
+        g, dt = self.gains, self.dt
+        vcx, vcy, vcz = vc
         evx, evy, evz = vcx - v[0], vcy - v[1], vcz - v[2]
         vi = self._vi
         ax = g.vel_p_xy * evx + vi[0]
         ay = g.vel_p_xy * evy + vi[1]
         az = g.vel_p_z * evz + vi[2]
-        if mode == "position" and self._t <= self._a_ff_until:
+        if self.mode == "position" and self._t <= self._a_ff_until:
             af = self._a_ff
             ax += af[0]
             ay += af[1]
@@ -245,12 +265,18 @@ class CascadedController:
         norm = math.sqrt(ax * ax + ay * ay + tz * tz)
         zdx, zdy, zdz = ax / norm, ay / norm, tz / norm
         # Collective thrust: the thrust vector's component along the current body z.
-        thrust = self.mass_kg * (ax * r02 + ay * r12 + tz * r22)
+        thrust = self.mass_kg * (ax * r[2] + ay * r[5] + tz * r[8])
         thrust = min(max(thrust, 0.0), self.max_collective_n)
         self.last_thrust_n = thrust
         self.last_tilt_sp_rad = math.acos(min(zdz, 1.0))
+        return thrust, (zdx, zdy, zdz)
 
-        # Attitude: tilt the body z onto the desired z, then turn to the desired yaw.
+    def _rate_command(self, r: _Rotation, zd: tuple[float, float, float]) -> tuple[float, float, float]:
+        """Attitude: tilt the body z onto the desired z, then turn to the desired yaw; body rates, rad/s."""
+        g = self.gains
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = r
+        zdx, zdy, zdz = zd
+        yaw = math.atan2(r10, r00)
         bx = r00 * zdx + r10 * zdy + r20 * zdz  # desired z in the body frame
         by = r01 * zdx + r11 * zdy + r21 * zdz
         bz = r02 * zdx + r12 * zdy + r22 * zdz
@@ -266,8 +292,12 @@ class CascadedController:
         wdy = min(max(g.att_p_rp * ey, -mr), mr)
         my = g.max_yaw_rate_rad_s
         wdz = min(max(g.att_p_yaw * eyaw + self._yaw_rate_sp, -my), my)
+        return wdx, wdy, wdz
 
-        # Rates -> torques (PID on rate, D on measurement, plus the gyroscopic term).
+    def _torques(self, w: tuple | list, wd: tuple[float, float, float]) -> tuple[float, float, float]:
+        """Rates -> torques (N m): PID on rate, D on measurement, plus the gyroscopic term."""
+        g, dt = self.gains, self.dt
+        wdx, wdy, wdz = wd
         wx, wy, wz = w
         ri = self._ri
         ewx, ewy, ewz = wdx - wx, wdy - wy, wdz - wz
@@ -284,7 +314,7 @@ class CascadedController:
         tau_x = jx * ax_cmd + (jz - jy) * wy * wz
         tau_y = jy * ay_cmd + (jx - jz) * wx * wz
         tau_z = jz * az_cmd + (jy - jx) * wx * wy
-        return self._mix(thrust, tau_x, tau_y, tau_z)
+        return tau_x, tau_y, tau_z
 
     def _mix(
         self, thrust: float, tau_x: float, tau_y: float, tau_z: float
