@@ -166,6 +166,18 @@ def arm_ik(g: PersonGeometry, side: str, target: np.ndarray) -> tuple[float, flo
     )
 
 
+def _sample_layout(world: WorldSpec, mission: MissionSpec | None, rng: np.random.Generator) -> SceneLayout:
+    """The seeded layout, under the mission's handover and clearance rules when there is a mission."""
+    rules = {}
+    if mission is not None:
+        rules = {
+            "clearance_m": mission.safety.clearance_m,
+            "handover_distance_m": mission.handover.distance_m,
+            "geofence_margin_m": mission.safety.geofence_margin_m,
+        }
+    return sample_layout(world, rng, **rules)
+
+
 class Simulation:
     """The whole simulated world for one seed. See the module docstring for what it models."""
 
@@ -196,27 +208,31 @@ class Simulation:
         self.handover_reach_m = float(handover_reach_m)
         self.hard_landing_m_s = float(hard_landing_m_s)
         layout_rng, noise_rng, self.rng = np.random.default_rng(self.seed).spawn(3)
-        if layout is None:
-            rules = {}
-            if mission is not None:
-                rules = {
-                    "clearance_m": mission.safety.clearance_m,
-                    "handover_distance_m": mission.handover.distance_m,
-                    "geofence_margin_m": mission.safety.geofence_margin_m,
-                }
-            layout = sample_layout(world, layout_rng, **rules)
-        self.layout = layout
+        self.layout = layout if layout is not None else _sample_layout(world, mission, layout_rng)
         self.geometry = DroneGeometry.from_config(platform.vehicle, platform.gripper, platform.camera)
         self.person_geometry = PersonGeometry.from_spec(world.person)
         self.xml = build_scene_xml(platform, world, self.layout)
         self.model = mujoco.MjModel.from_xml_string(self.xml)
         self.data = mujoco.MjData(self.model)
-        m = self.model
-        self._dt = float(m.opt.timestep)
+        self._dt = float(self.model.opt.timestep)
         self._decimation = int(round(ratio))
         self._control_dt = self._dt * self._decimation
         self._step = 0
+        self._index_drone_and_person()
+        self._index_objects(world)
+        self._index_drone_parts()
+        self._init_vehicle(platform)
+        self._init_gripper_and_person()
+        self._tick_callbacks: list[Callable[[float], None]] = []
+        self._camera: SimCamera | None = None
+        self._camera_rng = noise_rng
+        mujoco.mj_forward(self.model, self.data)
+        self._kinematics_current = True
+        self._scan_contacts()  # the drone starts standing on the floor
 
+    def _index_drone_and_person(self) -> None:
+        """The model's addresses of the drone's joint, motors, fingers and sites, and the person's."""
+        m = self.model
         self._qadr = int(m.joint(DRONE_JOINT).qposadr[0])
         self._vadr = int(m.joint(DRONE_JOINT).dofadr[0])
         motor_ids = [m.actuator(f"motor_{r}").id for r in ROTORS]
@@ -242,6 +258,9 @@ class Simulation:
         ]
         self._contact_adr = int(m.sensor_adr[m.sensor(CONTACT_SENSOR).id])
 
+    def _index_objects(self, world: WorldSpec) -> None:
+        """Each object's body, joint addresses and welds (to the gripper, to either hand)."""
+        m = self.model
         self.object_names: tuple[str, ...] = tuple(o.name for o in world.objects)
         self._graspable = {o.name for o in world.objects if o.graspable}
         self._obj_half_extents = {o.name: 0.5 * np.asarray(o.size_m, dtype=float) for o in world.objects
@@ -252,7 +271,9 @@ class Simulation:
         self._grip_eq = {n: m.equality(grip_weld(n)).id for n in self._graspable}
         self._hand_eq = {(s, n): m.equality(hand_weld(s, n)).id for s in ("l", "r") for n in self._graspable}
 
-        # Which drone part each geom is (-1: not the drone) and what every geom is called in an event.
+    def _index_drone_parts(self) -> None:
+        """Which drone part each geom is (-1: not the drone) and what every geom is called in an event."""
+        m = self.model
         drone_root = m.body(DRONE_BODY).id
         self._part_names: list[str] = []
         self._geom_part = np.full(m.ngeom, -1, dtype=np.int32)
@@ -272,6 +293,8 @@ class Simulation:
         self._floor_contact = False
         self._collisions: list[CollisionEvent] = []
 
+    def _init_vehicle(self, platform: PlatformConfig) -> None:
+        """The flight controller, motors off, the battery full (or as configured)."""
         self.controller = CascadedController(platform.vehicle, self.geometry, self._dt)
         self._motors_enabled = False
         self._battery_frac = float(platform.vehicle.battery.initial_frac)
@@ -280,6 +303,8 @@ class Simulation:
         self._hover_thrust_n = platform.vehicle.mass_kg * GRAVITY_M_S2
         self._thrust_sum = 0.0
 
+    def _init_gripper_and_person(self) -> None:
+        """The gripper open and empty; the person at rest, arms down."""
         # Gripper: 0 open .. 1 closed, ramped over close_time_s.
         self._grip_target = 0.0
         self._grip_progress = 0.0
@@ -296,13 +321,6 @@ class Simulation:
         for aid, value in zip(self._person_act, self._person_ctrl, strict=True):
             self.data.ctrl[aid] = value
         self._set_person_joints_to_ctrl()
-
-        self._tick_callbacks: list[Callable[[float], None]] = []
-        self._camera: SimCamera | None = None
-        self._camera_rng = noise_rng
-        mujoco.mj_forward(self.model, self.data)
-        self._kinematics_current = True
-        self._scan_contacts()  # the drone starts standing on the floor
 
     # --- time ------------------------------------------------------------------------------------------
 
