@@ -190,54 +190,25 @@ def train(data: dict, cfg: TrainConfig, out: Path, on_step: Callable[[int, int, 
           log: Callable[[str], None] = print) -> dict:  # fmt: skip
     """Train on `data` (from `dataset.load`), writing checkpoints to `out`; returns the training record."""
     import torch
-    import torch.nn.functional as F  # noqa: N812
 
-    from dronevla_cli.vla.checkpoint import save_checkpoint
-    from dronevla_cli.vla.tinyvla import TinyVLA
+    from dronevla_cli.vla.checkpoint import load_checkpoint, save_checkpoint
     from dronevla_cli.vla.tokenizer import ByteTokenizer
 
     t0 = time.perf_counter()
     torch.manual_seed(cfg.seed)
     torch.set_num_threads(cfg.threads)
     rng = np.random.default_rng(cfg.seed)
-    model_cfg = TinyVLAConfig.from_dict({**TinyVLAConfig().to_dict(), **cfg.model})
-    model = TinyVLA(model_cfg)
-    if cfg.init is not None:
-        from dronevla_cli.vla.checkpoint import load_checkpoint
-
-        start, start_meta = load_checkpoint(cfg.init)
-        if start.cfg != model_cfg:
-            raise ValueError(f"{cfg.init}: its model config differs from this training config's")
-        model.load_state_dict(start.state_dict())
-        log(f"starting from {cfg.init} (trained {start_meta['train'].get('wall_s')} s)")
-    train_idx, val_idx = validation_split(data, cfg, rng)
-    swaps = np.zeros(0, dtype=np.int64)
-    if cfg.prompt_swap > 0:  # on the training split only: validation stays the dataset as it is
-        swap_rng = np.random.default_rng([cfg.seed, 1])  # its own stream: the batch order stays the same
-        data, swaps = with_prompt_swaps(data, train_idx, cfg.prompt_swap, swap_rng)
-        train_idx = np.concatenate([train_idx, swaps])
-        log(f"prompt swaps: {len(swaps)} Close frames also trained as Open with another object named")
-    ids, mask = ByteTokenizer(model_cfg.max_prompt_tokens).encode(data["prompts"])
+    model = _initial_model(cfg, log)
+    data, train_idx, val_idx, swaps = _splits(data, cfg, rng, log)
+    ids, mask = ByteTokenizer(model.cfg.max_prompt_tokens).encode(data["prompts"])
     steps_per_epoch = math.ceil(len(train_idx) / cfg.batch_size)
     total = (
         steps_per_epoch * cfg.epochs
         if cfg.max_steps is None
         else min(cfg.max_steps, steps_per_epoch * cfg.epochs)
     )
-    probes = None
-    if cfg.aux_margin_weight > 0 or cfg.aux_identity_weight > 0:
-        from dronevla_cli.vla.probes import TrainingProbes
-
-        if "margin_m" not in data:
-            raise ValueError("the auxiliary probes need the dataset's truth.zone_margin_m column")
-        probes = TrainingProbes(data, model_cfg, cfg.aux_margin_weight, cfg.aux_identity_weight,
-                                cfg.aux_margin_clip_m)  # fmt: skip
-    params = list(model.parameters()) + (list(probes.parameters()) if probes is not None else [])
-    opt = torch.optim.AdamW(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
-    warm = max(1, int(cfg.warmup_frac * total))
-    sched = torch.optim.lr_scheduler.LambdaLR(
-        opt, lambda s: min(1.0, (s + 1) / warm) * 0.5 * (1 + math.cos(math.pi * min(1.0, s / total)))
-    )
+    probes = _probes(data, model.cfg, cfg)
+    opt, sched = _optimizer(model, probes, cfg, total)
     record = {"dataset": data.get("path"), "dataset_seed": data["info"]["dronevla"]["seed"],
               "scene_seeds": data["info"]["dronevla"]["scene_seeds"], "train_frames": len(train_idx),
               "val_frames": len(val_idx), "prompt_swaps": len(swaps), "config": cfg.model_dump(),
@@ -249,21 +220,9 @@ def train(data: dict, cfg: TrainConfig, out: Path, on_step: Callable[[int, int, 
         order = rng.permutation(train_idx)
         for x, i, m, y, j in batches(data["images"], ids, mask, data["labels"], order, cfg.batch_size,
                                      data.get("image_of")):  # fmt: skip
-            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.precision == "bf16"):
-                v, t = model.vision(x), model.text(i, m)
-                z = model.head.fuse(v, t)
-                ce = F.cross_entropy(model.head.mlp(z).float(), y)
-                loss = ce
-                if probes is not None:
-                    aux, parts = probes(v, t, z, j)
-                    loss = ce + aux
-                    aux_losses.append(parts)
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            opt.step()
-            sched.step()
+            ce = _step(model, probes, opt, sched, cfg, (x, i, m, y, j), aux_losses)
             step += 1
-            losses.append(ce.item())  # the classifier's loss alone: comparable with or without the probe
+            losses.append(ce)  # the classifier's loss alone: comparable with or without the probe
             if on_step:
                 on_step(step, total, losses[-1])
             if step % cfg.log_every == 0:
@@ -273,25 +232,10 @@ def train(data: dict, cfg: TrainConfig, out: Path, on_step: Callable[[int, int, 
                 )
             if step >= total:
                 break
-        model.eval()
-        val_acc = None
-        if len(val_idx):
-            p = predict_proba(model, data["images"][val_idx], [data["prompts"][k] for k in val_idx])
-            val_acc = float(np.mean((p >= 0.5) == (data["labels"][val_idx] == 1)))
-        ep_loss = float(np.mean(losses[-steps_per_epoch:]))
-        record["epochs"].append({"epoch": epoch + 1, "train_loss": ep_loss, "val_accuracy": val_acc,
-                                 "elapsed_s": round(time.perf_counter() - t0, 1)})  # fmt: skip
-        if aux_losses:
-            recent = aux_losses[-steps_per_epoch:]
-            for k in dict.fromkeys(k for parts in recent for k in parts):
-                record["epochs"][-1][f"aux_{k}_loss"] = float(np.mean([p[k] for p in recent if k in p]))
-        log(
-            f"epoch {epoch + 1}/{cfg.epochs}: train loss {ep_loss:.4f}, "
-            f"val accuracy {'-' if val_acc is None else f'{val_acc:.4f}'}, {time.perf_counter() - t0:.0f} s"
-        )
+        score = _end_epoch(model, data, val_idx, record, epoch, cfg, losses[-steps_per_epoch:],
+                           aux_losses[-steps_per_epoch:], t0, log)  # fmt: skip
         record["wall_s"] = round(time.perf_counter() - t0, 1)
         save_checkpoint(model, out / "last.safetensors", record)
-        score = val_acc if val_acc is not None else -ep_loss
         if score >= best:
             best = score
             record["best_epoch"] = epoch + 1
@@ -300,7 +244,104 @@ def train(data: dict, cfg: TrainConfig, out: Path, on_step: Callable[[int, int, 
             break
     record["losses"] = losses
     record["wall_s"] = round(time.perf_counter() - t0, 1)
-    from dronevla_cli.vla.checkpoint import load_checkpoint
-
     best_model, _ = load_checkpoint(out / "best.safetensors")
     return finish(best_model, record, data, val_idx, out)
+
+
+def _initial_model(cfg: TrainConfig, log: Callable[[str], None]):
+    """A fresh TinyVLA of the config's size, or the `init` checkpoint's weights (same size required)."""
+    from dronevla_cli.vla.tinyvla import TinyVLA
+
+    model_cfg = TinyVLAConfig.from_dict({**TinyVLAConfig().to_dict(), **cfg.model})
+    model = TinyVLA(model_cfg)
+    if cfg.init is not None:
+        from dronevla_cli.vla.checkpoint import load_checkpoint
+
+        start, start_meta = load_checkpoint(cfg.init)
+        if start.cfg != model_cfg:
+            raise ValueError(f"{cfg.init}: its model config differs from this training config's")
+        model.load_state_dict(start.state_dict())
+        log(f"starting from {cfg.init} (trained {start_meta['train'].get('wall_s')} s)")
+    return model
+
+
+def _splits(data: dict, cfg: TrainConfig, rng: np.random.Generator, log: Callable[[str], None]):
+    """(data, train indices, validation indices, prompt-swap indices); swaps join the training split."""
+    train_idx, val_idx = validation_split(data, cfg, rng)
+    swaps = np.zeros(0, dtype=np.int64)
+    if cfg.prompt_swap > 0:  # on the training split only: validation stays the dataset as it is
+        swap_rng = np.random.default_rng([cfg.seed, 1])  # its own stream: the batch order stays the same
+        data, swaps = with_prompt_swaps(data, train_idx, cfg.prompt_swap, swap_rng)
+        train_idx = np.concatenate([train_idx, swaps])
+        log(f"prompt swaps: {len(swaps)} Close frames also trained as Open with another object named")
+    return data, train_idx, val_idx, swaps
+
+
+def _probes(data: dict, model_cfg: TinyVLAConfig, cfg: TrainConfig):
+    """The auxiliary training probes (vla/probes.py) when the config weighs them, else None."""
+    if not (cfg.aux_margin_weight > 0 or cfg.aux_identity_weight > 0):
+        return None
+    from dronevla_cli.vla.probes import TrainingProbes
+
+    if "margin_m" not in data:
+        raise ValueError("the auxiliary probes need the dataset's truth.zone_margin_m column")
+    return TrainingProbes(data, model_cfg, cfg.aux_margin_weight, cfg.aux_identity_weight,
+                          cfg.aux_margin_clip_m)  # fmt: skip
+
+
+def _optimizer(model, probes, cfg: TrainConfig, total: int):
+    """AdamW over the model (and probes), with a linear warm-up and a cosine decay over `total` steps."""
+    import torch
+
+    params = list(model.parameters()) + (list(probes.parameters()) if probes is not None else [])
+    opt = torch.optim.AdamW(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
+    warm = max(1, int(cfg.warmup_frac * total))
+    sched = torch.optim.lr_scheduler.LambdaLR(
+        opt, lambda s: min(1.0, (s + 1) / warm) * 0.5 * (1 + math.cos(math.pi * min(1.0, s / total)))
+    )
+    return opt, sched
+
+
+def _step(model, probes, opt, sched, cfg: TrainConfig, batch: tuple, aux_losses: list) -> float:
+    """One optimiser step on `batch`; returns the classifier's cross-entropy (the probes' parts go to
+    `aux_losses`)."""
+    import torch
+    import torch.nn.functional as F  # noqa: N812
+
+    x, i, m, y, j = batch
+    with torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.precision == "bf16"):
+        v, t = model.vision(x), model.text(i, m)
+        z = model.head.fuse(v, t)
+        ce = F.cross_entropy(model.head.mlp(z).float(), y)
+        loss = ce
+        if probes is not None:
+            aux, parts = probes(v, t, z, j)
+            loss = ce + aux
+            aux_losses.append(parts)
+    opt.zero_grad(set_to_none=True)
+    loss.backward()
+    opt.step()
+    sched.step()
+    return ce.item()
+
+
+def _end_epoch(model, data: dict, val_idx, record: dict, epoch: int, cfg: TrainConfig, epoch_losses: list,
+               recent_aux: list, t0: float, log: Callable[[str], None]) -> float:  # fmt: skip
+    """Validate, add the epoch's line to `record` and log it; returns the checkpoint's score (higher is
+    better: validation accuracy, else minus the training loss)."""
+    model.eval()
+    val_acc = None
+    if len(val_idx):
+        p = predict_proba(model, data["images"][val_idx], [data["prompts"][k] for k in val_idx])
+        val_acc = float(np.mean((p >= 0.5) == (data["labels"][val_idx] == 1)))
+    ep_loss = float(np.mean(epoch_losses))
+    record["epochs"].append({"epoch": epoch + 1, "train_loss": ep_loss, "val_accuracy": val_acc,
+                             "elapsed_s": round(time.perf_counter() - t0, 1)})  # fmt: skip
+    if recent_aux:
+        for k in dict.fromkeys(k for parts in recent_aux for k in parts):
+            record["epochs"][-1][f"aux_{k}_loss"] = float(np.mean([p[k] for p in recent_aux if k in p]))
+    log(
+        f"epoch {epoch + 1}/{cfg.epochs}: train loss {ep_loss:.4f}, "
+        f"val accuracy {'-' if val_acc is None else f'{val_acc:.4f}'}, {time.perf_counter() - t0:.0f} s"
+    )
+    return val_acc if val_acc is not None else -ep_loss
