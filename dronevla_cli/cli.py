@@ -11,7 +11,7 @@ from __future__ import annotations
 import json
 import sys
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, NoReturn
 
 import typer
 from rich.console import Console
@@ -75,7 +75,7 @@ def _main(
     _debug["on"] = debug
 
 
-def _fail_usage(message: str) -> None:
+def _fail_usage(message: str) -> NoReturn:
     err.print(f"[bold red]error:[/] {escape(message)}", highlight=False)
     raise typer.Exit(EXIT_USAGE)
 
@@ -356,37 +356,9 @@ def replay(
         out["plot"] = str(plot_log(mission_log, plot))
         err.print(f"wrote {out['plot']}", highlight=False)
     if video is not None:
-        from dronevla_cli.record.video import VideoError, write_video
-
-        try:
-            with _Progress("video") as bar:
-                path, n = write_video(mission_log, video, progress=bar)
-        except VideoError as exc:
-            _fail_usage(str(exc))
-            return
-        out["video"] = str(path)
-        err.print(f"wrote {path} ({n} camera frames)", highlight=False)
+        out["video"] = _replay_video(mission_log, video)
     if reprocess:
-        from dronevla_cli.record.metrics import GRASP_DECISION
-        from dronevla_cli.record.reprocess import (
-            ReprocessError,
-            logged_policy,
-            reprocess_detector,
-            reprocess_policy,
-        )
-
-        try:
-            with _Progress(f"detector {detector}") as bar:
-                det_report = reprocess_detector(mission_log, detector, progress=bar, model=model)
-            pol_report = None
-            if mission_log.messages.get(GRASP_DECISION):
-                name = policy or logged_policy(mission_log)
-                with _Progress(f"grasp policy {name}") as bar:
-                    pol_report = reprocess_policy(mission_log, name, progress=bar)
-        except ReprocessError as exc:
-            _fail_usage(str(exc))
-            return
-        out["reprocess"] = [r.as_dict() for r in (det_report, pol_report) if r is not None]
+        out["reprocess"] = _replay_reprocess(mission_log, detector, model, policy)
     if as_json:
         sys.stdout.write(json.dumps(out, default=_json_default) + "\n")
         return
@@ -396,6 +368,43 @@ def replay(
     print_replay(console, analysis)
     for r in out.get("reprocess", []):
         print_reprocess(console, r)
+
+
+def _replay_video(mission_log, video: Path) -> str:
+    """`replay --video`: the onboard camera with overlays, or one usage error."""
+    from dronevla_cli.record.video import VideoError, write_video
+
+    try:
+        with _Progress("video") as bar:
+            path, n = write_video(mission_log, video, progress=bar)
+    except VideoError as exc:
+        _fail_usage(str(exc))
+    err.print(f"wrote {path} ({n} camera frames)", highlight=False)
+    return str(path)
+
+
+def _replay_reprocess(mission_log, detector: str, model: str | None, policy: str | None) -> list[dict]:
+    """`replay --reprocess`: the detector (and, where the log has grasp decisions, the grasp policy)
+    re-run on the logged frames; one usage error when it cannot."""
+    from dronevla_cli.record.metrics import GRASP_DECISION
+    from dronevla_cli.record.reprocess import (
+        ReprocessError,
+        logged_policy,
+        reprocess_detector,
+        reprocess_policy,
+    )
+
+    try:
+        with _Progress(f"detector {detector}") as bar:
+            det_report = reprocess_detector(mission_log, detector, progress=bar, model=model)
+        pol_report = None
+        if mission_log.messages.get(GRASP_DECISION):
+            name = policy or logged_policy(mission_log)
+            with _Progress(f"grasp policy {name}") as bar:
+                pol_report = reprocess_policy(mission_log, name, progress=bar)
+    except ReprocessError as exc:
+        _fail_usage(str(exc))
+    return [r.as_dict() for r in (det_report, pol_report) if r is not None]
 
 
 def _output_folder(target: Path) -> None:

@@ -35,6 +35,7 @@ from dronevla_cli.airframe import (
     DroneGeometry,
 )
 from dronevla_cli.config import (
+    GripperConfig,
     PersonSpec,
     PlatformConfig,
     WorldSpec,
@@ -380,10 +381,42 @@ def _person(world: WorldSpec, layout: SceneLayout) -> str:
     )
 
 
+def _gripper(g: DroneGeometry, grip: GripperConfig) -> str:
+    """The palm body with its grasp site and the two slide fingers (MJCF), in the drone body's frame."""
+    px, py, pz = g.palm_pos
+    ft, fh = FINGER_THICKNESS_M, FINGER_HALF_HEIGHT_M
+    fingers = []
+    for name, sign in zip(FINGERS, (1.0, -1.0), strict=True):
+        fingers.append(
+            f'<body name="{name}" pos="{_f(g.palm_face_x, sign * (g.finger_open_y + ft), 0)}">'
+            f'<inertial pos="{_f(0.5 * grip.finger_length_m, 0, 0)}" mass="{FINGER_MASS_KG}" '
+            'diaginertia="1e-5 1e-5 1e-5"/>'
+            f'<joint name="{name}" type="slide" axis="{_f(0, -sign, 0)}" range="{_f(0, g.finger_travel)}" '
+            'damping="4" armature="0.01"/>'
+            f'<geom name="drone_{name}" class="drone" type="box" '
+            f'pos="{_f(0.5 * grip.finger_length_m, 0, 0)}" size="{_f(0.5 * grip.finger_length_m, ft, fh)}" '
+            # Frictionless fingers (condim 1, and priority so it wins over the object's condim): they push
+            # what they touch but can never carry it by friction. Only a close with the object in the
+            # capture zone holds it (the weld), so a close too early or too late truly misses.
+            'condim="1" priority="1" rgba="0.85 0.85 0.88 1"/>'
+            "</body>"
+        )
+    palm = (
+        f'<body name="{PALM_BODY}" pos="{_f(px, py, pz)}">'
+        f'<inertial pos="0 0 0" mass="{PALM_MASS_KG}" diaginertia="2e-5 2e-5 2e-5"/>'
+        # A slim rail along the fingers' tops: the camera above looks past it at what is being grasped.
+        f'<geom name="drone_palm" class="drone" type="box" pos="{_f(0, 0, fh - 0.006)}" '
+        f'size="{_f(0.008, g.finger_open_y + 2 * ft + 0.004, 0.006)}" rgba="0.3 0.3 0.32 1"/>'
+        f'<site name="{GRASP_SITE}" '
+        f'pos="{_f(g.grasp_pos[0] - px, g.grasp_pos[1] - py, g.grasp_pos[2] - pz)}" '
+        'size="0.01"/>' + "".join(fingers) + "</body>"
+    )
+    return palm
+
+
 def _drone(platform: PlatformConfig, layout: SceneLayout) -> str:
     g = DroneGeometry.from_config(platform.vehicle, platform.gripper, platform.camera)
     cam = platform.camera
-    grip = platform.gripper
     z0 = -g.leg_bottom_z - 0.0005  # standing on its legs, in contact from the first step
     q = quat_from_yaw(layout.home_yaw_rad)
     R_body_opt = camera_mount_transform(cam.mount.offset_m, math.radians(cam.mount.pitch_down_deg))[:3, :3]  # noqa: N806
@@ -430,33 +463,7 @@ def _drone(platform: PlatformConfig, layout: SceneLayout) -> str:
         f'<camera name="{CAMERA}" pos="{_f(cx, cy, cz)}" xyaxes="{xyaxes}" fovy="{cam.fovy_deg:.6g}"/>'
     )
 
-    ft, fh = FINGER_THICKNESS_M, FINGER_HALF_HEIGHT_M
-    fingers = []
-    for name, sign in zip(FINGERS, (1.0, -1.0), strict=True):
-        fingers.append(
-            f'<body name="{name}" pos="{_f(g.palm_face_x, sign * (g.finger_open_y + ft), 0)}">'
-            f'<inertial pos="{_f(0.5 * grip.finger_length_m, 0, 0)}" mass="{FINGER_MASS_KG}" '
-            'diaginertia="1e-5 1e-5 1e-5"/>'
-            f'<joint name="{name}" type="slide" axis="{_f(0, -sign, 0)}" range="{_f(0, g.finger_travel)}" '
-            'damping="4" armature="0.01"/>'
-            f'<geom name="drone_{name}" class="drone" type="box" '
-            f'pos="{_f(0.5 * grip.finger_length_m, 0, 0)}" size="{_f(0.5 * grip.finger_length_m, ft, fh)}" '
-            # Frictionless fingers (condim 1, and priority so it wins over the object's condim): they push
-            # what they touch but can never carry it by friction. Only a close with the object in the
-            # capture zone holds it (the weld), so a close too early or too late truly misses.
-            'condim="1" priority="1" rgba="0.85 0.85 0.88 1"/>'
-            "</body>"
-        )
-    palm = (
-        f'<body name="{PALM_BODY}" pos="{_f(px, py, pz)}">'
-        f'<inertial pos="0 0 0" mass="{PALM_MASS_KG}" diaginertia="2e-5 2e-5 2e-5"/>'
-        # A slim rail along the fingers' tops: the camera above looks past it at what is being grasped.
-        f'<geom name="drone_palm" class="drone" type="box" pos="{_f(0, 0, fh - 0.006)}" '
-        f'size="{_f(0.008, g.finger_open_y + 2 * ft + 0.004, 0.006)}" rgba="0.3 0.3 0.32 1"/>'
-        f'<site name="{GRASP_SITE}" '
-        f'pos="{_f(g.grasp_pos[0] - px, g.grasp_pos[1] - py, g.grasp_pos[2] - pz)}" '
-        'size="0.01"/>' + "".join(fingers) + "</body>"
-    )
+    palm = _gripper(g, platform.gripper)
     hx, hy = layout.home_m
     return (
         f'<body name="{DRONE_BODY}" pos="{_f(hx, hy, z0)}" quat="{_f(*q)}">'

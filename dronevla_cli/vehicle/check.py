@@ -114,6 +114,29 @@ def run_check(
         vehicle.close()
 
 
+def _judge_signing(vehicle, st, signing_key, report: CheckReport, require_signing: bool) -> None:
+    """MAVLink 2 signing: a vehicle that signs needs our key; with a key, its messages must verify.
+    `st`: the vehicle's state as check_vehicle read it."""
+    if signing_key is None and st.signed_unverified > 0:
+        report.add(
+            "signing",
+            f"the vehicle signs ({st.signed_unverified} signed messages in); no key here",
+            False,
+            "it ignores unsigned commands: give its key (--signing-key-file)",
+        )
+    elif signing_key is None:
+        report.add("signing", "off (no key)", not require_signing, "--require-signing and no key")
+    else:
+        signed = vehicle.link_signed
+        rejected = int(vehicle.link.mav.signing.reject_count)
+        report.add(
+            "signing",
+            f"on: {st.signed_rx} signed messages in, {rejected} unsigned rejected",
+            signed,
+            "the vehicle's messages are not signed with this key",
+        )
+
+
 def check_vehicle(
     vehicle,
     report: CheckReport,
@@ -171,24 +194,7 @@ def check_vehicle(
         )
     for name in ("EXTENDED_SYS_STATE", "SYS_STATUS", "BATTERY_STATUS"):
         report.add(f"rate {name}", f"{rates[name]:.1f} Hz")
-    if signing_key is None and st.signed_unverified > 0:
-        report.add(
-            "signing",
-            f"the vehicle signs ({st.signed_unverified} signed messages in); no key here",
-            False,
-            "it ignores unsigned commands: give its key (--signing-key-file)",
-        )
-    elif signing_key is None:
-        report.add("signing", "off (no key)", not require_signing, "--require-signing and no key")
-    else:
-        signed = vehicle.link_signed
-        rejected = int(vehicle.link.mav.signing.reject_count)
-        report.add(
-            "signing",
-            f"on: {st.signed_rx} signed messages in, {rejected} unsigned rejected",
-            signed,
-            "the vehicle's messages are not signed with this key",
-        )
+    _judge_signing(vehicle, st, signing_key, report, require_signing)
     if position_source == "mocap":  # the external-navigation parameters, read (never written)
         from dronevla_cli.mocap.param_check import check_extnav
 
