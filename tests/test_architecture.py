@@ -189,3 +189,9 @@ def test_a_module_takes_the_layer_of_its_longest_listed_prefix():
     assert layer_of("dronevla_cli.mission.launch") == 5 and layer_of("dronevla_cli.mission.runner") == 4
     with pytest.raises(KeyError, match="in no layer"):
         layer_of("elsewhere.module")
+
+
+def test_the_log_reader_stands_alone():
+    """record/reader.py reads a mission log with mcap alone: the replay, reports and exports build on it."""
+    mine = imports_of("dronevla_cli.record.reader", ast.parse(SOURCES["dronevla_cli.record.reader"]))
+    assert mine <= {"dronevla_cli.record", "dronevla_cli.record.topics", "dronevla_cli.record.reader"}

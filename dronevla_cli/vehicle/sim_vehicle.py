@@ -25,6 +25,8 @@ returning the last state received before the loss, its `link_age_s` growing.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from dronevla_cli.sim.simulation import Simulation
@@ -165,27 +167,25 @@ class SimVehicle(Vehicle):
         self._start_ramp(target, self.climb_m_s, s.yaw_rad)
 
     def _send_position_target(self, sp: Setpoint) -> bool:
-        if not self._connected:
-            raise VehicleError("not connected", "set_position_target()")
-        if not self._follows_targets():
-            return False
-        if not self._link_down():
-            self._mode = "GUIDED"
-            self._ramp = None
-            self._last_target_t = self.sim.t
-            self.sim.set_position_setpoint(sp)
-        return True
+        return self._send_target("set_position_target()", lambda: self.sim.set_position_setpoint(sp))
 
     def _send_velocity_target(self, v_world: np.ndarray, yaw_rate_rad_s: float) -> bool:
+        return self._send_target(
+            "set_velocity_target()", lambda: self.sim.set_velocity_setpoint(v_world, yaw_rate_rad_s)
+        )
+
+    def _send_target(self, where: str, apply: Callable[[], None]) -> bool:
+        """Whether the vehicle follows targets now (False: the autopilot has control); over a live link
+        the target is applied and the vehicle flies GUIDED."""
         if not self._connected:
-            raise VehicleError("not connected", "set_velocity_target()")
+            raise VehicleError("not connected", where)
         if not self._follows_targets():
             return False
         if not self._link_down():
             self._mode = "GUIDED"
             self._ramp = None
             self._last_target_t = self.sim.t
-            self.sim.set_velocity_setpoint(v_world, yaw_rate_rad_s)
+            apply()
         return True
 
     @property
