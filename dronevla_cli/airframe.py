@@ -72,7 +72,7 @@ class DroneGeometry:
         body_mass = vehicle.mass_kg - sum(m for m, _ in parts)
         if body_mass <= 0.2 * vehicle.mass_kg:
             raise ValueError(f"vehicle.mass_kg {vehicle.mass_kg} kg is too small for the gripper")
-        body_com = -sum(m * p for m, p in parts) / body_mass
+        body_com = np.asarray(-sum(m * p for m, p in parts) / body_mass)
         target = np.array(REFERENCE_INERTIA) * vehicle.mass_kg
         # Parallel-axis terms of the point masses (and of the body's own offset), about the origin.
         extra = np.zeros(3)
@@ -93,7 +93,11 @@ class DroneGeometry:
             finger_open_y=finger_open_y,
             grasp_pos=(gx, gy, gz),
             body_mass=float(body_mass),
-            body_com=tuple(float(v) for v in body_com),
-            body_inertia=tuple(float(v) for v in body_inertia),
-            inertia=tuple(float(v) for v in body_inertia + extra),
+            body_com=_vec3(body_com),
+            body_inertia=_vec3(body_inertia),
+            inertia=_vec3(body_inertia + extra),
         )
+
+
+def _vec3(v: np.ndarray) -> tuple[float, float, float]:
+    return float(v[0]), float(v[1]), float(v[2])

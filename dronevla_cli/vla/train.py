@@ -213,7 +213,9 @@ def train(data: dict, cfg: TrainConfig, out: Path, on_step: Callable[[int, int, 
               "scene_seeds": data["info"]["dronevla"]["scene_seeds"], "train_frames": len(train_idx),
               "val_frames": len(val_idx), "prompt_swaps": len(swaps), "config": cfg.model_dump(),
               "epochs": []}  # fmt: skip
-    best, step, losses, aux_losses = -1.0, 0, [], []
+    best, step = -1.0, 0
+    losses: list[float] = []
+    aux_losses: list[dict] = []  # the probes' loss parts, per step
     out = Path(out)
     for epoch in range(cfg.epochs):
         model.train()
