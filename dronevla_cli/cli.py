@@ -11,11 +11,14 @@ from __future__ import annotations
 import json
 import sys
 from pathlib import Path
-from typing import Annotated, NoReturn
+from typing import TYPE_CHECKING, Annotated, NoReturn
 
 import typer
 from rich.console import Console
 from rich.markup import escape
+
+if TYPE_CHECKING:
+    from rich.progress import TaskID
 
 from dronevla_cli import __version__, intent_cli
 from dronevla_cli.record import export_cli
@@ -425,7 +428,7 @@ class _Progress:
 
         self._progress = Progress(console=err, transient=True)
         self._what = what
-        self._task = None
+        self._task: TaskID | None = None
 
     def __enter__(self):
         self._progress.__enter__()
@@ -433,7 +436,8 @@ class _Progress:
         return self
 
     def __call__(self, done: int, total: int) -> None:
-        self._progress.update(self._task, completed=done, total=total)
+        if self._task is not None:  # called inside `with`
+            self._progress.update(self._task, completed=done, total=total)
 
     def __exit__(self, *exc) -> None:
         self._progress.__exit__(*exc)
@@ -619,7 +623,8 @@ def _guard_all(typer_app: typer.Typer) -> None:
     for info in typer_app.registered_commands:
         info.callback = _guarded(info.callback)
     for group in typer_app.registered_groups:
-        _guard_all(group.typer_instance)
+        if group.typer_instance is not None:
+            _guard_all(group.typer_instance)
 
 
 _guard_all(app)

@@ -42,7 +42,7 @@ class ObjectSpec(Strict):
     @property
     def footprint_radius_m(self) -> float:
         if self.shape == "box":
-            return 0.5 * (self.size_m[0] ** 2 + self.size_m[1] ** 2) ** 0.5
+            return float(0.5 * (self.size_m[0] ** 2 + self.size_m[1] ** 2) ** 0.5)
         return self.size_m[0]
 
 

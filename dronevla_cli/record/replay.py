@@ -146,7 +146,7 @@ def analyse(log: MissionLog) -> Analysis:
     else:
         outcome, reason = "unknown", "the log has no mission summary"
     target = next((e.get("label") for e in events if e.get("kind") == "target_located"), None)
-    seen = next(
+    seen: list[str] = next(
         (e.get("seen") for e in reversed(events) if e.get("kind") in ("survey_done", "target_not_found")), []
     )
     phase_times: dict[str, float] = {}

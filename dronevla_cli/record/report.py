@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Literal
+
 from rich.console import Console
 from rich.table import Table
 
@@ -32,7 +34,10 @@ def print_replay(console: Console, a: Analysis) -> None:
                       highlight=False)  # fmt: skip
 
     tl = Table(title="state timeline", header_style="bold")
-    for col, just in (("t enter", "right"), ("state", "left"), ("duration", "right"), ("ended by", "left")):
+    columns: tuple[tuple[str, Literal["left", "right"]], ...] = (
+        ("t enter", "right"), ("state", "left"), ("duration", "right"), ("ended by", "left")
+    )  # fmt: skip
+    for col, just in columns:
         tl.add_column(col, justify=just)
     for span in a.timeline:
         dur = "-" if span.duration_s is None else f"{span.duration_s:.2f} s"

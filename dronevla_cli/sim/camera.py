@@ -220,11 +220,7 @@ class SimCamera:
         """A Frame (RGB, depth, and unless told not to segmentation and person mask) stamped `t`."""
         self.update_scene()
         rgb, depth = self.render_color_depth()
-        person_mask = None
-        if segmentation:
-            segmentation, person_mask = self.render_segmentation()
-        else:
-            segmentation = None
+        seg, person_mask = self.render_segmentation() if segmentation else (None, None)
         if self.self_mask is None:
             self.render_segmentation()  # the self mask is fixed in the image: learn it once
         depth[self.self_mask] = 0.0
@@ -234,7 +230,7 @@ class SimCamera:
             depth_m=depth,
             intrinsics=self.intrinsics,
             T_world_cam=self.T_world_cam(),
-            segmentation=segmentation,
+            segmentation=seg,
             objects=self.objects,
             person_mask=person_mask,
         )

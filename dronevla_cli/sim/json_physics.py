@@ -60,7 +60,7 @@ class PwmMotors:
         for servo, rotor in enumerate(SERVO_ROTOR):
             frac = min(max((pwm_us[servo] - 1000) / 1000.0, 0.0), 1.0)
             f[rotor] = frac * self.max_thrust_n
-        self.f = tuple(f)
+        self.f = (f[0], f[1], f[2], f[3])
 
     def update(self, p, v, q, w) -> tuple[float, float, float, float]:
         return self.f
