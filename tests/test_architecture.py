@@ -10,6 +10,7 @@ written; the lists only shrink (an entry that no longer fails is itself an error
 from __future__ import annotations
 
 import ast
+from functools import cache
 from pathlib import Path
 
 import pytest
@@ -50,6 +51,11 @@ LONG_ALLOWED: set[str] = {
     "dronevla_cli.mission.states:build_machine_spec",  # R3
     "dronevla_cli.planning.astar_jit:jps_flat",  # P (issue 22), numba-compiled
 }
+
+
+@cache
+def parse(text: str) -> ast.Module:
+    return ast.parse(text)
 
 
 def layer_of(module: str) -> int:
@@ -94,7 +100,7 @@ def layer_climbs(sources: dict[str, str]) -> set[tuple[str, str]]:
     climbs = set()
     for module, text in sources.items():
         mine = layer_of(module)
-        for imported in imports_of(module, ast.parse(text)):
+        for imported in imports_of(module, parse(text)):
             if imported != "dronevla_cli" and layer_of(imported) > mine:
                 climbs.add((module, imported))
     return climbs
@@ -115,7 +121,7 @@ def long_functions(sources: dict[str, str], max_lines: int = MAX_FUNCTION_LINES)
                 visit(child, module, f"{prefix}{child.name}.")
 
     for module, text in sources.items():
-        visit(ast.parse(text), module, "")
+        visit(parse(text), module, "")
     return found
 
 
@@ -193,5 +199,5 @@ def test_a_module_takes_the_layer_of_its_longest_listed_prefix():
 
 def test_the_log_reader_stands_alone():
     """record/reader.py reads a mission log with mcap alone: the replay, reports and exports build on it."""
-    mine = imports_of("dronevla_cli.record.reader", ast.parse(SOURCES["dronevla_cli.record.reader"]))
+    mine = imports_of("dronevla_cli.record.reader", parse(SOURCES["dronevla_cli.record.reader"]))
     assert mine <= {"dronevla_cli.record", "dronevla_cli.record.topics", "dronevla_cli.record.reader"}
