@@ -20,19 +20,40 @@ MAX_FUNCTION_LINES = 80
 
 # Lowest first. A module's layer: its longest matching prefix here.
 LAYERS: dict[str, int] = {
-    "dronevla_cli.types": 1, "dronevla_cli.geometry": 1, "dronevla_cli.clock": 1, "dronevla_cli.yaml_load": 1,
-    "dronevla_cli.config": 1, "dronevla_cli.resources": 1, "dronevla_cli.feasibility": 1,
-    "dronevla_cli.airframe": 1, "dronevla_cli.errors": 1,
-    "dronevla_cli.sim": 2, "dronevla_cli.vehicle": 2, "dronevla_cli.cameras": 2, "dronevla_cli.perception": 2,
-    "dronevla_cli.planning": 2, "dronevla_cli.control": 2, "dronevla_cli.vla": 2, "dronevla_cli.record": 2,
+    "dronevla_cli.types": 1,
+    "dronevla_cli.geometry": 1,
+    "dronevla_cli.clock": 1,
+    "dronevla_cli.yaml_load": 1,
+    "dronevla_cli.config": 1,
+    "dronevla_cli.resources": 1,
+    "dronevla_cli.feasibility": 1,
+    "dronevla_cli.airframe": 1,
+    "dronevla_cli.errors": 1,
+    "dronevla_cli.sim": 2,
+    "dronevla_cli.vehicle": 2,
+    "dronevla_cli.cameras": 2,
+    "dronevla_cli.perception": 2,
+    "dronevla_cli.planning": 2,
+    "dronevla_cli.control": 2,
+    "dronevla_cli.vla": 2,
+    "dronevla_cli.record": 2,
     "dronevla_cli.mocap": 2,
-    "dronevla_cli.backends": 3, "dronevla_cli.intent": 3,
-    "dronevla_cli.mission": 4, "dronevla_cli.eval": 4,
+    "dronevla_cli.backends": 3,
+    "dronevla_cli.intent": 3,
+    "dronevla_cli.mission": 4,
+    "dronevla_cli.eval": 4,
     # the composition root: command lines and the one place that wires components
-    "dronevla_cli": 5, "dronevla_cli.cli": 5, "dronevla_cli.__main__": 5, "dronevla_cli.ui": 5,
-    "dronevla_cli.intent_cli": 5, "dronevla_cli.mavlink_cli": 5, "dronevla_cli.mocap_cli": 5,
-    "dronevla_cli.mission.launch": 5, "dronevla_cli.record.export_cli": 5, "dronevla_cli.vla.commands": 5,
-}  # fmt: skip
+    "dronevla_cli": 5,
+    "dronevla_cli.cli": 5,
+    "dronevla_cli.__main__": 5,
+    "dronevla_cli.ui": 5,
+    "dronevla_cli.intent_cli": 5,
+    "dronevla_cli.mavlink_cli": 5,
+    "dronevla_cli.mocap_cli": 5,
+    "dronevla_cli.mission.launch": 5,
+    "dronevla_cli.record.export_cli": 5,
+    "dronevla_cli.vla.commands": 5,
+}
 
 # (importer, imported) pairs that still climb (2026-12-17, main 9248580): R1 and R3 remove them.
 LAYER_ALLOWED: set[tuple[str, str]] = {
@@ -148,9 +169,10 @@ def test_no_leaf_imports_the_mission_or_eval():
     """The issue's hard rule, with no allow-list beyond LAYER_ALLOWED's."""
     leaves = ("sim", "vehicle", "perception", "cameras", "planning", "control", "vla", "record", "geometry")
     climbs = {
-        (a, b) for a, b in layer_climbs(SOURCES) - LAYER_ALLOWED
+        (a, b)
+        for a, b in layer_climbs(SOURCES) - LAYER_ALLOWED
         if a.split(".")[1] in leaves and b.split(".")[1] in ("mission", "eval")
-    }  # fmt: skip
+    }
     assert not climbs
 
 
@@ -186,8 +208,10 @@ def test_the_length_check_counts_methods_and_nested_functions():
         f"def outer():\n    def inner():\n{body(8, 80)}    return inner\n"
     }
     assert long_functions(src) == {
-        "dronevla_cli.m:A.long": 81, "dronevla_cli.m:outer": 83, "dronevla_cli.m:outer.inner": 81
-    }  # fmt: skip
+        "dronevla_cli.m:A.long": 81,
+        "dronevla_cli.m:outer": 83,
+        "dronevla_cli.m:outer.inner": 81,
+    }
 
 
 def test_a_module_takes_the_layer_of_its_longest_listed_prefix():

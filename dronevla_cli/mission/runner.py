@@ -215,8 +215,8 @@ class MissionRunner:
         self.on_status = on_status
         self.hooks = hooks or []
         self.metrics = log_metrics.MissionMetrics.for_mission(mission.model_dump(mode="json"))
-        self.invariants = InvariantChecker(mission.safety.clearance_m, mission.handover.distance_m,
-                                           Geofence.from_world(world, mission).xy_box)  # fmt: skip
+        fence_xy = Geofence.from_world(world, mission).xy_box
+        self.invariants = InvariantChecker(mission.safety.clearance_m, mission.handover.distance_m, fence_xy)
         self._commanded = False
         self.model = MissionModel(RESUMABLE)
         self.machine = build_machine(mission, self.model)

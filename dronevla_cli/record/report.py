@@ -15,6 +15,14 @@ def _m(x, unit: str = "m") -> str:
     return "-" if x is None else f"{x:.3f} {unit}"
 
 
+_TIMELINE_COLUMNS: tuple[tuple[str, Literal["left", "right"]], ...] = (
+    ("t enter", "right"),
+    ("state", "left"),
+    ("duration", "right"),
+    ("ended by", "left"),
+)
+
+
 def print_replay(console: Console, a: Analysis) -> None:
     h, s, m = a.header, a.summary, a.summary["metrics"]
     colour = "green" if s["success"] else "red" if s["outcome"] in ("failed", "incomplete") else "yellow"
@@ -34,10 +42,7 @@ def print_replay(console: Console, a: Analysis) -> None:
                       highlight=False)  # fmt: skip
 
     tl = Table(title="state timeline", header_style="bold")
-    columns: tuple[tuple[str, Literal["left", "right"]], ...] = (
-        ("t enter", "right"), ("state", "left"), ("duration", "right"), ("ended by", "left")
-    )  # fmt: skip
-    for col, just in columns:
+    for col, just in _TIMELINE_COLUMNS:
         tl.add_column(col, justify=just)
     for span in a.timeline:
         dur = "-" if span.duration_s is None else f"{span.duration_s:.2f} s"

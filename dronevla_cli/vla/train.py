@@ -234,8 +234,8 @@ def train(data: dict, cfg: TrainConfig, out: Path, on_step: Callable[[int, int, 
                 )
             if step >= total:
                 break
-        score = _end_epoch(model, data, val_idx, record, epoch, cfg, losses[-steps_per_epoch:],
-                           aux_losses[-steps_per_epoch:], t0, log)  # fmt: skip
+        recent = losses[-steps_per_epoch:], aux_losses[-steps_per_epoch:]
+        score = _end_epoch(model, data, val_idx, record, epoch, cfg, recent, t0, log)
         record["wall_s"] = round(time.perf_counter() - t0, 1)
         save_checkpoint(model, out / "last.safetensors", record)
         if score >= best:
@@ -287,8 +287,8 @@ def _probes(data: dict, model_cfg: TinyVLAConfig, cfg: TrainConfig):
 
     if "margin_m" not in data:
         raise ValueError("the auxiliary probes need the dataset's truth.zone_margin_m column")
-    return TrainingProbes(data, model_cfg, cfg.aux_margin_weight, cfg.aux_identity_weight,
-                          cfg.aux_margin_clip_m)  # fmt: skip
+    weights = cfg.aux_margin_weight, cfg.aux_identity_weight
+    return TrainingProbes(data, model_cfg, *weights, cfg.aux_margin_clip_m)
 
 
 def _optimizer(model, probes, cfg: TrainConfig, total: int):
@@ -327,18 +327,23 @@ def _step(model, probes, opt, sched, cfg: TrainConfig, batch: tuple, aux_losses:
     return ce.item()
 
 
-def _end_epoch(model, data: dict, val_idx, record: dict, epoch: int, cfg: TrainConfig, epoch_losses: list,
-               recent_aux: list, t0: float, log: Callable[[str], None]) -> float:  # fmt: skip
+def _end_epoch(
+    model, data: dict, val_idx, record: dict, epoch: int, cfg: TrainConfig, recent: tuple[list, list],
+    t0: float, log: Callable[[str], None],
+) -> float:
     """Validate, add the epoch's line to `record` and log it; returns the checkpoint's score (higher is
-    better: validation accuracy, else minus the training loss)."""
+    better: validation accuracy, else minus the training loss). `recent`: the epoch's losses and the
+    probes' loss parts."""
+    epoch_losses, recent_aux = recent
     model.eval()
     val_acc = None
     if len(val_idx):
         p = predict_proba(model, data["images"][val_idx], [data["prompts"][k] for k in val_idx])
         val_acc = float(np.mean((p >= 0.5) == (data["labels"][val_idx] == 1)))
     ep_loss = float(np.mean(epoch_losses))
-    record["epochs"].append({"epoch": epoch + 1, "train_loss": ep_loss, "val_accuracy": val_acc,
-                             "elapsed_s": round(time.perf_counter() - t0, 1)})  # fmt: skip
+    elapsed_s = round(time.perf_counter() - t0, 1)
+    line = {"epoch": epoch + 1, "train_loss": ep_loss, "val_accuracy": val_acc, "elapsed_s": elapsed_s}
+    record["epochs"].append(line)
     if recent_aux:
         for k in dict.fromkeys(k for parts in recent_aux for k in parts):
             record["epochs"][-1][f"aux_{k}_loss"] = float(np.mean([p[k] for p in recent_aux if k in p]))

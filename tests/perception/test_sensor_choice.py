@@ -32,9 +32,8 @@ def test_command_line_choices_override_the_config():
     assert p.perception.pose_estimator.type == "mediapipe"
     assert (p.camera.type, p.camera.log) == ("log", "logs/x.mcap")
     # One config class per detector: the oracle's settings go, grounding-dino's come with its defaults.
-    assert set(p.perception.detector.model_dump()) == {
-        "type", "model", "box_threshold", "text_threshold", "device", "max_hz"
-    }  # fmt: skip
+    gd_keys = {"type", "model", "box_threshold", "text_threshold", "device", "max_hz"}
+    assert set(p.perception.detector.model_dump()) == gd_keys
     assert p.perception.detector.box_threshold == 0.35
     with pytest.raises(ValueError, match="^--pose: Input should be 'sim' or 'mediapipe'$"):
         with_sensor_choices(platform, pose="openpose")
