@@ -26,10 +26,10 @@ from dronevla_cli.backends.base import (
     PoseEstimator,
     drain_statustext,
 )
-from dronevla_cli.backends.observers import mission_geofence, mission_observers
+from dronevla_cli.backends.observers import mission_observers
 from dronevla_cli.clock import Clock, WallClock
 from dronevla_cli.config import MissionSpec, PlatformConfig, WorldSpec
-from dronevla_cli.geometry import camera_mount_transform
+from dronevla_cli.geometry import Geofence, camera_mount_transform
 from dronevla_cli.types import Telemetry
 from dronevla_cli.vehicle.base import Vehicle
 
@@ -167,7 +167,7 @@ def build_mavlink_backend(
         raise MavlinkBackendError(f"--autopilot must be auto, px4 or ardupilot, not {autopilot!r}")
     clock = WallClock()  # the driver's I/O thread; the camera and the mission loop read `mission_clock`
     mission_clock = _Since(clock)
-    geofence = mission_geofence(world, mission)
+    geofence = Geofence.from_world(world, mission)
     try:
         vehicle = MavlinkVehicle(
             connect,

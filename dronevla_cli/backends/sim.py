@@ -13,9 +13,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from dronevla_cli.backends.base import Backend, Camera, Detector, PoseEstimator, Seams
-from dronevla_cli.backends.observers import mission_geofence, mission_observers
+from dronevla_cli.backends.observers import mission_observers
 from dronevla_cli.clock import Clock
 from dronevla_cli.config import MissionSpec, PlatformConfig, WorldSpec
+from dronevla_cli.geometry import Geofence
 from dronevla_cli.types import Telemetry
 from dronevla_cli.vehicle.base import Vehicle
 
@@ -61,16 +62,16 @@ def sim_parts(platform: PlatformConfig, world: WorldSpec, mission: MissionSpec, 
     sim = Simulation(platform, world, seed, handover_reach_m=mission.handover.release_reach_m)
     rngs = np.random.default_rng([seed, 1]).spawn(2)  # [1]: the pose estimator's noise
     if detector is None:
-        det_cfg = platform.perception.detector
+        det_cfg = platform.perception.sim_detector
         # Seeded per frame (not one stream): `dronevla replay --reprocess` can re-run it on logged frames.
         detector = OracleDetector(seed=seed, box_noise_px=det_cfg.box_noise_px, miss_rate=det_cfg.miss_rate,
                                   false_positive_rate=det_cfg.false_positive_rate)  # fmt: skip
     if pose_estimator is None:
-        pose_cfg = platform.perception.pose_estimator
+        pose_cfg = platform.perception.sim_pose_estimator
         pose_estimator = SimPoseEstimator(sim.person_keypoints_world, rngs[1], noise_px=pose_cfg.noise_px,
                                           noise_world_m=pose_cfg.noise_world_m)  # fmt: skip
     failsafe = "RTL" if mission.safety.failsafe == "return" else "LAND"
-    vehicle = SimVehicle(sim, geofence=mission_geofence(world, mission), gcs_failsafe_action=failsafe)
+    vehicle = SimVehicle(sim, geofence=Geofence.from_world(world, mission), gcs_failsafe_action=failsafe)
     actor = HandoverActor(sim, mission.handover)
     return SimBackend(sim, vehicle, SimClock(sim), sim, detector, pose_estimator, actor)
 

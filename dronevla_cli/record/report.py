@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Literal
+
 from rich.console import Console
 from rich.table import Table
 
@@ -11,6 +13,14 @@ from dronevla_cli.record.replay import Analysis
 
 def _m(x, unit: str = "m") -> str:
     return "-" if x is None else f"{x:.3f} {unit}"
+
+
+_TIMELINE_COLUMNS: tuple[tuple[str, Literal["left", "right"]], ...] = (
+    ("t enter", "right"),
+    ("state", "left"),
+    ("duration", "right"),
+    ("ended by", "left"),
+)
 
 
 def print_replay(console: Console, a: Analysis) -> None:
@@ -32,7 +42,7 @@ def print_replay(console: Console, a: Analysis) -> None:
                       highlight=False)  # fmt: skip
 
     tl = Table(title="state timeline", header_style="bold")
-    for col, just in (("t enter", "right"), ("state", "left"), ("duration", "right"), ("ended by", "left")):
+    for col, just in _TIMELINE_COLUMNS:
         tl.add_column(col, justify=just)
     for span in a.timeline:
         dur = "-" if span.duration_s is None else f"{span.duration_s:.2f} s"

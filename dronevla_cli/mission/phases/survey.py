@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dronevla_cli.geometry import wrap_angle
+from dronevla_cli.geometry import Geofence, wrap_angle
 from dronevla_cli.mission.context import MissionContext
 from dronevla_cli.mission.phases.base import Behaviour, settled, yaw_to
 from dronevla_cli.mission.phases.transit import LegFollower
@@ -29,13 +29,13 @@ class ScanState:
 def next_view_xy(ctx: MissionContext) -> np.ndarray | None:
     """The next survey viewpoint: near the table, clear of the person, far from home."""
     c = np.array(ctx.world.table.center_m)
-    half = np.array(ctx.world.room.size_m) / 2 - ctx.mission.safety.geofence_margin_m - 0.2
+    fence = Geofence.from_world(ctx.world, ctx.mission)
     keep_m = ctx.mission.safety.clearance_m + ctx.mission.safety.plan_margin_m + 0.3
     candidates = []
     for k in range(16):
         a = 2 * math.pi * k / 16
         p = c + VIEW_RADIUS_M * np.array([math.cos(a), math.sin(a)])
-        if np.any(np.abs(p) > half) or ctx.person_distance(p) < keep_m:
+        if not fence.contains_xy(p, inset_m=0.2) or ctx.person_distance(p) < keep_m:
             continue
         candidates.append((float(np.linalg.norm(p - ctx.beliefs.home_xy)), p))
     if not candidates:
