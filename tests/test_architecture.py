@@ -51,25 +51,16 @@ LAYERS: dict[str, int] = {
     "dronevla_cli.mavlink_cli": 5,
     "dronevla_cli.mocap_cli": 5,
     "dronevla_cli.mission.launch": 5,
+    "dronevla_cli.eval.batch": 5,  # flies trials through launch, like `dronevla run`
     "dronevla_cli.record.export_cli": 5,
     "dronevla_cli.vla.commands": 5,
 }
 
-# (importer, imported) pairs that still climb (2026-12-17, main 9248580): R1 and R3 remove them.
-LAYER_ALLOWED: set[tuple[str, str]] = {
-    ("dronevla_cli.eval.batch", "dronevla_cli.mission.launch"),  # R1: eval over build_backend / a runner
-    ("dronevla_cli.sim.ardupilot_backend", "dronevla_cli.mission.runner"),  # R1: backends/
-    ("dronevla_cli.sim.sitl", "dronevla_cli.mission.runner"),  # R1: backends/
-    ("dronevla_cli.vla.dataset", "dronevla_cli.mission.context"),  # R3: the type moves below
-}
+# (importer, imported) pairs allowed to climb a layer: none (keep it so).
+LAYER_ALLOWED: set[tuple[str, str]] = set()
 
 # Functions longer than 80 lines that the other issue-21 streams (and P, issue 22) still split.
 LONG_ALLOWED: set[str] = {
-    "dronevla_cli.cli:eval_",  # R1
-    "dronevla_cli.cli:run",  # R1
-    "dronevla_cli.mission.launch:launch",  # R1
-    "dronevla_cli.mission.runner:MissionRunner.run",  # R1
-    "dronevla_cli.mission.states:build_machine_spec",  # R3
     "dronevla_cli.planning.astar_jit:jps_flat",  # P (issue 22), numba-compiled
 }
 

@@ -119,7 +119,7 @@ def build_perception(platform: PlatformConfig, clock: Any, seed: int) -> tuple[A
         camera = build_camera(platform.camera, T_body_cam, clock)
         if platform.perception.detector.type == "oracle" and not getattr(camera, "has_segmentation", False):
             raise MavlinkBackendError(
-                f"{platform.camera.log}: the oracle detector needs the log's segmentation "
+                f"{getattr(platform.camera, 'log', platform.camera.type)}: the oracle detector needs the log's segmentation "
                 "(/truth/segmentation, in sim dry-run logs); use --detector grounding-dino"
             )
         # A real flight does not wait for the model: it detects in a worker thread, which reports a

@@ -1,6 +1,6 @@
 """Match each request of an IntentPlan to one seen object: names first, then meaning, then where it is.
 
-    seen = seen_from_layout(world, layout)         # or seen_from_world_model(wm, world) after a survey
+    seen = seen_from_layout(world, layout)  # or mission.task_queue.seen_from_world_model after a survey
     resolutions = resolve_queue(plan, seen, Scene(person_xy, table_xy))
 
 How a request is matched, in order:
@@ -38,7 +38,6 @@ from dronevla_cli.resources import affordances_path
 from dronevla_cli.types import ObjectInfo
 
 if TYPE_CHECKING:
-    from dronevla_cli.mission.world_model import WorldModel
     from dronevla_cli.sim.layout import SceneLayout
 
 
@@ -156,19 +155,6 @@ def seen_from_layout(world: WorldSpec, layout: SceneLayout) -> list[SeenObject]:
         SeenObject(p.name, _describe(cat[p.name][0]), _xyz(p.p_world), cat[p.name][0], cat[p.name][1])
         for p in layout.objects
     ]
-
-
-def seen_from_world_model(wm: WorldModel, world: WorldSpec, min_views: int = 3) -> list[SeenObject]:
-    """What the survey's inventory saw in at least `min_views` frames, with fused positions."""
-    cat = catalogue(world)
-    out = []
-    for label, description in wm.seen_descriptions.items():
-        est = wm.objects.estimate(label)
-        if est is None or est[1] < min_views:
-            continue
-        info, graspable = cat.get(label, (ObjectInfo(label, description.split()[-1]), True))
-        out.append(SeenObject(label, description, _xyz(est[0]), info, graspable, int(est[1])))
-    return out
 
 
 def object_phrases(obj: SeenObject, affordances: dict[str, tuple[str, ...]]) -> list[tuple[str, str]]:

@@ -10,7 +10,7 @@ ctx.t, ctx.telemetry, ctx.frame          # this tick's inputs; ctx.setpoint / ct
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Protocol
 
@@ -39,7 +39,7 @@ class PoseEstimator(Protocol):
 
 
 class Planner(Protocol):
-    def plan(self, grid: OccupancyGrid, start_xyz: np.ndarray, goal_xyz: np.ndarray, altitude_m: float,
+    def plan(self, grid: OccupancyGrid, start_xyz: Sequence[float], goal_xyz: Sequence[float], altitude_m: float,
              leg: str) -> Path: ...  # fmt: skip
 
 

@@ -377,7 +377,7 @@ class MissionRunner:
 
     def _record_tick(self, state: str, sent: Any) -> None:
         """The tick into the log, then to the observers (`sent`: the command sent, None if none was)."""
-        ctx, tel = self.ctx, self.ctx.tel
+        ctx, tel = self.ctx, self.ctx.telemetry
         self.recorder.log_pose(T.POSE, tel.p_world, tel.q_world_body, ctx.t)
         leg = ctx.book.active_leg[0] if state in TRANSIT_LEGS and ctx.book.active_leg is not None else None
         telemetry = {
@@ -442,7 +442,7 @@ class MissionRunner:
         state = self.model.state
         for hook in self.hooks:
             hook(self)
-        self.backend.step(ctx.t, state, ctx.tel, self)
+        self.backend.step(ctx.t, state, ctx.telemetry, self)
         self._perceive(state)
         self._decide(state)
         # On the ground before take-off and while landing, the autopilot flies its own mode.

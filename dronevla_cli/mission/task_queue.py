@@ -19,14 +19,17 @@ from dronevla_cli.intent.resolve import (
     Chooser,
     Resolution,
     Scene,
+    SeenObject,
+    catalogue,
     resolve_request,
-    seen_from_world_model,
 )
 from dronevla_cli.intent.semantic import SemanticMatcher
-from dronevla_cli.types import Task
+from dronevla_cli.types import ObjectInfo, Task
 
 if TYPE_CHECKING:
+    from dronevla_cli.config import WorldSpec
     from dronevla_cli.mission.context import MissionContext
+    from dronevla_cli.mission.world_model import WorldModel
 
 
 @dataclass
@@ -154,3 +157,21 @@ def _reset_target(ctx: MissionContext) -> None:
     ctx.book.reacquire_count = 0
     ctx.beliefs.approach_normal = None
     ctx.task = replace(ctx.task, target_query=None)
+
+
+def seen_from_world_model(wm: WorldModel, world: WorldSpec, min_views: int = 3) -> list[SeenObject]:
+    """What the survey's inventory saw in at least `min_views` frames, with fused positions."""
+    cat = catalogue(world)
+    out = []
+    for label, description in wm.seen_descriptions.items():
+        est = wm.objects.estimate(label)
+        if est is None or est[1] < min_views:
+            continue
+        info, graspable = cat.get(label, (ObjectInfo(label, description.split()[-1]), True))
+        p = est[0]
+        out.append(
+            SeenObject(
+                label, description, (float(p[0]), float(p[1]), float(p[2])), info, graspable, int(est[1])
+            )
+        )
+    return out

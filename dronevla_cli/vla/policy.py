@@ -15,7 +15,7 @@ from __future__ import annotations
 import threading
 import time
 from pathlib import Path
-from typing import get_args
+from typing import Any, get_args
 
 import numpy as np
 
@@ -60,7 +60,7 @@ class TinyVLAGraspPolicy:
         runtime = self.runtime
         self._onnx = None
         self._compiled = None
-        self._frame = None  # a frame graph (int8 or OpenVINO): image + text latent -> logits
+        self._frame: Any = None  # a frame graph (int8 or OpenVINO): image + text latent -> logits
         if runtime == "torch-bf16":
             from dronevla_cli.vla.compiled import CompiledFrame
 

@@ -33,7 +33,7 @@ BF16_FLAGS = frozenset({"amx_bf16", "avx512_bf16"})
 
 def bf16_flags(flags: set[str] | None = None) -> set[str]:
     """The bfloat16 units among the CPU's flags (AMX's amx_bf16, AVX-512 BF16's avx512_bf16)."""
-    return BF16_FLAGS & (cpu_flags() if flags is None else flags)
+    return set(BF16_FLAGS & (cpu_flags() if flags is None else flags))
 
 
 def bf16_units(flags: set[str] | None = None) -> bool:
