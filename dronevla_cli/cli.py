@@ -148,7 +148,8 @@ def run(
     policy: Annotated[
         str | None,
         typer.Option(
-            help="Grasp policy: vla (TinyVLA, checked by geometry) or geometric; default: the config's."
+            help="Grasp policy: vla (TinyVLA, checked by geometry), vla-only (TinyVLA alone; geometry "
+            "only logged) or geometric; default: the config's."
         ),
     ] = None,
     foxglove: Annotated[
@@ -462,7 +463,8 @@ def eval_(
     ] = None,
     policy: Annotated[
         str | None,
-        typer.Option(help="Grasp policy for every trial: vla or geometric; default: the config's."),
+        typer.Option(help="Grasp policy for every trial: vla, vla-only (TinyVLA alone, geometry only "
+                     "logged) or geometric; default: the config's."),
     ] = None,
     out: Annotated[
         Path | None, typer.Option(help="Also write one JSON line per trial here (e.g. trials.jsonl).")
@@ -477,10 +479,10 @@ def eval_(
     """
     from dronevla_cli.eval.batch import RayBackendError, markdown, run_trials, summarise, write_trials_jsonl
     from dronevla_cli.eval.faults import FaultError, parse_faults
-    from dronevla_cli.vla.factory import POLICIES
+    from dronevla_cli.vla.factory import POLICY_CHOICES
 
-    if policy is not None and policy not in POLICIES:
-        _fail_usage(f"unknown grasp policy {policy!r}; choose one of: {', '.join(POLICIES)}")
+    if policy is not None and policy not in POLICY_CHOICES:
+        _fail_usage(f"unknown grasp policy {policy!r}; choose one of: {', '.join(POLICY_CHOICES)}")
     try:
         selection = parse_faults(faults)
     except FaultError as exc:

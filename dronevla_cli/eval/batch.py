@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from dronevla_cli.eval.faults import FAULTS, SAFE_ABORT_OK, faults_for_trial
+from dronevla_cli.eval.grasp_stats import markdown_lines, summarise_grasps, trial_grasps
 from dronevla_cli.record.metrics import PAPER_TRACKING_M
 
 
@@ -47,6 +48,7 @@ def _run_trial(spec: TrialSpec) -> dict:
         r = launch(spec.prompt, seed=spec.seed, mission_path=Path(spec.mission) if spec.mission else None,
                    log_dir=Path(spec.log_dir), faults=list(spec.faults), policy=spec.policy)  # fmt: skip
         out = r.as_dict()
+        out["grasp"] = _grasps(out["log"])
     except Exception as exc:  # noqa: BLE001 - a bug in one trial must not discard the others' results
         d = Path(spec.log_dir)
         logs = sorted([*d.glob(f"*_seed{spec.seed}.mcap"), *d.glob(f"*_seed{spec.seed}_*.mcap")],
@@ -62,6 +64,14 @@ def _run_trial(spec: TrialSpec) -> dict:
         }  # fmt: skip
     out["faults_injected"] = list(spec.faults)
     return out
+
+
+def _grasps(log: str) -> dict:
+    """Where the trial's grasp policy closed (`grasp_stats.trial_grasps`), or why its log could not say."""
+    try:
+        return trial_grasps(log)
+    except (OSError, ValueError, KeyError) as exc:  # the trial's result stands without it
+        return {"error": f"{type(exc).__name__}: {exc}"}
 
 
 # Waits on a Ray cluster: a trial that returns nothing for this long is reported, never waited on for ever.
@@ -282,6 +292,7 @@ def summarise(trials: list[dict], prompt: str, mission: str | None, policy: str 
         "first_vla_close_in_zone": sum(c is True for c in vla_closes),
         "first_vla_close_decided": sum(c is not None for c in vla_closes),
         "grasp_vetoes": sum(t["metrics"].get("grasp_vetoes") or 0 for t in trials),
+        "grasp": summarise_grasps(trials, policy),  # first Close's true margin, early / late, missed
         "mission_time_p50_s": _pct(times, 50),
         "mission_time_p95_s": _pct(times, 95),
         "realtime_factor": sum(times) / wall if wall else None,
@@ -330,6 +341,8 @@ def markdown(s: dict) -> str:
             f"{s['first_vla_close_decided']} | |",
             f"| Closes vetoed by geometry | {s['grasp_vetoes']} | |",
         ]
+    if s.get("grasp", {}).get("trials_with_a_close"):
+        lines[-2:-2] = markdown_lines(s["grasp"])
     if s["per_fault"]:
         lines += ["", "| fault | injected | recovered | rate | what must happen |", "|---|---|---|---|---|"]
         for name, v in s["per_fault"].items():

@@ -47,14 +47,15 @@ def _with_policy(platform, policy: str | None):
     """`platform` with its grasp policy set to `policy`, loaded once here so that a bad checkpoint is a
     LaunchError before anything flies."""
     from dronevla_cli.vla.compiled import CompileError
-    from dronevla_cli.vla.factory import POLICIES, build_grasp_policy
+    from dronevla_cli.vla.factory import build_grasp_policy, choose_policy
 
     if policy is not None:
-        if policy not in POLICIES:
-            raise LaunchError(f"unknown grasp policy {policy!r}; choose one of: {', '.join(POLICIES)}")
         per = platform.perception
-        platform = platform.model_copy(update={"perception": per.model_copy(
-            update={"grasp_policy": per.grasp_policy.model_copy(update={"type": policy})})})  # fmt: skip
+        try:
+            chosen = choose_policy(per.grasp_policy, policy)  # vla, vla-only (no veto) or geometric
+        except ValueError as exc:
+            raise LaunchError(str(exc)) from None
+        platform = platform.model_copy(update={"perception": per.model_copy(update={"grasp_policy": chosen})})
     if platform.perception.grasp_policy.type == "vla":
         try:
             build_grasp_policy(platform.perception.grasp_policy, platform.gripper, np.eye(4))

@@ -71,6 +71,15 @@ def dataset(
             "near misses. Default: the standard mix (a dataset's card lists it). Unused with --from-logs.",
         ),
     ] = None,
+    boundary_band: Annotated[
+        float | None,
+        typer.Option(
+            min=0.0, max=0.05,
+            help="Leave out frames with the target inside the zone by less than this (m). Default: 0.01 "
+            "for training data; 0 (every frame kept, the band measured) for a frozen test seed "
+            "(5000-5099, `vla/splits.py`).",
+        ),
+    ] = None,
     config: Annotated[
         Path | None, typer.Option(help="Platform config; default: config/default.yaml.")
     ] = None,
@@ -102,8 +111,12 @@ def dataset(
     if from_logs:
         _dataset_from_logs(from_logs, out, world, platform)
         return
+    from dronevla_cli.vla.splits import is_frozen_dataset_seed
+
+    if boundary_band is None:
+        boundary_band = 0.0 if is_frozen_dataset_seed(seed) else DatasetSpec.boundary_band_m
     spec = DatasetSpec(episodes=episodes, seed=seed, frames_per_episode=frames_per_episode,
-                       edge_share=edge_share, kind_weights=weights)
+                       edge_share=edge_share, kind_weights=weights, boundary_band_m=boundary_band)
     try:
         with _bar("episodes") as bar:
             task = bar.add_task("", total=episodes)

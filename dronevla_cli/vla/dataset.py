@@ -42,6 +42,7 @@ from dronevla_cli.vla import lerobot_v3
 from dronevla_cli.vla.lerobot_v3 import CODEBASE_VERSION, FormatError
 from dronevla_cli.vla.preprocess import to_model_image
 from dronevla_cli.vla.prompts import named_object, phrase, unique_descriptions
+from dronevla_cli.vla.splits import describe_split, is_frozen_dataset_seed
 
 ROBOT_TYPE = "dronevla_quadrotor_gripper"
 FPS = 15  # the perception rate frames would arrive at
@@ -346,6 +347,16 @@ def generate(
                          dataset_card)  # fmt: skip
 
 
+def _label_text(band_m: float) -> str:
+    """The card's label sentence after "inside the capture zone ... by the simulator's ground truth"."""
+    if band_m > 0:
+        return (f" by at least\n  {band_m} m, 0 (Open) when it is outside (`truth.zone_margin_m` < 0). "
+                "Frames inside by less\n  than that are left out: the label would hinge on about 3 px, and"
+                " either action is safe there.")  # fmt: skip
+    return (", 0 (Open) when it is outside (`truth.zone_margin_m` < 0). Every frame is kept,\n  "
+            "those just inside the zone's edge too: a test set that measures the band.")
+
+
 def dataset_card(info: dict) -> str:
     """The dataset's README: what is in it, how it was made, how to read it."""
     d = info["dronevla"]
@@ -353,16 +364,22 @@ def dataset_card(info: dict) -> str:
     n_whole, n_near, n_edge = pose_split(d["frames_per_episode"], d.get("edge_share", 0.0))
     weights = d.get("kind_weights") or dict(zip(EPISODE_KINDS, KIND_WEIGHTS, strict=True))
     options = f" --edge-share {d['edge_share']}" if d.get("edge_share") else ""
+    if d["boundary_band_m"] != (0.0 if is_frozen_dataset_seed(d["seed"]) else DatasetSpec.boundary_band_m):
+        options += f" --boundary-band {d['boundary_band_m']:g}"
     if not np.allclose(list(weights.values()), KIND_WEIGHTS):
         options += " --kinds " + ",".join(f"{k}={w:g}" for k, w in weights.items() if w > 0)
     drawn = ", ".join(f"{k} {w:.0%}" for k, w in weights.items())
     edge = (f", {n_edge} within {EDGE_WINDOW_M * 100:.0f} cm of the zone's far face, where the label flips "
             f"(`--edge-share {d['edge_share']}`)" if n_edge else "")  # fmt: skip
+    band_text = _label_text(d["boundary_band_m"])
+    split = describe_split([d["seed"]], d["scene_seeds"])
+    frozen = "\n- Split: the frozen test split (`vla/splits.py`): never train or calibrate on it."
+    frozen *= split == "frozen"
     return f"""# dronevla grasp dataset (TinyVLA)
 
 Gripper-camera frames of a simulated quadrotor's final approach to a table-top object, each with
 the operator's prompt and the gripper action the frame calls for. Made in the MuJoCo sim of dronevla by
-`dronevla vla dataset --episodes {info["total_episodes"]} --seed {d["seed"]}{options}`.
+`dronevla vla dataset --episodes {info["total_episodes"]} --seed {d["seed"]}{options}`.{frozen}
 
 - Episodes: {info["total_episodes"]} ({kinds}; kinds drawn {drawn});
   frames: {info["total_frames"]}, of which Close: {d["close_frames"]}.
@@ -372,9 +389,7 @@ the operator's prompt and the gripper action the frame calls for. Made in the Mu
 - Scenes: {len(d["scene_seeds"])} layouts of the lab world (`Simulation(seed)`, seeds in meta/info.json),
   {d["episodes_per_scene"]} episodes per layout; the world's other objects are in view as distractors.
 - Label (`action`): 1 (Close) when the named object's centre is inside the capture zone
-  {d["capture_zone"]} (gripper frame, m) by the simulator's ground truth by at least
-  {d["boundary_band_m"]} m, 0 (Open) when it is outside (`truth.zone_margin_m` < 0). Frames inside by less
-  than that are left out: the label would hinge on about 3 px, and either action is safe there.
+  {d["capture_zone"]} (gripper frame, m) by the simulator's ground truth{band_text}
 - Hard negatives: `offset` (line passes just beside or above/below the target), `other` (the prompt
   names another object than the one in the gripper), `occluded` (another object stands in front of
   the target and the approach stops there).

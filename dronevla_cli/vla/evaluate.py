@@ -13,8 +13,13 @@ import time
 
 import numpy as np
 
-# Bands of the named object's capture-zone margin (m; < 0 outside) that the report breaks accuracy into.
-MARGIN_BANDS = ((-np.inf, -0.05), (-0.05, -0.02), (-0.02, 0.0), (0.0, 0.02), (0.02, np.inf))
+from dronevla_cli.vla.splits import describe_split
+
+# Bands of the named object's capture-zone margin (m; < 0 outside) that the report breaks accuracy into:
+# 1 cm bands within 2 cm of the zone's edge on both sides, where the label flips and the errors are.
+MARGIN_BANDS = ((-np.inf, -0.05), (-0.05, -0.02), (-0.02, -0.01), (-0.01, 0.0), (0.0, 0.01), (0.01, 0.02),
+                (0.02, np.inf))  # fmt: skip
+EDGE_BAND_M = 0.02  # "the band": frames within this of the zone's edge, either side
 
 
 def _band_name(lo: float, hi: float) -> str:
@@ -24,6 +29,30 @@ def _band_name(lo: float, hi: float) -> str:
     if b == np.inf:
         return f"{where} by >= {a:.0f} cm"
     return f"{where} by {a:.0f}-{b:.0f} cm"
+
+
+def _scores(pred: np.ndarray, y: np.ndarray) -> dict:
+    """Frames, accuracy, and precision / recall of Close (None where undefined) of a selection."""
+    tp, fp, fn = int(np.sum(pred & y)), int(np.sum(pred & ~y)), int(np.sum(~pred & y))
+    n = len(y)
+    return {"frames": n, "accuracy": float(np.mean(pred == y)) if n else None,
+            "precision_close": tp / (tp + fp) if tp + fp else None,
+            "recall_close": tp / (tp + fn) if tp + fn else None,
+            "close_frames": int(y.sum()),
+            "always_open_accuracy": float(np.mean(~y)) if n else None}  # fmt: skip
+
+
+def by_margin(pred: np.ndarray, y: np.ndarray, margin_m: np.ndarray) -> dict:
+    """`_scores` per band of MARGIN_BANDS that holds frames, and "within 2 cm of the edge" (both sides)."""
+    out = {}
+    for lo, hi in MARGIN_BANDS:
+        sel = (margin_m >= lo) & (margin_m < hi)
+        if sel.any():
+            out[_band_name(lo, hi)] = _scores(pred[sel], y[sel])
+    edge = np.abs(margin_m) < EDGE_BAND_M
+    if edge.any():
+        out["within 2 cm of the edge"] = _scores(pred[edge], y[edge])
+    return out
 
 
 def runtime_proba(checkpoint, runtime: str, images: np.ndarray, prompts: list[str]) -> np.ndarray:
@@ -58,14 +87,10 @@ def evaluate(model, meta: dict, data: dict, threshold: float | None = None, runt
     for k in dict.fromkeys(kinds.tolist()):
         sel = kinds == k
         per_kind[k] = {"frames": int(sel.sum()), "accuracy": float(np.mean(pred[sel] == y[sel]))}
-    by_margin = {}
-    for lo, hi in MARGIN_BANDS:
-        sel = (data["margin_m"] >= lo) & (data["margin_m"] < hi)
-        if sel.any():
-            accuracy = float(np.mean(pred[sel] == y[sel]))
-            by_margin[_band_name(lo, hi)] = {"frames": int(sel.sum()), "accuracy": accuracy}
     train_seeds = set(meta.get("train", {}).get("scene_seeds", []))
     data_seeds = set(data["info"]["dronevla"]["scene_seeds"])
+    seeds = data["info"]["dronevla"].get("seed")
+    seeds = seeds if isinstance(seeds, list) else [seeds]
     n = len(y)
     return {
         "checkpoint": meta.get("path"), "data": data.get("path"), "runtime": runtime,
@@ -74,7 +99,10 @@ def evaluate(model, meta: dict, data: dict, threshold: float | None = None, runt
         "recall_close": tp / (tp + fn) if tp + fn else None,
         "frames": n, "episodes": len(data["episodes"]), "close_frames": int(y.sum()),
         "confusion": {"true_close": {"close": tp, "open": fn}, "true_open": {"close": fp, "open": tn}},
-        "per_kind": per_kind, "by_margin": by_margin, "threshold": threshold, "accuracy_at_0_5": at_half,
+        # Always answering Open: the baseline the accuracy stands beside (most frames are Open).
+        "always_open_accuracy": float(np.mean(~y)) if n else None,
+        "per_kind": per_kind, "by_margin": by_margin(pred, y, data["margin_m"]), "threshold": threshold,
+        "accuracy_at_0_5": at_half, "split": describe_split(seeds, data_seeds),
         "scene_seeds_shared_with_training": len(train_seeds & data_seeds) if train_seeds else None,
         "boundary_band_m": data["info"]["dronevla"].get("boundary_band_m"),
         "wall_s": round(time.perf_counter() - t0, 1),

@@ -11,7 +11,24 @@ import numpy as np
 
 from dronevla_cli.config import GraspPolicyConfig, GripperConfig
 
-POLICIES = ("vla", "geometric")
+POLICIES = ("vla", "geometric")  # the config's `perception.grasp_policy.type`
+# What `run --policy` / `eval --policy` accept: vla-only is TinyVLA with no veto, geometry only watching.
+POLICY_CHOICES = ("vla", "vla-only", "geometric")
+
+
+def choose_policy(cfg: GraspPolicyConfig, choice: str) -> GraspPolicyConfig:
+    """`cfg` set to the `--policy` choice: "vla" (TinyVLA, geometry may veto), "vla-only" (TinyVLA alone
+    decides; geometry still computes and logs what it would have said) or "geometric"."""
+    if choice not in POLICY_CHOICES:
+        raise ValueError(f"unknown grasp policy {choice!r}; choose one of: {', '.join(POLICY_CHOICES)}")
+    if choice == "vla-only":
+        return cfg.model_copy(update={"type": "vla", "veto": False})
+    return cfg.model_copy(update={"type": choice})
+
+
+def policy_name(cfg: GraspPolicyConfig) -> str:
+    """The `--policy` choice a config amounts to (what eval's tables are labelled with)."""
+    return "vla-only" if cfg.type == "vla" and not cfg.veto else cfg.type
 
 
 @lru_cache(maxsize=4)
@@ -35,12 +52,12 @@ def build_grasp_policy(cfg: GraspPolicyConfig, gripper: GripperConfig, T_body_ca
         # The model is shared (cached); the count of Close frames in a row is this mission's own.
         model = _tinyvla(cfg.checkpoint, cfg.runtime, cfg.threshold)
         policy = ConfirmedGraspPolicy(model, cfg.confirm_frames)
-        if cfg.veto:
-            from dronevla_cli.vla.policy import CheckedGraspPolicy
+        from dronevla_cli.vla.policy import CheckedGraspPolicy
 
-            # The cross-check keeps geometry's own margin: with none (tried), a fuzzy VLA closed where
-            # the depth estimate was 1 cm off and the target outside, in 3 of 3 missions.
-            policy = CheckedGraspPolicy(policy, GeometricGraspPolicy(gripper, T_body_cam))
+        # The cross-check keeps geometry's own margin: with none (tried), a fuzzy VLA closed where
+        # the depth estimate was 1 cm off and the target outside, in 3 of 3 missions. Without the
+        # veto, geometry only watches: every frame's decision says what it would have done.
+        policy = CheckedGraspPolicy(policy, GeometricGraspPolicy(gripper, T_body_cam), veto=cfg.veto)
     if asynchronous:
         from dronevla_cli.vla.policy import AsyncGraspPolicy
 

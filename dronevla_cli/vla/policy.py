@@ -159,21 +159,24 @@ class CheckedGraspPolicy:
     "Impossible" is geometry not placing the target inside the capture zone by its margin (the
     factory uses the geometric policy's own 1.2 cm). Without a detection or depth it cannot judge
     and lets the Close stand. `details` of the result record both decisions and whether it vetoed.
+    With `veto=False` (`--policy vla-only`) the learned policy alone decides: geometry is asked on
+    every frame and only recorded (`geometric_command`), so each decision can be scored afterwards.
     """
 
-    def __init__(self, learned, geometric):
+    def __init__(self, learned, geometric, veto: bool = True):
         self.learned = learned
         self.geometric = geometric
+        self.veto = veto
 
     def act(self, frame: Frame, prompt: str, detection: Detection | None = None) -> GraspAction:
         a = self.learned.act(frame, prompt, detection=detection)
         details = {**a.details, "vla_command": a.command.value, "vla_confidence": round(a.confidence, 4)}
-        if a.command != GripperCommand.CLOSE:
+        if a.command != GripperCommand.CLOSE and self.veto:
             return GraspAction(a.command, a.confidence, a.reason, details={**details, "veto": False})
         g = self.geometric.act(frame, prompt, detection=detection)
         judged = detection is not None and g.reason.startswith("target at")
         details.update(geometric_command=g.command.value, geometric_reason=g.reason)
-        if judged and g.command == GripperCommand.OPEN:
+        if self.veto and judged and g.command == GripperCommand.OPEN:
             reason = f"{a.reason}; vetoed by geometry: {g.reason}"
             return GraspAction(GripperCommand.OPEN, g.confidence, reason, details={**details, "veto": True})
         return GraspAction(a.command, a.confidence, a.reason, details={**details, "veto": False})

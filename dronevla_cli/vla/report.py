@@ -15,17 +15,21 @@ def print_eval(console: Console, r: dict) -> None:
     def pct(x):
         return "-" if x is None else f"{100 * x:.2f}%"
 
-    t.add_row(f"accuracy at threshold {r['threshold']:.3f} (goal >= 99%)", pct(r["accuracy"]))
+    t.add_row(f"accuracy at threshold {r['threshold']:.3f} (goal >= 99.5%)", pct(r["accuracy"]))
+    if r.get("always_open_accuracy") is not None:
+        t.add_row("baseline: always Open", pct(r["always_open_accuracy"]))
     t.add_row("accuracy at threshold 0.5", pct(r["accuracy_at_0_5"]))
     t.add_row("precision of Close", pct(r["precision_close"]))
     t.add_row("recall of Close", pct(r["recall_close"]))
     for kind, v in r["per_kind"].items():
         t.add_row(f"accuracy, {kind} episodes ({v['frames']} frames)", pct(v["accuracy"]))
-    for band, v in r.get("by_margin", {}).items():
-        t.add_row(f"accuracy, target {band} of the zone ({v['frames']} frames)", pct(v["accuracy"]))
     shared = r["scene_seeds_shared_with_training"]
     t.add_row("scenes shared with training", "unknown" if shared is None else str(shared))
+    if "split" in r:
+        frozen = {"frozen": "yes", "mixed": "partly"}.get(r["split"], "no")
+        t.add_row("frozen test split (vla/splits.py)", frozen)
     console.print(t)
+    _print_bands(console, r.get("by_margin", {}), pct)
     c = r["confusion"]
     m = Table(title="confusion matrix (rows: truth, columns: predicted)")
     m.add_column("")
@@ -34,6 +38,16 @@ def print_eval(console: Console, r: dict) -> None:
     m.add_row("close", str(c["true_close"]["close"]), str(c["true_close"]["open"]))
     m.add_row("open", str(c["true_open"]["close"]), str(c["true_open"]["open"]))
     console.print(m)
+
+
+def _print_bands(console: Console, bands: dict, pct) -> None:
+    b = Table(title="by the named object's margin to the capture zone's edge (where the label flips)")
+    for col in ("target", "frames", "accuracy", "always Open", "precision", "recall"):
+        b.add_column(col, justify="left" if col == "target" else "right")
+    for band, v in bands.items():
+        b.add_row(band, str(v["frames"]), pct(v["accuracy"]), pct(v.get("always_open_accuracy")),
+                  pct(v.get("precision_close")), pct(v.get("recall_close")))  # fmt: skip
+    console.print(b)
 
 
 def print_bench(console: Console, r: dict) -> None:
