@@ -159,6 +159,20 @@ def _emit(report: dict, as_json: bool, print_tables) -> None:
     print_tables(Console(), report)
 
 
+def _refuse_frozen(paths: list[Path], use: str) -> None:
+    """Exit 2 before anything is loaded if a dataset draws on the frozen test split (`vla/splits.py`)."""
+    from dronevla_cli.vla.dataset import DatasetError, _info
+    from dronevla_cli.vla.splits import FrozenSplitError, refuse_frozen
+
+    for path in paths:
+        try:
+            refuse_frozen(_info(path), use)
+        except FrozenSplitError as exc:
+            _fail(f"{path}: {exc}")
+        except DatasetError:
+            pass  # loading says what is wrong with it
+
+
 def _load_data(paths: list[Path]) -> dict:
     from dronevla_cli.vla.dataset import DatasetError, load_many
 
@@ -195,6 +209,7 @@ def train(
         cfg = load_train_config(config)
     except ConfigError as exc:
         _fail(str(exc))
+    _refuse_frozen(data, "training")
     frames = _load_data(data)
     err.print(
         f"{len(frames['labels'])} frames from {', '.join(map(str, data))}; "
@@ -355,7 +370,8 @@ def quantize(
 ) -> None:
     """Quantise TinyVLA's grasp frame (vision encoder + head) to int8 (onnxruntime, static, QDQ).
 
-    Refuses data of a held-out seed: calibrating on them would leak the evaluation scenes."""
+    Refuses data of a held-out seed or of the frozen test split: calibrating on them would leak the
+    evaluation scenes."""
     import numpy as np
 
     from dronevla_cli.vla.checkpoint import SHIPPED_CHECKPOINT
@@ -365,6 +381,7 @@ def quantize(
         if _dataset_seed(path) in HELD_OUT_SEEDS:
             _fail(f"{path}: seed {_dataset_seed(path)} is a held-out seed ({HELD_OUT_SEEDS}); "
                   "calibrate on training scenes")  # fmt: skip
+    _refuse_frozen(data, "calibration")
     model, meta = _load_model(checkpoint)
     frames_data = _load_data(data)
     n = len(frames_data["images"])

@@ -21,9 +21,9 @@ def choose_policy(cfg: GraspPolicyConfig, choice: str) -> GraspPolicyConfig:
     decides; geometry still computes and logs what it would have said) or "geometric"."""
     if choice not in POLICY_CHOICES:
         raise ValueError(f"unknown grasp policy {choice!r}; choose one of: {', '.join(POLICY_CHOICES)}")
-    if choice == "vla-only":
-        return cfg.model_copy(update={"type": "vla", "veto": False})
-    return cfg.model_copy(update={"type": choice})
+    if choice == "geometric":
+        return cfg.model_copy(update={"type": "geometric"})
+    return cfg.model_copy(update={"type": "vla", "veto": choice == "vla"})
 
 
 def policy_name(cfg: GraspPolicyConfig) -> str:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import pytest
 from typer.testing import CliRunner
 
 from dronevla_cli.cli import app
@@ -22,8 +23,11 @@ def test_eval_json_reports_the_required_keys(tiny_dataset):
     c = out["confusion"]
     assert sum(c["true_close"].values()) + sum(c["true_open"].values()) == 64
     assert out["scene_seeds_shared_with_training"] == 0
-    # Every frame falls in exactly one band of distance from the zone's edge.
-    assert sum(v["frames"] for v in out["by_margin"].values()) == 64
+    # Every frame falls in exactly one band of distance from the zone's edge (and the 2 cm band sums some).
+    bands = {k: v for k, v in out["by_margin"].items() if k != "within 2 cm of the edge"}
+    assert sum(v["frames"] for v in bands.values()) == 64
+    assert out["always_open_accuracy"] == pytest.approx(1 - out["close_frames"] / 64)
+    assert out["split"] == "not frozen"
     assert all(0.0 <= v["accuracy"] <= 1.0 for v in out["by_margin"].values())
     # The same frames one at a time through the flight policy on onnxruntime: the same decisions.
     r = runner.invoke(app, ["vla", "eval", "--data", str(tiny_dataset), "--json", "--runtime", "onnx"])

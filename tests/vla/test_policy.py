@@ -207,3 +207,45 @@ def test_a_close_stands_only_after_consecutive_close_frames(approach_scene):
     assert [fresh.act(at[0], "red cup").command, fresh.act(at[1], "the banana").command] == [o, o]
     with pytest.raises(ValueError):
         ConfirmedGraspPolicy(_Scripted([]), frames=0)
+
+
+def test_vla_only_lets_the_model_decide_and_logs_what_geometry_would_say(approach_scene, shipped_policy):
+    import copy
+
+    from dronevla_cli.geometry import camera_mount_transform
+    from dronevla_cli.vla.geometric import GeometricGraspPolicy
+    from dronevla_cli.vla.policy import CheckedGraspPolicy
+
+    p = approach_scene.platform
+    mount = p.camera.mount
+    T_body_cam = camera_mount_transform(mount.offset_m, math.radians(mount.pitch_down_deg))  # noqa: N806
+    geo = GeometricGraspPolicy(p.gripper, T_body_cam, margin_m=0.0)
+    eager, never = copy.copy(shipped_policy), copy.copy(shipped_policy)  # the same model, other thresholds
+    eager.threshold, never.threshold = 1e-9, 1.0 + 1e-9
+    far, _ = approach_scene.frame_at("red_cup", 0.15)
+    kept = CheckedGraspPolicy(eager, geo, veto=False).act(far, "red cup",
+                                                          detection=approach_scene.detection(far, "red_cup"))
+    # The Close geometry finds impossible stands: only the model decides; geometry's view is recorded.
+    assert kept.command == GripperCommand.CLOSE and kept.details["veto"] is False
+    assert kept.details["geometric_command"] == "open" and kept.details["vla_command"] == "close"
+    near, margin = approach_scene.frame_at("red_cup", 0.0)
+    assert margin > 0
+    held = CheckedGraspPolicy(never, geo, veto=False).act(near, "red cup",
+                                                          detection=approach_scene.detection(near, "red_cup"))
+    # An Open frame is judged by geometry too (with the veto on, only Closes are).
+    assert held.command == GripperCommand.OPEN and held.details["geometric_command"] == "close"
+    assert "geometric_command" not in CheckedGraspPolicy(never, geo).act(
+        near, "red cup", detection=approach_scene.detection(near, "red_cup")).details
+
+
+def test_policy_choices_map_onto_the_config():
+    from dronevla_cli.config import GraspPolicyConfig
+    from dronevla_cli.vla.factory import POLICY_CHOICES, choose_policy, policy_name
+
+    cfg = GraspPolicyConfig(threshold=0.4)
+    only = choose_policy(cfg, "vla-only")
+    assert (only.type, only.veto, only.threshold) == ("vla", False, 0.4)
+    assert choose_policy(only, "vla").veto is True  # "vla": checked by geometry, whatever the config said
+    assert [policy_name(choose_policy(cfg, c)) for c in POLICY_CHOICES] == list(POLICY_CHOICES)
+    with pytest.raises(ValueError, match="vla-only"):
+        choose_policy(cfg, "vla_only")
