@@ -431,6 +431,20 @@ class _Progress:
         self._progress.__exit__(*exc)
 
 
+def _checked_world(world: Path | None) -> str | None:
+    """`eval --world`: loaded once here, so that a bad file is one usage error, not a crash per trial."""
+    if world is None:
+        return None
+    from dronevla_cli.config import ConfigError, load_platform, load_world
+
+    try:
+        platform, path = load_platform(None)
+        load_world(platform, path, world)
+    except ConfigError as exc:
+        _fail_usage(str(exc))
+    return str(world)
+
+
 @app.command("eval")
 def eval_(
     trials: Annotated[int, typer.Option(min=1, help="How many missions (seeds seed..seed+trials-1).")] = 100,
@@ -469,6 +483,9 @@ def eval_(
     out: Annotated[
         Path | None, typer.Option(help="Also write one JSON line per trial here (e.g. trials.jsonl).")
     ] = None,
+    world: Annotated[
+        Path | None, typer.Option(help="World file for every trial (e.g. config/worlds/unseen.yaml).")
+    ] = None,
 ) -> None:
     """Randomised seeded missions with faults: success rate, safe aborts, unsafe outcomes (must be 0),
     per-fault recovery, tracking error beside the paper's, clearance, mission time, and a command
@@ -496,6 +513,7 @@ def eval_(
             _fail_usage(f"{mission}: file not found")
     if out is not None and not out.parent.is_dir():
         _fail_usage(f"--out {out}: folder {out.parent} not found")
+    world_name = _checked_world(world)
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn, TimeRemainingColumn
 
     with Progress("[bold]trials", BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), TimeRemainingColumn(),
@@ -504,14 +522,14 @@ def eval_(
         try:
             results = run_trials(trials, seed, selection, prompt, str(mission) if mission else None, workers,
                                  keep_logs, progress=lambda done, n: bar.update(task, completed=done),
-                                 ray_address=ray, policy=policy)  # fmt: skip
+                                 ray_address=ray, policy=policy, world=world_name)  # fmt: skip
         except RayBackendError as exc:
             bar.stop()
             _fail_usage(str(exc))
             return
-    summary = summarise(results, prompt, str(mission) if mission else None, policy)
+    summary = summarise(results, prompt, str(mission) if mission else None, policy, world_name)
     if out is not None:
-        write_trials_jsonl(results, out, prompt, str(mission) if mission else None, policy)
+        write_trials_jsonl(results, out, prompt, str(mission) if mission else None, policy, world_name)
     text = markdown(summary)
     if report is not None:
         report.write_text(f"# dronevla eval: {trials} trials from seed {seed}, faults {faults}\n\n" + text)

@@ -34,6 +34,7 @@ class TrialSpec:
     mission: str | None
     log_dir: str
     policy: str | None = None  # grasp policy override (vla / geometric); None: the platform config's
+    world: str | None = None  # world file override (e.g. config/worlds/unseen.yaml); None: the config's
 
 
 def _run_trial(spec: TrialSpec) -> dict:
@@ -46,7 +47,8 @@ def _run_trial(spec: TrialSpec) -> dict:
     t0 = time.monotonic()
     try:
         r = launch(spec.prompt, seed=spec.seed, mission_path=Path(spec.mission) if spec.mission else None,
-                   log_dir=Path(spec.log_dir), faults=list(spec.faults), policy=spec.policy)  # fmt: skip
+                   log_dir=Path(spec.log_dir), faults=list(spec.faults), policy=spec.policy,
+                   world_path=Path(spec.world) if spec.world else None)  # fmt: skip
         out = r.as_dict()
         out["grasp"] = _grasps(out["log"])
     except Exception as exc:  # noqa: BLE001 - a bug in one trial must not discard the others' results
@@ -150,8 +152,9 @@ def _run_on_ray(specs: list[TrialSpec], address: str, results: dict[int, dict], 
 
 
 def reproduce_command(prompt: str, seed: int, faults: list[str], mission: str | None,
-                      policy: str | None = None) -> str:  # fmt: skip
+                      policy: str | None = None, world: str | None = None) -> str:  # fmt: skip
     cmd = f'dronevla run "{prompt}" --seed {seed} --faults {",".join(faults) or "none"}'
+    cmd += f" --world {world}" if world else ""
     return cmd + (f" --mission {mission}" if mission else "") + (f" --policy {policy}" if policy else "")
 
 
@@ -166,13 +169,13 @@ def needs_a_look(trial: dict) -> bool:
 
 
 def write_trials_jsonl(trials: list[dict], path: Path, prompt: str, mission: str | None,
-                       policy: str | None = None) -> None:  # fmt: skip
+                       policy: str | None = None, world: str | None = None) -> None:  # fmt: skip
     """One JSON line per trial: its `run --json` dict, whether unsafe, the command that reproduces it."""
     import json
 
     with path.open("w") as f:
         for t in trials:
-            again = reproduce_command(prompt, t["seed"], t["faults_injected"], mission, policy)
+            again = reproduce_command(prompt, t["seed"], t["faults_injected"], mission, policy, world)
             line = t | {"unsafe": is_unsafe(t), "reproduce": again}
             f.write(json.dumps(line, default=_plain) + "\n")
 
@@ -192,7 +195,8 @@ def aborted_safely(trial: dict) -> bool:
 
 def run_trials(n: int, seed: int, selection, prompt: str = "bring me the red cup", mission: str | None = None,
                workers: int = 1, keep_logs: Path | None = None, progress=None,
-               ray_address: str | None = None, policy: str | None = None) -> list[dict]:  # fmt: skip
+               ray_address: str | None = None, policy: str | None = None,
+               world: str | None = None) -> list[dict]:  # fmt: skip
     """Fly `n` trials (seeds seed..seed+n-1) and return their `run --json` dicts, in seed order.
 
     `workers` local processes, or a Ray cluster at `ray_address` ("auto", "ray://host:10001", or
@@ -200,7 +204,7 @@ def run_trials(n: int, seed: int, selection, prompt: str = "bring me the red cup
     `keep_logs` is given."""
     tmp = None if keep_logs is not None else Path(tempfile.mkdtemp(prefix="dronevla-eval-"))
     log_dir = keep_logs or tmp
-    specs = [TrialSpec(s, prompt, tuple(faults_for_trial(selection, s)), mission, str(log_dir), policy)
+    specs = [TrialSpec(s, prompt, tuple(faults_for_trial(selection, s)), mission, str(log_dir), policy, world)
              for s in range(seed, seed + n)]  # fmt: skip
     results: dict[int, dict] = {}
     try:
@@ -239,7 +243,8 @@ def _pct(values: list[float], q: float) -> float | None:
     return float(np.percentile(values, q)) if values else None
 
 
-def summarise(trials: list[dict], prompt: str, mission: str | None, policy: str | None = None) -> dict:
+def summarise(trials: list[dict], prompt: str, mission: str | None, policy: str | None = None,
+              world: str | None = None) -> dict:  # fmt: skip
     """The eval table as one dict (the `--json` output)."""
     n = len(trials)
     delivered = sum(t["success"] for t in trials)
@@ -305,7 +310,8 @@ def summarise(trials: list[dict], prompt: str, mission: str | None, policy: str 
                 "faults": t["faults_injected"],
                 "violations": t["invariant_violations"],
                 "log": t["log"],
-                "reproduce": reproduce_command(prompt, t["seed"], t["faults_injected"], mission, policy),
+                "reproduce": reproduce_command(prompt, t["seed"], t["faults_injected"], mission, policy,
+                                               world),
             }
             for t in trials
             if needs_a_look(t)

@@ -1,6 +1,7 @@
 """`dronevla vla ...`: make the grasp dataset, train TinyVLA, evaluate, benchmark and export it.
 
 dronevla vla dataset --episodes 640 --seed 0 --out data/grasp
+dronevla vla dataset --episodes 320 --seed 5000 --out data/frozen   # the frozen test split (vla/splits.py)
 dronevla vla train --data data/grasp --out runs/tinyvla
 dronevla vla dataset --from-logs logs/flights --out data/flight   # frames from kept sim missions
 dronevla vla train --data data/grasp --data data/flight --out runs/tinyvla2 --config ...
@@ -83,6 +84,10 @@ def dataset(
     config: Annotated[
         Path | None, typer.Option(help="Platform config; default: config/default.yaml.")
     ] = None,
+    world: Annotated[
+        Path | None,
+        typer.Option(help="World file instead of the config's, e.g. config/worlds/unseen.yaml (held out)."),
+    ] = None,
     from_logs: Annotated[
         list[Path] | None,
         typer.Option(
@@ -105,7 +110,7 @@ def dataset(
         _fail(str(exc))
     try:
         platform, path = load_platform(config)
-        world = load_world(platform, path)
+        world = load_world(platform, path, world)
     except ConfigError as exc:
         _fail(str(exc))
     if from_logs:
