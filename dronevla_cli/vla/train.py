@@ -186,6 +186,24 @@ def with_prompt_swaps(data: dict, idx: np.ndarray, share: float,
     return out, np.arange(n, n + len(picked))
 
 
+def _portable(path):
+    """Folder names, not this machine's paths: a checkpoint's header says what, not where."""
+    if path is None:
+        return None
+    return [Path(p).name for p in path] if isinstance(path, list) else Path(path).name
+
+
+def _portable_config(cfg: TrainConfig) -> dict:
+    """The config as recorded: `init` as the file's name and its sha256, which identify it anywhere."""
+    import hashlib
+
+    d = cfg.model_dump()
+    if cfg.init is not None:
+        d["init"] = Path(cfg.init).name
+        d["init_sha256"] = hashlib.sha256(Path(cfg.init).read_bytes()).hexdigest()
+    return d
+
+
 def train(data: dict, cfg: TrainConfig, out: Path, on_step: Callable[[int, int, float], None] | None = None,
           log: Callable[[str], None] = print) -> dict:  # fmt: skip
     """Train on `data` (from `dataset.load`), writing checkpoints to `out`; returns the training record."""
@@ -238,9 +256,9 @@ def train(data: dict, cfg: TrainConfig, out: Path, on_step: Callable[[int, int, 
     sched = torch.optim.lr_scheduler.LambdaLR(
         opt, lambda s: min(1.0, (s + 1) / warm) * 0.5 * (1 + math.cos(math.pi * min(1.0, s / total)))
     )
-    record = {"dataset": data.get("path"), "dataset_seed": data["info"]["dronevla"]["seed"],
+    record = {"dataset": _portable(data.get("path")), "dataset_seed": data["info"]["dronevla"]["seed"],
               "scene_seeds": data["info"]["dronevla"]["scene_seeds"], "train_frames": len(train_idx),
-              "val_frames": len(val_idx), "prompt_swaps": len(swaps), "config": cfg.model_dump(),
+              "val_frames": len(val_idx), "prompt_swaps": len(swaps), "config": _portable_config(cfg),
               "epochs": []}  # fmt: skip
     best, step, losses, aux_losses = -1.0, 0, [], []
     out = Path(out)

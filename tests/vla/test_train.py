@@ -40,6 +40,22 @@ def test_a_short_training_run_lowers_the_loss(tiny_dataset, tmp_path):
     losses = record["epochs"]
     assert losses[-1]["train_loss"] < 0.7 * losses[0]["train_loss"]
     assert (tmp_path / "tinyvla.safetensors").stat().st_size < (tmp_path / "last.safetensors").stat().st_size
+    # A second stage from the first: its header names the data and the start by name and digest, no path.
+    import hashlib
+    import json
+
+    from safetensors import safe_open
+
+    init = tmp_path / "best.safetensors"
+    again = TrainConfig(epochs=1, max_steps=1, batch_size=32, val_fraction=0.0, threads=1, model=small,
+                        init=str(init))  # fmt: skip
+    train(data, again, tmp_path / "stage2", log=lambda s: None)
+    with safe_open(str(tmp_path / "stage2" / "tinyvla.safetensors"), framework="np") as f:
+        header = f.metadata()["train"]
+    rec = json.loads(header)
+    assert rec["dataset"] == tiny_dataset.name and rec["config"]["init"] == "best.safetensors"
+    assert rec["config"]["init_sha256"] == hashlib.sha256(init.read_bytes()).hexdigest()
+    assert str(tmp_path) not in header and "/tmp" not in header
 
 
 def test_the_training_probes_learn_under_bf16_and_never_ship(tiny_dataset, tmp_path):
