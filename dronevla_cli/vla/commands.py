@@ -9,6 +9,7 @@ dronevla vla eval --data data/grasp-heldout [--checkpoint runs/tinyvla/best.safe
 dronevla vla bench [--json]
 dronevla vla export --onnx tinyvla.onnx
 dronevla vla quantize --data data/grasp --out tinyvla-frame-int8.onnx   # int8, calibrated on training frames
+dronevla vla reproduce --workdir rebuild [--dry-run]   # the chain that made the shipped checkpoint
 """
 
 from __future__ import annotations
@@ -396,3 +397,39 @@ def quantize(
                             [frames_data["prompts"][i] for i in pick],
                             digest=checkpoint_digest(checkpoint or SHIPPED_CHECKPOINT))  # fmt: skip
     typer.echo(f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB) from {len(pick)} calibration frames")
+
+
+@app.command()
+def reproduce(
+    workdir: Annotated[Path, typer.Option(help="Folder for the chain's data/, runs/ and logs/.")],
+    dry_run: Annotated[bool, typer.Option("--dry-run", help="Print the steps; run nothing.")] = False,
+    from_step: Annotated[int, typer.Option(min=1, help="Start at this step (resume after a cut).")] = 1,
+    step_timeout_s: Annotated[
+        float, typer.Option(min=1.0, help="Give up on a step that runs longer than this (s).")
+    ] = 6 * 3600.0,
+) -> None:
+    """Rebuild the shipped checkpoint: every dataset, flight and training stage with the seeds and counts
+    of its header, then both checkpoints on the frozen test split (hours on a 2-core CPU; see README)."""
+    import subprocess
+
+    from dronevla_cli.vla.reproduce import COMPARE, STEPS, command_line
+
+    steps = [s.args for s in STEPS] + list(COMPARE)
+    if from_step > len(steps):
+        _fail(f"--from-step {from_step}: the chain has {len(steps)} steps")
+    for k, args in enumerate(steps, start=1):
+        mark = "  " if k >= from_step else "- "  # already done
+        typer.echo(f"{mark}{k:2d}. {command_line(args)}")
+    if dry_run:
+        return
+    workdir.mkdir(parents=True, exist_ok=True)
+    for k, args in enumerate(steps[from_step - 1 :], start=from_step):
+        err.print(f"step {k} of {len(steps)}: {escape(command_line(args))}", highlight=False)
+        try:
+            done = subprocess.run([sys.executable, "-m", "dronevla_cli", *args], cwd=workdir,
+                                  timeout=step_timeout_s, check=False)  # fmt: skip
+        except subprocess.TimeoutExpired:
+            _fail(f"step {k} ran past {step_timeout_s:.0f} s; resume with --from-step {k}")
+        if done.returncode != 0:
+            err.print(f"[bold red]step {k} failed[/] (exit {done.returncode}); resume with --from-step {k}")
+            raise typer.Exit(done.returncode)

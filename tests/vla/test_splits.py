@@ -74,3 +74,19 @@ def test_flight_frames_of_frozen_missions_are_refused():
         refuse_frozen(flights, use="calibration")
     refuse_frozen({"dronevla": {"seed": None, "scene_seeds": [300, 301]}})  # training missions pass
     assert describe_split([None], [300, FROZEN_MISSION_SEEDS.start]) == "mixed"
+
+
+def test_the_reproduce_chain_draws_exactly_the_checkpoints_training_scenes():
+    from safetensors import safe_open
+
+    from dronevla_cli.vla.checkpoint import SHIPPED_CHECKPOINT
+    from dronevla_cli.vla.reproduce import STEPS, training_scene_seeds
+
+    with safe_open(SHIPPED_CHECKPOINT, "np") as f:
+        train = json.loads(f.metadata()["train"])
+    assert training_scene_seeds() == set(train["scene_seeds"])  # 480 + 124 + 320 scenes
+    r = runner.invoke(app, ["vla", "reproduce", "--workdir", "unused", "--dry-run"])
+    assert r.exit_code == 0, r.output
+    assert r.stdout.count("dronevla ") == len(STEPS) + 2 and "--trials 124 --seed 300" in r.stdout
+    r = runner.invoke(app, ["vla", "reproduce", "--workdir", "unused", "--from-step", "99"])
+    assert r.exit_code == 2 and "13 steps" in r.stderr

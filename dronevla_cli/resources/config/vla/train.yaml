@@ -1,5 +1,7 @@
-# TinyVLA training: the run that produced the shipped checkpoint (dronevla_cli/vla/weights/).
-# dronevla vla train --data data/grasp --out runs/tinyvla --config config/vla/train.yaml
+# TinyVLA training, first stage of five (the shipped checkpoint is stage 5's; the whole chain, with
+# the seeds and counts of its header: `dronevla vla reproduce --workdir rebuild --dry-run`).
+# dronevla vla dataset --episodes 640 --seed 0 --out data/grasp
+# dronevla vla train --data data/grasp --out runs/stage1 --config config/vla/train.yaml
 seed: 0
 epochs: 2
 batch_size: 16

@@ -1,5 +1,5 @@
 # TinyVLA training, third stage: four epochs from stage 2's checkpoint on a dataset three times larger
-# (1920 episodes), with the training probes (dronevla_cli/vla/probes.py) and bf16 autocast. The shipped checkpoint is:
+# (1920 episodes), with the training probes (dronevla_cli/vla/probes.py) and bf16 autocast. Stages 1 to 3:
 # dronevla vla dataset --episodes 640 --seed 0 --out data/grasp
 # dronevla vla train --data data/grasp --out runs/stage1
 # dronevla vla train --data data/grasp --out runs/stage2 --config config/vla/train_stage2.yaml

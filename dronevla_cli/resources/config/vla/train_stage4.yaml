@@ -2,10 +2,11 @@
 # flight the drone creeps in pitched and moving, and the stage-3 model said Close a few mm early
 # there. So: fly simulated missions, label every frame the grasp policy decided on by the sim's
 # truth, and fine-tune on those and the rendered frames together (stage 3's chain: train_stage3.yaml).
-# dronevla eval --trials 200 --seed 300 --policy geometric --workers 2 --keep-logs logs/flights
+# dronevla eval --trials 124 --seed 300 --policy geometric --workers 2 --keep-logs logs/flights
 # dronevla vla dataset --from-logs logs/flights --out data/flight
 # dronevla vla train --data data/grasp_1920 --data data/flight --out runs/stage4 --config config/vla/train_stage4.yaml
-# (mission seeds 300+ are used by no mission evaluation here: those start at 0 and 100)
+# (124 flights, missions 300-423: the checkpoint's header lists them; mission evaluations use 0-199 and
+# the frozen test missions 5000-5999, vla/splits.py)
 seed: 0
 epochs: 2
 batch_size: 32

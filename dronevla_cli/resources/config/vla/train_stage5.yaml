@@ -5,7 +5,9 @@
 # image, so only the name tells them apart. One epoch from stage 4 (stage 4's chain: train_stage4.yaml).
 # dronevla vla dataset --episodes 1280 --seed 3 --edge-share 0.5 --out data/grasp_edge
 # dronevla vla train --data data/grasp_1920 --data data/flight --data data/grasp_edge --out runs/stage5 --config config/vla/train_stage5.yaml
-# (dataset seeds 1, 2 and 6 are the held-out sets: no training stage uses them)
+# This is the shipped checkpoint (dronevla_cli/vla/weights/tinyvla.safetensors). Dataset seeds 1, 2 and 6
+# are earlier held-out sets (stages 4 and 5 were chosen watching 1 and 2); the frozen test split is
+# dataset seeds 5000-5099 and missions 5000-5999 (vla/splits.py). All 13 steps: `dronevla vla reproduce`.
 seed: 0
 epochs: 1
 batch_size: 32
