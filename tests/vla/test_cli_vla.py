@@ -84,3 +84,10 @@ def test_first_close_metric_counts_the_first_close_only():
     assert d["first_close_in_zone"] is True and d["first_vla_close_in_zone"] is False
     assert d["grasp_vetoes"] == 1
     assert MissionMetrics().as_dict()["first_close_in_zone"] is None
+
+
+def test_an_unknown_policy_or_world_for_eval_is_one_usage_error(tmp_path):
+    r = runner.invoke(app, ["eval", "--trials", "1", "--policy", "vla_only"])
+    assert r.exit_code == 2 and "vla, vla-only, geometric" in r.stderr
+    r = runner.invoke(app, ["eval", "--trials", "1", "--world", str(tmp_path / "none.yaml")])
+    assert r.exit_code == 2 and "none.yaml" in r.stderr and "Traceback" not in r.output
