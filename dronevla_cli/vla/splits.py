@@ -8,6 +8,9 @@ rendered dataset's scene seeds (`dataset.scene_seeds(dataset_seed, n)`, above 1,
 reserved here. `vla train` and `vla quantize` call `refuse_frozen` on their data; a test checks the
 shipped checkpoint's training record and the shipped recipes against these ranges.
 
+The held-out world `config/worlds/unseen.yaml` (objects of kinds and colours training never saw) is
+frozen too: data that names any of its objects is refused for training as well.
+
 Seeds 1, 2 and 6 (earlier held-out sets) and missions 100-199 are NOT frozen: training stages 4 and 5
 were chosen while watching them. The frozen ranges are fresh: no stage before them saw any of them.
 """
@@ -54,12 +57,26 @@ def frozen_overlap(dataset_seeds: Iterable[object], scene_seeds: Iterable[int]) 
     return found
 
 
+@lru_cache(maxsize=1)
+def unseen_objects() -> frozenset[str]:
+    """The object names of the held-out world, config/worlds/unseen.yaml."""
+    import yaml
+
+    from dronevla_cli.resources import WORLDS_DIR
+
+    world = yaml.safe_load((WORLDS_DIR / "unseen.yaml").read_text())
+    return frozenset(o["name"] for o in world["objects"])
+
+
 def refuse_frozen(info: dict, use: str = "training") -> None:
     """FrozenSplitError if a dataset's info.json (or `load_many`'s merged one) draws on the frozen split."""
     d = info.get("dronevla", {})
     seeds = d.get("seed")
     seeds = seeds if isinstance(seeds, list) else [seeds]
     found = frozen_overlap(seeds, d.get("scene_seeds", []))
+    held_out = sorted(set(d.get("descriptions") or {}) & unseen_objects())
+    if held_out:
+        found.append(f"objects of the held-out world unseen.yaml ({', '.join(held_out)})")
     if found:
         raise FrozenSplitError(
             f"refusing {use} on the frozen test split ({'; '.join(found)}): dataset seeds "

@@ -73,6 +73,9 @@ def test_flight_frames_of_frozen_missions_are_refused():
     with pytest.raises(FrozenSplitError, match="1 scene seeds"):
         refuse_frozen(flights, use="calibration")
     refuse_frozen({"dronevla": {"seed": None, "scene_seeds": [300, 301]}})  # training missions pass
+    # The held-out world's objects, at any seed.
+    with pytest.raises(FrozenSplitError, match="teal_jar"):
+        refuse_frozen({"dronevla": {"seed": 7, "scene_seeds": [1_000_001], "descriptions": {"teal_jar": []}}})
     assert describe_split([None], [300, FROZEN_MISSION_SEEDS.start]) == "mixed"
 
 

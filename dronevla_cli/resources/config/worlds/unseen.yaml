@@ -2,7 +2,7 @@
 # colour that no training stage saw (training used lab.yaml: cups, a mug, a bottle, a screwdriver, an
 # apple, a book, a phone, a can, scissors, a ball, a banana; red, green, blue, yellow, white, orange,
 # brown, black, purple). Never train on it: it measures how far the model's grasp timing carries.
-#   dronevla vla dataset --episodes 160 --seed 5001 --config config/unseen.yaml --out data/unseen
+#   dronevla vla dataset --episodes 160 --seed 5001 --world config/worlds/unseen.yaml --out data/unseen
 #   dronevla eval --trials 40 --seed 5200 --world config/worlds/unseen.yaml --prompt "bring me the teal jar" --policy vla-only
 room: {size_m: [6.0, 6.0], height_m: 3.0}
 home_m: [-2.2, -2.2]
