@@ -150,7 +150,8 @@ RunCamera = Annotated[
 RunPolicy = Annotated[
     str | None,
     typer.Option(
-        help="Grasp policy: vla (TinyVLA, checked by geometry) or geometric; default: the config's."
+        help="Grasp policy: vla (TinyVLA, checked by geometry), vla-only (TinyVLA alone; geometry "
+        "only logged) or geometric; default: the config's."
     ),
 ]
 RunFoxglove = Annotated[
@@ -503,11 +504,29 @@ EvalRay = Annotated[
 ]
 EvalPolicy = Annotated[
     str | None,
-    typer.Option(help="Grasp policy for every trial: vla or geometric; default: the config's."),
+    typer.Option(help="Grasp policy for every trial: vla, vla-only (TinyVLA alone, geometry only "
+                 "logged) or geometric; default: the config's."),
 ]
 EvalOut = Annotated[
     Path | None, typer.Option(help="Also write one JSON line per trial here (e.g. trials.jsonl).")
 ]
+EvalWorld = Annotated[
+    Path | None, typer.Option(help="World file for every trial (e.g. config/worlds/unseen.yaml).")
+]
+
+
+def _checked_world(world: Path | None) -> str | None:
+    """`eval --world`: loaded once here, so that a bad file is one usage error, not a crash per trial."""
+    if world is None:
+        return None
+    from dronevla_cli.config import ConfigError, load_platform, load_world
+
+    try:
+        platform, path = load_platform(None)
+        load_world(platform, path, world)
+    except ConfigError as exc:
+        _fail_usage(str(exc))
+    return str(world)
 
 
 @app.command("eval")
@@ -524,6 +543,7 @@ def eval_(
     ray: EvalRay = None,
     policy: EvalPolicy = None,
     out: EvalOut = None,
+    world: EvalWorld = None,
 ) -> None:
     """Randomised seeded missions with faults: success rate, safe aborts, unsafe outcomes (must be 0),
     per-fault recovery, tracking error beside the paper's, clearance, mission time, and a command
@@ -534,10 +554,10 @@ def eval_(
     """
     from dronevla_cli.eval.batch import RayBackendError, markdown, run_trials, summarise, write_trials_jsonl
     from dronevla_cli.eval.faults import FaultError, parse_faults
-    from dronevla_cli.vla.factory import POLICIES
+    from dronevla_cli.vla.factory import POLICY_CHOICES
 
-    if policy is not None and policy not in POLICIES:
-        _fail_usage(f"unknown grasp policy {policy!r}; choose one of: {', '.join(POLICIES)}")
+    if policy is not None and policy not in POLICY_CHOICES:
+        _fail_usage(f"unknown grasp policy {policy!r}; choose one of: {', '.join(POLICY_CHOICES)}")
     try:
         selection = parse_faults(faults)
     except FaultError as exc:
@@ -551,6 +571,7 @@ def eval_(
             _fail_usage(f"{mission}: file not found")
     if out is not None and not out.parent.is_dir():
         _fail_usage(f"--out {out}: folder {out.parent} not found")
+    world_name = _checked_world(world)
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn, TimeRemainingColumn
 
     with Progress("[bold]trials", BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), TimeRemainingColumn(),
@@ -559,14 +580,14 @@ def eval_(
         try:
             results = run_trials(trials, seed, selection, prompt, str(mission) if mission else None, workers,
                                  keep_logs, progress=lambda done, n: bar.update(task, completed=done),
-                                 ray_address=ray, policy=policy)  # fmt: skip
+                                 ray_address=ray, policy=policy, world=world_name)  # fmt: skip
         except RayBackendError as exc:
             bar.stop()
             _fail_usage(str(exc))
             return
-    summary = summarise(results, prompt, str(mission) if mission else None, policy)
+    summary = summarise(results, prompt, str(mission) if mission else None, policy, world_name)
     if out is not None:
-        write_trials_jsonl(results, out, prompt, str(mission) if mission else None, policy)
+        write_trials_jsonl(results, out, prompt, str(mission) if mission else None, policy, world_name)
     text = markdown(summary)
     if report is not None:
         report.write_text(f"# dronevla eval: {trials} trials from seed {seed}, faults {faults}\n\n" + text)

@@ -1,6 +1,7 @@
 """`dronevla vla ...`: make the grasp dataset, train TinyVLA, evaluate, benchmark and export it.
 
 dronevla vla dataset --episodes 640 --seed 0 --out data/grasp
+dronevla vla dataset --episodes 320 --seed 5000 --out data/frozen   # the frozen test split (vla/splits.py)
 dronevla vla train --data data/grasp --out runs/tinyvla
 dronevla vla dataset --from-logs logs/flights --out data/flight   # frames from kept sim missions
 dronevla vla train --data data/grasp --data data/flight --out runs/tinyvla2 --config ...
@@ -8,6 +9,7 @@ dronevla vla eval --data data/grasp-heldout [--checkpoint runs/tinyvla/best.safe
 dronevla vla bench [--json]
 dronevla vla export --onnx tinyvla.onnx
 dronevla vla quantize --data data/grasp --out tinyvla-frame-int8.onnx   # int8, calibrated on training frames
+dronevla vla reproduce --workdir rebuild [--dry-run]   # the chain that made the shipped checkpoint
 """
 
 from __future__ import annotations
@@ -71,8 +73,21 @@ def dataset(
             "near misses. Default: the standard mix (a dataset's card lists it). Unused with --from-logs.",
         ),
     ] = None,
+    boundary_band: Annotated[
+        float | None,
+        typer.Option(
+            min=0.0, max=0.05,
+            help="Leave out frames with the target inside the zone by less than this (m). Default: 0.01 "
+            "for training data; 0 (every frame kept, the band measured) for a frozen test seed "
+            "(5000-5099, `vla/splits.py`).",
+        ),
+    ] = None,
     config: Annotated[
         Path | None, typer.Option(help="Platform config; default: config/default.yaml.")
+    ] = None,
+    world: Annotated[
+        Path | None,
+        typer.Option(help="World file instead of the config's, e.g. config/worlds/unseen.yaml (held out)."),
     ] = None,
     from_logs: Annotated[
         list[Path] | None,
@@ -88,7 +103,7 @@ def dataset(
     With --from-logs, the frames come from simulated missions instead: each grasp attempt of each log
     becomes an episode, labelled by the simulator's truth at that instant (a DAgger-style round)."""
     from dronevla_cli.config import ConfigError, load_platform, load_world
-    from dronevla_cli.vla.dataset import KIND_WEIGHTS, DatasetError, DatasetSpec, generate, parse_kind_weights
+    from dronevla_cli.vla.dataset import KIND_WEIGHTS, DatasetError, DatasetSpec, parse_kind_weights
 
     try:
         weights = parse_kind_weights(kinds) if kinds is not None else KIND_WEIGHTS
@@ -96,17 +111,28 @@ def dataset(
         _fail(str(exc))
     try:
         platform, path = load_platform(config)
-        world = load_world(platform, path)
+        world_spec = load_world(platform, path, world)
     except ConfigError as exc:
         _fail(str(exc))
     if from_logs:
-        _dataset_from_logs(from_logs, out, world, platform)
+        _dataset_from_logs(from_logs, out, world_spec, platform)
         return
+    from dronevla_cli.vla.splits import is_frozen_dataset_seed
+
+    if boundary_band is None:
+        boundary_band = 0.0 if is_frozen_dataset_seed(seed) else DatasetSpec.boundary_band_m
     spec = DatasetSpec(episodes=episodes, seed=seed, frames_per_episode=frames_per_episode,
-                       edge_share=edge_share, kind_weights=weights)
+                       edge_share=edge_share, kind_weights=weights, boundary_band_m=boundary_band)
+    _render_dataset(spec, out, platform, world_spec)
+
+
+def _render_dataset(spec, out: Path, platform, world) -> None:
+    """`vla dataset` without --from-logs: render the episodes with a progress bar, then say what was written."""
+    from dronevla_cli.vla.dataset import DatasetError, generate
+
     try:
         with _bar("episodes") as bar:
-            task = bar.add_task("", total=episodes)
+            task = bar.add_task("", total=spec.episodes)
             info = generate(spec, out, platform, world, progress=lambda i, n: bar.update(task, completed=i))
     except DatasetError as exc:
         _fail(str(exc))
@@ -146,6 +172,20 @@ def _emit(report: dict, as_json: bool, print_tables) -> None:
     print_tables(Console(), report)
 
 
+def _refuse_frozen(paths: list[Path], use: str) -> None:
+    """Exit 2 before anything is loaded if a dataset draws on the frozen test split (`vla/splits.py`)."""
+    from dronevla_cli.vla.dataset import DatasetError, _info
+    from dronevla_cli.vla.splits import FrozenSplitError, refuse_frozen
+
+    for path in paths:
+        try:
+            refuse_frozen(_info(path), use)
+        except FrozenSplitError as exc:
+            _fail(f"{path}: {exc}")
+        except DatasetError:
+            pass  # loading says what is wrong with it
+
+
 def _load_data(paths: list[Path]) -> dict:
     from dronevla_cli.vla.dataset import DatasetError, load_many
 
@@ -182,6 +222,7 @@ def train(
         cfg = load_train_config(config)
     except ConfigError as exc:
         _fail(str(exc))
+    _refuse_frozen(data, "training")
     frames = _load_data(data)
     err.print(
         f"{len(frames['labels'])} frames from {', '.join(map(str, data))}; "
@@ -342,7 +383,8 @@ def quantize(
 ) -> None:
     """Quantise TinyVLA's grasp frame (vision encoder + head) to int8 (onnxruntime, static, QDQ).
 
-    Refuses data of a held-out seed: calibrating on them would leak the evaluation scenes."""
+    Refuses data of a held-out seed or of the frozen test split: calibrating on them would leak the
+    evaluation scenes."""
     import numpy as np
 
     from dronevla_cli.vla.checkpoint import SHIPPED_CHECKPOINT
@@ -352,6 +394,7 @@ def quantize(
         if _dataset_seed(path) in HELD_OUT_SEEDS:
             _fail(f"{path}: seed {_dataset_seed(path)} is a held-out seed ({HELD_OUT_SEEDS}); "
                   "calibrate on training scenes")  # fmt: skip
+    _refuse_frozen(data, "calibration")
     model, meta = _load_model(checkpoint)
     frames_data = _load_data(data)
     n = len(frames_data["images"])
@@ -361,3 +404,39 @@ def quantize(
                             [frames_data["prompts"][i] for i in pick],
                             digest=checkpoint_digest(checkpoint or SHIPPED_CHECKPOINT))  # fmt: skip
     typer.echo(f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB) from {len(pick)} calibration frames")
+
+
+@app.command()
+def reproduce(
+    workdir: Annotated[Path, typer.Option(help="Folder for the chain's data/, runs/ and logs/.")],
+    dry_run: Annotated[bool, typer.Option("--dry-run", help="Print the steps; run nothing.")] = False,
+    from_step: Annotated[int, typer.Option(min=1, help="Start at this step (resume after a cut).")] = 1,
+    step_timeout_s: Annotated[
+        float, typer.Option(min=1.0, help="Give up on a step that runs longer than this (s).")
+    ] = 6 * 3600.0,
+) -> None:
+    """Rebuild the shipped checkpoint: every dataset, flight and training stage with the seeds and counts
+    of its header, then both checkpoints on the frozen test split (hours on a 2-core CPU; see README)."""
+    import subprocess
+
+    from dronevla_cli.vla.reproduce import COMPARE, STEPS, command_line
+
+    steps = [s.args for s in STEPS] + list(COMPARE)
+    if from_step > len(steps):
+        _fail(f"--from-step {from_step}: the chain has {len(steps)} steps")
+    for k, args in enumerate(steps, start=1):
+        mark = "  " if k >= from_step else "- "  # already done
+        typer.echo(f"{mark}{k:2d}. {command_line(args)}")
+    if dry_run:
+        return
+    workdir.mkdir(parents=True, exist_ok=True)
+    for k, args in enumerate(steps[from_step - 1 :], start=from_step):
+        err.print(f"step {k} of {len(steps)}: {escape(command_line(args))}", highlight=False)
+        try:
+            done = subprocess.run([sys.executable, "-m", "dronevla_cli", *args], cwd=workdir,
+                                  timeout=step_timeout_s, check=False)  # fmt: skip
+        except subprocess.TimeoutExpired:
+            _fail(f"step {k} ran past {step_timeout_s:.0f} s; resume with --from-step {k}")
+        if done.returncode != 0:
+            err.print(f"[bold red]step {k} failed[/] (exit {done.returncode}); resume with --from-step {k}")
+            raise typer.Exit(done.returncode)
