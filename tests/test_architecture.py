@@ -59,10 +59,8 @@ LAYERS: dict[str, int] = {
 # (importer, imported) pairs allowed to climb a layer: none (keep it so).
 LAYER_ALLOWED: set[tuple[str, str]] = set()
 
-# Functions longer than 80 lines that the other issue-21 streams (and P, issue 22) still split.
-LONG_ALLOWED: set[str] = {
-    "dronevla_cli.planning.astar_jit:jps_flat",  # P (issue 22), numba-compiled
-}
+# Functions allowed to be longer than 80 lines: none (keep it so).
+LONG_ALLOWED: set[str] = set()
 
 
 @cache

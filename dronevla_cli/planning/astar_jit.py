@@ -196,6 +196,46 @@ def _relax(state, g, parent, arrival, heap, size, cur, jp, ng, code, h):
     return _heap_push(heap, size, ng + h, h, jp)
 
 
+@njit(cache=True, inline="always")
+def _open_straight(blocked, state, g, parent, arrival, heap, size, cur, dr, dc, w, g_cur, goal):
+    """The jump point (if any) of the straight scan from ``cur`` along (dr, dc), opened; the heap's size."""
+    d = dr * w + dc
+    m = _scan_straight(blocked, cur, d, w if dr == 0 else 1, goal)
+    if m > 0:
+        h = _octile(cur // w + m * dr - goal // w, cur % w + m * dc - goal % w)
+        size = _relax(
+            state, g, parent, arrival, heap, size, cur, cur + m * d, g_cur + m, 3 * (dr + 1) + (dc + 1), h
+        )
+    return size
+
+
+@njit(cache=True, inline="always")
+def _open_diagonal(blocked, state, g, parent, arrival, heap, size, cur, dr, dc, w, g_cur, goal):
+    """The diagonal run from ``cur`` along (dr, dc): each cell's two axial scans, their jump points opened
+    straight from ``cur`` (and the goal, if the run meets it); the heap's size."""
+    r, c, g_row, g_col = cur // w, cur % w, goal // w, goal % w
+    a, b = dr * w, dc
+    n, k = cur, 0
+    while not (blocked[n + a] or blocked[n + b]):  # no corner cutting
+        n += a + b
+        k += 1
+        if blocked[n]:
+            break
+        nr, nc = r + k * dr, c + k * dc
+        g_n = g_cur + k * SQRT2
+        if n == goal:
+            return _relax(state, g, parent, arrival, heap, size, cur, n, g_n, 3 * (dr + 1) + (dc + 1), 0.0)
+        m = _scan_straight(blocked, n, a, 1, goal)
+        if m > 0:
+            h = _octile(nr + m * dr - g_row, nc - g_col)
+            size = _relax(state, g, parent, arrival, heap, size, cur, n + m * a, g_n + m, 3 * (dr + 1) + 1, h)
+        m = _scan_straight(blocked, n, b, w, goal)
+        if m > 0:
+            h = _octile(nr - g_row, nc + m * dc - g_col)
+            size = _relax(state, g, parent, arrival, heap, size, cur, n + m * b, g_n + m, 3 + (dc + 1), h)
+    return size
+
+
 @njit(cache=True)
 def jps_flat(blocked, w, start, goal):
     """Jump point search; returns the parent array over jump points and expansions (-1: no path).
@@ -232,57 +272,19 @@ def jps_flat(blocked, w, start, goal):
             return parent, expanded
         state[cur] = _CLOSED
         expanded += 1
-        r, c = cur // w, cur % w
         g_cur = g[cur]
         code = arrival[cur]
         n_dirs = _successor_dirs(blocked, cur, code // 3 - 1, code % 3 - 1, w, dirs)
         for i in range(n_dirs):
             dr, dc = dirs[i, 0], dirs[i, 1]
             if dr == 0 or dc == 0:
-                d = dr * w + dc
-                m = _scan_straight(blocked, cur, d, w if dr == 0 else 1, goal)
-                if m > 0:
-                    h = _octile(r + m * dr - g_row, c + m * dc - g_col)
-                    size = _relax(
-                        state,
-                        g,
-                        parent,
-                        arrival,
-                        heap,
-                        size,
-                        cur,
-                        cur + m * d,
-                        g_cur + m,
-                        3 * (dr + 1) + (dc + 1),
-                        h,
-                    )
-                continue
-            a, b = dr * w, dc
-            n, k = cur, 0
-            while not (blocked[n + a] or blocked[n + b]):  # no corner cutting
-                n += a + b
-                k += 1
-                if blocked[n]:
-                    break
-                nr, nc = r + k * dr, c + k * dc
-                g_n = g_cur + k * SQRT2
-                if n == goal:
-                    size = _relax(
-                        state, g, parent, arrival, heap, size, cur, n, g_n, 3 * (dr + 1) + (dc + 1), 0.0
-                    )
-                    break
-                m = _scan_straight(blocked, n, a, 1, goal)
-                if m > 0:
-                    h = _octile(nr + m * dr - g_row, nc - g_col)
-                    size = _relax(
-                        state, g, parent, arrival, heap, size, cur, n + m * a, g_n + m, 3 * (dr + 1) + 1, h
-                    )
-                m = _scan_straight(blocked, n, b, w, goal)
-                if m > 0:
-                    h = _octile(nr - g_row, nc + m * dc - g_col)
-                    size = _relax(
-                        state, g, parent, arrival, heap, size, cur, n + m * b, g_n + m, 3 + (dc + 1), h
-                    )
+                size = _open_straight(
+                    blocked, state, g, parent, arrival, heap, size, cur, dr, dc, w, g_cur, goal
+                )
+            else:
+                size = _open_diagonal(
+                    blocked, state, g, parent, arrival, heap, size, cur, dr, dc, w, g_cur, goal
+                )
     return parent, -1
 
 
