@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from dronevla_cli.backends.base import MissionLog, Seams
+from dronevla_cli.control.grasp_geometry import TableGeometry
 from dronevla_cli.types import Detection, Telemetry
 
 _STARTS = itertools.count()  # the order faults start in: active filters apply in that order
@@ -230,21 +231,6 @@ class WindGust(Fault):
         self.sim.set_external_force(np.zeros(3))
 
 
-@dataclass(frozen=True)
-class _Table:
-    """The table's rectangle on the floor (m, world frame)."""
-
-    x_min: float
-    x_max: float
-    y_min: float
-    y_max: float
-
-    @classmethod
-    def of(cls, world: Any) -> _Table:
-        (cx, cy), (sx, sy) = world.table.center_m, world.table.size_m
-        return cls(cx - sx / 2, cx + sx / 2, cy - sy / 2, cy + sy / 2)
-
-
 class PersonMoves(Fault):
     """The person walks 1-2 m at 0.5 m/s, keeping 1.8 m from the drone, in the room and clear of the table,
     to a spot that still leaves room in front of them for the handover."""
@@ -255,7 +241,7 @@ class PersonMoves(Fault):
         p0 = np.asarray(sim.person_position(), dtype=float)
         drone = np.asarray(telemetry.p_world, dtype=float)[:2]
         half = np.array(sim.world.room.size_m) / 2 - 0.6
-        table = _Table.of(sim.world)
+        table = TableGeometry.from_world(sim.world)
         best = None
         for _ in range(400):
             a = float(rng.uniform(-math.pi, math.pi))
@@ -341,7 +327,7 @@ class PersonWalksAtDrone(Fault):
             return
         u = gap / dist
         q = p + u * min(self.params["speed_m_s"] * dt, dist - self.params["stop_m"])
-        tb, m = _Table.of(sim.world), self.TABLE_MARGIN_M
+        tb, m = TableGeometry.from_world(sim.world), self.TABLE_MARGIN_M
         if tb.x_min - m < q[0] < tb.x_max + m and tb.y_min - m < q[1] < tb.y_max + m:
             return  # never through the table: they stop at its margin
         sim.move_person(q, math.atan2(u[1], u[0]))

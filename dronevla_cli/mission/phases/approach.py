@@ -9,23 +9,15 @@ import numpy as np
 
 from dronevla_cli.control.pbvs import pbvs_velocity
 from dronevla_cli.geometry import wrap_angle
-from dronevla_cli.mission.context import MissionContext
 from dronevla_cli.mission.phases.base import Behaviour, pre_grasp, settled, target_seen_recently, yaw_to
-from dronevla_cli.mission.phases.transit import LegFollower
+from dronevla_cli.mission.phases.transit import LegBehaviour
 from dronevla_cli.types import Setpoint
 
 REACQUIRE_SWEEP_RAD = 0.4  # scan this far either side of the last known bearing
 
 
-class ApproachTransit(Behaviour):
+class ApproachTransit(LegBehaviour):
     """The planned leg from where the drone is to the pre-grasp pose."""
-
-    def __init__(self, ctx: MissionContext) -> None:
-        super().__init__(ctx)
-        self.leg = LegFollower(ctx)
-
-    def enter(self) -> None:
-        self.leg.reset()
 
     def tick(self) -> str | None:
         pre = pre_grasp(self.ctx)

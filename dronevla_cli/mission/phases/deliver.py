@@ -7,7 +7,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from dronevla_cli.control.pbvs import pbvs_velocity
-from dronevla_cli.mission.context import MissionContext
 from dronevla_cli.mission.phases.base import (
     Behaviour,
     after_delivery,
@@ -16,7 +15,7 @@ from dronevla_cli.mission.phases.base import (
     pre_handover,
     settled,
 )
-from dronevla_cli.mission.phases.transit import LegFollower
+from dronevla_cli.mission.phases.transit import LegBehaviour
 from dronevla_cli.types import GripperCommand, Setpoint, TaskKind
 
 PLACE_HEIGHT_M = 0.35  # the object is let go with the drone this high over the place
@@ -47,15 +46,8 @@ class DeliverLift(Behaviour):
         return "next" if settled(ctx, goal, None, tol_m=0.08) else None
 
 
-class DeliverTransit(Behaviour):
+class DeliverTransit(LegBehaviour):
     """The planned leg to the place, or to the point in front of the person (which moves with them)."""
-
-    def __init__(self, ctx: MissionContext) -> None:
-        super().__init__(ctx)
-        self.leg = LegFollower(ctx)
-
-    def enter(self) -> None:
-        self.leg.reset()
 
     def tick(self) -> str | None:
         ctx = self.ctx

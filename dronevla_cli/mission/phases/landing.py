@@ -2,24 +2,16 @@
 
 from __future__ import annotations
 
-from dronevla_cli.mission.context import MissionContext
 from dronevla_cli.mission.guards import landing_bound_s, takeover_bound_s
 from dronevla_cli.mission.phases.base import Behaviour
-from dronevla_cli.mission.phases.transit import LegFollower
+from dronevla_cli.mission.phases.transit import LegBehaviour
 from dronevla_cli.types import GripperCommand, TaskKind
 
 LAND_ASK_AGAIN_S = 1.0  # not in LAND mode this long after asking: the request was lost, ask again
 
 
-class ReturnTransit(Behaviour):
+class ReturnTransit(LegBehaviour):
     """The planned leg home."""
-
-    def __init__(self, ctx: MissionContext) -> None:
-        super().__init__(ctx)
-        self.leg = LegFollower(ctx)
-
-    def enter(self) -> None:
-        self.leg.reset()
 
     def tick(self) -> str | None:
         return self.leg.tick("to_home", self.ctx.beliefs.home_xy)

@@ -10,7 +10,7 @@ import numpy as np
 from dronevla_cli.geometry import Geofence, wrap_angle
 from dronevla_cli.mission.context import MissionContext
 from dronevla_cli.mission.phases.base import Behaviour, settled, yaw_to
-from dronevla_cli.mission.phases.transit import LegFollower
+from dronevla_cli.mission.phases.transit import LegBehaviour
 from dronevla_cli.types import Setpoint, TaskKind
 
 VIEW_RADIUS_M = 1.9  # further views: this far from the table centre
@@ -80,15 +80,15 @@ class SurveyScan(Behaviour):
         return "surveyed"
 
 
-class SurveyMove(Behaviour):
+class SurveyMove(LegBehaviour):
     """Fly to the next viewpoint facing the table; `next_view` there (or at once if none is clear)."""
 
     def __init__(self, ctx: MissionContext) -> None:
         super().__init__(ctx)
-        self.leg = LegFollower(ctx)
+        self.goal: np.ndarray | None = None
 
     def enter(self) -> None:
-        self.leg.reset()
+        super().enter()
         self.goal = next_view_xy(self.ctx)
 
     def tick(self) -> str | None:

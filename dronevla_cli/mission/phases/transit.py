@@ -13,7 +13,7 @@ import numpy as np
 from dronevla_cli.control.trajectory import PathFollower
 from dronevla_cli.mission.context import MissionContext
 from dronevla_cli.mission.guards import GUARD_MARGIN_M
-from dronevla_cli.mission.phases.base import room_grid, settled
+from dronevla_cli.mission.phases.base import Behaviour, room_grid, settled
 from dronevla_cli.mission.separation import slow_factor
 from dronevla_cli.planning.planner import PlanningError
 from dronevla_cli.types import Path
@@ -109,3 +109,14 @@ class LegFollower:
             ctx.book.active_leg = None
             return "next"
         return None
+
+
+class LegBehaviour(Behaviour):
+    """A state that flies a planned leg: one LegFollower, reset on entry (transit legs and survey moves)."""
+
+    def __init__(self, ctx: MissionContext) -> None:
+        super().__init__(ctx)
+        self.leg = LegFollower(ctx)
+
+    def enter(self) -> None:
+        self.leg.reset()
