@@ -63,7 +63,8 @@ def test_init_copies_and_never_overwrites(tmp_path):
     copied = sorted(p.relative_to(mine).as_posix() for p in mine.rglob("*") if p.is_file())
     assert "config/default.yaml" in copied and "config/worlds/lab.yaml" in copied
     assert "missions/fetch_and_handover.yaml" in copied and "missions/mission.schema.json" in copied
-    assert len(copied) == 12
+    assert "config/worlds/unseen.yaml" in copied  # the held-out world (issue 23)
+    assert len(copied) == 13
     edited = tmp_path / "mine" / "config" / "default.yaml"
     edited.write_text("backend: sim\n")
     r = runner.invoke(app, ["init", str(tmp_path / "mine")])

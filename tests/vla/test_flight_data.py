@@ -88,7 +88,8 @@ def test_training_on_rendered_and_flight_frames_together(flight_dataset, tiny_da
                             "--out", str(out), "--config", str(cfg)])  # fmt: skip
     assert r.exit_code == 0, r.output
     record = json.loads((out / "train_record.json").read_text())
-    assert record["dataset"] == [str(tiny_dataset), str(flight_dataset)]
+    # folder names, never this machine's paths (issue 23)
+    assert record["dataset"] == [tiny_dataset.name, flight_dataset.name]
     assert 3 in record["scene_seeds"] and len(record["losses"]) == 3
     assert (out / "tinyvla.safetensors").exists()
 

@@ -239,13 +239,17 @@ def test_vla_only_lets_the_model_decide_and_logs_what_geometry_would_say(approac
 
 
 def test_policy_choices_map_onto_the_config():
-    from dronevla_cli.config import GraspPolicyConfig
+    from dronevla_cli.config import GeometricGraspPolicyConfig, VlaGraspPolicyConfig
     from dronevla_cli.vla.factory import POLICY_CHOICES, choose_policy, policy_name
 
-    cfg = GraspPolicyConfig(threshold=0.4)
+    cfg = VlaGraspPolicyConfig(threshold=0.4)
     only = choose_policy(cfg, "vla-only")
     assert (only.type, only.veto, only.threshold) == ("vla", False, 0.4)
     assert choose_policy(only, "vla").veto is True  # "vla": checked by geometry, whatever the config said
     assert [policy_name(choose_policy(cfg, c)) for c in POLICY_CHOICES] == list(POLICY_CHOICES)
+    # from the geometric config (another class of the union): TinyVLA's defaults, and back
+    geometric = choose_policy(cfg, "geometric")
+    assert isinstance(geometric, GeometricGraspPolicyConfig)
+    assert isinstance(choose_policy(geometric, "vla-only"), VlaGraspPolicyConfig)
     with pytest.raises(ValueError, match="vla-only"):
         choose_policy(cfg, "vla_only")
