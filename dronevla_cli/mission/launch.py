@@ -30,6 +30,7 @@ from dronevla_cli.intent.grammar import IntentError, parse_prompt
 from dronevla_cli.intent.preflight import plan_tasks
 from dronevla_cli.mission.runner import (
     DEFAULT_MISSIONS,
+    Interrupts,
     MissionRunner,
     RunResult,
     default_log_path,
@@ -147,11 +148,18 @@ def fly(req: LaunchRequest) -> RunResult:
         from dronevla_cli.mission.task_queue import TaskQueue
 
         queue = TaskQueue(plan.planned.plan, plan.planned.matcher)
-    with backend:
-        recorder = _open_recorder(req, default_log_path(out_dir, plan.mission, req.seed), metadata)
-        # Camera images are encoded on a writer thread, off the mission loop (record/writer_thread.py).
-        with ThreadedRecorder(recorder) as recorder:
-            return _run(req, plan, backend, recorder, queue)
+    # From here a Ctrl-C is the mission's: counted now, acted on at the first tick (an abort on the pad),
+    # not a KeyboardInterrupt while the runner is still being built (numba, models, the log).
+    interrupts = Interrupts()
+    interrupts.install()
+    try:
+        with backend:
+            recorder = _open_recorder(req, default_log_path(out_dir, plan.mission, req.seed), metadata)
+            # Camera images are encoded on a writer thread, off the mission loop (record/writer_thread.py).
+            with ThreadedRecorder(recorder) as recorder:
+                return _run(req, plan, backend, recorder, queue, interrupts)
+    finally:
+        interrupts.restore()
 
 
 def _check_usage(req: LaunchRequest) -> None:
@@ -333,7 +341,9 @@ def _open_recorder(req: LaunchRequest, log_path: Path, metadata: dict) -> Any:
     return recorder
 
 
-def _run(req: LaunchRequest, plan: _Plan, backend: Backend, recorder: Any, queue: Any) -> RunResult:
+def _run(
+    req: LaunchRequest, plan: _Plan, backend: Backend, recorder: Any, queue: Any, interrupts: Interrupts
+) -> RunResult:
     """The runner on `backend`, with the live panel when asked for; the mocap report after it."""
     from dronevla_cli.backends.faulty import FaultyDetector
 
@@ -351,7 +361,7 @@ def _run(req: LaunchRequest, plan: _Plan, backend: Backend, recorder: Any, queue
         queue.choose = _paused(panel, req.choose)
     runner = MissionRunner(plan.platform, plan.world, plan.mission, plan.task, req.seed, backend, recorder,
                            on_status=panel.update if panel else None, hooks=req.hooks,
-                           queue=queue)  # fmt: skip
+                           queue=queue, interrupts=interrupts)  # fmt: skip
     if panel:
         with panel:
             result = runner.run()

@@ -107,11 +107,15 @@ class Interrupts:
         self._previous: Any = None
 
     def install(self) -> None:
-        self._previous = signal.signal(signal.SIGINT, self._handler)
+        """Take over Ctrl-C (again installing is a no-op: launch installs it as soon as the backend is up,
+        so a Ctrl-C while the runner is still being built is the mission's first tick's abort)."""
+        if self._previous is None:
+            self._previous = signal.signal(signal.SIGINT, self._handler)
 
     def restore(self) -> None:
         if self._previous is not None:
             signal.signal(signal.SIGINT, self._previous)
+            self._previous = None
 
     def _handler(self, signum, frame) -> None:  # noqa: ARG002
         self.count += 1
@@ -168,6 +172,7 @@ class MissionRunner:
         on_status: Callable[[dict], None] | None = None,
         hooks: list[Callable[[MissionRunner], None]] | None = None,
         queue: Any = None,
+        interrupts: Interrupts | None = None,
     ):
         from dronevla_cli.planning import astar_jit
         from dronevla_cli.planning.planner import GridPlanner
@@ -197,7 +202,7 @@ class MissionRunner:
                                   log=MissionLog(self.log_event, self.log_path, self.log), model=self.model,
                                   queue=queue)  # fmt: skip
         self.phases = Phases(self.ctx)
-        self.interrupts = Interrupts()
+        self.interrupts = interrupts or Interrupts()
         self.events: list[dict] = []
         self.last_event: str = ""
         self._last_command: Any = None

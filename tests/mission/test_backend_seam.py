@@ -106,3 +106,18 @@ def test_a_backend_config_is_chosen_by_its_type():
         backend_config({"type": "sitl", "autopilot": "inav"})
     with pytest.raises(ValidationError):
         backend_config({"type": "gazebo"})
+
+
+def test_a_ctrl_c_while_the_runner_is_built_aborts_on_the_pad(tmp_path, monkeypatch):
+    """Between the backend coming up and the first tick (numba's compile, models, the log) a Ctrl-C is the
+    mission's: the first tick aborts on the pad and the run reports it, never a KeyboardInterrupt."""
+    import signal
+
+    from dronevla_cli.mission.launch import launch
+    from dronevla_cli.planning import astar_jit
+
+    monkeypatch.setattr(astar_jit, "warm_up", lambda: signal.raise_signal(signal.SIGINT))
+    r = launch("bring me the red cup", seed=0, log_dir=tmp_path, policy="geometric")
+    assert r.outcome == "aborted" and "interrupted by the user" in r.reason
+    assert r.sim_time_s < 1.0 and r.metrics["grasp_attempts"] == 0
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # given back after the run
