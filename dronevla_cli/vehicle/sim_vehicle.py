@@ -26,6 +26,7 @@ returning the last state received before the loss, its `link_age_s` growing.
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import replace
 
 import numpy as np
 
@@ -240,21 +241,8 @@ class SimVehicle(Vehicle):
         if self._link_down():
             if self._frozen is None:
                 self._frozen = self._fresh_telemetry()
-            frozen = self._frozen
-            return Telemetry(
-                t=frozen.t,
-                p_world=frozen.p_world,
-                v_world=frozen.v_world,
-                q_world_body=frozen.q_world_body,
-                yaw_rad=frozen.yaw_rad,
-                armed=frozen.armed,
-                mode=frozen.mode,
-                landed=frozen.landed,
-                battery_frac=frozen.battery_frac,
-                link_age_s=self.sim.t - frozen.t,
-                gripper_closed=frozen.gripper_closed,
-                holding_object=frozen.holding_object,
-            )
+            # the last telemetry before the link went down, growing older
+            return replace(self._frozen, link_age_s=self.sim.t - self._frozen.t)
         self._frozen = None
         return self._fresh_telemetry()
 
