@@ -7,17 +7,10 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from dronevla_cli.types import GripperCommand
 from dronevla_cli.vla.int8 import SHIPPED_INT8, Int8ModelError, check_int8_model, float_nodes
+from tests.vla.approach_cases import APPROACH_CASES
 
-CASES = [  # as in test_policy.py: open far out and near, close in the zone, open on the wrong name
-    ("red_cup", 0.20, "red cup", GripperCommand.OPEN),
-    ("red_cup", 0.10, "bring me the red cup", GripperCommand.OPEN),
-    ("red_cup", 0.0, "red cup", GripperCommand.CLOSE),
-    ("red_cup", 0.0, "the screwdriver", GripperCommand.OPEN),
-    ("banana", 0.0, "banana", GripperCommand.CLOSE),
-    ("banana", 0.15, "fetch the banana", GripperCommand.OPEN),
-]
+CASES = APPROACH_CASES
 
 
 @pytest.fixture(scope="module")

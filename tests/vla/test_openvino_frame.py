@@ -4,17 +4,10 @@ checkpoint, runs any batch, and is what `auto` picks on a CPU with bfloat16 unit
 import numpy as np
 import pytest
 
-from dronevla_cli.types import GripperCommand
 from dronevla_cli.vla.int8 import Int8ModelError
+from tests.vla.approach_cases import APPROACH_CASES
 
-CASES = [  # as in test_int8.py: open far out and near, close in the zone, open on the wrong name
-    ("red_cup", 0.20, "red cup", GripperCommand.OPEN),
-    ("red_cup", 0.10, "bring me the red cup", GripperCommand.OPEN),
-    ("red_cup", 0.0, "red cup", GripperCommand.CLOSE),
-    ("red_cup", 0.0, "the screwdriver", GripperCommand.OPEN),
-    ("banana", 0.0, "banana", GripperCommand.CLOSE),
-    ("banana", 0.15, "fetch the banana", GripperCommand.OPEN),
-]
+CASES = APPROACH_CASES
 
 
 @pytest.fixture(scope="module")

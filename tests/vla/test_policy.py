@@ -9,16 +9,10 @@ import time
 import pytest
 
 from dronevla_cli.types import GripperCommand
+from tests.vla.approach_cases import APPROACH_CASES
 
 # (target, along_m, prompt, expected): the gripper on the approach line, the target ahead by along_m.
-CASES = [
-    ("red_cup", 0.20, "red cup", GripperCommand.OPEN),  # far out
-    ("red_cup", 0.10, "bring me the red cup", GripperCommand.OPEN),  # close, not yet in the zone
-    ("red_cup", 0.0, "red cup", GripperCommand.CLOSE),  # centred in the zone
-    ("red_cup", 0.0, "the screwdriver", GripperCommand.OPEN),  # in the zone, but not what was asked for
-    ("banana", 0.0, "banana", GripperCommand.CLOSE),
-    ("banana", 0.15, "fetch the banana", GripperCommand.OPEN),
-]
+CASES = APPROACH_CASES
 
 
 def test_shipped_checkpoint_is_fp16_and_records_its_training(shipped_policy):
