@@ -26,11 +26,16 @@ class ScanState:
     t_scan: float | None = None  # when the turn began (None: still flying to the start pose)
 
 
+def view_keep_m(ctx: MissionContext) -> float:
+    """How far a survey viewpoint stays from the person (m)."""
+    return ctx.mission.safety.clearance_m + ctx.mission.safety.plan_margin_m + 0.3
+
+
 def next_view_xy(ctx: MissionContext) -> np.ndarray | None:
     """The next survey viewpoint: near the table, clear of the person, far from home."""
     c = np.array(ctx.world.table.center_m)
     fence = Geofence.from_world(ctx.world, ctx.mission)
-    keep_m = ctx.mission.safety.clearance_m + ctx.mission.safety.plan_margin_m + 0.3
+    keep_m = view_keep_m(ctx)
     candidates = []
     for k in range(16):
         a = 2 * math.pi * k / 16
@@ -92,6 +97,14 @@ class SurveyMove(LegBehaviour):
         self.goal = next_view_xy(self.ctx)
 
     def tick(self) -> str | None:
+        ctx = self.ctx
+        walled_m = ctx.mission.safety.clearance_m + ctx.mission.safety.plan_margin_m
+        if self.goal is not None and ctx.person_distance(self.goal) < walled_m:
+            # The person, first seen (or seen better) on the way, stands where their margin walls off the
+            # viewpoint chosen before: choose again now, rather than fly a leg the planner must refuse.
+            old, self.goal = self.goal, next_view_xy(ctx)
+            ctx.log.event("survey_view_moved", was=old.round(2).tolist(),
+                          to=None if self.goal is None else self.goal.round(2).tolist())  # fmt: skip
         if self.goal is None:  # no viewpoint clear of the person: scan from here
             return "next_view"
         face = yaw_to(self.goal, np.array(self.ctx.world.table.center_m))
