@@ -317,9 +317,11 @@ class MissionRunner:
             if ctx.beliefs.wm.target_label is None:
                 ctx.beliefs.wm.add_detections(det_frame, dets, query)
             else:
-                # Near the target, fuse only its own views: they refine the grasp pose.
-                mine = ctx.beliefs.wm.of_target(det_frame, dets)
-                ctx.beliefs.wm.add_detections(det_frame, mine, query)
+                # Near the target, fuse only its own views: they refine the grasp pose (not while it is
+                # held: it has left the table).
+                if ctx.beliefs.wm.held_in_cam is None:
+                    mine = ctx.beliefs.wm.of_target(det_frame, dets)
+                    ctx.beliefs.wm.add_detections(det_frame, mine, query)
                 ctx.beliefs.wm.update_target(det_frame, dets)
         poses = ctx.parts.pose_estimator.estimate(frame)
         ctx.beliefs.wm.add_person(poses, p_camera_xy=frame.T_world_cam[:2, 3])

@@ -153,6 +153,7 @@ def _reset_target(ctx: MissionContext) -> None:
     wm.target_label, wm.target_detection, wm.target_frame = None, None, None
     wm.target_last_seen_t = -math.inf
     wm.target_hits.clear()
+    wm.release_target()
     ctx.book.grasp_failures = 0
     ctx.book.reacquire_count = 0
     ctx.beliefs.approach_normal = None

@@ -31,6 +31,9 @@ PERSON_MAX_SPEED_M_S = 2.5  # a walking person's limit (ISO 13855 assumes 1.6 m/
 # centres >= 15 cm) and above the spread of views of one object from different sides (a few cm).
 ASSOC_K = 3.0
 ASSOC_MIN_M = 0.10
+# A held object's views lie where the gripper carries it, give or take its settling in the fingers and the
+# close-range localisation of a box that fills the image.
+HELD_GATE_M = 0.10
 
 
 def association_for(detector: Any) -> Literal["label", "position"]:
@@ -104,6 +107,9 @@ class WorldModel:
     associate_by: Literal["label", "position"] = "label"
     votes: dict[str, Counter] = field(default_factory=dict)  # track -> its detections' labels
     n_tracks: int = 0
+    # The target in the camera's frame while the gripper holds it (`hold_target`): it moves with the drone,
+    # so its views are looked for there, not at its track on the table, and do not move that track.
+    held_in_cam: np.ndarray | None = None
 
     def add_detections(self, frame: Frame, detections: list[Detection], target_query: str | None) -> None:
         if self.associate_by == "position":
@@ -166,14 +172,37 @@ class WorldModel:
             out.append((det, track, p, depth))
         return out
 
+    def hold_target(self, frame: Frame) -> None:
+        """The fingers closed on the target: from now on it is expected where it was in `frame`'s camera."""
+        p = self.target_position()
+        if p is not None:
+            self.held_in_cam = transform_points(invert_transform(frame.T_world_cam), p[None])[0]
+
+    def release_target(self) -> None:
+        """The gripper no longer holds the target (it missed, or let go): look for it on its track again."""
+        self.held_in_cam = None
+
     def of_target(self, frame: Frame, detections: list[Detection]) -> list[Detection]:
         """The detections that are views of the chosen target: by label, or by position."""
         if self.target_label is None:
             return []
         if self.associate_by == "label":
             return [d for d in detections if d.label == self.target_label]
+        if self.held_in_cam is not None:
+            return self._held_views(frame, detections)
         return [det for det, key, _, _ in self._associate(frame, detections, new_tracks=False)
                 if key == self.target_label]  # fmt: skip
+
+    def _held_views(self, frame: Frame, detections: list[Detection]) -> list[Detection]:
+        """The view of the held target: the nearest to where the gripper carries it, within the gate."""
+        assert self.held_in_cam is not None
+        expected = transform_points(frame.T_world_cam, self.held_in_cam[None])[0]
+        best: tuple[float, Detection] | None = None
+        for det, _, p, _ in self._associate(frame, detections, new_tracks=False):
+            gap = float(np.linalg.norm(p - expected))
+            if gap <= HELD_GATE_M and (best is None or gap < best[0]):
+                best = (gap, det)
+        return [] if best is None else [best[1]]
 
     def update_target(self, frame: Frame, detections: list[Detection]) -> Detection | None:
         """The detection of the chosen target in this frame (best score), refreshing last-seen time."""

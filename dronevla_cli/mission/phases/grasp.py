@@ -175,8 +175,11 @@ class GraspVerify(Behaviour):
 
     def enter(self) -> None:
         ctx = self.ctx
-        det = ctx.beliefs.wm.target_detection
+        wm = ctx.beliefs.wm
+        det = wm.target_detection
         self.s = VerifyState(None if det is None else det.center_px, ctx.p.copy())
+        if wm.associate_by == "position" and wm.target_frame is not None:
+            wm.hold_target(wm.target_frame)  # the lifted target is looked for in the gripper, not on the table
 
     def tick(self) -> str | None:
         ctx = self.ctx
@@ -205,6 +208,7 @@ class GraspBackOff(Behaviour):
     def enter(self) -> None:
         ctx = self.ctx
         ctx.book.grasp_failures += 1
+        ctx.beliefs.wm.release_target()
         # `attempt` counts tries (a try may miss before the fingers ever close); `closes` the closings.
         ctx.log.event("grasp_missed", attempt=ctx.book.grasp_failures, closes=ctx.book.grasp_attempts,
                       retries_left=max(0, ctx.mission.retries.grasp - ctx.book.grasp_failures))  # fmt: skip
