@@ -110,6 +110,7 @@ class WorldModel:
     # The target in the camera's frame while the gripper holds it (`hold_target`): it moves with the drone,
     # so its views are looked for there, not at its track on the table, and do not move that track.
     held_in_cam: np.ndarray | None = None
+    extent_m: dict[str, float] = field(default_factory=dict)  # track -> the widest of its views (m)
 
     def add_detections(self, frame: Frame, detections: list[Detection], target_query: str | None) -> None:
         if self.associate_by == "position":
@@ -131,9 +132,10 @@ class WorldModel:
             self.target_hits[key] = self.target_hits.get(key, 0) + 1
 
     def _add_by_position(self, frame: Frame, detections: list[Detection], target_query: str | None) -> None:
-        for det, key, p_world, depth_m in self._associate(frame, detections, new_tracks=True):
+        for det, key, p_world, depth_m, width_m in self._associate(frame, detections, new_tracks=True):
             if key is None or not self.objects.add(key, p_world, depth_m):
                 continue
+            self.extent_m[key] = max(self.extent_m.get(key, 0.0), width_m)
             self._count(key, det, target_query)
             votes = self.votes.setdefault(key, Counter())
             votes[det.label] += 1
@@ -141,8 +143,9 @@ class WorldModel:
             self.seen_descriptions[key] = votes.most_common(1)[0][0]
 
     def _associate(self, frame: Frame, detections: list[Detection], new_tracks: bool) -> list[tuple]:
-        """[(detection, track key or None, p_world, depth_m)]: each view with its nearest track within the
-        gate, one view per track and frame (nearest pairs first); others start a track when `new_tracks`."""
+        """[(detection, track key or None, p_world, depth_m, width_m)]: each view with its nearest track within the
+        gate, one view per track and frame (nearest pairs first); views near no track start one when
+        `new_tracks`."""
         views = []
         for det in detections:
             p = localize_detection(frame, det, surface_offset_m=box_half_width_m(frame, det))
@@ -153,23 +156,31 @@ class WorldModel:
                 views.append((det, p, depth, width_m))
         tracks = [(k, est) for k in self.objects.labels() if (est := self.objects.estimate(k)) is not None]
         pairs = []
-        for i, (_, p, depth, width_m) in enumerate(views):
+        for i, (det, p, depth, width_m) in enumerate(views):
             for key, (mean, _, sigma_track) in tracks:
                 gap = float(np.linalg.norm(p - mean))
                 sigma = math.hypot(self.objects.view_sigma_m(depth), sigma_track)
-                if gap <= max(ASSOC_K * sigma, ASSOC_MIN_M, width_m):
+                gate = max(ASSOC_K * sigma, ASSOC_MIN_M, width_m)
+                if det.label == self.seen_descriptions.get(key):
+                    # A large object seen from another side localises another face: its views of the same
+                    # description join it anywhere within the widest it was seen (a book, a screwdriver).
+                    gate = max(gate, self.extent_m.get(key, 0.0))
+                if gap <= gate:
                     pairs.append((gap, i, key))
         chosen: dict[int, str] = {}
         for _, i, key in sorted(pairs):
             if i not in chosen and key not in chosen.values():
                 chosen[i] = key
+        # A view inside a track's gate whose track another view of the frame took is a second box on one
+        # object (a split box, a confusion): it starts no track of its own.
+        gated = {i for _, i, _ in pairs}
         out = []
-        for i, (det, p, depth, _) in enumerate(views):
+        for i, (det, p, depth, width_m) in enumerate(views):
             track: str | None = chosen.get(i)
-            if track is None and new_tracks:
+            if track is None and new_tracks and i not in gated:
                 self.n_tracks += 1
                 track = f"{det.label.replace(' ', '_')}#{self.n_tracks}"
-            out.append((det, track, p, depth))
+            out.append((det, track, p, depth, width_m))
         return out
 
     def hold_target(self, frame: Frame) -> None:
@@ -190,7 +201,7 @@ class WorldModel:
             return [d for d in detections if d.label == self.target_label]
         if self.held_in_cam is not None:
             return self._held_views(frame, detections)
-        return [det for det, key, _, _ in self._associate(frame, detections, new_tracks=False)
+        return [det for det, key, *_ in self._associate(frame, detections, new_tracks=False)
                 if key == self.target_label]  # fmt: skip
 
     def _held_views(self, frame: Frame, detections: list[Detection]) -> list[Detection]:
@@ -198,7 +209,7 @@ class WorldModel:
         assert self.held_in_cam is not None
         expected = transform_points(frame.T_world_cam, self.held_in_cam[None])[0]
         best: tuple[float, Detection] | None = None
-        for det, _, p, _ in self._associate(frame, detections, new_tracks=False):
+        for det, _, p, _, _ in self._associate(frame, detections, new_tracks=False):
             gap = float(np.linalg.norm(p - expected))
             if gap <= HELD_GATE_M and (best is None or gap < best[0]):
                 best = (gap, det)
