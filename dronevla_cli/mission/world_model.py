@@ -160,11 +160,13 @@ class WorldModel:
             for key, (mean, _, sigma_track) in tracks:
                 gap = float(np.linalg.norm(p - mean))
                 sigma = math.hypot(self.objects.view_sigma_m(depth), sigma_track)
-                gate = max(ASSOC_K * sigma, ASSOC_MIN_M, width_m)
+                gate = max(ASSOC_K * sigma, ASSOC_MIN_M)
                 if det.label == self.seen_descriptions.get(key):
                     # A large object seen from another side localises another face: its views of the same
-                    # description join it anywhere within the widest it was seen (a book, a screwdriver).
-                    gate = max(gate, self.extent_m.get(key, 0.0))
+                    # description join it within the widest it was seen, or this view's width (a book, a
+                    # screwdriver). A box of another description (a confusion) must come closer: a book's
+                    # box is not a view of the cup beside it.
+                    gate = max(gate, width_m, self.extent_m.get(key, 0.0))
                 if gap <= gate:
                     pairs.append((gap, i, key))
         chosen: dict[int, str] = {}

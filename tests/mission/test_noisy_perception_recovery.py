@@ -1,0 +1,157 @@
+"""How the mission copes with what noisy perception (the `paper` realism profile) gives it, each case from a
+seed that failed before: a person first seen on the way to a survey view (seed 2), a person seen only
+side-on (seeds 72, 79, 80), a held target judged missed (seed 81) and one object fused as two."""
+
+import math
+
+import numpy as np
+import pytest
+
+from dronevla_cli.geometry import Geofence
+from dronevla_cli.mission.context import Components, MissionContext, MissionLog
+from dronevla_cli.mission.phases.survey import SurveyMove
+from dronevla_cli.mission.states import MissionModel
+from dronevla_cli.mission.world_model import PersonEstimate, WorldModel
+from dronevla_cli.perception.human import human_yaw_from_side
+from dronevla_cli.planning.planner import GridPlanner
+from dronevla_cli.types import CameraIntrinsics, Detection, Frame, HumanPose, Telemetry
+
+K = CameraIntrinsics(fx=277.0, fy=277.0, cx=160.0, cy=120.0, width=320, height=240)
+
+
+# --- survey: the viewpoint chosen before the person was seen ---------------------------------------------
+
+
+def _survey_ctx(specs, events):
+    platform, world, mission = specs
+    parts = Components(vehicle=None, detector=None, pose_estimator=None, grasp_policy=None,  # type: ignore[arg-type]
+                       planner=GridPlanner(), T_body_cam=np.eye(4), table=None)  # type: ignore[arg-type]  # fmt: skip
+    log = MissionLog(event=lambda kind, **kw: events.append((kind, kw)), path=lambda p: None,
+                     message=lambda topic, m: None)  # fmt: skip
+    ctx = MissionContext(mission, platform, world, task=None, parts=parts, log=log, model=MissionModel())  # type: ignore[arg-type]
+    ctx.beliefs.home_xy = np.array([-2.2, -2.2])
+    ctx.tel = Telemetry(t=0.0, p_world=np.array([-1.7, -0.65, 1.3]), v_world=np.zeros(3),
+                        q_world_body=np.array([1.0, 0.0, 0.0, 0.0]), yaw_rad=0.0, armed=True, mode="GUIDED",
+                        landed=False, battery_frac=1.0, link_age_s=0.0, gripper_closed=False)  # fmt: skip
+    return ctx
+
+
+def test_a_survey_view_walled_off_by_a_person_seen_on_the_way_is_chosen_again(specs):
+    events: list = []
+    ctx = _survey_ctx(specs, events)
+    move = SurveyMove(ctx)
+    move.enter()  # no person seen yet: the view farthest from home
+    first = move.goal.copy()
+    # The person, first seen now, stands 0.3 m from that view: inside clearance + planning margin.
+    ctx.beliefs.wm.person = PersonEstimate(p_xy=first + [0.3, 0.0], facing_yaw=0.0, t=0.0)
+    assert move.tick() is None  # flying on, to another view: not "abort"
+    assert events[0][0] == "survey_view_moved" and events[0][1]["was"] == first.round(2).tolist()
+    safety = ctx.mission.safety
+    assert ctx.person_distance(move.goal) >= safety.clearance_m + safety.plan_margin_m + 0.3
+    assert Geofence.from_world(ctx.world, ctx.mission).contains_xy(move.goal, inset_m=0.2)
+    assert ctx.model.reason == ""
+
+
+# --- the person seen side-on ------------------------------------------------------------------------------
+
+SIDES = {"left": (11, 23, 7), "right": (12, 24, 8)}  # shoulder, hip, ear (MediaPipe indices)
+
+
+def _side_pose(t, centre_xy, facing, shown, nose=False):
+    """A person at `centre_xy` facing `facing`, only their `shown` side visible (as the sim hides the far one)."""
+    kp = np.zeros((33, 3))
+    left = np.array([-math.sin(facing), math.cos(facing)]) * 0.2
+    for i, off in ((11, left), (12, -left), (23, left * 0.8), (24, -left * 0.8)):
+        kp[i, :2] = np.asarray(centre_xy) + off
+        kp[i, 2] = 1.4 if i < 20 else 0.95
+    vis = np.full(33, 0.1)
+    vis[list(SIDES[shown])] = 1.0
+    if nose:
+        vis[0] = 1.0
+    return HumanPose(t=t, keypoints_px=np.zeros((33, 2)), keypoints_world=kp, visibility=vis)
+
+
+@pytest.mark.parametrize(
+    ("shown", "nose", "expected_deg"),
+    [("right", False, 90.0), ("right", True, 45.0), ("left", False, -90.0), ("left", True, -45.0)],
+)
+def test_a_side_on_view_gives_the_facing_its_visible_side_and_nose_imply(shown, nose, expected_deg):
+    """Seen from +x: their right toward the camera means they face +y (90 deg); a visible nose turns the
+    estimate half-way to the camera."""
+    camera_xy = np.array([3.0, -0.18 if shown == "right" else 0.18])  # level with the visible torso's centre
+    got = human_yaw_from_side(_side_pose(0.0, (0.0, 0.0), 0.0, shown, nose), camera_xy)
+    assert math.degrees(got) == pytest.approx(expected_deg)
+    both = _side_pose(0.0, (0.0, 0.0), 0.0, shown)
+    both.visibility[[11, 12, 23, 24]] = 1.0
+    assert human_yaw_from_side(both, camera_xy) is None  # a shoulder line: `human_yaw`'s case
+
+
+def test_a_side_facing_is_replaced_by_the_first_shoulder_line_not_averaged():
+    wm = WorldModel()
+    camera_xy = np.array([3.0, 0.0])
+    for k in range(5):
+        wm.add_person([_side_pose(k * 0.1, (0.0, 0.0), math.pi / 2, "right")], p_camera_xy=camera_xy)
+    assert wm.person.facing_from_side and wm.person.facing_yaw == pytest.approx(math.pi / 2)
+    wm.add_person([_side_pose(1.0, (0.0, 0.0), math.pi / 2, "right")])  # no camera given: nothing new
+    assert wm.person.facing_yaw == pytest.approx(math.pi / 2)
+    front = _side_pose(2.0, (0.0, 0.0), 1.2, "right")
+    front.visibility[[11, 23]] = 1.0
+    wm.add_person([front], p_camera_xy=camera_xy)
+    assert not wm.person.facing_from_side and wm.person.facing_yaw == pytest.approx(1.2)
+    wm.add_person([_side_pose(3.0, (0.0, 0.0), 0.0, "left")], p_camera_xy=camera_xy)
+    assert wm.person.facing_yaw == pytest.approx(1.2)  # a real line known: side views add nothing
+
+
+# --- objects: the held target, and one large object seen from two sides ----------------------------------
+
+
+def _frame(t, objects_cam, labels, T_world_cam=None, size_m=0.07):
+    """A frame whose camera sees one box (with depth) per object, given in the optical frame."""
+    depth = np.zeros((240, 320), np.float32)
+    dets = []
+    for p, label in zip(objects_cam, labels, strict=True):
+        u, v = K.fx * p[0] / p[2] + K.cx, K.fy * p[1] / p[2] + K.cy
+        r = 0.5 * size_m * K.fx / p[2]
+        y0, y1, x0, x1 = int(v - r), int(v + r), int(u - r), int(u + r)
+        depth[max(y0, 0) : y1 + 1, max(x0, 0) : x1 + 1] = p[2] - 0.5 * size_m
+        dets.append(Detection((float(x0), float(y0), float(x1), float(y1)), 0.8, label, label))
+    T = np.eye(4) if T_world_cam is None else T_world_cam
+    return Frame(t, np.zeros((240, 320, 3), np.uint8), depth, K, T), dets
+
+
+def test_a_held_target_is_found_in_the_gripper_and_leaves_its_table_track_alone():
+    wm = WorldModel(associate_by="position")
+    cup = np.array([0.0, 0.05, 0.35])  # close, as at the grasp
+    for k in range(10):
+        wm.add_detections(*_frame(k * 0.1, [cup], ["red cup"]), None)
+    (track,) = wm.objects.labels()
+    wm.target_label = track
+    at_close, _ = _frame(1.0, [cup], ["red cup"])
+    table_p = wm.target_position().copy()
+    lifted = np.eye(4)
+    lifted[:3, 3] = [0.0, 0.0, 0.15]  # the drone lifts 15 cm: the cup, held, stays put in the image
+    frame, dets = _frame(2.0, [cup], ["red cup"], T_world_cam=lifted)
+    assert wm.of_target(frame, dets) == []  # looked for on the table, the lifted cup is not there...
+    wm.hold_target(at_close)
+    assert wm.of_target(frame, dets) == dets  # ...in the gripper, it is
+    assert wm.update_target(frame, dets) is dets[0]
+    wm.release_target()
+    assert wm.of_target(frame, dets) == [] and np.allclose(wm.target_position(), table_p)
+
+
+def test_one_large_object_seen_from_two_sides_is_one_track_and_a_second_box_on_it_starts_none():
+    wm = WorldModel(associate_by="position")
+    side_a = np.array([0.0, 0.0, 1.5])
+    side_b = side_a + [0.12, 0.0, 0.0]  # a 20 cm book seen end-on from another side: 8 cm wide, another face
+    for k in range(6):
+        wm.add_detections(*_frame(k * 0.1, [side_a], ["brown book"], size_m=0.2), None)
+    for k in range(6):
+        wm.add_detections(*_frame(1 + k * 0.1, [side_b], ["brown book"], size_m=0.08), None)
+    assert len(wm.objects.labels()) == 1
+    # A small red cup 15 cm from the book's centre, another description: its own track, as before.
+    wm.add_detections(*_frame(2.0, [side_a + [0.0, 0.15, 0.0]], ["red cup"]), None)
+    assert len(wm.objects.labels()) == 2
+    # Two boxes on the book in one frame (a split box): the second one starts no third track.
+    frame, dets = _frame(3.0, [side_a, side_a + [0.03, 0.0, 0.0]], ["brown book", "brown book"], size_m=0.2)
+    wm.add_detections(frame, dets, None)
+    assert len(wm.objects.labels()) == 2
