@@ -324,7 +324,7 @@ class MissionRunner:
                     ctx.beliefs.wm.add_detections(det_frame, mine, query)
                 ctx.beliefs.wm.update_target(det_frame, dets)
         poses = ctx.parts.pose_estimator.estimate(frame)
-        ctx.beliefs.wm.add_person(poses, p_camera_xy=frame.T_world_cam[:2, 3])
+        ctx.beliefs.wm.add_person(poses)
         self._record_frame(state, frame, calls, poses)
 
     def _record_frame(self, state: str, frame, calls, poses) -> None:

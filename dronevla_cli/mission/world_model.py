@@ -14,7 +14,7 @@ from typing import Any, Literal
 import numpy as np
 
 from dronevla_cli.geometry import invert_transform, transform_points, wrap_angle
-from dronevla_cli.perception.human import human_yaw, human_yaw_from_side, torso_center
+from dronevla_cli.perception.human import human_yaw, torso_center
 from dronevla_cli.perception.localize import ObjectFuser, localize_detection, robust_box_depth
 from dronevla_cli.types import Detection, Frame, HumanPose
 
@@ -79,9 +79,6 @@ class PersonEstimate:
     last_t: float = -math.inf
     v_xy: np.ndarray = field(default_factory=lambda: np.zeros(2))  # m/s, from the recent raw views
     track: list = field(default_factory=list)  # [(t, p_xy)] of the raw views in the last PERSON_V_WINDOW_S
-    # The facing so far comes only from side-on views (`human_yaw_from_side`, within 45-90 deg): the first
-    # view with a shoulder or hip line replaces it rather than being averaged with it.
-    facing_from_side: bool = False
 
 
 @dataclass
@@ -245,9 +242,7 @@ class WorldModel:
         est = self.objects.estimate(self.target_label)
         return None if est is None else est[0]
 
-    def add_person(self, poses: list[HumanPose], p_camera_xy: np.ndarray | None = None) -> None:
-        """Fuse the frame's person (the first pose); `p_camera_xy`, where the camera was, lets a side-on
-        view give a coarse facing while no view has shown a shoulder or hip line."""
+    def add_person(self, poses: list[HumanPose]) -> None:
         if not poses:
             return
         pose = poses[0]
@@ -259,20 +254,10 @@ class WorldModel:
             return
         p_xy = centre[0][:2]
         yaw = human_yaw(pose)
-        from_side = False
-        unknown = self.person is None or self.person.facing_yaw is None or self.person.facing_from_side
-        if yaw is None and unknown and p_camera_xy is not None:
-            yaw = human_yaw_from_side(pose, p_camera_xy)
-            from_side = yaw is not None
         if self.person is None:
             self.person = PersonEstimate(p_xy=p_xy.copy(), facing_yaw=yaw, t=pose.t, pose=pose,
-                                         last_xy=p_xy.copy(), last_t=pose.t,
-                                         facing_from_side=from_side)  # fmt: skip
+                                         last_xy=p_xy.copy(), last_t=pose.t)  # fmt: skip
             return
-        if yaw is not None and self.person.facing_from_side and not from_side:
-            self.person.facing_yaw, self.person.facing_from_side = None, False  # a real line replaces it
-        elif from_side:
-            self.person.facing_from_side = True
         est = self.person
         est.track = [x for x in est.track if pose.t - x[0] <= PERSON_V_WINDOW_S] + [(pose.t, p_xy.copy())]
         est.v_xy = track_velocity(est.track)

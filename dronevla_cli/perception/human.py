@@ -61,33 +61,6 @@ def human_yaw(pose: HumanPose, threshold: float = 0.5) -> float | None:
     return float(wrap_angle(math.atan2(v_mean[1], v_mean[0]) + 0.5 * math.pi))
 
 
-def human_yaw_from_side(pose: HumanPose, p_camera_xy: ArrayLike, threshold: float = 0.5) -> float | None:
-    """A coarse facing yaw (rad, ENU) for a person seen side-on: one shoulder (or hip) of each pair
-    hidden behind the body, so `human_yaw` has no line. The side that shows faces the camera: the
-    person's right (or left) points back along the view, and the facing is that turned by 90 deg. A
-    visible nose says they also face the camera half-way: the estimate then leans 45 deg toward it.
-    Within 45-90 deg of the truth: enough to plan the way round to the front, where `human_yaw` takes
-    over. None when both or neither side shows, or the person is at the camera."""
-    sides = {}
-    for side in ("left", "right"):
-        sides[side] = any(pose.visible(f"{side}_{j}", threshold) for j in ("shoulder", "hip"))
-    if sides["left"] == sides["right"]:
-        return None
-    centre = torso_center(pose, threshold)
-    if centre is None:
-        return None
-    to_camera = np.asarray(p_camera_xy, dtype=float)[:2] - centre[0][:2]
-    norm = float(np.linalg.norm(to_camera))
-    if norm < 1e-6:
-        return None
-    u = to_camera / norm  # the person's shown side points along u
-    # facing = (the person's right) turned counter-clockwise by 90 deg; their left turned clockwise.
-    facing = np.array([-u[1], u[0]]) if sides["right"] else np.array([u[1], -u[0]])
-    if pose.visible("nose", threshold):
-        facing = facing + u
-    return float(math.atan2(facing[1], facing[0]))
-
-
 def handover_pose(
     p_human_xy: ArrayLike,
     facing_yaw: float,
