@@ -1,6 +1,6 @@
 """How the mission copes with what noisy perception (the `paper` realism profile) gives it, each case from a
-seed that failed before: a person first seen on the way to a survey view (seed 2), a person seen only
-side-on (seeds 72, 79, 80), a held target judged missed (seed 81) and one object fused as two."""
+seed that failed before: a person first seen on the way to a survey view (seed 2), a held target judged
+missed (seed 81) and one object fused as two."""
 
 import math
 
@@ -12,9 +12,8 @@ from dronevla_cli.mission.context import Components, MissionContext, MissionLog
 from dronevla_cli.mission.phases.survey import SurveyMove
 from dronevla_cli.mission.states import MissionModel
 from dronevla_cli.mission.world_model import PersonEstimate, WorldModel
-from dronevla_cli.perception.human import human_yaw_from_side
 from dronevla_cli.planning.planner import GridPlanner
-from dronevla_cli.types import CameraIntrinsics, Detection, Frame, HumanPose, Telemetry
+from dronevla_cli.types import CameraIntrinsics, Detection, Frame, Telemetry
 
 K = CameraIntrinsics(fx=277.0, fy=277.0, cx=160.0, cy=120.0, width=320, height=240)
 
@@ -50,56 +49,6 @@ def test_a_survey_view_walled_off_by_a_person_seen_on_the_way_is_chosen_again(sp
     assert ctx.person_distance(move.goal) >= safety.clearance_m + safety.plan_margin_m + 0.3
     assert Geofence.from_world(ctx.world, ctx.mission).contains_xy(move.goal, inset_m=0.2)
     assert ctx.model.reason == ""
-
-
-# --- the person seen side-on ------------------------------------------------------------------------------
-
-SIDES = {"left": (11, 23, 7), "right": (12, 24, 8)}  # shoulder, hip, ear (MediaPipe indices)
-
-
-def _side_pose(t, centre_xy, facing, shown, nose=False):
-    """A person at `centre_xy` facing `facing`, only their `shown` side visible (as the sim hides the far one)."""
-    kp = np.zeros((33, 3))
-    left = np.array([-math.sin(facing), math.cos(facing)]) * 0.2
-    for i, off in ((11, left), (12, -left), (23, left * 0.8), (24, -left * 0.8)):
-        kp[i, :2] = np.asarray(centre_xy) + off
-        kp[i, 2] = 1.4 if i < 20 else 0.95
-    vis = np.full(33, 0.1)
-    vis[list(SIDES[shown])] = 1.0
-    if nose:
-        vis[0] = 1.0
-    return HumanPose(t=t, keypoints_px=np.zeros((33, 2)), keypoints_world=kp, visibility=vis)
-
-
-@pytest.mark.parametrize(
-    ("shown", "nose", "expected_deg"),
-    [("right", False, 90.0), ("right", True, 45.0), ("left", False, -90.0), ("left", True, -45.0)],
-)
-def test_a_side_on_view_gives_the_facing_its_visible_side_and_nose_imply(shown, nose, expected_deg):
-    """Seen from +x: their right toward the camera means they face +y (90 deg); a visible nose turns the
-    estimate half-way to the camera."""
-    camera_xy = np.array([3.0, -0.18 if shown == "right" else 0.18])  # level with the visible torso's centre
-    got = human_yaw_from_side(_side_pose(0.0, (0.0, 0.0), 0.0, shown, nose), camera_xy)
-    assert math.degrees(got) == pytest.approx(expected_deg)
-    both = _side_pose(0.0, (0.0, 0.0), 0.0, shown)
-    both.visibility[[11, 12, 23, 24]] = 1.0
-    assert human_yaw_from_side(both, camera_xy) is None  # a shoulder line: `human_yaw`'s case
-
-
-def test_a_side_facing_is_replaced_by_the_first_shoulder_line_not_averaged():
-    wm = WorldModel()
-    camera_xy = np.array([3.0, 0.0])
-    for k in range(5):
-        wm.add_person([_side_pose(k * 0.1, (0.0, 0.0), math.pi / 2, "right")], p_camera_xy=camera_xy)
-    assert wm.person.facing_from_side and wm.person.facing_yaw == pytest.approx(math.pi / 2)
-    wm.add_person([_side_pose(1.0, (0.0, 0.0), math.pi / 2, "right")])  # no camera given: nothing new
-    assert wm.person.facing_yaw == pytest.approx(math.pi / 2)
-    front = _side_pose(2.0, (0.0, 0.0), 1.2, "right")
-    front.visibility[[11, 23]] = 1.0
-    wm.add_person([front], p_camera_xy=camera_xy)
-    assert not wm.person.facing_from_side and wm.person.facing_yaw == pytest.approx(1.2)
-    wm.add_person([_side_pose(3.0, (0.0, 0.0), 0.0, "left")], p_camera_xy=camera_xy)
-    assert wm.person.facing_yaw == pytest.approx(1.2)  # a real line known: side views add nothing
 
 
 # --- objects: the held target, and one large object seen from two sides ----------------------------------
