@@ -205,6 +205,8 @@ class MissionRunner:
                                   log=MissionLog(self.log_event, self.log_path, self.log), model=self.model,
                                   queue=queue)  # fmt: skip
         self.ctx.beliefs.wm.associate_by = association_for(backend.detector)
+        placed = getattr(backend.pose_estimator, "places_hidden_joints", False)
+        self.ctx.beliefs.wm.pose_hidden_joints_placed = placed is True
         self.phases = Phases(self.ctx)
         self.interrupts = interrupts or Interrupts()
         self.events: list[dict] = []
@@ -322,7 +324,7 @@ class MissionRunner:
                 ctx.beliefs.wm.add_detections(det_frame, mine, query)
                 ctx.beliefs.wm.update_target(det_frame, dets)
         poses = ctx.parts.pose_estimator.estimate(frame)
-        ctx.beliefs.wm.add_person(poses)
+        ctx.beliefs.wm.add_person(poses, p_camera_xy=frame.T_world_cam[:2, 3])
         self._record_frame(state, frame, calls, poses)
 
     def _record_frame(self, state: str, frame, calls, poses) -> None:

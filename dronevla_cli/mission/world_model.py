@@ -14,7 +14,7 @@ from typing import Any, Literal
 import numpy as np
 
 from dronevla_cli.geometry import invert_transform, transform_points, wrap_angle
-from dronevla_cli.perception.human import human_yaw, torso_center
+from dronevla_cli.perception.human import facing_seen_square, human_yaw, torso_center, whole_torso_center
 from dronevla_cli.perception.localize import ObjectFuser, localize_detection, robust_box_depth
 from dronevla_cli.types import Detection, Frame, HumanPose
 
@@ -24,6 +24,10 @@ PERSON_V_WINDOW_S = 1.0
 PERSON_V_MIN_SPAN_S = 0.3
 PERSON_V_DEADBAND_M_S = 0.2  # a standing person sways; slower than this is standing
 PERSON_MAX_SPEED_M_S = 2.5  # a walking person's limit (ISO 13855 assumes 1.6 m/s)
+# A view further from the last accepted one than the person can walk, plus this, is an outlier (a keypoint
+# lift through the wall's depth behind the person jumps metres; a half-seen torso's centre errs ~0.2 m).
+PERSON_GATE_NOISE_M = 0.4
+PERSON_REINIT_VIEWS = 3
 
 # Association by position (`associate_by="position"`): a view joins the nearest track within
 # max(ASSOC_K * sigma, ASSOC_MIN_M), sigma combining the view's and the track's; a view near no track
@@ -76,6 +80,10 @@ class PersonEstimate:
     last_t: float = -math.inf
     v_xy: np.ndarray = field(default_factory=lambda: np.zeros(2))  # m/s, from the recent raw views
     track: list = field(default_factory=list)  # [(t, p_xy)] of the raw views in the last PERSON_V_WINDOW_S
+    accepted_xy: np.ndarray | None = None  # the last view that passed the plausibility gate, and when
+    accepted_t: float = -math.inf
+    rejected: list = field(default_factory=list)  # [(t, p_xy)]: the implausible views since then
+    facing_square: bool = True  # the facing came from a view that saw the body square on (else provisional)
 
 
 @dataclass
@@ -94,6 +102,9 @@ class WorldModel:
     target_frame: Frame | None = None
     person: PersonEstimate | None = None
     person_alpha: float = 0.3  # smoothing of the person's position between views
+    # The pose estimator places hidden joints by the skeleton's shape about depth-lifted ones (the sim's
+    # `lift: depth`): centre a half-hidden torso on all four joints, set the facing from square views.
+    pose_hidden_joints_placed: bool = False
     min_target_score: float = 0.5  # Grounding DINO's usual box threshold is 0.35-0.5
     # "label": a detection's label names one object (the sim's ideal detector: its instance id).
     # "position": labels are descriptions ("red cup", as Grounding DINO gives them), so views are
@@ -200,37 +211,74 @@ class WorldModel:
         est = self.objects.estimate(self.target_label)
         return None if est is None else est[0]
 
-    def add_person(self, poses: list[HumanPose]) -> None:
+    def add_person(self, poses: list[HumanPose], p_camera_xy: np.ndarray | None = None) -> None:
+        """Fuse a view of the person (`p_camera_xy`: where the camera saw it from, for the facing's check)."""
         if not poses:
             return
         pose = poses[0]
-        centre = torso_center(pose)
+        centre = whole_torso_center(pose) if self.pose_hidden_joints_placed else torso_center(pose)
         if centre is None:
             # Too close to see the torso (at the handover): keep the pose for its hands, not its position.
             if self.person is not None:
                 self.person.pose = pose
             return
         p_xy = centre[0][:2]
-        yaw = human_yaw(pose)
+        yaw, square = self._view_facing(pose, p_camera_xy)
         if self.person is None:
             self.person = PersonEstimate(p_xy=p_xy.copy(), facing_yaw=yaw, t=pose.t, pose=pose,
-                                         last_xy=p_xy.copy(), last_t=pose.t)  # fmt: skip
+                                         last_xy=p_xy.copy(), last_t=pose.t, accepted_xy=p_xy.copy(),
+                                         accepted_t=pose.t, facing_square=square)  # fmt: skip
             return
         est = self.person
+        # The safety guard's latest view: every view, at once (a person who steps closer counts now).
+        est.last_xy, est.last_t = p_xy.copy(), pose.t
+        est.pose = pose
+        if not self._plausible(est, p_xy, pose.t):
+            return
         est.track = [x for x in est.track if pose.t - x[0] <= PERSON_V_WINDOW_S] + [(pose.t, p_xy.copy())]
         est.v_xy = track_velocity(est.track)
-        self.person.last_xy, self.person.last_t = p_xy.copy(), pose.t
         a = self.person_alpha
         est.p_xy = (1 - a) * est.p_xy + a * p_xy
-        if yaw is not None:
-            est.facing_yaw = (
-                yaw
-                if est.facing_yaw is None
-                else float(wrap_angle(est.facing_yaw + a * wrap_angle(yaw - est.facing_yaw)))
-            )
+        self._fuse_facing(est, yaw, square)
         est.t = pose.t
         est.n_views += 1
-        est.pose = pose
+
+    def _view_facing(self, pose: HumanPose, p_camera_xy: np.ndarray | None) -> tuple[float | None, bool]:
+        """(facing yaw of this view, whether it sees the body square on); every view counts as square where
+        the joints are not lifted through depth (the ideal world's rule)."""
+        if not self.pose_hidden_joints_placed or p_camera_xy is None:
+            return human_yaw(pose), True
+        return facing_seen_square(pose, p_camera_xy)
+
+    def _fuse_facing(self, est: PersonEstimate, yaw: float | None, square: bool) -> None:
+        """Smooth the facing over the views; once a view saw the body square on, side-on views no longer
+        count, and the first square view replaces what side-on views had said."""
+        if yaw is None or (est.facing_square and not square):
+            return
+        if est.facing_yaw is None or (square and not est.facing_square):
+            est.facing_yaw, est.facing_square = yaw, square
+            return
+        a = self.person_alpha
+        est.facing_yaw = float(wrap_angle(est.facing_yaw + a * wrap_angle(yaw - est.facing_yaw)))
+
+    def _plausible(self, est: PersonEstimate, p_xy: np.ndarray, t: float) -> bool:
+        """Whether a view is where the person can be: within PERSON_MAX_SPEED_M_S of the last accepted view
+        plus the views' error (a lift through a wall's depth jumps metres). PERSON_REINIT_VIEWS implausible
+        views in a row that agree restart the track there (the accepted one was the outlier)."""
+        reach_m = PERSON_MAX_SPEED_M_S * max(t - est.accepted_t, 0.0) + PERSON_GATE_NOISE_M
+        if est.accepted_xy is None or float(np.linalg.norm(p_xy - est.accepted_xy)) <= reach_m:
+            est.accepted_xy, est.accepted_t, est.rejected = p_xy.copy(), t, []
+            return True
+        est.rejected = [*est.rejected, (t, p_xy.copy())][-PERSON_REINIT_VIEWS:]
+        pts = np.array([q for _, q in est.rejected])
+        spread_m = float(np.max(np.linalg.norm(pts - pts.mean(axis=0), axis=1)))
+        if len(pts) < PERSON_REINIT_VIEWS or spread_m > PERSON_GATE_NOISE_M:
+            return False
+        # The rejected views restart the track; the caller then fuses this one into it.
+        est.p_xy = pts[:-1].mean(axis=0)
+        est.track = [(tr, q) for tr, q in est.rejected[:-1]]
+        est.accepted_xy, est.accepted_t, est.rejected = p_xy.copy(), t, []
+        return True
 
     def seen_summary(self, min_views: int = 2) -> list[str]:
         """What was seen in at least `min_views` frames (one-off false positives drop out), most confident

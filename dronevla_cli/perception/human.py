@@ -61,6 +61,57 @@ def human_yaw(pose: HumanPose, threshold: float = 0.5) -> float | None:
     return float(wrap_angle(math.atan2(v_mean[1], v_mean[0]) + 0.5 * math.pi))
 
 
+# Joint-centre widths of a body line (MediaPipe's shoulder and hip landmarks; the sim's skeleton: 0.40 m and
+# 0.19 m). A line whose span across the camera's view is under FACING_SQUARE_COS of its width is seen side-on.
+BODY_LINE_WIDTH_M = {"shoulder": 0.38, "hip": 0.19}
+FACING_SQUARE_COS = 0.5  # within 60 deg of straight on (front or back)
+
+
+def facing_seen_square(
+    pose: HumanPose, p_camera_xy: ArrayLike, threshold: float = 0.5
+) -> tuple[float | None, bool]:
+    """(facing yaw, square): the facing from the body lines the camera sees square on, or, when it sees none
+    so (side-on), from every visible line with `square` False.
+
+    Side-on, a line's run along the viewing ray comes from the depth alone, and the far joint's pixel shows
+    the near side's surface (up to the body's depth nearer than the joint): that run shrinks or flips and the
+    facing turns toward the camera or reverses. Its span across the ray comes from the pixels: that tells
+    how square the view is."""
+    cam = np.asarray(p_camera_xy, dtype=float)[:2]
+    square, seen = [], []
+    for line, width_m in BODY_LINE_WIDTH_M.items():
+        left, right = f"left_{line}", f"right_{line}"
+        if not (pose.visible(left, threshold) and pose.visible(right, threshold)):
+            continue
+        v = (pose.world(right) - pose.world(left))[:2]
+        norm = math.hypot(v[0], v[1])
+        if norm <= 1e-6:
+            continue
+        ray = 0.5 * (pose.world(right) + pose.world(left))[:2] - cam
+        ray = ray / max(math.hypot(ray[0], ray[1]), 1e-6)
+        seen.append(v / norm)
+        if abs(float(v[0] * ray[1] - v[1] * ray[0])) >= FACING_SQUARE_COS * width_m:
+            square.append(v / norm)
+    lines = square or seen
+    if not lines:
+        return None, False
+    v_mean = np.mean(lines, axis=0)
+    return float(wrap_angle(math.atan2(v_mean[1], v_mean[0]) + 0.5 * math.pi)), bool(square)
+
+
+def whole_torso_center(pose: HumanPose, threshold: float = 0.5) -> tuple[np.ndarray, np.ndarray] | None:
+    """Like `torso_center`, but the mean of all four torso joints when at least one is visible and all four
+    have a world position: a half-hidden torso's visible joints lie to one side of the body's axis (a lone
+    shoulder is 0.2 m off it); an estimator that places hidden joints by the skeleton's shape centres it."""
+    idx = [LANDMARK_INDEX[n] for n in _TORSO]
+    world = pose.keypoints_world[idx]
+    if not any(pose.visible(n, threshold) for n in _TORSO) or not np.all(np.isfinite(world)):
+        return torso_center(pose, threshold)
+    px = pose.keypoints_px[idx]
+    px = px[np.all(np.isfinite(px), axis=1)]
+    return world.mean(axis=0), (px.mean(axis=0) if len(px) else np.full(2, np.nan))
+
+
 def handover_pose(
     p_human_xy: ArrayLike,
     facing_yaw: float,
@@ -151,6 +202,14 @@ class SimPoseEstimator:
         self.occlusion_tol_m = occlusion_tol_m
         self.min_visible = min_visible
         self.hidden_visibility = hidden_visibility
+
+    @property
+    def places_hidden_joints(self) -> bool:
+        """Whether hidden joints are placed by the skeleton's shape about the depth-lifted ones
+        (`lift: depth`): the world model then centres a half-hidden torso on all four joints and sets the
+        facing from square views only. Under `lift: truth` (the ideal world) it keeps the rules its recorded
+        missions used."""
+        return self.realism.lift == "depth"
 
     def estimate(self, frame: Frame) -> list[HumanPose]:
         """The person as seen in `frame`, or [] when fewer than `min_visible` keypoints are visible."""

@@ -14,7 +14,7 @@ from typing import cast
 import numpy as np
 
 from dronevla_cli.control.grasp_geometry import grasp_pose, pre_grasp_position
-from dronevla_cli.geometry import quat_to_rotmat, wrap_angle
+from dronevla_cli.geometry import Geofence, quat_to_rotmat, wrap_angle
 from dronevla_cli.mission.context import MissionContext
 from dronevla_cli.perception.human import handover_pose
 from dronevla_cli.planning.grid import OccupancyGrid
@@ -115,7 +115,24 @@ def pre_handover(ctx: MissionContext) -> tuple[np.ndarray, float] | None:
     if person is None or person.facing_yaw is None:
         return None
     d = ctx.mission.safety.clearance_m + ctx.mission.safety.plan_margin_m + PRE_HANDOVER_EXTRA_M
-    return handover_pose(person.p_xy, person.facing_yaw, d, ctx.mission.altitudes.transit_m)
+    alt = ctx.mission.altitudes.transit_m
+    pre = handover_pose(person.p_xy, person.facing_yaw, d, alt)
+    if getattr(person, "facing_square", True) or _reachable(ctx, pre[0]):
+        return pre
+    # The facing is provisional (only side-on views so far: its sign is the doubtful part) and puts the
+    # point in the wall or the table: the person faces the other way. Flying there, the drone sees them
+    # from the front, and the facing (and this point) follow.
+    flipped = handover_pose(person.p_xy, float(wrap_angle(person.facing_yaw + math.pi)), d, alt)
+    return flipped if _reachable(ctx, flipped[0]) else pre
+
+
+def _reachable(ctx: MissionContext, p_xy: np.ndarray) -> bool:
+    """Inside the geofence and clear of the table with its margins (the planning grid's fixed obstacles)."""
+    if not Geofence.from_world(ctx.world, ctx.mission).contains_xy(p_xy[:2]):
+        return False
+    t = ctx.parts.table
+    m = ctx.mission.safety.table_margin_m + ctx.platform.vehicle.body_radius_m
+    return not (t.x_min - m < p_xy[0] < t.x_max + m and t.y_min - m < p_xy[1] < t.y_max + m)
 
 
 def place_xy(ctx: MissionContext) -> np.ndarray:
