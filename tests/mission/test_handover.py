@@ -27,3 +27,25 @@ def test_fingers_around_the_can_release_it_while_the_wrist_is_hidden(tmp_path, q
     vis = np.asarray(pose["visibility"])
     assert vis[LANDMARK_INDEX[hand["keypoint"]]] >= 0.5
     assert min(vis[LANDMARK_INDEX["left_wrist"]], vis[LANDMARK_INDEX["right_wrist"]]) < 0.5
+
+
+def test_a_provisional_facing_into_the_wall_is_turned_round_for_the_pre_handover_point():
+    from types import SimpleNamespace
+
+    from dronevla_cli.config import load_mission, load_platform, load_world
+    from dronevla_cli.control.grasp_geometry import TableGeometry
+    from dronevla_cli.mission.phases.base import pre_handover
+    from dronevla_cli.mission.world_model import PersonEstimate
+
+    platform, path = load_platform()
+    world = load_world(platform, path)
+    # Paper seed 91: 0.5 m from the north wall, seen side-on only; the provisional facing says north.
+    person = PersonEstimate(p_xy=np.array([-1.38, 2.52]), facing_yaw=1.54, t=0.0, facing_square=False)
+    ctx = SimpleNamespace(mission=load_mission("fetch_and_handover"), world=world, platform=platform,
+                          parts=SimpleNamespace(table=TableGeometry.from_world(world)),
+                          beliefs=SimpleNamespace(wm=SimpleNamespace(person=person)))  # fmt: skip
+    p, yaw = pre_handover(ctx)
+    assert p[1] == pytest.approx(2.52 - 1.45, abs=0.01) and yaw == pytest.approx(1.54, abs=1e-6)  # faces it
+    person.facing_square = True  # a facing from a square view is kept, wall or not (the plan then refuses)
+    p, _ = pre_handover(ctx)
+    assert p[1] == pytest.approx(2.52 + 1.45, abs=0.01)

@@ -1,6 +1,7 @@
 """The mission's beliefs from perception: target choice, person smoothing, what counts as seen."""
 
 import numpy as np
+import pytest
 
 from dronevla_cli.mission.world_model import WorldModel
 from dronevla_cli.types import HumanPose
@@ -42,3 +43,65 @@ def test_person_estimate_converges_and_keeps_hands_when_torso_unseen():
     hidden.visibility[16] = 1.0  # only a wrist in view, as at the handover
     wm.add_person([hidden])
     assert wm.person.pose is hidden and np.allclose(wm.person.p_xy, [1.0, 2.0])
+
+
+def _views(wm, facing, camera_bearing, n=5, t0=0.0, center=(1.0, 2.0), span=1.0):
+    """`n` views of a person facing `facing` from a camera 3 m away at `camera_bearing` (world yaw); `span`
+    scales the body lines about the centre."""
+    cam = np.asarray(center) + 3.0 * np.array([np.cos(camera_bearing), np.sin(camera_bearing)])
+    for k in range(n):
+        pose = _pose(t0 + 0.1 * k, center, facing)
+        pose.keypoints_world[:, :2] = np.asarray(center) + span * (pose.keypoints_world[:, :2] - center)
+        wm.add_person([pose], p_camera_xy=cam)
+
+
+def test_depth_lifted_half_hidden_torso_is_centred_on_its_four_joints():
+    # Seen turning away, only the right shoulder visible; the estimator placed the hidden joints by the
+    # skeleton. The visible-only mean is that shoulder, 0.2 m off the body's axis (paper seeds 46, 51, 60).
+    pose = _pose(0.0, (1.0, 2.0), 0.0)
+    pose.visibility[[11, 23, 24]] = 0.1
+    lifted, ideal = WorldModel(pose_hidden_joints_placed=True), WorldModel()
+    lifted.add_person([pose])
+    ideal.add_person([pose])
+    assert np.allclose(lifted.person.p_xy, [1.0, 2.0], atol=1e-9)
+    assert np.allclose(ideal.person.p_xy, [1.0, 1.8], atol=1e-9)  # the ideal world's rule, kept
+
+
+def test_a_view_the_person_cannot_have_walked_to_leaves_the_track_but_reaches_the_guard():
+    wm = WorldModel()
+    for k in range(10):
+        wm.add_person([_pose(0.1 * k, (1.0, 2.0), 0.5)])
+    # 0.1 s later 1.5 m away (the lift took the wall's depth behind the person: paper seed 60).
+    wm.add_person([_pose(1.0, (2.2, 2.9), 0.5)])
+    est = wm.person
+    assert np.allclose(est.p_xy, [1.0, 2.0]) and np.all(est.v_xy == 0.0) and est.n_views == 10
+    assert np.allclose(est.last_xy, [2.2, 2.9]) and est.last_t == 1.0  # the guard's latest view: every view
+    # A person who really walks (2 m/s toward +x) is followed view by view.
+    for k in range(1, 11):
+        wm.add_person([_pose(1.0 + 0.1 * k, (1.0 + 0.2 * k, 2.0), 0.5)])
+    assert est.n_views == 20 and est.v_xy[0] == pytest.approx(2.0, abs=0.05)
+    # Three views in a row that agree somewhere implausible restart the track there.
+    for k in range(3):
+        wm.add_person([_pose(2.1 + 0.05 * k, (-1.0, -2.0), 0.5)])
+    assert np.allclose(est.p_xy, [-1.0, -2.0], atol=0.05) and np.allclose(est.accepted_xy, [-1.0, -2.0])
+
+
+def test_side_on_views_do_not_set_a_facing_a_square_view_has_set():
+    wm = WorldModel(pose_hidden_joints_placed=True)
+    _views(wm, facing=0.5, camera_bearing=0.5 + 0.4)  # from 23 deg off the front: square
+    assert wm.person.facing_square and wm.person.facing_yaw == pytest.approx(0.5)
+    # From the person's side (at bearing 0.5 - 75 deg) the far shoulder's depth is the near side's surface:
+    # the lines' run along the ray shrinks, they read nearly square to the camera and a wrong facing (seed
+    # 22). Their span across the ray, 0.26 of their width, says side-on.
+    bearing = 0.5 - np.radians(75)
+    _views(wm, facing=bearing - 0.5, camera_bearing=bearing, t0=1.0, span=0.3)
+    assert wm.person.facing_yaw == pytest.approx(0.5)
+    provisional = WorldModel(pose_hidden_joints_placed=True)
+    _views(provisional, facing=2.0, camera_bearing=2.0 + np.pi / 2)  # side-on only: provisional
+    assert not provisional.person.facing_square and provisional.person.facing_yaw == pytest.approx(2.0)
+    _views(provisional, facing=0.5, camera_bearing=0.5 + np.pi, t0=1.0)  # from behind: square, replaces it
+    assert provisional.person.facing_square and provisional.person.facing_yaw == pytest.approx(0.5)
+    ideal = WorldModel()  # the ideal world's rule: every view counts
+    _views(ideal, facing=0.5, camera_bearing=0.9)
+    _views(ideal, facing=bearing - 0.5, camera_bearing=bearing, t0=1.0, span=0.3)
+    assert ideal.person.facing_yaw < 0.0
