@@ -248,7 +248,7 @@ class WorldModel:
         the joints are not lifted through depth (the ideal world's rule)."""
         if not self.pose_hidden_joints_placed or p_camera_xy is None:
             return human_yaw(pose), True
-        return facing_seen_square(pose, p_camera_xy)
+        return facing_seen_square(pose, p_camera_xy, hidden_placed=True)
 
     def _fuse_facing(self, est: PersonEstimate, yaw: float | None, square: bool) -> None:
         """Smooth the facing over the views; once a view saw the body square on, side-on views no longer

@@ -68,31 +68,35 @@ FACING_SQUARE_COS = 0.5  # within 60 deg of straight on (front or back)
 
 
 def facing_seen_square(
-    pose: HumanPose, p_camera_xy: ArrayLike, threshold: float = 0.5
+    pose: HumanPose, p_camera_xy: ArrayLike, threshold: float = 0.5, hidden_placed: bool = False
 ) -> tuple[float | None, bool]:
     """(facing yaw, square): the facing from the body lines the camera sees square on, or, when it sees none
-    so (side-on), from every visible line with `square` False.
+    so (side-on), from every visible line with `square` False; with no line fully visible and
+    `hidden_placed` (the estimator placed hidden joints by the skeleton's shape), from the lines with one
+    joint seen, also with `square` False.
 
     Side-on, a line's run along the viewing ray comes from the depth alone, and the far joint's pixel shows
     the near side's surface (up to the body's depth nearer than the joint): that run shrinks or flips and the
     facing turns toward the camera or reverses. Its span across the ray comes from the pixels: that tells
     how square the view is."""
     cam = np.asarray(p_camera_xy, dtype=float)[:2]
-    square, seen = [], []
+    square, seen, half_seen = [], [], []
     for line, width_m in BODY_LINE_WIDTH_M.items():
         left, right = f"left_{line}", f"right_{line}"
-        if not (pose.visible(left, threshold) and pose.visible(right, threshold)):
-            continue
+        n_seen = int(pose.visible(left, threshold)) + int(pose.visible(right, threshold))
         v = (pose.world(right) - pose.world(left))[:2]
         norm = math.hypot(v[0], v[1])
-        if norm <= 1e-6:
+        if n_seen == 0 or not np.isfinite(norm) or norm <= 1e-6:
+            continue
+        if n_seen == 1:
+            half_seen.append(v / norm)
             continue
         ray = 0.5 * (pose.world(right) + pose.world(left))[:2] - cam
         ray = ray / max(math.hypot(ray[0], ray[1]), 1e-6)
         seen.append(v / norm)
         if abs(float(v[0] * ray[1] - v[1] * ray[0])) >= FACING_SQUARE_COS * width_m:
             square.append(v / norm)
-    lines = square or seen
+    lines = square or seen or (half_seen if hidden_placed else [])
     if not lines:
         return None, False
     v_mean = np.mean(lines, axis=0)

@@ -101,6 +101,15 @@ def test_side_on_views_do_not_set_a_facing_a_square_view_has_set():
     assert not provisional.person.facing_square and provisional.person.facing_yaw == pytest.approx(2.0)
     _views(provisional, facing=0.5, camera_bearing=0.5 + np.pi, t0=1.0)  # from behind: square, replaces it
     assert provisional.person.facing_square and provisional.person.facing_yaw == pytest.approx(0.5)
+    # Seen from the left side only (paper seed 107): no line fully visible; the joints the estimator placed
+    # give a provisional facing, where the ideal world's rule has none.
+    half = _pose(0.0, (1.0, 2.0), -2.27)
+    half.visibility[[12, 24]] = 0.1
+    side, no_placing = WorldModel(pose_hidden_joints_placed=True), WorldModel()
+    side.add_person([half], p_camera_xy=np.array([3.0, 1.0]))
+    no_placing.add_person([half], p_camera_xy=np.array([3.0, 1.0]))
+    assert side.person.facing_yaw == pytest.approx(-2.27) and not side.person.facing_square
+    assert no_placing.person.facing_yaw is None
     ideal = WorldModel()  # the ideal world's rule: every view counts
     _views(ideal, facing=0.5, camera_bearing=0.9)
     _views(ideal, facing=bearing - 0.5, camera_bearing=bearing, t0=1.0, span=0.3)
