@@ -100,7 +100,7 @@ def test_realism_profiles_shipped_and_refused(tmp_path: Path):
 
     platform, _ = load_platform()
     assert platform.realism.names()[:3] == ["ideal", "paper", "harsh"]
-    assert platform.realism.profile == "ideal"  # the shipped default until paper delivers with every part on
+    assert platform.realism.profile == "paper"  # the shipped default: the paper's indoor setting
     paper = platform.realism.get("paper")
     assert not paper.estimation.is_ideal and not paper.dynamics.is_ideal  # each block filled in
     assert platform.realism.get("ideal").estimation.is_ideal and platform.realism.get("ideal").dynamics.is_ideal

@@ -20,6 +20,7 @@ from dronevla_cli.eval.faults import (
 )
 from dronevla_cli.mission.launch import launch
 from dronevla_cli.record.reader import read_log
+from tests.truth import located_target
 
 pytestmark = pytest.mark.timeout(300)
 
@@ -46,8 +47,8 @@ def test_detection_dropout_reacquires_then_resumes(tmp_path, quick_mission):
 
 def test_false_positive_keeps_the_right_target(tmp_path, quick_mission):
     r, _, events = _fly(tmp_path, quick_mission, "false_positive")
-    assert r.success and r.target == "red_cup"
-    assert any(e["kind"] == "target_located" and e["label"] == "red_cup" for e in events)
+    assert r.success and located_target(r.log) == "red_cup"  # the track truly is the red cup
+    assert any(e["kind"] == "target_located" and e["label"] == r.target for e in events)
 
 
 def test_depth_holes_still_deliver(tmp_path, quick_mission):

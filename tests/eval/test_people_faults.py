@@ -14,7 +14,10 @@ pytestmark = pytest.mark.timeout(300)
 
 
 def _fly(tmp_path, mission, fault, seed):
-    r = launch("bring me the red cup", seed=seed, log_dir=tmp_path, mission_path=mission, faults=[fault])
+    # The mechanism of each recovery, in the perfect world (`--realism ideal`), where a seed's walk meets
+    # the drone at a known moment; `eval --faults F` measures them under the default profile.
+    r = launch("bring me the red cup", seed=seed, log_dir=tmp_path, mission_path=mission, faults=[fault],
+               realism="ideal")
     log = read_log(r.log)
     events = [(t, m) for t, m in log.json("/mission/event")]
     start = next(t for t, m in events if m["kind"] == "fault" and m["phase"] == "start")

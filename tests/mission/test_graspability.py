@@ -52,8 +52,10 @@ def test_fetch_the_plant_is_refused_before_take_off(tmp_path):
 
 def test_objects_found_by_the_survey_are_refused_before_any_approach(tmp_path, quick_mission):
     # A task queue resolves its objects after the survey: both are refused there, then it returns and lands.
+    # The ideal world names objects by instance ("plant"), as the task list below does.
     r = CliRunner().invoke(app, ["run", "bring me the plant and the bowl", "--seed", "101", "--json",
-                                 "--mission", str(quick_mission), "--log-dir", str(tmp_path)])  # fmt: skip
+                                 "--mission", str(quick_mission), "--log-dir", str(tmp_path),
+                                 "--realism", "ideal"])  # fmt: skip
     assert r.exit_code == 1, r.output
     out = json.loads(r.stdout)
     assert [(t["target"], t["outcome"]) for t in out["tasks"]] == [("plant", "refused"), ("bowl", "refused")]

@@ -14,7 +14,7 @@ pytestmark = pytest.mark.timeout(240)
 def test_red_cup_then_apple_are_both_handed_over_in_that_order(tmp_path, quick_mission):
     r = launch(
         "bring me the red cup and then the apple", seed=3, log_dir=tmp_path, mission_path=quick_mission,
-        policy="geometric",
+        policy="geometric", realism="ideal",  # the queue's order and bookkeeping; objects named by instance
     )
     assert r.success and r.outcome == "delivered" and r.final_state == "done", r.reason
     assert [(t["priority"], t["target"], t["outcome"]) for t in r.as_dict()["tasks"]] == [

@@ -13,6 +13,7 @@ import pytest
 
 from dronevla_cli.mission.launch import launch
 from dronevla_cli.record.reader import read_log
+from tests.truth import located_target, object_nearest
 
 pytestmark = pytest.mark.timeout(240)
 
@@ -52,7 +53,8 @@ def test_full_mission_delivers_lands_and_logs_everything(tmp_path):
     assert m["tracking_error_max_m"] <= 0.164 and m["tracking_error_rmse_m"] <= 0.084
     assert m["localization_error_m"] < 0.05
     assert m["handover_error_m"] < 0.1
-    assert r.target == "red_cup"
+    # The default profile (`paper`) names boxes by description: the target is a track, the red cup truly.
+    assert r.target.startswith("red_cup#") and located_target(r.log) == "red_cup"
     log = read_log(r.log)
     assert not log.truncated
     states = [msg["to"] for _, msg in log.json("/mission/state")]
@@ -130,7 +132,9 @@ def test_lost_target_for_good_resurveys_then_aborts_safely(tmp_path, quick_missi
         wrapper.until = 1e9
         runner.ctx.parts.detector = wrapper
 
-    r = launch("bring me the red cup", seed=0, log_dir=tmp_path, mission_path=quick_mission,
+    # Ideal world: under `paper` the one-view mission's home scan can miss the person (beyond MediaPipe's
+    # range) and spend the resurvey this test wants to see after the reacquire.
+    r = launch("bring me the red cup", seed=0, log_dir=tmp_path, mission_path=quick_mission, realism="ideal",
                hooks=[OnceInState("approach_align", lose_forever, delay_s=0.3)])  # fmt: skip
     states = _states(r.log)
     assert states.count("reacquire") >= 1 and "survey_scan" in states[states.index("reacquire") :]
@@ -141,7 +145,7 @@ def test_lost_target_for_good_resurveys_then_aborts_safely(tmp_path, quick_missi
 def test_missed_grasp_backs_off_retries_and_delivers(tmp_path, quick_mission):
     def nudge(runner):
         sim = runner.backend.sim
-        label = runner.ctx.beliefs.wm.target_label
+        label = object_nearest(sim, runner.ctx.beliefs.wm.target_position())  # the track's true object
         n = runner.ctx.beliefs.approach_normal
         # Push the cup 6 cm further into the table just as the fingers close: the close comes too early.
         p = sim.object_position(label) - np.array([n[0], n[1], 0.0]) * 0.06

@@ -2,10 +2,7 @@
 seed that failed before: a person first seen on the way to a survey view (seed 2), a held target judged
 missed (seed 81) and one object fused as two."""
 
-import math
-
 import numpy as np
-import pytest
 
 from dronevla_cli.geometry import Geofence
 from dronevla_cli.mission.context import Components, MissionContext, MissionLog

@@ -81,10 +81,12 @@ def test_metrics_on_a_synthetic_log_have_the_known_answers(tmp_path):
 
 @pytest.fixture(scope="module")
 def mission_run(tmp_path_factory, quick_mission):
-    """One real dry-run (single survey view to keep it short) and its `run --json` output."""
+    """One real dry-run (single survey view to keep it short) and its `run --json` output. In the ideal
+    world: re-running the oracle on the logged frames reproduces it exactly only there (under `paper` its
+    boxes arrive late, from an earlier frame, and its misses read full-resolution depth the log lacks)."""
     tmp = tmp_path_factory.mktemp("replay")
     r = runner.invoke(app, ["run", "bring me the red cup", "--seed", "0", "--json", "--mission", str(quick_mission),
-                            "--log-dir", str(tmp / "logs")])  # fmt: skip
+                            "--log-dir", str(tmp / "logs"), "--realism", "ideal"])  # fmt: skip
     assert r.exit_code == 0, r.output
     return json.loads(r.stdout)
 

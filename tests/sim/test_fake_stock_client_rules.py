@@ -11,6 +11,7 @@ import struct
 import pytest
 
 from dronevla_cli.backends.sim import build_sim_backend
+from dronevla_cli.config import with_realism
 from dronevla_cli.sim.mavlink_bridge import HOME_ALT_M, HOME_LAT_DEG, HOME_LON_DEG, MavlinkBridge
 from dronevla_cli.vehicle.mavlink_io import mavlink, mavutil
 
@@ -23,7 +24,8 @@ class Gcs:
 
     def __init__(self, specs, autopilot: str):
         platform, world, mission = specs
-        self.base = build_sim_backend(platform, world, mission, 3)
+        # The protocol's rules, on the perfect world's vehicle: it climbs to exactly the altitude asked.
+        self.base = build_sim_backend(with_realism(platform, "ideal"), world, mission, 3)
         self.link = mavutil.mavlink_connection("udpin:127.0.0.1:0", source_system=255, source_component=190)
         port = self.link.port.getsockname()[1]
         self.bridge = MavlinkBridge(self.base.sim, self.base.vehicle, autopilot, f"udpout:127.0.0.1:{port}")

@@ -33,8 +33,8 @@ perception:
   pose_estimator: {type: sim}       # in the sim: its errors are the realism profile's (realism.pose)
   grasp_policy: {type: vla, runtime: auto, veto: true, confirm_frames: 2}   # TinyVLA checked by geometry; or {type: geometric}
 realism:                     # the sim's error models (config/realism.py); `--realism NAME` picks another
-  profile: ideal             # the default for now: `paper` with every part on does not yet deliver reliably (README);
-                             # ideal (built in): the perfect world of the dry-run, for debugging
+  profile: paper             # the default: the paper's indoor setting (below); `eval --trials 100 --seed 0 --faults none`
+                             # delivers 99 or more of 100 with it (README). ideal (built in): the perfect world, for debugging
   profiles:
     paper:
       description: the paper's indoor setting, every figure from a cited real reference
