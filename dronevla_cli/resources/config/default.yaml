@@ -72,7 +72,7 @@ realism:                     # the sim's error models (config/realism.py); `--re
         noise_px: 2.5          # BlazePose (Bazarevsky et al. 2020): PCK@0.2 97.2%; 0.2 torso at 3 m is ~7 px here, ~2.6 sigma
         miss_rate: 0.02        # our estimate: a person facing the camera in view
         back_miss_rate: 0.3    # MediaPipe's person detector keys on the face (MediaPipe Pose docs): from behind it finds people less
-        max_range_m: 4.5       # MediaPipe Pose's model card: people within about 4 m of the camera; NOT the whole room: home to the far corner is 8.5 m, so the home scan can miss the person (seed 2 aborts: README, realism status)
+        max_range_m: 4.5       # MediaPipe Pose's model card: people within about 4 m of the camera; NOT the whole room: home to the far corner is 8.5 m, so the home scan can miss the person: the survey then sees them from its next view (README, realism profiles)
         latency_s: 0.035       # measured: 35 ms a 512x512 frame on a 2-core CPU (shared/NOTES.md, mediapipe 0.10.14)
       latency:                 # the paper's links: RealSense frames over Wi-Fi to the ground station, ROS 2 topics back
         transfer_s: 0.02       # our estimate: a 320x240 JPEG frame over 802.11ac, tens of ms
