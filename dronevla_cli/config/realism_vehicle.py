@@ -21,8 +21,9 @@ NonNegVec3 = tuple[NonNegFloat, NonNegFloat, NonNegFloat]
 
 
 class EstimationModel(Strict):
-    """The pose the mission sees: the truth sampled at `rate_hz`, `latency_s` old, with white noise and a
-    drift that grows with the distance flown (VIO). All zero / None: the truth itself (`ideal`)."""
+    """The pose the mission sees: the truth sampled at `rate_hz`, `latency_s` old, with white noise, a
+    drift that grows with the distance flown (VIO) and a slowly wandering bias (GNSS: a first-order
+    Gauss-Markov process). All zero / None: the truth itself (`ideal`)."""
 
     rate_hz: float | None = Field(default=None, gt=0, le=1000)  # None: every control tick
     latency_s: float = Field(default=0.0, ge=0, le=1.0)  # from the exposure to the autopilot's estimate
@@ -30,6 +31,8 @@ class EstimationModel(Strict):
     noise_yaw_deg: NonNegFloat = 0.0  # 1-sigma white heading noise
     drift_per_m: Unit = 0.0  # position drift per metre flown (VIO's scale and odometry error)
     drift_yaw_deg_per_m: NonNegFloat = 0.0  # heading drift per metre flown
+    bias_sigma_m: NonNegVec3 = (0.0, 0.0, 0.0)  # 1-sigma of the wandering position bias, x y z (steady state)
+    bias_tau_s: float = Field(default=60.0, gt=0)  # the bias's correlation time
 
     @property
     def is_ideal(self) -> bool:

@@ -72,6 +72,8 @@ class StateEstimator:
         u = rng.normal(size=3)
         self._drift_dir = u / max(float(np.linalg.norm(u)), 1e-9)
         self._drift_yaw_sign = 1.0 if rng.random() < 0.5 else -1.0
+        self._bias_m = np.zeros(3)  # the GNSS-like bias: drawn from its steady state at the first sample
+        self._bias_t: float | None = None
 
     @property
     def period_s(self) -> float | None:
@@ -127,11 +129,27 @@ class StateEstimator:
             self._drift_yaw_rad += math.radians(m.drift_yaw_deg_per_m) * flown * self._drift_yaw_sign
         self._last_sample_p = p
         noise = self.rng.normal(0.0, m.noise_m, 3) if m.noise_m > 0 else np.zeros(3)
+        if any(m.bias_sigma_m):
+            self._wander(t_sample)
         dyaw = self._drift_yaw_rad + (float(self.rng.normal(0.0, math.radians(m.noise_yaw_deg)))
                                       if m.noise_yaw_deg > 0 else 0.0)  # fmt: skip
         q_est = quat_multiply(quat_from_yaw(dyaw), q) if dyaw else q
-        self._latest = Estimate(t=t, t_sample=t_sample, p_world=p + self._drift_m + noise, v_world=v,
+        p_est = p + self._drift_m + self._bias_m + noise
+        self._latest = Estimate(t=t, t_sample=t_sample, p_world=p_est, v_world=v,
                                 q_world_body=q_est, yaw_rad=yaw_from_quat(q_est))  # fmt: skip
+
+    def _wander(self, t_sample: float) -> None:
+        """Step the first-order Gauss-Markov bias to `t_sample`: exact discretisation, so its spread stays
+        `bias_sigma_m` whatever the rate (b' = phi b + sqrt(1 - phi^2) sigma w, phi = exp(-dt / tau))."""
+        m = self.model
+        sigma = np.asarray(m.bias_sigma_m, dtype=float)
+        if self._bias_t is None:
+            self._bias_m = self.rng.normal(0.0, 1.0, 3) * sigma
+        else:
+            phi = math.exp(-max(t_sample - self._bias_t, 0.0) / m.bias_tau_s)
+            step = self.rng.normal(0.0, 1.0, 3) * sigma
+            self._bias_m = phi * self._bias_m + math.sqrt(1.0 - phi * phi) * step
+        self._bias_t = t_sample
 
 
 def frame_correction(est: Estimate, p_true: np.ndarray, q_true: np.ndarray) -> np.ndarray:

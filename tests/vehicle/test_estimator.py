@@ -77,6 +77,25 @@ def test_vio_drift_grows_with_the_distance_flown():
     assert heading_drift == pytest.approx(harsh.drift_yaw_deg_per_m * flown_m, abs=4 * harsh.noise_yaw_deg)
 
 
+def test_the_gnss_bias_wanders_with_its_stated_spread_and_correlation_time():
+    gps = load_platform(None)[0].realism.get("gps").estimation
+    assert gps.bias_sigma_m == (2.1, 2.1, 0.3) and gps.bias_tau_s == 60.0
+    fast = EstimationModel(rate_hz=1.0, bias_sigma_m=gps.bias_sigma_m, bias_tau_s=gps.bias_tau_s)
+    errors = []
+    for seed in range(8):  # eight hour-long hovers at 1 Hz: the bias's steady spread and its memory
+        est, p = StateEstimator(fast, np.random.default_rng(seed)), np.array([0.0, 0.0, 1.5])
+        errors.append([est.update(float(t), p, np.zeros(3), Q0).p_world - p for t in range(3600)])
+    e = np.array(errors)  # (flight, second, axis)
+    spread = e.reshape(-1, 3).std(axis=0)
+    assert spread == pytest.approx([2.1, 2.1, 0.3], rel=0.1)  # measured 2.06, 2.11, 0.31
+    x = e[:, :, 0] - e[:, :, 0].mean(axis=1, keepdims=True)
+    lag = int(gps.bias_tau_s)  # one correlation time apart: exp(-1) = 0.37
+    rho = float((x[:, :-lag] * x[:, lag:]).mean() / (x * x).mean())
+    assert 0.25 < rho < 0.42  # measured 0.32 (less than 0.37: each flight's mean is taken out)
+    # Where the bias is off (the other profiles), the estimator draws nothing more: paper is unchanged.
+    assert not any(load_platform(None)[0].realism.get("paper").estimation.bias_sigma_m)
+
+
 def test_the_same_seed_gives_the_same_estimates():
     paper, _ = _profiles()
     a = _fly_straight(StateEstimator(paper, np.random.default_rng(5)), 0.8, 2.0)

@@ -36,7 +36,7 @@ realism:                     # the sim's error models (config/realism.py); `--re
   profile: paper             # the default: the paper's indoor setting (below); `eval --trials 100 --seed 0 --faults none`
                              # delivers 99 or more of 100 with it (README). ideal (built in): the perfect world, for debugging
   profiles:
-    paper:
+    paper: &paper
       description: the paper's indoor setting, every figure from a cited real reference
       estimation:              # the paper's overhead Vicon, relayed to the autopilot's estimator
         rate_hz: 100           # Vicon's usual real-time rate (the paper gives none)
@@ -117,3 +117,12 @@ realism:                     # the sim's error models (config/realism.py); `--re
       latency:
         transfer_s: 0.05       # a congested Wi-Fi link
         return_s: 0.01
+    gps:                       # the paper's room and sensors, but the pose from a GNSS receiver: why the paper flew on mocap
+      <<: *paper
+      description: the paper's setting with a standard GNSS receiver instead of motion capture (it is not for indoor flight)
+      estimation:              # u-blox NEO-M8N fused by the autopilot's EKF, altitude from the barometer
+        rate_hz: 10            # the M8N's navigation rate for one constellation (u-blox NEO-M8 datasheet: up to 10 Hz)
+        latency_s: 0.02        # the EKF predicts the delayed fix forward with the IMU: what it outputs is only slightly late
+        noise_m: 0.05          # assumed: the fused estimate's short-term jitter
+        bias_sigma_m: [2.1, 2.1, 0.3]   # horizontal: 2.5 m CEP (M8N datasheet) / 1.1774 = 2.1 m per axis; vertical: the baro's, assumed
+        bias_tau_s: 60         # assumed: multipath and satellite geometry change over about a minute
