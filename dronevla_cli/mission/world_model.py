@@ -38,6 +38,9 @@ ASSOC_MIN_M = 0.10
 # A held object's views lie where the gripper carries it, give or take its settling in the fingers and the
 # close-range localisation of a box that fills the image.
 HELD_GATE_M = 0.10
+# A target a missed grasp pushed or dropped lies within this of where it stood (the fingers' reach and a
+# short fall), found again by its description where no other track claims the view.
+MOVED_GATE_M = 0.5
 
 
 def association_for(detector: Any) -> Literal["label", "position"]:
@@ -119,6 +122,9 @@ class WorldModel:
     # so its views are looked for there, not at its track on the table, and do not move that track.
     held_in_cam: np.ndarray | None = None
     extent_m: dict[str, float] = field(default_factory=dict)  # track -> the widest of its views (m)
+    # The fingers let go of (or never held) the target after touching it: it may lie away from its track,
+    # pushed or dropped, until a view finds it again (`expect_target_moved`).
+    target_moved: bool = False
 
     def add_detections(self, frame: Frame, detections: list[Detection], target_query: str | None) -> None:
         if self.associate_by == "position":
@@ -203,6 +209,10 @@ class WorldModel:
         """The gripper no longer holds the target (it missed, or let go): look for it on its track again."""
         self.held_in_cam = None
 
+    def expect_target_moved(self) -> None:
+        """A grasp touched the target and missed: it may have been pushed or dropped off its track."""
+        self.target_moved = True
+
     def of_target(self, frame: Frame, detections: list[Detection]) -> list[Detection]:
         """The detections that are views of the chosen target: by label, or by position."""
         if self.target_label is None:
@@ -211,6 +221,8 @@ class WorldModel:
             return [d for d in detections if d.label == self.target_label]
         if self.held_in_cam is not None:
             return self._held_views(frame, detections)
+        if self.target_moved:
+            self._refind_moved(frame, detections)
         return [det for det, key, *_ in self._associate(frame, detections, new_tracks=False)
                 if key == self.target_label]  # fmt: skip
 
@@ -224,6 +236,27 @@ class WorldModel:
             if gap <= HELD_GATE_M and (best is None or gap < best[0]):
                 best = (gap, det)
         return [] if best is None else [best[1]]
+
+    def _refind_moved(self, frame: Frame, detections: list[Detection]) -> None:
+        """The first view of the target's description that no other track claims, within MOVED_GATE_M of
+        where the target was: the target now lies there, and its track starts again from this view."""
+        assert self.target_label is not None
+        p_track = self.target_position()
+        what = self.seen_descriptions.get(self.target_label)
+        if p_track is None or what is None:
+            return
+        best = None
+        for det, key, p, depth, _ in self._associate(frame, detections, new_tracks=False):
+            gap = float(np.linalg.norm(p - p_track))
+            if key == self.target_label:
+                self.target_moved = False  # still on its track: nothing moved it
+                return
+            if key is None and det.label == what and gap <= MOVED_GATE_M and (best is None or gap < best[0]):
+                best = (gap, p, depth)
+        if best is not None:
+            self.objects.reset(self.target_label)
+            self.objects.add(self.target_label, best[1], best[2])
+            self.target_moved = False
 
     def update_target(self, frame: Frame, detections: list[Detection]) -> Detection | None:
         """The detection of the chosen target in this frame (best score), refreshing last-seen time."""

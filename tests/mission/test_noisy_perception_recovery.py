@@ -101,3 +101,27 @@ def test_one_large_object_seen_from_two_sides_is_one_track_and_a_second_box_on_i
     frame, dets = _frame(3.0, [side_a, side_a + [0.03, 0.0, 0.0]], ["brown book", "brown book"], size_m=0.2)
     wm.add_detections(frame, dets, None)
     assert len(wm.objects.labels()) == 2
+
+
+def test_a_target_a_missed_grasp_pushed_away_is_found_again_by_its_description_nearby():
+    # The real firmware's seed 0: the drone lunged 25 cm on the lift, pushed the cup 35 cm along the table
+    # and lost it for good (its views fell outside every gate of its old track).
+    wm = WorldModel(associate_by="position")
+    cup, apple = np.array([0.0, 0.0, 1.2]), np.array([0.3, 0.0, 1.2])
+    for k in range(10):
+        wm.add_detections(*_frame(k * 0.1, [cup, apple], ["red cup", "red apple"]), None)
+    target = next(k for k in wm.objects.labels() if wm.seen_descriptions[k] == "red cup")
+    wm.target_label = target
+    pushed = cup + [-0.3, 0.0, 0.0]
+    frame, dets = _frame(2.0, [pushed, apple], ["red cup", "red apple"])
+    assert wm.of_target(frame, dets) == []  # not where its track is
+    wm.expect_target_moved()
+    assert wm.of_target(frame, dets) == [dets[0]]  # the red cup nearby, not the apple (another track's)
+    assert np.linalg.norm(wm.target_position() - wm.objects.estimate(target)[0]) == 0.0
+    assert abs(float(wm.target_position()[0]) - float(pushed[0])) < 0.03 and not wm.target_moved
+    far = cup + [0.0, -0.6, 0.0]  # beyond the fingers' reach: another object, not the pushed target
+    wm.expect_target_moved()
+    frame, dets = _frame(3.0, [far], ["red cup"])
+    wm.target_label = target
+    before = wm.target_position().copy()
+    assert wm.of_target(frame, dets) == [] and np.allclose(wm.target_position(), before)

@@ -208,7 +208,10 @@ class GraspBackOff(Behaviour):
     def enter(self) -> None:
         ctx = self.ctx
         ctx.book.grasp_failures += 1
-        ctx.beliefs.wm.release_target()
+        wm = ctx.beliefs.wm
+        wm.release_target()
+        if wm.associate_by == "position" and ctx.book.grasp_attempts > 0:
+            wm.expect_target_moved()  # the fingers closed on or near it: it may lie elsewhere now
         # `attempt` counts tries (a try may miss before the fingers ever close); `closes` the closings.
         ctx.log.event("grasp_missed", attempt=ctx.book.grasp_failures, closes=ctx.book.grasp_attempts,
                       retries_left=max(0, ctx.mission.retries.grasp - ctx.book.grasp_failures))  # fmt: skip
