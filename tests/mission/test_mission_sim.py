@@ -50,9 +50,12 @@ def test_full_mission_delivers_lands_and_logs_everything(tmp_path):
     m = r.metrics
     assert m["collisions"] == 0 and m["grasp_attempts"] >= 1
     assert m["min_human_clearance_m"] >= 1.0
-    assert m["tracking_error_max_m"] <= 0.164 and m["tracking_error_rmse_m"] <= 0.084
-    assert m["localization_error_m"] < 0.05
-    assert m["handover_error_m"] < 0.1
+    # Within 1.5x of what seed 0 measures under `paper` (0.021 / 0.0102 / 0.0034 m; localisation 6.7 mm,
+    # handover 40 mm), not the paper's own looser 0.164 / 0.084 m.
+    assert m["tracking_error_max_m"] <= 0.032 and m["tracking_error_rmse_m"] <= 0.015
+    assert 0.0 < m["state_estimation_error_m"] <= 0.0051
+    assert m["localization_error_m"] < 0.010
+    assert m["handover_error_m"] < 0.060
     # The default profile (`paper`) names boxes by description: the target is a track, the red cup truly.
     assert r.target.startswith("red_cup#") and located_target(r.log) == "red_cup"
     log = read_log(r.log)
