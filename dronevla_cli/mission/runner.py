@@ -321,7 +321,7 @@ class MissionRunner:
             else:
                 # Near the target, fuse only its own views: they refine the grasp pose (not while it is
                 # held: it has left the table).
-                if ctx.beliefs.wm.held_in_cam is None:
+                if not ctx.beliefs.wm.holding_target:
                     mine = ctx.beliefs.wm.of_target(det_frame, dets)
                     ctx.beliefs.wm.add_detections(det_frame, mine, query)
                 ctx.beliefs.wm.update_target(det_frame, dets)

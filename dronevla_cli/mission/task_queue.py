@@ -10,7 +10,6 @@ each resolution with its ranked candidates, each task's outcome.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING
 
@@ -150,10 +149,7 @@ class TaskQueue:
 def _reset_target(ctx: MissionContext) -> None:
     """Forget the delivered target so `locate` and the fetch phases start afresh for the next object."""
     wm = ctx.beliefs.wm
-    wm.target_label, wm.target_detection, wm.target_frame = None, None, None
-    wm.target_last_seen_t = -math.inf
-    wm.target_hits.clear()
-    wm.release_target()
+    wm.clear_target()
     ctx.book.grasp_failures = 0
     ctx.book.reacquire_count = 0
     ctx.beliefs.approach_normal = None

@@ -157,9 +157,9 @@ class WorldModel:
             self.seen_descriptions[key] = votes.most_common(1)[0][0]
 
     def _associate(self, frame: Frame, detections: list[Detection], new_tracks: bool) -> list[tuple]:
-        """[(detection, track key or None, p_world, depth_m, width_m)]: each view with its nearest track within the
-        gate, one view per track and frame (nearest pairs first); views near no track start one when
-        `new_tracks`."""
+        """[(detection, track key or None, p_world, depth_m, width_m)]: each view with its nearest track
+        within the gate, one view per track and frame (nearest pairs first); views near no track start one
+        when `new_tracks`."""
         views = []
         for det in detections:
             p = localize_detection(frame, det, surface_offset_m=box_half_width_m(frame, det))
@@ -199,10 +199,16 @@ class WorldModel:
             out.append((det, track, p, depth, width_m))
         return out
 
+    @property
+    def holding_target(self) -> bool:
+        """Whether the target is expected in the gripper (`hold_target`), off its table track."""
+        return self.held_in_cam is not None
+
     def hold_target(self, frame: Frame) -> None:
-        """The fingers closed on the target: from now on it is expected where it was in `frame`'s camera."""
+        """The fingers closed on the target: from now on it is expected where it was in `frame`'s camera.
+        By label (an instance id) the target is found wherever it is: nothing to do."""
         p = self.target_position()
-        if p is not None:
+        if self.associate_by == "position" and p is not None:
             self.held_in_cam = transform_points(invert_transform(frame.T_world_cam), p[None])[0]
 
     def release_target(self) -> None:
@@ -210,8 +216,16 @@ class WorldModel:
         self.held_in_cam = None
 
     def expect_target_moved(self) -> None:
-        """A grasp touched the target and missed: it may have been pushed or dropped off its track."""
-        self.target_moved = True
+        """A grasp touched the target and missed: it may have been pushed or dropped off its track (by
+        label it is found wherever it is)."""
+        self.target_moved = self.associate_by == "position"
+
+    def clear_target(self) -> None:
+        """Forget the chosen target (delivered, or given up): the next one is located afresh."""
+        self.target_label, self.target_detection, self.target_frame = None, None, None
+        self.target_last_seen_t = -math.inf
+        self.target_hits.clear()
+        self.held_in_cam, self.target_moved = None, False
 
     def of_target(self, frame: Frame, detections: list[Detection]) -> list[Detection]:
         """The detections that are views of the chosen target: by label, or by position."""

@@ -14,7 +14,7 @@ from typing import cast
 import numpy as np
 
 from dronevla_cli.control.grasp_geometry import grasp_pose, pre_grasp_position
-from dronevla_cli.geometry import Geofence, quat_to_rotmat, wrap_angle
+from dronevla_cli.geometry import quat_to_rotmat, wrap_angle
 from dronevla_cli.mission.context import MissionContext
 from dronevla_cli.perception.human import handover_pose
 from dronevla_cli.planning.grid import OccupancyGrid
@@ -117,7 +117,7 @@ def pre_handover(ctx: MissionContext) -> tuple[np.ndarray, float] | None:
     d = ctx.mission.safety.clearance_m + ctx.mission.safety.plan_margin_m + PRE_HANDOVER_EXTRA_M
     alt = ctx.mission.altitudes.transit_m
     pre = handover_pose(person.p_xy, person.facing_yaw, d, alt)
-    if getattr(person, "facing_square", True) or _reachable(ctx, pre[0]):
+    if person.facing_square or _reachable(ctx, pre[0]):
         return pre
     # The facing is provisional (only side-on views so far: its sign is the doubtful part) and puts the
     # point in the wall or the table: the person faces the other way. Flying there, the drone sees them
@@ -127,12 +127,9 @@ def pre_handover(ctx: MissionContext) -> tuple[np.ndarray, float] | None:
 
 
 def _reachable(ctx: MissionContext, p_xy: np.ndarray) -> bool:
-    """Inside the geofence and clear of the table with its margins (the planning grid's fixed obstacles)."""
-    if not Geofence.from_world(ctx.world, ctx.mission).contains_xy(p_xy[:2]):
-        return False
-    t = ctx.parts.table
-    m = ctx.mission.safety.table_margin_m + ctx.platform.vehicle.body_radius_m
-    return not (t.x_min - m < p_xy[0] < t.x_max + m and t.y_min - m < p_xy[1] < t.y_max + m)
+    """A free cell of the planner's own map: inside the geofence, clear of the table and the person."""
+    grid = room_grid(ctx)
+    return grid.is_free(grid.world_to_cell((float(p_xy[0]), float(p_xy[1]))))
 
 
 def place_xy(ctx: MissionContext) -> np.ndarray:

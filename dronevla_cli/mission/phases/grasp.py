@@ -178,8 +178,8 @@ class GraspVerify(Behaviour):
         wm = ctx.beliefs.wm
         det = wm.target_detection
         self.s = VerifyState(None if det is None else det.center_px, ctx.p.copy())
-        if wm.associate_by == "position" and wm.target_frame is not None:
-            wm.hold_target(wm.target_frame)  # the lifted target is looked for in the gripper, not on the table
+        if wm.target_frame is not None:  # the lifted target is looked for in the gripper, not on the table
+            wm.hold_target(wm.target_frame)
 
     def tick(self) -> str | None:
         ctx = self.ctx
@@ -210,7 +210,7 @@ class GraspBackOff(Behaviour):
         ctx.book.grasp_failures += 1
         wm = ctx.beliefs.wm
         wm.release_target()
-        if wm.associate_by == "position" and ctx.book.grasp_attempts > 0:
+        if ctx.book.grasp_attempts > 0:
             wm.expect_target_moved()  # the fingers closed on or near it: it may lie elsewhere now
         # `attempt` counts tries (a try may miss before the fingers ever close); `closes` the closings.
         ctx.log.event("grasp_missed", attempt=ctx.book.grasp_failures, closes=ctx.book.grasp_attempts,
