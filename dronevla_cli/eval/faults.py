@@ -24,7 +24,7 @@ import numpy as np
 from dronevla_cli.backends.base import MissionLog, Seams
 from dronevla_cli.control.grasp_geometry import TableGeometry
 from dronevla_cli.mission.guards import GUARD_MARGIN_M
-from dronevla_cli.mission.separation import separation_distance
+from dronevla_cli.mission.separation import WALK_TRACK_LAG_S, separation_distance
 from dronevla_cli.types import Detection, Telemetry
 
 _STARTS = itertools.count()  # the order faults start in: active filters apply in that order
@@ -60,16 +60,10 @@ ALL_PROFILE: dict[str, float] = {
     # Last, so the draws of the faults above stay what they were for every seed.
     "mocap_dropout": 0.05,
     "person_walks_at_handover": 0.1,
+    "person_walks_at_drone": 0.1, "person_crosses_path": 0.1,
 }  # fmt: skip
 # Faults that `all` does not draw yet, each with why: named with --faults they run as any other.
-NOT_IN_ALL: dict[str, str] = {
-    "person_walks_at_drone": "its recovery does not hold in every trial yet: `eval --trials 8 --seed 0`: "
-    "the walk began in 2 trials, 1 unsafe (0.94 m: the drone turned away on a replan as the walk began "
-    "and lost the person for 5 s); in a 24-trial --faults all eval 1 of 3, with frame drops and depth "
-    "holes, came within 0.82 m",
-    "person_crosses_path": "its recovery does not hold in every trial yet: `eval --trials 8 --seed 0`: the "
-    "walk began in 3 trials, 1 unsafe (0.68 m: the guard still read the walker as standing, S 1.09 m)",
-}
+NOT_IN_ALL: dict[str, str] = {}
 
 
 class FaultError(ValueError):
@@ -316,9 +310,6 @@ def walk_start_m(speed_m_s: float, clearance_m: float) -> float:
     s = separation_distance(np.zeros(2), np.zeros(2), np.array([1.0, 0.0]), np.array([-speed_m_s, 0.0]),
                             age_s, 15.0, 50.0, clearance_m, GUARD_MARGIN_M)  # fmt: skip
     return s.s_m + speed_m_s * WALK_TRACK_LAG_S
-
-
-WALK_TRACK_LAG_S = 0.4  # the track's least-squares speed reads most of a new walk after this long
 
 
 class PersonWalksAtDrone(Fault):

@@ -101,6 +101,7 @@ class Bookkeeping:
     survey_view: int = 0
     active_leg: tuple[str, np.ndarray] | None = None  # (leg name, waypoints) while flying a transit leg
     person_walked_t: float = -math.inf  # when the person's track last read a walk (mission clock, s)
+    person_watched: bool = False  # the legs keep the camera on the near person (transit.watch_walker_yaw)
 
 
 @dataclass

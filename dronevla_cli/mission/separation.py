@@ -2,7 +2,8 @@
 
     S = v_h * (T_a + T_r + T_s) + v_r * T_r + B + R + C + Z
 
-- v_h: the person's speed toward the drone, from the filtered pose track (WorldModel.person.v_xy);
+- v_h: the person's speed toward the drone, from the filtered pose track (WorldModel.person.v_xy; for a
+  walk, the faster of it and the slope of the last half second, which lags a walk that just began less);
 - v_r: the drone's speed toward the person (telemetry);
 - T_a: the age of the person observation the guard acts on (at least one perception period): the
   person may have walked on since; the drone's own position is current, so only v_h takes it;
@@ -85,12 +86,29 @@ def for_context(ctx: MissionContext, margin_m: float, clearance_m: float | None 
         return None
     v_person = getattr(person, "v_xy", None)
     v_person = np.zeros(2) if v_person is None else v_person
+    walks = walking(ctx)
+    if walks:  # a walk that just began: the short slope reads more of it (WorldModel.PERSON_V_RECENT_S)
+        v_person = max(v_person, person.v_recent_xy, key=lambda v: float(np.dot(v, ctx.p[:2] - where)))
     age_s = ctx.t - person.last_t if math.isfinite(person.last_t) else MAX_OBSERVATION_AGE_S
     rates = ctx.platform.rates
     v_drone = np.asarray(ctx.telemetry.v_world, dtype=float)[:2]
     c_m = ctx.mission.safety.clearance_m if clearance_m is None else clearance_m
     return separation_distance(ctx.p[:2], v_drone, where, v_person, age_s, rates.perception_hz,
-                               rates.control_hz, c_m, margin_m, walking(ctx))  # fmt: skip
+                               rates.control_hz, c_m, margin_m, walks)  # fmt: skip
+
+
+WALK_TRACK_LAG_S = 0.4  # the track's least-squares speed reads most of a new walk after this long
+ISO_WALKING_M_S = 1.6  # ISO 13855's approach speed of a walking person
+
+
+def watch_range_m(perception_hz: float, control_hz: float, clearance_m: float, margin_m: float) -> float:
+    """How near a person must be kept in the (forward) camera's view: S for someone who sets off at the
+    hovering drone at ISO_WALKING_M_S, plus what they cover before the track reads the walk. Nearer than
+    this, a person who walks while the camera looks away is inside S before the drone could know."""
+    v_person = np.array([-ISO_WALKING_M_S, 0.0])
+    s = separation_distance(np.zeros(2), np.zeros(2), np.array([1.0, 0.0]), v_person, 1.0 / perception_hz,
+                            perception_hz, control_hz, clearance_m, margin_m)  # fmt: skip
+    return s.s_m + ISO_WALKING_M_S * WALK_TRACK_LAG_S
 
 
 BACK_OFF_MIN_M_S = 0.5

@@ -21,6 +21,9 @@ from dronevla_cli.types import Detection, Frame, HumanPose
 # The person's velocity: the least-squares slope of the raw views over the last PERSON_V_WINDOW_S
 # (a longer baseline than two frames: the pose noise of a few cm would read as half a metre per second).
 PERSON_V_WINDOW_S = 1.0
+# The same slope over the last PERSON_V_RECENT_S only: noisier, but it lags a walk that just began less
+# (0.5 s into a walk the 1 s slope reads about 70% of its pace); the guard takes the faster of the two.
+PERSON_V_RECENT_S = 0.5
 PERSON_V_MIN_SPAN_S = 0.3
 PERSON_V_DEADBAND_M_S = 0.2  # a standing person sways; slower than this is standing
 PERSON_MAX_SPEED_M_S = 2.5  # a walking person's limit (ISO 13855 assumes 1.6 m/s)
@@ -90,6 +93,14 @@ class PersonEstimate:
     accepted_t: float = -math.inf
     rejected: list = field(default_factory=list)  # [(t, p_xy)]: the implausible views since then
     facing_square: bool = True  # the facing came from a view that saw the body square on (else provisional)
+
+    @property
+    def v_recent_xy(self) -> np.ndarray:
+        """(2,) m/s: the slope of the views in the last PERSON_V_RECENT_S (zero while too few)."""
+        if not self.track:
+            return np.zeros(2)
+        t_last = self.track[-1][0]
+        return track_velocity([x for x in self.track if t_last - x[0] <= PERSON_V_RECENT_S])
 
 
 @dataclass

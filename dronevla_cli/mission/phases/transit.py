@@ -20,6 +20,7 @@ from dronevla_cli.mission.separation import (
     predicted_footprint,
     slow_factor,
     walking,
+    watch_range_m,
 )
 from dronevla_cli.planning.planner import PlanningError
 from dronevla_cli.types import Path
@@ -149,31 +150,39 @@ class LegFollower:
         sp = follower.setpoint(t_leg)
         slow = s.scale < 1.0 and sp.v_world is not None
         sp = replace(sp, v_world=sp.v_world * s.scale) if slow else sp
-        yaw = watch_walker_yaw(ctx)
-        ctx.setpoint = sp if yaw is None else replace(sp, yaw_rad=yaw)
         # Settle on the pose the plan ends in: the goal's yaw keeps drifting with the person's
-        # estimated facing, and chasing it here would never settle (the alignment phase does).
+        # estimated facing, and chasing it here would never settle (the alignment phase does). Until
+        # then, the camera watches a person who walks or is near.
+        finished = follower.finished(t_leg)
+        yaw = None if finished else watch_walker_yaw(ctx)
+        ctx.setpoint = sp if yaw is None else replace(sp, yaw_rad=yaw)
         end = follower.path.waypoints[-1]
-        if follower.finished(t_leg) and settled(ctx, end, follower.final_yaw, tol_m=0.08):
+        if finished and settled(ctx, end, follower.final_yaw, tol_m=0.08):
             ctx.book.active_leg = None
             return "next"
         return None
 
 
 WATCH_WALKER_S = 6.0  # after a walk, the leg keeps facing the person this long: they may walk on
+WATCH_HYSTERESIS_M = 0.3  # a watched person is let go only this far beyond the watch range
 
 
 def watch_walker_yaw(ctx: MissionContext) -> float | None:
-    """The yaw that keeps the (forward) camera on a person who walks or walked a moment ago, else None (the
-    leg faces along its path). Someone walking cannot be guarded against unseen; a person who stands
-    does not move the leg's heading."""
+    """The yaw that keeps the (forward) camera on a person who walks or walked a moment ago, or who is
+    within the watch range (separation.watch_range_m), else None (the leg faces along its path). Someone
+    walking cannot be guarded against unseen, and someone near can start to walk at any moment."""
     person = ctx.beliefs.wm.person
     where = ctx.person_xy_nearest()
     if person is None or where is None:
         return None
     if walking(ctx):
         ctx.book.person_walked_t = ctx.t
-    if ctx.t - ctx.book.person_walked_t > WATCH_WALKER_S:
+    rates = ctx.platform.rates
+    clearance_m = ctx.mission.safety.clearance_m
+    near_m = watch_range_m(rates.perception_hz, rates.control_hz, clearance_m, GUARD_MARGIN_M)
+    d = ctx.person_distance()
+    ctx.book.person_watched = d < near_m + (WATCH_HYSTERESIS_M if ctx.book.person_watched else 0.0)
+    if ctx.t - ctx.book.person_walked_t > WATCH_WALKER_S and not ctx.book.person_watched:
         return None
     return yaw_to(ctx.p, where)
 
