@@ -61,3 +61,37 @@ def test_a_walks_predicted_footprint_and_its_gap_to_a_path():
     assert predicted_footprint(ctx, 3.0) is None
     person.track, person.v_xy = track, np.array([0.0, -0.4])  # slower than a walk: sway or jitter
     assert predicted_footprint(ctx, 3.0) is None
+
+
+def test_the_watch_range_is_s_for_an_iso_walker_plus_the_tracks_lag():
+    from dronevla_cli.mission.separation import watch_range_m
+
+    # 1.6 m/s x (1/15 s + 0.32 s) + 1.6^2 / 4.6 + 1.08 m, and 1.6 m/s x 0.4 s before the track reads it.
+    expected_m = 1.6 * (1 / 15 + 0.32) + 2.56 / 4.6 + 1.08 + 0.64  # 2.90 m
+    assert watch_range_m(15.0, 50.0, 1.0, 0.08) == pytest.approx(expected_m)
+
+
+def test_the_guard_reads_a_walk_that_just_began_from_its_last_half_second():
+    from types import SimpleNamespace
+
+    from dronevla_cli.mission.separation import for_context
+    from dronevla_cli.mission.world_model import PersonEstimate
+
+    # 0.5 s standing 3 m east of the drone, then 0.5 s walking at it at 1.2 m/s, seen at 15 Hz.
+    t = np.arange(0.0, 1.0, 1 / 15)
+    xs = [3.0 if ti < 0.5 else 3.0 - 1.2 * (ti - 0.5) for ti in t]
+    track = [(ti, np.array([x, 0.0])) for ti, x in zip(t, xs, strict=True)]
+    person = PersonEstimate(p_xy=track[-1][1], facing_yaw=None, t=t[-1], last_xy=track[-1][1], last_t=t[-1],
+                            track=track)  # fmt: skip
+    person.v_xy = track_velocity(track)
+    # The 1 s slope reads under half the pace; the last half second (one standing view in it) nearly all.
+    assert -person.v_xy[0] == pytest.approx(0.54, abs=0.02)
+    assert -person.v_recent_xy[0] == pytest.approx(1.15, abs=0.02)
+    safety = SimpleNamespace(clearance_m=1.0)
+    ctx = SimpleNamespace(beliefs=SimpleNamespace(wm=SimpleNamespace(person=person)), t=t[-1],
+                          person_xy_nearest=lambda: person.last_xy, p=np.zeros(3),
+                          platform=SimpleNamespace(rates=SimpleNamespace(perception_hz=15.0, control_hz=50.0)),
+                          telemetry=SimpleNamespace(v_world=np.zeros(3)),
+                          mission=SimpleNamespace(safety=safety))  # fmt: skip
+    sep = for_context(ctx, 0.08)
+    assert sep.v_person_m_s == pytest.approx(-person.v_recent_xy[0])  # the faster of the two slopes
