@@ -17,6 +17,7 @@ FACE_GAIN_1_S = 2.0  # yaw rate per radian off the person's bearing
 FACE_MAX_RAD_S = 1.5
 FLEE_CLOSING_M = 0.2  # the person's estimate came this much nearer: they walk at the drone
 MAX_BACK_OFFS = 4  # person-too-close back-offs in one mission before it gives up and returns
+RESUME_SPEED_M_S = 0.2  # a back-off hands back to the interrupted state only below this speed
 
 
 class BackOff(Behaviour):
@@ -47,6 +48,11 @@ class BackOff(Behaviour):
         sep = separation_for(ctx, GUARD_MARGIN_M)
         want = want if sep is None else max(want, sep.s_m + 0.1)  # never resume while the guard would fire
         if dist >= want:
+            # Come to a hover before the interrupted leg resumes: it plans from a standstill, and a drone
+            # still fleeing at top speed would overshoot that plan's start by a third of a metre.
+            if float(np.linalg.norm(np.asarray(ctx.telemetry.v_world, dtype=float)[:2])) > RESUME_SPEED_M_S:
+                ctx.velocity_cmd = (np.zeros(3), 0.0)
+                return None
             ctx.entry.hold = None
             if ctx.book.back_off_count > MAX_BACK_OFFS and ctx.model.resume_state != "return_transit":
                 ctx.model.reason = ctx.model.reason or (
