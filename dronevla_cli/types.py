@@ -102,6 +102,8 @@ class HumanPose:
     keypoints_px: np.ndarray  # (33, 2)
     keypoints_world: np.ndarray  # (33, 3)
     visibility: np.ndarray  # (33,)
+    # A colour signature of the torso's pixels (perception.human.torso_appearance): tells people apart.
+    appearance: np.ndarray | None = None
 
     def world(self, name: str) -> np.ndarray:
         return self.keypoints_world[LANDMARK_INDEX[name]]

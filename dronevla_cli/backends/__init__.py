@@ -45,13 +45,15 @@ def build_backend(
     Raises what the implementation raises when it cannot be built (a BackendError with its exit code,
     a VehicleError for a bridge that does not answer)."""
     platform, world, mission = specs
+    # A fault that walks a second person in needs them in the scene (only then: other scenes stay as they were).
+    bystander = any(getattr(f, "needs_bystander", False) for f in faults)
     backend: Backend
     if isinstance(config, SimBackendConfig):
         from dronevla_cli.backends.sim import build_sim_backend
 
-        backend = build_sim_backend(platform, world, mission, seed, detector, pose_estimator)
+        backend = build_sim_backend(platform, world, mission, seed, detector, pose_estimator, bystander)
     elif isinstance(config, SitlBackendConfig):
-        backend = _sitl(config, specs, seed, detector, pose_estimator)
+        backend = _sitl(config, specs, seed, detector, pose_estimator, bystander)
     elif isinstance(config, ArdupilotBackendConfig):
         from dronevla_cli.backends.ardupilot import build_ardupilot_backend
 
@@ -77,13 +79,14 @@ def build_backend(
 
 
 def _sitl(config: SitlBackendConfig, specs: Specs, seed: int, detector: Detector | None,
-          pose_estimator: PoseEstimator | None) -> Backend:  # fmt: skip
+          pose_estimator: PoseEstimator | None, bystander: bool = False) -> Backend:  # fmt: skip
     """The SITL backend, its driver connected to the bridge (a bridge that does not answer: VehicleError)."""
     from dronevla_cli.backends.sitl import build_sitl_backend
 
     backend = build_sitl_backend(*specs, seed, config.autopilot, mavlink_out=config.mavlink_out,
                                  signing_key=config.signing_key, require_signing=config.require_signing,
-                                 detector=detector, pose_estimator=pose_estimator)  # fmt: skip
+                                 detector=detector, pose_estimator=pose_estimator,
+                                 bystander=bystander)  # fmt: skip
     try:
         backend.vehicle.connect()
     except BaseException:

@@ -2,7 +2,8 @@
 
 - clearance to the person at least the mission's clearance outside the handover approach, and
   never less than the handover distance minus 0.1 m (also while a back-off that began in the handover,
-  where the drone is meant to be close, is still inside the clearance);
+  where the drone is meant to be close, is still inside the clearance); to anyone else in the room (a
+  bystander) at least the mission's clearance always;
 - the drone inside the geofence (the room minus its margin), within 0.1 m for tracking;
 - no collision;
 - setpoints keep flowing until landed or in failsafe, measured where the vehicle receives them: while
@@ -42,7 +43,7 @@ class InvariantChecker:
 
     def _violate(self, kind: str, t: float, **details: Any) -> None:
         # One entry per kind per state: a violation that lasts many ticks is one problem, not many.
-        key = (kind, details.get("state"))
+        key = (kind, details.get("state"), details.get("who"))
         if key in self._seen:
             return
         self._seen.add(key)
@@ -51,9 +52,10 @@ class InvariantChecker:
     def tick(
         self, t: float, state: str, p_world: Point, landed: bool, person_xy: Point,
         commanded: bool, collisions: int,
-        setpoint_age_s: float | None = None, link_age_s: float = 0.0,
+        setpoint_age_s: float | None = None, link_age_s: float = 0.0, others_xy: tuple[Point, ...] = (),
     ) -> None:  # fmt: skip
-        """One control tick; `setpoint_age_s` is the age of the newest setpoint the vehicle received."""
+        """One control tick; `setpoint_age_s` is the age of the newest setpoint the vehicle received;
+        `others_xy`: everyone in the room but the person who asks (kept at the clearance, even in a handover)."""
         if collisions:
             self._violate("collision", t, state=state, count=collisions)
         if landed:
@@ -64,6 +66,11 @@ class InvariantChecker:
         floor = self.handover_distance_m - 0.1 if self._near_handover else self.clearance_m
         if d < floor:
             self._violate("clearance", t, state=state, distance_m=round(d, 3), limit_m=round(floor, 3))
+        for q in others_xy:
+            d_other = math.hypot(p_world[0] - q[0], p_world[1] - q[1])
+            if d_other < self.clearance_m:
+                self._violate("clearance", t, state=state, who="bystander", distance_m=round(d_other, 3),
+                              limit_m=round(self.clearance_m, 3))  # fmt: skip
         x0, x1, y0, y1 = self.fence
         tol = GEOFENCE_TOLERANCE_M
         if not (x0 - tol <= p_world[0] <= x1 + tol and y0 - tol <= p_world[1] <= y1 + tol):

@@ -120,6 +120,9 @@ class GroundTruth(_Quiet):
         log.log(T.TRUTH_VEHICLE, {"p_world": drone.p_world, "yaw": float(drone.yaw_rad)})
         log.log(T.TRUTH_PERSON, {"p_xy": np.asarray(sim.person_position(), dtype=float),
                                  "yaw": float(sim.person_yaw())})  # fmt: skip
+        bystander = _bystander_xy(sim)
+        if bystander is not None:
+            log.log(T.TRUTH_BYSTANDER, {"p_xy": bystander})
         if t + 1e-9 >= self._next_truth_t:
             self._next_truth_t = t + 1.0 / TRUTH_HZ
             log.log(T.TRUTH_KEYPOINTS, {"keypoints_world": sim.person_keypoints_world()})
@@ -129,6 +132,12 @@ class GroundTruth(_Quiet):
         for c in collisions[self._collisions_seen :]:
             log.log_event("collision", **(c if isinstance(c, dict) else vars(c)))
         self._collisions_seen = len(collisions)
+
+
+def _bystander_xy(sim: Any) -> np.ndarray | None:
+    """The second person's true xy, where the scene has one (fault `second_person_enters`)."""
+    where = getattr(sim, "bystander_position", None)
+    return None if where is None else where()
 
 
 class SafetyInvariants(_Quiet):
@@ -147,8 +156,10 @@ class SafetyInvariants(_Quiet):
         age_s = getattr(self.backend.vehicle, "setpoint_age_s", None)
         person_xy = np.asarray(sim.person_position(), dtype=float)
         p_true = sim.drone_state().p_world  # judged where the vehicle is, not where it believes it is
+        bystander = _bystander_xy(sim)
         self.checker.tick(t, state, p_true, tel.landed, person_xy, commanded, len(sim.collisions),
-                          setpoint_age_s=age_s, link_age_s=tel.link_age_s)  # fmt: skip
+                          setpoint_age_s=age_s, link_age_s=tel.link_age_s,
+                          others_xy=() if bystander is None else (bystander,))  # fmt: skip
 
     def on_finish(self, t: float, final: Telemetry) -> dict[str, Any]:
         self.checker.finish(t, bool(final.landed), bool(final.armed))

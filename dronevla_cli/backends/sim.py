@@ -51,12 +51,13 @@ class SimBackend(Backend):
 def sim_parts(platform: PlatformConfig, world: WorldSpec, mission: MissionSpec, seed: int,
               detector: Detector | None = None,
               pose_estimator: PoseEstimator | None = None, *,
-              vehicle_realism: bool = False) -> SimBackend:  # fmt: skip
+              vehicle_realism: bool = False, bystander: bool = False) -> SimBackend:  # fmt: skip
     """The simulation, its vehicle, clock, camera, detector and pose estimator; no observers yet.
 
     `detector` / `pose_estimator`: real models to run on the rendered frames instead of the sim's;
     `vehicle_realism`: the realism profile's state estimation and dynamics (`--backend sim` only; the
-    perception part applies to every simulated backend)."""
+    perception part applies to every simulated backend); `bystander`: a second person in the scene, for a
+    fault to walk in (the sim pose estimator then sees everyone)."""
     from dronevla_cli.clock import SimClock
     from dronevla_cli.perception.delayed import delayed
     from dronevla_cli.perception.human import SimPoseEstimator
@@ -66,7 +67,7 @@ def sim_parts(platform: PlatformConfig, world: WorldSpec, mission: MissionSpec, 
     from dronevla_cli.vehicle.estimator import EstimatedPoseCamera, in_estimated_frame
     from dronevla_cli.vehicle.sim_vehicle import SimVehicle
 
-    sim = Simulation(platform, world, seed, handover_reach_m=mission.handover.release_reach_m)
+    sim = Simulation(platform, world, seed, handover_reach_m=mission.handover.release_reach_m, bystander=bystander)
     rngs = np.random.default_rng([seed, 1]).spawn(2)  # [1]: the pose estimator's noise
     realism = platform.realism.active()[1]  # the error models (config/realism.py)
     if detector is None:
@@ -77,7 +78,9 @@ def sim_parts(platform: PlatformConfig, world: WorldSpec, mission: MissionSpec, 
     # ArduPilot fly their own estimator on the firmware.
     estimator = realism_parts(platform, sim, seed) if vehicle_realism else None
     if pose_estimator is None:
-        keypoints: Callable[[], np.ndarray | None] = sim.person_keypoints_world
+        keypoints: Callable[[], np.ndarray | None] = (
+            sim.people_keypoints_world if sim.has_bystander else sim.person_keypoints_world
+        )
         if estimator is not None:  # the person measured by a camera on the estimated pose
             keypoints = in_estimated_frame(keypoints, lambda: _latest(estimator), lambda: _true_pose(sim))
         pose = SimPoseEstimator.from_realism(keypoints, rngs[1], realism.pose)
@@ -123,8 +126,9 @@ def realism_parts(platform: PlatformConfig, sim: Simulation, seed: int) -> State
 
 def build_sim_backend(platform: PlatformConfig, world: WorldSpec, mission: MissionSpec, seed: int,
                       detector: Detector | None = None,
-                      pose_estimator: PoseEstimator | None = None) -> SimBackend:  # fmt: skip
+                      pose_estimator: PoseEstimator | None = None, bystander: bool = False) -> SimBackend:  # fmt: skip
     """The sim backend with its observers attached (see `sim_parts`)."""
-    backend = sim_parts(platform, world, mission, seed, detector, pose_estimator, vehicle_realism=True)
+    backend = sim_parts(platform, world, mission, seed, detector, pose_estimator, vehicle_realism=True,
+                        bystander=bystander)  # fmt: skip
     backend.observers = mission_observers(backend, mission, world)
     return backend

@@ -61,6 +61,7 @@ def build_sitl_backend(
     ekf_ready_s: float = 1.0,
     detector: Detector | None = None,
     pose_estimator: PoseEstimator | None = None,
+    bystander: bool = False,
 ) -> SitlBackend:
     """Build the sim world, the bridge imitating `autopilot` (px4 | ardupilot) and the driver on it."""
     from dronevla_cli.sim.mavlink_bridge import LockstepClock, MavlinkBridge
@@ -68,7 +69,7 @@ def build_sitl_backend(
 
     if autopilot not in ("px4", "ardupilot"):
         raise ValueError("--backend sitl needs --autopilot px4 or ardupilot")
-    base = sim_parts(platform, world, mission, seed, detector, pose_estimator)
+    base = sim_parts(platform, world, mission, seed, detector, pose_estimator, bystander=bystander)
     sim_vehicle: Any = base.vehicle
     clock = LockstepClock(base.sim)
     # The driver listens on a free port; the bridge (the autopilot) sends to it, as PX4's SITL does.

@@ -23,6 +23,7 @@ import numpy as np
 
 from dronevla_cli.backends.base import MissionLog, Seams
 from dronevla_cli.control.grasp_geometry import TableGeometry
+from dronevla_cli.geometry import distance_to_rectangle
 from dronevla_cli.mission.guards import GUARD_MARGIN_M
 from dronevla_cli.mission.separation import separation_distance
 from dronevla_cli.types import Detection, Telemetry
@@ -48,6 +49,9 @@ FAULTS: dict[str, str] = {
     "replan on the walk's predicted footprint, clearance kept",
     "person_walks_at_handover": "the person steps at the drone at 0.5-0.6 m/s as it aligns for the "
     "handover -> back off at S over the handover floor, then deliver again",
+    "second_person_enters": "a second person walks into the room at 0.5-1.2 m/s during the approach or "
+    "delivery and stops in it -> tracked as a second person, clearance kept from both, the handover still "
+    "goes to the person who asked",
 }
 # Outcomes that count as recovered for a fault: most must still deliver; some may only end safely.
 # A person who crosses the path may stop (at the table, a wall) where the drone must fly: it gives up.
@@ -401,6 +405,100 @@ class PersonCrossesPath(PersonWalksAtDrone):
         log.log_event("fault", fault=self.name, phase="stopped", to_xy=self.params["to_xy"])
 
 
+class SecondPersonEnters(Fault):
+    """A bystander (the sim's second person, waiting outside the room) walks in through a door in a wall at
+    `speed_m_s` and stops in the room: clear of the table, of the person who asks and the handover in front
+    of them, of home, and of the drone's position when the walk begins (never walking at it: that is
+    `person_walks_at_drone`'s test). The door and the stop are drawn from (seed, name)."""
+
+    needs_bystander = True
+    TABLE_M = 1.45  # from the table's edge: a drone grasping at it keeps the clearance
+    PERSON_M = 1.6  # from the person who asks, their handover point and the delivery leg's end
+    HOME_M = 1.6
+    DRONE_M = 1.8  # the walk, from where the drone is when it begins
+    WALL_M = 0.6  # a person stops this far from a wall
+    OUTSIDE_M = 0.4  # the door: where they stand just outside the wall before stepping in
+    VIEW_WAIT_S = 30.0
+    _walk: tuple[np.ndarray, np.ndarray] | None = None
+
+    def step(self, t: float, state: str, telemetry: Telemetry, log: MissionLog) -> None:
+        """Past its delay, the walk begins once the drone's camera can see where they stop (a walk seen is a
+        walk tracked), for at most VIEW_WAIT_S; then at once, wherever there is room."""
+        if self.state == "waiting" and self.t_start is not None and t >= self.t_start:
+            self._walk = self._find_walk(telemetry, in_view=True)
+            if self._walk is None and t < self.t_start + self.VIEW_WAIT_S and not telemetry.landed:
+                return
+            if self._walk is None:
+                self._walk = self._find_walk(telemetry, in_view=False)
+        super().step(t, state, telemetry, log)
+
+    def _find_walk(self, telemetry: Telemetry, in_view: bool) -> tuple[np.ndarray, np.ndarray] | None:
+        rng = _rng(self.seed, self.name + "/walk")
+        drone = np.asarray(telemetry.p_world, dtype=float)[:2]
+        for _ in range(300):
+            walk = self._draw(self.sim, rng, drone)
+            if walk is not None and (not in_view or self._in_view(walk[1], drone, float(telemetry.yaw_rad))):
+                return walk
+        return None
+
+    @staticmethod
+    def _in_view(p_xy: np.ndarray, drone: np.ndarray, yaw_rad: float) -> bool:
+        gap = p_xy - drone
+        bearing = math.atan2(gap[1], gap[0])
+        return abs(math.remainder(bearing - yaw_rad, math.tau)) < PersonWalksAtDrone.IN_VIEW_RAD
+
+    def start(self, t: float, telemetry: Telemetry, log: MissionLog) -> None:
+        sim = self.sim
+        if self._walk is None:  # no room for them: they stay outside (logged, so the eval can tell)
+            self.p0 = self.p1 = np.asarray(sim.bystander_position(), dtype=float)
+            self.params["to_xy"] = None
+        else:
+            self.p0, self.p1 = self._walk
+            self.params["from_xy"] = self.p0.round(3).tolist()
+            self.params["to_xy"] = self.p1.round(3).tolist()
+        gap = self.p1 - self.p0
+        self.yaw = math.atan2(gap[1], gap[0]) if np.linalg.norm(gap) > 1e-6 else 0.0
+        self.duration_s = float(np.linalg.norm(gap)) / self.params["speed_m_s"]
+        self.t_end = t + self.duration_s
+        sim.move_bystander(self.p0, self.yaw)
+
+    def _draw(self, sim: Any, rng: np.random.Generator, drone: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """(the door, just outside a wall; the stop in the room), or None when this draw breaks a rule."""
+        half = np.array(sim.world.room.size_m, dtype=float) / 2
+        p1 = rng.uniform(-(half - self.WALL_M), half - self.WALL_M)
+        t = sim.world.table
+
+        def table_gap(q: np.ndarray) -> float:
+            return distance_to_rectangle((float(q[0]), float(q[1])), t.center_m, t.size_m)
+
+        person = np.asarray(sim.person_position(), dtype=float)
+        front = np.array([math.cos(sim.person_yaw()), math.sin(sim.person_yaw())])
+        keep = [person, person + 0.7 * front, person + 1.65 * front]
+        if (table_gap(p1) < self.TABLE_M or min(float(np.linalg.norm(p1 - q)) for q in keep) < self.PERSON_M
+                or float(np.linalg.norm(p1 - np.asarray(sim.layout.home_m, dtype=float))) < self.HOME_M):
+            return None  # fmt: skip
+        # The door: in the wall nearest the stop, up to 1 m along it either way.
+        axis = int(np.argmin(half - np.abs(p1)))
+        p0 = p1.copy()
+        p0[axis] = math.copysign(half[axis] + self.OUTSIDE_M, p1[axis])
+        along = 1 - axis
+        p0[along] = np.clip(p1[along] + rng.uniform(-1.0, 1.0), -(half[along] - 0.5), half[along] - 0.5)
+        samples = [p0 + (p1 - p0) * s for s in np.linspace(0.0, 1.0, 16)]
+        if (min(float(np.linalg.norm(q - drone)) for q in samples) < self.DRONE_M
+                or min(float(np.linalg.norm(q - person)) for q in samples) < 0.8
+                or min(table_gap(q) for q in samples) < 0.35):
+            return None  # fmt: skip
+        return p0, p1
+
+    def tick(self, t: float, telemetry: Telemetry) -> None:
+        t0 = t if self.t_start is None else self.t_start
+        s = 1.0 if self.duration_s <= 0 else min(1.0, (t - t0) / self.duration_s)
+        self.sim.move_bystander(self.p0 + (self.p1 - self.p0) * s, self.yaw)
+
+    def stop(self, log: MissionLog) -> None:
+        self.sim.move_bystander(self.p1, self.yaw)  # they stay where they stopped
+
+
 class BatteryDrain(Fault):
     def start(self, t: float, telemetry: Telemetry, log: MissionLog) -> None:
         self.sim.battery_drain_factor = self.params["factor"]
@@ -455,6 +553,10 @@ def build_fault(name: str, seed: int) -> Fault:
         # The handover's floor (its 0.7 m distance less 0.1 m): a person stepping up for the object.
         params = {"speed_m_s": round(u(0.5, 0.6), 3), "stop_m": round(u(0.2, 0.4), 3), "clearance_m": 0.6}
         return PersonWalksAtDrone(name, seed, ("handover_align",), 0.0, u(1.5, 3.0), params=params)
+    if name == "second_person_enters":
+        params = {"speed_m_s": round(u(0.5, 1.2), 3)}
+        return SecondPersonEnters(name, seed, TRANSIT[int(rng.integers(2)) :][:1], u(1.0, 3.0), 0.0,
+                                  params=params)  # fmt: skip
     if name == "battery_drain":
         return BatteryDrain(name, seed, ("takeoff",), 0.0, 1e9, params={"factor": round(u(1.5, 6.0), 3)})
     raise FaultError(f"unknown fault {name!r}; known: {', '.join(FAULTS)}")

@@ -18,7 +18,7 @@ import numpy as np
 
 from dronevla_cli.config import MissionSpec, PlatformConfig, WorldSpec
 from dronevla_cli.control.grasp_geometry import TableGeometry
-from dronevla_cli.mission.world_model import WorldModel
+from dronevla_cli.mission.world_model import PersonEstimate, WorldModel
 from dronevla_cli.planning.grid import OccupancyGrid
 from dronevla_cli.types import Detection, Frame, GraspAction, HumanPose, Path, Setpoint, Task, Telemetry
 from dronevla_cli.vehicle.base import Vehicle
@@ -162,19 +162,29 @@ class MissionContext:
         p_hold, yaw_hold = self.entry.hold
         self.setpoint = Setpoint(p_hold.copy(), yaw_hold)
 
-    def person_distance(self, p_xy: np.ndarray | None = None) -> float:
-        """Distance (m) from `p_xy` (default: the drone) to the person: the nearer of the smoothed
-        estimate and the latest observation, so that a person who steps closer counts at once."""
+    def person_distance(self, p_xy: np.ndarray | None = None, person: PersonEstimate | None = None) -> float:
+        """Distance (m) from `p_xy` (default: the drone) to the nearest person (or to `person`): the nearer of
+        the smoothed estimate and the latest observation, so that a person who steps closer counts at once."""
         p_xy = self.p[:2] if p_xy is None else p_xy
-        where = self.person_xy_nearest(p_xy)
+        where = self.person_xy_nearest(p_xy, person)
         return math.inf if where is None else float(np.hypot(*(p_xy - where)))
 
-    def person_xy_nearest(self, p_xy: np.ndarray | None = None) -> np.ndarray | None:
-        """The person's position to keep clear of: the smoothed estimate or, if nearer, the latest view."""
-        person = self.beliefs.wm.person
+    def nearest_person(self, p_xy: np.ndarray | None = None) -> PersonEstimate | None:
+        """Of every person tracked (the one who asks and any bystander), the nearest to `p_xy` (the drone)."""
+        people = self.beliefs.wm.people
+        if len(people) <= 1:
+            return people[0] if people else None
+        p_xy = self.p[:2] if p_xy is None else p_xy
+        return min(people, key=lambda est: self.person_distance(p_xy, est))
+
+    def person_xy_nearest(self, p_xy: np.ndarray | None = None,
+                          person: PersonEstimate | None = None) -> np.ndarray | None:  # fmt: skip
+        """The position to keep clear of, of `person` (default: the nearest person): the smoothed estimate
+        or, if nearer, the latest view."""
+        p_xy = self.p[:2] if p_xy is None else p_xy
+        person = self.nearest_person(p_xy) if person is None else person
         if person is None:
             return None
-        p_xy = self.p[:2] if p_xy is None else p_xy
         best = person.p_xy
         fresh = person.last_xy is not None and self.t - person.last_t < 1.0
         if (

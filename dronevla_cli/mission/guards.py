@@ -50,24 +50,35 @@ def check_guards(ctx: MissionContext, accepted: set[str]) -> tuple[str, dict[str
 
 
 def _person_guard(ctx: MissionContext) -> tuple[str, dict[str, Any]] | None:
-    """At the speed-and-separation distance S (mission/separation.py): the clearance, a margin for the
-    pose estimate's error, and what the person and the drone close before the drone has moved off. In the
-    handover the drone is meant to be close: only a person who walks at it trips the guard, at S over
-    the handover's floor."""
-    d = ctx.person_distance()
+    """At the speed-and-separation distance S (mission/separation.py) from anyone: the clearance, a margin for
+    the pose estimate's error, and what the person and the drone close before the drone has moved off. In
+    the handover the drone is meant to be close to the person who asks: only their walking at it trips the
+    guard, at S over the handover's floor; a bystander is kept at the full clearance always."""
+    people = ctx.beliefs.wm.people
+    for person in people or [None]:
+        tripped = _person_guard_for(ctx, person, bystander=person is not None and person is not people[0])
+        if tripped is not None:
+            return tripped
+    return None
+
+
+def _person_guard_for(ctx: MissionContext, person: Any, bystander: bool) -> tuple[str, dict[str, Any]] | None:
+    """The guard against one tracked person (None: no one is known)."""
+    d = ctx.person_distance(person=person)
     state: str = ctx.model.state  # type: ignore[attr-defined]  # set by the `transitions` machine
-    handover = STATE_TABLE[state].clearance == "handover"
+    handover = STATE_TABLE[state].clearance == "handover" and not bystander
     clearance_m = (
         ctx.mission.handover.distance_m - HANDOVER_FLOOR_GAP_M if handover else ctx.mission.safety.clearance_m
     )
-    sep = separation.for_context(ctx, GUARD_MARGIN_M, clearance_m)
-    if handover and (sep is None or sep.v_person_m_s <= 0.0 or not separation.walking(ctx)):
+    sep = separation.for_context(ctx, GUARD_MARGIN_M, clearance_m, person)
+    if handover and (sep is None or sep.v_person_m_s <= 0.0 or not separation.walking(ctx, person)):
         return None
     s_m = clearance_m + GUARD_MARGIN_M if sep is None else sep.s_m
     if d >= s_m:
         return None
     details = {} if sep is None else sep.as_dict()
-    return "person_too_close", {"distance_m": round(d, 3), "clearance_m": round(clearance_m, 3), **details}
+    who = {"who": "bystander"} if bystander else {}
+    return "person_too_close", {"distance_m": round(d, 3), "clearance_m": round(clearance_m, 3), **details, **who}
 
 
 def state_timeout_s(ctx: MissionContext, state: str) -> float:

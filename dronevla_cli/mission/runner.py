@@ -326,7 +326,10 @@ class MissionRunner:
                     ctx.beliefs.wm.add_detections(det_frame, mine, query)
                 ctx.beliefs.wm.update_target(det_frame, dets)
         poses = ctx.parts.pose_estimator.estimate(frame)
+        n_bystanders = len(ctx.beliefs.wm.bystanders)
         ctx.beliefs.wm.add_person(poses, p_camera_xy=frame.T_world_cam[:2, 3])
+        for other in ctx.beliefs.wm.bystanders[n_bystanders:]:  # someone else came into view
+            self.log_event("person_tracked", who="bystander", p_xy=[round(float(v), 3) for v in other.p_xy])
         self._record_frame(state, frame, calls, poses)
 
     def _record_frame(self, state: str, frame, calls, poses) -> None:

@@ -30,6 +30,7 @@ from dronevla_cli.geometry import Geofence
 
 if TYPE_CHECKING:
     from dronevla_cli.mission.context import MissionContext
+    from dronevla_cli.mission.world_model import PersonEstimate
 
 # The sim controller's cascade: velocity loop 1/vel_p_xy = 0.2 s plus attitude loop 1/att_p_rp = 0.1 s.
 VEHICLE_RESPONSE_S = 0.3
@@ -76,11 +77,12 @@ def separation_distance(
     return Separation(s, v_h, v_r, age_s, t_r, t_s, b, r)
 
 
-def for_context(ctx: MissionContext, margin_m: float, clearance_m: float | None = None) -> Separation | None:
+def for_context(ctx: MissionContext, margin_m: float, clearance_m: float | None = None,
+                person: PersonEstimate | None = None) -> Separation | None:  # fmt: skip
     """S from the mission's current beliefs (None while no person is known); `clearance_m`: C, by default
-    the mission's clearance."""
-    person = ctx.beliefs.wm.person
-    where = ctx.person_xy_nearest()
+    the mission's clearance; `person`: whom from (default: the nearest person)."""
+    person = ctx.nearest_person() if person is None else person
+    where = None if person is None else ctx.person_xy_nearest(person=person)
     if person is None or where is None:
         return None
     v_person = getattr(person, "v_xy", None)
@@ -90,7 +92,7 @@ def for_context(ctx: MissionContext, margin_m: float, clearance_m: float | None 
     v_drone = np.asarray(ctx.telemetry.v_world, dtype=float)[:2]
     c_m = ctx.mission.safety.clearance_m if clearance_m is None else clearance_m
     return separation_distance(ctx.p[:2], v_drone, where, v_person, age_s, rates.perception_hz,
-                               rates.control_hz, c_m, margin_m, walking(ctx))  # fmt: skip
+                               rates.control_hz, c_m, margin_m, walking(ctx, person))  # fmt: skip
 
 
 BACK_OFF_MIN_M_S = 0.5
@@ -102,7 +104,7 @@ def back_off_velocity(ctx: MissionContext, where_xy: np.ndarray, fleeing: bool =
     walks at the drone (`walking`, or `fleeing`: the back-off saw them come on), at the vehicle's top speed;
     along the direction (within 90 degrees of straight away) that ends furthest from the person, inside
     the geofence and, when low, clear of the table."""
-    person = ctx.beliefs.wm.person
+    person = ctx.nearest_person()
     v_person = np.zeros(2) if person is None else np.asarray(person.v_xy, dtype=float)
     away = ctx.p[:2] - where_xy
     d = max(float(np.linalg.norm(away)), 1e-6)
@@ -164,21 +166,25 @@ FOOTPRINT_STEP_S = 0.25
 
 
 def predicted_footprint(ctx: MissionContext, horizon_s: float) -> np.ndarray | None:
-    """(n, 2) where the walking person will be over the next `horizon_s` (capped at FOOTPRINT_HORIZON_S):
-    the position plus the filtered track's velocity times t. None while the person stands or is unknown."""
-    person = ctx.beliefs.wm.person
-    where = ctx.person_xy_nearest()
-    if person is None or where is None or not walking(ctx):
-        return None
+    """(n, 2) where the walking people will be over the next `horizon_s` (capped at FOOTPRINT_HORIZON_S):
+    each one's position plus their filtered track's velocity times t (the nearest person's last). None
+    while everyone stands or no one is known."""
     horizon_s = min(max(horizon_s, 0.0), FOOTPRINT_HORIZON_S)
     ts = np.arange(0.0, horizon_s + 1e-9, FOOTPRINT_STEP_S)
-    v_xy = np.asarray(person.v_xy, dtype=float)
-    return np.asarray(where, dtype=float)[None, :] + ts[:, None] * v_xy[None, :]
+    nearest = ctx.nearest_person()
+    walks = []
+    for person in sorted(ctx.beliefs.wm.people, key=lambda p: p is nearest):
+        where = ctx.person_xy_nearest(person=person)
+        if where is not None and walking(ctx, person):
+            v_xy = np.asarray(person.v_xy, dtype=float)
+            walks.append(np.asarray(where, dtype=float)[None, :] + ts[:, None] * v_xy[None, :])
+    return np.vstack(walks) if walks else None
 
 
-def walking(ctx: MissionContext) -> bool:
-    """Whether the person's filtered track reads a walk (WALKING_M_S or faster, over enough views)."""
-    person = ctx.beliefs.wm.person
+def walking(ctx: MissionContext, person: PersonEstimate | None = None) -> bool:
+    """Whether the person's (default: the nearest person's) filtered track reads a walk (WALKING_M_S or
+    faster, over enough views)."""
+    person = ctx.nearest_person() if person is None else person
     if person is None or float(np.linalg.norm(person.v_xy)) < WALKING_M_S:
         return False
     track = person.track

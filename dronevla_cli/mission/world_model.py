@@ -14,7 +14,13 @@ from typing import Any, Literal
 import numpy as np
 
 from dronevla_cli.geometry import invert_transform, transform_points, wrap_angle
-from dronevla_cli.perception.human import facing_seen_square, human_yaw, torso_center, whole_torso_center
+from dronevla_cli.perception.human import (
+    appearance_distance,
+    facing_seen_square,
+    human_yaw,
+    torso_center,
+    whole_torso_center,
+)
 from dronevla_cli.perception.localize import ObjectFuser, localize_detection, robust_box_depth
 from dronevla_cli.types import Detection, Frame, HumanPose
 
@@ -28,6 +34,10 @@ PERSON_MAX_SPEED_M_S = 2.5  # a walking person's limit (ISO 13855 assumes 1.6 m/
 # lift through the wall's depth behind the person jumps metres; a half-seen torso's centre errs ~0.2 m).
 PERSON_GATE_NOISE_M = 0.4
 PERSON_REINIT_VIEWS = 3
+# Telling people apart: two torso colour signatures further apart than this (Bhattacharyya) are two people;
+# a second view in one frame this far from the person who asks is someone else, whatever its colours.
+APPEARANCE_SAME = 0.5
+BYSTANDER_APART_M = 0.8
 
 # Association by position (`associate_by="position"`): a view joins the nearest track within
 # max(ASSOC_K * sigma, ASSOC_MIN_M), sigma combining the view's and the track's; a view near no track
@@ -90,6 +100,7 @@ class PersonEstimate:
     accepted_t: float = -math.inf
     rejected: list = field(default_factory=list)  # [(t, p_xy)]: the implausible views since then
     facing_square: bool = True  # the facing came from a view that saw the body square on (else provisional)
+    appearance: np.ndarray | None = None  # the torso's colour signature, smoothed over the views
 
 
 @dataclass
@@ -106,7 +117,8 @@ class WorldModel:
     target_last_seen_t: float = -math.inf
     target_detection: Detection | None = None
     target_frame: Frame | None = None
-    person: PersonEstimate | None = None
+    person: PersonEstimate | None = None  # the person who asks (the track the mission started with)
+    bystanders: list[PersonEstimate] = field(default_factory=list)  # everyone else seen
     person_alpha: float = 0.3  # smoothing of the person's position between views
     # The pose estimator places hidden joints by the skeleton's shape about depth-lifted ones (the sim's
     # `lift: depth`): centre a half-hidden torso on all four joints, set the facing from square views.
@@ -300,11 +312,90 @@ class WorldModel:
         est = self.objects.estimate(self.target_label)
         return None if est is None else est[0]
 
+    @property
+    def people(self) -> list[PersonEstimate]:
+        """Every person tracked: the person who asks first (`person`), then the bystanders."""
+        return ([] if self.person is None else [self.person]) + self.bystanders
+
     def add_person(self, poses: list[HumanPose], p_camera_xy: np.ndarray | None = None) -> None:
-        """Fuse a view of the person (`p_camera_xy`: where the camera saw it from, for the facing's check)."""
+        """Fuse the views of people in one frame (`p_camera_xy`: where the camera saw them from, for the
+        facing's check). The person who asks keeps `person`, the track the mission started with; a view
+        whose torso another person's colours (`appearance`) is never theirs, and starts or joins a bystander
+        track (`bystanders`), as does the second view in a frame that sees two people apart."""
         if not poses:
             return
-        pose = poses[0]
+        if len(poses) == 1 and not self.bystanders and not self._someone_else(poses[0]):
+            self._add_requester_view(poses[0], p_camera_xy)  # one person, as it always was
+            return
+        views = []
+        for pose in poses:
+            centre = whole_torso_center(pose) if self.pose_hidden_joints_placed else torso_center(pose)
+            if centre is not None:
+                views.append((pose, centre[0][:2]))
+            elif self.person is not None and not self._someone_else(pose):
+                self.person.pose = pose  # too close to see the torso: keep the pose for its hands
+        first = self._requester_view(views)
+        if first is not None:
+            self._add_requester_view(views[first][0], p_camera_xy)
+        for i, (pose, p_xy) in enumerate(views):
+            if i != first:
+                self._add_bystander_view(pose, p_xy)
+
+    def _requester_view(self, views: list[tuple[HumanPose, np.ndarray]]) -> int | None:
+        """Which view is the person who asks: of those in their colours, the nearest to their track, unless a
+        bystander's track is nearer it (None: none is theirs)."""
+        mine = [i for i, (pose, _) in enumerate(views) if not self._someone_else(pose)]
+        if not mine or self.person is None:
+            return mine[0] if mine else None
+        ref = self.person.accepted_xy if self.person.accepted_xy is not None else self.person.p_xy
+        first = min(mine, key=lambda i: float(np.linalg.norm(views[i][1] - ref)))
+        pose, p_xy = views[first]
+        if self._nearest_bystander(p_xy, pose) is not None and not self._nearer_the_person(p_xy):
+            return None
+        return first
+
+    def _someone_else(self, pose: HumanPose) -> bool:
+        """Whether the view's torso colours are not those of the person who asks (unknown: not)."""
+        mine = None if self.person is None else self.person.appearance
+        if mine is None or pose.appearance is None:
+            return False
+        return appearance_distance(mine, pose.appearance) > APPEARANCE_SAME
+
+    def _nearer_the_person(self, p_xy: np.ndarray) -> bool:
+        assert self.person is not None
+        d_person = float(np.linalg.norm(p_xy - self.person.p_xy))
+        return all(d_person <= float(np.linalg.norm(p_xy - b.p_xy)) for b in self.bystanders)
+
+    def _nearest_bystander(self, p_xy: np.ndarray, pose: HumanPose) -> PersonEstimate | None:
+        """The bystander track the view may be: within how far they can have walked, and in their colours."""
+        best = None
+        for b in self.bystanders:
+            reach_m = PERSON_MAX_SPEED_M_S * max(pose.t - b.accepted_t, 0.0) + PERSON_GATE_NOISE_M
+            gap = float(np.linalg.norm(p_xy - (b.accepted_xy if b.accepted_xy is not None else b.p_xy)))
+            other = (b.appearance is not None and pose.appearance is not None
+                     and appearance_distance(b.appearance, pose.appearance) > APPEARANCE_SAME)  # fmt: skip
+            if gap <= reach_m and not other and (best is None or gap < best[0]):
+                best = (gap, b)
+        return None if best is None else best[1]
+
+    def _add_bystander_view(self, pose: HumanPose, p_xy: np.ndarray) -> None:
+        """Fuse a view of someone other than the person who asks into their track, or start one; a view of
+        the person's colours near them (a second box on one body) starts none."""
+        track = self._nearest_bystander(p_xy, pose)
+        if track is None:
+            near = self.person is not None and float(np.linalg.norm(p_xy - self.person.p_xy)) < BYSTANDER_APART_M
+            if near and not self._someone_else(pose):
+                return
+            self.bystanders.append(PersonEstimate(p_xy=p_xy.copy(), facing_yaw=None, t=pose.t, pose=pose,
+                                                  last_xy=p_xy.copy(), last_t=pose.t, accepted_xy=p_xy.copy(),
+                                                  accepted_t=pose.t, appearance=pose.appearance))  # fmt: skip
+            return
+        track.last_xy, track.last_t, track.pose = p_xy.copy(), pose.t, pose
+        if self._plausible(track, p_xy, pose.t):
+            self._fuse_view(track, p_xy, pose)
+
+    def _add_requester_view(self, pose: HumanPose, p_camera_xy: np.ndarray | None) -> None:
+        """Fuse a view of the person who asks."""
         centre = whole_torso_center(pose) if self.pose_hidden_joints_placed else torso_center(pose)
         if centre is None:
             # Too close to see the torso (at the handover): keep the pose for its hands, not its position.
@@ -316,7 +407,8 @@ class WorldModel:
         if self.person is None:
             self.person = PersonEstimate(p_xy=p_xy.copy(), facing_yaw=yaw, t=pose.t, pose=pose,
                                          last_xy=p_xy.copy(), last_t=pose.t, accepted_xy=p_xy.copy(),
-                                         accepted_t=pose.t, facing_square=square)  # fmt: skip
+                                         accepted_t=pose.t, facing_square=square,
+                                         appearance=pose.appearance)  # fmt: skip
             return
         est = self.person
         # The safety guard's latest view: every view, at once (a person who steps closer counts now).
@@ -324,13 +416,20 @@ class WorldModel:
         est.pose = pose
         if not self._plausible(est, p_xy, pose.t):
             return
+        self._fuse_view(est, p_xy, pose)
+        self._fuse_facing(est, yaw, square)
+
+    def _fuse_view(self, est: PersonEstimate, p_xy: np.ndarray, pose: HumanPose) -> None:
+        """A plausible view into a track: its velocity, smoothed position and colours."""
         est.track = [x for x in est.track if pose.t - x[0] <= PERSON_V_WINDOW_S] + [(pose.t, p_xy.copy())]
         est.v_xy = track_velocity(est.track)
         a = self.person_alpha
         est.p_xy = (1 - a) * est.p_xy + a * p_xy
-        self._fuse_facing(est, yaw, square)
         est.t = pose.t
         est.n_views += 1
+        if pose.appearance is not None:
+            est.appearance = (pose.appearance if est.appearance is None
+                              else (1 - a) * est.appearance + a * pose.appearance)  # fmt: skip
 
     def _view_facing(self, pose: HumanPose, p_camera_xy: np.ndarray | None) -> tuple[float | None, bool]:
         """(facing yaw of this view, whether it sees the body square on); every view counts as square where

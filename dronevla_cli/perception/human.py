@@ -173,6 +173,49 @@ def depth_at_pixels(depth_m: np.ndarray, uv: np.ndarray, radius_px: int = 2) -> 
     return out
 
 
+# The torso's colour signature: a hue-saturation histogram (OpenCV) of the upper torso's pixels, between
+# the shoulders and APPEARANCE_DOWN of the way to the hips, shrunk APPEARANCE_SHRINK toward its centre
+# (the silhouette's edge shows the wall behind). Re-identification by clothing colour, as trackers do.
+APPEARANCE_BINS = (18, 4)
+APPEARANCE_DOWN = 0.5
+APPEARANCE_SHRINK = 0.25
+APPEARANCE_MIN_PX = 40
+
+
+def torso_appearance(rgb: np.ndarray, keypoints_px: np.ndarray, visibility: np.ndarray,
+                     threshold: float = 0.5) -> np.ndarray | None:  # fmt: skip
+    """(18 * 4,) the normalised hue-saturation histogram of the upper torso in `rgb` (its part in the
+    image), or None when a shoulder is not visible, a torso joint has no pixel, or under APPEARANCE_MIN_PX
+    show. The hips need not be seen (the table hides them): their pixels only point the way down."""
+    idx = [LANDMARK_INDEX[n] for n in ("left_shoulder", "right_shoulder", "right_hip", "left_hip")]
+    px = np.asarray(keypoints_px, dtype=float)[idx]
+    if not np.all(np.isfinite(px)) or np.any(np.asarray(visibility)[idx[:2]] < threshold):
+        return None
+    sh_l, sh_r, hip_r, hip_l = px
+    quad = np.array([sh_l, sh_r, sh_r + APPEARANCE_DOWN * (hip_r - sh_r),
+                     sh_l + APPEARANCE_DOWN * (hip_l - sh_l)])  # fmt: skip
+    quad = quad + APPEARANCE_SHRINK * (quad.mean(axis=0) - quad)
+    h, w = rgb.shape[:2]
+    x0, y0 = np.clip(np.floor(quad.min(axis=0)).astype(int), 0, [w, h])
+    x1, y1 = np.clip(np.ceil(quad.max(axis=0)).astype(int) + 1, 0, [w, h])
+    if x1 - x0 < 2 or y1 - y0 < 2:
+        return None
+    patch = np.ascontiguousarray(rgb[y0:y1, x0:x1])
+    mask = np.zeros(patch.shape[:2], np.uint8)
+    cv2.fillConvexPoly(mask, np.rint(quad - [x0, y0]).astype(np.int32), 1)
+    if int(mask.sum()) < APPEARANCE_MIN_PX:
+        return None
+    hsv = cv2.cvtColor(patch, cv2.COLOR_RGB2HSV)
+    hist = cv2.calcHist([hsv], [0, 1], mask, list(APPEARANCE_BINS), [0, 180, 0, 256]).ravel()
+    return (hist / max(float(hist.sum()), 1.0)).astype(np.float32)
+
+
+def appearance_distance(a: np.ndarray, b: np.ndarray) -> float:
+    """Bhattacharyya distance of two torso signatures: 0 the same colours, 1 none in common."""
+    a32, b32 = np.asarray(a, np.float32), np.asarray(b, np.float32)
+    return float(cv2.compareHist(a32, b32, cv2.HISTCMP_BHATTACHARYYA))
+
+
 class SimPoseEstimator:
     """`PoseEstimator` for the simulator: the simulated person's true skeleton, seen by the camera.
 
@@ -216,28 +259,34 @@ class SimPoseEstimator:
         return self.realism.lift == "depth"
 
     def estimate(self, frame: Frame) -> list[HumanPose]:
-        """The person as seen in `frame`, or [] when fewer than `min_visible` keypoints are visible."""
+        """Every person seen in `frame` (the source's order: the person who asks first); a person with fewer
+        than `min_visible` keypoints visible is not seen. The source gives (33, 3) for one person or
+        (people, 33, 3); each person draws its noise in turn, so one person alone draws as it always did."""
         kp = self.keypoints_source()
         if kp is None:
             return []
-        p_world = np.asarray(kp, dtype=float).reshape(len(POSE_LANDMARKS), 3)
+        people = np.asarray(kp, dtype=float).reshape(-1, len(POSE_LANDMARKS), 3)
+        return [pose for p_world in people if (pose := self._one(frame, p_world)) is not None]
+
+    def _one(self, frame: Frame, p_world: np.ndarray) -> HumanPose | None:
         p_cam = transform_points(invert_transform(frame.T_world_cam), p_world)
         uv = project(p_cam, frame.intrinsics)  # NaN behind the camera
         visible = self._visible(frame, p_cam, uv)
         if int(visible.sum()) < self.min_visible:
-            return []
+            return None
         if self._missed(frame, p_world):
-            return []
+            return None
         n = len(p_world)
         uv_noisy = uv + self.rng.normal(0.0, self.noise_px, (n, 2))
         if self.realism.lift == "depth":
             world_noisy = self._lift(frame, uv_noisy, p_cam, visible)
             if world_noisy is None:
-                return []
+                return None
         else:
             world_noisy = p_world + self.rng.normal(0.0, self.noise_world_m, (n, 3))
         visibility = np.where(visible, 1.0, self.hidden_visibility)
-        return [HumanPose(frame.t, keypoints_px=uv_noisy, keypoints_world=world_noisy, visibility=visibility)]
+        return HumanPose(frame.t, keypoints_px=uv_noisy, keypoints_world=world_noisy, visibility=visibility,
+                         appearance=torso_appearance(frame.rgb, uv_noisy, visibility))  # fmt: skip
 
     @classmethod
     def from_realism(cls, keypoints_source: Callable[[], np.ndarray | None], rng: np.random.Generator,

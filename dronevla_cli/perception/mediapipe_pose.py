@@ -24,7 +24,7 @@ import numpy as np
 
 from dronevla_cli.geometry import transform_points, wrap_angle
 from dronevla_cli.perception.errors import UnavailableError
-from dronevla_cli.perception.human import human_yaw, torso_center
+from dronevla_cli.perception.human import human_yaw, torso_appearance, torso_center
 from dronevla_cli.perception.localize import deproject
 from dronevla_cli.types import LANDMARK_INDEX, POSE_LANDMARKS, Frame, HumanPose
 
@@ -49,7 +49,8 @@ MIRROR = _mirror_index()
 
 def swap_sides(pose: HumanPose) -> HumanPose:
     """The same pose with every left and right keypoint exchanged."""
-    return HumanPose(pose.t, pose.keypoints_px[MIRROR], pose.keypoints_world[MIRROR], pose.visibility[MIRROR])
+    return HumanPose(pose.t, pose.keypoints_px[MIRROR], pose.keypoints_world[MIRROR], pose.visibility[MIRROR],
+                     appearance=pose.appearance)
 
 
 def face_visible(pose: HumanPose, threshold: float = 0.5) -> bool:
@@ -132,7 +133,10 @@ class MediaPipePose:
         static_image_mode: bool = False,
         depth_window_px: int = 2,
         visibility_threshold: float = 0.5,
+        num_poses: int = 2,
     ) -> None:
+        """`num_poses`: how many people the Tasks model looks for (a bystander beside the person who asks);
+        the legacy bundled model finds one."""
         path = Path(model_path).expanduser() if model_path else None
         if path is not None and not path.is_file():  # before the import: a wrong path fails at once
             raise UnavailableError(
@@ -156,7 +160,7 @@ class MediaPipePose:
             options = vision.PoseLandmarkerOptions(
                 base_options=mp.tasks.BaseOptions(model_asset_path=str(path)),
                 running_mode=vision.RunningMode.IMAGE,
-                num_poses=1,
+                num_poses=num_poses,
                 min_pose_detection_confidence=min_detection_confidence,
             )
             try:
@@ -176,31 +180,32 @@ class MediaPipePose:
                 min_detection_confidence=min_detection_confidence,
             )
 
-    def _landmarks(self, rgb: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
-        """(image (33, 4) x, y normalised, z, visibility; world (33, 3) metres) or None."""
+    def _landmarks(self, rgb: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Per person found: (image (33, 4) x, y normalised, z, visibility; world (33, 3) metres)."""
         rgb = np.ascontiguousarray(rgb)
         if self._legacy is not None:
             res = self._legacy.process(rgb)
             if res.pose_landmarks is None:
-                return None
+                return []
             image = [(p.x, p.y, p.z, p.visibility) for p in res.pose_landmarks.landmark]
             world = [(p.x, p.y, p.z) for p in res.pose_world_landmarks.landmark]
-        else:
-            import mediapipe as mp
+            return [(np.array(image, dtype=float), np.array(world, dtype=float))]
+        import mediapipe as mp
 
-            res = self._tasks.detect(mp.Image(image_format=mp.ImageFormat.SRGB, data=rgb))
-            if not res.pose_landmarks:
-                return None
-            image = [(p.x, p.y, p.z, p.visibility or 0.0) for p in res.pose_landmarks[0]]
-            world = [(p.x, p.y, p.z) for p in res.pose_world_landmarks[0]]
-        return np.array(image, dtype=float), np.array(world, dtype=float)
+        res = self._tasks.detect(mp.Image(image_format=mp.ImageFormat.SRGB, data=rgb))
+        return [
+            (np.array([(p.x, p.y, p.z, p.visibility or 0.0) for p in lm], dtype=float),
+             np.array([(p.x, p.y, p.z) for p in wl], dtype=float))
+            for lm, wl in zip(res.pose_landmarks or [], res.pose_world_landmarks or [], strict=True)
+        ]  # fmt: skip
 
     def estimate(self, frame: Frame) -> list[HumanPose]:
-        """The person in `frame` (at most one), with world keypoints from the frame's depth and pose."""
-        found = self._landmarks(frame.rgb)
-        if found is None:
-            return []
-        image, world_lm = found
+        """Every person in `frame` (up to `num_poses`), with world keypoints from the frame's depth and pose;
+        `last_swapped` says whether the last of them had its sides swapped."""
+        poses = [self._pose(frame, image, world_lm) for image, world_lm in self._landmarks(frame.rgb)]
+        return [p for p in poses if p is not None]
+
+    def _pose(self, frame: Frame, image: np.ndarray, world_lm: np.ndarray) -> HumanPose | None:
         h, w = frame.rgb.shape[:2]
         px = np.stack([image[:, 0] * w - 0.5, image[:, 1] * h - 0.5], axis=1)
         visibility = np.clip(image[:, 3], 0.0, 1.0)
@@ -214,14 +219,15 @@ class MediaPipePose:
             offset = np.median(p_cam[anchor] - world_lm[anchor], axis=0)
             p_cam = np.where(lifted[:, None], p_cam, world_lm + offset)
         elif not lifted.any():
-            return []  # no depth on the person at all: no world position to give
+            return None  # no depth on the person at all: no world position to give
         else:
             p_cam = np.where(lifted[:, None], p_cam, np.nan)
-        pose = HumanPose(frame.t, px, transform_points(frame.T_world_cam, p_cam), visibility)
+        pose = HumanPose(frame.t, px, transform_points(frame.T_world_cam, p_cam), visibility,
+                         appearance=torso_appearance(frame.rgb, px, visibility, self.visibility_threshold))
         pose, self.last_swapped = disambiguate_facing(
             pose, frame.T_world_cam[:3, 3], self.visibility_threshold
         )
-        return [pose]
+        return pose
 
     def close(self) -> None:
         """Release MediaPipe's graph."""

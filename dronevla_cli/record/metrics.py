@@ -32,6 +32,7 @@ PAPER_TRACKING_M = {"max": 0.164, "mean": 0.070, "rmse": 0.084}
 # Topics the metrics read (named in one place, topics.py; other modules read them from here too).
 TELEMETRY = _topics.TELEMETRY
 TRUTH_PERSON = _topics.TRUTH_PERSON
+TRUTH_BYSTANDER = _topics.TRUTH_BYSTANDER
 TRUTH_VEHICLE = _topics.TRUTH_VEHICLE
 SETPOINT = _topics.SETPOINT
 PATH = _topics.PLANNED_PATH
@@ -219,6 +220,7 @@ class MetricsCapture:
         self._telemetry: dict | None = None
         self._reference: object | None = None  # the position sent this tick (the reference at t)
         self._vehicle: dict | None = None
+        self._landed = False  # this tick's telemetry said landed (the bystander's truth follows it)
 
     def on_start(self, t: float, log: object) -> None:
         pass
@@ -236,8 +238,14 @@ class MetricsCapture:
         elif topic == TRUTH_VEHICLE:
             self._vehicle = msg
         elif topic == TRUTH_PERSON and self._telemetry is not None:
+            self._landed = bool(self._telemetry.get("landed", False))
             self.metrics.on_tick(self._telemetry, msg, self._vehicle, self._reference)
             self._telemetry = None
+        elif topic == TRUTH_BYSTANDER and self._vehicle is not None and not self._landed:
+            # A second person, after the person's truth of the same tick: kept clear of always.
+            p, q = self._vehicle["p_world"], msg["p_xy"]
+            d = float(math.hypot(p[0] - q[0], p[1] - q[1]))
+            self.metrics.min_clearance_m = min(self.metrics.min_clearance_m, d)
         else:
             self.metrics.on_message(topic, msg)
 

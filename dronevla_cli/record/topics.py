@@ -28,6 +28,7 @@ METRICS = "/metrics"
 SUMMARY = "/mission/summary"
 # Simulator truth (never used for decisions)
 TRUTH_PERSON = "/truth/person"  # per control tick: p_xy, yaw
+TRUTH_BYSTANDER = "/truth/bystander"  # per control tick, when a second person is in the scene: p_xy
 TRUTH_VEHICLE = "/truth/vehicle"  # per control tick: the true p_world, yaw (telemetry has the estimate)
 TRUTH_KEYPOINTS = "/truth/person_keypoints"
 TRUTH_OBJECTS = "/truth/objects"

@@ -168,7 +168,8 @@ class SimCamera:
         for i, spec in enumerate(objects):
             self._geom_object[model.geom(object_body(spec.name)).id] = i
         self._geom_person = np.array(
-            [(model.geom(g).name or "").startswith("person_") for g in range(model.ngeom)], dtype=bool
+            [(model.geom(g).name or "").startswith(("person_", "bystander_")) for g in range(model.ngeom)],
+            dtype=bool,
         )
         # The vehicle's own parts (gripper, frame) seen by its camera: their depth is removed, as a
         # robot self-filter does with a calibrated mask, so that the fingers in front of an object

@@ -25,6 +25,7 @@ and forearms pass through the palm and fingers (a hand takes the object from bet
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from dronevla_cli.airframe import (
@@ -53,11 +54,14 @@ FINGERS = ("finger_l", "finger_r")
 GRASP_SITE = "grasp_point"
 PERSON_BODY = "person"
 PERSON_HAND_BODY = {"l": "person_hand_l", "r": "person_hand_r"}
+BYSTANDER_BODY = "bystander"  # a second person, only in a scene built with `bystander_xy`
+BYSTANDER_SHIRT = "shirt_bystander"
 CONTACT_SENSOR = "drone_contacts"
 YAW_MOMENT_PER_N = 0.0201  # rotor drag torque per newton of thrust (Menagerie's Skydio X2)
 MOTOR_TIME_CONSTANT_S = 0.02
 
 _GROUP_WORLD, _GROUP_DRONE, _GROUP_OBJECT, _GROUP_PERSON = 1, 2, 4, 8
+_BYSTANDER_MATERIAL = f'\n    <material name="{BYSTANDER_SHIRT}" rgba="0.75 0.3 0.12 1" reflectance="0"/>'
 
 
 def object_body(name: str) -> str:
@@ -149,7 +153,7 @@ def arm_ranges(side: str) -> tuple[tuple[float, float], tuple[float, float], tup
 # --------------------------------------------------------------------------------------------------
 
 
-def _header(platform: PlatformConfig, world: WorldSpec) -> str:
+def _header(platform: PlatformConfig, world: WorldSpec, bystander: bool = False) -> str:
     cam = platform.camera
     sx, sy = world.room.size_m
     extent = math.sqrt(sx * sx + sy * sy + world.room.height_m**2)
@@ -174,7 +178,7 @@ def _header(platform: PlatformConfig, world: WorldSpec) -> str:
     <material name="wall" rgba="0.82 0.8 0.76 1" reflectance="0"/>
     <material name="wood" rgba="0.55 0.4 0.26 1" reflectance="0"/>
     <material name="skin" rgba="0.87 0.7 0.58 1" reflectance="0"/>
-    <material name="shirt" rgba="0.2 0.35 0.6 1" reflectance="0"/>
+    <material name="shirt" rgba="0.2 0.35 0.6 1" reflectance="0"/>{_BYSTANDER_MATERIAL if bystander else ""}
     <material name="trousers" rgba="0.18 0.18 0.22 1" reflectance="0"/>
     <material name="carbon" rgba="0.15 0.15 0.16 1" reflectance="0"/>
   </asset>
@@ -306,16 +310,36 @@ def _person_keypoints(g: PersonGeometry) -> dict[str, tuple[str, tuple[float, fl
 
 
 def _person(world: WorldSpec, layout: SceneLayout) -> str:
+    """The person who asks: a mocap body whose torso leans and whose arms reach (joints, actuators)."""
+    return _person_body(world, layout.person_xy, layout.person_yaw_rad, PERSON_BODY, keypoint_site, True)
+
+
+def bystander_site(landmark: str) -> str:
+    return f"{BYSTANDER_BODY}_kp_{landmark}"
+
+
+def _bystander(world: WorldSpec, xy: tuple[float, float], yaw_rad: float) -> str:
+    """A second person (fault `second_person_enters`): the same body and keypoint sites, rigid (no joints),
+    in another shirt, its geoms named `bystander_*`."""
+    return _person_body(world, xy, yaw_rad, BYSTANDER_BODY, bystander_site, False)
+
+
+def _person_body(world: WorldSpec, xy: tuple[float, float], yaw_rad: float, prefix: str,
+                 site_name: Callable[[str], str], articulated: bool) -> str:  # fmt: skip
     g = PersonGeometry.from_spec(world.person)
     s = g.scale
     kp = _person_keypoints(g)
+    shirt = "" if articulated else f' material="{BYSTANDER_SHIRT}"'
 
     def sites(body: str) -> str:
         return "".join(
-            f'<site name="{keypoint_site(name)}" pos="{_f(*pos)}" size="0.01"/>'
+            f'<site name="{site_name(name)}" pos="{_f(*pos)}" size="0.01"/>'
             for name, (b, pos) in kp.items()
             if b == body
         )
+
+    def joint(xml: str) -> str:
+        return xml if articulated else ""
 
     torso_top = 0.80 * g.height - g.hip_z
     neck_top = 0.87 * g.height - g.hip_z
@@ -328,20 +352,21 @@ def _person(world: WorldSpec, layout: SceneLayout) -> str:
         abd, flex, elbow = (arm_joint(side, j) for j in ARM_JOINTS)
         r_abd, r_flex, r_elbow = arm_ranges(side)
         shoulder, elbow_dyn = 'damping="25" armature="0.05"', 'damping="8" armature="0.02"'
+        hand_body = PERSON_HAND_BODY[side] if articulated else f"{prefix}_hand_{side}"
         return (
-            f'<body name="person_upper_arm_{side}" pos="{_f(0, sign * g.shoulder_y, sh_z)}" gravcomp="1">'
-            f'<joint name="{abd}" type="hinge" axis="1 0 0" range="{_f(*r_abd)}" {shoulder}/>'
-            f'<joint name="{flex}" type="hinge" axis="0 1 0" range="{_f(*r_flex)}" {shoulder}/>'
-            f'<geom name="person_upper_arm_{side}" class="person" type="capsule" '
+            f'<body name="{prefix}_upper_arm_{side}" pos="{_f(0, sign * g.shoulder_y, sh_z)}" gravcomp="1">'
+            + joint(f'<joint name="{abd}" type="hinge" axis="1 0 0" range="{_f(*r_abd)}" {shoulder}/>')
+            + joint(f'<joint name="{flex}" type="hinge" axis="0 1 0" range="{_f(*r_flex)}" {shoulder}/>')
+            + f'<geom name="{prefix}_upper_arm_{side}" class="person" type="capsule"{shirt} '
             f'fromto="{_f(0, 0, -0.02 * s, 0, 0, -g.upper_arm + 0.02 * s)}" size="{0.045 * s:.4g}"/>'
             f"{sites(f'upper_arm_{side}')}"
-            f'<body name="person_forearm_{side}" pos="{_f(0, 0, -g.upper_arm)}" gravcomp="1">'
-            f'<joint name="{elbow}" type="hinge" axis="0 1 0" range="{_f(*r_elbow)}" {elbow_dyn}/>'
-            f'<geom name="person_forearm_{side}" class="person" type="capsule" material="skin" '
+            f'<body name="{prefix}_forearm_{side}" pos="{_f(0, 0, -g.upper_arm)}" gravcomp="1">'
+            + joint(f'<joint name="{elbow}" type="hinge" axis="0 1 0" range="{_f(*r_elbow)}" {elbow_dyn}/>')
+            + f'<geom name="{prefix}_forearm_{side}" class="person" type="capsule" material="skin" '
             f'fromto="{_f(0, 0, -0.01 * s, 0, 0, -g.forearm + 0.01 * s)}" size="{0.036 * s:.4g}"/>'
             f"{sites(f'forearm_{side}')}"
-            f'<body name="{PERSON_HAND_BODY[side]}" pos="{_f(0, 0, -g.forearm)}" gravcomp="1">'
-            f'<geom name="person_hand_{side}" class="person" type="box" material="skin" '
+            f'<body name="{hand_body}" pos="{_f(0, 0, -g.forearm)}" gravcomp="1">'
+            f'<geom name="{prefix}_hand_{side}" class="person" type="box" material="skin" '
             f'pos="{_f(0, 0, -0.5 * g.hand)}" size="{_f(0.045 * s, 0.014 * s, 0.5 * g.hand)}"/>'
             f"{sites(f'hand_{side}')}"
             "</body></body></body>"
@@ -351,28 +376,29 @@ def _person(world: WorldSpec, layout: SceneLayout) -> str:
     for side, sign in (("l", 1.0), ("r", -1.0)):
         y = sign * g.hip_y
         legs.append(
-            f'<geom name="person_thigh_{side}" class="person" type="capsule" material="trousers" '
+            f'<geom name="{prefix}_thigh_{side}" class="person" type="capsule" material="trousers" '
             f'fromto="{_f(0, y, g.hip_z - 0.03 * s, 0, y, g.knee_z)}" size="{0.07 * s:.4g}"/>'
-            f'<geom name="person_shin_{side}" class="person" type="capsule" material="trousers" '
+            f'<geom name="{prefix}_shin_{side}" class="person" type="capsule" material="trousers" '
             f'fromto="{_f(0, y, g.knee_z, 0, y, g.ankle_z + 0.03 * s)}" size="{0.05 * s:.4g}"/>'
-            f'<geom name="person_foot_{side}" class="person" type="box" material="trousers" '
+            f'<geom name="{prefix}_foot_{side}" class="person" type="box" material="trousers" '
             f'pos="{_f(foot_cx, y, 0.035 * s)}" size="{_f(0.133 * s, 0.045 * s, 0.035 * s)}"/>'
         )
-    q = quat_from_yaw(layout.person_yaw_rad)
+    q = quat_from_yaw(yaw_rad)
     return (
-        f'<body name="{PERSON_BODY}" mocap="true" pos="{_f(*layout.person_xy, 0)}" quat="{_f(*q)}">'
+        f'<body name="{prefix}" mocap="true" pos="{_f(*xy, 0)}" quat="{_f(*q)}">'
         + "".join(legs)
-        + f'<geom name="person_pelvis" class="person" type="box" material="trousers" '
+        + f'<geom name="{prefix}_pelvis" class="person" type="box" material="trousers" '
         f'pos="{_f(0, 0, g.hip_z)}" size="{_f(0.1 * s, 0.15 * s, 0.07 * s)}"/>'
         + sites("root")
-        + f'<body name="person_torso" pos="{_f(0, 0, g.hip_z)}" gravcomp="1">'
-        f'<joint name="{LEAN_JOINT}" type="hinge" axis="0 1 0" range="{_f(*LEAN_RANGE)}" damping="250" '
-        'armature="0.5"/>'
-        f'<geom name="person_chest" class="person" type="box" pos="{_f(0, 0, 0.5 * torso_top + 0.03 * s)}" '
+        + f'<body name="{prefix}_torso" pos="{_f(0, 0, g.hip_z)}" gravcomp="1">'
+        + joint(f'<joint name="{LEAN_JOINT}" type="hinge" axis="0 1 0" range="{_f(*LEAN_RANGE)}" damping="250" '
+                'armature="0.5"/>')
+        + f'<geom name="{prefix}_chest" class="person" type="box"{shirt} '
+        f'pos="{_f(0, 0, 0.5 * torso_top + 0.03 * s)}" '
         f'size="{_f(0.11 * s, 0.16 * s, 0.5 * torso_top - 0.03 * s)}"/>'
-        f'<geom name="person_neck" class="person" type="capsule" material="skin" '
+        f'<geom name="{prefix}_neck" class="person" type="capsule" material="skin" '
         f'fromto="{_f(0, 0, torso_top, 0, 0, neck_top)}" size="{0.05 * s:.4g}"/>'
-        f'<geom name="person_head" class="person" type="ellipsoid" material="skin" '
+        f'<geom name="{prefix}_head" class="person" type="ellipsoid" material="skin" '
         f'pos="{_f(0, 0, head_z)}" size="{_f(0.1 * s, 0.08 * s, 0.115 * s)}"/>'
         + sites("torso")
         + arm("l")
@@ -526,15 +552,18 @@ def _actuators(platform: PlatformConfig) -> str:
     return "\n    ".join(lines)
 
 
-def build_scene_xml(platform: PlatformConfig, world: WorldSpec, layout: SceneLayout) -> str:
-    """The whole scene as one MJCF string; timestep 1 / physics_hz. The drone starts landed at home."""
+def build_scene_xml(platform: PlatformConfig, world: WorldSpec, layout: SceneLayout,
+                    bystander_xy: tuple[float, float] | None = None) -> str:  # fmt: skip
+    """The whole scene as one MJCF string; timestep 1 / physics_hz. The drone starts landed at home.
+    `bystander_xy`: a second person stands there (facing +x; the scene without it is unchanged)."""
+    extra = "" if bystander_xy is None else "\n    " + _bystander(world, bystander_xy, 0.0)
     return f"""<mujoco model="dronevla">
-{_header(platform, world)}
+{_header(platform, world, bystander_xy is not None)}
   <worldbody>
     {_room(world)}
     {_table(world)}
     {_objects(world, layout)}
-    {_person(world, layout)}
+    {_person(world, layout)}{extra}
     {_drone(platform, layout)}
   </worldbody>
   <contact>

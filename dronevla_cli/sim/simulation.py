@@ -59,6 +59,7 @@ from dronevla_cli.sim.layout import SceneLayout, sample_layout  # noqa: E402
 from dronevla_cli.sim.mjcf import (  # noqa: E402
     ARM_JOINTS,
     ARM_REST,
+    BYSTANDER_BODY,
     CONTACT_SENSOR,
     DRONE_BODY,
     DRONE_JOINT,
@@ -74,6 +75,7 @@ from dronevla_cli.sim.mjcf import (  # noqa: E402
     arm_joint,
     arm_ranges,
     build_scene_xml,
+    bystander_site,
     grip_weld,
     hand_weld,
     keypoint_site,
@@ -88,6 +90,7 @@ _ARM_SPEED_RAD_S = 1.0  # the person's joints move at most this fast: a reach ta
 _LEAN_SPEED_RAD_S = 0.4
 _LANDED_SPEED_M_S = 0.2
 _PERSON_HAND = "person_hand"
+BYSTANDER_WAIT_M = 1.0  # the bystander waits this far outside the room until they walk in
 
 
 class DroneState(NamedTuple):
@@ -120,8 +123,8 @@ def _geom_label(name: str) -> str:
         return "wall"
     if name.startswith(("person_hand_", "person_forearm_")):
         return _PERSON_HAND  # reported as "person"; the gripper may touch it in a handover
-    if name.startswith("person_"):
-        return "person"
+    if name.startswith(("person_", "bystander_")):
+        return "person"  # the bystander's hands too: only the requester's take the object
     if name.startswith("obj_"):
         return name[len("obj_") :]
     return name or "world"
@@ -191,8 +194,11 @@ class Simulation:
         layout: SceneLayout | None = None,
         handover_reach_m: float | None = None,
         hard_landing_m_s: float = 0.7,
+        bystander: bool = False,
     ):
-        """`mission` (optional) sets the layout's handover and clearance rules and the handover reach."""
+        """`mission` (optional) sets the layout's handover and clearance rules and the handover reach;
+        `bystander`: a second person in the scene, waiting outside the room (BYSTANDER_WAIT_M beyond the east
+        wall) until a fault walks them in (`move_bystander`). Without it the scene is the one it always was."""
         rates = platform.rates
         ratio = rates.physics_hz / rates.control_hz
         if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
@@ -211,7 +217,8 @@ class Simulation:
         self.layout = layout if layout is not None else _sample_layout(world, mission, layout_rng)
         self.geometry = DroneGeometry.from_config(platform.vehicle, platform.gripper, platform.camera)
         self.person_geometry = PersonGeometry.from_spec(world.person)
-        self.xml = build_scene_xml(platform, world, self.layout)
+        wait_xy = (0.5 * world.room.size_m[0] + BYSTANDER_WAIT_M, 0.0) if bystander else None
+        self.xml = build_scene_xml(platform, world, self.layout, bystander_xy=wait_xy)
         self.model = mujoco.MjModel.from_xml_string(self.xml)
         self.data = mujoco.MjData(self.model)
         self._dt = float(self.model.opt.timestep)
@@ -257,6 +264,10 @@ class Simulation:
             m.actuator(arm_joint(side, j)).id for side in ("l", "r") for j in ARM_JOINTS
         ]
         self._contact_adr = int(m.sensor_adr[m.sensor(CONTACT_SENSOR).id])
+        self._bystander_mocap: int | None = None
+        if m.nmocap > 1:
+            self._bystander_mocap = int(m.body_mocapid[m.body(BYSTANDER_BODY).id])
+            self._bystander_kp_sites = np.array([m.site(bystander_site(n)).id for n in POSE_LANDMARKS])
 
     def _index_objects(self, world: WorldSpec) -> None:
         """Each object's body, joint addresses and welds (to the gripper, to either hand)."""
@@ -699,6 +710,42 @@ class Simulation:
         if yaw is not None:
             self.data.mocap_quat[self._person_mocap] = [math.cos(0.5 * yaw), 0.0, 0.0, math.sin(0.5 * yaw)]
         self._kinematics_current = False
+
+    # --- the bystander (a second person; only in a scene built with `bystander=True`) -------------------
+
+    @property
+    def has_bystander(self) -> bool:
+        return self._bystander_mocap is not None
+
+    def bystander_position(self) -> np.ndarray | None:
+        """(2,) xy of the bystander's body axis (m, world), None without one."""
+        i = self._bystander_mocap
+        return None if i is None else self.data.mocap_pos[i, :2].copy()
+
+    def move_bystander(self, xy: np.ndarray | tuple[float, float], yaw: float | None = None) -> None:
+        """Put the bystander's axis at `xy` (facing `yaw`, rad): the fault that walks them in."""
+        i = self._bystander_mocap
+        assert i is not None, "this scene has no bystander"
+        self.data.mocap_pos[i, :2] = xy
+        if yaw is not None:
+            self.data.mocap_quat[i] = [math.cos(0.5 * yaw), 0.0, 0.0, math.sin(0.5 * yaw)]
+        self._kinematics_current = False
+
+    def people_positions(self) -> list[np.ndarray]:
+        """Every person's (2,) xy: the person first, then the bystander when there is one."""
+        bystander = self.bystander_position()
+        return [self.person_position()] + ([] if bystander is None else [bystander])
+
+    def people_keypoints_world(self) -> np.ndarray:
+        """(people, 33, 3) keypoints of every person in the room, the person who asks first: a bystander
+        waiting outside is behind a wall (the sim's pose estimator cannot tell that where the depth reads
+        nothing, and would see them through it)."""
+        self._sync()
+        sites = [self._kp_sites]
+        where = self.bystander_position()
+        if where is not None and np.all(np.abs(where) < 0.5 * np.asarray(self.world.room.size_m)):
+            sites.append(self._bystander_kp_sites)
+        return np.stack([self.data.site_xpos[ids] for ids in sites])
 
     def person_raise_hand(self, target_p_world: np.ndarray) -> str:
         """The person reaches for `target_p_world` with the hand whose shoulder is nearer (ties: right).

@@ -56,14 +56,13 @@ def settled(
 
 
 def room_grid(ctx: MissionContext, footprint_xy: np.ndarray | None = None) -> OccupancyGrid:
-    """The occupancy grid every leg is planned on: room, table (inflated by the body) and the person
+    """The occupancy grid every leg is planned on: room, table (inflated by the body) and every person
     (and, given, where the walking person is predicted to be: `separation.predicted_footprint`)."""
     m = ctx.mission.safety
     room = ctx.world.room.size_m
     bounds = (-room[0] / 2, room[0] / 2, -room[1] / 2, room[1] / 2)
     people: list[tuple[Sequence[float], float]] = []
-    person = ctx.beliefs.wm.person
-    if person is not None:
+    for person in ctx.beliefs.wm.people:  # the person who asks and every bystander
         people.append((cast("Sequence[float]", person.p_xy), m.clearance_m + m.plan_margin_m))
     for q in () if footprint_xy is None else footprint_xy:
         people.append((cast("Sequence[float]", q), m.clearance_m + m.plan_margin_m))

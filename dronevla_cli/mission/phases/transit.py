@@ -40,6 +40,7 @@ class LegState:
     scale: float = 1.0  # the speed factor last applied
     footprint_end: np.ndarray | None = None  # where the walk planned around was predicted to end
     footprint_t: float = -np.inf  # when a footprint last replanned the leg
+    bystanders_at_plan: list | None = None  # where the bystanders were when it was planned
 
 
 class LegFollower:
@@ -82,6 +83,7 @@ class LegFollower:
         ctx.log.path(path)
         person = ctx.beliefs.wm.person
         self.s.person_at_plan = None if person is None else person.p_xy.copy()
+        self.s.bystanders_at_plan = [b.p_xy.copy() for b in ctx.beliefs.wm.bystanders]
         ctx.book.active_leg = (leg, path.waypoints)
         return PathFollower(path, ctx.t, ctx.mission.speeds.cruise_m_s, final_yaw_rad=final_yaw)
 
@@ -96,6 +98,7 @@ class LegFollower:
                 s.person_at_plan is None
                 or float(np.linalg.norm(person.p_xy - s.person_at_plan)) > REPLAN_MOVED_M
             )
+        moved = moved or _bystanders_moved(s.bystanders_at_plan, self.ctx.beliefs.wm.bystanders)
         # The goal itself can move (the person turned, so the point in front of them did).
         assert s.goal_at_plan is not None
         return moved, float(np.linalg.norm(s.goal_at_plan - goal_xy)) > REPLAN_MOVED_M
@@ -158,6 +161,15 @@ class LegFollower:
             ctx.book.active_leg = None
             return "next"
         return None
+
+
+def _bystanders_moved(at_plan: list | None, bystanders: list) -> bool:
+    """Someone else came into view, or a bystander moved REPLAN_MOVED_M, since the leg was planned."""
+    if not bystanders:
+        return False
+    if at_plan is None or len(at_plan) != len(bystanders):
+        return True
+    return any(float(np.linalg.norm(b.p_xy - p)) > REPLAN_MOVED_M for b, p in zip(bystanders, at_plan, strict=True))
 
 
 WATCH_WALKER_S = 6.0  # after a walk, the leg keeps facing the person this long: they may walk on
