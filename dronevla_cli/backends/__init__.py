@@ -45,7 +45,7 @@ def build_backend(
     Raises what the implementation raises when it cannot be built (a BackendError with its exit code,
     a VehicleError for a bridge that does not answer)."""
     platform, world, mission = specs
-    # A fault that walks a second person in needs them in the scene (only then: other scenes stay as they were).
+    # A fault that walks a second person in needs them in the scene (only then: other scenes stay the same).
     bystander = any(getattr(f, "needs_bystander", False) for f in faults)
     backend: Backend
     if isinstance(config, SimBackendConfig):

@@ -55,7 +55,7 @@ class InvariantChecker:
         setpoint_age_s: float | None = None, link_age_s: float = 0.0, others_xy: tuple[Point, ...] = (),
     ) -> None:  # fmt: skip
         """One control tick; `setpoint_age_s` is the age of the newest setpoint the vehicle received;
-        `others_xy`: everyone in the room but the person who asks (kept at the clearance, even in a handover)."""
+        `others_xy`: everyone but the person who asks (kept at the clearance, even in a handover)."""
         if collisions:
             self._violate("collision", t, state=state, count=collisions)
         if landed:

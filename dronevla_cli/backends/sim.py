@@ -67,7 +67,8 @@ def sim_parts(platform: PlatformConfig, world: WorldSpec, mission: MissionSpec, 
     from dronevla_cli.vehicle.estimator import EstimatedPoseCamera, in_estimated_frame
     from dronevla_cli.vehicle.sim_vehicle import SimVehicle
 
-    sim = Simulation(platform, world, seed, handover_reach_m=mission.handover.release_reach_m, bystander=bystander)
+    sim = Simulation(platform, world, seed, handover_reach_m=mission.handover.release_reach_m,
+                     bystander=bystander)  # fmt: skip
     rngs = np.random.default_rng([seed, 1]).spawn(2)  # [1]: the pose estimator's noise
     realism = platform.realism.active()[1]  # the error models (config/realism.py)
     if detector is None:
@@ -126,7 +127,8 @@ def realism_parts(platform: PlatformConfig, sim: Simulation, seed: int) -> State
 
 def build_sim_backend(platform: PlatformConfig, world: WorldSpec, mission: MissionSpec, seed: int,
                       detector: Detector | None = None,
-                      pose_estimator: PoseEstimator | None = None, bystander: bool = False) -> SimBackend:  # fmt: skip
+                      pose_estimator: PoseEstimator | None = None,
+                      bystander: bool = False) -> SimBackend:  # fmt: skip
     """The sim backend with its observers attached (see `sim_parts`)."""
     backend = sim_parts(platform, world, mission, seed, detector, pose_estimator, vehicle_realism=True,
                         bystander=bystander)  # fmt: skip

@@ -64,6 +64,7 @@ ALL_PROFILE: dict[str, float] = {
     # Last, so the draws of the faults above stay what they were for every seed.
     "mocap_dropout": 0.05,
     "person_walks_at_handover": 0.1,
+    "second_person_enters": 0.1,
 }  # fmt: skip
 # Faults that `all` does not draw yet, each with why: named with --faults they run as any other.
 NOT_IN_ALL: dict[str, str] = {
@@ -462,7 +463,8 @@ class SecondPersonEnters(Fault):
         self.t_end = t + self.duration_s
         sim.move_bystander(self.p0, self.yaw)
 
-    def _draw(self, sim: Any, rng: np.random.Generator, drone: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    def _draw(self, sim: Any, rng: np.random.Generator,
+              drone: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:  # fmt: skip
         """(the door, just outside a wall; the stop in the room), or None when this draw breaks a rule."""
         half = np.array(sim.world.room.size_m, dtype=float) / 2
         p1 = rng.uniform(-(half - self.WALL_M), half - self.WALL_M)
@@ -474,9 +476,12 @@ class SecondPersonEnters(Fault):
         person = np.asarray(sim.person_position(), dtype=float)
         front = np.array([math.cos(sim.person_yaw()), math.sin(sim.person_yaw())])
         keep = [person, person + 0.7 * front, person + 1.65 * front]
-        if (table_gap(p1) < self.TABLE_M or min(float(np.linalg.norm(p1 - q)) for q in keep) < self.PERSON_M
-                or float(np.linalg.norm(p1 - np.asarray(sim.layout.home_m, dtype=float))) < self.HOME_M):
-            return None  # fmt: skip
+        if (
+            table_gap(p1) < self.TABLE_M
+            or min(float(np.linalg.norm(p1 - q)) for q in keep) < self.PERSON_M
+            or float(np.linalg.norm(p1 - np.asarray(sim.layout.home_m, dtype=float))) < self.HOME_M
+        ):
+            return None
         # The door: in the wall nearest the stop, up to 1 m along it either way.
         axis = int(np.argmin(half - np.abs(p1)))
         p0 = p1.copy()
@@ -484,10 +489,12 @@ class SecondPersonEnters(Fault):
         along = 1 - axis
         p0[along] = np.clip(p1[along] + rng.uniform(-1.0, 1.0), -(half[along] - 0.5), half[along] - 0.5)
         samples = [p0 + (p1 - p0) * s for s in np.linspace(0.0, 1.0, 16)]
-        if (min(float(np.linalg.norm(q - drone)) for q in samples) < self.DRONE_M
-                or min(float(np.linalg.norm(q - person)) for q in samples) < 0.8
-                or min(table_gap(q) for q in samples) < 0.35):
-            return None  # fmt: skip
+        if (
+            min(float(np.linalg.norm(q - drone)) for q in samples) < self.DRONE_M
+            or min(float(np.linalg.norm(q - person)) for q in samples) < 0.8
+            or min(table_gap(q) for q in samples) < 0.35
+        ):
+            return None
         return p0, p1
 
     def tick(self, t: float, telemetry: Telemetry) -> None:

@@ -78,7 +78,8 @@ def _person_guard_for(ctx: MissionContext, person: Any, bystander: bool) -> tupl
         return None
     details = {} if sep is None else sep.as_dict()
     who = {"who": "bystander"} if bystander else {}
-    return "person_too_close", {"distance_m": round(d, 3), "clearance_m": round(clearance_m, 3), **details, **who}
+    return "person_too_close", {"distance_m": round(d, 3), "clearance_m": round(clearance_m, 3), **details,
+                                **who}  # fmt: skip
 
 
 def state_timeout_s(ctx: MissionContext, state: str) -> float:

@@ -383,7 +383,8 @@ class WorldModel:
         the person's colours near them (a second box on one body) starts none."""
         track = self._nearest_bystander(p_xy, pose)
         if track is None:
-            near = self.person is not None and float(np.linalg.norm(p_xy - self.person.p_xy)) < BYSTANDER_APART_M
+            person = self.person
+            near = person is not None and float(np.linalg.norm(p_xy - person.p_xy)) < BYSTANDER_APART_M
             if near and not self._someone_else(pose):
                 return
             self.bystanders.append(PersonEstimate(p_xy=p_xy.copy(), facing_yaw=None, t=pose.t, pose=pose,

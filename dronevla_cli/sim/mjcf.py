@@ -324,6 +324,40 @@ def _bystander(world: WorldSpec, xy: tuple[float, float], yaw_rad: float) -> str
     return _person_body(world, xy, yaw_rad, BYSTANDER_BODY, bystander_site, False)
 
 
+def _person_arm(g: PersonGeometry, side: str, prefix: str, sites: Callable[[str], str], articulated: bool,
+                shirt: str) -> str:  # fmt: skip
+    """One arm's bodies: upper arm, forearm, hand (with their hinges and keypoint sites when articulated)."""
+    sign = 1.0 if side == "l" else -1.0
+    s = g.scale
+    sh_z = g.shoulder_z - g.hip_z
+    abd, flex, elbow = (arm_joint(side, j) for j in ARM_JOINTS)
+    r_abd, r_flex, r_elbow = arm_ranges(side)
+    shoulder, elbow_dyn = 'damping="25" armature="0.05"', 'damping="8" armature="0.02"'
+    hand_body = PERSON_HAND_BODY[side] if articulated else f"{prefix}_hand_{side}"
+
+    def joint(xml: str) -> str:
+        return xml if articulated else ""
+
+    return (
+        f'<body name="{prefix}_upper_arm_{side}" pos="{_f(0, sign * g.shoulder_y, sh_z)}" gravcomp="1">'
+        + joint(f'<joint name="{abd}" type="hinge" axis="1 0 0" range="{_f(*r_abd)}" {shoulder}/>')
+        + joint(f'<joint name="{flex}" type="hinge" axis="0 1 0" range="{_f(*r_flex)}" {shoulder}/>')
+        + f'<geom name="{prefix}_upper_arm_{side}" class="person" type="capsule"{shirt} '
+        f'fromto="{_f(0, 0, -0.02 * s, 0, 0, -g.upper_arm + 0.02 * s)}" size="{0.045 * s:.4g}"/>'
+        f"{sites(f'upper_arm_{side}')}"
+        f'<body name="{prefix}_forearm_{side}" pos="{_f(0, 0, -g.upper_arm)}" gravcomp="1">'
+        + joint(f'<joint name="{elbow}" type="hinge" axis="0 1 0" range="{_f(*r_elbow)}" {elbow_dyn}/>')
+        + f'<geom name="{prefix}_forearm_{side}" class="person" type="capsule" material="skin" '
+        f'fromto="{_f(0, 0, -0.01 * s, 0, 0, -g.forearm + 0.01 * s)}" size="{0.036 * s:.4g}"/>'
+        f"{sites(f'forearm_{side}')}"
+        f'<body name="{hand_body}" pos="{_f(0, 0, -g.forearm)}" gravcomp="1">'
+        f'<geom name="{prefix}_hand_{side}" class="person" type="box" material="skin" '
+        f'pos="{_f(0, 0, -0.5 * g.hand)}" size="{_f(0.045 * s, 0.014 * s, 0.5 * g.hand)}"/>'
+        f"{sites(f'hand_{side}')}"
+        "</body></body></body>"
+    )
+
+
 def _person_body(world: WorldSpec, xy: tuple[float, float], yaw_rad: float, prefix: str,
                  site_name: Callable[[str], str], articulated: bool) -> str:  # fmt: skip
     g = PersonGeometry.from_spec(world.person)
@@ -344,33 +378,7 @@ def _person_body(world: WorldSpec, xy: tuple[float, float], yaw_rad: float, pref
     torso_top = 0.80 * g.height - g.hip_z
     neck_top = 0.87 * g.height - g.hip_z
     head_z = 0.935 * g.height - g.hip_z
-    sh_z = g.shoulder_z - g.hip_z
     foot_cx = 0.5 * (-0.055 * s + 0.21 * s)
-
-    def arm(side: str) -> str:
-        sign = 1.0 if side == "l" else -1.0
-        abd, flex, elbow = (arm_joint(side, j) for j in ARM_JOINTS)
-        r_abd, r_flex, r_elbow = arm_ranges(side)
-        shoulder, elbow_dyn = 'damping="25" armature="0.05"', 'damping="8" armature="0.02"'
-        hand_body = PERSON_HAND_BODY[side] if articulated else f"{prefix}_hand_{side}"
-        return (
-            f'<body name="{prefix}_upper_arm_{side}" pos="{_f(0, sign * g.shoulder_y, sh_z)}" gravcomp="1">'
-            + joint(f'<joint name="{abd}" type="hinge" axis="1 0 0" range="{_f(*r_abd)}" {shoulder}/>')
-            + joint(f'<joint name="{flex}" type="hinge" axis="0 1 0" range="{_f(*r_flex)}" {shoulder}/>')
-            + f'<geom name="{prefix}_upper_arm_{side}" class="person" type="capsule"{shirt} '
-            f'fromto="{_f(0, 0, -0.02 * s, 0, 0, -g.upper_arm + 0.02 * s)}" size="{0.045 * s:.4g}"/>'
-            f"{sites(f'upper_arm_{side}')}"
-            f'<body name="{prefix}_forearm_{side}" pos="{_f(0, 0, -g.upper_arm)}" gravcomp="1">'
-            + joint(f'<joint name="{elbow}" type="hinge" axis="0 1 0" range="{_f(*r_elbow)}" {elbow_dyn}/>')
-            + f'<geom name="{prefix}_forearm_{side}" class="person" type="capsule" material="skin" '
-            f'fromto="{_f(0, 0, -0.01 * s, 0, 0, -g.forearm + 0.01 * s)}" size="{0.036 * s:.4g}"/>'
-            f"{sites(f'forearm_{side}')}"
-            f'<body name="{hand_body}" pos="{_f(0, 0, -g.forearm)}" gravcomp="1">'
-            f'<geom name="{prefix}_hand_{side}" class="person" type="box" material="skin" '
-            f'pos="{_f(0, 0, -0.5 * g.hand)}" size="{_f(0.045 * s, 0.014 * s, 0.5 * g.hand)}"/>'
-            f"{sites(f'hand_{side}')}"
-            "</body></body></body>"
-        )
 
     legs = []
     for side, sign in (("l", 1.0), ("r", -1.0)):
@@ -391,8 +399,10 @@ def _person_body(world: WorldSpec, xy: tuple[float, float], yaw_rad: float, pref
         f'pos="{_f(0, 0, g.hip_z)}" size="{_f(0.1 * s, 0.15 * s, 0.07 * s)}"/>'
         + sites("root")
         + f'<body name="{prefix}_torso" pos="{_f(0, 0, g.hip_z)}" gravcomp="1">'
-        + joint(f'<joint name="{LEAN_JOINT}" type="hinge" axis="0 1 0" range="{_f(*LEAN_RANGE)}" damping="250" '
-                'armature="0.5"/>')
+        + joint(
+            f'<joint name="{LEAN_JOINT}" type="hinge" axis="0 1 0" range="{_f(*LEAN_RANGE)}" '
+            'damping="250" armature="0.5"/>'
+        )
         + f'<geom name="{prefix}_chest" class="person" type="box"{shirt} '
         f'pos="{_f(0, 0, 0.5 * torso_top + 0.03 * s)}" '
         f'size="{_f(0.11 * s, 0.16 * s, 0.5 * torso_top - 0.03 * s)}"/>'
@@ -401,8 +411,8 @@ def _person_body(world: WorldSpec, xy: tuple[float, float], yaw_rad: float, pref
         f'<geom name="{prefix}_head" class="person" type="ellipsoid" material="skin" '
         f'pos="{_f(0, 0, head_z)}" size="{_f(0.1 * s, 0.08 * s, 0.115 * s)}"/>'
         + sites("torso")
-        + arm("l")
-        + arm("r")
+        + _person_arm(g, "l", prefix, sites, articulated, shirt)
+        + _person_arm(g, "r", prefix, sites, articulated, shirt)
         + "</body></body>"
     )
 

@@ -197,8 +197,8 @@ class Simulation:
         bystander: bool = False,
     ):
         """`mission` (optional) sets the layout's handover and clearance rules and the handover reach;
-        `bystander`: a second person in the scene, waiting outside the room (BYSTANDER_WAIT_M beyond the east
-        wall) until a fault walks them in (`move_bystander`). Without it the scene is the one it always was."""
+        `bystander`: a second person in the scene, waiting outside the room (BYSTANDER_WAIT_M beyond the
+        east wall) until a fault walks them in (`move_bystander`). Without it the scene is unchanged."""
         rates = platform.rates
         ratio = rates.physics_hz / rates.control_hz
         if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:

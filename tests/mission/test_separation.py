@@ -50,8 +50,9 @@ def test_a_walks_predicted_footprint_and_its_gap_to_a_path():
 
     track = [(0.1 * i, np.zeros(2)) for i in range(6)]  # 6 views over 0.5 s: enough to call it a walk
     person = SimpleNamespace(v_xy=np.array([0.0, -1.0]), p_xy=np.array([1.0, 2.0]), track=track)
-    ctx = SimpleNamespace(beliefs=SimpleNamespace(wm=SimpleNamespace(person=person)),
-                          person_xy_nearest=lambda: person.p_xy)  # fmt: skip
+    ctx = SimpleNamespace(beliefs=SimpleNamespace(wm=SimpleNamespace(person=person, people=[person])),
+                          person_xy_nearest=lambda person=person: person.p_xy,
+                          nearest_person=lambda: person)  # fmt: skip
     fp = predicted_footprint(ctx, 10.0)  # capped at the horizon: 3 s at 1 m/s south, every 0.25 s
     assert len(fp) == 13 and fp[-1] == pytest.approx([1.0, 2.0 - FOOTPRINT_HORIZON_S])
     path = np.array([[-2.0, 0.0], [3.0, 0.0]])  # an east-west leg the walk crosses at (1, 0)

@@ -169,7 +169,8 @@ def _bystanders_moved(at_plan: list | None, bystanders: list) -> bool:
         return False
     if at_plan is None or len(at_plan) != len(bystanders):
         return True
-    return any(float(np.linalg.norm(b.p_xy - p)) > REPLAN_MOVED_M for b, p in zip(bystanders, at_plan, strict=True))
+    pairs = zip(bystanders, at_plan, strict=True)
+    return any(float(np.linalg.norm(b.p_xy - p)) > REPLAN_MOVED_M for b, p in pairs)
 
 
 WATCH_WALKER_S = 6.0  # after a walk, the leg keeps facing the person this long: they may walk on
