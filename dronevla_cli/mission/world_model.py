@@ -38,6 +38,11 @@ PERSON_REINIT_VIEWS = 3
 # a second view in one frame this far from the person who asks is someone else, whatever its colours.
 APPEARANCE_SAME = 0.5
 BYSTANDER_APART_M = 0.8
+# A view of unknown colours this far from the person who asks, while they stand, is not taken for them.
+STRANGER_M = 1.5
+BYSTANDER_CONFIRM_VIEWS = 3
+BYSTANDER_TENTATIVE_S = 1.0
+STANDING_M_S = 0.45
 
 # Association by position (`associate_by="position"`): a view joins the nearest track within
 # max(ASSOC_K * sigma, ASSOC_MIN_M), sigma combining the view's and the track's; a view near no track
@@ -118,7 +123,10 @@ class WorldModel:
     target_detection: Detection | None = None
     target_frame: Frame | None = None
     person: PersonEstimate | None = None  # the person who asks (the track the mission started with)
-    bystanders: list[PersonEstimate] = field(default_factory=list)  # everyone else seen
+    bystanders: list[PersonEstimate] = field(default_factory=list)  # everyone else seen (confirmed tracks)
+    # New tracks of someone else, until BYSTANDER_CONFIRM_VIEWS views confirm them (a lone view that lifted
+    # through the wrong depth starts one too, and is forgotten after BYSTANDER_TENTATIVE_S unseen).
+    tentative: list[PersonEstimate] = field(default_factory=list)
     person_alpha: float = 0.3  # smoothing of the person's position between views
     # The pose estimator places hidden joints by the skeleton's shape about depth-lifted ones (the sim's
     # `lift: depth`): centre a half-hidden torso on all four joints, set the facing from square views.
@@ -324,35 +332,65 @@ class WorldModel:
         track (`bystanders`), as does the second view in a frame that sees two people apart."""
         if not poses:
             return
-        if len(poses) == 1 and not self.bystanders and not self._someone_else(poses[0]):
-            self._add_requester_view(poses[0], p_camera_xy)  # one person, as it always was
-            return
-        views = []
+        views, hands = [], None
         for pose in poses:
             centre = whole_torso_center(pose) if self.pose_hidden_joints_placed else torso_center(pose)
             if centre is not None:
                 views.append((pose, centre[0][:2]))
-            elif self.person is not None and not self._someone_else(pose):
-                self.person.pose = pose  # too close to see the torso: keep the pose for its hands
+            elif hands is None and not self._someone_else(pose):
+                hands = pose
+        alone = len(poses) == 1 and not self.bystanders and not self.tentative
+        if alone and not (self._someone_else(poses[0]) or (views and self._stranger(*views[0]))):
+            self._add_requester_view(poses[0], p_camera_xy)  # one person, as it always was
+            return
+        if hands is not None and self.person is not None:
+            self.person.pose = hands  # too close to see the torso: keep the pose for its hands
         first = self._requester_view(views)
         if first is not None:
             self._add_requester_view(views[first][0], p_camera_xy)
         for i, (pose, p_xy) in enumerate(views):
             if i != first:
                 self._add_bystander_view(pose, p_xy)
+        self._drop_doubles()
+        t = max(p.t for p in poses)
+        self.tentative = [b for b in self.tentative if t - b.last_t <= BYSTANDER_TENTATIVE_S]
 
     def _requester_view(self, views: list[tuple[HumanPose, np.ndarray]]) -> int | None:
         """Which view is the person who asks: of those in their colours, the nearest to their track, unless a
         bystander's track is nearer it (None: none is theirs)."""
-        mine = [i for i, (pose, _) in enumerate(views) if not self._someone_else(pose)]
+        mine = [i for i, (pose, p_xy) in enumerate(views) if not self._stranger(pose, p_xy)]
         if not mine or self.person is None:
             return mine[0] if mine else None
         ref = self.person.accepted_xy if self.person.accepted_xy is not None else self.person.p_xy
         first = min(mine, key=lambda i: float(np.linalg.norm(views[i][1] - ref)))
         pose, p_xy = views[first]
-        if self._nearest_bystander(p_xy, pose) is not None and not self._nearer_the_person(p_xy):
+        # In their colours it is theirs; of unknown colours, the nearer track's.
+        unknown = pose.appearance is None
+        if unknown and self._nearest_bystander(p_xy, pose) is not None and not self._nearer_the_person(p_xy):
             return None
         return first
+
+    def _stranger(self, pose: HumanPose, p_xy: np.ndarray) -> bool:
+        """Not the person who asks: in other colours, or, colours unseen, STRANGER_M from where they stand
+        (a standing person does not cross the room unseen; the bystander's first partial views do)."""
+        if self._someone_else(pose):
+            return True
+        est = self.person
+        if est is None or est.appearance is None or pose.appearance is not None:
+            return False
+        standing = float(np.linalg.norm(est.v_xy)) < STANDING_M_S
+        return standing and float(np.linalg.norm(p_xy - est.p_xy)) > STRANGER_M
+
+    def _drop_doubles(self) -> None:
+        """A bystander track near the person who asks that never showed other colours is them (views of
+        unknown colours taken for someone else): it goes."""
+        est = self.person
+        if est is None:
+            return
+        self.bystanders = [b for b in self.bystanders
+                           if float(np.linalg.norm(b.p_xy - est.p_xy)) >= BYSTANDER_APART_M
+                           or (b.appearance is not None and est.appearance is not None
+                               and appearance_distance(b.appearance, est.appearance) > APPEARANCE_SAME)]  # fmt: skip
 
     def _someone_else(self, pose: HumanPose) -> bool:
         """Whether the view's torso colours are not those of the person who asks (unknown: not)."""
@@ -364,12 +402,12 @@ class WorldModel:
     def _nearer_the_person(self, p_xy: np.ndarray) -> bool:
         assert self.person is not None
         d_person = float(np.linalg.norm(p_xy - self.person.p_xy))
-        return all(d_person <= float(np.linalg.norm(p_xy - b.p_xy)) for b in self.bystanders)
+        return all(d_person <= float(np.linalg.norm(p_xy - b.p_xy)) for b in self.bystanders + self.tentative)
 
     def _nearest_bystander(self, p_xy: np.ndarray, pose: HumanPose) -> PersonEstimate | None:
         """The bystander track the view may be: within how far they can have walked, and in their colours."""
         best = None
-        for b in self.bystanders:
+        for b in self.bystanders + self.tentative:
             reach_m = PERSON_MAX_SPEED_M_S * max(pose.t - b.accepted_t, 0.0) + PERSON_GATE_NOISE_M
             gap = float(np.linalg.norm(p_xy - (b.accepted_xy if b.accepted_xy is not None else b.p_xy)))
             other = (b.appearance is not None and pose.appearance is not None
@@ -387,13 +425,16 @@ class WorldModel:
             near = person is not None and float(np.linalg.norm(p_xy - person.p_xy)) < BYSTANDER_APART_M
             if near and not self._someone_else(pose):
                 return
-            self.bystanders.append(PersonEstimate(p_xy=p_xy.copy(), facing_yaw=None, t=pose.t, pose=pose,
+            self.tentative.append(PersonEstimate(p_xy=p_xy.copy(), facing_yaw=None, t=pose.t, pose=pose,
                                                   last_xy=p_xy.copy(), last_t=pose.t, accepted_xy=p_xy.copy(),
                                                   accepted_t=pose.t, appearance=pose.appearance))  # fmt: skip
             return
         track.last_xy, track.last_t, track.pose = p_xy.copy(), pose.t, pose
         if self._plausible(track, p_xy, pose.t):
             self._fuse_view(track, p_xy, pose)
+        if any(track is b for b in self.tentative) and track.n_views >= BYSTANDER_CONFIRM_VIEWS:
+            self.tentative = [b for b in self.tentative if b is not track]
+            self.bystanders.append(track)
 
     def _add_requester_view(self, pose: HumanPose, p_camera_xy: np.ndarray | None) -> None:
         """Fuse a view of the person who asks."""

@@ -173,28 +173,36 @@ def depth_at_pixels(depth_m: np.ndarray, uv: np.ndarray, radius_px: int = 2) -> 
     return out
 
 
-# The torso's colour signature: a hue-saturation histogram (OpenCV) of the upper torso's pixels, between
-# the shoulders and APPEARANCE_DOWN of the way to the hips, shrunk APPEARANCE_SHRINK toward its centre
-# (the silhouette's edge shows the wall behind). Re-identification by clothing colour, as trackers do.
+# The torso's colour signature: a hue-saturation histogram (OpenCV) of the chest's pixels, the band from
+# APPEARANCE_BAND[0] to APPEARANCE_BAND[1] of the way from the shoulders down to the hips, narrowed by
+# APPEARANCE_SHRINK toward its centre line (the silhouette's edge shows the wall behind); what of it is in
+# the image. Re-identification by clothing colour, as people trackers do.
 APPEARANCE_BINS = (18, 4)
-APPEARANCE_DOWN = 0.5
+APPEARANCE_BAND = (0.15, 0.65)
 APPEARANCE_SHRINK = 0.25
 APPEARANCE_MIN_PX = 40
+APPEARANCE_DEPTH_M = 0.2
 
 
 def torso_appearance(rgb: np.ndarray, keypoints_px: np.ndarray, visibility: np.ndarray,
-                     threshold: float = 0.5) -> np.ndarray | None:  # fmt: skip
-    """(18 * 4,) the normalised hue-saturation histogram of the upper torso in `rgb` (its part in the
-    image), or None when a shoulder is not visible, a torso joint has no pixel, or under APPEARANCE_MIN_PX
-    show. The hips need not be seen (the table hides them): their pixels only point the way down."""
+                     depth_m: np.ndarray | None = None, threshold: float = 0.5) -> np.ndarray | None:  # fmt: skip
+    """(18 * 4,) the normalised hue-saturation histogram of the chest in `rgb`, or None when fewer than two
+    torso joints are visible, one has no pixel, or under APPEARANCE_MIN_PX pixels of the chest show.
+    Hidden joints' pixels (where the skeleton puts them) still bound the band: a drone low at the table
+    sees a standing person's chest with the shoulders above the image. With `depth_m` (the frame's), only
+    pixels within APPEARANCE_DEPTH_M of the visible torso joints' depth count: not the object the drone
+    holds up in front of its camera, its own gripper (no depth: the self-filter removed it), or the wall
+    beside a body seen side-on."""
     idx = [LANDMARK_INDEX[n] for n in ("left_shoulder", "right_shoulder", "right_hip", "left_hip")]
     px = np.asarray(keypoints_px, dtype=float)[idx]
-    if not np.all(np.isfinite(px)) or np.any(np.asarray(visibility)[idx[:2]] < threshold):
+    if not np.all(np.isfinite(px)) or int(np.sum(np.asarray(visibility)[idx] >= threshold)) < 2:
         return None
     sh_l, sh_r, hip_r, hip_l = px
-    quad = np.array([sh_l, sh_r, sh_r + APPEARANCE_DOWN * (hip_r - sh_r),
-                     sh_l + APPEARANCE_DOWN * (hip_l - sh_l)])  # fmt: skip
-    quad = quad + APPEARANCE_SHRINK * (quad.mean(axis=0) - quad)
+    top, bottom = APPEARANCE_BAND
+    quad = np.array([sh_l + top * (hip_l - sh_l), sh_r + top * (hip_r - sh_r),
+                     sh_r + bottom * (hip_r - sh_r), sh_l + bottom * (hip_l - sh_l)])  # fmt: skip
+    centre_line = 0.5 * (quad + quad[[1, 0, 3, 2]])
+    quad = quad + APPEARANCE_SHRINK * (centre_line - quad)
     h, w = rgb.shape[:2]
     x0, y0 = np.clip(np.floor(quad.min(axis=0)).astype(int), 0, [w, h])
     x1, y1 = np.clip(np.ceil(quad.max(axis=0)).astype(int) + 1, 0, [w, h])
@@ -203,6 +211,15 @@ def torso_appearance(rgb: np.ndarray, keypoints_px: np.ndarray, visibility: np.n
     patch = np.ascontiguousarray(rgb[y0:y1, x0:x1])
     mask = np.zeros(patch.shape[:2], np.uint8)
     cv2.fillConvexPoly(mask, np.rint(quad - [x0, y0]).astype(np.int32), 1)
+    if depth_m is not None:
+        seen = np.asarray(visibility)[idx] >= threshold
+        z_joints = depth_at_pixels(depth_m, px[seen])
+        if not np.isfinite(z_joints).any():
+            return None
+        z_body = float(np.nanmedian(z_joints))
+        z = np.asarray(depth_m[y0:y1, x0:x1], dtype=float)
+        near = np.isfinite(z) & (z > 0.0) & (np.abs(z - z_body) <= APPEARANCE_DEPTH_M)
+        mask = (mask.astype(bool) & near).astype(np.uint8)
     if int(mask.sum()) < APPEARANCE_MIN_PX:
         return None
     hsv = cv2.cvtColor(patch, cv2.COLOR_RGB2HSV)
@@ -286,7 +303,7 @@ class SimPoseEstimator:
             world_noisy = p_world + self.rng.normal(0.0, self.noise_world_m, (n, 3))
         visibility = np.where(visible, 1.0, self.hidden_visibility)
         return HumanPose(frame.t, keypoints_px=uv_noisy, keypoints_world=world_noisy, visibility=visibility,
-                         appearance=torso_appearance(frame.rgb, uv_noisy, visibility))  # fmt: skip
+                         appearance=torso_appearance(frame.rgb, uv_noisy, visibility, frame.depth_m))  # fmt: skip
 
     @classmethod
     def from_realism(cls, keypoints_source: Callable[[], np.ndarray | None], rng: np.random.Generator,

@@ -223,7 +223,8 @@ class MediaPipePose:
         else:
             p_cam = np.where(lifted[:, None], p_cam, np.nan)
         pose = HumanPose(frame.t, px, transform_points(frame.T_world_cam, p_cam), visibility,
-                         appearance=torso_appearance(frame.rgb, px, visibility, self.visibility_threshold))
+                         appearance=torso_appearance(frame.rgb, px, visibility, frame.depth_m,
+                                                     self.visibility_threshold))
         pose, self.last_swapped = disambiguate_facing(
             pose, frame.T_world_cam[:3, 3], self.visibility_threshold
         )

@@ -103,14 +103,22 @@ def test_people_are_told_apart_by_colour_and_position():
     blue[40], red[2] = 1.0, 1.0
     wm = WorldModel()
     wm.add_person([_pose(0.0, (2.0, 0.0), blue)])
-    # A lone view in other colours, where the person could have walked unseen: someone else.
+    # A lone view in other colours, where the person could have walked unseen: someone else, tentatively.
     wm.add_person([_pose(1.0, (2.5, 1.0), red)])
-    assert len(wm.bystanders) == 1 and np.allclose(wm.person.p_xy, [2.0, 0.0])
+    assert len(wm.tentative) == 1 and not wm.bystanders and np.allclose(wm.person.p_xy, [2.0, 0.0])
     # Both in one frame, the bystander's colours unseen: each view to the nearer track.
     wm.add_person([_pose(1.1, (2.55, 1.0), None), _pose(1.1, (2.0, 0.02), None)])
-    assert wm.person.n_views == 2 and wm.bystanders[0].n_views == 2
-    assert np.allclose(wm.person.last_xy, [2.0, 0.02]) and np.allclose(wm.bystanders[0].last_xy, [2.55, 1.0])
-    # Alone and in the person's own colours, a view is theirs, as it always was; two boxes on one body, one.
-    wm.add_person([_pose(1.2, (2.0, 0.04), blue), _pose(1.2, (2.1, 0.04), blue)])
-    assert len(wm.bystanders) == 1 and wm.person.n_views == 3
+    assert wm.person.n_views == 2 and np.allclose(wm.person.last_xy, [2.0, 0.02])
+    # Colours unseen, far from where the person who asks stands: not theirs; the third view confirms a track.
+    wm.add_person([_pose(1.2, (2.6, 1.05), None)])
+    assert len(wm.bystanders) == 1 and not wm.tentative and wm.bystanders[0].n_views == 3
+    assert np.allclose(wm.bystanders[0].last_xy, [2.6, 1.05]) and wm.person.n_views == 2
+    # In the person's own colours a view is theirs; two boxes on one body start no track.
+    wm.add_person([_pose(1.3, (2.0, 0.04), blue), _pose(1.3, (2.1, 0.04), blue)])
+    assert len(wm.bystanders) == 1 and not wm.tentative and wm.person.n_views == 3
     assert [p is wm.person for p in wm.people] == [True, False]
+    # A single view that lifted through the wrong depth starts a track that is forgotten unconfirmed.
+    wm.add_person([_pose(1.4, (-0.4, -0.1), None)])
+    assert len(wm.tentative) == 1
+    wm.add_person([_pose(2.6, (2.0, 0.0), blue), _pose(2.6, (2.6, 1.05), red)])
+    assert not wm.tentative and len(wm.bystanders) == 1

@@ -58,6 +58,8 @@ def test_both_shoulders_found_and_she_faces_the_camera(pose, estimator):
     assert pose.visible("left_shoulder", 0.9) and pose.visible("right_shoulder", 0.9)
     assert face_visible(pose)
     assert not estimator.last_swapped  # MediaPipe's own sides already agree with her face
+    # Her torso's colours, to tell her from anyone else in view (a hue-saturation histogram, summing to 1).
+    assert pose.appearance is not None and float(pose.appearance.sum()) == pytest.approx(1.0, abs=1e-5)
     # Facing the camera, her left shoulder is on the image's right.
     assert pose.px("left_shoulder")[0] > pose.px("right_shoulder")[0] + 100
     yaw = human_yaw(pose)
