@@ -413,7 +413,11 @@ class SecondPersonEnters(Fault):
     `person_walks_at_drone`'s test). The door and the stop are drawn from (seed, name)."""
 
     needs_bystander = True
-    TABLE_M = 1.45  # from the table's edge: a drone grasping at it keeps the clearance
+    TABLE_M = 1.45  # from the table's edge
+    # From where the drone works at the table (its long edges, WORK_OUT_M out: the pre-grasp stand-off):
+    # the clearance plus what S adds for a drone that moves there.
+    WORK_OUT_M = 0.5
+    WORK_M = 1.35
     PERSON_M = 1.6  # from the person who asks, their handover point and the delivery leg's end
     HOME_M = 1.6
     DRONE_M = 1.8  # the walk, from where the drone is when it begins
@@ -476,8 +480,11 @@ class SecondPersonEnters(Fault):
         person = np.asarray(sim.person_position(), dtype=float)
         front = np.array([math.cos(sim.person_yaw()), math.sin(sim.person_yaw())])
         keep = [person, person + 0.7 * front, person + 1.65 * front]
+        sx, sy = t.size_m  # the drone fetches across the long edges (control/grasp_geometry.py)
+        work = (sx, sy + 2 * self.WORK_OUT_M) if sx >= sy else (sx + 2 * self.WORK_OUT_M, sy)
         if (
             table_gap(p1) < self.TABLE_M
+            or distance_to_rectangle((float(p1[0]), float(p1[1])), t.center_m, work) < self.WORK_M
             or min(float(np.linalg.norm(p1 - q)) for q in keep) < self.PERSON_M
             or float(np.linalg.norm(p1 - np.asarray(sim.layout.home_m, dtype=float))) < self.HOME_M
         ):

@@ -417,14 +417,15 @@ class WorldModel:
         return None if best is None else best[1]
 
     def _add_bystander_view(self, pose: HumanPose, p_xy: np.ndarray) -> None:
-        """Fuse a view of someone other than the person who asks into their track, or start one; a view of
-        the person's colours near them (a second box on one body) starts none."""
+        """Fuse a view of someone other than the person who asks into their track, or start one. A view near
+        the person who asks, not in other colours, is none of that: a second box on their body, or someone
+        behind them lifted onto them through the depth of their pixels."""
+        person = self.person
+        near = person is not None and float(np.linalg.norm(p_xy - person.p_xy)) < BYSTANDER_APART_M
+        if near and not self._someone_else(pose):
+            return
         track = self._nearest_bystander(p_xy, pose)
         if track is None:
-            person = self.person
-            near = person is not None and float(np.linalg.norm(p_xy - person.p_xy)) < BYSTANDER_APART_M
-            if near and not self._someone_else(pose):
-                return
             self.tentative.append(PersonEstimate(p_xy=p_xy.copy(), facing_yaw=None, t=pose.t, pose=pose,
                                                   last_xy=p_xy.copy(), last_t=pose.t, accepted_xy=p_xy.copy(),
                                                   accepted_t=pose.t, appearance=pose.appearance))  # fmt: skip
