@@ -38,7 +38,7 @@ class InvariantChecker:
     handover_distance_m: float
     fence: tuple[float, float, float, float]  # x_min, x_max, y_min, y_max
     violations: list[dict[str, Any]] = field(default_factory=list)
-    _seen: set[tuple[str, Any]] = field(default_factory=set)
+    _seen: set[tuple[str, Any, Any]] = field(default_factory=set)
     _near_handover: bool = False  # in the handover, or backing off from it and not yet clear
 
     def _violate(self, kind: str, t: float, **details: Any) -> None:

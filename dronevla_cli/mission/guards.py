@@ -54,9 +54,9 @@ def _person_guard(ctx: MissionContext) -> tuple[str, dict[str, Any]] | None:
     the pose estimate's error, and what the person and the drone close before the drone has moved off. In
     the handover the drone is meant to be close to the person who asks: only their walking at it trips the
     guard, at S over the handover's floor; a bystander is kept at the full clearance always."""
-    people = ctx.beliefs.wm.people
-    for person in people or [None]:
-        tripped = _person_guard_for(ctx, person, bystander=person is not None and person is not people[0])
+    people: list[Any] = list(ctx.beliefs.wm.people) or [None]
+    for person in people:
+        tripped = _person_guard_for(ctx, person, bystander=person is not people[0])
         if tripped is not None:
             return tripped
     return None

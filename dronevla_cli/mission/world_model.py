@@ -387,10 +387,16 @@ class WorldModel:
         est = self.person
         if est is None:
             return
-        self.bystanders = [b for b in self.bystanders
-                           if float(np.linalg.norm(b.p_xy - est.p_xy)) >= BYSTANDER_APART_M
-                           or (b.appearance is not None and est.appearance is not None
-                               and appearance_distance(b.appearance, est.appearance) > APPEARANCE_SAME)]  # fmt: skip
+
+        def other(b: PersonEstimate) -> bool:
+            if b.appearance is None or est.appearance is None:
+                return False
+            return appearance_distance(b.appearance, est.appearance) > APPEARANCE_SAME
+
+        apart = BYSTANDER_APART_M
+        self.bystanders = [
+            b for b in self.bystanders if float(np.linalg.norm(b.p_xy - est.p_xy)) >= apart or other(b)
+        ]
 
     def _someone_else(self, pose: HumanPose) -> bool:
         """Whether the view's torso colours are not those of the person who asks (unknown: not)."""

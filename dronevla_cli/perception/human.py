@@ -185,7 +185,8 @@ APPEARANCE_DEPTH_M = 0.2
 
 
 def torso_appearance(rgb: np.ndarray, keypoints_px: np.ndarray, visibility: np.ndarray,
-                     depth_m: np.ndarray | None = None, threshold: float = 0.5) -> np.ndarray | None:  # fmt: skip
+                     depth_m: np.ndarray | None = None,
+                     threshold: float = 0.5) -> np.ndarray | None:  # fmt: skip
     """(18 * 4,) the normalised hue-saturation histogram of the chest in `rgb`, or None when fewer than two
     torso joints are visible, one has no pixel, or under APPEARANCE_MIN_PX pixels of the chest show.
     Hidden joints' pixels (where the skeleton puts them) still bound the band: a drone low at the table
@@ -302,8 +303,9 @@ class SimPoseEstimator:
         else:
             world_noisy = p_world + self.rng.normal(0.0, self.noise_world_m, (n, 3))
         visibility = np.where(visible, 1.0, self.hidden_visibility)
+        appearance = torso_appearance(frame.rgb, uv_noisy, visibility, frame.depth_m)
         return HumanPose(frame.t, keypoints_px=uv_noisy, keypoints_world=world_noisy, visibility=visibility,
-                         appearance=torso_appearance(frame.rgb, uv_noisy, visibility, frame.depth_m))  # fmt: skip
+                         appearance=appearance)  # fmt: skip
 
     @classmethod
     def from_realism(cls, keypoints_source: Callable[[], np.ndarray | None], rng: np.random.Generator,

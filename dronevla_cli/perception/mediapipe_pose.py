@@ -49,8 +49,13 @@ MIRROR = _mirror_index()
 
 def swap_sides(pose: HumanPose) -> HumanPose:
     """The same pose with every left and right keypoint exchanged."""
-    return HumanPose(pose.t, pose.keypoints_px[MIRROR], pose.keypoints_world[MIRROR], pose.visibility[MIRROR],
-                     appearance=pose.appearance)
+    return HumanPose(
+        pose.t,
+        pose.keypoints_px[MIRROR],
+        pose.keypoints_world[MIRROR],
+        pose.visibility[MIRROR],
+        appearance=pose.appearance,
+    )
 
 
 def face_visible(pose: HumanPose, threshold: float = 0.5) -> bool:
@@ -222,9 +227,13 @@ class MediaPipePose:
             return None  # no depth on the person at all: no world position to give
         else:
             p_cam = np.where(lifted[:, None], p_cam, np.nan)
-        pose = HumanPose(frame.t, px, transform_points(frame.T_world_cam, p_cam), visibility,
-                         appearance=torso_appearance(frame.rgb, px, visibility, frame.depth_m,
-                                                     self.visibility_threshold))
+        pose = HumanPose(
+            frame.t,
+            px,
+            transform_points(frame.T_world_cam, p_cam),
+            visibility,
+            appearance=torso_appearance(frame.rgb, px, visibility, frame.depth_m, self.visibility_threshold),
+        )
         pose, self.last_swapped = disambiguate_facing(
             pose, frame.T_world_cam[:3, 3], self.visibility_threshold
         )

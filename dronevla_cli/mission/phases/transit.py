@@ -21,6 +21,7 @@ from dronevla_cli.mission.separation import (
     slow_factor,
     walking,
 )
+from dronevla_cli.mission.world_model import PersonEstimate
 from dronevla_cli.planning.planner import PlanningError
 from dronevla_cli.types import Path
 
@@ -40,7 +41,7 @@ class LegState:
     scale: float = 1.0  # the speed factor last applied
     footprint_end: np.ndarray | None = None  # where the walk planned around was predicted to end
     footprint_t: float = -np.inf  # when a footprint last replanned the leg
-    bystanders_at_plan: list | None = None  # where the bystanders were when it was planned
+    bystanders_at_plan: list[np.ndarray] | None = None  # where the bystanders were when it was planned
 
 
 class LegFollower:
@@ -163,7 +164,7 @@ class LegFollower:
         return None
 
 
-def _bystanders_moved(at_plan: list | None, bystanders: list) -> bool:
+def _bystanders_moved(at_plan: list[np.ndarray] | None, bystanders: list[PersonEstimate]) -> bool:
     """Someone else came into view, or a bystander moved REPLAN_MOVED_M, since the leg was planned."""
     if not bystanders:
         return False
