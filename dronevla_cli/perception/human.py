@@ -173,6 +173,67 @@ def depth_at_pixels(depth_m: np.ndarray, uv: np.ndarray, radius_px: int = 2) -> 
     return out
 
 
+# The torso's colour signature: a hue-saturation histogram (OpenCV) of the chest's pixels, the band from
+# APPEARANCE_BAND[0] to APPEARANCE_BAND[1] of the way from the shoulders down to the hips, narrowed by
+# APPEARANCE_SHRINK toward its centre line (the silhouette's edge shows the wall behind); what of it is in
+# the image. Re-identification by clothing colour, as people trackers do.
+APPEARANCE_BINS = (18, 4)
+APPEARANCE_BAND = (0.15, 0.65)
+APPEARANCE_SHRINK = 0.25
+APPEARANCE_MIN_PX = 40
+APPEARANCE_DEPTH_M = 0.2
+
+
+def torso_appearance(rgb: np.ndarray, keypoints_px: np.ndarray, visibility: np.ndarray,
+                     depth_m: np.ndarray | None = None,
+                     threshold: float = 0.5) -> np.ndarray | None:  # fmt: skip
+    """(18 * 4,) the normalised hue-saturation histogram of the chest in `rgb`, or None when fewer than two
+    torso joints are visible, one has no pixel, or under APPEARANCE_MIN_PX pixels of the chest show.
+    Hidden joints' pixels (where the skeleton puts them) still bound the band: a drone low at the table
+    sees a standing person's chest with the shoulders above the image. With `depth_m` (the frame's), only
+    pixels within APPEARANCE_DEPTH_M of the visible torso joints' depth count: not the object the drone
+    holds up in front of its camera, its own gripper (no depth: the self-filter removed it), or the wall
+    beside a body seen side-on."""
+    idx = [LANDMARK_INDEX[n] for n in ("left_shoulder", "right_shoulder", "right_hip", "left_hip")]
+    px = np.asarray(keypoints_px, dtype=float)[idx]
+    if not np.all(np.isfinite(px)) or int(np.sum(np.asarray(visibility)[idx] >= threshold)) < 2:
+        return None
+    sh_l, sh_r, hip_r, hip_l = px
+    top, bottom = APPEARANCE_BAND
+    quad = np.array([sh_l + top * (hip_l - sh_l), sh_r + top * (hip_r - sh_r),
+                     sh_r + bottom * (hip_r - sh_r), sh_l + bottom * (hip_l - sh_l)])  # fmt: skip
+    centre_line = 0.5 * (quad + quad[[1, 0, 3, 2]])
+    quad = quad + APPEARANCE_SHRINK * (centre_line - quad)
+    h, w = rgb.shape[:2]
+    x0, y0 = np.clip(np.floor(quad.min(axis=0)).astype(int), 0, [w, h])
+    x1, y1 = np.clip(np.ceil(quad.max(axis=0)).astype(int) + 1, 0, [w, h])
+    if x1 - x0 < 2 or y1 - y0 < 2:
+        return None
+    patch = np.ascontiguousarray(rgb[y0:y1, x0:x1])
+    mask = np.zeros(patch.shape[:2], np.uint8)
+    cv2.fillConvexPoly(mask, np.rint(quad - [x0, y0]).astype(np.int32), 1)
+    if depth_m is not None:
+        seen = np.asarray(visibility)[idx] >= threshold
+        z_joints = depth_at_pixels(depth_m, px[seen])
+        if not np.isfinite(z_joints).any():
+            return None
+        z_body = float(np.nanmedian(z_joints))
+        z = np.asarray(depth_m[y0:y1, x0:x1], dtype=float)
+        near = np.isfinite(z) & (z > 0.0) & (np.abs(z - z_body) <= APPEARANCE_DEPTH_M)
+        mask = (mask.astype(bool) & near).astype(np.uint8)
+    if int(mask.sum()) < APPEARANCE_MIN_PX:
+        return None
+    hsv = cv2.cvtColor(patch, cv2.COLOR_RGB2HSV)
+    hist = cv2.calcHist([hsv], [0, 1], mask, list(APPEARANCE_BINS), [0, 180, 0, 256]).ravel()
+    return (hist / max(float(hist.sum()), 1.0)).astype(np.float32)
+
+
+def appearance_distance(a: np.ndarray, b: np.ndarray) -> float:
+    """Bhattacharyya distance of two torso signatures: 0 the same colours, 1 none in common."""
+    a32, b32 = np.asarray(a, np.float32), np.asarray(b, np.float32)
+    return float(cv2.compareHist(a32, b32, cv2.HISTCMP_BHATTACHARYYA))
+
+
 class SimPoseEstimator:
     """`PoseEstimator` for the simulator: the simulated person's true skeleton, seen by the camera.
 
@@ -216,28 +277,35 @@ class SimPoseEstimator:
         return self.realism.lift == "depth"
 
     def estimate(self, frame: Frame) -> list[HumanPose]:
-        """The person as seen in `frame`, or [] when fewer than `min_visible` keypoints are visible."""
+        """Every person seen in `frame` (the source's order: the person who asks first); a person with fewer
+        than `min_visible` keypoints visible is not seen. The source gives (33, 3) for one person or
+        (people, 33, 3); each person draws its noise in turn, so one person alone draws as it always did."""
         kp = self.keypoints_source()
         if kp is None:
             return []
-        p_world = np.asarray(kp, dtype=float).reshape(len(POSE_LANDMARKS), 3)
+        people = np.asarray(kp, dtype=float).reshape(-1, len(POSE_LANDMARKS), 3)
+        return [pose for p_world in people if (pose := self._one(frame, p_world)) is not None]
+
+    def _one(self, frame: Frame, p_world: np.ndarray) -> HumanPose | None:
         p_cam = transform_points(invert_transform(frame.T_world_cam), p_world)
         uv = project(p_cam, frame.intrinsics)  # NaN behind the camera
         visible = self._visible(frame, p_cam, uv)
         if int(visible.sum()) < self.min_visible:
-            return []
+            return None
         if self._missed(frame, p_world):
-            return []
+            return None
         n = len(p_world)
         uv_noisy = uv + self.rng.normal(0.0, self.noise_px, (n, 2))
         if self.realism.lift == "depth":
             world_noisy = self._lift(frame, uv_noisy, p_cam, visible)
             if world_noisy is None:
-                return []
+                return None
         else:
             world_noisy = p_world + self.rng.normal(0.0, self.noise_world_m, (n, 3))
         visibility = np.where(visible, 1.0, self.hidden_visibility)
-        return [HumanPose(frame.t, keypoints_px=uv_noisy, keypoints_world=world_noisy, visibility=visibility)]
+        appearance = torso_appearance(frame.rgb, uv_noisy, visibility, frame.depth_m)
+        return HumanPose(frame.t, keypoints_px=uv_noisy, keypoints_world=world_noisy, visibility=visibility,
+                         appearance=appearance)  # fmt: skip
 
     @classmethod
     def from_realism(cls, keypoints_source: Callable[[], np.ndarray | None], rng: np.random.Generator,
