@@ -255,6 +255,10 @@ class MissionRunner:
         if event in ("person_too_close", "link_degraded") and not from_hold:
             resume_as = STATE_TABLE[state].resume_as if event == "person_too_close" else None
             self.model.resume_state = resume_as or (state if state in RESUMABLE else None)
+            if event == "person_too_close" and self.model.resume_state is None:
+                # The back-off's `clear` then returns home: say why, or the mission ends without a reason.
+                why = f"a person came too close in {state}, which cannot be resumed"
+                self.model.reason = self.model.reason or why
         self.model.trigger(event)
         new = self.model.state
         self.recorder.log("/mission/state", {"from": state, "to": new, "event": event, "source": source,

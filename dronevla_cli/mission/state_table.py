@@ -92,7 +92,8 @@ _ROWS: tuple[StateSpec, ...] = (
     _phase("grasp_close", "grasp", "full", detects_target=True, timeout_event="grasp_missed"),
     _phase("grasp_verify", "grasp", "full", detects_target=True, timeout_event="grasp_missed"),
     _phase("grasp_back_off", "grasp", timeout_event="give_up", in_sequence=False),
-    _phase("deliver_lift", "deliver", "watch"),
+    # A back-off from the lift holds the object: it goes on to the delivery leg, not home.
+    _phase("deliver_lift", "deliver", "watch", resume_as="deliver_transit"),
     _phase("deliver_transit", "deliver", "watch", resumable=True, transit=True),
     # Only a fetch-to-place mission sets the object down; a handover mission delivers to the person.
     _phase("deliver_place", "deliver", "watch", tasks=("fetch_to_place",)),
