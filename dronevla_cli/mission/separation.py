@@ -115,6 +115,7 @@ def watch_range_m(perception_hz: float, control_hz: float, clearance_m: float, m
 
 BACK_OFF_MIN_M_S = 0.5
 BACK_OFF_LOOKAHEAD_S = 1.0
+BACK_OFF_ROOM_S = 1.5  # fleeing, prefer ways still inside the geofence this long at top speed
 
 
 def back_off_velocity(ctx: MissionContext, where_xy: np.ndarray, fleeing: bool = False) -> np.ndarray:
@@ -137,7 +138,7 @@ def back_off_velocity(ctx: MissionContext, where_xy: np.ndarray, fleeing: bool =
     t = ctx.parts.table
     low = t is not None and ctx.p[2] < t.top_z + 0.5
     a0 = math.atan2(away[1], away[0])
-    best, best_score = away / d, -math.inf
+    best, best_score = away / d, (False, -math.inf)
     for a in a0 + np.radians(np.linspace(-90.0, 90.0, 13)):
         u = np.array([math.cos(a), math.sin(a)])
         q = ctx.p[:2] + u * speed * BACK_OFF_LOOKAHEAD_S
@@ -145,8 +146,11 @@ def back_off_velocity(ctx: MissionContext, where_xy: np.ndarray, fleeing: bool =
             continue
         if low and t.x_min - 0.2 < q[0] < t.x_max + 0.2 and t.y_min - 0.2 < q[1] < t.y_max + 0.2:
             continue
-        score = float(np.linalg.norm(q - person_then))
-        if score > best_score + 1e-6:
+        # Fleeing a walker, first the ways with room to keep fleeing: one that meets a wall soon is a corner
+        # where the drone must turn and the walker, cutting across, gains on it.
+        room = walks and fence.contains_xy(ctx.p[:2] + u * speed * BACK_OFF_ROOM_S)
+        score = (room, float(np.linalg.norm(q - person_then)))
+        if score[0] > best_score[0] or (score[0] == best_score[0] and score[1] > best_score[1] + 1e-6):
             best, best_score = u, score
     return best * speed
 

@@ -97,3 +97,25 @@ def test_the_guard_reads_a_walk_that_just_began_from_its_last_half_second():
                           mission=SimpleNamespace(safety=safety))  # fmt: skip
     sep = for_context(ctx, 0.08)
     assert sep.v_person_m_s == pytest.approx(-person.v_recent_xy[0])  # the faster of the two slopes
+
+
+def test_fleeing_a_walker_the_back_off_avoids_a_corner(specs):
+    from types import SimpleNamespace
+
+    from dronevla_cli.geometry import Geofence
+    from dronevla_cli.mission.separation import back_off_velocity
+
+    platform, world, mission = specs
+    fence = Geofence.from_world(world, mission)
+    # Seed 130 of `eval --faults all`: the drone 1.2 m in from the west fence, a walker 1.1 m east of it.
+    drone = np.array([fence.x_min + 1.2, 1.5, 1.3])
+    walker = drone[:2] + np.array([1.1, 0.2])
+    person = SimpleNamespace(v_xy=np.array([-1.29, -0.2]), track=[(0.1 * i, walker) for i in range(8)])
+    ctx = SimpleNamespace(p=drone, nearest_person=lambda: person, platform=platform, world=world,
+                          mission=mission, parts=SimpleNamespace(table=None))  # fmt: skip
+    v = back_off_velocity(ctx, walker, fleeing=True)
+    assert np.linalg.norm(v) == pytest.approx(platform.vehicle.max_speed_m_s)
+    # Straight away runs into the west fence within 1.5 s at top speed: it turns off toward open room.
+    assert fence.contains_xy(drone[:2] + v * 1.5)
+    away = (drone[:2] - walker) / np.linalg.norm(drone[:2] - walker)
+    assert float(np.dot(v / np.linalg.norm(v), away)) < 0.95
