@@ -89,7 +89,8 @@ def test_the_guard_reads_a_walk_that_just_began_from_its_last_half_second():
     assert -person.v_xy[0] == pytest.approx(0.54, abs=0.02)
     assert -person.v_recent_xy[0] == pytest.approx(1.15, abs=0.02)
     safety, rates = SimpleNamespace(clearance_m=1.0), SimpleNamespace(perception_hz=15.0, control_hz=50.0)
-    ctx = SimpleNamespace(beliefs=SimpleNamespace(wm=SimpleNamespace(person=person, people=[person])), t=t[-1],
+    wm = SimpleNamespace(person=person, people=[person])
+    ctx = SimpleNamespace(beliefs=SimpleNamespace(wm=wm), t=t[-1],
                           person_xy_nearest=lambda **_: person.last_xy, nearest_person=lambda: person,
                           p=np.zeros(3),
                           platform=SimpleNamespace(rates=rates),
