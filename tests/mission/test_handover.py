@@ -43,7 +43,7 @@ def test_a_provisional_facing_into_the_wall_is_turned_round_for_the_pre_handover
     person = PersonEstimate(p_xy=np.array([-1.38, 2.52]), facing_yaw=1.54, t=0.0, facing_square=False)
     ctx = SimpleNamespace(mission=load_mission("fetch_and_handover"), world=world, platform=platform,
                           parts=SimpleNamespace(table=TableGeometry.from_world(world)),
-                          beliefs=SimpleNamespace(wm=SimpleNamespace(person=person)))  # fmt: skip
+                          beliefs=SimpleNamespace(wm=SimpleNamespace(person=person, people=[person])))  # fmt: skip
     p, yaw = pre_handover(ctx)
     assert p[1] == pytest.approx(2.52 - 1.45, abs=0.01) and yaw == pytest.approx(1.54, abs=1e-6)  # faces it
     person.facing_square = True  # a facing from a square view is kept, wall or not (the plan then refuses)

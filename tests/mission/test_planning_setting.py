@@ -14,7 +14,7 @@ def _grid(planning: dict):
     platform, path = load_platform()
     world = load_world(platform, path)
     ctx = SimpleNamespace(mission=MissionSpec(name="x", planning=planning), world=world, platform=platform,
-                          beliefs=SimpleNamespace(wm=SimpleNamespace(person=None)))  # fmt: skip
+                          beliefs=SimpleNamespace(wm=SimpleNamespace(person=None, people=[])))  # fmt: skip
     return room_grid(ctx)
 
 
