@@ -263,17 +263,20 @@ def test_link_loss_holds_then_resumes(tmp_path, quick_mission):
     assert r.outcome == "delivered"
 
 
-# `dronevla run "survey the table" --seed 3 --json` on 8b32155, before the realism profiles existed: its
-# tracking figures (then the cross-track distance to the path, the name they carry now), time and inventory.
-BEFORE_PROFILES = {"cross_track_error_max_m": 0.01150975184842346, "cross_track_error_mean_m": 0.000985376560074336,
-                   "cross_track_error_rmse_m": 0.0021627593714552244, "cross_track_samples": 715}  # fmt: skip
+# `dronevla run "survey the table" --seed 3 --realism ideal --json`, recorded. Until stop 28 these were the
+# figures of 8b32155, from before the realism profiles (cross-track max / mean / RMSE 0.01151 / 0.00099 /
+# 0.00216 m); since the legs face a person within the watch range (mission/phases/transit.py) the survey
+# moves turn toward the person, which changed only these figures: the time, the poses and the inventory
+# are the same as 8b32155's.
+RECORDED = {"cross_track_error_max_m": 0.009795534600238876, "cross_track_error_mean_m": 0.0008941640662757786,
+            "cross_track_error_rmse_m": 0.0018373194230280553, "cross_track_samples": 715}  # fmt: skip
 BEFORE_SEEN = ["white bowl", "yellow ball", "blue bottle", "red apple", "yellow cup", "green cup", "red cup",
                "brown book", "red can", "yellow banana", "blue cup", "black phone", "purple scissors",
                "orange screwdriver", "green plant", "white mug"]  # fmt: skip
 
 
-def test_the_ideal_profile_flies_a_mission_from_before_the_profiles_exactly(tmp_path):
+def test_the_ideal_profile_flies_a_recorded_survey_exactly(tmp_path):
     r = launch("survey the table", seed=3, log_dir=tmp_path, realism="ideal")
     assert r.outcome == "surveyed" and r.sim_time_s == 59.1 and r.seen == BEFORE_SEEN
-    assert {k: r.metrics[k] for k in BEFORE_PROFILES} == BEFORE_PROFILES  # to the last bit
+    assert {k: r.metrics[k] for k in RECORDED} == RECORDED  # to the last bit
     assert len(read_log(r.log).poses("/vehicle/pose")) == 2956 and r.metrics["state_estimation_error_m"] == 0.0
