@@ -316,22 +316,30 @@ def walk_start_m(speed_m_s: float, clearance_m: float) -> float:
     return s.s_m + speed_m_s * WALK_TRACK_LAG_S
 
 
+IN_VIEW_RAD = math.radians(25.0)  # the camera's half field of view, less a margin
+
+
+def in_camera_view(p_xy: np.ndarray, drone_xy: np.ndarray, yaw_rad: float) -> bool:
+    """Whether `p_xy` lies within IN_VIEW_RAD of the (forward) camera's heading from `drone_xy`."""
+    gap = np.asarray(p_xy, dtype=float) - np.asarray(drone_xy, dtype=float)
+    return abs(math.remainder(math.atan2(gap[1], gap[0]) - yaw_rad, math.tau)) < IN_VIEW_RAD
+
+
 class PersonWalksAtDrone(Fault):
     """The person walks at the drone (toward where it is now, every tick) at 0.5-1.5 m/s for 2-4 s,
     stopping `stop_m` short of it and at the table's margin. Drawn during the delivery, once the drone
     faces the person (a forward camera cannot guard against someone it does not see) from at least
     `walk_start_m` away (`clearance_m` in params: the floor the walk is judged against)."""
 
-    IN_VIEW_RAD = math.radians(25.0)  # the camera's half field of view, less a margin
     TABLE_MARGIN_M = 0.35  # a person stops this short of the table
 
     def _can_start(self, telemetry: Telemetry) -> bool:
         """The drone faces the person (a forward camera cannot guard against someone unseen) from at least
         `walk_start_m` away."""
-        gap = np.asarray(self.sim.person_position(), dtype=float) - np.asarray(telemetry.p_world)[:2]
-        bearing = math.atan2(gap[1], gap[0])
-        far = float(np.linalg.norm(gap)) >= walk_start_m(self.params["speed_m_s"], self.params["clearance_m"])
-        return far and abs(math.remainder(bearing - float(telemetry.yaw_rad), math.tau)) < self.IN_VIEW_RAD
+        person, drone = np.asarray(self.sim.person_position(), dtype=float), np.asarray(telemetry.p_world)[:2]
+        start_m = walk_start_m(self.params["speed_m_s"], self.params["clearance_m"])
+        far = float(np.linalg.norm(person - drone)) >= start_m
+        return far and in_camera_view(person, drone, float(telemetry.yaw_rad))
 
     def step(self, t: float, state: str, telemetry: Telemetry, log: MissionLog) -> None:
         if self.state == "waiting":
@@ -432,15 +440,9 @@ class SecondPersonEnters(Fault):
         drone = np.asarray(telemetry.p_world, dtype=float)[:2]
         for _ in range(300):
             walk = self._draw(self.sim, rng, drone)
-            if walk is not None and (not in_view or self._in_view(walk[1], drone, float(telemetry.yaw_rad))):
+            if walk is not None and (not in_view or in_camera_view(walk[1], drone, float(telemetry.yaw_rad))):
                 return walk
         return None
-
-    @staticmethod
-    def _in_view(p_xy: np.ndarray, drone: np.ndarray, yaw_rad: float) -> bool:
-        gap = p_xy - drone
-        bearing = math.atan2(gap[1], gap[0])
-        return abs(math.remainder(bearing - yaw_rad, math.tau)) < PersonWalksAtDrone.IN_VIEW_RAD
 
     def start(self, t: float, telemetry: Telemetry, log: MissionLog) -> None:
         sim = self.sim

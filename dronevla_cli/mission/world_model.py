@@ -82,6 +82,11 @@ def track_velocity(track: list[tuple[float, np.ndarray]]) -> np.ndarray:
     return v * min(1.0, PERSON_MAX_SPEED_M_S / speed)
 
 
+def colours_differ(a: np.ndarray | None, b: np.ndarray | None) -> bool:
+    """Whether two torso colour signatures are two people's (unknown colours: not)."""
+    return a is not None and b is not None and appearance_distance(a, b) > APPEARANCE_SAME
+
+
 def box_half_width_m(frame: Frame, det: Detection) -> float:
     """Half the box's width in metres at its depth: a radius estimate for aiming at the centre."""
     depth = robust_box_depth(frame.depth_m, det.box_xyxy)
@@ -399,22 +404,14 @@ class WorldModel:
         if est is None:
             return
 
-        def other(b: PersonEstimate) -> bool:
-            if b.appearance is None or est.appearance is None:
-                return False
-            return appearance_distance(b.appearance, est.appearance) > APPEARANCE_SAME
-
         apart = BYSTANDER_APART_M
-        self.bystanders = [
-            b for b in self.bystanders if float(np.linalg.norm(b.p_xy - est.p_xy)) >= apart or other(b)
-        ]
+        self.bystanders = [b for b in self.bystanders
+                           if float(np.linalg.norm(b.p_xy - est.p_xy)) >= apart
+                           or colours_differ(b.appearance, est.appearance)]  # fmt: skip
 
     def _someone_else(self, pose: HumanPose) -> bool:
         """Whether the view's torso colours are not those of the person who asks (unknown: not)."""
-        mine = None if self.person is None else self.person.appearance
-        if mine is None or pose.appearance is None:
-            return False
-        return appearance_distance(mine, pose.appearance) > APPEARANCE_SAME
+        return self.person is not None and colours_differ(self.person.appearance, pose.appearance)
 
     def _nearer_the_person(self, p_xy: np.ndarray) -> bool:
         assert self.person is not None
@@ -427,9 +424,9 @@ class WorldModel:
         for b in self.bystanders + self.tentative:
             reach_m = PERSON_MAX_SPEED_M_S * max(pose.t - b.accepted_t, 0.0) + PERSON_GATE_NOISE_M
             gap = float(np.linalg.norm(p_xy - (b.accepted_xy if b.accepted_xy is not None else b.p_xy)))
-            other = (b.appearance is not None and pose.appearance is not None
-                     and appearance_distance(b.appearance, pose.appearance) > APPEARANCE_SAME)  # fmt: skip
-            if gap <= reach_m and not other and (best is None or gap < best[0]):
+            if gap > reach_m or colours_differ(b.appearance, pose.appearance):
+                continue
+            if best is None or gap < best[0]:
                 best = (gap, b)
         return None if best is None else best[1]
 
