@@ -42,7 +42,7 @@ def _fly(tmp_path, quick_mission, fault, seed=3):
 def test_detection_dropout_reacquires_then_resumes(tmp_path, quick_mission):
     r, states, _ = _fly(tmp_path, quick_mission, "detection_dropout")
     i = states.index("reacquire")
-    assert states[i + 1] in ("approach_align", "survey_move") and r.success
+    assert states[i + 1] == "approach_align" and r.success
 
 
 def test_false_positive_keeps_the_right_target(tmp_path, quick_mission):

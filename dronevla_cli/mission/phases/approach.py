@@ -49,6 +49,7 @@ class ReacquireState:
     p: np.ndarray  # where it hovers: the pre-grasp pose, clear of the table and its objects
     yaw_center: float  # the last known bearing to the target
     hits: int = 0  # frames that saw the target again
+    last_seen_t: float = -math.inf  # the newest view of the target counted (its frame's time)
 
 
 class Reacquire(Behaviour):
@@ -67,14 +68,18 @@ class Reacquire(Behaviour):
         pre = pre_grasp(ctx)
         p = pre[0] if pre is not None else ctx.p.copy()
         p_obj = ctx.beliefs.wm.target_position()
-        self.s = ReacquireState(p, yaw_to(p, p_obj) if p_obj is not None else ctx.yaw)
+        self.s = ReacquireState(p, yaw_to(p, p_obj) if p_obj is not None else ctx.yaw,
+                                last_seen_t=ctx.beliefs.wm.target_last_seen_t)  # fmt: skip
 
     def tick(self) -> str | None:
         ctx, s = self.ctx, self.s
         assert s is not None, "entered first"
         yaw = s.yaw_center + REACQUIRE_SWEEP_RAD * math.sin(0.8 * ctx.in_state_s)
         ctx.setpoint = Setpoint(s.p, float(wrap_angle(yaw)))
-        if ctx.frame is not None and target_seen_recently(ctx, 0.05):
+        # A view counts once, however late it arrives: a detector's answer is for a frame taken its
+        # latency ago (0.06 s under `paper`), so "seen within the last tick" would never hold.
+        if ctx.beliefs.wm.target_last_seen_t > s.last_seen_t:
+            s.last_seen_t = ctx.beliefs.wm.target_last_seen_t
             s.hits += 1
             if s.hits >= 2:
                 return "reacquired"
