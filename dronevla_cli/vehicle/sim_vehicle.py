@@ -112,6 +112,11 @@ class SimVehicle(Vehicle):
         self._last_target_t = 0.0
         self._breadcrumbs: list[np.ndarray] = []  # where GUIDED flight went, for the failsafe's SmartRTL
         self._rtl_queue: list[np.ndarray] = []
+        # A mode the mission did not ask for (the failsafes'): the mission yields to it, as with a real
+        # autopilot (MavlinkVehicle._watch_mode). The ground-station failsafe's is known only once the
+        # link is back and a heartbeat shows it (`_failsafe_mode` until then).
+        self.takeover_mode: str | None = None
+        self._failsafe_mode: str | None = None
         sim.add_tick_callback(self._tick)
 
     # --- link --------------------------------------------------------------------------------------------
@@ -253,7 +258,13 @@ class SimVehicle(Vehicle):
             # the last telemetry before the link went down, growing older
             return replace(self._frozen, link_age_s=self.sim.t - self._frozen.t)
         self._frozen = None
+        self._heard_failsafe()
         return self._fresh_telemetry()
+
+    def _heard_failsafe(self) -> None:
+        """The link is up: the first heartbeat after it came back shows the failsafe's mode, if one acted."""
+        if self._failsafe_mode is not None and self.takeover_mode is None:
+            self.takeover_mode = self._failsafe_mode
 
     def estimate(self) -> Estimate | None:
         """The autopilot's state estimate now (None without an estimator: the truth is the estimate)."""
@@ -365,6 +376,9 @@ class SimVehicle(Vehicle):
                     self._begin_rtl()
                 else:
                     self._begin_land()
+                self._failsafe_mode = self._mode
+        else:
+            self._heard_failsafe()
         if not self.sim.motors_enabled:
             return
         if self._mode == "GUIDED" and not self._link_down():

@@ -35,7 +35,7 @@ def _fly(tmp_path, quick_mission, fault, seed=3):
     phases = [(e["fault"], e["phase"]) for e in events if e["kind"] == "fault"]
     assert (fault, "start") in phases, f"{fault} never started"
     assert not r.invariant_violations, r.invariant_violations
-    assert states[-2] == "land" and r.final_state in ("done", "aborted")
+    assert states[-2] in ("land", "yielded") and r.final_state in ("done", "aborted")
     return r, states, events
 
 
@@ -73,12 +73,14 @@ def test_short_link_loss_holds_then_resumes(tmp_path, quick_mission):
 def test_long_link_loss_fails_safe_and_ends_aborted(tmp_path, quick_mission):
     r, states, events = _fly(tmp_path, quick_mission, "link_loss_long")
     assert "hold" in states and "failsafe" in states
-    # The autopilot's SmartRTL brought it home and down while the link was gone: when the link returns
-    # the mission only confirms the landing (it once flew a return leg from the ground until a timeout).
-    assert states[states.index("failsafe") + 1] == "land"
+    # The autopilot's SmartRTL took over while the link was gone: when the link returns the heartbeat shows
+    # it, and the mission yields and watches it land, as with the real autopilots (it once flew a return
+    # leg from the ground until a timeout, then sent setpoints the RTL ignored).
+    assert states[states.index("failsafe") + 1] == "yielded"
     p = read_log(r.log).json("/vehicle/pose")[-1][1]["pose"]["position"]
     assert abs(p["x"] + 2.2) < 0.3 and abs(p["y"] + 2.2) < 0.3 and p["z"] < 0.2
-    assert r.outcome == "aborted" and r.final_state == "aborted"
+    assert r.outcome == "autopilot_took_over" and r.final_state == "aborted"
+    assert r.reason == "link lost; the autopilot took over (RTL)"
     assert r.metrics["collisions"] == 0
 
 

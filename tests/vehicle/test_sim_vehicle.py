@@ -122,7 +122,7 @@ def test_return_home_flies_back_and_lands(sim, vehicle):
     vehicle.set_position_target(np.array([-0.8, -2.2, 1.2]), 0.0)
     clock.sleep_until(clock.now() + 3.0)
     vehicle.return_home()
-    assert vehicle.telemetry().mode == "RTL"
+    assert vehicle.telemetry().mode == "RTL" and vehicle.takeover_mode is None  # asked for: ours
     assert wait(clock, lambda: not vehicle.telemetry().armed, timeout_s=15.0)
     tel = vehicle.telemetry()
     assert np.linalg.norm(tel.p_world[:2] - sim.layout.home_m) < 0.1 and tel.landed
@@ -153,6 +153,21 @@ def test_link_loss_window(sim, vehicle):
     assert vehicle.telemetry().mode == "GUIDED"
     clock.sleep_until(clock.now() + 3.0)
     assert np.linalg.norm(vehicle.telemetry().p_world - (here + [1.0, 0.0, 0.0])) < 0.05
+
+
+def test_the_gcs_failsafe_is_a_takeover_once_the_link_is_back(sim, vehicle):
+    # As the real ArduCopter does (tests/ardupilot/test_contract.py): FS_GCS_TIMEOUT's RTL is a mode the
+    # mission never asked for, seen in the first heartbeat after the link returns; the mission must yield.
+    clock = SimClock(sim)
+    airborne(vehicle, clock)
+    vehicle.set_position_target(vehicle.telemetry().p_world + [2.0, 0.0, 0.0], 0.0)  # a path to retrace
+    clock.sleep_until(clock.now() + 4.0)
+    t0 = clock.now()
+    vehicle.inject_link_loss(t0, vehicle.gcs_failsafe_s + 2.0)
+    clock.sleep_until(t0 + vehicle.gcs_failsafe_s + 1.0)
+    assert vehicle.telemetry().mode == "GUIDED" and vehicle.takeover_mode is None  # the last heard, frozen
+    clock.sleep_until(t0 + vehicle.gcs_failsafe_s + 2.1)
+    assert vehicle.telemetry().mode == "RTL" and vehicle.takeover_mode == "RTL"
 
 
 def test_the_link_loss_failsafe_retraces_the_path_no_lower_than_where_it_began(sim, vehicle):
