@@ -40,6 +40,7 @@ class InvariantChecker:
     violations: list[dict[str, Any]] = field(default_factory=list)
     _seen: set[tuple[str, Any, Any]] = field(default_factory=set)
     _near_handover: bool = False  # in the handover, or backing off from it and not yet clear
+    _link_down_t: float = -math.inf  # the last tick the link was down (a setpoint can be no newer)
 
     def _violate(self, kind: str, t: float, **details: Any) -> None:
         # One entry per kind per state: a violation that lasts many ticks is one problem, not many.
@@ -75,12 +76,16 @@ class InvariantChecker:
         tol = GEOFENCE_TOLERANCE_M
         if not (x0 - tol <= p_world[0] <= x1 + tol and y0 - tol <= p_world[1] <= y1 + tol):
             self._violate("geofence", t, state=state, p_world=[round(float(v), 3) for v in p_world])
+        if link_age_s > SETPOINT_GAP_MAX_S:
+            self._link_down_t = t
         if state in AUTOPILOT_STATES:
             return
         if setpoint_age_s is None:
             if not commanded:
                 self._violate("setpoint_gap", t, state=state)
-        elif setpoint_age_s - max(link_age_s, 0.0) > SETPOINT_GAP_MAX_S:  # a gap the link does not explain
+        # A gap the link does not explain: older than the link's silence, and older than the time since
+        # the link was last down (the first setpoint after it is back is on its way).
+        elif min(setpoint_age_s - max(link_age_s, 0.0), t - self._link_down_t) > SETPOINT_GAP_MAX_S:
             self._violate("setpoint_gap", t, state=state, age_s=round(setpoint_age_s, 3))
 
     def finish(self, t: float, landed: bool, armed: bool) -> None:

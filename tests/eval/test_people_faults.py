@@ -91,3 +91,21 @@ def test_the_clearance_invariant_over_a_back_off_from_the_handover():
     assert fly([("handover_present", 0.7), ("back_off", 0.55)]) == [("back_off", 0.6)]
     assert fly([("handover_present", 0.7), ("back_off", 1.05), ("back_off", 0.95)]) == [("back_off", 1.0)]
     assert fly([("deliver_transit", 1.2), ("back_off", 0.95)]) == [("back_off", 1.0)]  # not from a handover
+
+
+def test_the_setpoint_invariant_allows_only_what_a_lost_link_explains():
+    from dronevla_cli.backends.invariants import InvariantChecker
+
+    def fly(ticks):  # (t, setpoint age at the vehicle, link age)
+        c = InvariantChecker(clearance_m=1.0, handover_distance_m=0.7, fence=(-3.0, 3.0, -3.0, 3.0))
+        for t, age_s, link_s in ticks:
+            c.tick(t, "return_transit", (2.0, 0.0, 1.0), False, (0.0, 0.0), True, 0, setpoint_age_s=age_s,
+                   link_age_s=link_s)  # fmt: skip
+        return [v["t"] for v in c.violations if v["kind"] == "setpoint_gap"]
+
+    # 9.8 s without a link: the newest setpoint is that old the tick the link is back, and the next setpoint
+    # has 0.1 s to arrive (seed 153 of --faults all was flagged at the first tick).
+    down = [(37.6 + 0.02 * i, 0.02 * i, 0.02 * i) for i in range(490)]
+    assert fly(down + [(47.4, 9.8, 0.0), (47.42, 9.82, 0.0), (47.44, 0.02, 0.0)]) == []
+    assert fly(down + [(47.4, 9.8, 0.0), (47.46, 9.86, 0.0), (47.5, 9.9, 0.0)]) == [47.5]  # 0.12 s after
+    assert fly([(1.0, 0.02, 0.0), (1.02, 0.15, 0.01)]) == [1.02]  # a gap with the link up
