@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 
 import pytest
 from typer.testing import CliRunner
@@ -169,6 +170,10 @@ def test_fault_names_and_the_all_profile():
     assert drawn == [faults_for_trial("all", s) for s in range(200)]  # seeded
     assert {f for d in drawn for f in d} == set(FAULTS) - set(NOT_IN_ALL)
     assert set(ALL_PROFILE) | set(NOT_IN_ALL) == set(FAULTS) and not set(ALL_PROFILE) & set(NOT_IN_ALL)
+    from dronevla_cli.cli import eval_
+
+    named = set(re.findall(r"[a-z_]+", eval_.__doc__.split("Faults:")[1]))  # what `eval --help` lists
+    assert set(FAULTS) <= named, set(FAULTS) - named
     assert build_fault("link_loss", 4).duration_s == build_fault("link_loss", 4).duration_s
     assert (
         0.3
