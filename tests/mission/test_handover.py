@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -49,3 +51,13 @@ def test_a_provisional_facing_into_the_wall_is_turned_round_for_the_pre_handover
     person.facing_square = True  # a facing from a square view is kept, wall or not (the plan then refuses)
     p, _ = pre_handover(ctx)
     assert p[1] == pytest.approx(2.52 + 1.45, abs=0.01)
+    # Ideal seed 4 after a walk at the drone: square on, facing the table; straight in front is taken, so
+    # the nearest free bearing around them at the same distance (the leg once ended at the nearest free
+    # cell, 0.48 m short, and the handover planned it again, forever).
+    person.p_xy, person.facing_yaw = np.array([0.22, 1.22]), -2.44
+    p, yaw = pre_handover(ctx)
+    assert np.hypot(*(p[:2] - person.p_xy)) == pytest.approx(1.45, abs=0.01)
+    off = math.remainder(math.atan2(p[1] - 1.22, p[0] - 0.22) + 2.44, math.tau)
+    assert math.radians(10) < abs(off) < math.radians(65)  # turned off the facing, not flipped
+    to_person = math.atan2(1.22 - p[1], 0.22 - p[0])
+    assert math.remainder(yaw - to_person, math.tau) == pytest.approx(0.0, abs=1e-6)  # faces them

@@ -24,6 +24,7 @@ from dronevla_cli.types import TaskKind
 POS_TOL_M = 0.05
 YAW_TOL_RAD = math.radians(6)
 PRE_HANDOVER_EXTRA_M = 0.3  # deliver leg ends this far beyond the clearance, in front of the person
+PRE_HANDOVER_OFFSETS_DEG = (15, -15, 30, -30, 45, -45, 60, -60)  # bearings tried when in front is taken
 
 
 class Behaviour:
@@ -116,13 +117,23 @@ def pre_handover(ctx: MissionContext) -> tuple[np.ndarray, float] | None:
     d = ctx.mission.safety.clearance_m + ctx.mission.safety.plan_margin_m + PRE_HANDOVER_EXTRA_M
     alt = ctx.mission.altitudes.transit_m
     pre = handover_pose(person.p_xy, person.facing_yaw, d, alt)
-    if person.facing_square or _reachable(ctx, pre[0]):
+    if _reachable(ctx, pre[0]):
         return pre
-    # The facing is provisional (only side-on views so far: its sign is the doubtful part) and puts the
-    # point in the wall or the table: the person faces the other way. Flying there, the drone sees them
-    # from the front, and the facing (and this point) follow.
-    flipped = handover_pose(person.p_xy, float(wrap_angle(person.facing_yaw + math.pi)), d, alt)
-    return flipped if _reachable(ctx, flipped[0]) else pre
+    if not person.facing_square:
+        # The facing is provisional (only side-on views so far: its sign is the doubtful part) and puts the
+        # point in the wall or the table: the person faces the other way. Flying there, the drone sees them
+        # from the front, and the facing (and this point) follow.
+        flipped = handover_pose(person.p_xy, float(wrap_angle(person.facing_yaw + math.pi)), d, alt)
+        if _reachable(ctx, flipped[0]):
+            return flipped
+    # No room straight in front of them (the table, a wall): the nearest free bearing around them at the
+    # same distance. Else the planner would end the leg at the nearest free cell, the handover would find
+    # the drone short of this point and plan the leg again, to the same cell, forever (seed 4).
+    for off_deg in PRE_HANDOVER_OFFSETS_DEG:
+        around = handover_pose(person.p_xy, float(wrap_angle(person.facing_yaw + math.radians(off_deg))), d, alt)
+        if _reachable(ctx, around[0]):
+            return around
+    return pre
 
 
 def _reachable(ctx: MissionContext, p_xy: np.ndarray) -> bool:

@@ -20,6 +20,7 @@ from dronevla_cli.mission.phases.base import (
 from dronevla_cli.perception.human import torso_center
 from dronevla_cli.types import GripperCommand, Setpoint
 
+HANDOVER_REPLAN_MOVED_M = 0.2  # the pre-handover point moved this far since the last replan: plan again
 HAND_KEYPOINTS = tuple(
     f"{side}_{part}" for side in ("left", "right") for part in ("wrist", "index", "pinky", "thumb")
 )
@@ -65,8 +66,13 @@ class HandoverAlign(Behaviour):
         ctx = self.ctx
         pre = pre_handover(ctx)
         if pre is not None and ctx.in_state_s < 0.5 and np.linalg.norm(ctx.p[:2] - pre[0][:2]) > 0.4:
-            ctx.log.event("replan", leg="object_to_person", reason="the person moved")
-            return "person_moved"
+            last = ctx.book.handover_replan_xy
+            # Planned again for this same point already: the leg cannot end nearer (a goal the planner moved
+            # to a free cell). Align from here rather than plan the same leg forever.
+            if last is None or np.linalg.norm(pre[0][:2] - last) > HANDOVER_REPLAN_MOVED_M:
+                ctx.book.handover_replan_xy = pre[0][:2].copy()
+                ctx.log.event("replan", leg="object_to_person", reason="the person moved")
+                return "person_moved"
         target = handover_target(ctx)
         if target is None:
             return "abort"
