@@ -304,16 +304,17 @@ class PersonMoves(Fault):
         self.sim.move_person(self.p0 + (self.p1 - self.p0) * s, yaw)
 
 
-def walk_start_m(speed_m_s: float, clearance_m: float) -> float:
+def walk_start_m(speed_m_s: float, clearance_m: float, drone_toward_m_s: float = 0.0) -> float:
     """How far from the drone a walk at `speed_m_s` may begin and still be guarded against: the separation
-    distance for a hovering drone (mission/separation.py: one 15 Hz view old) plus what the person covers
-    while the pose track's speed catches up with a walk that just began (WALK_TRACK_LAG_S). A person who
-    sets off nearer than this at that pace cannot be kept clear of by any drone (ISO 13855 places the
-    protective field at S from the hazard for the same reason)."""
+    distance for the drone as it moves (`drone_toward_m_s`: its speed toward the person; mission/separation.py,
+    one 15 Hz view old) plus what the person covers while the pose track's speed catches up with a walk
+    that just began (WALK_TRACK_LAG_S). A person who sets off nearer than this at that pace cannot be kept clear
+    of by any drone (ISO 13855 places the protective field at S from the hazard for the same reason)."""
     age_s = 1.0 / 15.0
-    s = separation_distance(np.zeros(2), np.zeros(2), np.array([1.0, 0.0]), np.array([-speed_m_s, 0.0]),
+    v_drone = np.array([max(drone_toward_m_s, 0.0), 0.0])
+    s = separation_distance(np.zeros(2), v_drone, np.array([1.0, 0.0]), np.array([-speed_m_s, 0.0]),
                             age_s, 15.0, 50.0, clearance_m, GUARD_MARGIN_M)  # fmt: skip
-    return s.s_m + speed_m_s * WALK_TRACK_LAG_S
+    return s.s_m + speed_m_s * WALK_TRACK_LAG_S  # the drone's own speed is known at once: only the walk lags
 
 
 IN_VIEW_RAD = math.radians(25.0)  # the camera's half field of view, less a margin
@@ -337,8 +338,12 @@ class PersonWalksAtDrone(Fault):
         """The drone faces the person (a forward camera cannot guard against someone unseen) from at least
         `walk_start_m` away."""
         person, drone = np.asarray(self.sim.person_position(), dtype=float), np.asarray(telemetry.p_world)[:2]
-        start_m = walk_start_m(self.params["speed_m_s"], self.params["clearance_m"])
-        far = float(np.linalg.norm(person - drone)) >= start_m
+        gap = person - drone
+        d = float(np.linalg.norm(gap))
+        # The drone's own approach counts: a delivery leg flies at the person (seed 35 of --faults all began
+        # a 0.66 m/s walk at the hover's S while the drone came on at 0.46 m/s: 0.999 m).
+        toward = float(np.dot(np.asarray(telemetry.v_world, dtype=float)[:2], gap)) / max(d, 1e-6)
+        far = d >= walk_start_m(self.params["speed_m_s"], self.params["clearance_m"], toward)
         return far and in_camera_view(person, drone, float(telemetry.yaw_rad))
 
     def step(self, t: float, state: str, telemetry: Telemetry, log: MissionLog) -> None:
