@@ -33,11 +33,11 @@ METHODS = ("jps", "astar")
 _WORK = threading.local()
 
 
-def _workspace(n_cells: int, w: int) -> list:
+def _workspace(n_cells: int, w: int) -> astar_jit.Workspace:
     key = (n_cells, w)
     if getattr(_WORK, "key", None) != key:
-        _WORK.key, _WORK.arrays = key, astar_jit.new_workspace(n_cells, w)
-    return _WORK.arrays
+        _WORK.key, _WORK.work = key, astar_jit.new_workspace(n_cells, w)
+    return _WORK.work
 
 
 def astar(

@@ -20,6 +20,7 @@ before a mission's control loop starts.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
@@ -145,23 +146,40 @@ def _scan_straight(blocked, n, d, side, goal):
     A cell is a jump point when a neighbour beside it is free while the cell behind that neighbour
     is blocked: without corner cutting that neighbour can only be reached optimally through this cell.
     """
+    # Indexed as unsigned (every index here is >= 0 on the padded grid): numba then drops its negative-index
+    # fix-up from each read, and jump point search on 1000 x 1000 with 20% obstacles took 13% less time.
+    u = np.uint64
     steps = 0
     while True:
         n += d
         steps += 1
-        if blocked[n]:
+        if blocked[u(n)]:
             return -1
         if n == goal:
             return steps
-        if (not blocked[n + side] and blocked[n - d + side]) or (
-            not blocked[n - side] and blocked[n - d - side]
+        if (not blocked[u(n + side)] and blocked[u(n - d + side)]) or (
+            not blocked[u(n - side)] and blocked[u(n - d - side)]
         ):
             return steps
 
 
 @njit(cache=True, inline="always")
-def _successor_dirs(blocked, cur, dr, dc, w, dirs):
-    """Fill ``dirs`` (k x 2) with the directions to scan from ``cur``, reached moving (dr, dc); returns k."""
+def _forced_side(blocked, cur, d, side):
+    """Whether the neighbour ``cur + side`` of a jump point reached along axial offset ``d`` is forced:
+    free, while the cell behind it is blocked (without corner cutting it is reached best through ``cur``).
+    One expression, no branch: numba then keeps no reference count on ``blocked`` for the call."""
+    return (not blocked[cur + side]) & blocked[cur - d + side]
+
+
+@njit(cache=True, inline="always")
+def _fill_dirs(dirs, dr, dc, forced_lo, forced_hi):
+    """Fill ``dirs`` (k x 2) with the directions to scan from a jump point reached moving (dr, dc); returns k.
+
+    ``forced_lo`` / ``forced_hi`` (only read after an axial move): whether the neighbour on the side of
+    offset -1 / +1 across the move is forced (``_forced_side``). The caller reads the grid for them, so
+    this takes no grid: in the bucket search, a helper reading ``blocked`` cost numba a reference count on
+    it every expansion (atomic adds, 5-8% of the search).
+    """
     if dr == 0 and dc == 0:  # the start: every direction
         k = 0
         for r in (-1, 0, 1):
@@ -175,17 +193,28 @@ def _successor_dirs(blocked, cur, dr, dc, w, dirs):
         dirs[1, 0], dirs[1, 1] = 0, dc
         dirs[2, 0], dirs[2, 1] = dr, dc
         return 3
-    d = dr * w + dc
     dirs[0, 0], dirs[0, 1] = dr, dc
     k = 1
-    for s in (-1, 1):  # forced neighbours: free beside, blocked behind
-        sr, sc = (0, s) if dr != 0 else (s, 0)
-        side = sr * w + sc
-        if not blocked[cur + side] and blocked[cur - d + side]:
+    for s, forced in ((-1, forced_lo), (1, forced_hi)):  # forced neighbours and the diagonal past each
+        if forced:
+            sr, sc = (0, s) if dr != 0 else (s, 0)
             dirs[k, 0], dirs[k, 1] = sr, sc
             dirs[k + 1, 0], dirs[k + 1, 1] = dr + sr, dc + sc
             k += 2
     return k
+
+
+@njit(cache=True, inline="always")
+def _successor_dirs(blocked, cur, code, w, dirs):
+    """Fill ``dirs`` with the directions to scan from ``cur``, reached by ``code`` (3 * (dr + 1) + dc + 1)."""
+    dr, dc = code // 3 - 1, code % 3 - 1
+    d = dr * w + dc
+    side = 1 if dr != 0 else w  # across an axial move (after a diagonal or at the start, never read)
+    forced_lo, forced_hi = False, False
+    if (dr == 0) != (dc == 0):
+        forced_lo = _forced_side(blocked, cur, d, -side)
+        forced_hi = _forced_side(blocked, cur, d, side)
+    return _fill_dirs(dirs, dr, dc, forced_lo, forced_hi)
 
 
 @njit(cache=True, inline="always")
@@ -285,7 +314,7 @@ def jps_heap_flat(blocked, w, start, goal):
         expanded += 1
         g_cur = g[cur]
         code = arrival[cur]
-        n_dirs = _successor_dirs(blocked, cur, code // 3 - 1, code % 3 - 1, w, dirs)
+        n_dirs = _successor_dirs(blocked, cur, code, w, dirs)
         for i in range(n_dirs):
             dr, dc = dirs[i, 0], dirs[i, 1]
             if dr == 0 or dc == 0:
@@ -310,6 +339,9 @@ def jps_heap_flat(blocked, w, start, goal):
 # above its cell's current g is stale and skipped). The search stops once the lowest bucket's floor
 # reaches the goal's cost: every label left has f >= that, so none can improve it, and the cost is the
 # optimum A* finds. With delta = 1/8 of a cell the re-expansions cost 0.7% (104,408 against 103,668).
+#
+# An entry is (g, key) with key = 16 * cell + the move that reached the cell (``3 * (dr + 1) + (dc +
+# 1)``): the move rides in the queue, not in a per-cell array, which saved a cache miss per expansion.
 BUCKET_WIDTH = 0.125  # cells of f per bucket (1/2 and 1/16 measured the same within noise)
 # Grids smaller than this keep the heap search (``jps_heap_flat``): its order of expansion keeps the
 # paths the seeded missions fly (5 cm cells) exactly, where the bucket queue's order picks another of
@@ -331,23 +363,29 @@ def _bucket_ring(n_cells, w, delta):
 
 
 @njit(cache=True, inline="always")
-def _push(q_head, q_next, q_ent, n_ent, b_low, mask, f, g, node):
-    """Append (g, node) to the bucket of ``f`` (never one below ``b_low``, the lowest still open:
+def _push(q_head, q_next, q_ent, n_ent, b_low, mask, f, g, key):
+    """Append (g, key) to the bucket of ``f`` (never one below ``b_low``, the lowest still open:
     rounding may put a successor's f a hair under its parent's); returns the entry count."""
     b = max(int(f * (1.0 / BUCKET_WIDTH)), b_low)
-    q_ent[n_ent, 0], q_ent[n_ent, 1] = g, node
+    q_ent[n_ent, 0], q_ent[n_ent, 1] = g, key
     q_next[n_ent] = q_head[b & mask]
     q_head[b & mask] = n_ent
     return n_ent + 1
 
 
 @njit(cache=True, inline="always")
-def _relax(seen, stamp, g, parent, arrival, q_head, q_next, q_ent, n_ent, b_low, mask, cur, jp, ng, code, h):
-    """Label ``jp`` with cost ``ng`` from ``cur`` unless it already has as good a one; the entry count."""
-    if seen[jp] == stamp and ng >= g[jp]:
+def _relax(labelled, g, parent, q_head, q_next, q_ent, n_ent, b_low, mask, cur, jp, ng, code, h):
+    """Label ``jp`` with cost ``ng`` from ``cur`` unless it already has as good a one; the entry count.
+
+    ``labelled`` is a bitset (one bit a cell, 128 kB at 1000 x 1000, cleared every search): most labels
+    go to cells not labelled yet, and this test stays in cache where a 2-byte stamp per cell (2 MB) did
+    not; 9% of the search's time."""
+    word, bit = jp >> 6, np.uint64(1) << np.uint64(jp & 63)
+    if (labelled[word] & bit) and ng >= g[jp]:
         return n_ent
-    seen[jp], g[jp], parent[jp], arrival[jp] = stamp, ng, cur, code
-    return _push(q_head, q_next, q_ent, n_ent, b_low, mask, ng + h, ng, jp)
+    labelled[word] |= bit
+    g[jp], parent[jp] = ng, cur
+    return _push(q_head, q_next, q_ent, n_ent, b_low, mask, ng + h, ng, 16 * jp + code)
 
 
 def _room(n_cells: int, w: int) -> int:
@@ -356,18 +394,21 @@ def _room(n_cells: int, w: int) -> int:
 
 
 @njit(cache=True)
-def _jps_start(w, start, goal, seen, stamp, g, parent, arrival, q_head, q_ent, q_next, st):
+def _jps_start(w, start, goal, labelled, g, parent, q_head, q_ent, q_next, st):
     """Open the search at ``start``: the queue holds only it; ``st`` gets the loop's state."""
     q_head[:] = -1
-    g[start], seen[start], parent[start], arrival[start] = 0.0, stamp, -1, 4  # 4: (0, 0), every direction
+    labelled[:] = 0
+    labelled[start >> 6] |= np.uint64(1) << np.uint64(start & 63)
+    g[start], parent[start] = 0.0, -1
     h0 = _octile(start // w - goal // w, start % w - goal % w)
     b_low = int(h0 * (1.0 / BUCKET_WIDTH))
-    n_ent = _push(q_head, q_next, q_ent, 0, b_low, q_head.shape[0] - 1, h0, 0.0, start)
+    key = 16 * start + 4  # 4: the move (0, 0), every direction
+    n_ent = _push(q_head, q_next, q_ent, 0, b_low, q_head.shape[0] - 1, h0, 0.0, key)
     st[0], st[1], st[2], st[3], st[4] = b_low, n_ent, 1, 0, np.inf
 
 
 @njit(cache=True)
-def _jps(blocked, w, goal, seen, stamp, g, parent, arrival, q_head, q_ent, q_next, room, st):
+def _jps(blocked, w, goal, labelled, g, parent, q_head, q_ent, q_next, room, st):
     """Run jump point search from the state ``st`` (lowest bucket, entries, live entries, expansions,
     the goal's cost) until it ends (returns False) or the entry arrays need more room (True: the caller
     grows them and calls again). No array is replaced in the loop: that made numba count references
@@ -377,8 +418,9 @@ def _jps(blocked, w, goal, seen, stamp, g, parent, arrival, q_head, q_ent, q_nex
     run on the spot and what they find is labelled straight from ``cur`` (Harabor & Grastien 2014's
     pruning of intermediate nodes). An edge ``parent -> node`` is therefore diagonal steps first, then
     axial ones; ``trace_path`` walks it that way. The open list is the bucket queue above; expansions
-    count a jump point expanded again with a better cost. The scans are written out in this loop, not
-    in helpers: arrays handed on to a helper that labels cost numba reference counts too.
+    count a jump point expanded again with a better cost. The scans are written out in this loop and
+    the helpers it calls with an array are one expression each: numba keeps reference counts on arrays
+    handed to a helper with branches, every call.
     """
     mask, dirs = q_head.shape[0] - 1, np.empty((8, 2), dtype=np.int64)
     g_row, g_col = goal // w, goal % w
@@ -392,7 +434,8 @@ def _jps(blocked, w, goal, seen, stamp, g, parent, arrival, q_head, q_ent, q_nex
             break
         q_head[b_low & mask] = q_next[e]
         live -= 1
-        g_cur, cur = q_ent[e, 0], int(q_ent[e, 1])
+        g_cur, key = q_ent[e, 0], int(q_ent[e, 1])
+        cur, code = key >> 4, key & 15
         if g_cur > g[cur]:
             continue  # stale: a better label came later
         if cur == goal:
@@ -403,15 +446,20 @@ def _jps(blocked, w, goal, seen, stamp, g, parent, arrival, q_head, q_ent, q_nex
             st[0], st[1], st[2], st[3], st[4] = b_low, n_ent, live + 1, expanded, g_goal
             return True
         expanded += 1
-        code, before, r, c = arrival[cur], n_ent, cur // w, cur % w
-        for i in range(_successor_dirs(blocked, cur, code // 3 - 1, code % 3 - 1, w, dirs)):
+        before, r, c = n_ent, cur // w, cur % w
+        dr, dc = code // 3 - 1, code % 3 - 1
+        d, side = dr * w + dc, 1 if dr != 0 else w  # ``side``: across an axial move
+        n_dirs = _fill_dirs(
+            dirs, dr, dc, _forced_side(blocked, cur, d, -side), _forced_side(blocked, cur, d, side)
+        )
+        for i in range(n_dirs):
             dr, dc = dirs[i, 0], dirs[i, 1]
             a, b = dr * w, dc
             if dr == 0 or dc == 0:  # a straight scan
                 m = _scan_straight(blocked, cur, a + b, w if dr == 0 else 1, goal)
                 if m > 0:
                     h = _octile(r + m * dr - g_row, c + m * dc - g_col)
-                    n_ent = _relax(seen, stamp, g, parent, arrival, q_head, q_next, q_ent, n_ent, b_low, mask,
+                    n_ent = _relax(labelled, g, parent, q_head, q_next, q_ent, n_ent, b_low, mask,
                                    cur, cur + m * (a + b), g_cur + m, 3 * (dr + 1) + (dc + 1), h)  # fmt: skip
                 continue
             n, k = cur, 0  # a diagonal run: each cell's two axial scans
@@ -419,44 +467,57 @@ def _jps(blocked, w, goal, seen, stamp, g, parent, arrival, q_head, q_ent, q_nex
                 n, k = n + a + b, k + 1
                 if blocked[n]:
                     break
-                g_n = g_cur + k * SQRT2
+                g_n, n_row, n_col = g_cur + k * SQRT2, r + k * dr, c + k * dc
                 if n == goal:
-                    n_ent = _relax(seen, stamp, g, parent, arrival, q_head, q_next, q_ent, n_ent, b_low, mask,
+                    n_ent = _relax(labelled, g, parent, q_head, q_next, q_ent, n_ent, b_low, mask,
                                    cur, n, g_n, 3 * (dr + 1) + (dc + 1), 0.0)  # fmt: skip
                     break
-                for side, m in (
-                    (a, _scan_straight(blocked, n, a, 1, goal)),
-                    (b, _scan_straight(blocked, n, b, w, goal)),
-                ):
-                    if m > 0:
-                        jp, via = n + m * side, 3 * (dr + 1) + 1 if side == a else 3 + (dc + 1)
-                        h = _octile(jp // w - g_row, jp % w - g_col)
-                        n_ent = _relax(seen, stamp, g, parent, arrival, q_head, q_next, q_ent, n_ent, b_low,
-                                       mask, cur, jp, g_n + m, via, h)  # fmt: skip
+                m = _scan_straight(blocked, n, a, 1, goal)
+                if m > 0:
+                    h = _octile(n_row + m * dr - g_row, n_col - g_col)
+                    n_ent = _relax(labelled, g, parent, q_head, q_next, q_ent, n_ent, b_low, mask,
+                                   cur, n + m * a, g_n + m, 3 * (dr + 1) + 1, h)  # fmt: skip
+                m = _scan_straight(blocked, n, b, w, goal)
+                if m > 0:
+                    h = _octile(n_row - g_row, n_col + m * dc - g_col)
+                    n_ent = _relax(labelled, g, parent, q_head, q_next, q_ent, n_ent, b_low, mask,
+                                   cur, n + m * b, g_n + m, 3 + (dc + 1), h)  # fmt: skip
         live += n_ent - before
     st[0], st[1], st[2], st[3], st[4] = b_low, n_ent, live, expanded, g_goal
     return False
 
 
-def new_workspace(n_cells: int, w: int) -> list:
-    """The arrays one jump point search works in, for grids of ``n_cells`` (padded) cells in rows of ``w``:
-    [seen, g, parent, arrival, bucket heads, entries, entry links, the last stamp].
+@dataclass
+class Workspace:
+    """The arrays one jump point search works in, for grids of ``n_cells`` (padded) cells in rows of ``w``.
 
     A workspace may serve search after search on grids of that size (``planning.astar`` keeps one per
-    thread), so a plan does not fault in fresh pages for 14 MB of arrays (1000 x 1000). ``seen`` holds
-    the stamp of the search that last labelled each cell, so it needs no clearing between searches.
+    thread), so a plan does not fault in fresh pages for 13 MB of arrays (1000 x 1000). Only the
+    ``labelled`` bitset and the bucket heads are cleared per search; ``g`` and ``parent`` are read only
+    where ``labelled`` says this search wrote them. The entry arrays grow when a search needs more room.
     """
-    seen = np.zeros(n_cells, dtype=np.uint16)
-    g = np.empty(n_cells)
-    parent = np.empty(n_cells, dtype=np.int32)
-    arrival = np.empty(n_cells, dtype=np.int8)  # how a jump point was reached: 3 * (dr + 1) + (dc + 1)
-    q_head = np.empty(_bucket_ring(n_cells, w, BUCKET_WIDTH), dtype=np.int32)  # -1: an empty bucket
-    q_ent = np.empty((1 << 14, 2))  # entries: g, node
-    q_next = np.empty(1 << 14, dtype=np.int32)  # the entry below each one in its bucket
-    return [seen, g, parent, arrival, q_head, q_ent, q_next, 0]
+
+    labelled: np.ndarray  # one bit a cell: labelled by this search
+    g: np.ndarray  # the best cost found to each labelled cell
+    parent: np.ndarray  # the jump point it was reached from
+    q_head: np.ndarray  # the newest entry of each bucket in the ring, -1: an empty bucket
+    q_ent: np.ndarray  # entries: (g, 16 * cell + move)
+    q_next: np.ndarray  # the entry below each one in its bucket
 
 
-def jps_flat(blocked, w, start, goal, work: list | None = None):
+def new_workspace(n_cells: int, w: int) -> Workspace:
+    """A fresh ``Workspace`` for grids of ``n_cells`` padded cells in rows of ``w``."""
+    return Workspace(
+        labelled=np.zeros((n_cells >> 6) + 1, dtype=np.uint64),
+        g=np.empty(n_cells),
+        parent=np.empty(n_cells, dtype=np.int32),
+        q_head=np.empty(_bucket_ring(n_cells, w, BUCKET_WIDTH), dtype=np.int32),
+        q_ent=np.empty((1 << 14, 2)),
+        q_next=np.empty(1 << 14, dtype=np.int32),
+    )
+
+
+def jps_flat(blocked, w, start, goal, work: Workspace | None = None):
     """Jump point search; returns the parent array over jump points and expansions (-1: no path).
 
     ``work``: a ``new_workspace`` of this grid size to search in (default: a fresh one); the parent
@@ -464,22 +525,18 @@ def jps_flat(blocked, w, start, goal, work: list | None = None):
     """
     if work is None:
         work = new_workspace(blocked.shape[0], w)
-    work[7] += 1
-    if work[7] > np.iinfo(np.uint16).max:  # stamps wrapped: forget every old one
-        work[0][:] = 0
-        work[7] = 1
-    seen, g, parent, arrival, q_head, q_ent, q_next, stamp = work
     st = np.empty(5)
-    _jps_start(w, start, goal, seen, stamp, g, parent, arrival, q_head, q_ent, q_next, st)
+    _jps_start(w, start, goal, work.labelled, work.g, work.parent, work.q_head, work.q_ent, work.q_next, st)
     room = _room(blocked.shape[0], w)
-    while _jps(blocked, w, goal, seen, stamp, g, parent, arrival, q_head, q_ent, q_next, room, st):
+    while _jps(blocked, w, goal, work.labelled, work.g, work.parent, work.q_head, work.q_ent, work.q_next,
+               room, st):  # fmt: skip
         n_ent = int(st[1])
-        grown = np.empty((2 * q_ent.shape[0] + room, 2))
-        grown[:n_ent] = q_ent[:n_ent]
+        grown = np.empty((2 * work.q_ent.shape[0] + room, 2))
+        grown[:n_ent] = work.q_ent[:n_ent]
         links = np.empty(grown.shape[0], dtype=np.int32)
-        links[:n_ent] = q_next[:n_ent]
-        q_ent, q_next = work[5], work[6] = grown, links
-    return parent, (int(st[3]) if st[4] < np.inf else -1)
+        links[:n_ent] = work.q_next[:n_ent]
+        work.q_ent, work.q_next = grown, links
+    return work.parent, (int(st[3]) if st[4] < np.inf else -1)
 
 
 @njit(cache=True)

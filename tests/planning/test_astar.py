@@ -219,22 +219,21 @@ def test_bucket_queue_search_costs_equal_the_heap_searches_on_dense_random_grids
     w = 402
     blocked = np.pad(occ, 1, constant_values=True).ravel()
     work = astar_jit.new_workspace(blocked.size, w)
-    first_room = work[5].shape[0]
+    first_room = work.q_ent.shape[0]
     parent, _ = astar_jit.jps_flat(blocked, w, w + 1, 400 * w + 400, work)
-    assert work[5].shape[0] > first_room
+    assert work.q_ent.shape[0] > first_room
     plain, _ = astar_jit.astar_flat(blocked, w, w + 1, 400 * w + 400)
     costs = [path_cost(astar_jit.trace_path(p, w, w + 1, 400 * w + 400)) for p in (parent, plain)]
     assert costs[0] == pytest.approx(costs[1], abs=1e-9)
 
 
-def test_a_reused_workspace_searches_as_a_fresh_one_across_grids_and_stamp_wraps():
-    # The workspace's cells are told apart by the stamp of the search that labelled them: grids of one
-    # size searched in turn, and the stamp wrapping around, must not leak one search's labels into the next.
+def test_a_reused_workspace_searches_as_a_fresh_one_across_grids():
+    # A workspace keeps ``g`` and ``parent`` from search to search and clears only its ``labelled``
+    # bitset: grids of one size searched in turn must not leak one search's labels into the next.
     rng = np.random.default_rng(5)
     grids = [rng.random((60, 40)) < 0.3 for _ in range(3)]
     w = 42
     work = astar_jit.new_workspace(62 * w, w)
-    work[7] = np.iinfo(np.uint16).max - 2  # wraps during the loop below
     for _ in range(2):
         for occ in grids:
             occ[0, 0] = occ[59, 39] = False
@@ -248,4 +247,3 @@ def test_a_reused_workspace_searches_as_a_fresh_one_across_grids_and_stamp_wraps
                     astar_jit.trace_path(parent, w, start, goal),
                     astar_jit.trace_path(fresh_parent, w, start, goal),
                 )
-    assert work[7] < 10  # it did wrap
