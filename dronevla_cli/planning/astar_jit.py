@@ -178,7 +178,7 @@ def _fill_dirs(dirs, dr, dc, forced_lo, forced_hi):
     ``forced_lo`` / ``forced_hi`` (only read after an axial move): whether the neighbour on the side of
     offset -1 / +1 across the move is forced (``_forced_side``). The caller reads the grid for them, so
     this takes no grid: in the bucket search, a helper reading ``blocked`` cost numba a reference count on
-    it every expansion (atomic adds, 5-8% of the search).
+    it every expansion (atomic adds; 2-7% of the search in two comparisons).
     """
     if dr == 0 and dc == 0:  # the start: every direction
         k = 0
@@ -379,7 +379,7 @@ def _relax(labelled, g, parent, q_head, q_next, q_ent, n_ent, b_low, mask, cur, 
 
     ``labelled`` is a bitset (one bit a cell, 128 kB at 1000 x 1000, cleared every search): most labels
     go to cells not labelled yet, and this test stays in cache where a 2-byte stamp per cell (2 MB) did
-    not; 9% of the search's time."""
+    not; 8% of the search's time."""
     word, bit = jp >> 6, np.uint64(1) << np.uint64(jp & 63)
     if (labelled[word] & bit) and ng >= g[jp]:
         return n_ent
@@ -448,7 +448,9 @@ def _jps(blocked, w, goal, labelled, g, parent, q_head, q_ent, q_next, room, st)
         expanded += 1
         before, r, c = n_ent, cur // w, cur % w
         dr, dc = code // 3 - 1, code % 3 - 1
-        d, side = dr * w + dc, 1 if dr != 0 else w  # ``side``: across an axial move
+        # ``side``: across an axial move; after a diagonal one or at the start the two flags are read (in
+        # bounds) and ignored, which keeps this branch-free
+        d, side = dr * w + dc, 1 if dr != 0 else w
         n_dirs = _fill_dirs(
             dirs, dr, dc, _forced_side(blocked, cur, d, -side), _forced_side(blocked, cur, d, side)
         )
