@@ -418,9 +418,10 @@ def _jps(blocked, w, goal, labelled, g, parent, q_head, q_ent, q_next, room, st)
     run on the spot and what they find is labelled straight from ``cur`` (Harabor & Grastien 2014's
     pruning of intermediate nodes). An edge ``parent -> node`` is therefore diagonal steps first, then
     axial ones; ``trace_path`` walks it that way. The open list is the bucket queue above; expansions
-    count a jump point expanded again with a better cost. The scans are written out in this loop and
-    the helpers it calls with an array are one expression each: numba keeps reference counts on arrays
-    handed to a helper with branches, every call.
+    count a jump point expanded again with a better cost. The diagonal runs are written out in this
+    loop, and it reads the grid for the forced neighbours itself (``_forced_side``) before
+    ``_fill_dirs``: a helper that did both made numba count references to the grid and the directions
+    every expansion (``NRT_incref`` in the compiled loop; now only at its entry and exits).
     """
     mask, dirs = q_head.shape[0] - 1, np.empty((8, 2), dtype=np.int64)
     g_row, g_col = goal // w, goal % w
