@@ -177,8 +177,8 @@ def _fill_dirs(dirs, dr, dc, forced_lo, forced_hi):
 
     ``forced_lo`` / ``forced_hi`` (only read after an axial move): whether the neighbour on the side of
     offset -1 / +1 across the move is forced (``_forced_side``). The caller reads the grid for them, so
-    this takes no grid: in the bucket search, a helper reading ``blocked`` cost numba a reference count on
-    it every expansion (atomic adds; 2-7% of the search in two comparisons).
+    this takes no grid: a helper reading ``blocked`` here cost numba a reference count on it every
+    expansion (atomic adds; 2-7% of the bucket search in two comparisons, 5% of the heap search).
     """
     if dr == 0 and dc == 0:  # the start: every direction
         k = 0
@@ -202,19 +202,6 @@ def _fill_dirs(dirs, dr, dc, forced_lo, forced_hi):
             dirs[k + 1, 0], dirs[k + 1, 1] = dr + sr, dc + sc
             k += 2
     return k
-
-
-@njit(cache=True, inline="always")
-def _successor_dirs(blocked, cur, code, w, dirs):
-    """Fill ``dirs`` with the directions to scan from ``cur``, reached by ``code`` (3 * (dr + 1) + dc + 1)."""
-    dr, dc = code // 3 - 1, code % 3 - 1
-    d = dr * w + dc
-    side = 1 if dr != 0 else w  # across an axial move (after a diagonal or at the start, never read)
-    forced_lo, forced_hi = False, False
-    if (dr == 0) != (dc == 0):
-        forced_lo = _forced_side(blocked, cur, d, -side)
-        forced_hi = _forced_side(blocked, cur, d, side)
-    return _fill_dirs(dirs, dr, dc, forced_lo, forced_hi)
 
 
 @njit(cache=True, inline="always")
@@ -314,7 +301,11 @@ def jps_heap_flat(blocked, w, start, goal):
         expanded += 1
         g_cur = g[cur]
         code = arrival[cur]
-        n_dirs = _successor_dirs(blocked, cur, code, w, dirs)
+        dr, dc = code // 3 - 1, code % 3 - 1
+        d, side = dr * w + dc, 1 if dr != 0 else w  # as in ``_jps``
+        n_dirs = _fill_dirs(
+            dirs, dr, dc, _forced_side(blocked, cur, d, -side), _forced_side(blocked, cur, d, side)
+        )
         for i in range(n_dirs):
             dr, dc = dirs[i, 0], dirs[i, 1]
             if dr == 0 or dc == 0:
