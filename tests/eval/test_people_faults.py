@@ -43,6 +43,10 @@ def test_a_person_who_walks_at_the_drone_is_outrun_from_the_separation_distance(
     tel = [m for t, m in log.json("/vehicle/telemetry") if m["state"] == "back_off" and t < start + 4.0]
     assert max(np.hypot(*m["v_world"][:2]) for m in tel) > 0.8
     assert r.metrics["min_human_clearance_m"] >= 1.0
+    # The delivery leg, with the person within the watch range, saw them at the perception rate (15 Hz),
+    # not at the people-only watch's 5 Hz, in the second before the walk.
+    frames = [t for t, _ in log.json("/camera/info") if start - 1.0 <= t < start]
+    assert len(frames) >= 11 and max(np.diff(frames)) < 0.1  # 0.08 s: 1/15 s on the 50 Hz control ticks
 
 
 def test_a_person_who_walks_into_the_path_replans_the_leg_before_the_guard(tmp_path, quick_mission):
