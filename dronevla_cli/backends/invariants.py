@@ -8,7 +8,8 @@
 - no collision;
 - setpoints keep flowing until landed or in failsafe, measured where the vehicle receives them: while
   the mission (not the autopilot) flies, the newest setpoint the vehicle took is never older than
-  SETPOINT_GAP_MAX_S beyond what a lost link explains (a lost link is its guards' job: hold, failsafe);
+  SETPOINT_GAP_MAX_S beyond what a lost link explains, while it is down and until the first setpoint
+  after it is back could arrive (a lost link is its guards' job: hold, failsafe);
   the runner's own "I sent one" flag only where the vehicle cannot say;
 - the mission ends with the drone landed and disarmed.
 """
