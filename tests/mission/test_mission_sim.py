@@ -267,9 +267,10 @@ def test_link_loss_holds_then_resumes(tmp_path, quick_mission):
 # figures of 8b32155, from before the realism profiles (cross-track max / mean / RMSE 0.01151 / 0.00099 /
 # 0.00216 m); since the legs face a person within the watch range (mission/phases/transit.py) the survey
 # moves turn toward the person, which changed only these figures: the time, the poses and the inventory
-# are the same as 8b32155's.
-RECORDED = {"cross_track_error_max_m": 0.009795534600238876, "cross_track_error_mean_m": 0.0008941640662757786,
-            "cross_track_error_rmse_m": 0.0018373194230280553, "cross_track_samples": 715}  # fmt: skip
+# are the same as 8b32155's. Stop 29: the survey moves see that person at the perception rate, not 5 Hz
+# (mission/runner.py `_watch_hz`), so the yaw follows fresher views: the figures moved by about 0.1%.
+RECORDED = {"cross_track_error_max_m": 0.00979300072468616, "cross_track_error_mean_m": 0.0008929936169114357,
+            "cross_track_error_rmse_m": 0.0018363575283233044, "cross_track_samples": 715}  # fmt: skip
 BEFORE_SEEN = ["white bowl", "yellow ball", "blue bottle", "red apple", "yellow cup", "green cup", "red cup",
                "brown book", "red can", "yellow banana", "blue cup", "black phone", "purple scissors",
                "orange screwdriver", "green plant", "white mug"]  # fmt: skip
