@@ -30,7 +30,7 @@ from dronevla_cli.geometry import camera_mount_transform
 from dronevla_cli.mission.context import Components, MissionContext, MissionLog
 from dronevla_cli.mission.guards import check_guards, state_timeout_s, timeout_event
 from dronevla_cli.mission.phases import Phases
-from dronevla_cli.mission.phases.transit import WATCH_WALKER_S
+from dronevla_cli.mission.phases.transit import keeps_watch
 from dronevla_cli.mission.state_table import STATE_TABLE
 from dronevla_cli.mission.states import RESUMABLE, TERMINAL_STATES, MissionModel, build_machine
 from dronevla_cli.mission.world_model import association_for
@@ -290,13 +290,10 @@ class MissionRunner:
 
     def _watch_hz(self) -> float:
         """How often a transit leg looks for people: WATCH_HZ, or the full perception rate while someone is
-        within the watch range or walked a moment ago (phases/transit.watch_walker_yaw). The separation
+        within the watch range or walked a moment ago (phases/transit.keeps_watch). The separation
         distance and the walking faults assume a walk is seen at the perception rate; at 5 Hz it is read
         up to 0.2 s later, about 0.3 m of a brisk walk."""
-        book = self.ctx.book
-        if book.person_watched or self.ctx.t - book.person_walked_t <= WATCH_WALKER_S:
-            return self.platform.rates.perception_hz
-        return WATCH_HZ
+        return self.platform.rates.perception_hz if keeps_watch(self.ctx) else WATCH_HZ
 
     def _perceive(self, state: str) -> None:
         ctx = self.ctx

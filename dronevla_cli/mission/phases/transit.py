@@ -196,9 +196,13 @@ def watch_walker_yaw(ctx: MissionContext) -> float | None:
     near_m = watch_range_m(rates.perception_hz, rates.control_hz, clearance_m, GUARD_MARGIN_M)
     d = ctx.person_distance()
     ctx.book.person_watched = d < near_m + (WATCH_HYSTERESIS_M if ctx.book.person_watched else 0.0)
-    if ctx.t - ctx.book.person_walked_t > WATCH_WALKER_S and not ctx.book.person_watched:
-        return None
-    return yaw_to(ctx.p, where)
+    return yaw_to(ctx.p, where) if keeps_watch(ctx) else None
+
+
+def keeps_watch(ctx: MissionContext) -> bool:
+    """Whether a leg keeps the person in view: they are within the watch range or walked a moment ago
+    (as `watch_walker_yaw` last found). The runner then also sees them at the full perception rate."""
+    return ctx.book.person_watched or ctx.t - ctx.book.person_walked_t <= WATCH_WALKER_S
 
 
 class LegBehaviour(Behaviour):
