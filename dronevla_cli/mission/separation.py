@@ -155,7 +155,7 @@ def back_off_velocity(ctx: MissionContext, where_xy: np.ndarray, fleeing: bool =
     return best * speed
 
 
-SLOW_USE_FRAC = 0.8  # of the distance left for the drone's own terms, what its closing speed may take
+SLOW_USE_FRAC = 0.5  # of the distance left for the drone's own terms, what its closing speed may take
 SLOW_MIN_FACTOR = 0.2
 
 
@@ -174,6 +174,47 @@ def slow_factor(ctx: MissionContext, margin_m: float, previous: float = 1.0) -> 
     v_max = a * (-t_r + math.sqrt(t_r * t_r + 2.0 * room_m / a))  # v t_r + v^2 / 2a = room
     v_planned = sep.v_drone_m_s / max(previous, SLOW_MIN_FACTOR)
     return float(np.clip(v_max / max(v_planned, 1e-6), SLOW_MIN_FACTOR, 1.0))
+
+
+GOVERN_USE_FRAC = 0.5  # of the room S leaves at a standstill, what a commanded closing speed may take
+
+
+def closing_speed_cap_m_s(ctx: MissionContext, margin_m: float) -> tuple[np.ndarray, float] | None:
+    """(unit vector toward the nearest person, the fastest the drone may close on them) so that its own
+    terms (v T_r + v^2 / 2a) use at most GOVERN_USE_FRAC of the room S leaves it at a standstill; None with
+    no person known. Half, not all: the vehicle's response lags the command by about T_r, and a drone that
+    closes at exactly the limit is inside S before it has slowed (the guard's back-off, again and again,
+    where a person stands beside the goal)."""
+    sep = for_context(ctx, margin_m)
+    where = ctx.person_xy_nearest()
+    if sep is None or where is None:
+        return None
+    gap = where - ctx.p[:2]
+    d = float(np.hypot(*gap))
+    if d < 1e-6:
+        return None
+    standstill_s_m = sep.s_m - (sep.v_drone_m_s * sep.reaction_s + sep.braking_m)
+    room_m = (d - standstill_s_m) * GOVERN_USE_FRAC
+    if room_m <= 0.0:
+        return gap / d, 0.0
+    t_r, a = sep.reaction_s, BRAKE_M_S2
+    return gap / d, a * (-t_r + math.sqrt(t_r * t_r + 2.0 * room_m / a))  # v t_r + v^2 / 2a = room
+
+
+def governed_velocity(ctx: MissionContext, v_world: np.ndarray, margin_m: float) -> np.ndarray:
+    """`v_world` with its closing speed on the nearest person cut to `closing_speed_cap_m_s`: speed and
+    separation monitoring's speed reduction. Moving past or away from them is left alone."""
+    cap = closing_speed_cap_m_s(ctx, margin_m)
+    if cap is None:
+        return v_world
+    u, v_max = cap
+    v = np.asarray(v_world, dtype=float)
+    closing = float(np.dot(v[:2], u))
+    if closing <= v_max:
+        return v_world
+    out = v.copy()
+    out[:2] -= (closing - v_max) * u
+    return out
 
 
 FOOTPRINT_HORIZON_S = 3.0  # predict a walk at most this far ahead: people seldom hold a line longer

@@ -45,6 +45,15 @@ BYSTANDER_APART_M = 0.8
 STRANGER_M = 1.5
 BYSTANDER_CONFIRM_VIEWS = 3
 BYSTANDER_TENTATIVE_S = 1.0
+# A view nearer the camera on its line of sight to the person who asks (within this bearing, the track seen this
+# recently) is them lifted onto something in front of them: a depth outlier, not a second person.
+LIFT_RAY_RAD = math.radians(10.0)
+LIFT_SEEN_S = 1.0
+# The torso joints' depth-lifted centre lies this far in front of the body's axis, along the camera's line of
+# sight: the median of the sim's `lift: depth` against the truth over three flown missions was 0.047-0.063 m.
+SURFACE_TO_AXIS_M = 0.055
+# A person whose track moved this far since a view saw them square on has a provisional facing again.
+FACING_MOVED_M = 0.5
 STANDING_M_S = 0.45
 
 # Association by position (`associate_by="position"`): a view joins the nearest track within
@@ -113,6 +122,7 @@ class PersonEstimate:
     accepted_t: float = -math.inf
     rejected: list = field(default_factory=list)  # [(t, p_xy)]: the implausible views since then
     facing_square: bool = True  # the facing came from a view that saw the body square on (else provisional)
+    facing_xy: np.ndarray | None = None  # where they stood at the last square view (a walk since: provisional)
     appearance: np.ndarray | None = None  # the torso's colour signature, smoothed over the views
 
     @property
@@ -147,6 +157,9 @@ class WorldModel:
     # The pose estimator places hidden joints by the skeleton's shape about depth-lifted ones (the sim's
     # `lift: depth`): centre a half-hidden torso on all four joints, set the facing from square views.
     pose_hidden_joints_placed: bool = False
+    # World keypoints lifted from the depth at their pixels read the body's surface toward the camera: the
+    # torso's centre is moved SURFACE_TO_AXIS_M further along the camera's line of sight, onto the body's axis.
+    pose_lifted_from_surface: bool = False
     min_target_score: float = 0.5  # Grounding DINO's usual box threshold is 0.35-0.5
     # "label": a detection's label names one object (the sim's ideal detector: its instance id).
     # "position": labels are descriptions ("red cup", as Grounding DINO gives them), so views are
@@ -350,18 +363,18 @@ class WorldModel:
             return
         views, hands = [], None
         for pose in poses:
-            centre = whole_torso_center(pose) if self.pose_hidden_joints_placed else torso_center(pose)
-            if centre is not None:
-                views.append((pose, centre[0][:2]))
+            p_xy = self._torso_xy(pose, p_camera_xy)
+            if p_xy is not None:
+                views.append((pose, p_xy))
             elif hands is None and not self._someone_else(pose):
                 hands = pose
         alone = len(poses) == 1 and not self.bystanders and not self.tentative
-        if alone and not (self._someone_else(poses[0]) or (views and self._stranger(*views[0]))):
+        if alone and not (self._someone_else(poses[0]) or (views and self._stranger(*views[0], p_camera_xy))):
             self._add_requester_view(poses[0], p_camera_xy)  # one person, as it always was
             return
         if hands is not None and self.person is not None:
             self.person.pose = hands  # too close to see the torso: keep the pose for its hands
-        first = self._requester_view(views)
+        first = self._requester_view(views, p_camera_xy)
         if first is not None:
             self._add_requester_view(views[first][0], p_camera_xy)
         for i, (pose, p_xy) in enumerate(views):
@@ -371,10 +384,23 @@ class WorldModel:
         t = max(p.t for p in poses)
         self.tentative = [b for b in self.tentative if t - b.last_t <= BYSTANDER_TENTATIVE_S]
 
-    def _requester_view(self, views: list[tuple[HumanPose, np.ndarray]]) -> int | None:
+    def _torso_xy(self, pose: HumanPose, p_camera_xy: np.ndarray | None) -> np.ndarray | None:
+        """(2,) where the body's axis stands, from the torso joints; None while no torso joint is seen."""
+        centre = whole_torso_center(pose) if self.pose_hidden_joints_placed else torso_center(pose)
+        if centre is None:
+            return None
+        p_xy = np.asarray(centre[0][:2], dtype=float)
+        if not self.pose_lifted_from_surface or p_camera_xy is None:
+            return p_xy
+        ray = p_xy - p_camera_xy
+        d = float(np.hypot(*ray))
+        return p_xy if d < 1e-6 else p_xy + ray * (SURFACE_TO_AXIS_M / d)
+
+    def _requester_view(self, views: list[tuple[HumanPose, np.ndarray]],
+                        p_camera_xy: np.ndarray | None = None) -> int | None:  # fmt: skip
         """Which view is the person who asks: of those in their colours, the nearest to their track, unless a
         bystander's track is nearer it (None: none is theirs)."""
-        mine = [i for i, (pose, p_xy) in enumerate(views) if not self._stranger(pose, p_xy)]
+        mine = [i for i, (pose, p_xy) in enumerate(views) if not self._stranger(pose, p_xy, p_camera_xy)]
         if not mine or self.person is None:
             return mine[0] if mine else None
         ref = self.person.accepted_xy if self.person.accepted_xy is not None else self.person.p_xy
@@ -386,16 +412,35 @@ class WorldModel:
             return None
         return first
 
-    def _stranger(self, pose: HumanPose, p_xy: np.ndarray) -> bool:
+    def _stranger(self, pose: HumanPose, p_xy: np.ndarray, p_camera_xy: np.ndarray | None = None) -> bool:
         """Not the person who asks: in other colours, or, colours unseen, STRANGER_M from where they stand
-        (a standing person does not cross the room unseen; the bystander's first partial views do)."""
+        (a standing person does not cross the room unseen; the bystander's first partial views do), unless
+        the view lies on the camera's line of sight to them, nearer: that is them, lifted through the depth
+        of something in front of them (its chest's colours are then unseen too: the depth there is not a
+        body's), as a depth lift does when their joints' pixels land on the table's edge."""
         if self._someone_else(pose):
             return True
         est = self.person
         if est is None or est.appearance is None or pose.appearance is not None:
             return False
         standing = float(np.linalg.norm(est.v_xy)) < STANDING_M_S
-        return standing and float(np.linalg.norm(p_xy - est.p_xy)) > STRANGER_M
+        far = float(np.linalg.norm(p_xy - est.p_xy)) > STRANGER_M
+        return standing and far and not self._lifted_in_front(est, p_xy, p_camera_xy, pose.t)
+
+    @staticmethod
+    def _lifted_in_front(est: PersonEstimate, p_xy: np.ndarray, p_camera_xy: np.ndarray | None,
+                         t: float) -> bool:  # fmt: skip
+        """Whether a view lies within LIFT_RAY_RAD of the camera's bearing to a track seen in the last
+        LIFT_SEEN_S, nearer the camera than the track by more than BYSTANDER_APART_M."""
+        ref = est.accepted_xy
+        if p_camera_xy is None or ref is None or t - est.accepted_t > LIFT_SEEN_S:
+            return False
+        to_track, to_view = ref - p_camera_xy, p_xy - p_camera_xy
+        d_track, d_view = float(np.hypot(*to_track)), float(np.hypot(*to_view))
+        if d_view > d_track - BYSTANDER_APART_M or d_view < 1e-6:
+            return False
+        cos = float(np.dot(to_track, to_view)) / (d_track * d_view)
+        return cos >= math.cos(LIFT_RAY_RAD)
 
     def _drop_doubles(self) -> None:
         """A bystander track near the person who asks that never showed other colours is them (views of
@@ -444,8 +489,9 @@ class WorldModel:
                                                   last_xy=p_xy.copy(), last_t=pose.t, accepted_xy=p_xy.copy(),
                                                   accepted_t=pose.t, appearance=pose.appearance))  # fmt: skip
             return
-        track.last_xy, track.last_t, track.pose = p_xy.copy(), pose.t, pose
+        track.pose = pose
         if self._plausible(track, p_xy, pose.t):
+            track.last_xy, track.last_t = p_xy.copy(), pose.t
             self._fuse_view(track, p_xy, pose)
         if any(track is b for b in self.tentative) and track.n_views >= BYSTANDER_CONFIRM_VIEWS:
             self.tentative = [b for b in self.tentative if b is not track]
@@ -453,27 +499,33 @@ class WorldModel:
 
     def _add_requester_view(self, pose: HumanPose, p_camera_xy: np.ndarray | None) -> None:
         """Fuse a view of the person who asks."""
-        centre = whole_torso_center(pose) if self.pose_hidden_joints_placed else torso_center(pose)
-        if centre is None:
+        p_xy = self._torso_xy(pose, p_camera_xy)
+        if p_xy is None:
             # Too close to see the torso (at the handover): keep the pose for its hands, not its position.
             if self.person is not None:
                 self.person.pose = pose
             return
-        p_xy = centre[0][:2]
         yaw, square = self._view_facing(pose, p_camera_xy)
         if self.person is None:
             self.person = PersonEstimate(p_xy=p_xy.copy(), facing_yaw=yaw, t=pose.t, pose=pose,
                                          last_xy=p_xy.copy(), last_t=pose.t, accepted_xy=p_xy.copy(),
                                          accepted_t=pose.t, facing_square=square,
+                                         facing_xy=p_xy.copy() if square else None,
                                          appearance=pose.appearance)  # fmt: skip
             return
         est = self.person
-        # The safety guard's latest view: every view, at once (a person who steps closer counts now).
-        est.last_xy, est.last_t = p_xy.copy(), pose.t
         est.pose = pose
         if not self._plausible(est, p_xy, pose.t):
-            return
+            return  # a lift onto something nearer (a depth outlier): not where they are, for the guard too
+        # The safety guard's latest view: every plausible view, at once (a person who steps closer counts
+        # now; one who cannot have got there in the time does not, until views agree: `_plausible`).
+        est.last_xy, est.last_t = p_xy.copy(), pose.t
         self._fuse_view(est, p_xy, pose)
+        moved = est.facing_xy is not None and float(np.hypot(*(est.p_xy - est.facing_xy))) > FACING_MOVED_M
+        if est.facing_square and moved and self.pose_hidden_joints_placed:
+            # They walked since a view saw them square on: they may face anywhere now, so side-on views count
+            # again until one sees them square on (else the handover waits in front of where they faced).
+            est.facing_square = False
         self._fuse_facing(est, yaw, square)
 
     def _fuse_view(self, est: PersonEstimate, p_xy: np.ndarray, pose: HumanPose) -> None:
@@ -500,6 +552,8 @@ class WorldModel:
         count, and the first square view replaces what side-on views had said."""
         if yaw is None or (est.facing_square and not square):
             return
+        if square:
+            est.facing_xy = est.p_xy.copy()
         if est.facing_yaw is None or (square and not est.facing_square):
             est.facing_yaw, est.facing_square = yaw, square
             return

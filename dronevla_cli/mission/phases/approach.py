@@ -9,8 +9,10 @@ import numpy as np
 
 from dronevla_cli.control.pbvs import pbvs_velocity
 from dronevla_cli.geometry import wrap_angle
+from dronevla_cli.mission.guards import GUARD_MARGIN_M
 from dronevla_cli.mission.phases.base import Behaviour, pre_grasp, settled, target_seen_recently, yaw_to
 from dronevla_cli.mission.phases.transit import LegBehaviour
+from dronevla_cli.mission.separation import governed_velocity
 from dronevla_cli.types import Setpoint
 
 REACQUIRE_SWEEP_RAD = 0.4  # scan this far either side of the last known bearing
@@ -37,8 +39,10 @@ class ApproachAlign(Behaviour):
         if pre is None:
             return "target_lost"
         p_goal, yaw_goal = pre
-        ctx.velocity_cmd = pbvs_velocity(ctx.p, ctx.yaw, p_goal, yaw_goal, gain=1.2,
-                                         max_speed_m_s=ctx.mission.speeds.approach_m_s)  # fmt: skip
+        v, yaw_rate = pbvs_velocity(ctx.p, ctx.yaw, p_goal, yaw_goal, gain=1.2,
+                                    max_speed_m_s=ctx.mission.speeds.approach_m_s)  # fmt: skip
+        # A person beside the object: close on them no faster than S allows (else back-off after back-off).
+        ctx.velocity_cmd = governed_velocity(ctx, v, GUARD_MARGIN_M), yaw_rate
         if settled(ctx, p_goal, yaw_goal) and target_seen_recently(ctx, 0.5):
             return "next"
         return None
