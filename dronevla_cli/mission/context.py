@@ -97,6 +97,7 @@ class Bookkeeping:
     grasp_failures: int = 0  # missed grasps of the current target
     reacquire_count: int = 0
     back_off_count: int = 0  # person-too-close back-offs this mission (bounded: safety.MAX_BACK_OFFS)
+    person_at_goal_s: float = 0.0  # how long the alignment has waited for a person standing at its goal
     resurvey_count: int = 0
     survey_view: int = 0
     active_leg: tuple[str, np.ndarray] | None = None  # (leg name, waypoints) while flying a transit leg

@@ -115,6 +115,7 @@ def watch_range_m(perception_hz: float, control_hz: float, clearance_m: float, m
 
 BACK_OFF_MIN_M_S = 0.5
 BACK_OFF_LOOKAHEAD_S = 1.0
+BACK_OFF_TABLE_M = 0.06  # beyond the grasp point's reach ahead of the body: the fingers' tips
 BACK_OFF_ROOM_S = 1.5  # fleeing, prefer ways still inside the geofence this long at top speed
 
 
@@ -137,6 +138,11 @@ def back_off_velocity(ctx: MissionContext, where_xy: np.ndarray, fleeing: bool =
     fence = Geofence.from_world(ctx.world, ctx.mission)
     t = ctx.parts.table
     low = t is not None and ctx.p[2] < t.top_z + 0.5
+    m = float(ctx.platform.gripper.offset_m[0]) + BACK_OFF_TABLE_M  # the fingers' reach ahead of the body
+    if low and not walks and t.x_min - m < ctx.p[0] < t.x_max + m and t.y_min - m < ctx.p[1] < t.y_max + m:
+        # The fingers are among the table's objects (aligning, grasping) and the person stands: climb clear
+        # first (the back-off's climb), then back away; sideways now would drag the fingers through them.
+        return np.zeros(2)
     a0 = math.atan2(away[1], away[0])
     best, best_score = away / d, (False, -math.inf)
     for a in a0 + np.radians(np.linspace(-90.0, 90.0, 13)):
@@ -177,6 +183,7 @@ def slow_factor(ctx: MissionContext, margin_m: float, previous: float = 1.0) -> 
 
 
 GOVERN_USE_FRAC = 0.5  # of the room S leaves at a standstill, what a commanded closing speed may take
+GOVERN_STOP_M = 0.03  # the governed drone comes to rest this far outside S, not on it (the estimate jitters)
 
 
 def closing_speed_cap_m_s(ctx: MissionContext, margin_m: float) -> tuple[np.ndarray, float] | None:
@@ -194,11 +201,18 @@ def closing_speed_cap_m_s(ctx: MissionContext, margin_m: float) -> tuple[np.ndar
     if d < 1e-6:
         return None
     standstill_s_m = sep.s_m - (sep.v_drone_m_s * sep.reaction_s + sep.braking_m)
-    room_m = (d - standstill_s_m) * GOVERN_USE_FRAC
+    room_m = (d - standstill_s_m - GOVERN_STOP_M) * GOVERN_USE_FRAC
     if room_m <= 0.0:
         return gap / d, 0.0
     t_r, a = sep.reaction_s, BRAKE_M_S2
     return gap / d, a * (-t_r + math.sqrt(t_r * t_r + 2.0 * room_m / a))  # v t_r + v^2 / 2a = room
+
+
+def person_at_goal_m(ctx: MissionContext, p_goal_xy: np.ndarray, margin_m: float) -> float | None:
+    """The nearest person's distance from `p_goal_xy` when the governed drone could not get there (nearer
+    than the clearance, the margin and GOVERN_STOP_M: S with both still), else None."""
+    d = ctx.person_distance(np.asarray(p_goal_xy, dtype=float)[:2])
+    return d if d < ctx.mission.safety.clearance_m + margin_m + GOVERN_STOP_M else None
 
 
 def governed_velocity(ctx: MissionContext, v_world: np.ndarray, margin_m: float) -> np.ndarray:

@@ -521,12 +521,17 @@ class WorldModel:
         # now; one who cannot have got there in the time does not, until views agree: `_plausible`).
         est.last_xy, est.last_t = p_xy.copy(), pose.t
         self._fuse_view(est, p_xy, pose)
+        # Someone who walks, or stands somewhere else than when a view last saw them square on, may face any
+        # way: side-on views count again until a view of them standing sees them square on (else the handover
+        # waits in front of where they faced before, at their side, until no hand comes: seed 161).
+        walks = float(np.hypot(*est.v_xy)) >= STANDING_M_S
         moved = est.facing_xy is not None and float(np.hypot(*(est.p_xy - est.facing_xy))) > FACING_MOVED_M
-        if est.facing_square and moved and self.pose_hidden_joints_placed:
-            # They walked since a view saw them square on: they may face anywhere now, so side-on views count
-            # again until one sees them square on (else the handover waits in front of where they faced).
+        provisional = self.pose_hidden_joints_placed and (walks or moved)
+        if provisional:
             est.facing_square = False
         self._fuse_facing(est, yaw, square)
+        if provisional and walks:
+            est.facing_square = False
 
     def _fuse_view(self, est: PersonEstimate, p_xy: np.ndarray, pose: HumanPose) -> None:
         """A plausible view into a track: its velocity, smoothed position and colours."""

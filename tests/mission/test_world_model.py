@@ -1,5 +1,7 @@
 """The mission's beliefs from perception: target choice, person smoothing, what counts as seen."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -67,15 +69,16 @@ def test_depth_lifted_half_hidden_torso_is_centred_on_its_four_joints():
     assert np.allclose(ideal.person.p_xy, [1.0, 1.8], atol=1e-9)  # the ideal world's rule, kept
 
 
-def test_a_view_the_person_cannot_have_walked_to_leaves_the_track_but_reaches_the_guard():
+def test_a_view_the_person_cannot_have_walked_to_reaches_neither_the_track_nor_the_guard():
     wm = WorldModel()
     for k in range(10):
         wm.add_person([_pose(0.1 * k, (1.0, 2.0), 0.5)])
-    # 0.1 s later 1.5 m away (the lift took the wall's depth behind the person: paper seed 60).
+    # 0.1 s later 1.5 m away (the lift took the wall's depth behind the person: paper seed 60; or the table's
+    # edge in front of them, 2 m nearer the drone: seed 182, four back-offs from no one).
     wm.add_person([_pose(1.0, (2.2, 2.9), 0.5)])
     est = wm.person
     assert np.allclose(est.p_xy, [1.0, 2.0]) and np.all(est.v_xy == 0.0) and est.n_views == 10
-    assert np.allclose(est.last_xy, [2.2, 2.9]) and est.last_t == 1.0  # the guard's latest view: every view
+    assert np.allclose(est.last_xy, [1.0, 2.0]) and est.last_t == pytest.approx(0.9)  # the guard's: plausible
     # A person who really walks (2 m/s toward +x) is followed view by view.
     for k in range(1, 11):
         wm.add_person([_pose(1.0 + 0.1 * k, (1.0 + 0.2 * k, 2.0), 0.5)])
@@ -84,6 +87,54 @@ def test_a_view_the_person_cannot_have_walked_to_leaves_the_track_but_reaches_th
     for k in range(3):
         wm.add_person([_pose(2.1 + 0.05 * k, (-1.0, -2.0), 0.5)])
     assert np.allclose(est.p_xy, [-1.0, -2.0], atol=0.05) and np.allclose(est.accepted_xy, [-1.0, -2.0])
+    assert np.allclose(est.last_xy, [-1.0, -2.0]) and est.last_t == pytest.approx(2.2)  # and the guard's
+
+
+def test_a_view_lifted_onto_something_in_front_of_the_person_is_not_a_second_person():
+    # Seed 182 under `paper`: at the table, views of the person who asks 2.6 m away alternate with views of
+    # them lifted 2 m nearer along the camera's line of sight (their pixels on the table's edge), chest
+    # colours unseen. Those views started a bystander at the table and four back-offs.
+    red = np.full(72, 1.0 / 72, dtype=np.float32)
+    cam = np.array([-0.3, -0.8])
+    wm = WorldModel(pose_hidden_joints_placed=True)
+    for k in range(10):
+        pose = dataclasses.replace(_pose(0.1 * k, (0.65, 1.6), -2.0), appearance=red)
+        wm.add_person([pose], p_camera_xy=cam)
+    on_ray = cam + 0.2 * (np.array([0.65, 1.6]) - cam)  # 0.52 m from the camera, on its line to them
+    for k in range(4):
+        wm.add_person([_pose(1.0 + 0.2 * k, on_ray, -2.0)], p_camera_xy=cam)
+        assert not wm.tentative and not wm.bystanders
+        assert np.allclose(wm.person.last_xy, [0.65, 1.6])  # the guard keeps their true place
+        wm.add_person([dataclasses.replace(_pose(1.1 + 0.2 * k, (0.65, 1.6), -2.0), appearance=red)],
+                      p_camera_xy=cam)  # fmt: skip
+    # The same views 30 degrees off that line are someone else, as before.
+    off = cam + np.array([[np.cos(0.52), -np.sin(0.52)], [np.sin(0.52), np.cos(0.52)]]) @ (on_ray - cam)
+    for k in range(4):
+        wm.add_person([_pose(1.8 + 0.1 * k, off, -2.0)], p_camera_xy=cam)
+    assert len(wm.bystanders) == 1 and np.allclose(wm.bystanders[0].p_xy, off, atol=0.02)
+
+
+def test_a_depth_lifted_torso_is_moved_from_the_surface_onto_the_bodys_axis():
+    cam = np.array([1.0, -1.0])  # 3 m south of the person
+    surface, ideal = WorldModel(pose_lifted_from_surface=True), WorldModel()
+    surface.add_person([_pose(0.0, (1.0, 2.0), -np.pi / 2)], p_camera_xy=cam)
+    ideal.add_person([_pose(0.0, (1.0, 2.0), -np.pi / 2)], p_camera_xy=cam)
+    assert np.allclose(surface.person.p_xy, [1.0, 2.055]) and np.allclose(ideal.person.p_xy, [1.0, 2.0])
+
+
+def test_a_walk_makes_the_facing_provisional_until_a_square_view():
+    # Seed 161: a square view set the facing (-0.1 rad); the person walked 1 m and turned to +1.42 rad; the
+    # drone, in front of where they had faced, saw them side-on only, and side-on views did not count: the
+    # handover waited at their side until no hand came.
+    wm = WorldModel(pose_hidden_joints_placed=True)
+    _views(wm, facing=-0.1, camera_bearing=-0.1 + 0.3)
+    assert wm.person.facing_square
+    for k in range(12):  # walks 1.1 m north
+        wm.add_person([_pose(1.0 + 0.1 * k, (1.0, 2.0 + 0.1 * k), -0.1)], p_camera_xy=np.array([4.0, 2.5]))
+    _views(wm, facing=1.42, camera_bearing=1.42 - np.pi / 2, n=12, t0=2.5, center=(1.0, 3.1))  # side-on
+    assert not wm.person.facing_square and wm.person.facing_yaw == pytest.approx(1.42, abs=0.1)
+    _views(wm, facing=1.42, camera_bearing=1.42 + 0.2, t0=4.0, center=(1.0, 3.1))  # square again
+    assert wm.person.facing_square and wm.person.facing_yaw == pytest.approx(1.42, abs=0.02)
 
 
 def test_side_on_views_do_not_set_a_facing_a_square_view_has_set():

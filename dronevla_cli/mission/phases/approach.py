@@ -10,12 +10,20 @@ import numpy as np
 from dronevla_cli.control.pbvs import pbvs_velocity
 from dronevla_cli.geometry import wrap_angle
 from dronevla_cli.mission.guards import GUARD_MARGIN_M
-from dronevla_cli.mission.phases.base import Behaviour, pre_grasp, settled, target_seen_recently, yaw_to
+from dronevla_cli.mission.phases.base import (
+    Behaviour,
+    grasp_geometry,
+    pre_grasp,
+    settled,
+    target_seen_recently,
+    yaw_to,
+)
 from dronevla_cli.mission.phases.transit import LegBehaviour
-from dronevla_cli.mission.separation import governed_velocity
+from dronevla_cli.mission.separation import governed_velocity, person_at_goal_m
 from dronevla_cli.types import Setpoint
 
 REACQUIRE_SWEEP_RAD = 0.4  # scan this far either side of the last known bearing
+PERSON_AT_GOAL_WAIT_S = 10.0  # how long the alignment waits, in all, for a person to step off its goal
 
 
 class ApproachTransit(LegBehaviour):
@@ -41,11 +49,33 @@ class ApproachAlign(Behaviour):
         p_goal, yaw_goal = pre
         v, yaw_rate = pbvs_velocity(ctx.p, ctx.yaw, p_goal, yaw_goal, gain=1.2,
                                     max_speed_m_s=ctx.mission.speeds.approach_m_s)  # fmt: skip
-        # A person beside the object: close on them no faster than S allows (else back-off after back-off).
+        # A person beside the object: close on them no faster than S allows (else back-off after back-off),
+        # and wait a while for one who stands where the drone must be.
         ctx.velocity_cmd = governed_velocity(ctx, v, GUARD_MARGIN_M), yaw_rate
+        geo = grasp_geometry(ctx)
+        if geo is not None and self._waited_too_long(geo[0]):
+            return "abort"
         if settled(ctx, p_goal, yaw_goal) and target_seen_recently(ctx, 0.5):
             return "next"
         return None
+
+
+    def _waited_too_long(self, p_grasp: np.ndarray) -> bool:
+        """Whether a person has stood by the grasp pose (the servo's end: inside S with both still) for
+        PERSON_AT_GOAL_WAIT_S of this mission's alignment; logs the wait's start, sets the reason on giving up."""
+        ctx = self.ctx
+        d = person_at_goal_m(ctx, p_grasp[:2], GUARD_MARGIN_M)
+        if d is None:
+            return False
+        if ctx.book.person_at_goal_s == 0.0:
+            ctx.log.event("waiting_for_person", distance_m=round(d, 3), wait_s=PERSON_AT_GOAL_WAIT_S)
+        ctx.book.person_at_goal_s += 1.0 / ctx.platform.rates.control_hz
+        if ctx.book.person_at_goal_s < PERSON_AT_GOAL_WAIT_S:
+            return False
+        ctx.model.reason = ctx.model.reason or (
+            f"a person stood {d:.2f} m from where the drone must be to grasp, inside the "
+            f"{ctx.mission.safety.clearance_m + GUARD_MARGIN_M:.2f} m it keeps (waited {PERSON_AT_GOAL_WAIT_S:g} s)")
+        return True
 
 
 @dataclass
