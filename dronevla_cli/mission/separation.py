@@ -22,7 +22,7 @@ drone that flies at the person, moves it out by the distance closed before the d
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -32,6 +32,7 @@ from dronevla_cli.geometry import Geofence
 if TYPE_CHECKING:
     from dronevla_cli.mission.context import MissionContext
     from dronevla_cli.mission.world_model import PersonEstimate
+    from dronevla_cli.types import Setpoint
 
 # The sim controller's cascade: velocity loop 1/vel_p_xy = 0.2 s plus attitude loop 1/att_p_rp = 0.1 s.
 VEHICLE_RESPONSE_S = 0.3
@@ -206,6 +207,24 @@ def closing_speed_cap_m_s(ctx: MissionContext, margin_m: float) -> tuple[np.ndar
         return gap / d, 0.0
     t_r, a = sep.reaction_s, BRAKE_M_S2
     return gap / d, a * (-t_r + math.sqrt(t_r * t_r + 2.0 * room_m / a))  # v t_r + v^2 / 2a = room
+
+
+def governed_setpoint(ctx: MissionContext, sp: Setpoint, margin_m: float) -> Setpoint:
+    """`sp` with its position moved out onto the circle about the nearest person where S with both still
+    (plus GOVERN_STOP_M) leaves off, when it lies inside it and nearer them than the drone is: the vehicle
+    then stops short of S rather than fly into it (reacquire's hover back at a pre-grasp pose beside them)."""
+    where = ctx.person_xy_nearest()
+    if where is None:
+        return sp
+    r_m = ctx.mission.safety.clearance_m + margin_m + GOVERN_STOP_M
+    out = np.asarray(sp.p_world[:2], dtype=float) - where
+    d_sp = float(np.hypot(*out))
+    if d_sp >= r_m or d_sp >= float(np.hypot(*(ctx.p[:2] - where))):
+        return sp
+    u = out / d_sp if d_sp > 1e-6 else (ctx.p[:2] - where) / max(float(np.hypot(*(ctx.p[:2] - where))), 1e-6)
+    p = np.array(sp.p_world, dtype=float)
+    p[:2] = where + u * r_m
+    return replace(sp, p_world=p)
 
 
 def person_at_goal_m(ctx: MissionContext, p_goal_xy: np.ndarray, margin_m: float) -> float | None:

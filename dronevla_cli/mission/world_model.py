@@ -45,8 +45,8 @@ BYSTANDER_APART_M = 0.8
 STRANGER_M = 1.5
 BYSTANDER_CONFIRM_VIEWS = 3
 BYSTANDER_TENTATIVE_S = 1.0
-# A view nearer the camera on its line of sight to the person who asks (within this bearing, the track seen this
-# recently) is them lifted onto something in front of them: a depth outlier, not a second person.
+# A view nearer the camera on its line of sight to the person who asks (within this bearing, the track
+# seen this recently) is them lifted onto something in front of them: a depth outlier, not a second person.
 LIFT_RAY_RAD = math.radians(10.0)
 LIFT_SEEN_S = 1.0
 # The torso joints' depth-lifted centre lies this far in front of the body's axis, along the camera's line of
@@ -122,7 +122,7 @@ class PersonEstimate:
     accepted_t: float = -math.inf
     rejected: list = field(default_factory=list)  # [(t, p_xy)]: the implausible views since then
     facing_square: bool = True  # the facing came from a view that saw the body square on (else provisional)
-    facing_xy: np.ndarray | None = None  # where they stood at the last square view (a walk since: provisional)
+    facing_xy: np.ndarray | None = None  # where they stood at the last square view (moved since: provisional)
     appearance: np.ndarray | None = None  # the torso's colour signature, smoothed over the views
 
     @property
@@ -158,7 +158,8 @@ class WorldModel:
     # `lift: depth`): centre a half-hidden torso on all four joints, set the facing from square views.
     pose_hidden_joints_placed: bool = False
     # World keypoints lifted from the depth at their pixels read the body's surface toward the camera: the
-    # torso's centre is moved SURFACE_TO_AXIS_M further along the camera's line of sight, onto the body's axis.
+    # torso's centre is moved SURFACE_TO_AXIS_M further along the camera's line of sight, onto the body's
+    # axis.
     pose_lifted_from_surface: bool = False
     min_target_score: float = 0.5  # Grounding DINO's usual box threshold is 0.35-0.5
     # "label": a detection's label names one object (the sim's ideal detector: its instance id).

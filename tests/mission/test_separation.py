@@ -120,3 +120,53 @@ def test_fleeing_a_walker_the_back_off_avoids_a_corner(specs):
     assert fence.contains_xy(drone[:2] + v * 1.5)
     away = (drone[:2] - walker) / np.linalg.norm(drone[:2] - walker)
     assert float(np.dot(v / np.linalg.norm(v), away)) < 0.95
+
+
+def test_the_governor_cuts_only_the_closing_speed_and_stops_short_of_s():
+    from types import SimpleNamespace
+
+    from dronevla_cli.mission.separation import (
+        GOVERN_STOP_M,
+        closing_speed_cap_m_s,
+        governed_setpoint,
+        governed_velocity,
+        person_at_goal_m,
+    )
+    from dronevla_cli.mission.world_model import PersonEstimate
+    from dronevla_cli.types import Setpoint
+
+    # A person standing 1.2 m east of the drone (seeds 25, 74: beside the object the drone must reach).
+    person = PersonEstimate(p_xy=np.array([1.2, 0.0]), facing_yaw=None, t=0.0, last_xy=np.array([1.2, 0.0]),
+                            last_t=0.0)  # fmt: skip
+    rates = SimpleNamespace(perception_hz=15.0, control_hz=50.0)
+
+    class Ctx(SimpleNamespace):
+        def nearest_person(self):
+            return person
+
+        def person_xy_nearest(self, p_xy=None, person=None):
+            return person_est.p_xy
+
+        def person_distance(self, p_xy=None):
+            return float(np.hypot(*(person_est.p_xy - (self.p[:2] if p_xy is None else p_xy))))
+
+    person_est = person
+    ctx = Ctx(t=0.0, p=np.zeros(3), platform=SimpleNamespace(rates=rates),
+              telemetry=SimpleNamespace(v_world=np.zeros(3)),
+              mission=SimpleNamespace(safety=SimpleNamespace(clearance_m=1.0)))  # fmt: skip
+    u, v_max = closing_speed_cap_m_s(ctx, 0.08)
+    # Half the room S leaves at a standstill (1.2 - 1.08 - 0.03 m) for v T_r + v^2 / 2a, T_r 0.32 s.
+    room = (1.2 - 1.08 - GOVERN_STOP_M) * 0.5
+    assert np.allclose(u, [1.0, 0.0]) and v_max * 0.32 + v_max**2 / 4.6 == pytest.approx(room)
+    v = governed_velocity(ctx, np.array([0.25, 0.2, -0.1]), 0.08)
+    assert v == pytest.approx([v_max, 0.2, -0.1])  # past and down untouched
+    away = np.array([-0.25, 0.1, 0.0])
+    assert governed_velocity(ctx, away, 0.08) is away
+    # A position target inside that circle, nearer than the drone is: moved out onto it; one further: kept.
+    sp = governed_setpoint(ctx, Setpoint(np.array([0.5, 0.0, 1.0]), 0.0), 0.08)
+    assert sp.p_world == pytest.approx([1.2 - 1.08 - GOVERN_STOP_M, 0.0, 1.0])
+    ctx.p = np.array([0.3, 0.0, 1.0])  # already nearer: a target behind it is where it backs to
+    behind = Setpoint(np.array([0.2, 0.0, 1.0]), 0.0)
+    assert governed_setpoint(ctx, behind, 0.08) is behind
+    assert person_at_goal_m(ctx, np.array([0.2, 0.0]), 0.08) == pytest.approx(1.0)
+    assert person_at_goal_m(ctx, np.array([0.0, 0.0]), 0.08) is None  # 1.2 m: outside 1.11

@@ -10,7 +10,10 @@ Phases use only perception outputs, the world model and telemetry: never the sim
 
 from __future__ import annotations
 
+import numpy as np
+
 from dronevla_cli.mission.context import MissionContext, StateEntry
+from dronevla_cli.mission.guards import GUARD_MARGIN_M
 from dronevla_cli.mission.phases.approach import ApproachAlign, ApproachTransit, Reacquire
 from dronevla_cli.mission.phases.base import Behaviour
 from dronevla_cli.mission.phases.deliver import DeliverLift, DeliverPlace, DeliverTransit
@@ -26,6 +29,7 @@ from dronevla_cli.mission.phases.locate import Locate, Plan
 from dronevla_cli.mission.phases.preflight import Preflight, Takeoff
 from dronevla_cli.mission.phases.safety import BackOff, Failsafe, Hold
 from dronevla_cli.mission.phases.survey import SurveyMove, SurveyScan
+from dronevla_cli.mission.separation import governed_setpoint, governed_velocity
 from dronevla_cli.mission.state_table import STATE_TABLE
 
 # Every state of mission/state_table.py but the terminal ones (tests/mission/test_phases.py checks it).
@@ -59,6 +63,10 @@ BEHAVIOURS: dict[str, type[Behaviour]] = {
 }
 
 
+# The states the person guard sends to the back-off, but `hold`: there the autopilot holds, and nothing flies.
+GOVERNED_STATES = frozenset(s for s in BEHAVIOURS if STATE_TABLE[s].clearance == "back_off" and s != "hold")
+
+
 class Phases:
     """The behaviour of every state of the mission machine, over one mission context."""
 
@@ -77,6 +85,18 @@ class Phases:
             behaviour.enter()
 
     def tick(self, state: str) -> str | None:
-        """One control tick in `state`: the event its behaviour fires, or None."""
+        """One control tick in `state`: the event its behaviour fires, or None. In a state the person guard
+        watches, its command then closes on the nearest person no faster than S allows (speed and separation
+        monitoring's speed reduction): else a drone sent to a point beside someone flies into S, backs off,
+        and is sent there again."""
         behaviour = self._by_state.get(state)
-        return None if behaviour is None else behaviour.tick()
+        event = None if behaviour is None else behaviour.tick()
+        if state in GOVERNED_STATES:
+            ctx = self.ctx
+            if ctx.velocity_cmd is not None:
+                v, yaw_rate = ctx.velocity_cmd
+                v_governed = governed_velocity(ctx, np.asarray(v, dtype=float), GUARD_MARGIN_M)
+                ctx.velocity_cmd = v_governed, yaw_rate
+            elif ctx.setpoint is not None:
+                ctx.setpoint = governed_setpoint(ctx, ctx.setpoint, GUARD_MARGIN_M)
+        return event

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -19,8 +20,11 @@ from dronevla_cli.mission.phases.base import (
     yaw_to,
 )
 from dronevla_cli.mission.phases.transit import LegBehaviour
-from dronevla_cli.mission.separation import governed_velocity, person_at_goal_m
+from dronevla_cli.mission.separation import person_at_goal_m
 from dronevla_cli.types import Setpoint
+
+if TYPE_CHECKING:
+    from dronevla_cli.mission.context import MissionContext
 
 REACQUIRE_SWEEP_RAD = 0.4  # scan this far either side of the last known bearing
 PERSON_AT_GOAL_WAIT_S = 10.0  # how long the alignment waits, in all, for a person to step off its goal
@@ -47,35 +51,39 @@ class ApproachAlign(Behaviour):
         if pre is None:
             return "target_lost"
         p_goal, yaw_goal = pre
-        v, yaw_rate = pbvs_velocity(ctx.p, ctx.yaw, p_goal, yaw_goal, gain=1.2,
-                                    max_speed_m_s=ctx.mission.speeds.approach_m_s)  # fmt: skip
-        # A person beside the object: close on them no faster than S allows (else back-off after back-off),
-        # and wait a while for one who stands where the drone must be.
-        ctx.velocity_cmd = governed_velocity(ctx, v, GUARD_MARGIN_M), yaw_rate
-        geo = grasp_geometry(ctx)
-        if geo is not None and self._waited_too_long(geo[0]):
-            return "abort"
+        blocked = person_blocks_grasp(ctx, p_goal)
+        if blocked is not None:
+            return "abort" if blocked == "abort" else None
+        ctx.velocity_cmd = pbvs_velocity(ctx.p, ctx.yaw, p_goal, yaw_goal, gain=1.2,
+                                         max_speed_m_s=ctx.mission.speeds.approach_m_s)  # fmt: skip
         if settled(ctx, p_goal, yaw_goal) and target_seen_recently(ctx, 0.5):
             return "next"
         return None
 
 
-    def _waited_too_long(self, p_grasp: np.ndarray) -> bool:
-        """Whether a person has stood by the grasp pose (the servo's end: inside S with both still) for
-        PERSON_AT_GOAL_WAIT_S of this mission's alignment; logs the wait's start, sets the reason on giving up."""
-        ctx = self.ctx
-        d = person_at_goal_m(ctx, p_grasp[:2], GUARD_MARGIN_M)
-        if d is None:
-            return False
-        if ctx.book.person_at_goal_s == 0.0:
-            ctx.log.event("waiting_for_person", distance_m=round(d, 3), wait_s=PERSON_AT_GOAL_WAIT_S)
-        ctx.book.person_at_goal_s += 1.0 / ctx.platform.rates.control_hz
-        if ctx.book.person_at_goal_s < PERSON_AT_GOAL_WAIT_S:
-            return False
-        ctx.model.reason = ctx.model.reason or (
-            f"a person stood {d:.2f} m from where the drone must be to grasp, inside the "
-            f"{ctx.mission.safety.clearance_m + GUARD_MARGIN_M:.2f} m it keeps (waited {PERSON_AT_GOAL_WAIT_S:g} s)")
-        return True
+def person_blocks_grasp(ctx: MissionContext, p_pre: np.ndarray) -> str | None:
+    """While a person stands by the pre-grasp or the grasp pose (inside S with both still: the governed
+    command could only stop short of it), hold where the drone is, not slide about beside the table's
+    objects, and wait; "abort" once PERSON_AT_GOAL_WAIT_S of waiting in all this mission, else None (no wait:
+    the caller flies on; waiting: the hold is set)."""
+    geo = grasp_geometry(ctx)
+    points = [p_pre] if geo is None else [p_pre, geo[0]]
+    near = [d for p in points if (d := person_at_goal_m(ctx, p[:2], GUARD_MARGIN_M)) is not None]
+    if not near:
+        return None
+    d = min(near)
+    if ctx.book.person_at_goal_s == 0.0:
+        ctx.log.event("waiting_for_person", distance_m=round(d, 3), wait_s=PERSON_AT_GOAL_WAIT_S)
+    ctx.book.person_at_goal_s += 1.0 / ctx.platform.rates.control_hz
+    ctx.velocity_cmd = None
+    ctx.hold_here()
+    if ctx.book.person_at_goal_s < PERSON_AT_GOAL_WAIT_S:
+        return "wait"
+    ctx.model.reason = ctx.model.reason or (
+        f"a person stood {d:.2f} m from where the drone must be to grasp, inside the "
+        f"{ctx.mission.safety.clearance_m + GUARD_MARGIN_M:.2f} m it keeps "
+        f"(waited {PERSON_AT_GOAL_WAIT_S:g} s)")
+    return "abort"
 
 
 @dataclass
@@ -108,6 +116,9 @@ class Reacquire(Behaviour):
     def tick(self) -> str | None:
         ctx, s = self.ctx, self.s
         assert s is not None, "entered first"
+        blocked = person_blocks_grasp(ctx, s.p)
+        if blocked is not None:
+            return "abort" if blocked == "abort" else None
         yaw = s.yaw_center + REACQUIRE_SWEEP_RAD * math.sin(0.8 * ctx.in_state_s)
         ctx.setpoint = Setpoint(s.p, float(wrap_angle(yaw)))
         # A view counts once, however late it arrives: a detector's answer is for a frame taken its

@@ -9,7 +9,6 @@ import numpy as np
 from dronevla_cli.control.grasp_geometry import camera_to_gripper
 from dronevla_cli.control.ibvs import ibvs_velocity
 from dronevla_cli.geometry import transform_points
-from dronevla_cli.mission.guards import GUARD_MARGIN_M
 from dronevla_cli.mission.phases.base import (
     Behaviour,
     grasp_geometry,
@@ -17,7 +16,6 @@ from dronevla_cli.mission.phases.base import (
     settled,
     target_seen_recently,
 )
-from dronevla_cli.mission.separation import governed_velocity
 from dronevla_cli.mission.world_model import box_half_width_m
 from dronevla_cli.perception.localize import deproject, robust_box_depth
 from dronevla_cli.record import topics as T  # noqa: N812  (the project's name for the topics module)
@@ -139,8 +137,7 @@ class GraspServo(Behaviour):
             return "grasp_missed"
         v_fwd = forward * float(np.clip(0.8 * along, -0.05, 0.5 * ctx.mission.speeds.approach_m_s))
         v_align = corridor(self.s.v_align, ctx.p - p_grasp, forward)
-        # A person beside the object: the servo, too, closes on them no faster than S allows.
-        ctx.velocity_cmd = (governed_velocity(ctx, v_fwd + v_align, GUARD_MARGIN_M), 0.0)
+        ctx.velocity_cmd = (v_fwd + v_align, 0.0)
         if (
             along < -OVERSHOOT_OBJECT_M
         ):  # went past the object without the policy agreeing: back off and retry
