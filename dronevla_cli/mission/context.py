@@ -103,6 +103,7 @@ class Bookkeeping:
     active_leg: tuple[str, np.ndarray] | None = None  # (leg name, waypoints) while flying a transit leg
     person_walked_t: float = -math.inf  # when the person's track last read a walk (mission clock, s)
     person_watched: bool = False  # the legs keep the camera on the near person (transit.watch_walker_yaw)
+    ahead_seen_t: float = -math.inf  # when a leg's camera last looked the way it flies (glance_ahead_yaw)
     handover_replan_xy: np.ndarray | None = None  # the pre-handover point the last "person moved" replanned to
 
 

@@ -184,7 +184,7 @@ def slow_factor(ctx: MissionContext, margin_m: float, previous: float = 1.0) -> 
 
 
 GOVERN_USE_FRAC = 0.5  # of the room S leaves at a standstill, what a commanded closing speed may take
-GOVERN_STOP_M = 0.03  # the governed drone comes to rest this far outside S, not on it (the estimate jitters)
+GOVERN_STOP_M = 0.01  # the governed drone comes to rest this far outside S, not on it (the estimate jitters)
 
 
 def closing_speed_cap_m_s(ctx: MissionContext, margin_m: float) -> tuple[np.ndarray, float] | None:

@@ -169,4 +169,26 @@ def test_the_governor_cuts_only_the_closing_speed_and_stops_short_of_s():
     behind = Setpoint(np.array([0.2, 0.0, 1.0]), 0.0)
     assert governed_setpoint(ctx, behind, 0.08) is behind
     assert person_at_goal_m(ctx, np.array([0.2, 0.0]), 0.08) == pytest.approx(1.0)
-    assert person_at_goal_m(ctx, np.array([0.0, 0.0]), 0.08) is None  # 1.2 m: outside 1.11
+    assert person_at_goal_m(ctx, np.array([0.0, 0.0]), 0.08) is None  # 1.2 m: outside 1.09
+
+
+def test_backing_off_from_the_table_a_standing_person_the_drone_climbs_before_it_moves(specs):
+    from types import SimpleNamespace
+
+    from dronevla_cli.control.grasp_geometry import TableGeometry
+    from dronevla_cli.mission.separation import back_off_velocity
+
+    platform, world, mission = specs
+    table = TableGeometry.from_world(world)
+    # Seeds 74 and 121: aligning 0.1 m outside the table's edge, fingers over it, a person standing 1.1 m off;
+    # backing away sideways dragged the fingers through the banana and the apple.
+    drone = np.array([table.x_min - 0.1, 0.5 * (table.y_min + table.y_max), table.top_z + 0.1])
+    where = drone[:2] + np.array([-0.6, 0.9])
+    standing = SimpleNamespace(v_xy=np.zeros(2), track=[(0.1 * i, where) for i in range(8)])
+    ctx = SimpleNamespace(p=drone, nearest_person=lambda: standing, platform=platform, world=world,
+                          mission=mission, parts=SimpleNamespace(table=table))  # fmt: skip
+    assert np.all(back_off_velocity(ctx, where) == 0.0)
+    # From one who walks at it, it flees at once; and up at transit height it backs away as before.
+    assert np.linalg.norm(back_off_velocity(ctx, where, fleeing=True)) == pytest.approx(platform.vehicle.max_speed_m_s)
+    ctx.p = drone + np.array([0.0, 0.0, 0.5])
+    assert np.linalg.norm(back_off_velocity(ctx, where)) == pytest.approx(0.5)

@@ -6,11 +6,13 @@ event = leg.tick("to_home", ctx.beliefs.home_xy)   # "next" once settled at the 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
 
 import numpy as np
 
 from dronevla_cli.control.trajectory import PathFollower
+from dronevla_cli.geometry import wrap_angle
 from dronevla_cli.mission.context import MissionContext
 from dronevla_cli.mission.guards import GUARD_MARGIN_M
 from dronevla_cli.mission.phases.base import Behaviour, room_grid, settled, yaw_to
@@ -159,6 +161,10 @@ class LegFollower:
         # then, the camera watches a person who walks or is near.
         finished = follower.finished(t_leg)
         yaw = None if finished else watch_walker_yaw(ctx)
+        if yaw is None:
+            ctx.book.ahead_seen_t = ctx.t  # it faces along its path
+        elif sp.v_world is not None:
+            yaw = glance_ahead_yaw(ctx, yaw, np.asarray(sp.v_world, dtype=float)[:2])
         ctx.setpoint = sp if yaw is None else replace(sp, yaw_rad=yaw)
         end = follower.path.waypoints[-1]
         if finished and settled(ctx, end, follower.final_yaw, tol_m=0.08):
@@ -197,6 +203,34 @@ def watch_walker_yaw(ctx: MissionContext) -> float | None:
     d = ctx.person_distance()
     ctx.book.person_watched = d < near_m + (WATCH_HYSTERESIS_M if ctx.book.person_watched else 0.0)
     return yaw_to(ctx.p, where) if keeps_watch(ctx) else None
+
+
+GLANCE_EVERY_S = 3.0  # watching a person off the way it flies, the leg looks where it goes this often
+GLANCE_MARGIN_RAD = math.radians(10.0)  # a direction this far inside the camera's half-width counts as seen
+GLANCE_MIN_M_S = 0.15  # slower than this, the leg is not going anywhere to look at
+
+
+def glance_ahead_yaw(ctx: MissionContext, watch_yaw: float, v_xy: np.ndarray) -> float:
+    """The yaw for a leg that watches a person (`watch_yaw`) while flying at `v_xy`: both in view when they
+    fit the camera's width (the yaw between them); else the person, with a look the way it flies every
+    GLANCE_EVERY_S, held until that way has been seen. One forward camera watching the person behind flies
+    backward blind: a bystander who came in meanwhile stood where it went (seed 92: a collision)."""
+    speed = float(np.hypot(*v_xy))
+    if speed < GLANCE_MIN_M_S:
+        return watch_yaw
+    travel = math.atan2(v_xy[1], v_xy[0])
+    cam = ctx.platform.camera
+    half = math.atan(math.tan(math.radians(cam.fovy_deg) / 2.0) * cam.width / cam.height) - GLANCE_MARGIN_RAD
+    if abs(float(wrap_angle(ctx.yaw - travel))) <= half:
+        ctx.book.ahead_seen_t = ctx.t
+    apart = float(wrap_angle(travel - watch_yaw))
+    if abs(apart) <= half:
+        return watch_yaw  # the way it flies is in view already
+    if abs(apart) <= 2.0 * half:  # turned just enough toward it, both are in view
+        return float(wrap_angle(watch_yaw + math.copysign(abs(apart) - half, apart)))
+    if ctx.t - ctx.book.ahead_seen_t > GLANCE_EVERY_S:
+        return travel
+    return watch_yaw
 
 
 def keeps_watch(ctx: MissionContext) -> bool:
