@@ -117,6 +117,7 @@ def watch_range_m(perception_hz: float, control_hz: float, clearance_m: float, m
 BACK_OFF_MIN_M_S = 0.5
 BACK_OFF_LOOKAHEAD_S = 1.0
 BACK_OFF_TABLE_M = 0.06  # beyond the grasp point's reach ahead of the body: the fingers' tips
+BACK_OFF_OTHERS_MARGIN_M = 0.3  # a back-off's end this far beyond the clearance of anyone else
 BACK_OFF_ROOM_S = 1.5  # fleeing, prefer ways still inside the geofence this long at top speed
 
 
@@ -144,8 +145,13 @@ def back_off_velocity(ctx: MissionContext, where_xy: np.ndarray, fleeing: bool =
         # The fingers are among the table's objects (aligning, grasping) and the person stands: climb clear
         # first (the back-off's climb), then back away; sideways now would drag the fingers through them.
         return np.zeros(2)
+    # Everyone else tracked (a bystander): the way out must not lead to them (seed 14: backing away from the
+    # person who stepped up at the handover took the drone within 0.996 m of a second person).
+    beliefs = getattr(ctx, "beliefs", None)
+    others = [] if beliefs is None else [o.p_xy for o in beliefs.wm.people if o is not person]
+    keep_m = ctx.mission.safety.clearance_m + BACK_OFF_OTHERS_MARGIN_M
     a0 = math.atan2(away[1], away[0])
-    best, best_score = away / d, (False, -math.inf)
+    best, best_score = away / d, (False, False, -math.inf)
     for a in a0 + np.radians(np.linspace(-90.0, 90.0, 13)):
         u = np.array([math.cos(a), math.sin(a)])
         q = ctx.p[:2] + u * speed * BACK_OFF_LOOKAHEAD_S
@@ -156,8 +162,10 @@ def back_off_velocity(ctx: MissionContext, where_xy: np.ndarray, fleeing: bool =
         # Fleeing a walker, first the ways with room to keep fleeing: one that meets a wall soon is a corner
         # where the drone must turn and the walker, cutting across, gains on it.
         room = walks and fence.contains_xy(ctx.p[:2] + u * speed * BACK_OFF_ROOM_S)
-        score = (room, float(np.linalg.norm(q - person_then)))
-        if score[0] > best_score[0] or (score[0] == best_score[0] and score[1] > best_score[1] + 1e-6):
+        gap_others = min((float(np.linalg.norm(q - o)) for o in others), default=math.inf)
+        nearest = min(float(np.linalg.norm(q - person_then)), gap_others)
+        score = (gap_others >= keep_m, room, nearest)
+        if score[:2] > best_score[:2] or (score[:2] == best_score[:2] and score[2] > best_score[2] + 1e-6):
             best, best_score = u, score
     return best * speed
 

@@ -90,7 +90,7 @@ _ROWS: tuple[StateSpec, ...] = (
            resumable=True),
     _phase("grasp_servo", "grasp", "full", detects_target=True, timeout_event="grasp_missed", resumable=True),
     _phase("grasp_close", "grasp", "full", detects_target=True, timeout_event="grasp_missed"),
-    _phase("grasp_verify", "grasp", "full", detects_target=True, timeout_event="grasp_missed"),
+    _phase("grasp_verify", "grasp", "full", detects_target=True, timeout_event="grasp_missed", resumable=True),
     _phase("grasp_back_off", "grasp", timeout_event="give_up", in_sequence=False),
     # A back-off from the lift holds the object: it goes on to the delivery leg, not home.
     _phase("deliver_lift", "deliver", "watch", resume_as="deliver_transit"),

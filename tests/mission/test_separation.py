@@ -189,6 +189,30 @@ def test_backing_off_from_the_table_a_standing_person_the_drone_climbs_before_it
                           mission=mission, parts=SimpleNamespace(table=table))  # fmt: skip
     assert np.all(back_off_velocity(ctx, where) == 0.0)
     # From one who walks at it, it flees at once; and up at transit height it backs away as before.
-    assert np.linalg.norm(back_off_velocity(ctx, where, fleeing=True)) == pytest.approx(platform.vehicle.max_speed_m_s)
+    v_flee = back_off_velocity(ctx, where, fleeing=True)
+    assert np.linalg.norm(v_flee) == pytest.approx(platform.vehicle.max_speed_m_s)
     ctx.p = drone + np.array([0.0, 0.0, 0.5])
     assert np.linalg.norm(back_off_velocity(ctx, where)) == pytest.approx(0.5)
+
+
+def test_backing_off_from_one_person_keeps_clear_of_another(specs):
+    from types import SimpleNamespace
+
+    from dronevla_cli.mission.separation import back_off_velocity
+
+    platform, world, mission = specs
+    # Seed 14: backing away from the person who stepped up at the handover, straight away led to a bystander
+    # (0.996 m). The person 0.9 m east; the bystander 1.6 m west, a little south.
+    drone = np.array([0.0, 0.0, 1.2])
+    where, bystander = np.array([0.9, 0.0]), np.array([-1.6, -0.3])
+    person = SimpleNamespace(v_xy=np.zeros(2), p_xy=where, track=[(0.1 * i, where) for i in range(8)])
+    other = SimpleNamespace(p_xy=bystander)
+    ctx = SimpleNamespace(p=drone, nearest_person=lambda: person, platform=platform, world=world,
+                          mission=mission, parts=SimpleNamespace(table=None),
+                          beliefs=SimpleNamespace(wm=SimpleNamespace(people=[person, other])))  # fmt: skip
+    v = back_off_velocity(ctx, where)
+    end = drone[:2] + v * 1.0  # BACK_OFF_LOOKAHEAD_S
+    assert np.linalg.norm(end - bystander) >= 1.3 and np.linalg.norm(end - where) > 0.9
+    alone = SimpleNamespace(**{**vars(ctx), "beliefs": SimpleNamespace(wm=SimpleNamespace(people=[person]))})
+    v_alone = back_off_velocity(alone, where)
+    assert np.linalg.norm(drone[:2] + v_alone - bystander) < 1.3  # without the bystander: straight at them

@@ -173,9 +173,18 @@ class GraspVerify(Behaviour):
     LIFT_M = 0.08
     HELD_SHIFT_PX = 12.0
 
+    s: VerifyState | None = None
+
     def enter(self) -> None:
         ctx = self.ctx
         wm = ctx.beliefs.wm
+        if ctx.entry.resumed and self.s is not None:
+            # After a back-off (someone came up) or a hold: a held object is still where it was in the
+            # image when the fingers closed, wherever the drone is now; one left on the table is not. The
+            # same reference, from here.
+            self.s = VerifyState(self.s.ref_px, ctx.p - np.array([0.0, 0.0, self.LIFT_M]))
+            ctx.log.event("grasp_verify", resumed=True)
+            return
         det = wm.target_detection
         self.s = VerifyState(None if det is None else det.center_px, ctx.p.copy())
         if wm.target_frame is not None:  # the lifted target is looked for in the gripper, not on the table
@@ -183,6 +192,7 @@ class GraspVerify(Behaviour):
 
     def tick(self) -> str | None:
         ctx = self.ctx
+        assert self.s is not None, "entered first"
         ctx.setpoint = Setpoint(self.s.p0 + np.array([0.0, 0.0, self.LIFT_M]), ctx.yaw)
         if ctx.in_state_s < 1.2:
             return None
