@@ -71,7 +71,8 @@ def _person_guard_for(ctx: MissionContext, person: Any, bystander: bool) -> tupl
         ctx.mission.handover.distance_m - HANDOVER_FLOOR_GAP_M if handover else ctx.mission.safety.clearance_m
     )
     sep = separation.for_context(ctx, GUARD_MARGIN_M, clearance_m, person)
-    if handover and (sep is None or sep.v_person_m_s <= 0.0 or not separation.walking(ctx, person)):
+    comes_on = separation.walking(ctx, person) or separation.closing_in(ctx, person)
+    if handover and (sep is None or sep.v_person_m_s <= 0.0 or not comes_on):
         return None
     s_m = clearance_m + GUARD_MARGIN_M if sep is None else sep.s_m
     if d >= s_m:

@@ -208,8 +208,6 @@ class MissionRunner:
         self.ctx.beliefs.wm.associate_by = association_for(backend.detector)
         placed = getattr(backend.pose_estimator, "places_hidden_joints", False)
         self.ctx.beliefs.wm.pose_hidden_joints_placed = placed is True
-        self.ctx.beliefs.wm.pose_lifted_from_surface = getattr(backend.pose_estimator, "lifts_surface_depth",
-                                                               False) is True  # fmt: skip
         self.phases = Phases(self.ctx)
         self.interrupts = interrupts or Interrupts()
         self.events: list[dict] = []

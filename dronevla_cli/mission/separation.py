@@ -295,6 +295,24 @@ def walking(ctx: MissionContext, person: PersonEstimate | None = None) -> bool:
     return len(track) >= WALKING_VIEWS and track[-1][0] - track[0][0] >= WALKING_SPAN_S
 
 
+CLOSING_WINDOW_S = 0.6
+CLOSING_MIN_M = 0.1  # a standing person sways 2-4 cm
+
+
+def closing_in(ctx: MissionContext, person: PersonEstimate | None = None) -> bool:
+    """Whether the person's own position came CLOSING_MIN_M nearer the drone over their views of the last
+    CLOSING_WINDOW_S: a walk at it, read from two views, where `walking` needs five in half a second
+    (frames dropped at the handover left a walker unread until 0.2 m away: seed 66)."""
+    person = ctx.nearest_person() if person is None else person
+    if person is None or len(person.track) < 2:
+        return False
+    t_last, p_last = person.track[-1]
+    recent = [p for t, p in person.track if t_last - t <= CLOSING_WINDOW_S]
+    to_drone = ctx.p[:2] - p_last
+    d = float(np.hypot(*to_drone))
+    return d > 1e-6 and float(np.dot(p_last - recent[0], to_drone / d)) >= CLOSING_MIN_M
+
+
 def footprint_gap_m(footprint_xy: np.ndarray, path_xy: np.ndarray) -> float:
     """Least distance (m) between the footprint's points and the polyline `path_xy` (n, 2)."""
     path_xy = np.asarray(path_xy, dtype=float)

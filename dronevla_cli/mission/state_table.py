@@ -88,9 +88,13 @@ _ROWS: tuple[StateSpec, ...] = (
     _phase("approach_transit", "approach", "watch", resumable=True, transit=True),
     _phase("approach_align", "approach", "full", detects_target=True, timeout_event="target_lost",
            resumable=True),
-    _phase("grasp_servo", "grasp", "full", detects_target=True, timeout_event="grasp_missed", resumable=True),
+    # A back-off from the servo moved the drone off its line in over the table: align again from the
+    # pre-grasp pose (servoing in from where the back-off ended dragged a finger through the apple: seed 111).
+    _phase("grasp_servo", "grasp", "full", detects_target=True, timeout_event="grasp_missed", resumable=True,
+           resume_as="approach_align"),
     _phase("grasp_close", "grasp", "full", detects_target=True, timeout_event="grasp_missed"),
-    _phase("grasp_verify", "grasp", "full", detects_target=True, timeout_event="grasp_missed", resumable=True),
+    _phase("grasp_verify", "grasp", "full", detects_target=True, timeout_event="grasp_missed",
+           resumable=True),
     _phase("grasp_back_off", "grasp", timeout_event="give_up", in_sequence=False),
     # A back-off from the lift holds the object: it goes on to the delivery leg, not home.
     _phase("deliver_lift", "deliver", "watch", resume_as="deliver_transit"),

@@ -49,9 +49,6 @@ BYSTANDER_TENTATIVE_S = 1.0
 # seen this recently) is them lifted onto something in front of them: a depth outlier, not a second person.
 LIFT_RAY_RAD = math.radians(10.0)
 LIFT_SEEN_S = 1.0
-# The torso joints' depth-lifted centre lies this far in front of the body's axis, along the camera's line of
-# sight: the median of the sim's `lift: depth` against the truth over three flown missions was 0.047-0.063 m.
-SURFACE_TO_AXIS_M = 0.055
 # A person whose track moved this far since a view saw them square on has a provisional facing again.
 FACING_MOVED_M = 0.5
 STANDING_M_S = 0.45
@@ -157,10 +154,6 @@ class WorldModel:
     # The pose estimator places hidden joints by the skeleton's shape about depth-lifted ones (the sim's
     # `lift: depth`): centre a half-hidden torso on all four joints, set the facing from square views.
     pose_hidden_joints_placed: bool = False
-    # World keypoints lifted from the depth at their pixels read the body's surface toward the camera: the
-    # torso's centre is moved SURFACE_TO_AXIS_M further along the camera's line of sight, onto the body's
-    # axis.
-    pose_lifted_from_surface: bool = False
     min_target_score: float = 0.5  # Grounding DINO's usual box threshold is 0.35-0.5
     # "label": a detection's label names one object (the sim's ideal detector: its instance id).
     # "position": labels are descriptions ("red cup", as Grounding DINO gives them), so views are
@@ -386,16 +379,11 @@ class WorldModel:
         self.tentative = [b for b in self.tentative if t - b.last_t <= BYSTANDER_TENTATIVE_S]
 
     def _torso_xy(self, pose: HumanPose, p_camera_xy: np.ndarray | None) -> np.ndarray | None:
-        """(2,) where the body's axis stands, from the torso joints; None while no torso joint is seen."""
+        """(2,) where the torso's joints say the person stands; None while no torso joint is seen. A
+        depth-lifted torso reads the body's surface toward the camera, 0.047-0.063 m (medians over three
+        flown missions under `paper`) in front of its axis: left in, as margin (`p_camera_xy` unused)."""
         centre = whole_torso_center(pose) if self.pose_hidden_joints_placed else torso_center(pose)
-        if centre is None:
-            return None
-        p_xy = np.asarray(centre[0][:2], dtype=float)
-        if not self.pose_lifted_from_surface or p_camera_xy is None:
-            return p_xy
-        ray = p_xy - p_camera_xy
-        d = float(np.hypot(*ray))
-        return p_xy if d < 1e-6 else p_xy + ray * (SURFACE_TO_AXIS_M / d)
+        return None if centre is None else np.asarray(centre[0][:2], dtype=float)
 
     def _requester_view(self, views: list[tuple[HumanPose, np.ndarray]],
                         p_camera_xy: np.ndarray | None = None) -> int | None:  # fmt: skip

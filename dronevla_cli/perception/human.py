@@ -276,12 +276,6 @@ class SimPoseEstimator:
         missions used."""
         return self.realism.lift == "depth"
 
-    @property
-    def lifts_surface_depth(self) -> bool:
-        """Whether world keypoints come from the depth at their pixels (`lift: depth`): the body's surface
-        toward the camera, not its joints (the world model moves the torso back onto the body's axis)."""
-        return self.realism.lift == "depth"
-
     def estimate(self, frame: Frame) -> list[HumanPose]:
         """Every person seen in `frame` (the source's order: the person who asks first); a person with fewer
         than `min_visible` keypoints visible is not seen. The source gives (33, 3) for one person or

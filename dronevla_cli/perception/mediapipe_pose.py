@@ -210,11 +210,6 @@ class MediaPipePose:
         poses = [self._pose(frame, image, world_lm) for image, world_lm in self._landmarks(frame.rgb)]
         return [p for p in poses if p is not None]
 
-    @property
-    def lifts_surface_depth(self) -> bool:
-        """World keypoints come from the depth at their pixels: the body's surface toward the camera."""
-        return True
-
     def _pose(self, frame: Frame, image: np.ndarray, world_lm: np.ndarray) -> HumanPose | None:
         h, w = frame.rgb.shape[:2]
         px = np.stack([image[:, 0] * w - 0.5, image[:, 1] * h - 0.5], axis=1)

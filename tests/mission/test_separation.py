@@ -216,3 +216,24 @@ def test_backing_off_from_one_person_keeps_clear_of_another(specs):
     alone = SimpleNamespace(**{**vars(ctx), "beliefs": SimpleNamespace(wm=SimpleNamespace(people=[person]))})
     v_alone = back_off_velocity(alone, where)
     assert np.linalg.norm(drone[:2] + v_alone - bystander) < 1.3  # without the bystander: straight at them
+
+
+def test_a_walk_at_the_drone_read_from_two_views_when_frames_drop():
+    from types import SimpleNamespace
+
+    from dronevla_cli.mission.separation import closing_in, walking
+    from dronevla_cli.mission.world_model import PersonEstimate
+
+    # Seed 66: at the handover, frames dropped; two views 0.4 s apart of a 0.6 m/s walk at the drone. The
+    # five-views rule reads no walk; the person's own position came 0.24 m nearer.
+    track = [(0.0, np.array([0.7, 0.0])), (0.4, np.array([0.46, 0.0]))]
+    person = PersonEstimate(p_xy=track[-1][1], facing_yaw=None, t=0.4, track=track,
+                            v_xy=np.array([-0.6, 0.0]))  # fmt: skip
+    ctx = SimpleNamespace(p=np.zeros(3), nearest_person=lambda: person)
+    assert not walking(ctx, person) and closing_in(ctx, person)
+    # Swaying 3 cm, or walking past: not closing.
+    sway = PersonEstimate(p_xy=np.array([0.7, 0.0]), facing_yaw=None, t=0.4,
+                          track=[(0.0, np.array([0.73, 0.0])), (0.4, np.array([0.7, 0.0]))])  # fmt: skip
+    past = PersonEstimate(p_xy=np.array([0.7, 0.3]), facing_yaw=None, t=0.4,
+                          track=[(0.0, np.array([0.7, -0.3])), (0.4, np.array([0.7, 0.3]))])  # fmt: skip
+    assert not closing_in(ctx, sway) and not closing_in(ctx, past)

@@ -114,14 +114,6 @@ def test_a_view_lifted_onto_something_in_front_of_the_person_is_not_a_second_per
     assert len(wm.bystanders) == 1 and np.allclose(wm.bystanders[0].p_xy, off, atol=0.02)
 
 
-def test_a_depth_lifted_torso_is_moved_from_the_surface_onto_the_bodys_axis():
-    cam = np.array([1.0, -1.0])  # 3 m south of the person
-    surface, ideal = WorldModel(pose_lifted_from_surface=True), WorldModel()
-    surface.add_person([_pose(0.0, (1.0, 2.0), -np.pi / 2)], p_camera_xy=cam)
-    ideal.add_person([_pose(0.0, (1.0, 2.0), -np.pi / 2)], p_camera_xy=cam)
-    assert np.allclose(surface.person.p_xy, [1.0, 2.055]) and np.allclose(ideal.person.p_xy, [1.0, 2.0])
-
-
 def test_a_walk_makes_the_facing_provisional_until_a_square_view():
     # Seed 161: a square view set the facing (-0.1 rad); the person walked 1 m and turned to +1.42 rad; the
     # drone, in front of where they had faced, saw them side-on only, and side-on views did not count: the
