@@ -58,6 +58,11 @@ def quat_multiply(q1: ArrayLike, q2: ArrayLike) -> np.ndarray:
     """Hamilton product q1 * q2 (apply q2 first, then q1)."""
     a = np.asarray(q1, dtype=float)
     b = np.asarray(q2, dtype=float)
+    if a.shape == (4,) and b.shape == (4,):  # one product: Python floats, the same sums to the bit
+        w1, x1, y1, z1 = a.tolist()
+        w2, x2, y2, z2 = b.tolist()
+        return np.array([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+                         w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2])  # fmt: skip
     w1, x1, y1, z1 = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
     w2, x2, y2, z2 = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
     return np.stack(
@@ -86,7 +91,10 @@ def quat_normalize(q: ArrayLike) -> np.ndarray:
 
 def quat_to_rotmat(q: ArrayLike) -> np.ndarray:
     """Rotation matrix (..., 3, 3) of a (not necessarily unit) quaternion."""
-    w, x, y, z = np.moveaxis(quat_normalize(q), -1, 0)
+    q_arr = np.asarray(q, dtype=float)
+    if q_arr.shape == (4,):  # one rotation (the hot case): Python floats, the same sums to the bit
+        return _one_rotmat(*q_arr.tolist())
+    w, x, y, z = np.moveaxis(quat_normalize(q_arr), -1, 0)
     return np.stack(
         [
             np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], axis=-1),
@@ -95,6 +103,16 @@ def quat_to_rotmat(q: ArrayLike) -> np.ndarray:
         ],
         axis=-2,
     )
+
+
+def _one_rotmat(w: float, x: float, y: float, z: float) -> np.ndarray:
+    n = math.sqrt(w * w + x * x + y * y + z * z)  # np.linalg.norm's sum, in its order
+    w, x, y, z = w / n, x / n, y / n, z / n
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+    ])  # fmt: skip
 
 
 def rotmat_to_quat(R: ArrayLike) -> np.ndarray:  # noqa: N803 - R is the conventional name

@@ -179,6 +179,7 @@ class SimCamera:
         )
         self.self_mask: np.ndarray | None = None
         self._noise_pool: np.ndarray | None = None
+        self._noise_shape: tuple[int, int] | None = None
         self._closed = False
 
     def close(self) -> None:
@@ -234,24 +235,35 @@ class SimCamera:
         return self.render_color_depth(rgb=False)[1]
 
     def _depth_to_metres(self, buffer: np.ndarray, noise: bool = True) -> np.ndarray:
-        # float32 is plenty here: the buffer's own resolution is about 0.05 mm at 6 m.
-        z = np.float32(self._depth_d) / (buffer + np.float32(self._depth_c))
+        # float32 is plenty here: the buffer's own resolution is about 0.05 mm at 6 m. The steps write in
+        # place (the same float32 operations, in the same order, as the plain expressions).
+        z = buffer + np.float32(self._depth_c)
+        np.divide(np.float32(self._depth_d), z, out=z)
         if noise:
             dn = self._depth
-            sigma = np.float32(dn.base_m) + np.float32(dn.slope_per_m) * z * z
-            z += sigma * self._unit_noise(z.shape)
-        z = np.round(z * np.float32(1000.0)) * np.float32(0.001)
+            sigma = np.float32(dn.slope_per_m) * z
+            sigma *= z
+            sigma += np.float32(dn.base_m)
+            sigma *= self._unit_noise(z.shape)
+            z += sigma
+        z *= np.float32(1000.0)
+        np.round(z, out=z)
+        z *= np.float32(0.001)
         lo, hi = self._config.depth_range_m
         z[(z < lo) | (z > hi)] = 0.0
         return z
 
     def _unit_noise(self, shape: tuple[int, int]) -> np.ndarray:
-        """Standard-normal noise per pixel: a seeded draw from a pool (a fresh draw costs ~2 ms a frame)."""
-        if self._noise_pool is None or self._noise_pool.shape[1:] != shape:
-            self._noise_pool = self._rng.standard_normal((4, *shape), dtype=np.float32)
+        """Standard-normal noise per pixel: a seeded draw from a pool (a fresh draw costs ~2 ms a frame),
+        rolled by a seeded shift. Each pool image is kept tiled 2 x 2, so the roll is a view into it."""
+        if self._noise_pool is None or self._noise_shape != shape:
+            pool = self._rng.standard_normal((4, *shape), dtype=np.float32)
+            self._noise_pool, self._noise_shape = np.tile(pool, (1, 2, 2)), shape
         k = int(self._rng.integers(4))
         dy, dx = int(self._rng.integers(shape[0])), int(self._rng.integers(shape[1]))
-        return np.roll(self._noise_pool[k], (dy, dx), axis=(0, 1))
+        h, w = shape
+        # np.roll(pool[k], (dy, dx), axis=(0, 1))[i, j] = pool[k][(i - dy) % h, (j - dx) % w]
+        return self._noise_pool[k, h - dy : 2 * h - dy, w - dx : 2 * w - dx]
 
     def render_segmentation(self) -> tuple[np.ndarray, np.ndarray]:
         """(object index per pixel, -1 elsewhere; int32) and the person mask (bool), both (H, W)."""
@@ -261,7 +273,7 @@ class SimCamera:
         n = scene.ngeom
         # The colour of a pixel is the segid + 1 of the geom drawn there (0: background), 24 bits over RGB.
         if n < 255:
-            segid = self._seg_buf[::-1, :, 0]  # the other channels are zero
+            segid = np.ascontiguousarray(self._seg_buf[::-1, :, 0])  # the other channels are zero
         else:
             ids = self._seg_buf[::-1].astype(np.int32)
             segid = np.minimum(ids[..., 0] + (ids[..., 1] << 8) + (ids[..., 2] << 16), n)
@@ -274,8 +286,9 @@ class SimCamera:
                 to_object[g.segid + 1] = self._geom_object[g.objid]
                 to_person[g.segid + 1] = self._geom_person[g.objid]
                 to_self[g.segid + 1] = self._geom_self[g.objid]
-        self.self_mask = to_self[segid]
-        return to_object[segid], to_person[segid]
+        # np.take: the same lookup as to_self[segid], in a third of the time
+        self.self_mask = np.take(to_self, segid)
+        return np.take(to_object, segid), np.take(to_person, segid)
 
     def _holes(self, rgb: np.ndarray, depth: np.ndarray) -> None:
         """The realism profile's stereo holes, in place (sim/depth_model.py); none in the ideal world."""

@@ -303,6 +303,8 @@ class Simulation:
         self._active_contacts: dict[tuple[int, str], int] = {}
         self._floor_contact = False
         self._collisions: list[CollisionEvent] = []
+        self._state_cache: DroneState | None = None  # drone_state() until the next physics step
+        self._finger_qadr = [int(m.jnt_qposadr[m.joint(f).id]) for f in FINGERS]
 
     def _init_vehicle(self, platform: PlatformConfig) -> None:
         """The flight controller, motors off, the battery full (or as configured)."""
@@ -352,6 +354,7 @@ class Simulation:
         """Sim time back to 0 where the drone stands now (the ArduPilot backend: its EKF warm-up on the
         pad is not mission time). Only before anything has happened: nothing else keeps old times."""
         self._step = 0
+        self._state_cache = None
         self._released_at.clear()
         self._collisions.clear()
 
@@ -381,6 +384,7 @@ class Simulation:
             step(m, d)
             self._step += 1
             self._kinematics_current = False
+            self._state_cache = None
             if sensordata[sa] > 0.0 or self._active_contacts:
                 self._scan_contacts()
             else:
@@ -432,20 +436,29 @@ class Simulation:
         self.controller.set_velocity_setpoint(v_world, yaw_rate_rad_s, self.drone_state().yaw_rad)
 
     def drone_state(self) -> DroneState:
+        """The truth now. Computed once per physics step (a tick asks for it ten times): its arrays are
+        read-only, shared by every caller until the next step."""
+        if self._state_cache is not None:
+            return self._state_cache
         qa, va = self._qadr, self._vadr
-        q = self.data.qpos[qa + 3 : qa + 7].copy()
-        v = self.data.qvel[va : va + 3].copy()
-        w, x, y, z = q
-        return DroneState(
-            p_world=self.data.qpos[qa : qa + 3].copy(),
+        qpos, qvel = self.data.qpos, self.data.qvel
+        p, q, v, w = qpos[qa : qa + 3].copy(), qpos[qa + 3 : qa + 7].copy(), qvel[va : va + 3].copy(), \
+            qvel[va + 3 : va + 6].copy()  # fmt: skip
+        for a in (p, q, v, w):
+            a.flags.writeable = False
+        qw, qx, qy, qz = q.tolist()
+        vx, vy, vz = v.tolist()
+        self._state_cache = DroneState(
+            p_world=p,
             v_world=v,
             q_world_body=q,
-            yaw_rad=math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)),
-            landed=self._floor_contact and float(np.linalg.norm(v)) < _LANDED_SPEED_M_S,
+            yaw_rad=math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz)),
+            landed=self._floor_contact and math.sqrt(vx * vx + vy * vy + vz * vz) < _LANDED_SPEED_M_S,
             floor_contact=self._floor_contact,
-            w_body=self.data.qvel[va + 3 : va + 6].copy(),
+            w_body=w,
             t=self.t,
         )
+        return self._state_cache
 
     def teleport_drone(self, p_world: np.ndarray, yaw_rad: float = 0.0, *, armed: bool = True) -> None:
         """Put the drone at rest at `p_world` (tests, fault set-ups); armed, it holds there.
@@ -454,6 +467,7 @@ class Simulation:
         """
         qa, va = self._qadr, self._vadr
         d = self.data
+        self._state_cache = None
         if self._held is not None:
             rel, qrel = self._relative_pose(self._palm_body, self._obj_body[self._held])
         d.qpos[qa : qa + 3] = p_world
@@ -547,8 +561,8 @@ class Simulation:
     def gripper_gap_m(self) -> float:
         """The gap between the fingers' inner faces (m), from their joints: what a servo gripper's position
         feedback reports. Closed on an object it is the object's width; closed on nothing, about 0."""
-        d, m = self.data, self.model
-        slide = [float(d.qpos[m.jnt_qposadr[m.joint(f).id]]) for f in FINGERS]
+        qpos = self.data.qpos
+        slide = [float(qpos[a]) for a in self._finger_qadr]
         return max(0.0, 2.0 * self.geometry.finger_open_y - slide[0] - slide[1])
 
     def slip(self) -> str | None:

@@ -74,6 +74,8 @@ class StateEstimator:
         self._drift_yaw_sign = 1.0 if rng.random() < 0.5 else -1.0
         self._bias_m = np.zeros(3)  # the GNSS-like bias: drawn from its steady state at the first sample
         self._bias_t: float | None = None
+        self._repeat: Estimate | None = None  # the answer to a second call at the same time (same object)
+        self._repeat_of: Estimate | None = None
 
     @property
     def period_s(self) -> float | None:
@@ -83,12 +85,20 @@ class StateEstimator:
         self, t: float, p_world: np.ndarray, v_world: np.ndarray, q_world_body: np.ndarray
     ) -> Estimate:
         """Take the truth at time `t` (called once or more per tick) and return the estimate at `t`."""
+        period = self.period_s
+        if self._nothing_new(t, period):
+            # A second call at a time already seen (the truth is kept once per time) with no measurement
+            # due: the estimate of the first call, as that call would compute it again.
+            latest = self._latest
+            assert latest is not None
+            if self._repeat is None or self._repeat.t != t or self._repeat_of is not latest:
+                self._repeat, self._repeat_of = _at(latest, t), latest
+            return self._repeat
         p, v, q = (np.asarray(a, dtype=float).copy() for a in (p_world, v_world, q_world_body))
         if not self._history or t > self._history[-1][0] + 1e-12:
             self._history.append((t, p, v, q))
             while len(self._history) > 2 and self._history[1][0] < t - _HISTORY_S - self.model.latency_s:
                 self._history.popleft()
-        period = self.period_s
         if period is None:  # a measurement at every call, only late and noisy
             self._arrive(t, t - self.model.latency_s)
         else:
@@ -98,7 +108,14 @@ class StateEstimator:
         if self._latest is None:  # nothing has arrived yet: the first truth, as a source starting up
             self._arrive(t, self._history[0][0])
         assert self._latest is not None
-        return replace(self._latest, t=t)
+        return _at(self._latest, t)
+
+    def _nothing_new(self, t: float, period: float | None) -> bool:
+        """`t` adds no truth to the history and no measurement arrives by it (a periodic source only: an
+        every-call source draws new noise at each call)."""
+        h = self._history
+        return (period is not None and self._latest is not None and bool(h) and t <= h[-1][0] + 1e-12
+                and self._next_k * period + self.model.latency_s > t + 1e-9)  # fmt: skip
 
     @property
     def latest(self) -> Estimate | None:
@@ -150,6 +167,11 @@ class StateEstimator:
             step = self.rng.normal(0.0, 1.0, 3) * sigma
             self._bias_m = phi * self._bias_m + math.sqrt(1.0 - phi * phi) * step
         self._bias_t = t_sample
+
+
+def _at(est: Estimate, t: float) -> Estimate:
+    """`est` held to time `t` (dataclasses.replace, without its cost)."""
+    return Estimate(t, est.t_sample, est.p_world, est.v_world, est.q_world_body, est.yaw_rad)
 
 
 def frame_correction(est: Estimate, p_true: np.ndarray, q_true: np.ndarray) -> np.ndarray:
