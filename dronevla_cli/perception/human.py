@@ -156,7 +156,39 @@ def torso_center(pose: HumanPose, threshold: float = 0.5) -> tuple[np.ndarray, n
 
 
 def depth_at_pixels(depth_m: np.ndarray, uv: np.ndarray, radius_px: int = 2) -> np.ndarray:
-    """(n,) median valid depth in a (2r+1)^2 window around each pixel of `uv` (n, 2); NaN where none."""
+    """(n,) median valid depth in a (2r+1)^2 window around each pixel of `uv` (n, 2); NaN where none.
+
+    All windows at once: the image padded with NaN (no reading) by `radius_px`, so a window cut by the
+    border holds the same valid pixels as the cut window; per window the median of its valid values,
+    taken from the sorted window as np.median takes it (the mean of the two middle ones if even)."""
+    h, w = depth_m.shape[:2]
+    uv = np.asarray(uv, dtype=float).reshape(-1, 2)
+    out = np.full(len(uv), np.nan)
+    finite = np.all(np.isfinite(uv), axis=1)
+    cr = np.zeros((len(uv), 2), dtype=np.int64)
+    cr[finite] = np.rint(uv[finite])  # round half to even, as round() does
+    inside = finite & (cr[:, 0] >= 0) & (cr[:, 0] < w) & (cr[:, 1] >= 0) & (cr[:, 1] < h)
+    if not inside.any():
+        return out
+    r = radius_px
+    padded = np.full((h + 2 * r, w + 2 * r), np.nan)
+    padded[r : r + h, r : r + w] = depth_m[:h, :w]
+    padded[~(padded > 0.0)] = np.nan  # invalid: zero, negative or NaN (and inf, below)
+    padded[np.isinf(padded)] = np.nan
+    c, rows = cr[inside, 0], cr[inside, 1]
+    d = np.arange(2 * r + 1)
+    windows = padded[rows[:, None, None] + d[None, :, None], c[:, None, None] + d[None, None, :]]
+    windows = np.sort(windows.reshape(len(c), -1), axis=1)  # NaN sorts last
+    n = np.sum(~np.isnan(windows), axis=1)
+    k = np.arange(len(c))
+    lo, hi = windows[k, np.maximum((n - 1) // 2, 0)], windows[k, np.maximum(n // 2, 0)]
+    med = np.where(n % 2 == 1, hi, (lo + hi) / 2.0)
+    out[np.flatnonzero(inside)] = np.where(n > 0, med, np.nan)
+    return out
+
+
+def _depth_at_pixels_reference(depth_m: np.ndarray, uv: np.ndarray, radius_px: int = 2) -> np.ndarray:
+    """`depth_at_pixels` one window at a time (what the tests compare it with)."""
     h, w = depth_m.shape[:2]
     out = np.full(len(uv), np.nan)
     for i, (x, y) in enumerate(uv):

@@ -128,13 +128,16 @@ class StateEstimator:
             return h[-1][1], h[-1][2], h[-1][3]
         if t_s <= h[0][0]:
             return h[0][1], h[0][2], h[0][3]
-        for (t0, p0, v0, q0), (t1, p1, v1, q1) in zip(h, list(h)[1:], strict=False):
-            if t_s <= t1:
-                a = (t_s - t0) / (t1 - t0) if t1 > t0 else 1.0
-                q1 = q1 if float(np.dot(q0, q1)) >= 0 else -q1
-                q = q0 + a * (q1 - q0)
-                return p0 + a * (p1 - p0), v0 + a * (v1 - v0), q / float(np.linalg.norm(q))
-        return h[-1][1], h[-1][2], h[-1][3]
+        # The first truth at or after t_s: the times rise strictly and t_s lies inside them, and a latency
+        # puts t_s near the newest end, so look from there (a forward scan copied the whole history).
+        j = len(h) - 1
+        while j > 1 and h[j - 1][0] >= t_s:
+            j -= 1
+        (t0, p0, v0, q0), (t1, p1, v1, q1) = h[j - 1], h[j]
+        a = (t_s - t0) / (t1 - t0) if t1 > t0 else 1.0
+        q1 = q1 if float(np.dot(q0, q1)) >= 0 else -q1
+        q = q0 + a * (q1 - q0)
+        return p0 + a * (p1 - p0), v0 + a * (v1 - v0), q / float(np.linalg.norm(q))
 
     def _arrive(self, t: float, t_sample: float) -> None:
         """The measurement taken at `t_sample` reaches the autopilot at `t`."""
