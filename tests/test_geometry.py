@@ -70,6 +70,17 @@ def test_quat_multiply_composes_like_matrices():
     assert np.allclose(quat_multiply(q1, quat_conjugate(q1)), [1, 0, 0, 0])
 
 
+def test_one_quaternion_is_computed_as_a_batch_of_them_to_the_bit():
+    # quat_multiply and quat_to_rotmat take a fast path for one quaternion: the same sums, in order.
+    scale = np.array([[1e-3], [1.0], [10.0], [1.0]]).repeat(125, 0)
+    q = np.random.default_rng(2).normal(size=(500, 4)) * scale
+    r = quat_to_rotmat(q)
+    m = quat_multiply(q, q[::-1])
+    for i in range(len(q)):
+        assert np.array_equal(quat_to_rotmat(q[i]), r[i]) and np.array_equal(quat_to_rotmat(list(q[i])), r[i])
+        assert np.array_equal(quat_multiply(q[i], q[-1 - i]), m[i])
+
+
 def test_quat_yaw_hand_cases():
     q = quat_from_yaw(PI / 2)
     assert np.allclose(q, [math.sqrt(0.5), 0, 0, math.sqrt(0.5)])

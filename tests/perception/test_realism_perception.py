@@ -14,7 +14,7 @@ from dronevla_cli.perception.delayed import delayed
 from dronevla_cli.perception.human import SimPoseEstimator, torso_center
 from dronevla_cli.perception.localize import project
 from dronevla_cli.perception.oracle import OracleDetector, occluded_fraction
-from dronevla_cli.sim.depth_model import dark_holes, stereo_shadow
+from dronevla_cli.sim.depth_model import dark_holes, stereo_shadow, stereo_shadow_reference
 from dronevla_cli.types import CameraIntrinsics, Detection, Frame, ObjectInfo
 
 K = CameraIntrinsics(320, 240, 216.0, 216.0, 159.5, 119.5)
@@ -62,6 +62,42 @@ def test_stereo_shadow_is_the_disparity_step_left_of_a_near_edge():
     cols = np.flatnonzero(hidden[5])
     assert cols.max() == 49 and len(cols) == math.floor(width_px)  # left of the edge only
     assert not hidden[:, 70:].any()
+
+
+def test_stereo_shadow_is_its_shift_by_shift_definition_pixel_for_pixel():
+    # The sliding maximum against one shift at a time: noisy steps, holes, narrow images, every band width,
+    # and edges whose disparity step lands exactly on a whole pixel (float32 rounding decides there).
+    rng = np.random.default_rng(0)
+    for _ in range(60):
+        h, w = int(rng.integers(1, 20)), int(rng.integers(1, 60))
+        z = rng.choice([0.0, 0.1, 0.21, 0.3, 0.5, 1.0, 2.0, 5.0], size=(h, w)).astype(np.float32)
+        z = np.maximum(z + rng.normal(0, 0.03, z.shape).astype(np.float32) * (rng.random(z.shape) < 0.5), 0)
+        max_px = int(rng.integers(1, 30))
+        fast, plain = stereo_shadow(z, 216.0, 0.05, max_px), stereo_shadow_reference(z, 216.0, 0.05, max_px)
+        assert np.array_equal(fast, plain)
+    z = np.full((1, 60), 2.0, np.float32)
+    z[0, 30:] = 1.0
+    for fx in np.linspace(100.0, 400.0, 121):  # band widths 2.5 to 10 px, some exactly whole
+        assert np.array_equal(stereo_shadow(z, fx, 0.05), stereo_shadow_reference(z, fx, 0.05))
+    # A sliding maximum that looked one column too far would widen every band: caught.
+    assert stereo_shadow(z, 216.0, 0.05).sum() == 5
+
+
+def test_joint_depths_are_the_window_medians_of_one_window_at_a_time():
+    from dronevla_cli.perception.human import _depth_at_pixels_reference, depth_at_pixels
+
+    rng = np.random.default_rng(1)
+    for _ in range(100):
+        h, w = int(rng.integers(3, 30)), int(rng.integers(3, 30))
+        d = (np.round(rng.uniform(0.1, 5.0, (h, w)) * 1000) * 0.001).astype(np.float32)
+        d[rng.random((h, w)) < rng.choice([0.0, 0.3, 0.9, 1.0])] = 0.0
+        d[0, 0], d[-1, -1] = np.nan, np.inf
+        uv = rng.uniform(-3, max(h, w) + 3, (int(rng.integers(0, 30)), 2))
+        half = rng.random(len(uv)) < 0.2
+        uv[half] = np.floor(uv[half]) + 0.5  # ties: rounded half to even, as round() does
+        uv[rng.random(len(uv)) < 0.1, 0] = np.nan
+        r = int(rng.integers(0, 4))
+        assert np.array_equal(depth_at_pixels(d, uv, r), _depth_at_pixels_reference(d, uv, r), equal_nan=True)
 
 
 def test_dark_surfaces_lose_depth_at_their_rate():

@@ -73,6 +73,21 @@ def test_takeoff_and_hover_holds_within_1cm(sim):
     assert not sim.collisions
 
 
+def test_the_drone_state_is_computed_once_a_physics_step_and_never_goes_stale(sim):
+    first = sim.drone_state()
+    assert sim.drone_state() is first  # shared until the next step: read-only, so no caller can change it
+    with pytest.raises(ValueError, match="read-only"):
+        first.p_world[0] = 1.0
+    sim.motors_enabled = True
+    sim.advance_to(sim.t + sim.physics_dt)
+    after = sim.drone_state()
+    assert after is not first and after.t == pytest.approx(first.t + sim.physics_dt)
+    assert np.array_equal(after.v_world, sim.data.qvel[sim._vadr : sim._vadr + 3])
+    sim.teleport_drone(np.array([0.5, 0.5, 1.0]), 0.3)  # a teleport at the same time is seen at once
+    moved = sim.drone_state()
+    assert np.array_equal(moved.p_world, [0.5, 0.5, 1.0]) and moved.yaw_rad == pytest.approx(0.3)
+
+
 def test_step_of_2m_settles_and_tilts(sim):
     start = np.array([-1.0, -1.5, 1.5])
     sim.teleport_drone(start)

@@ -126,3 +126,18 @@ def test_the_frames_carry_the_camera_pose_the_estimate_implies():
     wrapped = EstimatedPoseCamera(cam, lambda: estimate, lambda: (p_true, q_true))
     frame = wrapped.render()
     assert np.allclose(frame.T_world_cam, transform_from_pose(p_est, q_est) @ t_body_cam, atol=1e-12)
+
+
+def test_asking_again_at_the_same_time_changes_nothing():
+    # A tick reads the estimate several times (telemetry, setpoints, the camera): a repeated call answers
+    # what the first did and draws nothing, so how often a tick asks cannot change a seeded flight.
+    for model in _profiles():
+        once, thrice = (StateEstimator(model, np.random.default_rng(5)) for _ in range(2))
+        for k in range(200):
+            t, p = k * DT_S, np.array([0.3 * k * DT_S, 0.1, 1.5])
+            a = once.update(t, p, np.array([0.3, 0.0, 0.0]), Q0)
+            answers = [thrice.update(t, p + 0.01 * i, np.array([0.3, 0.0, 0.0]), Q0) for i in range(3)]
+            for b in answers:
+                assert b.t == a.t and b.t_sample == a.t_sample and b.yaw_rad == a.yaw_rad
+                assert np.array_equal(b.p_world, a.p_world) and np.array_equal(b.q_world_body, a.q_world_body)
+        assert once.rng.random() == thrice.rng.random()
