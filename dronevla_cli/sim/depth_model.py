@@ -43,11 +43,11 @@ def stereo_shadow(z_m: np.ndarray, fx_px: float, baseline_m: float,
     near = np.abs(margin) < tol
     if near.any():
         us, vs = np.nonzero(near)
-        du, hit = dt[us, vs], np.zeros(len(us), dtype=bool)
-        for k in range(1, k_max + 1):
-            ok = us + k < w
-            hit[ok] |= dt[us[ok] + k, vs[ok]] - du[ok] >= k
-        hidden_t[us, vs] = hit
+        k = np.arange(1, k_max + 1)
+        right = us[:, None] + k  # (n, k_max) the columns to the right of each such pixel
+        ok = right < w
+        step = dt[np.minimum(right, w - 1), vs[:, None]] - dt[us, vs][:, None]  # float32, as defined
+        hidden_t[us, vs] = (ok & (step >= k)).any(axis=1)
     return hidden_t.T
 
 
