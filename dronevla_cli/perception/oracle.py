@@ -115,17 +115,19 @@ def occluded_fraction(segmentation: np.ndarray, depth_m: np.ndarray, n_objects: 
     An outline pixel is one of the object's with a 4-neighbour that is not; it is occluded when that
     neighbour has valid depth nearer than the object's there (a cup half behind a box)."""
     z = np.where(depth_m > 0.0, depth_m, np.inf).astype(np.float32)
+    own = (segmentation >= 0) & (segmentation < n_objects)
     outline = np.zeros(n_objects)
     hidden = np.zeros(n_objects)
-    # Each pixel against its neighbour below, above, right and left (slices: no wrap at the border).
-    for a, b in ((np.s_[:-1, :], np.s_[1:, :]), (np.s_[1:, :], np.s_[:-1, :]),
-                 (np.s_[:, :-1], np.s_[:, 1:]), (np.s_[:, 1:], np.s_[:, :-1])):  # fmt: skip
-        seg, nb_seg, own_z, nb_z = segmentation[a], segmentation[b], z[a], z[b]
-        edge = (seg >= 0) & (seg < n_objects) & (nb_seg != seg)
-        ids = seg[edge].astype(np.int64)
-        outline += np.bincount(ids, minlength=n_objects)[:n_objects]
-        nearer = nb_z[edge] < own_z[edge] - step_m
-        hidden += np.bincount(ids[nearer], minlength=n_objects)[:n_objects]
+    # Each pixel against its neighbour below, above, right and left (slices: no wrap at the border); a
+    # pair that differs is an edge seen from both of its sides.
+    for a, b in ((np.s_[:-1, :], np.s_[1:, :]), (np.s_[:, :-1], np.s_[:, 1:])):
+        differ = segmentation[a] != segmentation[b]
+        for mine, theirs in ((a, b), (b, a)):
+            edge = own[mine] & differ
+            ids = segmentation[mine][edge].astype(np.int64)
+            outline += np.bincount(ids, minlength=n_objects)[:n_objects]
+            nearer = z[theirs][edge] < z[mine][edge] - step_m
+            hidden += np.bincount(ids[nearer], minlength=n_objects)[:n_objects]
     return np.divide(hidden, outline, out=np.zeros(n_objects), where=outline > 0)
 
 
