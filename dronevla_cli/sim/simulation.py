@@ -513,7 +513,7 @@ class Simulation:
         return self._camera
 
     def render(self, segmentation: bool = True) -> Frame:
-        """A Frame from the onboard camera at the current sim time (without segmentation: one GL pass less)."""
+        """A Frame from the onboard camera at the current sim time (no segmentation: one GL pass less)."""
         self._sync()
         return self.camera.render(self.t, segmentation=segmentation)
 

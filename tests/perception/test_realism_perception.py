@@ -317,4 +317,3 @@ def test_rendered_depth_error_at_2_m_is_within_the_d435_band(renderer):
     assert abs(float(np.mean(err))) < 0.001
     assert float(np.std(err)) == pytest.approx(PAPER.depth.sigma_m(2.0), rel=0.1)
     assert float(np.std(err)) < 0.02 * 2.0
-
