@@ -117,6 +117,7 @@ def watch_range_m(perception_hz: float, control_hz: float, clearance_m: float, m
 BACK_OFF_MIN_M_S = 0.5
 BACK_OFF_LOOKAHEAD_S = 1.0
 BACK_OFF_TABLE_M = 0.06  # beyond the grasp point's reach ahead of the body: the fingers' tips
+BACK_OFF_CLIMB_CLEAR_M = 0.3  # above the table's top, the fingers clear what stands on it
 BACK_OFF_OTHERS_MARGIN_M = 0.3  # a back-off's end this far beyond the clearance of anyone else
 BACK_OFF_ROOM_S = 1.5  # fleeing, prefer ways still inside the geofence this long at top speed
 
@@ -141,7 +142,9 @@ def back_off_velocity(ctx: MissionContext, where_xy: np.ndarray, fleeing: bool =
     t = ctx.parts.table
     low = t is not None and ctx.p[2] < t.top_z + 0.5
     m = float(ctx.platform.gripper.offset_m[0]) + BACK_OFF_TABLE_M  # the fingers' reach ahead of the body
-    if low and not walks and t.x_min - m < ctx.p[0] < t.x_max + m and t.y_min - m < ctx.p[1] < t.y_max + m:
+    # Below the objects' tops (and always below where the back-off's climb stops: else it hovers there).
+    among = t is not None and ctx.p[2] < min(t.top_z + BACK_OFF_CLIMB_CLEAR_M, ctx.mission.altitudes.transit_m - 0.2)
+    if among and not walks and t.x_min - m < ctx.p[0] < t.x_max + m and t.y_min - m < ctx.p[1] < t.y_max + m:
         # The fingers are among the table's objects (aligning, grasping) and the person stands: climb clear
         # first (the back-off's climb), then back away; sideways now would drag the fingers through them.
         return np.zeros(2)
