@@ -116,10 +116,11 @@ def test_wind_gust_is_rejected(tmp_path, quick_mission):
 
 
 # The leg must settle on its planned pose while the person's estimated facing drifts after the walk (it
-# once chased the drifting yaw until it timed out). Seed 3 (here until stop 29) now walks the person south
-# and turns them as they stop; the drone, east of them, sees them side-on, keeps the facing it had and
-# presents to their side: no hand reaches (an open problem, README "Safety of people"). Seed 5 walks too.
-@pytest.mark.parametrize("seed", [4, 5])
+# once chased the drifting yaw until it timed out). Seed 3 walks the person south and turns them as they
+# stop; the drone, east of them, sees them side-on: in stop 29 it kept the facing it had and presented to
+# their side until no hand came; a walk now makes the facing provisional (mission/world_model.py), and it
+# delivers. (Seed 5, here in stop 29, now draws a walk that ends where it began: nothing to replan.)
+@pytest.mark.parametrize("seed", [3, 4])
 def test_person_moves_and_the_path_is_replanned_with_clearance_kept(tmp_path, quick_mission, seed):
     r, _, events = _fly(tmp_path, quick_mission, "person_moves", seed=seed)
     log = read_log(r.log)

@@ -269,8 +269,11 @@ def test_link_loss_holds_then_resumes(tmp_path, quick_mission):
 # moves turn toward the person, which changed only these figures: the time, the poses and the inventory
 # are the same as 8b32155's. Stop 29: the survey moves see that person at the perception rate, not 5 Hz
 # (mission/runner.py `_watch_hz`), so the yaw follows fresher views: the figures moved by about 0.1%.
-RECORDED = {"cross_track_error_max_m": 0.00979300072468616, "cross_track_error_mean_m": 0.0008929936169114357,
-            "cross_track_error_rmse_m": 0.0018363575283233044, "cross_track_samples": 715}  # fmt: skip
+# Stop 30: a move that watches the person also keeps the way it flies in view (transit.glance_ahead_yaw,
+# turned just enough to have both): mean cross-track 0.00089 -> 0.00096 m, max 0.00979 -> 0.00983 m; with
+# the glance switched off these are again the stop-29 figures to the bit.
+RECORDED = {"cross_track_error_max_m": 0.00982762590275767, "cross_track_error_mean_m": 0.0009600303785944437,
+            "cross_track_error_rmse_m": 0.001847738703479218, "cross_track_samples": 715}  # fmt: skip
 BEFORE_SEEN = ["white bowl", "yellow ball", "blue bottle", "red apple", "yellow cup", "green cup", "red cup",
                "brown book", "red can", "yellow banana", "blue cup", "black phone", "purple scissors",
                "orange screwdriver", "green plant", "white mug"]  # fmt: skip
