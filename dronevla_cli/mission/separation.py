@@ -220,6 +220,12 @@ def closing_speed_cap_m_s(ctx: MissionContext, margin_m: float) -> tuple[np.ndar
     return gap / d, a * (-t_r + math.sqrt(t_r * t_r + 2.0 * room_m / a))  # v t_r + v^2 / 2a = room
 
 
+def governed_rest_m(ctx: MissionContext, margin_m: float) -> float:
+    """How near the nearest person a governed drone comes to rest: S with both still (the clearance and
+    `margin_m`) plus GOVERN_STOP_M."""
+    return ctx.mission.safety.clearance_m + margin_m + GOVERN_STOP_M
+
+
 def governed_setpoint(ctx: MissionContext, sp: Setpoint, margin_m: float) -> Setpoint:
     """`sp` with its position moved out onto the circle about the nearest person where S with both still
     (plus GOVERN_STOP_M) leaves off, when it lies inside it and nearer them than the drone is: the vehicle
@@ -227,12 +233,12 @@ def governed_setpoint(ctx: MissionContext, sp: Setpoint, margin_m: float) -> Set
     where = ctx.person_xy_nearest()
     if where is None:
         return sp
-    r_m = ctx.mission.safety.clearance_m + margin_m + GOVERN_STOP_M
-    out = np.asarray(sp.p_world[:2], dtype=float) - where
-    d_sp = float(np.hypot(*out))
-    if d_sp >= r_m or d_sp >= float(np.hypot(*(ctx.p[:2] - where))):
+    r_m = governed_rest_m(ctx, margin_m)
+    out, here = np.asarray(sp.p_world[:2], dtype=float) - where, ctx.p[:2] - where
+    d_sp, d_here = float(np.hypot(*out)), float(np.hypot(*here))
+    if d_sp >= r_m or d_sp >= d_here:
         return sp
-    u = out / d_sp if d_sp > 1e-6 else (ctx.p[:2] - where) / max(float(np.hypot(*(ctx.p[:2] - where))), 1e-6)
+    u = out / d_sp if d_sp > 1e-6 else here / max(d_here, 1e-6)
     p = np.array(sp.p_world, dtype=float)
     p[:2] = where + u * r_m
     return replace(sp, p_world=p)
@@ -242,7 +248,7 @@ def person_at_goal_m(ctx: MissionContext, p_goal_xy: np.ndarray, margin_m: float
     """The nearest person's distance from `p_goal_xy` when the governed drone could not get there (nearer
     than the clearance, the margin and GOVERN_STOP_M: S with both still), else None."""
     d = ctx.person_distance(np.asarray(p_goal_xy, dtype=float)[:2])
-    return d if d < ctx.mission.safety.clearance_m + margin_m + GOVERN_STOP_M else None
+    return d if d < governed_rest_m(ctx, margin_m) else None
 
 
 def governed_velocity(ctx: MissionContext, v_world: np.ndarray, margin_m: float) -> np.ndarray:

@@ -357,7 +357,7 @@ class WorldModel:
             return
         views, hands = [], None
         for pose in poses:
-            p_xy = self._torso_xy(pose, p_camera_xy)
+            p_xy = self._torso_xy(pose)
             if p_xy is not None:
                 views.append((pose, p_xy))
             elif hands is None and not self._someone_else(pose):
@@ -378,10 +378,10 @@ class WorldModel:
         t = max(p.t for p in poses)
         self.tentative = [b for b in self.tentative if t - b.last_t <= BYSTANDER_TENTATIVE_S]
 
-    def _torso_xy(self, pose: HumanPose, p_camera_xy: np.ndarray | None) -> np.ndarray | None:
+    def _torso_xy(self, pose: HumanPose) -> np.ndarray | None:
         """(2,) where the torso's joints say the person stands; None while no torso joint is seen. A
         depth-lifted torso reads the body's surface toward the camera, 0.047-0.063 m (medians over three
-        flown missions under `paper`) in front of its axis: left in, as margin (`p_camera_xy` unused)."""
+        flown missions under `paper`) in front of its axis: left in, as margin."""
         centre = whole_torso_center(pose) if self.pose_hidden_joints_placed else torso_center(pose)
         return None if centre is None else np.asarray(centre[0][:2], dtype=float)
 
@@ -488,7 +488,7 @@ class WorldModel:
 
     def _add_requester_view(self, pose: HumanPose, p_camera_xy: np.ndarray | None) -> None:
         """Fuse a view of the person who asks."""
-        p_xy = self._torso_xy(pose, p_camera_xy)
+        p_xy = self._torso_xy(pose)
         if p_xy is None:
             # Too close to see the torso (at the handover): keep the pose for its hands, not its position.
             if self.person is not None:

@@ -20,7 +20,7 @@ from dronevla_cli.mission.phases.base import (
     yaw_to,
 )
 from dronevla_cli.mission.phases.transit import LegBehaviour
-from dronevla_cli.mission.separation import GOVERN_STOP_M, person_at_goal_m
+from dronevla_cli.mission.separation import governed_rest_m, person_at_goal_m
 from dronevla_cli.types import Setpoint
 
 if TYPE_CHECKING:
@@ -81,7 +81,7 @@ def person_blocks_grasp(ctx: MissionContext, p_pre: np.ndarray) -> str | None:
         return "wait"
     ctx.model.reason = ctx.model.reason or (
         f"a person stood {d:.2f} m from where the drone must be to grasp, inside the "
-        f"{ctx.mission.safety.clearance_m + GUARD_MARGIN_M + GOVERN_STOP_M:.2f} m it keeps from a person "
+        f"{governed_rest_m(ctx, GUARD_MARGIN_M):.2f} m it keeps from a person "
         f"(waited {PERSON_AT_GOAL_WAIT_S:g} s)")
     return "abort"
 
