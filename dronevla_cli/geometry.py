@@ -27,6 +27,11 @@ if TYPE_CHECKING:
 
 # The fence's top is this far under the ceiling, whatever the walls' margin: every backend flies it.
 FENCE_CEILING_M = 0.5
+# The vehicle's stop, as the fence and the person guard assume it (mission/separation.py uses the same):
+# the sim controller's cascade (velocity loop 1/vel_p_xy = 0.2 s plus attitude loop 1/att_p_rp = 0.1 s), and
+# braking at half of what the tilt limit allows (g tan 25 deg = 4.6 m/s^2): the rest is margin.
+VEHICLE_RESPONSE_S = 0.3
+BRAKE_M_S2 = 2.3
 
 _SQRT_HALF = math.sqrt(0.5)
 
@@ -340,18 +345,33 @@ class Geofence:
         return q, bool(np.any(q != p))
 
     def limit_velocity(
-        self, p_world: np.ndarray, v_world: np.ndarray, tolerance_m: float = 0.05
+        self,
+        p_world: np.ndarray,
+        v_world: np.ndarray,
+        tolerance_m: float = 0.05,
+        brake_m_s2: float | None = None,
+        response_s: float = 0.0,
     ) -> tuple[np.ndarray, bool]:
         """`v_world` without the components that would carry a vehicle at (within `tolerance_m`) or past a
-        face further out, and whether any was removed."""
+        face further out, and whether any was changed. With `brake_m_s2`, a component toward a face is also
+        cut to what still stops short of it: v response_s + v^2 / (2 brake_m_s2) = the distance left (a
+        velocity command only stopped at the face overshoots it by its braking distance: seed 1011's
+        back-off at 1.5 m/s put a rotor on the wall)."""
         v = np.array(v_world, dtype=float)
         lo = (self.x_min, self.y_min, self.z_min)
         hi = (self.x_max, self.y_max, self.z_max)
         clamped = False
         for i in range(3):
-            if (p_world[i] >= hi[i] - tolerance_m and v[i] > 0.0) or (
-                p_world[i] <= lo[i] + tolerance_m and v[i] < 0.0
-            ):
+            if v[i] == 0.0:
+                continue
+            room_m = (hi[i] - p_world[i] if v[i] > 0.0 else p_world[i] - lo[i]) - tolerance_m
+            if room_m <= 0.0:
                 v[i] = 0.0
                 clamped = True
+            elif brake_m_s2 is not None:
+                a, t_r = brake_m_s2, response_s
+                v_stop = a * (-t_r + math.sqrt(t_r * t_r + 2.0 * room_m / a))
+                if abs(v[i]) > v_stop:
+                    v[i] = math.copysign(v_stop, v[i])
+                    clamped = True
         return v, clamped

@@ -31,7 +31,7 @@ from dronevla_cli.mission.context import Components, MissionContext, MissionLog
 from dronevla_cli.mission.guards import check_guards, state_timeout_s, timeout_event
 from dronevla_cli.mission.phases import Phases
 from dronevla_cli.mission.phases.transit import keeps_watch
-from dronevla_cli.mission.state_table import STATE_TABLE
+from dronevla_cli.mission.state_table import CONDITIONAL_GUARD_EVENTS, STATE_TABLE
 from dronevla_cli.mission.states import RESUMABLE, TERMINAL_STATES, MissionModel, build_machine
 from dronevla_cli.mission.world_model import association_for
 from dronevla_cli.record import topics as T  # noqa: N812 - the project's name for it
@@ -276,6 +276,13 @@ class MissionRunner:
             self._triggers[state] = set(self.machine.get_triggers(state))
         return self._triggers[state]
 
+    def _guard_triggers(self, state: str) -> set[str]:
+        """The events `state` accepts now: less those whose transition's condition fails (a low battery in a
+        back-off that resumes the way home), so that the next guard in priority may trip instead."""
+        accepted = self.triggers(state)
+        blocked = {e for e in accepted & CONDITIONAL_GUARD_EVENTS if not self.model.may_trigger(e)}
+        return accepted - blocked if blocked else accepted
+
     def _enter(self, state: str) -> None:
         self._call_phase(partial(self.phases.enter, state), state)
 
@@ -501,7 +508,7 @@ class MissionRunner:
         if not fired and ctx.t > self.mission.max_mission_s + 60.0 and not on_the_way_down:
             fired = self.fire("fail", "mission_timeout")
         if not fired:
-            guard = check_guards(ctx, self.triggers(state))
+            guard = check_guards(ctx, self._guard_triggers(state))
             if guard is not None:
                 self.log_event("guard", event=guard[0], **guard[1])
                 fired = self.fire(guard[0], "guard", **guard[1])

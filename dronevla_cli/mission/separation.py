@@ -27,17 +27,15 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from dronevla_cli.geometry import Geofence
+from dronevla_cli.geometry import BRAKE_M_S2, VEHICLE_RESPONSE_S, Geofence
 
 if TYPE_CHECKING:
     from dronevla_cli.mission.context import MissionContext
     from dronevla_cli.mission.world_model import PersonEstimate
     from dronevla_cli.types import Setpoint
 
-# The sim controller's cascade: velocity loop 1/vel_p_xy = 0.2 s plus attitude loop 1/att_p_rp = 0.1 s.
-VEHICLE_RESPONSE_S = 0.3
-# Braking at half of what the tilt limit allows (g tan 25 deg = 4.6 m/s^2): the rest is margin.
-BRAKE_M_S2 = 2.3
+# VEHICLE_RESPONSE_S and BRAKE_M_S2 (from geometry.py, shared with the fence): the vehicle's response and
+# the braking assumed for S.
 MAX_OBSERVATION_AGE_S = 1.0  # an older observation is stale: taken as this old
 
 
@@ -155,12 +153,18 @@ def back_off_velocity(ctx: MissionContext, where_xy: np.ndarray, fleeing: bool =
     keep_m = ctx.mission.safety.clearance_m + BACK_OFF_OTHERS_MARGIN_M
     a0 = math.atan2(away[1], away[0])
     best, best_score = away / d, (False, False, -math.inf)
+    widest = (-math.inf, away / d)  # with no way that fits the fence: the one with the most room
+    stop_m = speed * VEHICLE_RESPONSE_S + speed * speed / (2.0 * BRAKE_M_S2)
     for a in a0 + np.radians(np.linspace(-90.0, 90.0, 13)):
         u = np.array([math.cos(a), math.sin(a)])
         q = ctx.p[:2] + u * speed * BACK_OFF_LOOKAHEAD_S
-        if not fence.contains_xy(q):
-            continue
         if low and t.x_min - 0.2 < q[0] < t.x_max + 0.2 and t.y_min - 0.2 < q[1] < t.y_max + 0.2:
+            continue
+        room_m = fence_room_m(fence, ctx.p[:2], u)
+        widest = max(widest, (room_m, u), key=lambda w: w[0])
+        # The look-ahead point and the stop after it inside the fence (seed 1011: straight away from the
+        # person at 1.5 m/s, 0.16 m from the fence, into the wall).
+        if room_m < speed * BACK_OFF_LOOKAHEAD_S + stop_m:
             continue
         # Fleeing a walker, first the ways with room to keep fleeing: one that meets a wall soon is a corner
         # where the drone must turn and the walker, cutting across, gains on it.
@@ -170,7 +174,22 @@ def back_off_velocity(ctx: MissionContext, where_xy: np.ndarray, fleeing: bool =
         score = (gap_others >= keep_m, room, nearest)
         if score[:2] > best_score[:2] or (score[:2] == best_score[:2] and score[2] > best_score[2] + 1e-6):
             best, best_score = u, score
+    if best_score[2] == -math.inf:
+        best = widest[1]
     return best * speed
+
+
+def fence_room_m(fence: Geofence, p_xy: np.ndarray, u: np.ndarray) -> float:
+    """How far the horizontal ray from `p_xy` along unit `u` stays inside the fence (0 outside)."""
+    if not fence.contains_xy(p_xy):
+        return 0.0
+    room = math.inf
+    for i, (lo, hi) in enumerate(((fence.x_min, fence.x_max), (fence.y_min, fence.y_max))):
+        if u[i] > 1e-9:
+            room = min(room, (hi - p_xy[i]) / u[i])
+        elif u[i] < -1e-9:
+            room = min(room, (lo - p_xy[i]) / u[i])
+    return float(room)
 
 
 SLOW_USE_FRAC = 0.5  # of the distance left for the drone's own terms, what its closing speed may take

@@ -133,6 +133,7 @@ _HOMEWARD = ("takeoff", "return_transit", "land")
 _CLEARANCE_GUARDED = tuple(s.name for s in _ROWS if s.clearance != "exempt")
 # Finger feedback can tell the object slipped out: states that carry it towards the person or place.
 _HOLDING = ("deliver_lift", "deliver_transit", "handover_align", "handover_present")
+_AT_THE_PERSON = ("handover_align", "handover_present", "handover_release", "handover_retreat")
 
 RETURN = "<return>"  # return_transit when the mission has a return phase, else land
 RESUME = "<resume>"  # the interrupted state if resumable (model.resume_state), else RETURN
@@ -191,8 +192,15 @@ TRANSITIONS: tuple[Transition, ...] = (
     _t("person_too_close", _CLEARANCE_GUARDED, "back_off"),
     _t("clear", "back_off", RESUME),
     _t("link_restored", "hold", RESUME),
-    _t("battery_low", (*_but(IN_FLIGHT, *_HOMEWARD), "back_off", "hold", "reacquire"), RETURN,
+    _t("battery_low", (*_but(IN_FLIGHT, *_HOMEWARD, *_AT_THE_PERSON), "reacquire"), RETURN,
        before="mark_battery_low"),
+    # At the person the drone is inside the clearance by design: it backs away to the pre-handover pose first
+    # (with the object), not straight into the return leg within their clearance (seed 1064: 0.964 m). A
+    # release or retreat under way finishes (seconds, each bounded by its timeout) and then returns.
+    _t("battery_low", ("handover_align", "handover_present"), "handover_retreat", before="mark_battery_low"),
+    # A back-off or hold that resumes the way home already goes there: sending it home again would end the
+    # back-off at once, and the person guard start it again, every tick (seeds 1064, 1080: 5,589 times).
+    _t("battery_low", ("back_off", "hold"), RETURN, before="mark_battery_low", unless="resumes_homeward"),
     _t("link_degraded", (*_but(IN_FLIGHT, "land"), "reacquire"), "hold"),
     _t("link_lost", (*IN_FLIGHT, "back_off", "hold", "reacquire"), "failsafe", before="mark_aborted"),
     _t("next", "failsafe", FAILSAFE_ACTION),
@@ -209,3 +217,9 @@ TRANSITIONS: tuple[Transition, ...] = (
     _t("landed", YIELDED, "aborted"),
     _t("fail", YIELDED, "aborted", before="mark_failed"),
 )  # fmt: skip
+
+# The events mission/guards.py raises; those with a condition on a transition, the runner checks first.
+GUARD_EVENTS = frozenset(
+    {"autopilot_took_over", "link_lost", "link_degraded", "battery_low", "object_dropped", "person_too_close"}
+)
+CONDITIONAL_GUARD_EVENTS = GUARD_EVENTS & {tr.trigger for tr in TRANSITIONS if tr.conditions or tr.unless}

@@ -127,6 +127,10 @@ class MissionModel:
     def has_resume(self, *_, **__) -> bool:
         return self.resume_state is not None
 
+    def resumes_homeward(self, *_, **__) -> bool:
+        """Whether the interrupted state is already on the way home (or down)."""
+        return self.resume_state in ("return_transit", "land")
+
     def succeeded(self, *_, **__) -> bool:
         return self.outcome in (None, "delivered", "surveyed") and self.delivered
 

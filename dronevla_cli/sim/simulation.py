@@ -100,7 +100,7 @@ class DroneState(NamedTuple):
     v_world: np.ndarray  # (3,) m/s
     q_world_body: np.ndarray  # (4,) w, x, y, z
     yaw_rad: float
-    landed: bool  # floor contact and slower than 0.2 m/s
+    landed: bool  # standing on its legs (on the floor or anything else) and slower than 0.2 m/s
     floor_contact: bool  # some drone part touched the floor in the last physics step
     w_body: np.ndarray  # (3,) rad/s, body FLU
     t: float
@@ -302,6 +302,7 @@ class Simulation:
         self._leg_parts = {i for i, n in enumerate(self._part_names) if n.startswith("leg")}
         self._active_contacts: dict[tuple[int, str], int] = {}
         self._floor_contact = False
+        self._leg_support = False  # the legs stand on something (the floor, the table): landed when still
         self._collisions: list[CollisionEvent] = []
         self._state_cache: DroneState | None = None  # drone_state() until the next physics step
         self._finger_qadr = [int(m.jnt_qposadr[m.joint(f).id]) for f in FINGERS]
@@ -388,7 +389,7 @@ class Simulation:
             if sensordata[sa] > 0.0 or self._active_contacts:
                 self._scan_contacts()
             else:
-                self._floor_contact = False
+                self._floor_contact = self._leg_support = False
 
     def _control_tick(self) -> None:
         t = self.t
@@ -453,7 +454,7 @@ class Simulation:
             v_world=v,
             q_world_body=q,
             yaw_rad=math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz)),
-            landed=self._floor_contact and math.sqrt(vx * vx + vy * vy + vz * vz) < _LANDED_SPEED_M_S,
+            landed=self._leg_support and math.sqrt(vx * vx + vy * vy + vz * vz) < _LANDED_SPEED_M_S,
             floor_contact=self._floor_contact,
             w_body=w,
             t=self.t,
@@ -832,6 +833,11 @@ class Simulation:
                 part, other = (p1, g2) if p1 >= 0 else (p2, g1)
                 seen.add((part, self._geom_label[other]))
         self._floor_contact = any(label == "floor" for _, label in seen)
+        # Standing on its legs on anything (the table too): an autopilot's land detector reads thrust and
+        # stillness, not what is underneath (ArduCopter: motors at their lower limit, not moving, for 1 s).
+        self._leg_support = self._floor_contact or any(
+            part in self._leg_parts and label not in (_PERSON_HAND, "person", "wall") for part, label in seen
+        )
         step = self._step
         active = self._active_contacts
         for pair in sorted(seen - active.keys()):

@@ -19,7 +19,7 @@ from types import TracebackType
 
 import numpy as np
 
-from dronevla_cli.geometry import Geofence  # noqa: F401  (re-exported: vehicles are built with one)
+from dronevla_cli.geometry import BRAKE_M_S2, VEHICLE_RESPONSE_S, Geofence  # noqa: F401  (Geofence: re-exported)
 from dronevla_cli.types import GripperCommand, Setpoint, Telemetry
 
 
@@ -111,7 +111,9 @@ class Vehicle(ABC):
 
     def set_velocity_target(self, v_world: np.ndarray, yaw_rate_rad_s: float) -> VelocityTargetSent:
         """Fly at `v_world` (m/s) turning at `yaw_rate_rad_s`; no velocity out through the geofence."""
-        v, clamped = self.geofence.limit_velocity(self.telemetry().p_world, v_world)
+        v, clamped = self.geofence.limit_velocity(
+            self.telemetry().p_world, v_world, brake_m_s2=BRAKE_M_S2, response_s=VEHICLE_RESPONSE_S
+        )
         accepted = self._send_velocity_target(v, float(yaw_rate_rad_s))
         return VelocityTargetSent(
             v_world=v, yaw_rate_rad_s=float(yaw_rate_rad_s), clamped=clamped, accepted=accepted

@@ -108,6 +108,44 @@ def test_battery_low_link_loss_and_operator_interrupts():
     assert "abort" in machine.get_triggers("preflight")
 
 
+def test_a_low_battery_in_a_back_off_on_the_way_home_lets_the_back_off_finish():
+    """Seeds 1064 and 1080: battery_low sent a back-off from return_transit home again, where the person
+    guard backed off again, every tick, 5,589 times, until the battery was flat."""
+    from types import SimpleNamespace
+
+    from dronevla_cli.mission.runner import MissionRunner
+
+    _, model, machine = _machine()
+    _walk(model, ["next", "next", "next", "surveyed", "abort"])
+    assert model.state == "return_transit"
+    model.resume_state = "return_transit"
+    model.trigger("person_too_close")
+    assert model.state == "back_off"
+    runner = SimpleNamespace(triggers=lambda s: set(machine.get_triggers(s)), model=model)
+    accepted = MissionRunner._guard_triggers(runner, "back_off")  # what the guards may raise now
+    assert "battery_low" not in accepted and "link_lost" in accepted
+    model.trigger("clear")
+    assert model.state == "return_transit"
+    # A back-off from anywhere else still goes home on a low battery.
+    _, model, machine = _machine()
+    _walk(model, ["next", "next", "next", "surveyed", "next", "next"])
+    model.resume_state = "approach_transit"
+    model.trigger("person_too_close")
+    runner = SimpleNamespace(triggers=lambda s: set(machine.get_triggers(s)), model=model)
+    assert "battery_low" in MissionRunner._guard_triggers(runner, "back_off")
+    model.trigger("battery_low")
+    assert model.state == "return_transit" and "battery" in model.reason
+    # At the person, inside their clearance by design: back away first (seed 1064 went from the retreat
+    # straight into the return leg 0.964 m from them); a release or retreat under way finishes.
+    _, model, machine = _machine()
+    _walk(model, HAPPY[:13])
+    assert model.state == "handover_present"
+    model.trigger("battery_low")
+    assert model.state == "handover_retreat" and "battery" in model.reason
+    assert "battery_low" not in machine.get_triggers("handover_retreat")
+    assert "battery_low" not in machine.get_triggers("handover_release")
+
+
 def test_handover_timeout_retreats_with_the_object():
     _, model, _ = _machine()
     _walk(model, HAPPY[:13])  # up to handover_present

@@ -382,7 +382,18 @@ def test_landing_is_not_a_collision(sim):
     assert not sim.collisions
 
 
-# --- the person -------------------------------------------------------------------------------------------
+
+def test_standing_on_the_table_reads_as_landed(sim):
+    """An autopilot's land detector reads stillness, not what is underneath: a drone put down on the table
+    (seed 142 of `eval --faults all`) must read landed, or LAND never disarms it."""
+    table = sim.world.table
+    corner = np.array(table.center_m[:2]) - 0.5 * np.array(table.size_m[:2]) + 0.25  # between the objects
+    sim.teleport_drone(np.array([corner[0], corner[1], table.height_m - sim.geometry.leg_bottom_z + 0.05]),
+                       armed=False)  # fmt: skip
+    fly(sim, 1.0)
+    s = sim.drone_state()
+    assert s.landed and not s.floor_contact
+    assert s.p_world[2] > table.height_m  # on the table, not fallen through it
 
 
 def test_person_keypoints_sides_and_reach(sim):
