@@ -131,7 +131,9 @@ def back_off_velocity(ctx: MissionContext, where_xy: np.ndarray, fleeing: bool =
     d = max(float(np.linalg.norm(away)), 1e-6)
     v_h = max(0.0, float(np.dot(v_person, away / d)))  # the person's speed toward the drone
     v_max = ctx.platform.vehicle.max_speed_m_s
-    walks = fleeing or (walking(ctx) and v_h > 0.0)
+    # A walk at the drone read from two views counts too where the track has too few for `walking`: with
+    # frames dropped a 0.66 m/s walker was backed away from at 0.5 m/s (seed 35, 0.986 m).
+    walks = fleeing or (v_h > 0.0 and (walking(ctx) or closing_in(ctx, person)))
     speed = v_max if walks else min(BACK_OFF_MIN_M_S, v_max)
     # Scored against where a swaying person will be, or, for one who walks at the drone, where they are:
     # they follow it (their straight-line continuation passes the drone and favours crossing their path).

@@ -43,6 +43,7 @@ APPEARANCE_SAME = 0.5
 BYSTANDER_APART_M = 0.8
 # A view of unknown colours this far from the person who asks, while they stand, is not taken for them.
 STRANGER_M = 1.5
+STRANGER_UNSEEN_M_S = 0.15  # how much further a view may lie per second the person went unseen
 BYSTANDER_CONFIRM_VIEWS = 3
 BYSTANDER_TENTATIVE_S = 1.0
 # A view nearer the camera on its line of sight to the person who asks (within this bearing, the track
@@ -413,7 +414,11 @@ class WorldModel:
         if est is None or est.appearance is None or pose.appearance is not None:
             return False
         standing = float(np.linalg.norm(est.v_xy)) < STANDING_M_S
-        far = float(np.linalg.norm(p_xy - est.p_xy)) > STRANGER_M
+        # ... unless they went unseen long enough to have walked there: seed 1026's person walked 1.3 m while
+        # the drone looked away, and every later view of them, colours unseen, was a stranger's; the drone
+        # presented the cup to where they had stood until no hand came.
+        unseen_s = max(pose.t - est.t, 0.0)
+        far = float(np.linalg.norm(p_xy - est.p_xy)) > STRANGER_M + STRANGER_UNSEEN_M_S * unseen_s
         return standing and far and not self._lifted_in_front(est, p_xy, p_camera_xy, pose.t)
 
     @staticmethod

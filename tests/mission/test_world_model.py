@@ -114,6 +114,25 @@ def test_a_view_lifted_onto_something_in_front_of_the_person_is_not_a_second_per
     assert len(wm.bystanders) == 1 and np.allclose(wm.bystanders[0].p_xy, off, atol=0.02)
 
 
+def test_a_person_unseen_for_long_may_have_walked_colours_unseen_the_view_is_theirs():
+    # Seed 1026 of `eval --seed 1000 --faults all`: the person walked 1.3 m while the drone looked away; 15 s
+    # later every view of them (chest colours unseen) was a stranger's, and the cup went to where they had
+    # stood. Seen a moment ago, the same view is still someone else.
+    red = np.full(72, 1.0 / 72, dtype=np.float32)
+    cam = np.array([0.5, 1.3])
+    for gap_s, theirs in ((15.0, True), (0.5, False)):
+        wm = WorldModel(pose_hidden_joints_placed=True)
+        for k in range(10):
+            wm.add_person([dataclasses.replace(_pose(0.1 * k, (-1.98, 2.46), -0.3), appearance=red)],
+                          p_camera_xy=cam)  # fmt: skip
+        for k in range(4):
+            wm.add_person([_pose(0.9 + gap_s + 0.1 * k, (-1.71, 0.8), 0.3)], p_camera_xy=cam)
+        if theirs:
+            assert np.allclose(wm.person.last_xy, [-1.71, 0.8]) and not wm.bystanders
+        else:
+            assert np.allclose(wm.person.last_xy, [-1.98, 2.46]) and len(wm.bystanders) == 1
+
+
 def test_a_walk_makes_the_facing_provisional_until_a_square_view():
     # Seed 161: a square view set the facing (-0.1 rad); the person walked 1 m and turned to +1.42 rad; the
     # drone, in front of where they had faced, saw them side-on only, and side-on views did not count: the
