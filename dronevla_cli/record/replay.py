@@ -21,7 +21,7 @@ FORMAT_VERSION = 2  # 2: depth and segmentation as RawImage; Foxglove views (/tf
 # Events that are faults, guards or the recoveries they triggered.
 FAULT_KINDS = {"guard", "timeout", "reacquire", "reacquire_timeout", "back_off", "grasp_missed", "grasp_overshoot",
                "interrupt", "vehicle_error", "collision", "failsafe", "hold", "planning_failed", "replan",
-               "target_not_found", "person_not_found", "preflight_failed", "fault"}  # fmt: skip
+               "planned_tight", "target_not_found", "person_not_found", "preflight_failed", "fault"}  # fmt: skip
 
 
 class ReplayError(Exception):

@@ -56,17 +56,20 @@ def settled(
     return ok
 
 
-def room_grid(ctx: MissionContext, footprint_xy: np.ndarray | None = None) -> OccupancyGrid:
+def room_grid(ctx: MissionContext, footprint_xy: np.ndarray | None = None,
+              people_margin_m: float | None = None) -> OccupancyGrid:  # fmt: skip
     """The occupancy grid every leg is planned on: room, table (inflated by the body) and every person
-    (and, given, where the walking person is predicted to be: `separation.predicted_footprint`)."""
+    (and, given, where the walking person is predicted to be: `separation.predicted_footprint`), each
+    inflated by the clearance plus `people_margin_m` (default: the mission's planning margin)."""
     m = ctx.mission.safety
     room = ctx.world.room.size_m
     bounds = (-room[0] / 2, room[0] / 2, -room[1] / 2, room[1] / 2)
+    keep_m = m.clearance_m + (m.plan_margin_m if people_margin_m is None else people_margin_m)
     people: list[tuple[Sequence[float], float]] = []
     for person in ctx.beliefs.wm.people:  # the person who asks and every bystander
-        people.append((cast("Sequence[float]", person.p_xy), m.clearance_m + m.plan_margin_m))
+        people.append((cast("Sequence[float]", person.p_xy), keep_m))
     for q in () if footprint_xy is None else footprint_xy:
-        people.append((cast("Sequence[float]", q), m.clearance_m + m.plan_margin_m))
+        people.append((cast("Sequence[float]", q), keep_m))
     t = ctx.world.table
     inflate = m.table_margin_m + ctx.platform.vehicle.body_radius_m
     table = (t.center_m, t.size_m, 0.0, inflate)

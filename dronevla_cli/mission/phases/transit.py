@@ -29,6 +29,11 @@ from dronevla_cli.planning.planner import PlanningError
 from dronevla_cli.types import Path
 
 REPLAN_MOVED_M = 0.3  # the person or the goal moved this far since the plan: plan again
+# With every way closed at the planning margin: people inflated by the clearance plus this (past the 1.08 m
+# at which the guard acts on someone standing, and the 1.09 m where the governor stops the drone).
+TIGHT_PEOPLE_MARGIN_M = 0.1
+PLAN_RETRY_S = 5.0  # with no path, the leg hovers and tries again this long before it gives up
+PLAN_RETRY_EVERY_S = 0.5
 FOOTPRINT_REPLAN_MIN_S = 0.5  # a walk's footprint replans the leg at most this often
 
 
@@ -45,6 +50,9 @@ class LegState:
     footprint_end: np.ndarray | None = None  # where the walk planned around was predicted to end
     footprint_t: float = -np.inf  # when a footprint last replanned the leg
     bystanders_at_plan: list[np.ndarray] | None = None  # where the bystanders were when it was planned
+    unplanned_since: float | None = None  # since when no path has been found (None: the leg has one)
+    planned_try_t: float = -np.inf  # when a plan was last tried
+    failed_reason: str = ""  # why the last plan failed
 
 
 class LegFollower:
@@ -77,9 +85,32 @@ class LegFollower:
                 self.s.footprint_end = None
                 path = ctx.parts.planner.plan(room_grid(ctx), start, goal, alt, leg)
         except PlanningError as exc:
-            ctx.log.event("planning_failed", leg=leg, reason=str(exc))
-            ctx.model.reason = ctx.model.reason or f"no safe path for the {leg} leg: {exc}"
+            path = self._plan_tight(leg, start, goal, alt, exc)
+        if path is None:
             return None
+        return self._follow(leg, path, final_yaw)
+
+    def _plan_tight(self, leg: str, start: np.ndarray, goal: np.ndarray, alt: float,
+                    exc: PlanningError) -> Path | None:  # fmt: skip
+        """With every way closed at the planning margin (a bystander and the person who asks, their
+        discs and the table walling off the goal: seeds 136 and 179), plan at TIGHT_PEOPLE_MARGIN_M:
+        still beyond where the guard would act on people who stand; the slowing near S and the guard
+        keep the clearance in flight. None (the reason logged) when that fails too."""
+        ctx = self.ctx
+        try:
+            path = ctx.parts.planner.plan(room_grid(ctx, people_margin_m=TIGHT_PEOPLE_MARGIN_M), start, goal,
+                                          alt, leg)  # fmt: skip
+        except PlanningError:
+            ctx.log.event("planning_failed", leg=leg, reason=str(exc))
+            self.s.failed_reason = f"no safe path for the {leg} leg: {exc}"
+            return None
+        ctx.log.event("planned_tight", leg=leg, people_margin_m=TIGHT_PEOPLE_MARGIN_M, reason=str(exc))
+        self.s.footprint_end = None
+        return path
+
+    def _follow(self, leg: str, path: Path, final_yaw: float | None) -> PathFollower:
+        """Start following a planned leg."""
+        ctx = self.ctx
         # The planned polyline starts at transit altitude; begin it from where the drone is.
         far = np.linalg.norm(ctx.p - path.waypoints[0]) > 0.02
         wps = np.vstack([ctx.p, path.waypoints]) if far else path.waypoints
@@ -129,6 +160,24 @@ class LegFollower:
             return None
         return {"footprint_gap_m": round(gap, 3), "horizon_s": round(min(left_s, FOOTPRINT_HORIZON_S), 2)}
 
+    def _no_plan(self, goal_xy: np.ndarray) -> str | None:
+        """No path now: hover facing the bystander nearest the goal and try again every PLAN_RETRY_EVERY_S
+        for PLAN_RETRY_S, then "abort" with the reason. The people's estimates jitter, and a way between two
+        of them shut for one view opens again (seed 136); a bystander's estimate seen once, 0.8 m off and
+        nearer the person who asks, shut every way until fresh views moved it (seed 179)."""
+        ctx, s = self.ctx, self.s
+        s.follower = None
+        if s.unplanned_since is None:
+            s.unplanned_since = ctx.t
+            ctx.entry.hold = None  # hover here, not where an earlier hold of this state was
+        if ctx.t - s.unplanned_since < PLAN_RETRY_S:
+            bystanders = ctx.beliefs.wm.bystanders
+            look = min(bystanders, key=lambda b: float(np.linalg.norm(b.p_xy - goal_xy)), default=None)
+            ctx.hold_here(None if look is None else yaw_to(ctx.p, look.p_xy))
+            return None
+        ctx.model.reason = ctx.model.reason or s.failed_reason
+        return "abort"
+
     def tick(self, leg: str, goal_xy: np.ndarray, final_yaw: float | None = None) -> str | None:
         """Follow the plan, replan when the person or goal moved or a walk's footprint touches the rest of the
         path; `next` once settled at the end."""
@@ -142,10 +191,14 @@ class LegFollower:
             elif moved or goal_moved:
                 ctx.log.event("replan", leg=leg, reason="the person moved" if moved else "the goal moved")
             s.goal_at_plan = np.asarray(goal_xy, dtype=float).copy()
+            if s.unplanned_since is not None and ctx.t - s.planned_try_t < PLAN_RETRY_EVERY_S:
+                ctx.hold_here()
+                return None
+            s.planned_try_t = ctx.t
             follower = self.plan(leg, goal_xy, final_yaw)
             if follower is None:
-                return "abort"
-            s.follower, s.lag_s, s.last_t = follower, 0.0, ctx.t
+                return self._no_plan(np.asarray(goal_xy, dtype=float))
+            s.follower, s.lag_s, s.last_t, s.unplanned_since = follower, 0.0, ctx.t, None
         follower = s.follower
         # The leg's own clock runs slower near the separation distance: the drone slows rather than trip it.
         s.scale = slow_factor(ctx, GUARD_MARGIN_M, s.scale)
