@@ -16,6 +16,7 @@ Writes `last.safetensors` every epoch, `best.safetensors` on the best validation
 
 from __future__ import annotations
 
+import json
 import math
 import time
 from collections.abc import Callable
@@ -228,7 +229,7 @@ def train(data: dict, cfg: TrainConfig, out: Path, on_step: Callable[[int, int, 
     probes = _probes(data, model.cfg, cfg)
     opt, sched = _optimizer(model, probes, cfg, total)
     record = {"dataset": _portable(data.get("path")), "dataset_seed": data["info"]["dronevla"]["seed"],
-              "scene_seeds": data["info"]["dronevla"]["scene_seeds"], "train_frames": len(train_idx),
+              **_lineage(data, cfg), "train_frames": len(train_idx),
               "val_frames": len(val_idx), "prompt_swaps": len(swaps), "config": _portable_config(cfg),
               "epochs": []}  # fmt: skip
     best, step = -1.0, 0
@@ -266,6 +267,20 @@ def train(data: dict, cfg: TrainConfig, out: Path, on_step: Callable[[int, int, 
     record["wall_s"] = round(time.perf_counter() - t0, 1)
     best_model, _ = load_checkpoint(out / "best.safetensors")
     return finish(best_model, record, data, val_idx, out)
+
+
+def _lineage(data: dict, cfg: TrainConfig) -> dict:
+    """`scene_seeds`: every scene behind the weights, the `init` checkpoint's included (so the frozen-split
+    check of a later stage's header covers the whole chain); `init_dataset_seed`: its dataset seeds."""
+    scenes = set(data["info"]["dronevla"]["scene_seeds"])
+    if cfg.init is None:
+        return {"scene_seeds": sorted(scenes)}
+    from safetensors import safe_open
+
+    with safe_open(str(cfg.init), framework="np") as f:  # the header only
+        before = json.loads((f.metadata() or {}).get("train", "{}"))
+    return {"scene_seeds": sorted(scenes | set(before.get("scene_seeds", []))),
+            "init_dataset_seed": before.get("dataset_seed")}  # fmt: skip
 
 
 def _initial_model(cfg: TrainConfig, log: Callable[[str], None]):

@@ -56,6 +56,11 @@ def test_a_short_training_run_lowers_the_loss(tiny_dataset, tmp_path):
     assert rec["dataset"] == tiny_dataset.name and rec["config"]["init"] == "best.safetensors"
     assert rec["config"]["init_sha256"] == hashlib.sha256(init.read_bytes()).hexdigest()
     assert str(tmp_path) not in header and "/tmp" not in header
+    # Its scenes are the whole chain's: the start's header scenes joined with its own data's.
+    with safe_open(str(init), framework="np") as f:
+        first = json.loads(f.metadata()["train"])
+    assert set(rec["scene_seeds"]) == set(first["scene_seeds"]) | set(data["info"]["dronevla"]["scene_seeds"])
+    assert rec["init_dataset_seed"] == first["dataset_seed"]
 
 
 def test_the_training_probes_learn_under_bf16_and_never_ship(tiny_dataset, tmp_path):
