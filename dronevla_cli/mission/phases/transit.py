@@ -74,6 +74,7 @@ class LegFollower:
         goal = np.array([goal_xy[0], goal_xy[1], alt])
         footprint = predicted_footprint(ctx, FOOTPRINT_HORIZON_S)
         self.s.footprint_end = None if footprint is None else footprint[-1].copy()
+        path: Path | None
         try:
             try:
                 path = ctx.parts.planner.plan(room_grid(ctx, footprint), start, goal, alt, leg)
