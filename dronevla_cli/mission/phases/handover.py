@@ -21,6 +21,7 @@ from dronevla_cli.perception.human import torso_center
 from dronevla_cli.types import GripperCommand, Setpoint
 
 HANDOVER_REPLAN_MOVED_M = 0.2  # the pre-handover point moved this far since the last replan: plan again
+PRESENT_REAIM_M = 0.15  # presenting, the pose follows the person only once they stand this far from before
 HAND_KEYPOINTS = tuple(
     f"{side}_{part}" for side in ("left", "right") for part in ("wrist", "index", "pinky", "thumb")
 )
@@ -92,10 +93,29 @@ class HandoverPresent(Behaviour):
     def __init__(self, ctx: MissionContext) -> None:
         super().__init__(ctx)
         self.torso_yaw = TorsoYaw(ctx)
+        self.target: tuple[np.ndarray, float] | None = None
+        self.anchor_xy: np.ndarray | None = None  # where the person stood when the target was set
 
     def enter(self) -> None:
         self.torso_yaw.reset()
+        self.target, self.anchor_xy = None, None
         self.ctx.log.event("presenting", p_world=self.ctx.p.round(3).tolist())
+
+    def _held_target(self) -> tuple[np.ndarray, float] | None:
+        """The handover pose, held while the person stands within PRESENT_REAIM_M of where they stood
+        when it was set: the torso's estimate shifts a few centimetres with what the camera sees of it from
+        where the drone is, and chasing it moved the drone, which moved the estimate, in a 1.2 s cycle
+        of 0.12 m in which the drone was never still enough for a hand to come (seed 4 with
+        person_walks_at_drone)."""
+        person = self.ctx.beliefs.wm.person
+        if person is None:
+            return None
+        if self.target is None or self.anchor_xy is None or (
+            float(np.linalg.norm(person.p_xy - self.anchor_xy)) > PRESENT_REAIM_M
+        ):
+            self.target = handover_target(self.ctx)
+            self.anchor_xy = person.p_xy.copy()
+        return self.target
 
     def _hand_at_object(self) -> bool:
         ctx = self.ctx
@@ -113,7 +133,7 @@ class HandoverPresent(Behaviour):
 
     def tick(self) -> str | None:
         ctx = self.ctx
-        target = handover_target(ctx)
+        target = self._held_target()
         if target is None:
             return "abort"
         ctx.setpoint = Setpoint(target[0], target[1] + self.torso_yaw())
