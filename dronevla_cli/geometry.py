@@ -328,6 +328,19 @@ class Geofence:
             self.y_min + inset_m <= y <= self.y_max - inset_m
         )
 
+    def room_along_m(self, p_xy: ArrayLike, u_xy: ArrayLike) -> float:
+        """How far the horizontal ray from `p_xy` along unit `u_xy` stays inside the fence (0 outside)."""
+        p, u = np.asarray(p_xy, dtype=float)[:2], np.asarray(u_xy, dtype=float)[:2]
+        if not self.contains_xy(p):
+            return 0.0
+        room = math.inf
+        for i, (lo, hi) in enumerate(((self.x_min, self.x_max), (self.y_min, self.y_max))):
+            if u[i] > 1e-9:
+                room = min(room, (hi - p[i]) / u[i])
+            elif u[i] < -1e-9:
+                room = min(room, (lo - p[i]) / u[i])
+        return float(room)
+
     @staticmethod
     def of(box: Geofence | tuple[float, float, float, float, float]) -> Geofence:
         return box if isinstance(box, Geofence) else Geofence(*(float(v) for v in box))

@@ -162,7 +162,7 @@ def back_off_velocity(ctx: MissionContext, where_xy: np.ndarray, fleeing: bool =
         q = ctx.p[:2] + u * speed * BACK_OFF_LOOKAHEAD_S
         if low and t.x_min - 0.2 < q[0] < t.x_max + 0.2 and t.y_min - 0.2 < q[1] < t.y_max + 0.2:
             continue
-        room_m = fence_room_m(fence, ctx.p[:2], u)
+        room_m = fence.room_along_m(ctx.p[:2], u)
         widest = max(widest, (room_m, u), key=lambda w: w[0])
         # The look-ahead point and the stop after it inside the fence (seed 1011: straight away from the
         # person at 1.5 m/s, 0.16 m from the fence, into the wall).
@@ -179,19 +179,6 @@ def back_off_velocity(ctx: MissionContext, where_xy: np.ndarray, fleeing: bool =
     if best_score[2] == -math.inf:
         best = widest[1]
     return best * speed
-
-
-def fence_room_m(fence: Geofence, p_xy: np.ndarray, u: np.ndarray) -> float:
-    """How far the horizontal ray from `p_xy` along unit `u` stays inside the fence (0 outside)."""
-    if not fence.contains_xy(p_xy):
-        return 0.0
-    room = math.inf
-    for i, (lo, hi) in enumerate(((fence.x_min, fence.x_max), (fence.y_min, fence.y_max))):
-        if u[i] > 1e-9:
-            room = min(room, (hi - p_xy[i]) / u[i])
-        elif u[i] < -1e-9:
-            room = min(room, (lo - p_xy[i]) / u[i])
-    return float(room)
 
 
 SLOW_USE_FRAC = 0.5  # of the distance left for the drone's own terms, what its closing speed may take

@@ -129,7 +129,7 @@ RESUMABLE = tuple(s.name for s in _ROWS if s.resumable)
 IN_FLIGHT = tuple(s.name for s in _ROWS if s.kind == "phase" and s.name != "preflight")
 PHASE_STATES = tuple(s.name for s in _ROWS if s.kind == "phase")
 # Not sent home by an abort or a low battery: not up yet, already on the way home, or landing.
-_HOMEWARD = ("takeoff", "return_transit", "land")
+HOMEWARD = ("takeoff", "return_transit", "land")
 _CLEARANCE_GUARDED = tuple(s.name for s in _ROWS if s.clearance != "exempt")
 # Finger feedback can tell the object slipped out: states that carry it towards the person or place.
 _HOLDING = ("deliver_lift", "deliver_transit", "handover_align", "handover_present")
@@ -192,7 +192,7 @@ TRANSITIONS: tuple[Transition, ...] = (
     _t("person_too_close", _CLEARANCE_GUARDED, "back_off"),
     _t("clear", "back_off", RESUME),
     _t("link_restored", "hold", RESUME),
-    _t("battery_low", (*_but(IN_FLIGHT, *_HOMEWARD, *_AT_THE_PERSON), "reacquire"), RETURN,
+    _t("battery_low", (*_but(IN_FLIGHT, *HOMEWARD, *_AT_THE_PERSON), "reacquire"), RETURN,
        before="mark_battery_low"),
     # At the person the drone is inside the clearance by design: it backs away to the pre-handover pose first
     # (with the object), not straight into the return leg within their clearance (seed 1064: 0.964 m). A
@@ -206,7 +206,7 @@ TRANSITIONS: tuple[Transition, ...] = (
     _t("next", "failsafe", FAILSAFE_ACTION),
     _t("abort", "preflight", "aborted", before="mark_aborted"),
     _t("abort", "takeoff", "land", before="mark_aborted"),
-    _t("abort", (*_but(IN_FLIGHT, *_HOMEWARD), *RECOVERY_STATES), RETURN, before="mark_aborted"),
+    _t("abort", (*_but(IN_FLIGHT, *HOMEWARD), *RECOVERY_STATES), RETURN, before="mark_aborted"),
     _t("abort", "return_transit", "land", before="mark_aborted"),
     _t("land_now", (*IN_FLIGHT, *RECOVERY_STATES), "land", before="mark_aborted"),
     _t("landed", "land", "done", conditions="succeeded"),

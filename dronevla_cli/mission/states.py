@@ -17,6 +17,7 @@ from transitions.extensions import HierarchicalGraphMachine, HierarchicalMachine
 from dronevla_cli.config import MissionSpec
 from dronevla_cli.mission.state_table import (
     FAILSAFE_ACTION,
+    HOMEWARD,
     RECOVERY_STATES,
     RESUMABLE,
     RESUME,
@@ -129,7 +130,7 @@ class MissionModel:
 
     def resumes_homeward(self, *_, **__) -> bool:
         """Whether the interrupted state is already on the way home (or down)."""
-        return self.resume_state in ("return_transit", "land")
+        return self.resume_state in HOMEWARD
 
     def succeeded(self, *_, **__) -> bool:
         return self.outcome in (None, "delivered", "surveyed") and self.delivered

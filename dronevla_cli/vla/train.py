@@ -16,7 +16,6 @@ Writes `last.safetensors` every epoch, `best.safetensors` on the best validation
 
 from __future__ import annotations
 
-import json
 import math
 import time
 from collections.abc import Callable
@@ -217,7 +216,7 @@ def train(data: dict, cfg: TrainConfig, out: Path, on_step: Callable[[int, int, 
     torch.manual_seed(cfg.seed)
     torch.set_num_threads(cfg.threads)
     rng = np.random.default_rng(cfg.seed)
-    model = _initial_model(cfg, log)
+    model, init_train = _initial_model(cfg, log)
     data, train_idx, val_idx, swaps = _splits(data, cfg, rng, log)
     ids, mask = ByteTokenizer(model.cfg.max_prompt_tokens).encode(data["prompts"])
     steps_per_epoch = math.ceil(len(train_idx) / cfg.batch_size)
@@ -229,7 +228,7 @@ def train(data: dict, cfg: TrainConfig, out: Path, on_step: Callable[[int, int, 
     probes = _probes(data, model.cfg, cfg)
     opt, sched = _optimizer(model, probes, cfg, total)
     record = {"dataset": _portable(data.get("path")), "dataset_seed": data["info"]["dronevla"]["seed"],
-              **_lineage(data, cfg), "train_frames": len(train_idx),
+              **_lineage(data, init_train), "train_frames": len(train_idx),
               "val_frames": len(val_idx), "prompt_swaps": len(swaps), "config": _portable_config(cfg),
               "epochs": []}  # fmt: skip
     best, step = -1.0, 0
@@ -269,22 +268,20 @@ def train(data: dict, cfg: TrainConfig, out: Path, on_step: Callable[[int, int, 
     return finish(best_model, record, data, val_idx, out)
 
 
-def _lineage(data: dict, cfg: TrainConfig) -> dict:
-    """`scene_seeds`: every scene behind the weights, the `init` checkpoint's included (so the frozen-split
-    check of a later stage's header covers the whole chain); `init_dataset_seed`: its dataset seeds."""
+def _lineage(data: dict, init_train: dict | None) -> dict:
+    """`scene_seeds`: every scene behind the weights, the `init` checkpoint's (`init_train`: its training
+    record) included, so the frozen-split check of a later stage's header covers the whole chain;
+    `init_dataset_seed`: its dataset seeds."""
     scenes = set(data["info"]["dronevla"]["scene_seeds"])
-    if cfg.init is None:
+    if init_train is None:
         return {"scene_seeds": sorted(scenes)}
-    from safetensors import safe_open
-
-    with safe_open(str(cfg.init), framework="np") as f:  # the header only
-        before = json.loads((f.metadata() or {}).get("train", "{}"))
-    return {"scene_seeds": sorted(scenes | set(before.get("scene_seeds", []))),
-            "init_dataset_seed": before.get("dataset_seed")}  # fmt: skip
+    return {"scene_seeds": sorted(scenes | set(init_train.get("scene_seeds", []))),
+            "init_dataset_seed": init_train.get("dataset_seed")}  # fmt: skip
 
 
 def _initial_model(cfg: TrainConfig, log: Callable[[str], None]):
-    """A fresh TinyVLA of the config's size, or the `init` checkpoint's weights (same size required)."""
+    """(a fresh TinyVLA of the config's size, None), or (the `init` checkpoint's weights, its training
+    record): same size required."""
     from dronevla_cli.vla.tinyvla import TinyVLA
 
     model_cfg = TinyVLAConfig.from_dict({**TinyVLAConfig().to_dict(), **cfg.model})
@@ -297,7 +294,8 @@ def _initial_model(cfg: TrainConfig, log: Callable[[str], None]):
             raise ValueError(f"{cfg.init}: its model config differs from this training config's")
         model.load_state_dict(start.state_dict())
         log(f"starting from {cfg.init} (trained {start_meta['train'].get('wall_s')} s)")
-    return model
+        return model, start_meta["train"]
+    return model, None
 
 
 def _splits(data: dict, cfg: TrainConfig, rng: np.random.Generator, log: Callable[[str], None]):

@@ -243,7 +243,7 @@ def test_a_back_off_near_the_fence_turns_along_it_and_the_fence_brakes_what_is_l
     from types import SimpleNamespace
 
     from dronevla_cli.geometry import BRAKE_M_S2, VEHICLE_RESPONSE_S, Geofence
-    from dronevla_cli.mission.separation import back_off_velocity, fence_room_m
+    from dronevla_cli.mission.separation import back_off_velocity
 
     platform, world, mission = specs
     fence = Geofence.from_world(world, mission)
@@ -251,7 +251,8 @@ def test_a_back_off_near_the_fence_turns_along_it_and_the_fence_brakes_what_is_l
     # west and walking at the drone; straight away at 1.5 m/s put a rotor on the wall.
     drone = np.array([fence.x_max - 0.16, -1.48, 1.3])
     where = drone[:2] + np.array([-0.43, 0.1])
-    person = SimpleNamespace(v_xy=np.array([1.2, -0.3]), p_xy=where, track=[(0.1 * i, where) for i in range(8)])
+    track = [(0.1 * i, where) for i in range(8)]
+    person = SimpleNamespace(v_xy=np.array([1.2, -0.3]), p_xy=where, track=track)
     ctx = SimpleNamespace(p=drone, nearest_person=lambda: person, platform=platform, world=world,
                           mission=mission, parts=SimpleNamespace(table=None))  # fmt: skip
     v = back_off_velocity(ctx, where, fleeing=True)
@@ -261,7 +262,7 @@ def test_a_back_off_near_the_fence_turns_along_it_and_the_fence_brakes_what_is_l
     # No way within 90 degrees of straight away has the 2.4 m a flight at top speed and its stop need: the
     # one with the most room (1.15 m, south-south-west), never on into the wall.
     assert v[0] <= 1e-9 and stop_m + speed > 2.4
-    assert fence_room_m(fence, drone[:2], v / speed) == pytest.approx(1.15, abs=0.01)
+    assert fence.room_along_m(drone[:2], v / speed) == pytest.approx(1.15, abs=0.01)
     # Whatever is commanded, the vehicle's fence cuts a velocity toward a face to one it can stop from.
     v_sent, clamped = fence.limit_velocity(drone, np.array([1.5, -0.2, 0.0]), brake_m_s2=BRAKE_M_S2,
                                            response_s=VEHICLE_RESPONSE_S)  # fmt: skip
@@ -270,8 +271,8 @@ def test_a_back_off_near_the_fence_turns_along_it_and_the_fence_brakes_what_is_l
     assert v_sent[0] * VEHICLE_RESPONSE_S + v_sent[0] ** 2 / (2 * BRAKE_M_S2) == pytest.approx(room_m)
     assert v_sent[0] == pytest.approx(0.30, abs=0.01)
     # Far from every face it passes unchanged; at the face, nothing further out.
-    v_mid, clamped_mid = fence.limit_velocity(np.array([0.0, 0.0, 1.3]), np.array([1.5, 0.0, 0.0]),
-                                              brake_m_s2=BRAKE_M_S2, response_s=VEHICLE_RESPONSE_S)  # fmt: skip
+    mid, fast = np.array([0.0, 0.0, 1.3]), np.array([1.5, 0.0, 0.0])
+    v_mid, clamped_mid = fence.limit_velocity(mid, fast, brake_m_s2=BRAKE_M_S2, response_s=VEHICLE_RESPONSE_S)
     assert not clamped_mid and v_mid[0] == 1.5
     v_at, _ = fence.limit_velocity(np.array([fence.x_max, 0.0, 1.3]), np.array([0.5, 0.0, 0.0]),
                                    brake_m_s2=BRAKE_M_S2)  # fmt: skip
