@@ -55,28 +55,31 @@ def by_margin(pred: np.ndarray, y: np.ndarray, margin_m: np.ndarray) -> dict:
     return out
 
 
-def runtime_proba(checkpoint, runtime: str, images: np.ndarray, prompts: list[str]) -> np.ndarray:
-    """P(Close) per frame as the grasp policy computes it in flight with `runtime`, one frame at a time."""
+def runtime_proba(checkpoint, runtime: str, images: np.ndarray, prompts: list[str]) -> tuple[np.ndarray, float]:
+    """(P(Close) per frame as the grasp policy computes it in flight with `runtime`, one frame at a time;
+    the policy's threshold: the checkpoint's, or the student's for `openvino-student`)."""
     from dronevla_cli.vla.policy import TinyVLAGraspPolicy
 
     policy = TinyVLAGraspPolicy(checkpoint, runtime=runtime)
-    return np.array([policy.p_close(img, prompt) for img, prompt in zip(images, prompts, strict=True)])
+    p = np.array([policy.p_close(img, prompt) for img, prompt in zip(images, prompts, strict=True)])
+    return p, policy.threshold
 
 
 def evaluate(model, meta: dict, data: dict, threshold: float | None = None, runtime: str = "torch") -> dict:
     """The eval report (the `--json` object) of `model` on `data` (from `dataset.load`).
 
-    `threshold` None: the checkpoint's calibrated threshold (0.5 if it has none). `runtime` other
+    `threshold` None: the checkpoint's calibrated threshold (0.5 if it has none; the student's own
+    for `openvino-student`). `runtime` other
     than torch: the frames go through the grasp policy with that runtime (`policy.RUNTIMES`)."""
     from dronevla_cli.vla.train import predict_proba
 
-    if threshold is None:
-        threshold = float(meta.get("train", {}).get("threshold", 0.5))
     t0 = time.perf_counter()
     if runtime == "torch":
         p = predict_proba(model, data["images"], data["prompts"])
+        own_threshold = float(meta.get("train", {}).get("threshold", 0.5))
     else:
-        p = runtime_proba(meta.get("path"), runtime, data["images"], data["prompts"])
+        p, own_threshold = runtime_proba(meta.get("path"), runtime, data["images"], data["prompts"])
+    threshold = own_threshold if threshold is None else threshold
     pred = p >= threshold
     at_half = float(np.mean((p >= 0.5) == (data["labels"] == 1))) if len(p) else None
     y = data["labels"] == 1

@@ -72,9 +72,7 @@ def fast_frame_module(model):
 
         def forward(self, images_u8, text_latent):
             v = self.vision
-            images = images_u8.permute(0, 3, 1, 2).float() / 255.0
-            x = v.patch((images - v.mean) / v.std).flatten(2).transpose(1, 2)
-            x = torch.cat([v.cls.expand(x.shape[0], -1, -1), x], dim=1) + v.pos
+            x = v.tokens(images_u8.permute(0, 3, 1, 2).float() / 255.0)
             *layers, last = v.encoder.layers  # norm_first layers: x + attn(norm1 x), then + ff(norm2 x)
             for layer in layers:
                 h = layer.norm1(x)

@@ -34,13 +34,16 @@ class TinyVLAGraspPolicy:
 
     def __init__(self, checkpoint: Path | str | None = None, runtime: str = "auto",
                  threshold: float | None = None, threads: int = DEFAULT_THREADS,
-                 onnx_path: Path | str | None = None, int8_path: Path | str | None = None):  # fmt: skip
+                 onnx_path: Path | str | None = None, int8_path: Path | str | None = None,
+                 student_path: Path | str | None = None):  # fmt: skip
         """`threshold` None: the checkpoint's calibrated one (else 0.5). `runtime="auto"`: see
         `runtime.resolve_runtime` (`self.runtime` says what it chose, `self.runtime_reason` why).
         `runtime="onnx"` runs `onnx_path` (exported from the same checkpoint), or exports one now;
         `"onnx-int8"` runs `int8_path` (default: the shipped int8 frame model; it must have been
         quantised from this checkpoint); `"openvino-bf16"` the shipped float32 frame graph of this
-        checkpoint on OpenVINO in bfloat16 (`openvino_frame.py`); `"torch-bf16"` compiles a bfloat16 copy now
+        checkpoint on OpenVINO in bfloat16 (`openvino_frame.py`); `"openvino-student"` the student
+        distilled from this checkpoint (`student_path`, default the shipped one; `student.py`) in
+        float32 on OpenVINO, with the student's threshold and weights; `"torch-bf16"` compiles a bfloat16 copy now
         (`compiled.CompiledFrame`: about 20 s, then about half float32's latency)."""
         import torch
 
@@ -51,13 +54,17 @@ class TinyVLAGraspPolicy:
         if runtime not in RUNTIMES:
             raise ValueError(f"unknown TinyVLA runtime {runtime!r}; use one of {', '.join(RUNTIMES)}")
         torch.set_num_threads(threads)
+        self.runtime, self.runtime_reason = resolve_runtime(runtime, checkpoint, int8_path)
+        runtime = self.runtime
+        if runtime == "openvino-student":  # the student stands in for `checkpoint`: its own weights
+            from dronevla_cli.vla.student import SHIPPED_STUDENT, check_student
+
+            checkpoint = check_student(student_path or SHIPPED_STUDENT, checkpoint or SHIPPED_CHECKPOINT)
         self.model, self.meta = load_checkpoint(checkpoint)
         self.tokenizer = ByteTokenizer(self.model.cfg.max_prompt_tokens)
         self.threshold = float(
             threshold if threshold is not None else self.meta["train"].get("threshold", 0.5)
         )
-        self.runtime, self.runtime_reason = resolve_runtime(runtime, checkpoint, int8_path)
-        runtime = self.runtime
         self._onnx = None
         self._compiled = None
         self._frame: Any = None  # a frame graph (int8 or OpenVINO): image + text latent -> logits
@@ -75,6 +82,11 @@ class TinyVLAGraspPolicy:
 
             path = check_float_frame(SHIPPED_FLOAT_FRAME, checkpoint or SHIPPED_CHECKPOINT)
             self._frame = OpenVinoFrame(path, threads=threads)
+        if runtime == "openvino-student":
+            from dronevla_cli.vla.openvino_frame import OpenVinoFrame
+            from dronevla_cli.vla.student import frame_path
+
+            self._frame = OpenVinoFrame(frame_path(checkpoint), threads=threads, precision="f32")
         if runtime == "onnx":
             import tempfile
 

@@ -7,7 +7,9 @@ installed it is `openvino-bf16` (`openvino_frame.py`): the float32 frame graph o
 in bfloat16, which compiles in about a second and measured the fastest grasp frame there (about 6 ms
 of CPU against int8's 10). Without them it is the int8 frame model on onnxruntime (`int8.py`),
 wherever one was built for the checkpoint: int8 products pay on any x86 CPU with AVX2 / VNNI, while
-bfloat16 without AMX or AVX-512 BF16 is emulated and slower than float32. The compiled torch-bf16
+bfloat16 without AMX or AVX-512 BF16 is emulated and slower than float32. Before int8, on such a CPU,
+comes the student distilled from the checkpoint (`openvino-student`, `student.py`): the same sizes
+over a 112 x 112 view, a quarter of the work a frame, in float32 on OpenVINO. The compiled torch-bf16
 runtime is never `auto`'s choice (it compiles for 20-30 s when a mission starts). Without either
 model for the checkpoint, or without onnxruntime, `auto` is float32 torch.
 """
@@ -66,6 +68,10 @@ def resolve_runtime(runtime: str, checkpoint: Path | str | None = None,
         why = _openvino_unusable(checkpoint)
         if why is None:
             return "openvino-bf16", f"auto: {cpu} has bfloat16 units ({', '.join(sorted(bf16_flags()))})"
+    else:
+        why = _student_unusable(checkpoint)
+        if why is None:
+            return "openvino-student", f"auto: {cpu} has no bfloat16 units; the student distilled from this checkpoint"
     try:
         import onnxruntime  # noqa: F401
     except ImportError:
@@ -74,8 +80,23 @@ def resolve_runtime(runtime: str, checkpoint: Path | str | None = None,
         check_int8_model(int8_path or SHIPPED_INT8, checkpoint)
     except Int8ModelError as exc:
         return "torch", f"auto: {exc}"
-    units = f"has bfloat16 units but {why}" if bf16_units() else "has no bfloat16 units"
+    units = f"has bfloat16 units but {why}" if bf16_units() else f"has no bfloat16 units; student: {why}"
     return "onnx-int8", f"auto: the int8 frame model of this checkpoint ({cpu} {units})"
+
+
+def _student_unusable(checkpoint: Path | str) -> str | None:
+    """Why `openvino-student` cannot stand in for `checkpoint` here, or None if it can."""
+    from dronevla_cli.vla.int8 import Int8ModelError
+    from dronevla_cli.vla.openvino_frame import openvino_available
+    from dronevla_cli.vla.student import SHIPPED_STUDENT, check_student
+
+    if not openvino_available():
+        return "openvino is not installed"
+    try:
+        check_student(SHIPPED_STUDENT, checkpoint)
+    except Int8ModelError as exc:
+        return str(exc)
+    return None
 
 
 def _openvino_unusable(checkpoint: Path | str) -> str | None:

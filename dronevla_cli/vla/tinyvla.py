@@ -68,7 +68,8 @@ class VisionEncoder(nn.Module):
 
     def __init__(self, cfg: TinyVLAConfig):
         super().__init__()
-        n_patches = (cfg.image_size // cfg.patch_size) ** 2
+        n_patches = cfg.grid**2
+        self.input_pool = cfg.input_pool
         self.patch = _patch_stem(cfg)
         self.cls = nn.Parameter(torch.zeros(1, 1, cfg.vision_dim))
         self.pos = nn.Parameter(torch.randn(1, n_patches + 1, cfg.vision_dim) * 0.02)
@@ -77,10 +78,15 @@ class VisionEncoder(nn.Module):
         self.register_buffer("mean", torch.tensor(IMAGE_MEAN).view(1, 3, 1, 1), persistent=False)
         self.register_buffer("std", torch.tensor(IMAGE_STD).view(1, 3, 1, 1), persistent=False)
 
-    def forward(self, images: torch.Tensor) -> torch.Tensor:
+    def tokens(self, images: torch.Tensor) -> torch.Tensor:
+        """The encoder's input: the class token and one token per patch, positions added (N, 1 + P, dim)."""
+        if self.input_pool > 1:  # block means: the same as pooling after the per-channel normalisation
+            images = nn.functional.avg_pool2d(images, self.input_pool)
         x = self.patch((images - self.mean) / self.std).flatten(2).transpose(1, 2)
-        x = torch.cat([self.cls.expand(x.shape[0], -1, -1), x], dim=1) + self.pos
-        return self.encoder(x)[:, 0]
+        return torch.cat([self.cls.expand(x.shape[0], -1, -1), x], dim=1) + self.pos
+
+    def forward(self, images: torch.Tensor) -> torch.Tensor:
+        return self.encoder(self.tokens(images))[:, 0]
 
 
 class TextEncoder(nn.Module):

@@ -10,6 +10,7 @@ and never ship. `prompt_swap` trains that share of the Close frames a second tim
 naming another object, labelled Open (`with_prompt_swaps`). `precision: bf16` runs forward and
 backward under CPU autocast (about 1.4x faster on CPUs with AMX / AVX-512 BF16); weights and
 optimiser stay float32.
+`teacher` distils a checkpoint into the model trained here (`distill.py`: the 112 x 112 student).
 Writes `last.safetensors` every epoch, `best.safetensors` on the best validation accuracy, and
 `tinyvla.safetensors` (fp16, the shippable form) of the best at the end.
 """
@@ -53,6 +54,12 @@ class TrainConfig(BaseModel):
     aux_identity_weight: float = Field(0.0, ge=0)  # weight of the object-identity probes (0: off)
     aux_margin_clip_m: tuple[float, float] = (-0.06, 0.04)  # margins are clipped to this range first
     prompt_swap: float = Field(0.0, ge=0, le=1)  # share of Close frames trained again naming another object
+    # Distillation (the student, `distill.py`): match this checkpoint's softened {Open, Close}
+    # probabilities with `distill_weight` of the loss (the rest is the label's cross-entropy).
+    teacher: str | None = None
+    distill_weight: float = Field(0.0, ge=0, le=1)
+    distill_temperature: float = Field(2.0, gt=0)
+    freeze_text: bool = False  # keep the text encoder as `init` had it (the teacher's prompt latents)
     model: dict = {}
 
 
@@ -198,9 +205,10 @@ def _portable_config(cfg: TrainConfig) -> dict:
     import hashlib
 
     d = cfg.model_dump()
-    if cfg.init is not None:
-        d["init"] = Path(cfg.init).name
-        d["init_sha256"] = hashlib.sha256(Path(cfg.init).read_bytes()).hexdigest()
+    for key in ("init", "teacher"):
+        if d[key] is not None:
+            d[f"{key}_sha256"] = hashlib.sha256(Path(d[key]).read_bytes()).hexdigest()
+            d[key] = Path(d[key]).name
     return d
 
 
@@ -226,6 +234,13 @@ def train(data: dict, cfg: TrainConfig, out: Path, on_step: Callable[[int, int, 
         else min(cfg.max_steps, steps_per_epoch * cfg.epochs)
     )
     probes = _probes(data, model.cfg, cfg)
+    if cfg.freeze_text:
+        model.text.requires_grad_(False)
+    distill = None
+    if cfg.teacher is not None:
+        from dronevla_cli.vla.distill import Distiller
+
+        distill = Distiller(cfg.teacher, data["images"], data.get("image_of"), cfg.distill_temperature, log)
     opt, sched = _optimizer(model, probes, cfg, total)
     record = {"dataset": _portable(data.get("path")), "dataset_seed": data["info"]["dronevla"]["seed"],
               **_lineage(data, init_train), "train_frames": len(train_idx),
@@ -240,7 +255,7 @@ def train(data: dict, cfg: TrainConfig, out: Path, on_step: Callable[[int, int, 
         order = rng.permutation(train_idx)
         for x, i, m, y, j in batches(data["images"], ids, mask, data["labels"], order, cfg.batch_size,
                                      data.get("image_of")):  # fmt: skip
-            ce = _step(model, probes, opt, sched, cfg, (x, i, m, y, j), aux_losses)
+            ce = _step(model, probes, opt, sched, cfg, (x, i, m, y, j), aux_losses, distill)
             step += 1
             losses.append(ce)  # the classifier's loss alone: comparable with or without the probe
             if on_step:
@@ -287,12 +302,16 @@ def _initial_model(cfg: TrainConfig, log: Callable[[str], None]):
     model_cfg = TinyVLAConfig.from_dict({**TinyVLAConfig().to_dict(), **cfg.model})
     model = TinyVLA(model_cfg)
     if cfg.init is not None:
+        from dataclasses import replace
+
         from dronevla_cli.vla.checkpoint import load_checkpoint
+        from dronevla_cli.vla.distill import resize_positions
 
         start, start_meta = load_checkpoint(cfg.init)
-        if start.cfg != model_cfg:
+        if replace(start.cfg, input_pool=model_cfg.input_pool) != model_cfg:
             raise ValueError(f"{cfg.init}: its model config differs from this training config's")
-        model.load_state_dict(start.state_dict())
+        # Another input_pool (the student from its teacher): the same weights, positions resized.
+        model.load_state_dict(resize_positions(start.state_dict(), model_cfg.grid))
         log(f"starting from {cfg.init} (trained {start_meta['train'].get('wall_s')} s)")
         return model, start_meta["train"]
     return model, None
@@ -326,7 +345,8 @@ def _optimizer(model, probes, cfg: TrainConfig, total: int):
     """AdamW over the model (and probes), with a linear warm-up and a cosine decay over `total` steps."""
     import torch
 
-    params = list(model.parameters()) + (list(probes.parameters()) if probes is not None else [])
+    params = [p for p in model.parameters() if p.requires_grad]
+    params += list(probes.parameters()) if probes is not None else []
     opt = torch.optim.AdamW(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
     warm = max(1, int(cfg.warmup_frac * total))
     sched = torch.optim.lr_scheduler.LambdaLR(
@@ -335,9 +355,10 @@ def _optimizer(model, probes, cfg: TrainConfig, total: int):
     return opt, sched
 
 
-def _step(model, probes, opt, sched, cfg: TrainConfig, batch: tuple, aux_losses: list) -> float:
+def _step(model, probes, opt, sched, cfg: TrainConfig, batch: tuple, aux_losses: list, distill=None) -> float:
     """One optimiser step on `batch`; returns the classifier's cross-entropy (the probes' parts go to
-    `aux_losses`)."""
+    `aux_losses`). `distill`: a `distill.Distiller`, whose loss takes `cfg.distill_weight` of the
+    classifier's."""
     import torch
     import torch.nn.functional as F  # noqa: N812
 
@@ -345,11 +366,18 @@ def _step(model, probes, opt, sched, cfg: TrainConfig, batch: tuple, aux_losses:
     with torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.precision == "bf16"):
         v, t = model.vision(x), model.text(i, m)
         z = model.head.fuse(v, t)
-        ce = F.cross_entropy(model.head.mlp(z).float(), y)
-        loss = ce
+        logits = model.head.mlp(z).float()
+        ce = F.cross_entropy(logits, y)
+        loss, parts = ce, {}
+        if distill is not None:
+            kd = distill.loss(logits, i, m, j)
+            loss = (1.0 - cfg.distill_weight) * ce + cfg.distill_weight * kd
+            parts["distill"] = kd.item()
         if probes is not None:
-            aux, parts = probes(v, t, z, j)
-            loss = ce + aux
+            aux, probe_parts = probes(v, t, z, j)
+            loss = loss + aux
+            parts.update(probe_parts)
+        if parts:
             aux_losses.append(parts)
     opt.zero_grad(set_to_none=True)
     loss.backward()

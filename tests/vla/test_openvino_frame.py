@@ -18,7 +18,10 @@ def ov_policy():
 
 
 def test_openvino_bf16_decides_as_float32_on_approach_frames(approach_scene, shipped_policy, ov_policy):
-    assert ov_policy._frame.precision == "bf16"
+    from dronevla_cli.vla.runtime import bf16_units
+
+    # What the CPU plugin runs: bfloat16 where the CPU has the units, else float32 (AVX2 only).
+    assert ov_policy._frame.precision == ("bf16" if bf16_units() else "f32")
     for target, along, prompt, expected in CASES:
         frame, _ = approach_scene.frame_at(target, along)
         a, b = shipped_policy.act(frame, prompt), ov_policy.act(frame, prompt)

@@ -1,0 +1,26 @@
+# The distilled student (vla/distill.py; issue 22): TinyVLA's sizes over a 112 x 112 view of the same
+# 224 x 224 input (model.input_pool 2: 49 patches instead of 196), started from the shipped checkpoint
+# (positions resized), its text encoder kept, trained on the labels and the teacher's softened answers.
+# dronevla vla train --data data/grasp_1920 --data data/grasp_edge --out runs/student --config config/vla/train_student.yaml
+# with the shipped checkpoint copied to runs/teacher/tinyvla.safetensors (`dronevla vla reproduce` names it).
+seed: 0
+epochs: 2
+batch_size: 32
+lr: 0.0002
+weight_decay: 0.05
+warmup_frac: 0.03
+val_fraction: 0.1
+threads: 2
+log_every: 50
+precision: fp32
+aux_margin_weight: 0.25
+aux_identity_weight: 0.25
+prompt_swap: 0.5
+init: runs/teacher/tinyvla.safetensors
+teacher: runs/teacher/tinyvla.safetensors
+distill_weight: 0.5
+distill_temperature: 2.0
+freeze_text: true
+model:
+  patch_stem: conv
+  input_pool: 2
