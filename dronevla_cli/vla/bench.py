@@ -11,7 +11,8 @@ dataset), and the parameter counts of each part.
 
 `runtime_frames` then times one grasp frame as the flight policy computes it (`p_close` on a 224 x 224
 image: normalisation, the cached prompt latent, the model) for every runtime (`openvino-bf16` where
-openvino is installed), with the CPU's choice (`auto`, `runtime.py`) named as `default_runtime`, its
+openvino is installed, `openvino-student` where the distilled student of the checkpoint ships),
+with the CPU's choice (`auto`, `runtime.py`) named as `default_runtime`, its
 p50 as `default_frame_p50_ms` and the CPU with its bfloat16 units beside; with held-out data
 (`--data`) each runtime's accuracy on it stands beside its latency.
 """
@@ -153,9 +154,10 @@ def runtime_frames(iters: int = 200, threads: int = 1, bf16: bool = True, data: 
                    checkpoint=None, onnx_path=None) -> dict:  # fmt: skip
     """Per runtime: p50 / p99 of one flight-policy grasp frame, its start-up time, and (with `data`, a
     held-out set from `dataset.load`) its accuracy there; plus what `auto` picks on this machine."""
+    from dronevla_cli.vla.checkpoint import SHIPPED_CHECKPOINT
     from dronevla_cli.vla.openvino_frame import openvino_available
     from dronevla_cli.vla.policy import RUNTIMES, TinyVLAGraspPolicy
-    from dronevla_cli.vla.runtime import bf16_flags, bf16_units, cpu_name
+    from dronevla_cli.vla.runtime import bf16_flags, bf16_units, cpu_name, student_unusable
 
     image = np.random.default_rng(0).integers(0, 256, (224, 224, 3), dtype=np.uint8)
     rows: dict[str, dict] = {}
@@ -167,6 +169,9 @@ def runtime_frames(iters: int = 200, threads: int = 1, bf16: bool = True, data: 
             continue
         if runtime == "openvino-bf16" and not openvino_available():
             skipped[runtime] = "openvino is not installed"
+            continue
+        if runtime == "openvino-student" and (why := student_unusable(checkpoint or SHIPPED_CHECKPOINT)):
+            skipped[runtime] = why
             continue
         t0 = time.perf_counter()
         policy = TinyVLAGraspPolicy(checkpoint, runtime=runtime, threads=threads, onnx_path=onnx_path)

@@ -242,6 +242,11 @@ def train(
         f"trained in {record['wall_s']:.0f} s; best epoch {record['best_epoch']}, val accuracy "
         f"{last['val_accuracy']}; shippable fp16 checkpoint: {out / 'tinyvla.safetensors'}"
     )
+    if cfg.teacher is not None:  # a student: its flight runtime needs its frame graph beside it
+        from dronevla_cli.vla.student import build_student_frame
+
+        typer.echo(f"the student's frame graph (runtime openvino-student): "
+                   f"{build_student_frame(out / 'tinyvla.safetensors')}")  # fmt: skip
 
 
 def _load_model(checkpoint: Path | None):
@@ -266,14 +271,20 @@ def eval_(
     ] = None,
     runtime: Annotated[
         str,
-        typer.Option(help="torch (float32, batched), or torch-bf16 / onnx: each frame through the grasp "
-                     "policy with that runtime, as in flight."),
+        typer.Option(help="torch (float32, batched), or another runtime (onnx-int8, openvino-bf16, "
+                     "openvino-student, ...): each frame through the grasp policy with it, as in flight."),
     ] = "torch",
+    student: Annotated[
+        Path | None,
+        typer.Option(help="With --runtime openvino-student: this distilled student (its frame graph "
+                     "beside it) instead of the shipped one."),
+    ] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
 ) -> None:
     """Frame accuracy, precision and recall of Close, and the confusion matrix on a dataset."""
     from dronevla_cli.vla.compiled import CompileError
     from dronevla_cli.vla.evaluate import evaluate
+    from dronevla_cli.vla.int8 import Int8ModelError
     from dronevla_cli.vla.policy import RUNTIMES
     from dronevla_cli.vla.report import print_eval
 
@@ -282,8 +293,8 @@ def eval_(
     model, meta = _load_model(checkpoint)
     frames = _load_data(data)
     try:
-        report = evaluate(model, meta, frames, threshold=threshold, runtime=runtime)
-    except CompileError as exc:
+        report = evaluate(model, meta, frames, threshold=threshold, runtime=runtime, student=student)
+    except (CompileError, Int8ModelError) as exc:
         _fail(str(exc))
     _emit(report, as_json, print_eval)
 

@@ -40,7 +40,8 @@ def resize_positions(state: dict, grid: int) -> dict:
         return state
     dim = pos.shape[2]
     table = pos[0, 1:].reshape(old, old, dim).permute(2, 0, 1)[None]
-    resized = torch.nn.functional.adaptive_avg_pool2d(table, grid)[0].permute(1, 2, 0).reshape(1, grid * grid, dim)
+    resized = torch.nn.functional.adaptive_avg_pool2d(table, grid)[0].permute(1, 2, 0)
+    resized = resized.reshape(1, grid * grid, dim)
     return {**state, "vision.pos": torch.cat([pos[:, :1], resized], dim=1).contiguous()}
 
 
@@ -77,7 +78,8 @@ class Distiller:
 
         rows = frames if self.image_of is None else self.image_of[frames]
         with torch.no_grad():
-            return self.teacher.head(self.latents[torch.from_numpy(np.asarray(rows))], self.teacher.text(ids, mask))
+            latents = self.latents[torch.from_numpy(np.asarray(rows))]
+            return self.teacher.head(latents, self.teacher.text(ids, mask))
 
     def loss(self, student_logits, ids, mask, frames: np.ndarray):
         """KL(teacher || student) of the {Open, Close} probabilities at the temperature, times its square
@@ -86,4 +88,5 @@ class Distiller:
 
         tau = self.temperature
         target = F.softmax(self.teacher_logits(ids, mask, frames) / tau, dim=-1)
-        return F.kl_div(F.log_softmax(student_logits / tau, dim=-1), target, reduction="batchmean") * tau * tau
+        kl = F.kl_div(F.log_softmax(student_logits / tau, dim=-1), target, reduction="batchmean")
+        return kl * tau * tau

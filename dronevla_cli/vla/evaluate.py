@@ -55,17 +55,19 @@ def by_margin(pred: np.ndarray, y: np.ndarray, margin_m: np.ndarray) -> dict:
     return out
 
 
-def runtime_proba(checkpoint, runtime: str, images: np.ndarray, prompts: list[str]) -> tuple[np.ndarray, float]:
+def runtime_proba(checkpoint, runtime: str, images: np.ndarray, prompts: list[str],
+                  student=None) -> tuple[np.ndarray, float]:  # fmt: skip
     """(P(Close) per frame as the grasp policy computes it in flight with `runtime`, one frame at a time;
     the policy's threshold: the checkpoint's, or the student's for `openvino-student`)."""
     from dronevla_cli.vla.policy import TinyVLAGraspPolicy
 
-    policy = TinyVLAGraspPolicy(checkpoint, runtime=runtime)
+    policy = TinyVLAGraspPolicy(checkpoint, runtime=runtime, student_path=student)
     p = np.array([policy.p_close(img, prompt) for img, prompt in zip(images, prompts, strict=True)])
     return p, policy.threshold
 
 
-def evaluate(model, meta: dict, data: dict, threshold: float | None = None, runtime: str = "torch") -> dict:
+def evaluate(model, meta: dict, data: dict, threshold: float | None = None, runtime: str = "torch",
+             student=None) -> dict:  # fmt: skip
     """The eval report (the `--json` object) of `model` on `data` (from `dataset.load`).
 
     `threshold` None: the checkpoint's calibrated threshold (0.5 if it has none; the student's own
@@ -78,7 +80,7 @@ def evaluate(model, meta: dict, data: dict, threshold: float | None = None, runt
         p = predict_proba(model, data["images"], data["prompts"])
         own_threshold = float(meta.get("train", {}).get("threshold", 0.5))
     else:
-        p, own_threshold = runtime_proba(meta.get("path"), runtime, data["images"], data["prompts"])
+        p, own_threshold = runtime_proba(meta.get("path"), runtime, data["images"], data["prompts"], student)
     threshold = own_threshold if threshold is None else threshold
     pred = p >= threshold
     at_half = float(np.mean((p >= 0.5) == (data["labels"] == 1))) if len(p) else None
@@ -97,6 +99,7 @@ def evaluate(model, meta: dict, data: dict, threshold: float | None = None, runt
     n = len(y)
     return {
         "checkpoint": meta.get("path"), "data": data.get("path"), "runtime": runtime,
+        "student": None if student is None else str(student),
         "accuracy": (tp + tn) / n if n else None,
         "precision_close": tp / (tp + fp) if tp + fp else None,
         "recall_close": tp / (tp + fn) if tp + fn else None,

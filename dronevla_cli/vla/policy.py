@@ -43,8 +43,8 @@ class TinyVLAGraspPolicy:
         quantised from this checkpoint); `"openvino-bf16"` the shipped float32 frame graph of this
         checkpoint on OpenVINO in bfloat16 (`openvino_frame.py`); `"openvino-student"` the student
         distilled from this checkpoint (`student_path`, default the shipped one; `student.py`) in
-        float32 on OpenVINO, with the student's threshold and weights; `"torch-bf16"` compiles a bfloat16 copy now
-        (`compiled.CompiledFrame`: about 20 s, then about half float32's latency)."""
+        float32 on OpenVINO, with the student's threshold and weights; `"torch-bf16"` compiles a
+        bfloat16 copy now (`compiled.CompiledFrame`: about 20 s, then about half float32's latency)."""
         import torch
 
         from dronevla_cli.vla.checkpoint import SHIPPED_CHECKPOINT, load_checkpoint

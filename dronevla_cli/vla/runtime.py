@@ -69,9 +69,9 @@ def resolve_runtime(runtime: str, checkpoint: Path | str | None = None,
         if why is None:
             return "openvino-bf16", f"auto: {cpu} has bfloat16 units ({', '.join(sorted(bf16_flags()))})"
     else:
-        why = _student_unusable(checkpoint)
+        why = student_unusable(checkpoint)
         if why is None:
-            return "openvino-student", f"auto: {cpu} has no bfloat16 units; the student distilled from this checkpoint"
+            return "openvino-student", f"auto: {cpu} has no bfloat16 units: the student of this checkpoint"
     try:
         import onnxruntime  # noqa: F401
     except ImportError:
@@ -84,7 +84,7 @@ def resolve_runtime(runtime: str, checkpoint: Path | str | None = None,
     return "onnx-int8", f"auto: the int8 frame model of this checkpoint ({cpu} {units})"
 
 
-def _student_unusable(checkpoint: Path | str) -> str | None:
+def student_unusable(checkpoint: Path | str) -> str | None:
     """Why `openvino-student` cannot stand in for `checkpoint` here, or None if it can."""
     from dronevla_cli.vla.int8 import Int8ModelError
     from dronevla_cli.vla.openvino_frame import openvino_available

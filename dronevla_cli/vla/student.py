@@ -1,4 +1,4 @@
-"""The distilled student in flight: runtime `openvino-student`, the grasp frame of a CPU without bfloat16 units.
+"""The distilled student in flight: runtime `openvino-student`, the grasp frame where no bfloat16 units are.
 
     path = check_student(SHIPPED_STUDENT, teacher_checkpoint)       # or Int8ModelError, saying why not
     frame = build_student_frame(path, "tinyvla-student-frame.onnx")  # once per student (float32 ONNX)

@@ -54,8 +54,9 @@ class TrainConfig(BaseModel):
     aux_identity_weight: float = Field(0.0, ge=0)  # weight of the object-identity probes (0: off)
     aux_margin_clip_m: tuple[float, float] = (-0.06, 0.04)  # margins are clipped to this range first
     prompt_swap: float = Field(0.0, ge=0, le=1)  # share of Close frames trained again naming another object
-    # Distillation (the student, `distill.py`): match this checkpoint's softened {Open, Close}
-    # probabilities with `distill_weight` of the loss (the rest is the label's cross-entropy).
+    # The student (`distill.py`): `teacher` is the checkpoint it stands in for (recorded by name and
+    # sha256); with `distill_weight` > 0 it also learns the teacher's softened {Open, Close}
+    # probabilities with that share of the loss (the rest is the label's cross-entropy).
     teacher: str | None = None
     distill_weight: float = Field(0.0, ge=0, le=1)
     distill_temperature: float = Field(2.0, gt=0)
@@ -237,7 +238,7 @@ def train(data: dict, cfg: TrainConfig, out: Path, on_step: Callable[[int, int, 
     if cfg.freeze_text:
         model.text.requires_grad_(False)
     distill = None
-    if cfg.teacher is not None:
+    if cfg.teacher is not None and cfg.distill_weight > 0:
         from dronevla_cli.vla.distill import Distiller
 
         distill = Distiller(cfg.teacher, data["images"], data.get("image_of"), cfg.distill_temperature, log)

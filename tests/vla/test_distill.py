@@ -1,4 +1,4 @@
-"""The distilled student: a 2 x 2 block mean before the stem, positions resized, a teacher's answers learnt."""
+"""The distilled student: a 2 x 2 block mean before the stem, positions resized, the teacher's answers."""
 
 from __future__ import annotations
 
@@ -109,7 +109,8 @@ def test_a_student_is_distilled_from_its_teacher_and_keeps_its_text_encoder(tiny
                                   for x, i, m, _, j in batches(data["images"], ids, mask, data["labels"],
                                                                np.arange(len(ids)), 32)]))  # fmt: skip
 
-    assert gap(tmp_path / "student" / "best.safetensors") < 0.05 * gap(tmp_path / "labels_only" / "best.safetensors")
+    taught, by_labels = tmp_path / "student", tmp_path / "labels_only"
+    assert gap(taught / "best.safetensors") < 0.05 * gap(by_labels / "best.safetensors")  # measured 0.0016x
     student, meta = load_checkpoint(tmp_path / "student" / "best.safetensors")
     teacher, _ = load_checkpoint(teacher_path)
     assert student.cfg.input_pool == 2 and student.vision.pos.shape[1] == 7 * 7 + 1

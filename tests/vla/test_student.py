@@ -1,0 +1,75 @@
+"""Runtime openvino-student: the student's frame graph flies for its teacher only, with its own weights
+and threshold, and computes what the student computes."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from dronevla_cli.vla.checkpoint import save_checkpoint
+from dronevla_cli.vla.configuration_tinyvla import TinyVLAConfig
+from dronevla_cli.vla.int8 import Int8ModelError, checkpoint_digest
+from dronevla_cli.vla.student import SHIPPED_STUDENT, build_student_frame, check_student
+from dronevla_cli.vla.tinyvla import TinyVLA
+from tests.vla.approach_cases import APPROACH_CASES
+
+SMALL = {"vision_dim": 64, "vision_heads": 2, "vision_layers": 1, "text_dim": 64, "text_heads": 2,
+         "text_layers": 1, "head_hidden": 64}  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def pair(tmp_path_factory):
+    """(teacher checkpoint, its student with a frame graph beside it), small random models."""
+    tmp = tmp_path_factory.mktemp("student")
+    torch.manual_seed(0)
+    teacher = save_checkpoint(TinyVLA(TinyVLAConfig(**SMALL)), tmp / "teacher.safetensors", {"threshold": 0.5})
+    record = {"threshold": 0.37, "config": {"teacher": "teacher.safetensors",
+                                            "teacher_sha256": checkpoint_digest(teacher)}}  # fmt: skip
+    student = save_checkpoint(TinyVLA(TinyVLAConfig(**SMALL, input_pool=2)), tmp / "student.safetensors", record)
+    build_student_frame(student)
+    return teacher, student
+
+
+def test_the_student_flies_with_its_own_weights_threshold_and_frame_graph(pair):
+    from dronevla_cli.vla.policy import TinyVLAGraspPolicy
+
+    teacher, student = pair
+    policy = TinyVLAGraspPolicy(teacher, runtime="openvino-student", student_path=student)
+    assert policy.threshold == pytest.approx(0.37) and policy.model.cfg.input_pool == 2
+    assert policy._frame.precision == "f32"
+    reference = TinyVLAGraspPolicy(student, runtime="torch")  # the student's own weights in torch
+    rng = np.random.default_rng(1)
+    for _ in range(3):
+        image = rng.integers(0, 256, (224, 224, 3), dtype=np.uint8)
+        assert policy.p_close(image, "bring me the red cup") == pytest.approx(
+            reference.p_close(image, "bring me the red cup"), abs=1e-5
+        )
+
+
+def test_a_student_is_refused_for_another_checkpoint_and_without_its_graph(pair, tmp_path):
+    teacher, student = pair
+    other = save_checkpoint(TinyVLA(TinyVLAConfig(**SMALL)), tmp_path / "other.safetensors")
+    with pytest.raises(Int8ModelError, match="distilled from another checkpoint than other.safetensors"):
+        check_student(student, other)
+    with pytest.raises(Int8ModelError, match="not a distilled student"):
+        check_student(other, teacher)
+    lone = tmp_path / "lone.safetensors"
+    lone.write_bytes(student.read_bytes())  # the same student, its frame graph not beside it
+    with pytest.raises(Int8ModelError, match="no float32 frame graph"):
+        check_student(lone, teacher)
+    assert check_student(student, teacher) == student
+
+
+@pytest.mark.skipif(not SHIPPED_STUDENT.is_file(), reason="no student shipped")
+def test_auto_flies_the_shipped_student_where_no_bfloat16_units_are(monkeypatch, approach_scene, shipped_policy):
+    import dronevla_cli.vla.runtime as runtime
+    from dronevla_cli.vla.policy import TinyVLAGraspPolicy
+
+    monkeypatch.setattr(runtime, "bf16_units", lambda flags=None: False)
+    policy = TinyVLAGraspPolicy()
+    assert policy.runtime == "openvino-student" and "no bfloat16 units" in policy.runtime_reason
+    # On real approach frames it decides as the teacher does.
+    for target, along, prompt, expected in APPROACH_CASES:
+        frame, _ = approach_scene.frame_at(target, along)
+        assert policy.act(frame, prompt).command == shipped_policy.act(frame, prompt).command == expected
