@@ -24,7 +24,7 @@ from pathlib import Path
 from typing import Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from dronevla_cli.config import load_yaml_model
 from dronevla_cli.resources import resolve_shipped, train_config_path
@@ -48,7 +48,9 @@ class TrainConfig(BaseModel):
     threads: int = Field(2, gt=0)
     max_steps: int | None = Field(None, gt=0)  # stop early (tests, quick checks)
     log_every: int = Field(50, gt=0)  # a log line every this many steps (progress where no bar shows)
-    init: str | None = None  # start from this checkpoint's weights (a second stage); `model` must match it
+    # Start from this checkpoint's weights (a second stage; `shipped`: the package's); `model` must match
+    # it, but for `input_pool` (a student starts from its teacher).
+    init: str | None = None
     precision: Literal["fp32", "bf16"] = "fp32"  # bf16: CPU autocast for forward and backward
     aux_margin_weight: float = Field(0.0, ge=0)  # weight of the margin-regression probes (0: off)
     aux_identity_weight: float = Field(0.0, ge=0)  # weight of the object-identity probes (0: off)
@@ -62,6 +64,19 @@ class TrainConfig(BaseModel):
     distill_temperature: float = Field(2.0, gt=0)
     freeze_text: bool = False  # keep the text encoder as `init` had it (the teacher's prompt latents)
     model: dict = {}
+
+    @field_validator("init", "teacher")
+    @classmethod
+    def _shipped(cls, path: str | None) -> str | None:
+        """`shipped` names the checkpoint in the package (the student's teacher and start)."""
+        if path == SHIPPED:
+            from dronevla_cli.vla.checkpoint import SHIPPED_CHECKPOINT
+
+            return str(SHIPPED_CHECKPOINT)
+        return path
+
+
+SHIPPED = "shipped"  # `init` / `teacher`: the checkpoint shipped in the package
 
 
 def load_train_config(path: Path | None) -> TrainConfig:

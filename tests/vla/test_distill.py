@@ -124,3 +124,13 @@ def test_a_student_is_distilled_from_its_teacher_and_keeps_its_text_encoder(tiny
     assert rec["config"]["teacher"] == "best.safetensors"
     assert rec["config"]["teacher_sha256"] == hashlib.sha256(teacher_path.read_bytes()).hexdigest()
     assert str(tmp_path) not in header
+
+
+def test_shipped_names_the_packages_checkpoint_as_start_and_teacher():
+    from dronevla_cli.resources import resolve_shipped
+    from dronevla_cli.vla.checkpoint import SHIPPED_CHECKPOINT
+    from dronevla_cli.vla.train import TrainConfig, load_train_config
+
+    cfg = load_train_config(resolve_shipped("config/vla/train_student.yaml"))
+    assert cfg.init == cfg.teacher == str(SHIPPED_CHECKPOINT) and cfg.model["input_pool"] == 2
+    assert TrainConfig(init="runs/a/best.safetensors").init == "runs/a/best.safetensors"

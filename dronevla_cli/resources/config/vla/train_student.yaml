@@ -5,7 +5,6 @@
 # (distill.py, tested) costs a teacher forward a frame, which on these 2 cores doubled the run; the
 # student learns from the labels as its teacher did, and `teacher` records whom it stands in for.
 # dronevla vla train --data data/grasp_1920 --data data/grasp_edge --out runs/student --config config/vla/train_student.yaml
-# with the shipped checkpoint copied to runs/teacher/tinyvla.safetensors (`dronevla vla reproduce` names it).
 seed: 0
 epochs: 1
 batch_size: 32
@@ -19,8 +18,8 @@ precision: fp32
 aux_margin_weight: 0.25
 aux_identity_weight: 0.25
 prompt_swap: 0.5
-init: runs/teacher/tinyvla.safetensors
-teacher: runs/teacher/tinyvla.safetensors
+init: shipped       # the package's checkpoint: the teacher it stands in for
+teacher: shipped
 distill_weight: 0.0
 distill_temperature: 2.0
 freeze_text: true
