@@ -59,7 +59,10 @@ class SafetySpec(Strict):
         3.0  # this long: the link is lost, failsafe (before the autopilot's own, 5 s)
     )
     detection_stale_s: PositiveFloat = 1.5
-    failsafe: Literal["return", "land"] = "return"
+    # The autopilot's own link-loss action, and ours once the link is back. Land in place: a return flown
+    # while the link is down is flown blind, without the person guard (seed 182's SmartRTL retraced its
+    # path through where the person had walked meanwhile, 0.70 m from them).
+    failsafe: Literal["return", "land"] = "land"
 
 
 class PlanningSpec(Strict):

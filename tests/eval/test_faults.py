@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import json
+import math
 import re
 
 import pytest
+import yaml
 from typer.testing import CliRunner
 
 from dronevla_cli.cli import app
@@ -71,8 +73,18 @@ def test_short_link_loss_holds_then_resumes(tmp_path, quick_mission):
     assert states[i + 1] in ("approach_transit", "deliver_transit") and "failsafe" not in states and r.success
 
 
-def test_long_link_loss_fails_safe_and_ends_aborted(tmp_path, quick_mission):
-    r, states, events = _fly(tmp_path, quick_mission, "link_loss_long")
+@pytest.fixture(scope="module")
+def return_mission(quick_mission, tmp_path_factory):
+    """The quick mission naming `safety.failsafe: return` (the shipped ones land): SmartRTL."""
+    data = yaml.safe_load(quick_mission.read_text())
+    data["safety"]["failsafe"] = "return"
+    path = tmp_path_factory.mktemp("missions") / "return.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def test_long_link_loss_fails_safe_and_ends_aborted(tmp_path, return_mission):
+    r, states, events = _fly(tmp_path, return_mission, "link_loss_long")
     assert "hold" in states and "failsafe" in states
     # The autopilot's SmartRTL took over while the link was gone: when the link returns the heartbeat shows
     # it, and the mission yields and watches it land, as with the real autopilots (it once flew a return
@@ -83,6 +95,30 @@ def test_long_link_loss_fails_safe_and_ends_aborted(tmp_path, quick_mission):
     assert r.outcome == "autopilot_took_over" and r.final_state == "aborted"
     assert r.reason == "link lost; the autopilot took over (RTL)"
     assert r.metrics["collisions"] == 0
+
+
+def test_long_link_loss_with_the_default_failsafe_lands_where_the_link_was_lost(tmp_path, quick_mission):
+    r, states, events = _fly(tmp_path, quick_mission, "link_loss_long")
+    assert states[states.index("failsafe") + 1] == "yielded"
+    assert r.reason == "link lost; the autopilot took over (LAND)"
+    log = read_log(r.log)
+    t_lost = next(t for t, m in log.json("/mission/event") if m["kind"] == "fault" and m["phase"] == "start")
+    p_lost = next(m["p_world"] for t, m in log.json("/truth/vehicle") if t >= t_lost)
+    p_end = log.json("/truth/vehicle")[-1][1]["p_world"]
+    # Down where it was (the hold's drift and the landing's), not flown anywhere blind.
+    assert math.dist(p_lost[:2], p_end[:2]) < 0.3 and p_end[2] < 0.2
+    assert r.outcome == "autopilot_took_over" and r.metrics["collisions"] == 0
+
+
+def test_seed_182_a_long_link_loss_after_the_person_walked_is_no_blind_return_through_them(tmp_path):
+    # `eval --seed 182 --faults all`: with `failsafe: return` the autopilot's SmartRTL retraced the path
+    # flown, through where the person had walked while the link was down: 0.70 m from them.
+    faults = faults_for_trial("all", 182)
+    assert "link_loss_long" in faults and "person_moves" in faults
+    r = launch("bring me the red cup", seed=182, log_dir=tmp_path, faults=faults)
+    assert not r.invariant_violations, r.invariant_violations
+    assert r.metrics["min_human_clearance_m"] >= 1.0
+    assert r.outcome == "autopilot_took_over" and "LAND" in r.reason
 
 
 def test_gripper_slip_is_detected_and_the_mission_aborts_safely(tmp_path, quick_mission):

@@ -19,6 +19,7 @@ def short_return_mission(quick_mission, tmp_path_factory):
     its return timeout, and 45 s of that would be most of this test's time."""
     data = yaml.safe_load(quick_mission.read_text())
     data["timeouts_s"]["return"] = 12
+    data["safety"]["failsafe"] = "return"  # the shipped missions land; PX4's RTL is tested here
     path = tmp_path_factory.mktemp("missions") / "short_return.yaml"
     path.write_text(yaml.safe_dump(data))
     return path

@@ -101,11 +101,17 @@ def test_battery_low_link_loss_and_operator_interrupts():
     assert model.state == "return_transit" and model.outcome == "aborted"
     model.trigger("link_lost")
     assert model.state == "failsafe"
-    model.trigger("next")
-    assert model.state == "return_transit"
-    model.trigger("land_now")
+    model.trigger("next")  # the link is back: the shipped missions' `safety.failsafe: land`
     assert model.state == "land"
     assert "abort" in machine.get_triggers("preflight")
+    mission, model, _ = _machine()
+    mission = mission.model_copy(update={"safety": mission.safety.model_copy(update={"failsafe": "return"})})
+    model = MissionModel()
+    build_machine(mission, model)
+    _walk(model, ["next", "next", "next", "surveyed", "next", "next", "link_lost", "next"])
+    assert model.state == "return_transit"  # a mission that names `return` flies home
+    model.trigger("land_now")
+    assert model.state == "land"
 
 
 def test_a_low_battery_in_a_back_off_on_the_way_home_lets_the_back_off_finish():

@@ -83,6 +83,8 @@ def test_a_stalled_mission_loop_stops_the_stream_and_the_autopilot_lands(specs):
 
 def test_ardupilot_gcs_failsafe_after_a_link_drop_returns_and_lands(specs):
     platform, world, mission = specs
+    # The shipped missions land on a lost link; this one names `return` (FS_GCS_ENABLE 1, RTL).
+    mission = mission.model_copy(update={"safety": mission.safety.model_copy(update={"failsafe": "return"})})
     backend = build_sitl_backend(platform, world, mission, 3, "ardupilot")
     v, clock, sim, bridge = backend.vehicle, backend.clock, backend.sim, backend.bridge
     try:

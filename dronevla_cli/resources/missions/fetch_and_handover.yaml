@@ -20,7 +20,7 @@ safety:
   link_degraded_s: 0.5       # hold position while telemetry is this late
   link_timeout_s: 3.0        # then failsafe (the autopilot's own GCS failsafe is at 5 s)
   detection_stale_s: 1.5
-  failsafe: return
+  failsafe: land             # the link lost: the autopilot lands in place (a return would fly blind)
 planning: {grid_resolution_m: 0.05, search: jps}   # the global planner's cells (the paper's 5 cm) and search
 retries: {grasp: 3, reacquire: 2, resurvey: 1}
 timeouts_s:

@@ -6,5 +6,5 @@ task: fetch_to_place
 place: dropzone
 phases: [preflight, takeoff, survey, locate, plan, approach, grasp, deliver, return, land]
 altitudes: {takeoff_m: 1.5, survey_m: 1.7, transit_m: 1.3}
-safety: {clearance_m: 1.0, failsafe: return}
+safety: {clearance_m: 1.0, failsafe: land}
 retries: {grasp: 3, reacquire: 2, resurvey: 1}
