@@ -45,6 +45,16 @@ BYSTANDER_APART_M = 0.8
 STRANGER_M = 1.5
 STRANGER_UNSEEN_M_S = 0.15  # how much further a view may lie per second the person went unseen
 BYSTANDER_CONFIRM_VIEWS = 3
+# A view starts a new person's track only with this many of the four torso joints visible, and with one
+# more within BYSTANDER_APART_M of the person who asks: a torso seen by a lone joint has a centre lifted
+# through whatever lies by it, and a chest's colours read from a sliver are no evidence that someone else
+# stands where the person who asks stands (seed 1020: views of them with a shoulder and the opposite hip in
+# view read other colours and started a "bystander" on them; a lone shoulder lifted onto the table then
+# dragged it to 0.54 m from the drone). Such views still fuse into a track that exists; a bystander walking
+# in is first seen with both shoulders, the hips behind the table (seed 3 of `second_person_enters`).
+NEW_TRACK_MIN_TORSO_JOINTS = 2
+NEW_TRACK_NEAR_PERSON_MIN_TORSO_JOINTS = 3
+TORSO_JOINTS = ("left_shoulder", "right_shoulder", "left_hip", "right_hip")
 BYSTANDER_TENTATIVE_S = 1.0
 # A view nearer the camera on its line of sight to the person who asks (within this bearing, the track
 # seen this recently) is them lifted onto something in front of them: a depth outlier, not a second person.
@@ -479,6 +489,9 @@ class WorldModel:
             return
         track = self._nearest_bystander(p_xy, pose)
         if track is None:
+            need = NEW_TRACK_NEAR_PERSON_MIN_TORSO_JOINTS if near else NEW_TRACK_MIN_TORSO_JOINTS
+            if sum(pose.visible(n) for n in TORSO_JOINTS) < need:
+                return
             self.tentative.append(PersonEstimate(p_xy=p_xy.copy(), facing_yaw=None, t=pose.t, pose=pose,
                                                   last_xy=p_xy.copy(), last_t=pose.t, accepted_xy=p_xy.copy(),
                                                   accepted_t=pose.t, appearance=pose.appearance))  # fmt: skip

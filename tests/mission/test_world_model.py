@@ -176,3 +176,31 @@ def test_side_on_views_do_not_set_a_facing_a_square_view_has_set():
     _views(ideal, facing=0.5, camera_bearing=0.9)
     _views(ideal, facing=bearing - 0.5, camera_bearing=bearing, t0=1.0, span=0.3)
     assert ideal.person.facing_yaw < 0.0
+
+
+def test_a_view_with_too_few_torso_joints_starts_no_person_track():
+    # Seed 1020 of `eval --faults all`: from the table, views of the person who asks with only a shoulder
+    # and the opposite hip in view read other chest colours and started a "bystander" on them; a view with a
+    # lone shoulder, lifted onto the table, later dragged that track to 0.54 m from the drone: two back-offs
+    # from no one, and the fetch aborted. Away from the person who asks two torso joints still start one.
+    red = np.full(72, 1.0 / 72, dtype=np.float32)
+    blue = np.roll(red * 0.0, 1)
+    blue[0] = 1.0
+    cam = np.array([0.5, -0.8])
+    wm = WorldModel(pose_hidden_joints_placed=True)
+    for k in range(10):
+        pose = dataclasses.replace(_pose(0.1 * k, (-1.6, 2.44), -0.8), appearance=red)
+        wm.add_person([pose], p_camera_xy=cam)
+    for k in range(5):
+        diagonal = dataclasses.replace(_pose(1.0 + 0.1 * k, (-1.6, 2.44), -0.8), appearance=blue)
+        diagonal.visibility[[11, 24]] = 0.1  # the right shoulder and the left hip seen
+        wm.add_person([diagonal], p_camera_xy=cam)
+    lone = _pose(1.6, (0.1, -0.4), -0.8)  # a shoulder lifted onto the table's edge, by the drone
+    lone.visibility[[11, 23, 24]] = 0.1
+    wm.add_person([lone], p_camera_xy=cam)
+    assert not wm.bystanders and not wm.tentative
+    for k in range(3):
+        shoulders = dataclasses.replace(_pose(2.0 + 0.1 * k, (1.5, 2.0), 0.0), appearance=blue)
+        shoulders.visibility[[23, 24]] = 0.1  # the hips behind the table
+        wm.add_person([shoulders], p_camera_xy=cam)
+    assert len(wm.bystanders) == 1 and np.allclose(wm.bystanders[0].p_xy, [1.5, 2.0])
