@@ -349,6 +349,9 @@ class MissionRunner:
         ctx.beliefs.wm.add_person(poses, p_camera_xy=frame.T_world_cam[:2, 3])
         for other in ctx.beliefs.wm.bystanders[n_bystanders:]:  # someone else came into view
             self.log_event("person_tracked", who="bystander", p_xy=[round(float(v), 3) for v in other.p_xy])
+        for gone in ctx.beliefs.wm.forget_unseen(frame):  # their spot looked at, long enough, and empty
+            self.log_event("person_forgotten", who="bystander", p_xy=[round(float(v), 3) for v in gone.p_xy],
+                           unseen_s=round(frame.t - gone.t, 2), empty_looks=gone.empty_looks)  # fmt: skip
         self._record_frame(state, frame, calls, poses)
 
     def _record_frame(self, state: str, frame, calls, poses) -> None:

@@ -21,8 +21,8 @@ from dronevla_cli.perception.human import (
     torso_center,
     whole_torso_center,
 )
-from dronevla_cli.perception.localize import ObjectFuser, localize_detection, robust_box_depth
-from dronevla_cli.types import Detection, Frame, HumanPose
+from dronevla_cli.perception.localize import ObjectFuser, localize_detection, project, robust_box_depth
+from dronevla_cli.types import LANDMARK_INDEX, Detection, Frame, HumanPose
 
 # The person's velocity: the least-squares slope of the raw views over the last PERSON_V_WINDOW_S
 # (a longer baseline than two frames: the pose noise of a few cm would read as half a metre per second).
@@ -45,6 +45,19 @@ BYSTANDER_APART_M = 0.8
 STRANGER_M = 1.5
 STRANGER_UNSEEN_M_S = 0.15  # how much further a view may lie per second the person went unseen
 BYSTANDER_CONFIRM_VIEWS = 3
+# A confirmed bystander's track is dropped once no view has joined it for BYSTANDER_EXPIRE_S and, since its
+# last view, BYSTANDER_EXPIRE_LOOKS frames have looked at its spot and seen no one there: the chest inside
+# the image (LOOK_EDGE_FRAC in from its edges), within the pose detector's range (LOOK_RANGE_M: MediaPipe
+# Pose finds people within about 4 m), and nothing nearer the camera in front of it. Out of view, out of
+# range or hidden it is kept: they may still stand there unseen. Ten empty looks: a person seen from behind
+# is missed about a third of the time (0.3^10 ~ 6e-6). (Seed 179: a track 0.8 m off where the bystander
+# stood, from views lifted nearer, was never dropped and shut every way to the person who asks.)
+BYSTANDER_EXPIRE_S = 3.0
+BYSTANDER_EXPIRE_LOOKS = 10
+LOOK_RANGE_M = (0.8, 4.0)
+LOOK_EDGE_FRAC = 0.1
+LOOK_HIDDEN_M = 0.3  # the depth at the spot's pixel this much nearer than the spot: something hides it
+CHEST_Z_M = 1.1  # where a track's chest is looked for when its last view gave no torso height
 # A view starts a new person's track only with this many of the four torso joints visible, and with one
 # more within BYSTANDER_APART_M of the person who asks: a torso seen by a lone joint has a centre lifted
 # through whatever lies by it, and a chest's colours read from a sliver are no evidence that someone else
@@ -99,6 +112,27 @@ def track_velocity(track: list[tuple[float, np.ndarray]]) -> np.ndarray:
     return v * min(1.0, PERSON_MAX_SPEED_M_S / speed)
 
 
+def _looked_at(frame: Frame, est: PersonEstimate) -> bool:
+    """Whether `frame` shows where `est` stands, at chest height: in the image, within LOOK_RANGE_M, and the
+    depth there not LOOK_HIDDEN_M nearer (no depth reading: no evidence either way, not looked at)."""
+    z_chest = CHEST_Z_M
+    if est.pose is not None:
+        torso = est.pose.keypoints_world[[LANDMARK_INDEX[n] for n in TORSO_JOINTS], 2]
+        if np.all(np.isfinite(torso)):
+            z_chest = float(np.mean(torso))
+    p_cam = transform_points(invert_transform(frame.T_world_cam), np.array([[*est.p_xy, z_chest]]))[0]
+    depth_m = float(p_cam[2])
+    if not LOOK_RANGE_M[0] <= depth_m <= LOOK_RANGE_M[1]:
+        return False
+    u, v = project(p_cam, frame.intrinsics)
+    k = frame.intrinsics
+    du, dv = LOOK_EDGE_FRAC * k.width, LOOK_EDGE_FRAC * k.height
+    if not (du <= u < k.width - du and dv <= v < k.height - dv):
+        return False
+    seen = float(frame.depth_m[int(v), int(u)])
+    return math.isfinite(seen) and seen > 0.0 and seen >= depth_m - LOOK_HIDDEN_M
+
+
 def colours_differ(a: np.ndarray | None, b: np.ndarray | None) -> bool:
     """Whether two torso colour signatures are two people's (unknown colours: not)."""
     return a is not None and b is not None and appearance_distance(a, b) > APPEARANCE_SAME
@@ -132,6 +166,8 @@ class PersonEstimate:
     facing_square: bool = True  # the facing came from a view that saw the body square on (else provisional)
     facing_xy: np.ndarray | None = None  # where they stood at the last square view (moved since: provisional)
     appearance: np.ndarray | None = None  # the torso's colour signature, smoothed over the views
+    empty_looks: int = 0  # frames that looked at where the track stands and saw no one, since its last view
+    views_at_look: int = 0  # n_views when the last frame looked: a view joined since if n_views grew
 
     @property
     def v_recent_xy(self) -> np.ndarray:
@@ -388,6 +424,20 @@ class WorldModel:
         self._drop_doubles()
         t = max(p.t for p in poses)
         self.tentative = [b for b in self.tentative if t - b.last_t <= BYSTANDER_TENTATIVE_S]
+
+    def forget_unseen(self, frame: Frame) -> list[PersonEstimate]:
+        """Drop the bystander tracks the camera has looked for, and not found, long enough (see
+        BYSTANDER_EXPIRE_S); call once per perceived frame, after `add_person`. Returns the tracks dropped."""
+        gone = []
+        for b in self.bystanders:
+            if b.n_views != b.views_at_look:
+                b.views_at_look, b.empty_looks = b.n_views, 0  # a view joined: seen, not missing
+            elif _looked_at(frame, b):
+                b.empty_looks += 1
+            if frame.t - b.t >= BYSTANDER_EXPIRE_S and b.empty_looks >= BYSTANDER_EXPIRE_LOOKS:
+                gone.append(b)
+        self.bystanders = [b for b in self.bystanders if all(b is not g for g in gone)]
+        return gone
 
     def _torso_xy(self, pose: HumanPose) -> np.ndarray | None:
         """(2,) where the torso's joints say the person stands; None while no torso joint is seen. A

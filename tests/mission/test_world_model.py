@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from dronevla_cli.mission.world_model import WorldModel
-from dronevla_cli.types import HumanPose
+from dronevla_cli.types import CameraIntrinsics, Frame, HumanPose
 
 
 def test_seen_needs_two_views_and_target_is_the_most_frequent_answer():
@@ -204,3 +204,58 @@ def test_a_view_with_too_few_torso_joints_starts_no_person_track():
         shoulders.visibility[[23, 24]] = 0.1  # the hips behind the table
         wm.add_person([shoulders], p_camera_xy=cam)
     assert len(wm.bystanders) == 1 and np.allclose(wm.bystanders[0].p_xy, [1.5, 2.0])
+
+
+def _frame(t, cam_xy, yaw, depth_m=6.0, z=1.1):
+    """A 320x240 frame from a camera at `cam_xy`, `z` looking level along world `yaw`; every pixel at
+    `depth_m`."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    T = np.eye(4)  # noqa: N806
+    # Camera x right, y down, z forward (OpenCV) in the world (ENU).
+    T[:3, :3] = np.column_stack([[s, -c, 0.0], [0.0, 0.0, -1.0], [c, s, 0.0]])
+    T[:3, 3] = [cam_xy[0], cam_xy[1], z]
+    k = CameraIntrinsics(width=320, height=240, fx=250.0, fy=250.0, cx=160.0, cy=120.0)
+    return Frame(t=t, rgb=np.zeros((240, 320, 3), np.uint8), depth_m=np.full((240, 320), depth_m, np.float32),
+                 intrinsics=k, T_world_cam=T)  # fmt: skip
+
+
+def test_a_bystander_unseen_where_the_camera_looks_is_forgotten_and_kept_while_they_may_be_there_unseen():
+    # Seed 179 of `eval --faults all`: a bystander's track 0.8 m off where they stood (views lifted nearer)
+    # was never dropped; the views of them started a second track at their true place, and the first shut
+    # every way to the person who asks. A track whose spot the camera looks at and finds empty goes; one out
+    # of view, hidden behind something nearer, or looked at for too short a time, stays.
+    red = np.full(72, 1.0 / 72, dtype=np.float32)
+    blue = np.zeros(72, dtype=np.float32)
+    blue[0] = 1.0
+
+    def tracked():
+        wm = WorldModel(pose_hidden_joints_placed=True)
+        for k in range(5):
+            wm.add_person([dataclasses.replace(_pose(0.1 * k, (-2.0, 3.0), 0.0), appearance=red)])
+        for k in range(3):
+            wm.add_person([dataclasses.replace(_pose(0.5 + 0.1 * k, (3.0, 0.0), np.pi), appearance=blue)])
+        assert len(wm.bystanders) == 1
+        return wm
+
+    def looks(wm, t0, n, **frame):
+        for k in range(n):
+            f = _frame(t0 + k / 15.0, **frame)
+            wm.add_person([], p_camera_xy=f.T_world_cam[:2, 3])
+            if wm.forget_unseen(f):
+                return t0 + k / 15.0
+        return None
+
+    # Looked at, empty, at 15 Hz: kept while they were last seen under 3 s ago, then forgotten.
+    wm = tracked()
+    t_gone = looks(wm, 1.0, 60, cam_xy=(0.0, 0.0), yaw=0.0)
+    assert t_gone is not None and 3.7 - 1e-6 <= t_gone < 3.8 and not wm.bystanders
+    for frame in (dict(yaw=np.pi), dict(yaw=0.0, depth_m=1.5), dict(yaw=0.6)):  # away, hidden, aside
+        wm = tracked()
+        assert looks(wm, 1.0, 90, cam_xy=(0.0, 0.0), **frame) is None and len(wm.bystanders) == 1
+    wm = tracked()  # beyond the pose detector's range: not looked at
+    assert looks(wm, 1.0, 90, cam_xy=(-1.5, 0.0), yaw=0.0) is None and len(wm.bystanders) == 1
+    # A view of them between the looks starts the count again.
+    wm = tracked()
+    assert looks(wm, 1.0, 30, cam_xy=(0.0, 0.0), yaw=0.0) is None
+    wm.add_person([dataclasses.replace(_pose(3.0, (3.0, 0.0), np.pi), appearance=blue)])
+    assert looks(wm, 3.05, 9, cam_xy=(0.0, 0.0), yaw=0.0) is None and len(wm.bystanders) == 1
