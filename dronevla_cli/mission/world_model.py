@@ -73,6 +73,12 @@ BYSTANDER_TENTATIVE_S = 1.0
 # seen this recently) is them lifted onto something in front of them: a depth outlier, not a second person.
 LIFT_RAY_RAD = math.radians(10.0)
 LIFT_SEEN_S = 1.0
+# A side-on view reading a facing more than this off the track's is taken only once the next side-on view
+# agrees with it (within FACING_AGREE_RAD): side-on, the depth alone says which shoulder is nearer, and the
+# far one's pixel shows the near side's surface, so a lone view reads the body reversed now and then (seed
+# 1073's run here: 2 of 20 side-on views 120-175 degrees off, each one turning the track 36-52 degrees).
+FACING_REVERSED_RAD = math.pi / 2
+FACING_AGREE_RAD = math.pi / 4
 # A person whose track moved this far since a view saw them square on has a provisional facing again.
 FACING_MOVED_M = 0.5
 STANDING_M_S = 0.45
@@ -166,6 +172,7 @@ class PersonEstimate:
     facing_square: bool = True  # the facing came from a view that saw the body square on (else provisional)
     facing_xy: np.ndarray | None = None  # where they stood at the last square view (moved since: provisional)
     appearance: np.ndarray | None = None  # the torso's colour signature, smoothed over the views
+    facing_doubt: float | None = None  # a side-on view's facing far off the track's, until the next agrees
     empty_looks: int = 0  # frames that looked at where the track stands and saw no one, since its last view
     views_at_look: int = 0  # n_views when the last frame looked: a view joined since if n_views grew
 
@@ -617,8 +624,13 @@ class WorldModel:
         if square:
             est.facing_xy = est.p_xy.copy()
         if est.facing_yaw is None or (square and not est.facing_square):
-            est.facing_yaw, est.facing_square = yaw, square
+            est.facing_yaw, est.facing_square, est.facing_doubt = yaw, square, None
             return
+        if not square and abs(wrap_angle(yaw - est.facing_yaw)) > FACING_REVERSED_RAD:
+            doubt, est.facing_doubt = est.facing_doubt, yaw
+            if doubt is None or abs(wrap_angle(yaw - doubt)) > FACING_AGREE_RAD:
+                return  # a lone reading this far off: the depth's reversal, until a second view says so
+        est.facing_doubt = None
         a = self.person_alpha
         est.facing_yaw = float(wrap_angle(est.facing_yaw + a * wrap_angle(yaw - est.facing_yaw)))
 

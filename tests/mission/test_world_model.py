@@ -5,6 +5,7 @@ import dataclasses
 import numpy as np
 import pytest
 
+from dronevla_cli.geometry import wrap_angle
 from dronevla_cli.mission.world_model import WorldModel
 from dronevla_cli.types import CameraIntrinsics, Frame, HumanPose
 
@@ -259,3 +260,21 @@ def test_a_bystander_unseen_where_the_camera_looks_is_forgotten_and_kept_while_t
     assert looks(wm, 1.0, 30, cam_xy=(0.0, 0.0), yaw=0.0) is None
     wm.add_person([dataclasses.replace(_pose(3.0, (3.0, 0.0), np.pi), appearance=blue)])
     assert looks(wm, 3.05, 9, cam_xy=(0.0, 0.0), yaw=0.0) is None and len(wm.bystanders) == 1
+
+
+def test_a_lone_side_on_view_reading_the_body_reversed_does_not_turn_the_facing():
+    # Seed 1073 (`eval --faults all`): the facing at the handover was 82 degrees off and no hand came. Flown
+    # here, 2 of 20 side-on views read the body 120-175 degrees off (the depth alone orders the shoulders
+    # side-on), and each turned the provisional facing 36-52 degrees at once. A turn that two side-on views
+    # in a row agree on is still followed.
+    wm = WorldModel(pose_hidden_joints_placed=True)
+    _views(wm, facing=2.0, camera_bearing=2.0 + np.pi / 2)  # side-on only: provisional
+    assert not wm.person.facing_square and wm.person.facing_yaw == pytest.approx(2.0)
+    cam = np.asarray((1.0, 2.0)) + 3.0 * np.array([np.cos(2.0 + np.pi / 2), np.sin(2.0 + np.pi / 2)])
+    for k, facing in enumerate((2.0, 2.0 + np.pi, 2.0, 2.0, 2.0 + np.pi - 0.1, 2.0)):
+        wm.add_person([_pose(1.0 + 0.1 * k, (1.0, 2.0), facing)], p_camera_xy=cam)
+        assert wm.person.facing_yaw == pytest.approx(2.0, abs=1e-6)
+    for k in range(12):  # they turn round, and every side-on view says so
+        wm.add_person([_pose(2.0 + 0.1 * k, (1.0, 2.0), 2.0 + np.pi)], p_camera_xy=cam)
+        assert not wm.person.facing_square
+    assert abs(wrap_angle(wm.person.facing_yaw - (2.0 + np.pi))) < 0.2
