@@ -45,6 +45,64 @@ def resize_positions(state: dict, grid: int) -> dict:
     return {**state, "vision.pos": torch.cat([pos[:, :1], resized], dim=1).contiguous()}
 
 
+def teacher_latents(teacher, images: np.ndarray, log: Callable[[str], None] = print,
+                    batch_size: int = 16) -> np.ndarray:  # fmt: skip
+    """The teacher's vision latent (its class token, N x vision_dim) of each uint8 image, computed on
+    OpenVINO in float32 where it is installed (about three times torch's rate on these cores), else
+    in torch."""
+    import torch
+
+    t0, n = time.perf_counter(), len(images)
+    out = np.empty((n, teacher.cfg.vision_dim), dtype=np.float32)
+    run = _openvino_vision(teacher, batch_size)
+    for k in range(0, n, batch_size):
+        chunk = images[k : k + batch_size]
+        if run is not None and len(chunk) == batch_size:
+            out[k : k + batch_size] = run(chunk)
+        else:
+            with torch.inference_mode():
+                out[k : k + len(chunk)] = teacher.vision(
+                    torch.from_numpy(chunk).permute(0, 3, 1, 2).float().div_(255.0)
+                ).numpy()
+        done = min(n, k + batch_size)
+        if done == n or (k // batch_size) % 200 == 0:
+            log(f"teacher latents: {done}/{n} images, {time.perf_counter() - t0:.0f} s")
+    return out
+
+
+def _openvino_vision(teacher, batch: int):
+    """A function (batch, H, W, 3) uint8 -> the teacher's vision latents, on OpenVINO; None without it."""
+    import tempfile
+    from pathlib import Path
+
+    import torch
+
+    from dronevla_cli.vla.openvino_frame import openvino_available
+
+    if not openvino_available():
+        return None
+    import openvino as ov
+
+    class Vision(torch.nn.Module):
+        def __init__(self, vision):
+            super().__init__()
+            self.vision = vision
+
+        def forward(self, images_u8):
+            return self.vision(images_u8.permute(0, 3, 1, 2).float() / 255.0)
+
+    size = teacher.cfg.image_size
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "vision.onnx"
+        example = torch.randint(0, 256, (batch, size, size, 3), dtype=torch.uint8)
+        torch.onnx.export(Vision(teacher.vision).eval(), (example,), str(path), input_names=["image"],
+                          output_names=["latent"], opset_version=17, dynamo=False)  # fmt: skip
+        compiled = ov.Core().compile_model(str(path), "CPU", {"INFERENCE_PRECISION_HINT": "f32",
+                                                               "PERFORMANCE_HINT": "LATENCY"})  # fmt: skip
+    request = compiled.create_infer_request()
+    return lambda chunk: np.array(request.infer([np.ascontiguousarray(chunk)])[compiled.output(0)], copy=True)
+
+
 class Distiller:
     """The teacher's answers for training frames, and the student's loss against them.
 
@@ -52,7 +110,7 @@ class Distiller:
     where frames share images (prompt swaps), else None."""
 
     def __init__(self, teacher_path, images: np.ndarray, image_of: np.ndarray | None, temperature: float,
-                 log: Callable[[str], None] = print, batch_size: int = 64):  # fmt: skip
+                 log: Callable[[str], None] = print, batch_size: int = 16):  # fmt: skip
         import torch
 
         from dronevla_cli.vla.checkpoint import load_checkpoint
@@ -61,16 +119,7 @@ class Distiller:
         self.teacher.requires_grad_(False)
         self.temperature = float(temperature)
         self.image_of = image_of
-        t0, n = time.perf_counter(), len(images)
-        latents = np.empty((n, self.teacher.cfg.vision_dim), dtype=np.float32)
-        with torch.inference_mode():
-            for k in range(0, n, batch_size):
-                x = torch.from_numpy(images[k : k + batch_size]).permute(0, 3, 1, 2).float().div_(255.0)
-                latents[k : k + batch_size] = self.teacher.vision(x).numpy()
-                done = min(n, k + batch_size)
-                if done == n or (k // batch_size) % 50 == 0:
-                    log(f"teacher latents: {done}/{n} images, {time.perf_counter() - t0:.0f} s")
-        self.latents = torch.from_numpy(latents)
+        self.latents = torch.from_numpy(teacher_latents(self.teacher, images, log, batch_size))
 
     def teacher_logits(self, ids, mask, frames: np.ndarray):
         """The teacher's logits (B, 2) for these frames (indices into the dataset's frames)."""

@@ -54,7 +54,10 @@ def test_bench_json_has_latencies_device_and_params(shipped_onnx, tiny_dataset):
     # Every runtime through the flight policy, with its accuracy; the CPU's default named.
     from dronevla_cli.vla.runtime import resolve_runtime
 
-    assert set(out["runtimes"]) == {"torch", "onnx", "onnx-int8", "openvino-bf16"}
+    from dronevla_cli.vla.student import SHIPPED_STUDENT
+
+    student = {"openvino-student"} if SHIPPED_STUDENT.is_file() else set()
+    assert set(out["runtimes"]) == {"torch", "onnx", "onnx-int8", "openvino-bf16"} | student
     assert out["skipped_runtimes"] == {"torch-bf16": "--no-bf16"}
     assert out["default_runtime"] == resolve_runtime("auto")[0] and out["default_frame_p50_ms"] > 0
     assert out["cpu"] and out["bf16_units"] == bool(out["bf16_flags"])
