@@ -1,6 +1,8 @@
 """One contract for ArduCopter, run against our fake (`--backend sitl --autopilot ardupilot`, the
 MAVLink bridge) and against the real firmware (`--backend ardupilot`): arm refused before the estimator
-is ready, GUIDED, take-off, target following, land and disarm, link loss -> GCS failsafe, signing.
+is ready, GUIDED, take-off, target following, land and disarm, link loss -> GCS failsafe, signing, and
+the GCS failsafe set from the mission (PARAM_SET, confirmed) before anything can arm. Both boot with
+FS_GCS_ENABLE 0 (stock ArduCopter); `ready()` sets it on both with the backend's own `set_gcs_failsafe`.
 Where they differ, the fake is wrong (and was fixed: SYS_STATUS's pre-arm bit, FS_GCS_ENABLE 1 = RTL)."""
 
 from __future__ import annotations
@@ -8,10 +10,18 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dronevla_cli.backends.ardupilot import PREARM_OK, build_ardupilot_backend, warm_up
+from dronevla_cli.backends.ardupilot import (
+    PREARM_OK,
+    ArdupilotBackendError,
+    build_ardupilot_backend,
+    gcs_failsafe_for,
+    set_gcs_failsafe,
+    warm_up,
+)
 from dronevla_cli.backends.sim import build_sim_backend
 from dronevla_cli.backends.sitl import build_sitl_backend
-from dronevla_cli.sim.mavlink_bridge import BridgeParams, LockstepClock, MavlinkBridge
+from dronevla_cli.mocap.param_check import read_params
+from dronevla_cli.sim.mavlink_bridge import LockstepClock, MavlinkBridge
 from dronevla_cli.vehicle.base import VehicleError
 from dronevla_cli.vehicle.mavlink_io import signing_key_from_text
 from dronevla_cli.vehicle.mavlink_vehicle import MavlinkVehicle
@@ -24,11 +34,16 @@ class Harness:
     """One autopilot, fake or real, with our driver on it: `vehicle`, `clock`, `sim`; `ready()` waits
     until its pre-arm checks pass; `fly(dt)` runs a live mission loop, `stall(dt)` a hung one."""
 
-    def __init__(self, kind: str, airframe, sitl_binary, *, fs_gcs: bool = False, key: bytes | None = None):
+    def __init__(self, kind: str, airframe, sitl_binary, *, fs_gcs: bool = False, key: bytes | None = None,
+                 failsafe: str | None = None):  # fmt: skip
         platform, world, mission = airframe
+        if failsafe is not None:  # the mission's safety.failsafe
+            safety = mission.safety.model_copy(update={"failsafe": failsafe})
+            mission = mission.model_copy(update={"safety": safety})
         self.kind = kind
+        params = {"FS_GCS_ENABLE": 1} if fs_gcs else {}  # the user's own value, as `sitl_params`
+        self.gcs_failsafe = gcs_failsafe_for(mission.safety, params)
         if kind == "real":
-            params = {"FS_GCS_ENABLE": 1} if fs_gcs else {}
             self.backend = build_ardupilot_backend(
                 platform, world, mission, seed=0, sitl_path=str(sitl_binary), params=params, signing_key=key,
                 warm=False,
@@ -49,7 +64,7 @@ class Harness:
         else:
             self.backend = build_sitl_backend(platform, world, mission, 0, "ardupilot",
                                               ekf_ready_s=EKF_READY_S)  # fmt: skip
-            self.backend.bridge.params = BridgeParams(fs_gcs_enable="RTL" if fs_gcs else "NONE")
+            self.backend.bridge.params.fs_gcs_enable = "NONE"  # as the real firmware boots
             self._closers = [self.backend.close, self.backend.sim.close]
         self.vehicle, self.clock, self.sim = self.backend.vehicle, self.backend.clock, self.backend.sim
 
@@ -61,8 +76,17 @@ class Harness:
             warm_up(self.backend)
             return
         self.vehicle.connect(wait_for_position=True)
+        set_gcs_failsafe(self.vehicle, self.gcs_failsafe)  # what warm_up does on the real firmware
         assert self.until(lambda: self.vehicle.state.sensors_health & PREARM_OK, 60.0)
         self.vehicle.anchor_world(self.sim.drone_state().p_world)
+
+    def never_echo_params(self) -> None:
+        """The vehicle answers no PARAM message (the fake's server mute; the real one's answers dropped)."""
+        if self.kind == "real":
+            handle = self.vehicle._handle
+            self.vehicle._handle = lambda msg: None if msg.get_type() == "PARAM_VALUE" else handle(msg)
+        else:
+            self.backend.bridge.param_server.handle = lambda mav, msg: None
 
     def until(self, cond, limit_s: float) -> bool:
         t_end = self.clock.now() + limit_s
@@ -155,6 +179,31 @@ def test_link_loss_sets_off_the_gcs_failsafe_rtl(autopilot):
     assert 4.0 <= v.takeover_t - t_stall <= 7.0
     v.yield_control()
     assert h.until(lambda: v.telemetry().landed and not v.telemetry().armed, 40.0)
+
+
+@pytest.mark.parametrize(("failsafe", "expect"), [(None, 5), ("return", 1)])
+def test_the_gcs_failsafe_is_set_from_the_mission_before_arming(autopilot, failsafe, expect):
+    """Stock FS_GCS_ENABLE is 0 (no failsafe at all); after the connect and pre-flight it reads back, with
+    PARAM_REQUEST_READ, as the mission says: land (the default) -> 5, return -> 1; FS_GCS_TIMEOUT 5 s."""
+    h = autopilot(failsafe=failsafe)
+    h.connect()
+    assert read_params(h.vehicle, ["FS_GCS_ENABLE"])["FS_GCS_ENABLE"] == 0  # as the firmware boots
+    h.ready()
+    got = read_params(h.vehicle, ["FS_GCS_ENABLE", "FS_GCS_TIMEOUT"])
+    assert got == {"FS_GCS_ENABLE": expect, "FS_GCS_TIMEOUT": 5.0}
+    h.vehicle.arm()
+    assert h.until(lambda: h.vehicle.telemetry().armed, 2.0)
+
+
+def test_a_vehicle_that_never_echoes_the_parameter_is_refused_before_arming(autopilot):
+    h = autopilot()
+    h.connect()
+    h.never_echo_params()
+    said = r"did not confirm FS_GCS_ENABLE 5: no PARAM_VALUE came back after 3 PARAM_SETs .*not arming"
+    with pytest.raises(ArdupilotBackendError, match=said) as info:
+        h.ready()
+    assert info.value.exit_code == 3
+    assert not h.vehicle.telemetry().armed
 
 
 def test_signing_an_unsigned_vehicle_is_told_apart_from_a_missing_one(autopilot):
