@@ -84,8 +84,9 @@ def test_whole_fetch_mission_on_the_real_firmware(tmp_path, quick_mission, sitl_
 
 
 def test_gcs_failsafe_mid_flight_the_mission_yields_and_ends_landed(tmp_path, sitl_binary):
-    """FS_GCS_ENABLE 1; the mission loop stalls 8 s in the survey (no heartbeats): ArduCopter's own GCS
-    failsafe flies RTL and lands; the mission, back, sends nothing more and watches it land."""
+    """FS_GCS_ENABLE 1 from the user's params (theirs, not the mission's land); the mission loop stalls 8 s
+    in the survey (no heartbeats): ArduCopter's own GCS failsafe flies RTL and lands; the mission, back,
+    sends nothing more and watches it land."""
     stalled = []
 
     def stall(runner):
@@ -109,6 +110,80 @@ def test_gcs_failsafe_mid_flight_the_mission_yields_and_ends_landed(tmp_path, si
     texts = " ".join(m["text"] for _, m in log.json("/mission/event") if m["kind"] == "statustext")
     assert "GCS Failsafe" in texts or "Failsafe" in texts
     assert not _sitl_children()
+
+
+def _stall_in_the_survey(stalled: list, dt_s: float = 8.0):
+    def stall(runner):
+        if runner.model.state == "survey_scan" and runner.ctx.in_state_s > 2.0 and not stalled:
+            clock = runner.backend.clock
+            stalled.append(clock.now())
+            clock.sleep_until(clock.now() + dt_s)  # physics and firmware run on, our loop does not
+
+    return stall
+
+
+def test_link_loss_with_the_default_mission_lands_by_the_firmwares_own_failsafe(tmp_path, sitl_binary):
+    """No FS_GCS_ENABLE of ours in the params: the mission's default failsafe (land) set it to 5 before
+    arming, so when our heartbeats stop mid-flight ArduCopter itself LANDs in place and disarms."""
+    stalled: list[float] = []
+    r = launch("survey the table", seed=1, backend="ardupilot", mission_path=_mission(tmp_path),
+               log_dir=tmp_path, hooks=[_stall_in_the_survey(stalled)],
+               ardupilot_sitl=str(sitl_binary))  # fmt: skip
+    assert stalled
+    assert r.outcome == "autopilot_took_over" and r.reason == "the autopilot took over (LAND)", r.reason
+    log = read_log(r.log)
+    assert _states(log)[-2:] == ["yielded", "aborted"]
+    modes_after = [m["mode"] for t, m in log.json("/vehicle/telemetry") if t > stalled[0]]
+    assert "LAND" in modes_after and "RTL" not in modes_after
+    final = log.json("/vehicle/telemetry")[-1][1]
+    assert final["landed"] and not final["armed"] and final["mode"] == "LAND"
+    params = [m for _, m in log.json("/mission/event") if m["kind"] == "autopilot_params"]
+    assert params and params[0]["FS_GCS_ENABLE"] == 5 and params[0]["FS_GCS_TIMEOUT"] == 5.0
+    assert "mission's failsafe: land" in params[0]["source"]
+    assert not _sitl_children()
+
+
+def test_a_firmware_that_never_confirms_the_failsafe_is_refused_exit_3(tmp_path, sitl_binary, monkeypatch):
+    """Its PARAM_VALUE echoes lost: `dronevla run` refuses before arming, one line, exit 3, nothing flew."""
+    import json
+
+    from typer.testing import CliRunner
+
+    from dronevla_cli.cli import app
+    from dronevla_cli.vehicle.mavlink_vehicle import MavlinkVehicle
+
+    handle = MavlinkVehicle._handle
+
+    def no_param_echo(self, msg) -> None:
+        if msg.get_type() != "PARAM_VALUE":
+            handle(self, msg)
+
+    monkeypatch.setattr(MavlinkVehicle, "_handle", no_param_echo)
+    before = _scratch_dirs()
+    r = CliRunner().invoke(app, ["run", "survey the table", "--backend", "ardupilot", "--json",
+                                 "--mission", str(_mission(tmp_path)), "--ardupilot-sitl", str(sitl_binary),
+                                 "--log-dir", str(tmp_path)])  # fmt: skip
+    assert r.exit_code == 3, r.output
+    out = json.loads(r.stdout.splitlines()[-1])
+    assert out["outcome"] == "refused" and out["exit_code"] == 3
+    assert out["reason"].startswith("the autopilot did not confirm FS_GCS_ENABLE 5: no PARAM_VALUE came back")
+    assert "not arming" in out["reason"]
+    assert not list(tmp_path.glob("*.mcap"))  # no mission was flown, none logged
+    assert not _sitl_children() and _scratch_dirs() <= before
+
+
+@pytest.mark.parametrize("value", [0, 2])
+def test_a_users_fs_gcs_enable_that_is_no_failsafe_is_refused_before_starting(tmp_path, sitl_binary, value):
+    from dronevla_cli.mission.launch import LaunchError
+
+    before = _scratch_dirs()
+    said = rf"FS_GCS_ENABLE {value} in the firmware params is no GCS failsafe"
+    with pytest.raises(LaunchError, match=said) as info:
+        launch("survey the table", seed=1, backend="ardupilot", mission_path=_mission(tmp_path),
+               log_dir=tmp_path, ardupilot_sitl=str(sitl_binary),
+               sitl_params={"FS_GCS_ENABLE": value})  # fmt: skip
+    assert info.value.exit_code == 2
+    assert _scratch_dirs() <= before  # never started
 
 
 def test_a_landing_slower_than_the_land_timeout_is_waited_for(tmp_path, sitl_binary):
