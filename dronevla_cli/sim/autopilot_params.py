@@ -17,9 +17,11 @@ M = mavlink
 
 REAL32, INT32, INT16, INT8 = (M.MAV_PARAM_TYPE_REAL32, M.MAV_PARAM_TYPE_INT32, M.MAV_PARAM_TYPE_INT16,
                               M.MAV_PARAM_TYPE_INT8)  # fmt: skip
-# Failsafe actions as each firmware numbers them (PX4 NAV_DLL_ACT, ArduCopter FS_GCS_ENABLE).
+# Failsafe actions as each firmware numbers them (PX4 NAV_DLL_ACT, ArduCopter FS_GCS_ENABLE). ArduCopter's
+# 3 is "SmartRTL or RTL" (what the bridge's SMART_RTL flies); 4 "SmartRTL or Land", 6 and 7 are not modelled:
+# set, they are refused (the old value echoed back).
 PX4_DLL_ACT = {0: "NONE", 2: "RTL", 3: "LAND"}
-AP_FS_GCS = {0: "NONE", 1: "RTL", 4: "SMART_RTL", 5: "LAND"}
+AP_FS_GCS = {0: "NONE", 1: "RTL", 3: "SMART_RTL", 5: "LAND"}
 
 
 @dataclass(frozen=True)

@@ -211,3 +211,21 @@ def test_signing_an_unsigned_vehicle_is_told_apart_from_a_missing_one(autopilot)
     with pytest.raises(VehicleError, match=r"is there, but its messages were dropped: [1-9]\d* unsigned"):
         h.connect()
     assert h.vehicle.signing_counts()["good"] == 0
+
+
+def test_the_fakes_fs_gcs_enable_numbers_are_arducopters(airframe):
+    """ArduCopter/Parameters.cpp: 1 RTL, 3 SmartRTL or RTL, 5 Land; one it does not model (4, SmartRTL or
+    Land) is refused: its old value comes back, and the confirmation says what the vehicle reports."""
+    from dronevla_cli.backends.ardupilot import set_params_confirmed
+    from dronevla_cli.sim.autopilot_params import INT8
+
+    h = Harness("fake", airframe, None)
+    try:
+        h.connect()
+        for number, action in ((3, "SMART_RTL"), (1, "RTL"), (5, "LAND")):
+            set_params_confirmed(h.vehicle, {"FS_GCS_ENABLE": (number, INT8)})
+            assert h.backend.bridge.params.fs_gcs_enable == action
+        with pytest.raises(ArdupilotBackendError, match=r"FS_GCS_ENABLE 4: it reports 5 after 3 PARAM_SETs"):
+            set_params_confirmed(h.vehicle, {"FS_GCS_ENABLE": (4, INT8)})
+    finally:
+        h.close()
