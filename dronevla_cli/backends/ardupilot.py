@@ -99,7 +99,7 @@ def gcs_failsafe_for(safety: SafetySpec, params: dict[str, float] | None = None)
     users = f"the backend params, in place of the mission's ({safety.failsafe}: {enable}, {timeout_s:g} s)"
     if "FS_GCS_ENABLE" in params:
         asked = params["FS_GCS_ENABLE"]
-        if asked != int(asked) or int(asked) not in FS_GCS_ACTIONS:
+        if not math.isfinite(asked) or asked != int(asked) or int(asked) not in FS_GCS_ACTIONS:
             raise ArdupilotBackendError(
                 f"FS_GCS_ENABLE {asked:g} in the firmware params is no GCS failsafe: with the link to us "
                 f"lost the copter would fly on unattended; leave it out (the mission's failsafe sets "
@@ -160,6 +160,7 @@ class ArdupilotBackend(SimBackend):
     warmup_sim_s: float = 0.0
     mocap_feed: Any = None  # --position-source mocap: the simulated Vicon feeding the EKF (mocap.sitl_feed)
     gcs_failsafe: GcsFailsafe | None = None  # set on the firmware by warm_up, before anything can arm
+    gcs_failsafe_confirmed = False  # warm_up saw every PARAM_VALUE echo
     _failsafe_logged = False
 
     def seams(self) -> Seams:
@@ -170,7 +171,7 @@ class ArdupilotBackend(SimBackend):
             self._failsafe_logged = True  # what the firmware was set to, once, in the mission log
             fs = self.gcs_failsafe
             log.log_event("autopilot_params", FS_GCS_ENABLE=fs.enable, FS_GCS_TIMEOUT=fs.timeout_s,
-                          source=fs.source, confirmed=True)  # fmt: skip
+                          source=fs.source, confirmed=self.gcs_failsafe_confirmed)  # fmt: skip
         drain_statustext(self.vehicle, log)
 
     def close(self) -> None:
@@ -306,6 +307,7 @@ def warm_up(
     vehicle.connect(wait_for_position=False)  # the loop below waits for the position, with progress
     if backend.gcs_failsafe is not None:
         set_gcs_failsafe(vehicle, backend.gcs_failsafe, progress)
+        backend.gcs_failsafe_confirmed = True
     next_report = 0.0
     while not (vehicle.state.sensors_health & PREARM_OK and vehicle.state.p_ned is not None):
         if sim.t > WARMUP_LIMIT_S:

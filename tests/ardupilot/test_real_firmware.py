@@ -139,6 +139,7 @@ def test_link_loss_with_the_default_mission_lands_by_the_firmwares_own_failsafe(
     assert final["landed"] and not final["armed"] and final["mode"] == "LAND"
     params = [m for _, m in log.json("/mission/event") if m["kind"] == "autopilot_params"]
     assert params and params[0]["FS_GCS_ENABLE"] == 5 and params[0]["FS_GCS_TIMEOUT"] == 5.0
+    assert params[0]["confirmed"]
     assert "mission's failsafe: land" in params[0]["source"]
     assert not _sitl_children()
 
