@@ -72,6 +72,7 @@ def teacher_latents(teacher, images: np.ndarray, log: Callable[[str], None] = pr
 
 def _openvino_vision(teacher, batch: int):
     """A function (batch, H, W, 3) uint8 -> the teacher's vision latents, on OpenVINO; None without it."""
+    import copy
     import tempfile
     from pathlib import Path
 
@@ -95,8 +96,12 @@ def _openvino_vision(teacher, batch: int):
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "vision.onnx"
         example = torch.randint(0, 256, (batch, size, size, 3), dtype=torch.uint8)
-        torch.onnx.export(Vision(teacher.vision).eval(), (example,), str(path), input_names=["image"],
-                          output_names=["latent"], opset_version=17, dynamo=False)  # fmt: skip
+        # Traced with autograd on (a copy that wants gradients): otherwise torch swaps in a fused
+        # encoder kernel ONNX has no op for.
+        vision = copy.deepcopy(teacher.vision).requires_grad_(True)
+        with torch.enable_grad():
+            torch.onnx.export(Vision(vision).eval(), (example,), str(path), input_names=["image"],
+                              output_names=["latent"], opset_version=17, dynamo=False)  # fmt: skip
         compiled = ov.Core().compile_model(str(path), "CPU", {"INFERENCE_PRECISION_HINT": "f32",
                                                                "PERFORMANCE_HINT": "LATENCY"})  # fmt: skip
     request = compiled.create_infer_request()
