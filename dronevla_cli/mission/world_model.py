@@ -626,9 +626,10 @@ class WorldModel:
         if est.facing_yaw is None or (square and not est.facing_square):
             est.facing_yaw, est.facing_square, est.facing_doubt = yaw, square, None
             return
-        if not square and abs(wrap_angle(yaw - est.facing_yaw)) > FACING_REVERSED_RAD:
-            doubt, est.facing_doubt = est.facing_doubt, yaw
-            if doubt is None or abs(wrap_angle(yaw - doubt)) > FACING_AGREE_RAD:
+        if not square and abs(float(wrap_angle(yaw - est.facing_yaw))) > FACING_REVERSED_RAD:
+            doubt = est.facing_doubt
+            est.facing_doubt = yaw
+            if doubt is None or abs(float(wrap_angle(yaw - doubt))) > FACING_AGREE_RAD:
                 return  # a lone reading this far off: the depth's reversal, until a second view says so
         est.facing_doubt = None
         a = self.person_alpha

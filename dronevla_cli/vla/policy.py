@@ -59,7 +59,8 @@ class TinyVLAGraspPolicy:
         if runtime == "openvino-student":  # the student stands in for `checkpoint`: its own weights
             from dronevla_cli.vla.student import SHIPPED_STUDENT, check_student
 
-            checkpoint = check_student(student_path or SHIPPED_STUDENT, checkpoint or SHIPPED_CHECKPOINT)
+            student = check_student(student_path or SHIPPED_STUDENT, checkpoint or SHIPPED_CHECKPOINT)
+            checkpoint = student
         self.model, self.meta = load_checkpoint(checkpoint)
         self.tokenizer = ByteTokenizer(self.model.cfg.max_prompt_tokens)
         self.threshold = float(
@@ -86,7 +87,7 @@ class TinyVLAGraspPolicy:
             from dronevla_cli.vla.openvino_frame import OpenVinoFrame
             from dronevla_cli.vla.student import frame_path
 
-            self._frame = OpenVinoFrame(frame_path(checkpoint), threads=threads, precision="f32")
+            self._frame = OpenVinoFrame(frame_path(student), threads=threads, precision="f32")
         if runtime == "onnx":
             import tempfile
 

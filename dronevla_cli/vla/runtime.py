@@ -7,9 +7,10 @@ installed it is `openvino-bf16` (`openvino_frame.py`): the float32 frame graph o
 in bfloat16, which compiles in about a second and measured the fastest grasp frame there (about 6 ms
 of CPU against int8's 10). Without them it is the int8 frame model on onnxruntime (`int8.py`),
 wherever one was built for the checkpoint: int8 products pay on any x86 CPU with AVX2 / VNNI, while
-bfloat16 without AMX or AVX-512 BF16 is emulated and slower than float32. Before int8, on such a CPU,
-comes the student distilled from the checkpoint (`openvino-student`, `student.py`): the same sizes
-over a 112 x 112 view, a quarter of the work a frame, in float32 on OpenVINO. The compiled torch-bf16
+bfloat16 without AMX or AVX-512 BF16 is emulated and slower than float32. The student distilled from
+the checkpoint (`openvino-student`, `student.py`: the same sizes over a 112 x 112 view, a third of
+int8's time a frame on an AVX2 CPU) is not `auto`'s choice yet: it is 0.2 points less accurate on
+the held-out frames and has not been flown in the seeded missions; name it in the config. The compiled torch-bf16
 runtime is never `auto`'s choice (it compiles for 20-30 s when a mission starts). Without either
 model for the checkpoint, or without onnxruntime, `auto` is float32 torch.
 """
@@ -68,10 +69,6 @@ def resolve_runtime(runtime: str, checkpoint: Path | str | None = None,
         why = _openvino_unusable(checkpoint)
         if why is None:
             return "openvino-bf16", f"auto: {cpu} has bfloat16 units ({', '.join(sorted(bf16_flags()))})"
-    else:
-        why = student_unusable(checkpoint)
-        if why is None:
-            return "openvino-student", f"auto: {cpu} has no bfloat16 units: the student of this checkpoint"
     try:
         import onnxruntime  # noqa: F401
     except ImportError:
@@ -80,7 +77,7 @@ def resolve_runtime(runtime: str, checkpoint: Path | str | None = None,
         check_int8_model(int8_path or SHIPPED_INT8, checkpoint)
     except Int8ModelError as exc:
         return "torch", f"auto: {exc}"
-    units = f"has bfloat16 units but {why}" if bf16_units() else f"has no bfloat16 units; student: {why}"
+    units = f"has bfloat16 units but {why}" if bf16_units() else "has no bfloat16 units"
     return "onnx-int8", f"auto: the int8 frame model of this checkpoint ({cpu} {units})"
 
 

@@ -53,7 +53,6 @@ def test_bench_json_has_latencies_device_and_params(shipped_onnx, tiny_dataset):
     assert "torch_bf16_frame_p50_ms" not in out
     # Every runtime through the flight policy, with its accuracy; the CPU's default named.
     from dronevla_cli.vla.runtime import resolve_runtime
-
     from dronevla_cli.vla.student import SHIPPED_STUDENT
 
     student = {"openvino-student"} if SHIPPED_STUDENT.is_file() else set()

@@ -36,9 +36,8 @@ def test_auto_is_the_int8_frame_without_bfloat16_units_and_torch_for_another_che
     from dronevla_cli.vla.checkpoint import save_checkpoint
 
     monkeypatch.setattr(rt, "cpu_flags", lambda: {"avx2", "avx512f", "avx512_vnni"})  # no bf16 units
-    monkeypatch.setattr(rt, "student_unusable", lambda checkpoint: "no student here")
     runtime, why = rt.resolve_runtime("auto")
-    assert runtime == "onnx-int8" and "has no bfloat16 units; student: no student here" in why
+    assert runtime == "onnx-int8" and "has no bfloat16 units" in why
     assert rt.resolve_runtime("torch") == ("torch", "named in the config")
     other = save_checkpoint(shipped_policy.model, tmp_path / "other.safetensors")  # another file
     runtime, why = rt.resolve_runtime("auto", other)

@@ -62,13 +62,13 @@ def test_a_student_is_refused_for_another_checkpoint_and_without_its_graph(pair,
 
 
 @pytest.mark.skipif(not SHIPPED_STUDENT.is_file(), reason="no student shipped")
-def test_auto_flies_the_shipped_student_where_no_bfloat16_units_are(monkeypatch, approach_scene, shipped_policy):
-    import dronevla_cli.vla.runtime as runtime
+def test_the_shipped_student_stands_in_for_the_shipped_checkpoint(approach_scene, shipped_policy):
     from dronevla_cli.vla.policy import TinyVLAGraspPolicy
+    from dronevla_cli.vla.runtime import resolve_runtime
 
-    monkeypatch.setattr(runtime, "bf16_units", lambda flags=None: False)
-    policy = TinyVLAGraspPolicy()
-    assert policy.runtime == "openvino-student" and "no bfloat16 units" in policy.runtime_reason
+    policy = TinyVLAGraspPolicy(runtime="openvino-student")
+    assert policy.model.cfg.input_pool == 2 and policy.threshold == pytest.approx(0.701, abs=1e-3)
+    assert resolve_runtime("auto")[0] != "openvino-student"  # named in the config, not auto's (README)
     # On real approach frames it decides as the teacher does.
     for target, along, prompt, expected in APPROACH_CASES:
         frame, _ = approach_scene.frame_at(target, along)
