@@ -10,8 +10,8 @@ wherever one was built for the checkpoint: int8 products pay on any x86 CPU with
 bfloat16 without AMX or AVX-512 BF16 is emulated and slower than float32. The student distilled from
 the checkpoint (`openvino-student`, `student.py`: the same sizes over a 112 x 112 view, a third of
 int8's time a frame on an AVX2 CPU) is not `auto`'s choice yet: it is 0.2 points less accurate on
-the held-out frames and has not been flown in the seeded missions; name it in the config. The compiled torch-bf16
-runtime is never `auto`'s choice (it compiles for 20-30 s when a mission starts). Without either
+the held-out frames and was flown in three seeded missions only; name it in the config. The compiled
+torch-bf16 runtime is never `auto`'s choice (it compiles for 20-30 s when a mission starts). Without either
 model for the checkpoint, or without onnxruntime, `auto` is float32 torch.
 """
 
