@@ -282,5 +282,10 @@ BEFORE_SEEN = ["white bowl", "yellow ball", "blue bottle", "red apple", "yellow 
 def test_the_ideal_profile_flies_a_recorded_survey_exactly(tmp_path):
     r = launch("survey the table", seed=3, log_dir=tmp_path, realism="ideal")
     assert r.outcome == "surveyed" and r.sim_time_s == 59.1 and r.seen == BEFORE_SEEN
-    assert {k: r.metrics[k] for k in RECORDED} == RECORDED  # to the last bit
+    # The largest error and the sample count to the last bit; the mean and rms are sums, whose last
+    # bits follow numpy's SIMD width (AVX-512 on the Xeon that recorded them, AVX2 on the AMD EPYC:
+    # 3e-15 apart), so to 1e-12 of themselves: stop 30's change moved the mean by 8%.
+    exact = ("cross_track_error_max_m", "cross_track_samples")
+    assert {k: r.metrics[k] for k in exact} == {k: RECORDED[k] for k in exact}
+    assert {k: r.metrics[k] for k in RECORDED} == pytest.approx(RECORDED, rel=1e-12, abs=0)
     assert len(read_log(r.log).poses("/vehicle/pose")) == 2956 and r.metrics["state_estimation_error_m"] == 0.0
