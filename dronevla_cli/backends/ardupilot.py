@@ -221,17 +221,8 @@ def build_ardupilot_backend(
     platform = _platform_400hz(platform)
     base = sim_parts(platform, world, mission, seed, detector, pose_estimator)
     sim = base.sim
-    # RTL (its GCS failsafe's action) at the mission's take-off height: the stock 15 m is above the ceiling.
-    room_params = {"RTL_ALT": round(100 * min(mission.altitudes.takeoff_m, world.room.height_m - 0.8))}
-    if position_source not in ("gps", "mocap"):
-        raise ArdupilotBackendError(f"--position-source {position_source!r}: use gps or mocap", exit_code=2)
-    from dronevla_cli.mocap.sitl_feed import MOCAP_PARAMS
-
-    source_params = MOCAP_PARAMS if position_source == "mocap" else {}
-    gcs_failsafe = gcs_failsafe_for(mission.safety, params)  # a user's FS_GCS_ENABLE 0 refused here
-    # The GCS failsafe is not in the boot file: it is set over MAVLink and confirmed, as on a real copter.
-    boot_params = {k: v for k, v in (params or {}).items() if k not in gcs_failsafe.params()}
-    sitl = ArdupilotSitl(binary, params={**room_params, **source_params, **boot_params})
+    boot_params, gcs_failsafe = _firmware_params(world, mission, position_source, params)
+    sitl = ArdupilotSitl(binary, params=boot_params)
     physics = vehicle = None
     try:
         physics = JsonPhysics(sim, sitl.json_port)
@@ -269,6 +260,22 @@ def build_ardupilot_backend(
             raise ArdupilotBackendError(f"ArduPilot SITL did not get ready: {exc}{said}") from None
         raise
     return backend
+
+
+def _firmware_params(world: WorldSpec, mission: MissionSpec, position_source: str,
+                     params: dict[str, float] | None) -> tuple[dict[str, float], Any]:  # fmt: skip
+    """(the firmware's boot-file parameters, the GCS failsafe to set over MAVLink once it is up)."""
+    # RTL (its GCS failsafe's action) at the mission's take-off height: the stock 15 m is above the ceiling.
+    room_params = {"RTL_ALT": round(100 * min(mission.altitudes.takeoff_m, world.room.height_m - 0.8))}
+    if position_source not in ("gps", "mocap"):
+        raise ArdupilotBackendError(f"--position-source {position_source!r}: use gps or mocap", exit_code=2)
+    from dronevla_cli.mocap.sitl_feed import MOCAP_PARAMS
+
+    source_params = MOCAP_PARAMS if position_source == "mocap" else {}
+    gcs_failsafe = gcs_failsafe_for(mission.safety, params)  # a user's FS_GCS_ENABLE 0 refused here
+    # The GCS failsafe is not in the boot file: it is set over MAVLink and confirmed, as on a real copter.
+    boot_params = {k: v for k, v in (params or {}).items() if k not in gcs_failsafe.params()}
+    return {**room_params, **source_params, **boot_params}, gcs_failsafe
 
 
 def _mocap_feed(sim: Any, sitl: ArdupilotSitl, physics: JsonPhysics, vehicle: Any, seed: int) -> Any:
