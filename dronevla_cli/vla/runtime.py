@@ -83,28 +83,27 @@ def resolve_runtime(runtime: str, checkpoint: Path | str | None = None,
 
 def student_unusable(checkpoint: Path | str) -> str | None:
     """Why `openvino-student` cannot stand in for `checkpoint` here, or None if it can."""
-    from dronevla_cli.vla.int8 import Int8ModelError
-    from dronevla_cli.vla.openvino_frame import openvino_available
     from dronevla_cli.vla.student import SHIPPED_STUDENT, check_student
 
-    if not openvino_available():
-        return "openvino is not installed"
-    try:
-        check_student(SHIPPED_STUDENT, checkpoint)
-    except Int8ModelError as exc:
-        return str(exc)
-    return None
+    return _openvino_refusal(lambda: check_student(SHIPPED_STUDENT, checkpoint))
 
 
 def _openvino_unusable(checkpoint: Path | str) -> str | None:
     """Why `openvino-bf16` cannot run `checkpoint` here, or None if it can."""
+    from dronevla_cli.vla.openvino_frame import SHIPPED_FLOAT_FRAME, check_float_frame
+
+    return _openvino_refusal(lambda: check_float_frame(SHIPPED_FLOAT_FRAME, checkpoint))
+
+
+def _openvino_refusal(check) -> str | None:
+    """Why an OpenVINO runtime cannot run: openvino missing, or what `check` (its graph's check) raised."""
     from dronevla_cli.vla.int8 import Int8ModelError
-    from dronevla_cli.vla.openvino_frame import SHIPPED_FLOAT_FRAME, check_float_frame, openvino_available
+    from dronevla_cli.vla.openvino_frame import openvino_available
 
     if not openvino_available():
         return "openvino is not installed"
     try:
-        check_float_frame(SHIPPED_FLOAT_FRAME, checkpoint)
+        check()
     except Int8ModelError as exc:
         return str(exc)
     return None

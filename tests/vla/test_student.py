@@ -23,10 +23,12 @@ def pair(tmp_path_factory):
     """(teacher checkpoint, its student with a frame graph beside it), small random models."""
     tmp = tmp_path_factory.mktemp("student")
     torch.manual_seed(0)
-    teacher = save_checkpoint(TinyVLA(TinyVLAConfig(**SMALL)), tmp / "teacher.safetensors", {"threshold": 0.5})
+    teacher = tmp / "teacher.safetensors"
+    save_checkpoint(TinyVLA(TinyVLAConfig(**SMALL)), teacher, {"threshold": 0.5})
     record = {"threshold": 0.37, "config": {"teacher": "teacher.safetensors",
                                             "teacher_sha256": checkpoint_digest(teacher)}}  # fmt: skip
-    student = save_checkpoint(TinyVLA(TinyVLAConfig(**SMALL, input_pool=2)), tmp / "student.safetensors", record)
+    student = tmp / "student.safetensors"
+    save_checkpoint(TinyVLA(TinyVLAConfig(**SMALL, input_pool=2)), student, record)
     build_student_frame(student)
     return teacher, student
 
@@ -61,11 +63,11 @@ def test_a_student_is_refused_for_another_checkpoint_and_without_its_graph(pair,
     assert check_student(student, teacher) == student
 
 
-@pytest.mark.skipif(not SHIPPED_STUDENT.is_file(), reason="no student shipped")
 def test_the_shipped_student_stands_in_for_the_shipped_checkpoint(approach_scene, shipped_policy):
     from dronevla_cli.vla.policy import TinyVLAGraspPolicy
     from dronevla_cli.vla.runtime import resolve_runtime
 
+    assert SHIPPED_STUDENT.is_file()  # it ships in the package (its graph beside it: check_student)
     policy = TinyVLAGraspPolicy(runtime="openvino-student")
     assert policy.model.cfg.input_pool == 2 and policy.threshold == pytest.approx(0.701, abs=1e-3)
     assert resolve_runtime("auto")[0] != "openvino-student"  # named in the config, not auto's (README)
