@@ -1,12 +1,16 @@
 """The speed-and-separation distance to the person, every tick (ISO 13855 / ISO/TS 15066 in spirit).
 
-    S = v_h * (T_a + T_r + T_s) + v_r * T_r + B + R + C + Z
+    S = v_h * (T_a + T_r + T_s) + v_r * T_r + B + R + U + C + Z
 
 - v_h: the person's speed toward the drone, from the filtered pose track (WorldModel.person.v_xy; for a
   walk, the faster of it and the slope of the last half second, which lags a walk that just began less);
 - v_r: the drone's speed toward the person (telemetry);
 - T_a: the age of the person observation the guard acts on (at least one perception period): the
   person may have walked on since; the drone's own position is current, so only v_h takes it;
+- U: for a person read coming at the drone, what they may have walked unseen: the age beyond a view's
+  usual (frames dropped) times how much faster than v_h ISO 13855's walking speed is. The track's speed
+  lags a walk that began just before the views stopped (seed 35: read 0.30 m/s, walked 0.66 m/s through a
+  0.56 s gap, and the guard fired when they were already inside S);
 - T_r, the reaction time: one control period + the vehicle's response (VEHICLE_RESPONSE_S);
 - T_s, the stopping time, and B, the braking distance, of the drone's closing speed at BRAKE_M_S2;
 - R = v_h^2 / (2 BRAKE_M_S2): what a person who keeps walking closes while the stopped drone speeds up
@@ -37,6 +41,10 @@ if TYPE_CHECKING:
 # VEHICLE_RESPONSE_S and BRAKE_M_S2 (from geometry.py, shared with the fence): the vehicle's response and
 # the braking assumed for S.
 MAX_OBSERVATION_AGE_S = 1.0  # an older observation is stale: taken as this old
+ISO_WALKING_M_S = 1.6  # ISO 13855's approach speed of a walking person
+# A view is usually at most this many perception periods old when the guard reads it (the frame interval
+# plus the pose estimator's latency: 0.08 + 0.055 s at 15 Hz); beyond it frames were dropped.
+USUAL_VIEW_PERIODS = 2.0
 
 
 @dataclass(frozen=True)
@@ -51,6 +59,7 @@ class Separation:
     stopping_s: float
     braking_m: float
     retreat_m: float
+    unseen_m: float = 0.0
 
     def as_dict(self) -> dict:
         return {k: round(v, 3) for k, v in vars(self).items()}
@@ -59,10 +68,11 @@ class Separation:
 def separation_distance(
     p_drone_xy: np.ndarray, v_drone_xy: np.ndarray, p_person_xy: np.ndarray, v_person_xy: np.ndarray,
     observation_age_s: float, perception_hz: float, control_hz: float, clearance_m: float, margin_m: float,
-    walks: bool = True,
+    walks: bool = True, approaching: bool = False,
 ) -> Separation:  # fmt: skip
     """S for the drone at `p_drone_xy` moving at `v_drone_xy`, the person at `p_person_xy`, `v_person_xy`
-    (`walks`: the track reads a walk, so R counts)."""
+    (`walks`: the track reads a walk, so R counts; `approaching`: the person is read coming at the drone,
+    so U counts)."""
     gap = np.asarray(p_person_xy, dtype=float) - np.asarray(p_drone_xy, dtype=float)
     d = float(np.linalg.norm(gap))
     u = gap / d if d > 1e-6 else np.zeros(2)
@@ -73,8 +83,12 @@ def separation_distance(
     t_s = v_r / BRAKE_M_S2
     b = v_r * v_r / (2.0 * BRAKE_M_S2)
     r = v_h * v_h / (2.0 * BRAKE_M_S2) if walks else 0.0
-    s = v_h * (age_s + t_r + t_s) + v_r * t_r + b + r + clearance_m + margin_m
-    return Separation(s, v_h, v_r, age_s, t_r, t_s, b, r)
+    u = 0.0
+    if approaching and v_h > 0.0:
+        unseen_s = max(0.0, age_s - USUAL_VIEW_PERIODS / perception_hz)
+        u = max(0.0, ISO_WALKING_M_S - v_h) * unseen_s
+    s = v_h * (age_s + t_r + t_s) + v_r * t_r + b + r + u + clearance_m + margin_m
+    return Separation(s, v_h, v_r, age_s, t_r, t_s, b, r, u)
 
 
 def for_context(ctx: MissionContext, margin_m: float, clearance_m: float | None = None,
@@ -94,12 +108,12 @@ def for_context(ctx: MissionContext, margin_m: float, clearance_m: float | None 
     rates = ctx.platform.rates
     v_drone = np.asarray(ctx.telemetry.v_world, dtype=float)[:2]
     c_m = ctx.mission.safety.clearance_m if clearance_m is None else clearance_m
+    approaching = walks or closing_in(ctx, person)
     return separation_distance(ctx.p[:2], v_drone, where, v_person, age_s, rates.perception_hz,
-                               rates.control_hz, c_m, margin_m, walks)  # fmt: skip
+                               rates.control_hz, c_m, margin_m, walks, approaching)  # fmt: skip
 
 
 WALK_TRACK_LAG_S = 0.4  # the track's least-squares speed reads most of a new walk after this long
-ISO_WALKING_M_S = 1.6  # ISO 13855's approach speed of a walking person
 
 
 def watch_range_m(perception_hz: float, control_hz: float, clearance_m: float, margin_m: float) -> float:

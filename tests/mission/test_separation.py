@@ -277,3 +277,41 @@ def test_a_back_off_near_the_fence_turns_along_it_and_the_fence_brakes_what_is_l
     v_at, _ = fence.limit_velocity(np.array([fence.x_max, 0.0, 1.3]), np.array([0.5, 0.0, 0.0]),
                                    brake_m_s2=BRAKE_M_S2)  # fmt: skip
     assert v_at[0] == 0.0
+
+
+def test_a_person_read_coming_at_the_drone_may_have_walked_at_iso_pace_while_unseen():
+    from dronevla_cli.mission.separation import ISO_WALKING_M_S
+
+    def s(age_s, approaching, v=-0.3):
+        return separation_distance(np.zeros(2), np.zeros(2), np.array([2.0, 0.0]), np.array([v, 0.0]),
+                                   age_s, 15.0, 50.0, 1.0, 0.08, walks=False, approaching=approaching)  # fmt: skip
+
+    # Seed 35's reading: 0.30 m/s toward the drone, the view 0.56 s old (frames dropped): unseen for the
+    # 0.56 - 2/15 s beyond a usual view, at up to 1.6 m/s, 1.3 m/s faster than read.
+    gap = s(0.56, approaching=True)
+    assert gap.unseen_m == pytest.approx((ISO_WALKING_M_S - 0.3) * (0.56 - 2 / 15))
+    assert gap.s_m == pytest.approx(s(0.56, approaching=False).s_m + gap.unseen_m)
+    assert s(0.12, approaching=True).unseen_m == 0.0  # a usual view: nothing unseen
+    assert s(0.56, approaching=True, v=0.3).unseen_m == 0.0  # walking away
+    assert s(0.56, approaching=True, v=-2.0).unseen_m == 0.0  # read faster than the bound already
+    assert s(5.0, approaching=True).unseen_m == pytest.approx(1.3 * (1.0 - 2 / 15))  # a stale view: 1 s at most
+
+
+def test_seed_35s_walk_through_dropped_frames_is_guarded_in_time(tmp_path):
+    """`eval --trials 1 --seed 35 --faults all`: a 0.66 m/s walk at the drone began just before 0.56 s of
+    dropped frames; the guard fired on the first view after the gap, the person already 0.986 m away
+    (clearance 1.0 m). With U in S it fires during the gap, on the last view's age."""
+    from dronevla_cli.eval.faults import faults_for_trial
+    from dronevla_cli.mission.launch import launch
+    from dronevla_cli.record.reader import read_log
+
+    faults = faults_for_trial("all", 35)
+    assert "person_walks_at_drone" in faults and "frame_drops" in faults
+    r = launch("bring me the red cup", seed=35, log_dir=tmp_path, faults=faults)
+    assert not r.invariant_violations, r.invariant_violations
+    events = [m for _, m in read_log(r.log).json("/mission/event")]
+    walk = next(m for m in events if m["kind"] == "fault" and m["fault"] == "person_walks_at_drone")
+    guards = [m for m in events if m["kind"] == "guard" and m["event"] == "person_too_close"
+              and m["state"] == "deliver_transit"]  # fmt: skip
+    assert walk["speed_m_s"] == pytest.approx(0.657, abs=1e-3)
+    assert any(g["unseen_m"] > 0.0 for g in guards)  # S counted what the walker may have done unseen
