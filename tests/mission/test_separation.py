@@ -284,7 +284,8 @@ def test_a_person_read_coming_at_the_drone_may_have_walked_at_iso_pace_while_uns
 
     def s(age_s, approaching, v=-0.3):
         return separation_distance(np.zeros(2), np.zeros(2), np.array([2.0, 0.0]), np.array([v, 0.0]),
-                                   age_s, 15.0, 50.0, 1.0, 0.08, walks=False, approaching=approaching)  # fmt: skip
+                                   age_s, 15.0, 50.0, 1.0, 0.08, walks=False,
+                                   approaching=approaching)  # fmt: skip
 
     # Seed 35's reading: 0.30 m/s toward the drone, the view 0.56 s old (frames dropped): unseen for the
     # 0.56 - 2/15 s beyond a usual view, at up to 1.6 m/s, 1.3 m/s faster than read.
@@ -294,7 +295,8 @@ def test_a_person_read_coming_at_the_drone_may_have_walked_at_iso_pace_while_uns
     assert s(0.12, approaching=True).unseen_m == 0.0  # a usual view: nothing unseen
     assert s(0.56, approaching=True, v=0.3).unseen_m == 0.0  # walking away
     assert s(0.56, approaching=True, v=-2.0).unseen_m == 0.0  # read faster than the bound already
-    assert s(5.0, approaching=True).unseen_m == pytest.approx(1.3 * (1.0 - 2 / 15))  # a stale view: 1 s at most
+    stale = s(5.0, approaching=True)  # a stale view counts 1 s at most
+    assert stale.unseen_m == pytest.approx(1.3 * (1.0 - 2 / 15))
 
 
 def test_seed_35s_walk_through_dropped_frames_is_guarded_in_time(tmp_path):
