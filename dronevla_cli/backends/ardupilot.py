@@ -23,9 +23,8 @@ drone stands (local NED's origin -> its known start position in the world).
 from __future__ import annotations
 
 import contextlib
-import math
+import functools
 from collections.abc import Callable
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -40,25 +39,24 @@ from dronevla_cli.backends.base import (
 )
 from dronevla_cli.backends.observers import mission_observers
 from dronevla_cli.backends.sim import SimBackend, sim_parts
-from dronevla_cli.config import MissionSpec, PlatformConfig, SafetySpec, WorldSpec
+from dronevla_cli.config import MissionSpec, PlatformConfig, WorldSpec
 from dronevla_cli.sim.ardupilot_sitl import ArdupilotSitl, SitlError, find_sitl_binary
 from dronevla_cli.sim.json_physics import ArdupilotClock, JsonPhysics, PhysicsError
+from dronevla_cli.vehicle import mavlink_failsafe as _failsafe
 from dronevla_cli.vehicle.base import VehicleError
+from dronevla_cli.vehicle.mavlink_failsafe import (  # noqa: F401  (re-exported: the GCS failsafe's tables)
+    FS_GCS_ACTIONS,
+    FS_GCS_AFTER_OURS_S,
+    FS_GCS_FOR_FAILSAFE,
+    FS_GCS_TIMEOUT_RANGE_S,
+    PARAM_ECHO_TIMEOUT_S,
+    PARAM_SET_TRIES,
+    GcsFailsafe,
+)
 
 PHYSICS_HZ = 400.0  # SIM_RATE_HZ: one firmware packet, one MuJoCo step
 PREARM_OK = 1 << 28  # MAV_SYS_STATUS_PREARM_CHECK in SYS_STATUS health: the pre-arm checks pass
 WARMUP_LIMIT_S = 150.0  # sim seconds the EKF may take to be ready (measured: ~41 s)
-
-# FS_GCS_ENABLE as ArduCopter numbers it (ArduCopter/Parameters.cpp); 0 (the stock value) is no failsafe.
-FS_GCS_ACTIONS = {1: "RTL", 3: "SmartRTL or RTL", 4: "SmartRTL or Land", 5: "Land",
-                  6: "DO_LAND_START or RTL", 7: "Brake or Land"}  # fmt: skip
-FS_GCS_FOR_FAILSAFE = {"land": 5, "return": 1}  # the mission's safety.failsafe -> FS_GCS_ENABLE
-FS_GCS_TIMEOUT_RANGE_S = (2.0, 120.0)  # FS_GCS_TIMEOUT's documented range; the stock value is 5 s
-# The firmware's failsafe comes after our own link guard (safety.link_timeout_s, 3 s by default), never
-# before it: a dropout our guard rides out must not hand the flight to the autopilot.
-FS_GCS_AFTER_OURS_S = 2.0
-PARAM_ECHO_TIMEOUT_S = 1.0  # per PARAM_SET, on the driver's clock
-PARAM_SET_TRIES = 3
 
 
 class ArdupilotBackendError(BackendError):
@@ -68,87 +66,23 @@ class ArdupilotBackendError(BackendError):
         super().__init__(message, exit_code)
 
 
-@dataclass(frozen=True)
-class GcsFailsafe:
-    """What the firmware's GCS failsafe is set to: FS_GCS_ENABLE, FS_GCS_TIMEOUT (s), and whence."""
+def _as_backend_error(fn: Callable[..., Any]) -> Callable[..., Any]:
+    """The shared failsafe code (vehicle.mavlink_failsafe, also `--backend mavlink`'s) raising this backend's
+    ArdupilotBackendError: the same message and exit code."""
 
-    enable: int
-    timeout_s: float
-    source: str  # "the mission's failsafe: land", or the backend params (the user's own values)
+    @functools.wraps(fn)
+    def wrapped(*args: Any, **kwargs: Any) -> Any:
+        try:
+            return fn(*args, **kwargs)
+        except _failsafe.FailsafeError as exc:
+            raise ArdupilotBackendError(str(exc), exc.exit_code) from None
 
-    def params(self) -> dict[str, tuple[float, int]]:
-        """name -> (value, MAV_PARAM_TYPE_*), as the firmware declares them (AP_Int8, AP_Float)."""
-        from dronevla_cli.sim.autopilot_params import INT8, REAL32
-
-        return {"FS_GCS_ENABLE": (float(self.enable), INT8), "FS_GCS_TIMEOUT": (self.timeout_s, REAL32)}
-
-    def describe(self) -> str:
-        return (f"FS_GCS_ENABLE {self.enable} ({FS_GCS_ACTIONS[self.enable]}), "
-                f"FS_GCS_TIMEOUT {self.timeout_s:g} s, from {self.source}")  # fmt: skip
+    return wrapped
 
 
-def gcs_failsafe_for(safety: SafetySpec, params: dict[str, float] | None = None) -> GcsFailsafe:
-    """The GCS failsafe for a mission: its `failsafe` (land -> 5, return -> 1) after its link timeout,
-    unless the user's `params` name FS_GCS_ENABLE / FS_GCS_TIMEOUT themselves (then theirs, said so).
-    ArdupilotBackendError (exit 2) for a user's value that is no failsafe (0) or out of range."""
-    params = params or {}
-    low_s, high_s = FS_GCS_TIMEOUT_RANGE_S
-    timeout_s = float(min(high_s, max(5.0, math.ceil(safety.link_timeout_s + FS_GCS_AFTER_OURS_S))))
-    enable = FS_GCS_FOR_FAILSAFE[safety.failsafe]
-    source = f"the mission's failsafe: {safety.failsafe}"
-    users = f"the backend params, in place of the mission's ({safety.failsafe}: {enable}, {timeout_s:g} s)"
-    if "FS_GCS_ENABLE" in params:
-        asked = params["FS_GCS_ENABLE"]
-        if not math.isfinite(asked) or asked != int(asked) or int(asked) not in FS_GCS_ACTIONS:
-            raise ArdupilotBackendError(
-                f"FS_GCS_ENABLE {asked:g} in the firmware params is no GCS failsafe: with the link to us "
-                f"lost the copter would fly on unattended; leave it out (the mission's failsafe sets "
-                f"{enable}) or use one of {', '.join(f'{k} {v}' for k, v in FS_GCS_ACTIONS.items())}",
-                exit_code=2,
-            )
-        enable, source = int(asked), users
-    if "FS_GCS_TIMEOUT" in params:
-        asked_s = float(params["FS_GCS_TIMEOUT"])
-        if not low_s <= asked_s <= high_s:
-            raise ArdupilotBackendError(
-                f"FS_GCS_TIMEOUT {asked_s:g} s in the firmware params: ArduCopter takes "
-                f"{low_s:g}-{high_s:g} s",
-                exit_code=2,
-            )
-        timeout_s, source = asked_s, users
-    return GcsFailsafe(enable, timeout_s, source)
-
-
-def set_params_confirmed(
-    vehicle: Any,
-    wanted: dict[str, tuple[float, int]],
-    echo_timeout_s: float = PARAM_ECHO_TIMEOUT_S,
-    tries: int = PARAM_SET_TRIES,
-    why: str = "",
-) -> None:
-    """PARAM_SET each `name -> (value, MAV_PARAM_TYPE_*)` and wait for the firmware's PARAM_VALUE echo
-    with that value (`tries` times, `echo_timeout_s` each); ArdupilotBackendError (exit 3) naming the
-    parameter, what came back and `why` it matters, where one is not confirmed."""
-    from dronevla_cli.sim.autopilot_params import encode
-
-    st = vehicle.state
-    for name, (value, kind) in wanted.items():
-        seen = None
-        for _ in range(tries):
-            with vehicle._lock:  # the driver's I/O thread (a real-time link) sends on the same socket
-                vehicle.params.pop(name, None)
-                vehicle.link.mav.param_set_send(st.system, st.component, name.encode(),
-                                                encode("ardupilot", kind, value), kind)  # fmt: skip
-            vehicle._wait(lambda n=name: n in vehicle.params, echo_timeout_s)
-            seen = vehicle.params.get(name, seen)
-            if name in vehicle.params and abs(vehicle.params[name] - value) < 1e-3:
-                break
-        else:
-            said = "no PARAM_VALUE came back" if seen is None else f"it reports {seen:g}"
-            raise ArdupilotBackendError(
-                f"the autopilot did not confirm {name} {value:g}: {said} after {tries} PARAM_SETs "
-                f"({echo_timeout_s:g} s each); not arming{why}"
-            )
+gcs_failsafe_for = _as_backend_error(_failsafe.gcs_failsafe_for)
+set_params_confirmed = _as_backend_error(_failsafe.set_params_confirmed)
+set_gcs_failsafe = _as_backend_error(_failsafe.set_gcs_failsafe)
 
 
 class ArdupilotBackend(SimBackend):
@@ -333,14 +267,3 @@ def warm_up(
     if progress is not None:
         progress(f"ArduPilot ready after {warmup_s:.0f} s of sim time; the mission clock starts now")
     return warmup_s
-
-
-def set_gcs_failsafe(
-    vehicle: Any, failsafe: GcsFailsafe, progress: Callable[[str], None] | None = None
-) -> None:
-    """Set the firmware's GCS failsafe on a connected, disarmed `vehicle` and confirm it; exit 3 if not."""
-    why = (f": without its GCS failsafe ({failsafe.describe()}) a copter that loses the link to us would "
-           "fly on unattended")  # fmt: skip
-    set_params_confirmed(vehicle, failsafe.params(), why=why)
-    if progress is not None:
-        progress(f"ArduPilot GCS failsafe set and confirmed: {failsafe.describe()}")
