@@ -155,7 +155,8 @@ def check(
         str, typer.Option(help="gps, or mocap: also check the external-navigation parameters (read only).")
     ] = "gps",
 ) -> None:
-    """A pre-flight report: autopilot, firmware, mode, armed, estimator, battery, message rates, signing.
+    """A pre-flight report: autopilot, firmware, mode, armed, estimator, battery, message rates, signing,
+    the autopilot's link-loss failsafe (read only: off fails; `dronevla run` sets it from the mission).
 
     Exit codes: [bold]0[/] every check passed; [bold]2[/] usage errors; [bold]3[/] a check failed or the
     vehicle did not answer.

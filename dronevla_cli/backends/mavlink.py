@@ -10,6 +10,12 @@ invariants only the geofence and the setpoint stream are checked. It flies on th
 Perception is built before the link opens, so a missing model or camera fails
 before anything talks to the vehicle; then the driver connects and the pre-flight checks of
 `dronevla vehicle check` run on the same link, and a failing one refuses the mission.
+
+The autopilot's own link-loss failsafe (ArduCopter FS_GCS_ENABLE / FS_GCS_TIMEOUT, PX4 NAV_DLL_ACT /
+COM_DL_LOSS_T; vehicle.mavlink_failsafe) is one of those checks. Off, as the firmware ships it, and with
+every other check passing, it is set from the mission's `safety.failsafe` and confirmed by its PARAM_VALUE
+echo before anything can arm; the owner's own failsafe is kept and said so; neither confirmed: refused
+(exit 3), the vehicle left disarmed. What was used goes into the mission log (`autopilot_params`).
 """
 
 from __future__ import annotations
@@ -28,7 +34,7 @@ from dronevla_cli.backends.base import (
 )
 from dronevla_cli.backends.observers import mission_observers
 from dronevla_cli.clock import Clock, WallClock
-from dronevla_cli.config import MissionSpec, PlatformConfig, WorldSpec
+from dronevla_cli.config import MissionSpec, PlatformConfig, SafetySpec, WorldSpec
 from dronevla_cli.geometry import Geofence, camera_mount_transform
 from dronevla_cli.types import Telemetry
 from dronevla_cli.vehicle.base import Vehicle
@@ -51,8 +57,15 @@ class MavlinkBackend(Backend):
                  pose_estimator: PoseEstimator) -> None:  # fmt: skip
         super().__init__(vehicle, clock, camera, detector, pose_estimator)
         self.check: Any = None  # the pre-flight CheckReport
+        self.link_failsafe: Any = None  # the GcsFailsafe in use (vehicle.mavlink_failsafe), confirmed
+        self.link_failsafe_set = False  # True: we set it from the mission; False: the vehicle's own
+        self._failsafe_logged = False
 
     def poll(self, log: MissionLog) -> None:
+        if not self._failsafe_logged and self.link_failsafe is not None:
+            self._failsafe_logged = True  # what the autopilot's failsafe was, once, in the mission log
+            log.log_event("autopilot_params", **self.link_failsafe.event(), set=self.link_failsafe_set,
+                          confirmed=True)  # fmt: skip
         drain_statustext(self.vehicle, log)
 
     def advance(self, t: float, telemetry: Telemetry) -> None:
@@ -145,6 +158,31 @@ def preflight_failure(report: Any) -> str:
     return f"pre-flight check on {report.connect} failed, not arming: " + "; ".join(failed)
 
 
+def preflight(
+    vehicle: Any, connect: str, safety: SafetySpec, *, listen_s: float = PREFLIGHT_LISTEN_S,
+    require_signing: bool = False,
+) -> tuple[Any, Any, bool]:  # fmt: skip
+    """`dronevla vehicle check` on a connected, disarmed MavlinkVehicle, then its link-loss failsafe: kept
+    where the owner set one, set from `safety.failsafe` and confirmed where it is off. (the CheckReport, the
+    GcsFailsafe in use, whether we set it); MavlinkBackendError (exit 3) naming every failed check."""
+    from dronevla_cli.vehicle.check import LINK_FAILSAFE, CheckReport, check_vehicle
+    from dronevla_cli.vehicle.mavlink_failsafe import FailsafeError, ensure_link_failsafe
+
+    report = check_vehicle(vehicle, CheckReport(connect), listen_s=listen_s, require_signing=require_signing)
+    reading = report.link_failsafe
+    others_fail = any(i.ok is False and i.name != LINK_FAILSAFE for i in report.items)
+    if others_fail or not (report.passed or reading.disabled):
+        raise MavlinkBackendError(preflight_failure(report), exit_code=3)  # nothing written
+    try:
+        used, was_set = ensure_link_failsafe(vehicle, safety, reading)
+    except FailsafeError as exc:
+        raise MavlinkBackendError(str(exc), exc.exit_code) from None
+    if was_set:  # the item that failed on "off" now names what was set and confirmed
+        item = next(i for i in report.items if i.name == LINK_FAILSAFE)
+        item.value, item.ok, item.why = f"set and confirmed: {used.describe()}", True, ""
+    return report, used, was_set
+
+
 def build_mavlink_backend(
     platform: PlatformConfig,
     world: WorldSpec,
@@ -157,9 +195,9 @@ def build_mavlink_backend(
     require_signing: bool = False,
     listen_s: float = PREFLIGHT_LISTEN_S,
 ) -> MavlinkBackend:
-    """Perception, the vehicle on `connect`, then the pre-flight checks; MavlinkBackendError if one fails."""
+    """Perception, the vehicle on `connect`, then the pre-flight checks and the autopilot's link-loss
+    failsafe (`preflight`); MavlinkBackendError if one fails."""
     from dronevla_cli.vehicle.base import VehicleError
-    from dronevla_cli.vehicle.check import CheckReport, check_vehicle
     from dronevla_cli.vehicle.mavlink_io import ConnectionStringError
     from dronevla_cli.vehicle.mavlink_vehicle import MavlinkVehicle
 
@@ -190,12 +228,9 @@ def build_mavlink_backend(
             vehicle.connect(wait_for_position=False)
         except VehicleError as exc:
             raise MavlinkBackendError(str(exc), exit_code=3) from None
-        report = check_vehicle(
-            vehicle, CheckReport(connect), listen_s=listen_s, require_signing=require_signing
+        backend.check, backend.link_failsafe, backend.link_failsafe_set = preflight(
+            vehicle, connect, mission.safety, listen_s=listen_s, require_signing=require_signing
         )
-        backend.check = report
-        if not report.passed:
-            raise MavlinkBackendError(preflight_failure(report), exit_code=3)
     except BaseException:
         backend.close()
         raise

@@ -134,10 +134,11 @@ class BridgeParams:
 
     com_of_loss_t: float = 1.0  # PX4: offboard setpoints missing this long -> Hold
     com_dl_loss_t: float = 10.0  # PX4: no GCS heartbeat this long -> NAV_DLL_ACT
-    nav_dll_act: str = "RTL"  # PX4: RTL, LAND or NONE (PX4's own default is disabled; a mission wants one)
+    nav_dll_act: str = "RTL"  # PX4: RTL (NAV_DLL_ACT 2), LAND (3) or NONE (0, PX4's own default: disabled)
     fs_gcs_timeout: float = 5.0  # ArduCopter: no GCS heartbeat this long -> FS_GCS_ENABLE
-    # ArduCopter: RTL (FS_GCS_ENABLE 1), SMART_RTL (4: SmartRTL or RTL), LAND (5), or NONE (0). The real
-    # firmware flies plain RTL for 1 (tests/ardupilot/test_contract.py).
+    # ArduCopter: RTL (FS_GCS_ENABLE 1), SMART_RTL (3: SmartRTL or RTL; ArduCopter/Parameters.cpp), LAND (5),
+    # or NONE (0, the stock value). The real firmware flies plain RTL for 1 (tests/ardupilot/test_contract).
+    # These defaults are a mission's (sitl.bridge_params_for), not stock: a stock vehicle's test sets NONE.
     fs_gcs_enable: str = "RTL"
     guid_timeout: float = 3.0  # ArduCopter: a velocity target lapses after this long
     # PX4 engages OFFBOARD once a setpoint is younger than COM_OF_LOSS_T (offboardCheck.cpp); a longer

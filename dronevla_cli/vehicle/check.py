@@ -2,11 +2,15 @@
 
 report = run_check("udpin:0.0.0.0:14550", listen_s=3.0)
 report.passed, report.items          # [CheckItem(name, value, ok, why), ...]
+
+It only reads: the autopilot's link-loss failsafe (FS_GCS_ENABLE / NAV_DLL_ACT, vehicle.mavlink_failsafe)
+fails while it is off; `dronevla run --backend mavlink` then sets it from the mission before arming.
 """
 
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
+from typing import Any
 
 from dronevla_cli.vehicle.base import VehicleError
 
@@ -18,6 +22,7 @@ RATE_MESSAGES = (
     "SYS_STATUS",
     "BATTERY_STATUS",
 )
+LINK_FAILSAFE = "link-loss failsafe"  # the item that judges the autopilot's own failsafe
 
 
 @dataclass
@@ -36,6 +41,7 @@ class CheckReport:
     items: list[CheckItem] = field(default_factory=list)
     rates_hz: dict[str, float] = field(default_factory=dict)
     statustext: list[str] = field(default_factory=list)
+    link_failsafe: Any = field(default=None, repr=False)  # the LinkFailsafeReading judged
 
     @property
     def passed(self) -> bool:
@@ -137,6 +143,18 @@ def _judge_signing(vehicle, st, signing_key, report: CheckReport, require_signin
         )
 
 
+def _judge_link_failsafe(vehicle, report: CheckReport) -> None:
+    """The autopilot's own link-loss failsafe, read (never written): off, Hold, or not answered fails."""
+    from dronevla_cli.vehicle.mavlink_failsafe import read_link_failsafe
+
+    reading = read_link_failsafe(vehicle)
+    report.link_failsafe = reading
+    report.add(LINK_FAILSAFE, *reading.verdict())
+    offboard = reading.offboard_loss()  # PX4: what it does first when our setpoints stop
+    if offboard is not None:
+        report.add("offboard-loss action", offboard)
+
+
 def check_vehicle(
     vehicle,
     report: CheckReport,
@@ -200,5 +218,6 @@ def check_vehicle(
 
         for name, value, ok, why in check_extnav(vehicle):
             report.add(f"param {name}", value, ok, why)
+    _judge_link_failsafe(vehicle, report)
     report.statustext = [text for _, _, text in vehicle.statustext]
     return report

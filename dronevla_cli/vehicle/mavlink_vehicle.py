@@ -461,7 +461,7 @@ class MavlinkVehicle(Vehicle):
             self._watch_mode()
         elif st.autopilot is None or src != st.system:
             return
-        elif kind == "PARAM_VALUE":  # answers to PARAM_REQUEST_READ (vehicle check reads, never writes)
+        elif kind == "PARAM_VALUE":  # answers to PARAM_REQUEST_READ and PARAM_SET (raw: see mavlink_failsafe)
             self.params[msg.param_id] = float(msg.param_value)
         elif kind == "LOCAL_POSITION_NED":
             st.p_ned = np.array([msg.x, msg.y, msg.z], dtype=float)
