@@ -74,6 +74,13 @@ def serve(
     ekf_ready_s: Annotated[
         float, typer.Option(min=0, help="Seconds before the estimator has a position.")
     ] = 1.0,
+    link_failsafe_off: Annotated[
+        bool,
+        typer.Option(
+            help="Boot with the link-loss failsafe off, as the firmware ships it (FS_GCS_ENABLE / "
+            "NAV_DLL_ACT 0), not the default mission's."
+        ),
+    ] = False,
     signing_key_file: KeyFile = None,
     config: Annotated[
         Path | None, typer.Option(help="Platform config; default: config/default.yaml.")
@@ -108,9 +115,12 @@ def serve(
 
     backend = sim_parts(platform, world_spec, mission, seed)  # the sim's parts: no mission flies here
     assert isinstance(backend.vehicle, SimVehicle)
+    params = bridge_params_for(mission, autopilot)
+    if link_failsafe_off:  # what `vehicle check` and `run --backend mavlink` meet on a stock vehicle
+        params.nav_dll_act = params.fs_gcs_enable = "NONE"
     try:
         bridge = MavlinkBridge(backend.sim, backend.vehicle, autopilot, mavlink,
-                               params=bridge_params_for(mission, autopilot), ekf_ready_s=ekf_ready_s,
+                               params=params, ekf_ready_s=ekf_ready_s,
                                signing_key=key, mirror=mavlink_out)  # fmt: skip
     except ConnectionStringError as exc:
         backend.sim.close()
