@@ -50,6 +50,8 @@ def signing_key_or_exit(key_file: Path | None) -> bytes | None:
     return None
 
 
+LINK_FAILSAFE_OFF_HELP = ("Boot with the link-loss failsafe off, as the firmware ships it (FS_GCS_ENABLE / "
+                          "NAV_DLL_ACT 0), not the default mission's.")  # fmt: skip
 KeyFile = Annotated[
     Path | None, typer.Option(help="MAVLink 2 signing key file (default: $DRONEVLA_MAVLINK_KEY).")
 ]
@@ -74,13 +76,7 @@ def serve(
     ekf_ready_s: Annotated[
         float, typer.Option(min=0, help="Seconds before the estimator has a position.")
     ] = 1.0,
-    link_failsafe_off: Annotated[
-        bool,
-        typer.Option(
-            help="Boot with the link-loss failsafe off, as the firmware ships it (FS_GCS_ENABLE / "
-            "NAV_DLL_ACT 0), not the default mission's."
-        ),
-    ] = False,
+    link_failsafe_off: Annotated[bool, typer.Option(help=LINK_FAILSAFE_OFF_HELP)] = False,
     signing_key_file: KeyFile = None,
     config: Annotated[
         Path | None, typer.Option(help="Platform config; default: config/default.yaml.")
@@ -119,9 +115,8 @@ def serve(
     if link_failsafe_off:  # what `vehicle check` and `run --backend mavlink` meet on a stock vehicle
         params.nav_dll_act = params.fs_gcs_enable = "NONE"
     try:
-        bridge = MavlinkBridge(backend.sim, backend.vehicle, autopilot, mavlink,
-                               params=params, ekf_ready_s=ekf_ready_s,
-                               signing_key=key, mirror=mavlink_out)  # fmt: skip
+        bridge = MavlinkBridge(backend.sim, backend.vehicle, autopilot, mavlink, params=params,
+                               ekf_ready_s=ekf_ready_s, signing_key=key, mirror=mavlink_out)  # fmt: skip
     except ConnectionStringError as exc:
         backend.sim.close()
         _fail_usage(str(exc))
