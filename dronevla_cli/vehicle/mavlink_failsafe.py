@@ -259,7 +259,7 @@ class LinkFailsafeReading:
         if action in r.actions:
             if self.offboard_excepted():
                 return (f"{r.action_name} {action} ({r.actions[action]}), but COM_DLL_EXCEPT "
-                        f"{int(self.values['COM_DLL_EXCEPT'])} ignores the link loss in Offboard", False,
+                        f"{int(self.values['COM_DLL_EXCEPT'] or 0)} ignores the link loss in Offboard", False,
                         "clear COM_DLL_EXCEPT bit 2 (Offboard): we fly in Offboard")  # fmt: skip
             return f"{r.action_name} {action} ({r.actions[action]}){timeout}", True, ""
         choices = ", ".join(f"{k} {v}" for k, v in r.actions.items())
