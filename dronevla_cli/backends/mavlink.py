@@ -132,8 +132,8 @@ def build_perception(platform: PlatformConfig, clock: Any, seed: int) -> tuple[A
         camera = build_camera(platform.camera, T_body_cam, clock)
         if platform.perception.detector.type == "oracle" and not getattr(camera, "has_segmentation", False):
             raise MavlinkBackendError(
-                f"{getattr(platform.camera, 'log', platform.camera.type)}: the oracle detector needs the log's segmentation "
-                "(/truth/segmentation, in sim dry-run logs); use --detector grounding-dino"
+                f"{getattr(platform.camera, 'log', platform.camera.type)}: the oracle detector needs the "
+                "log's segmentation (/truth/segmentation, in sim dry-run logs); use --detector grounding-dino"
             )
         # A real flight does not wait for the model: it detects in a worker thread, which reports a
         # frame the detector fails on (the oracle on a log frame without segmentation) and goes on.
@@ -177,9 +177,9 @@ def preflight(
         used, was_set = ensure_link_failsafe(vehicle, safety, reading)
     except FailsafeError as exc:
         raise MavlinkBackendError(str(exc), exc.exit_code) from None
-    if was_set:  # the item that failed on "off" now names what was set and confirmed
-        item = next(i for i in report.items if i.name == LINK_FAILSAFE)
-        item.value, item.ok, item.why = f"set and confirmed: {used.describe()}", True, ""
+    item = next(i for i in report.items if i.name == LINK_FAILSAFE)  # now: what is used, and whence
+    how = "set and confirmed" if was_set else "kept"
+    item.value, item.ok, item.why = f"{how}: {used.describe()}", True, ""
     return report, used, was_set
 
 

@@ -139,8 +139,11 @@ def test_px4_stock_fails_the_check_then_preflight_sets_land_and_confirms_it(px4)
 def test_px4_owners_return_is_kept_and_nothing_is_written(px4):
     backend, mission = px4
     backend.bridge.params.nav_dll_act = "RTL"
-    _, used, was_set = preflight(backend.vehicle, "fake px4", mission.safety, listen_s=LISTEN_S)
-    assert not was_set and used.enable == 2 and "vehicle's own parameters" in used.source
+    report, used, was_set = preflight(backend.vehicle, "fake px4", mission.safety, listen_s=LISTEN_S)
+    assert not was_set and used.enable == 2
+    item = next(i for i in report.items if i.name == LINK_FAILSAFE)
+    said = "kept: NAV_DLL_ACT 2 (Return mode), COM_DL_LOSS_T 10 s, from the vehicle's own parameters, "
+    assert item.ok and item.value == said + "in place of the mission's (land: 3, 5 s)"
     assert backend.bridge.rx_counts.get("PARAM_SET", 0) == 0
 
 
