@@ -50,6 +50,8 @@ def signing_key_or_exit(key_file: Path | None) -> bytes | None:
     return None
 
 
+LINK_FAILSAFE_OFF_HELP = ("Boot with the link-loss failsafe off, as the firmware ships it (FS_GCS_ENABLE / "
+                          "NAV_DLL_ACT 0), not the default mission's.")  # fmt: skip
 KeyFile = Annotated[
     Path | None, typer.Option(help="MAVLink 2 signing key file (default: $DRONEVLA_MAVLINK_KEY).")
 ]
@@ -74,6 +76,7 @@ def serve(
     ekf_ready_s: Annotated[
         float, typer.Option(min=0, help="Seconds before the estimator has a position.")
     ] = 1.0,
+    link_failsafe_off: Annotated[bool, typer.Option(help=LINK_FAILSAFE_OFF_HELP)] = False,
     signing_key_file: KeyFile = None,
     config: Annotated[
         Path | None, typer.Option(help="Platform config; default: config/default.yaml.")
@@ -108,10 +111,12 @@ def serve(
 
     backend = sim_parts(platform, world_spec, mission, seed)  # the sim's parts: no mission flies here
     assert isinstance(backend.vehicle, SimVehicle)
+    params = bridge_params_for(mission, autopilot)
+    if link_failsafe_off:  # what `vehicle check` and `run --backend mavlink` meet on a stock vehicle
+        params.nav_dll_act = params.fs_gcs_enable = "NONE"
     try:
-        bridge = MavlinkBridge(backend.sim, backend.vehicle, autopilot, mavlink,
-                               params=bridge_params_for(mission, autopilot), ekf_ready_s=ekf_ready_s,
-                               signing_key=key, mirror=mavlink_out)  # fmt: skip
+        bridge = MavlinkBridge(backend.sim, backend.vehicle, autopilot, mavlink, params=params,
+                               ekf_ready_s=ekf_ready_s, signing_key=key, mirror=mavlink_out)  # fmt: skip
     except ConnectionStringError as exc:
         backend.sim.close()
         _fail_usage(str(exc))
@@ -155,7 +160,8 @@ def check(
         str, typer.Option(help="gps, or mocap: also check the external-navigation parameters (read only).")
     ] = "gps",
 ) -> None:
-    """A pre-flight report: autopilot, firmware, mode, armed, estimator, battery, message rates, signing.
+    """A pre-flight report: autopilot, firmware, mode, armed, estimator, battery, message rates, signing,
+    the autopilot's link-loss failsafe (read only: off fails; `dronevla run` sets it from the mission).
 
     Exit codes: [bold]0[/] every check passed; [bold]2[/] usage errors; [bold]3[/] a check failed or the
     vehicle did not answer.
