@@ -13,6 +13,10 @@ Vision or Motion Capture Systems"):
 
 from __future__ import annotations
 
+from dronevla_cli.sim.autopilot_params import INT32
+from dronevla_cli.vehicle.mavlink_failsafe import PARAM_KINDS
+from dronevla_cli.vehicle.mavlink_failsafe import read_params as read_decoded
+
 # name -> (allowed values, what is wrong otherwise); a callable judges bit fields.
 ARDUPILOT_EXTNAV = {
     "EK3_SRC1_POSXY": ({6}, "horizontal position must come from ExternalNav (6)"),
@@ -43,15 +47,15 @@ def judge(autopilot: str, values: dict[str, float | None]) -> list[tuple[str, st
     return items
 
 
+# PX4 sends an integer parameter's bytes inside PARAM_VALUE's float (MAV_PARAM_TYPE_INT32, bytewise): read
+# as a float, EKF2_HGT_REF 3 is 4.2e-45 and rounds to 0. ArduPilot casts, so its are plain floats.
+EXTNAV_KINDS = {"EKF2_EV_CTRL": INT32, "EKF2_HGT_REF": INT32, "EKF2_GPS_CTRL": INT32}
+
+
 def read_params(vehicle, names, timeout_s: float = 3.0) -> dict[str, float | None]:
-    """PARAM_REQUEST_READ for each name (read-only: nothing is ever set); None where none came back."""
-    link = vehicle.link
-    st = vehicle.state
-    for name in names:
-        vehicle.params.pop(name, None)
-        link.mav.param_request_read_send(st.system, st.component, name.encode(), -1)
-    vehicle._wait(lambda: all(n in vehicle.params for n in names), timeout_s)
-    return {n: vehicle.params.get(n) for n in names}
+    """PARAM_REQUEST_READ for each name (read-only: nothing is ever set), decoded as the firmware packs
+    it; None where none came back."""
+    return read_decoded(vehicle, list(names), timeout_s, kinds={**PARAM_KINDS, **EXTNAV_KINDS})
 
 
 def check_extnav(vehicle, timeout_s: float = 3.0) -> list[tuple[str, str, bool, str]]:

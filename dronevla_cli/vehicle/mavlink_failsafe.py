@@ -296,9 +296,12 @@ class LinkFailsafeReading:
 
 
 def read_params(vehicle: Any, names: list[str], timeout_s: float, optional: tuple[str, ...] = (),
-                optional_s: float = PARAM_OPTIONAL_S) -> dict[str, float | None]:  # fmt: skip
+                optional_s: float = PARAM_OPTIONAL_S,
+                kinds: dict[str, int] | None = None) -> dict[str, float | None]:  # fmt: skip
     """PARAM_REQUEST_READ for `names` and `optional` (nothing is ever set); each decoded as the vehicle's
-    firmware packs it; None where none came back (`optional` ones get `optional_s` more after the others)."""
+    firmware packs it (`kinds`: name -> INT8 / INT32 / REAL32, default the failsafe's, else REAL32); None
+    where none came back (`optional` ones get `optional_s` more after the others)."""
+    kinds = PARAM_KINDS if kinds is None else kinds
     autopilot = vehicle.state.autopilot or "ardupilot"
     st = vehicle.state
     every = [*names, *optional]
@@ -310,7 +313,7 @@ def read_params(vehicle: Any, names: list[str], timeout_s: float, optional: tupl
         vehicle._wait(lambda: all(n in vehicle.params for n in optional), optional_s)
     raw = {n: vehicle.params.get(n) for n in every}
     return {
-        n: None if v is None else decode(autopilot, PARAM_KINDS.get(n, REAL32), v) for n, v in raw.items()
+        n: None if v is None else decode(autopilot, kinds.get(n, REAL32), v) for n, v in raw.items()
     }
 
 
