@@ -67,7 +67,8 @@ def build_backend(
 
         backend = build_mavlink_backend(platform, world, mission, config.connect, autopilot=config.autopilot,
                                         seed=seed, signing_key=config.signing_key,
-                                        require_signing=config.require_signing)  # fmt: skip
+                                        require_signing=config.require_signing,
+                                        progress=progress)  # fmt: skip
     else:  # pragma: no cover - the union is closed
         raise TypeError(f"not a backend config: {config!r}")
     try:

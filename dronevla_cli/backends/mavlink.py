@@ -21,6 +21,7 @@ echo before anything can arm; the owner's own failsafe is kept and said so; neit
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import Any
 
 from dronevla_cli.backends.base import (
@@ -194,9 +195,10 @@ def build_mavlink_backend(
     signing_key: bytes | None = None,
     require_signing: bool = False,
     listen_s: float = PREFLIGHT_LISTEN_S,
+    progress: Callable[[str], None] | None = None,
 ) -> MavlinkBackend:
     """Perception, the vehicle on `connect`, then the pre-flight checks and the autopilot's link-loss
-    failsafe (`preflight`); MavlinkBackendError if one fails."""
+    failsafe (`preflight`; `progress` is told which failsafe is in use); MavlinkBackendError if one fails."""
     from dronevla_cli.vehicle.base import VehicleError
     from dronevla_cli.vehicle.mavlink_io import ConnectionStringError
     from dronevla_cli.vehicle.mavlink_vehicle import MavlinkVehicle
@@ -231,6 +233,9 @@ def build_mavlink_backend(
         backend.check, backend.link_failsafe, backend.link_failsafe_set = preflight(
             vehicle, connect, mission.safety, listen_s=listen_s, require_signing=require_signing
         )
+        if progress is not None:
+            how = "set and confirmed" if backend.link_failsafe_set else "kept"
+            progress(f"link-loss failsafe {how}: {backend.link_failsafe.describe()}")
     except BaseException:
         backend.close()
         raise

@@ -132,6 +132,7 @@ def test_run_sets_a_stock_px4s_failsafe_logs_it_and_flies(stock, survey_log, fas
     said = "set and confirmed: NAV_DLL_ACT 3 (Land mode), COM_DL_LOSS_T 5 s, from the mission's failsafe: "
     said += "land"
     assert item["ok"] and item["value"] == said
+    assert "link-loss failsafe " + said in r.output  # said as it happens, not only in the log
     events = [m for _, m in log.json("/mission/event") if m["kind"] == "autopilot_params"]
     assert len(events) == 1
     assert {k: events[0][k] for k in ("NAV_DLL_ACT", "COM_DL_LOSS_T", "set", "confirmed")} == {
