@@ -153,14 +153,16 @@ def _scan_straight(blocked, n, d, side, goal):
     while True:
         n += d
         steps += 1
-        if blocked[u(n)]:
-            return -1
-        if n == goal:
-            return steps
-        if (not blocked[u(n + side)] and blocked[u(n - d + side)]) or (
-            not blocked[u(n - side)] and blocked[u(n - d - side)]
-        ):
-            return steps
+        # One branch a step, on one expression for every reason to stop (blocked, the goal, a forced
+        # neighbour): on a random grid each of the separate tests it replaces was mispredicted often.
+        stop = (
+            blocked[u(n)]
+            | (n == goal)
+            | ((not blocked[u(n + side)]) & blocked[u(n - d + side)])
+            | ((not blocked[u(n - side)]) & blocked[u(n - d - side)])
+        )
+        if stop:
+            return -1 if blocked[u(n)] else steps
 
 
 @njit(cache=True, inline="always")
@@ -168,7 +170,7 @@ def _forced_side(blocked, cur, d, side):
     """Whether the neighbour ``cur + side`` of a jump point reached along axial offset ``d`` is forced:
     free, while the cell behind it is blocked (without corner cutting it is reached best through ``cur``).
     One expression, no branch: numba then keeps no reference count on ``blocked`` for the call."""
-    return (not blocked[cur + side]) & blocked[cur - d + side]
+    return (not blocked[np.uint64(cur + side)]) & blocked[np.uint64(cur - d + side)]
 
 
 @njit(cache=True, inline="always")
@@ -357,10 +359,11 @@ def _bucket_ring(n_cells, w, delta):
 def _push(q_head, q_next, q_ent, n_ent, b_low, mask, f, g, key):
     """Append (g, key) to the bucket of ``f`` (never one below ``b_low``, the lowest still open:
     rounding may put a successor's f a hair under its parent's); returns the entry count."""
+    u = np.uint64  # unsigned indices (all >= 0): no negative-index fix-up on each access, as in the scans
     b = max(int(f * (1.0 / BUCKET_WIDTH)), b_low)
-    q_ent[n_ent, 0], q_ent[n_ent, 1] = g, key
-    q_next[n_ent] = q_head[b & mask]
-    q_head[b & mask] = n_ent
+    q_ent[u(n_ent), 0], q_ent[u(n_ent), 1] = g, key
+    q_next[u(n_ent)] = q_head[u(b & mask)]
+    q_head[u(b & mask)] = n_ent
     return n_ent + 1
 
 
@@ -371,11 +374,12 @@ def _relax(labelled, g, parent, q_head, q_next, q_ent, n_ent, b_low, mask, cur, 
     ``labelled`` is a bitset (one bit a cell, 128 kB at 1000 x 1000, cleared every search): most labels
     go to cells not labelled yet, and this test stays in cache where a 2-byte stamp per cell (2 MB) did
     not; 8% of the search's time."""
-    word, bit = jp >> 6, np.uint64(1) << np.uint64(jp & 63)
-    if (labelled[word] & bit) and ng >= g[jp]:
+    u = np.uint64
+    word, bit = u(jp >> 6), u(1) << u(jp & 63)
+    if (labelled[word] & bit) and ng >= g[u(jp)]:
         return n_ent
     labelled[word] |= bit
-    g[jp], parent[jp] = ng, cur
+    g[u(jp)], parent[u(jp)] = ng, cur
     return _push(q_head, q_next, q_ent, n_ent, b_low, mask, ng + h, ng, 16 * jp + code)
 
 
@@ -414,21 +418,22 @@ def _jps(blocked, w, goal, labelled, g, parent, q_head, q_ent, q_next, room, st)
     ``_fill_dirs``: a helper that did both made numba count references to the grid and the directions
     every expansion (``NRT_incref`` in the compiled loop; now only at its entry and exits).
     """
+    u = np.uint64  # every index below is >= 0: unsigned ones spare numba's negative-index fix-up
     mask, dirs = q_head.shape[0] - 1, np.empty((8, 2), dtype=np.int64)
     g_row, g_col = goal // w, goal % w
     b_low, n_ent, live, expanded, g_goal = int(st[0]), int(st[1]), int(st[2]), int(st[3]), st[4]
     while live > 0:
-        e = q_head[b_low & mask]
+        e = q_head[u(b_low & mask)]
         if e < 0:
             b_low += 1
             continue
         if b_low * BUCKET_WIDTH >= g_goal:  # no label left can improve the goal's cost
             break
-        q_head[b_low & mask] = q_next[e]
+        q_head[u(b_low & mask)] = q_next[u(e)]
         live -= 1
-        g_cur, key = q_ent[e, 0], int(q_ent[e, 1])
+        g_cur, key = q_ent[u(e), 0], int(q_ent[u(e), 1])
         cur, code = key >> 4, key & 15
-        if g_cur > g[cur]:
+        if g_cur > g[u(cur)]:
             continue  # stale: a better label came later
         if cur == goal:
             g_goal = g_cur
@@ -447,7 +452,7 @@ def _jps(blocked, w, goal, labelled, g, parent, q_head, q_ent, q_next, room, st)
             dirs, dr, dc, _forced_side(blocked, cur, d, -side), _forced_side(blocked, cur, d, side)
         )
         for i in range(n_dirs):
-            dr, dc = dirs[i, 0], dirs[i, 1]
+            dr, dc = dirs[u(i), 0], dirs[u(i), 1]
             a, b = dr * w, dc
             if dr == 0 or dc == 0:  # a straight scan
                 m = _scan_straight(blocked, cur, a + b, w if dr == 0 else 1, goal)
@@ -457,10 +462,9 @@ def _jps(blocked, w, goal, labelled, g, parent, q_head, q_ent, q_next, room, st)
                                    cur, cur + m * (a + b), g_cur + m, 3 * (dr + 1) + (dc + 1), h)  # fmt: skip
                 continue
             n, k = cur, 0  # a diagonal run: each cell's two axial scans
-            while not (blocked[n + a] or blocked[n + b]):  # no corner cutting
+            # the next diagonal cell and both cells the step passes between free (no corner cutting)
+            while not (blocked[u(n + a)] | blocked[u(n + b)] | blocked[u(n + a + b)]):
                 n, k = n + a + b, k + 1
-                if blocked[n]:
-                    break
                 g_n, n_row, n_col = g_cur + k * SQRT2, r + k * dr, c + k * dc
                 if n == goal:
                     n_ent = _relax(labelled, g, parent, q_head, q_next, q_ent, n_ent, b_low, mask,
