@@ -6,7 +6,9 @@
 
 Needs the ``bench`` extra (``pip install -e '.[bench]'``). Each row is one grid, corner to corner:
 empty, 20% random obstacles, two walls (the detour case), at each size, plus the paper's room at
-5 / 2 / 1 cm. Times are medians of ``--repeats`` runs of the search alone (grids built beforehand):
+5 / 2 / 1 cm. Times are medians of ``--repeats`` runs of the search alone (grids built beforehand);
+the project's two kernels and pyastar2d are timed in rounds that run each once in turn, so a load that
+comes and goes on a shared machine falls on all three alike:
 
 - ``project_ms``: ``planning.astar.astar`` (jump point search, numba), ``project_astar_ms`` its plain
   A* kernel: our cost model (8-connected, 1 / sqrt(2), no corner cutting, octile heuristic). Each
@@ -123,6 +125,20 @@ def median_ms(fn, repeats: int) -> tuple[float, object]:
     return statistics.median(times) * 1e3, out
 
 
+def interleaved_medians_ms(fns, repeats: int) -> list[tuple[float, object]]:
+    """``median_ms`` of each of ``fns``, timed in ``repeats`` rounds that call each once in turn: a load
+    that comes and goes on a shared machine then falls on every search alike, not on one search's block
+    of runs, so the ratios of these medians compare like with like."""
+    times: list[list[float]] = [[] for _ in fns]
+    outs: list[object] = [None] * len(fns)
+    for _ in range(repeats):
+        for i, fn in enumerate(fns):
+            t0 = CLOCK()
+            outs[i] = fn()
+            times[i].append(CLOCK() - t0)
+    return [(statistics.median(t) * 1e3, out) for t, out in zip(times, outs, strict=True)]
+
+
 def jps_kernel(blocked: np.ndarray):
     """The jump point search ``astar`` runs on a padded grid of this size (heap below BUCKET_MIN_CELLS)."""
     return astar_jit.jps_flat if blocked.size >= astar_jit.BUCKET_MIN_CELLS else astar_jit.jps_heap_flat
@@ -163,13 +179,18 @@ def pathfinding_search(occ: np.ndarray, start, goal):
 
 def bench_grid(name: str, occ: np.ndarray, start, goal, args) -> dict:
     """One row: the four searches on ``occ`` from ``start`` to ``goal``."""
-    project_ms, cells = median_ms(lambda: astar(occ, start, goal), args.repeats)
     project_cold_ms, _ = median_ms(lambda: cold_astar(occ, start, goal), args.repeats)
-    astar_ms, cells_a = median_ms(lambda: astar(occ, start, goal, method="astar"), args.repeats)
+    (project_ms, cells), (astar_ms, cells_a), (py2d_ms, py2d_path) = interleaved_medians_ms(
+        [
+            lambda: astar(occ, start, goal),
+            lambda: astar(occ, start, goal, method="astar"),
+            pyastar2d_search(occ, start, goal),
+        ],
+        args.repeats,
+    )
     w = occ.shape[1] + 2
     blocked = np.pad(occ, 1, constant_values=True).ravel()
     s_flat, g_flat = (start[0] + 1) * w + start[1] + 1, (goal[0] + 1) * w + goal[1] + 1
-    py2d_ms, py2d_path = median_ms(pyastar2d_search(occ, start, goal), args.repeats)
     pf_ms, pf_path = median_ms(pathfinding_search(occ, start, goal), args.pf_repeats)
     cost = path_cost(cells) if cells else None
     costs = [cost, path_cost(cells_a) if cells_a else None, path_cost(pf_path) if pf_path else None]
