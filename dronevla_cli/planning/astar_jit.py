@@ -154,7 +154,9 @@ def _scan_straight(blocked, n, d, side, goal):
         n += d
         steps += 1
         # One branch a step, on one expression for every reason to stop (blocked, the goal, a forced
-        # neighbour): on a random grid each of the separate tests it replaces was mispredicted often.
+        # neighbour): on a random grid each of the separate tests it replaces went either way at random;
+        # the bucket search on 1000 x 1000 with 20% obstacles took 7% less time (long empty runs, as
+        # between the two walls, lose the first test's early exit: 1.65 ms against 1.52).
         stop = (
             blocked[u(n)]
             | (n == goal)
