@@ -24,6 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
+from dronevla_cli.vla.preprocess import block_mean
+
 # Built by `build_float_frame` from the shipped checkpoint (README, "TinyVLA grasp frame").
 SHIPPED_FLOAT_FRAME = Path(__file__).resolve().parent / "weights" / "tinyvla-frame.onnx"
 OPSET = 17
@@ -56,7 +58,9 @@ def fast_frame_module(model):
     """``int8.frame_module(model)`` rewritten for speed, same weights, same function (eval mode):
 
     - the image comes in as the camera gives it, (N, 224, 224, 3) uint8, and is scaled to [0, 1] and
-      put channels-first inside the graph (no float copy in Python);
+      put channels-first inside the graph (no float copy in Python); a student's (``input_pool`` > 1)
+      comes in as its view, the block means of those pixels, (N, 112, 112, 3) float32 in 0..255
+      (``preprocess.block_mean``: 60 us in Python, where pooling in the graph cost 300 us);
     - attention is written batch-first with q, k and v from one product and split by one reshape
       (torch's export of ``nn.MultiheadAttention`` goes sequence-first: 34 transposes, 11 here);
     - the last encoder layer computes only the class token's output (keys and values still from every
@@ -70,9 +74,9 @@ def fast_frame_module(model):
             super().__init__()
             self.vision, self.head = m.vision, m.head
 
-        def forward(self, images_u8, text_latent):
+        def forward(self, images, text_latent):
             v = self.vision
-            x = v.tokens(images_u8.permute(0, 3, 1, 2).float() / 255.0)
+            x = v.tokens(images.permute(0, 3, 1, 2).float() / 255.0, pooled=v.input_pool > 1)
             *layers, last = v.encoder.layers  # norm_first layers: x + attn(norm1 x), then + ff(norm2 x)
             for layer in layers:
                 h = layer.norm1(x)
@@ -86,14 +90,22 @@ def fast_frame_module(model):
     return FastFrameModule(model).eval()
 
 
+def image_input(cfg) -> str:
+    """What a frame graph of a model with config `cfg` reads as its image (its metadata's image_input)."""
+    k = cfg.input_pool
+    return "uint8 NHWC" if k == 1 else f"float32 NHWC {k}x{k} block means"
+
+
 def export_fast_frame_onnx(model, path: Path | str) -> Path:
-    """Write ``fast_frame_module(model)`` (float32) as ONNX: inputs image (uint8 NHWC), text_latent."""
+    """Write ``fast_frame_module(model)`` (float32) as ONNX: inputs image (``image_input``), text_latent."""
     import torch
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    size, dim = model.cfg.image_size, model.cfg.text_dim
-    args = (torch.randint(0, 256, (2, size, size, 3), dtype=torch.uint8), torch.randn(2, dim))
+    cfg = model.cfg
+    size, k = cfg.image_size // cfg.input_pool, cfg.input_pool
+    image = torch.randint(0, 256, (2, size, size, 3), dtype=torch.uint8)
+    args = (image if k == 1 else image.float(), torch.randn(2, cfg.text_dim))
     torch.onnx.export(
         fast_frame_module(model.float().eval()), args, str(path), input_names=["image", "text_latent"],
         output_names=["logits"], dynamic_axes={k: {0: "batch"} for k in ("image", "text_latent", "logits")},
@@ -111,7 +123,7 @@ def build_float_frame(model, path: Path | str, digest: str) -> Path:
 
     path = export_fast_frame_onnx(model, path)
     stamped = onnx.load(str(path))
-    onnx.helper.set_model_props(stamped, {DIGEST_KEY: digest, "image_input": "uint8 NHWC"})
+    onnx.helper.set_model_props(stamped, {DIGEST_KEY: digest, "image_input": image_input(model.cfg)})
     onnx.save(stamped, str(path))
     return path
 
@@ -140,6 +152,8 @@ class OpenVinoFrame:
 
     Each batch size gets its own compile with static shapes (batch 1 at once, others when first
     asked): with the graph's dynamic batch left open a frame cost 6.3 ms of CPU here, static 4.5 ms.
+    A graph whose image input is float32 (a student's, ``image_input``) reads the block means of the
+    uint8 frames it is given, at its own input's size (``preprocess.block_mean``).
     """
 
     def __init__(self, path: Path | str, threads: int = 1, precision: str = "bf16"):
@@ -155,6 +169,9 @@ class OpenVinoFrame:
             "ENABLE_CPU_PINNING": False,
         }
         self._requests: dict[int, tuple] = {}
+        image = self._core.read_model(self._path).inputs[0]
+        self._view_px = image.get_partial_shape()[1].get_length()  # the side of the image it reads
+        self._pooled = image.get_element_type() == ov.Type.f32
         # What the CPU plugin really runs: "bf16" with bfloat16 units, "f32" where it has none.
         self.precision = self._request(1)[0].get_property("INFERENCE_PRECISION_HINT").get_type_name()
         self._latent_one: np.ndarray | None = None  # the text latent bound to batch 1's request
@@ -177,7 +194,10 @@ class OpenVinoFrame:
         """Logits (N, 2) of ``images`` (N, H, W, 3) uint8 under ``text_latent`` (N, text_dim)."""
         _, request, output = self._request(images.shape[0])
         self._latent_one = None  # batch 1's request may be rebound below
-        feeds = [np.ascontiguousarray(images, dtype=np.uint8),
+        if self._pooled:
+            k = images.shape[1] // self._view_px
+            images = np.stack([block_mean(image, k) for image in images])
+        feeds = [np.ascontiguousarray(images, dtype=np.float32 if self._pooled else np.uint8),
                  np.ascontiguousarray(text_latent, dtype=np.float32)]  # fmt: skip
         # A copy: the request's output buffer is reused by the next call.
         return np.array(request.infer(feeds)[output], copy=True)
@@ -191,7 +211,10 @@ class OpenVinoFrame:
         if self._latent_one is not text_latent:
             request.get_input_tensor(1).data[0] = text_latent
             self._latent_one = text_latent
-        request.get_input_tensor(0).data[0] = image
+        if self._pooled:
+            block_mean(image, image.shape[0] // self._view_px, out=request.get_input_tensor(0).data[0])
+        else:
+            request.get_input_tensor(0).data[0] = image
         request.infer()
         open_, close = request.get_output_tensor(0).data[0]
         gap = float(open_) - float(close)  # softmax over {open, close}, without overflow either way

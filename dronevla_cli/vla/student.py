@@ -5,8 +5,9 @@
 
 The student (`distill.py`, `TinyVLAConfig(input_pool=2)`) reads a 112 x 112 view of the same 224 x 224
 frame: its encoder's 49 patches cost about a quarter of the teacher's 196. Its frame graph is
-`openvino_frame.fast_frame_module` of the student (the 2 x 2 block mean is inside the graph, so the
-policy hands it the same uint8 frame) and runs on OpenVINO in float32. It stands in for one teacher:
+`openvino_frame.fast_frame_module` of the student and runs on OpenVINO in float32; it reads the exact
+2 x 2 block means of the uint8 frame (`preprocess.block_mean`, made by `OpenVinoFrame` from the same
+frame the teacher would get: cheaper there than pooling inside the graph). It stands in for one teacher:
 its header records the teacher's sha256, and a policy asked for another checkpoint refuses it. Its
 own threshold (calibrated on its validation split) and its text encoder (the teacher's, kept frozen
 while it trained) come with it.

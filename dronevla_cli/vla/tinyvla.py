@@ -78,9 +78,10 @@ class VisionEncoder(nn.Module):
         self.register_buffer("mean", torch.tensor(IMAGE_MEAN).view(1, 3, 1, 1), persistent=False)
         self.register_buffer("std", torch.tensor(IMAGE_STD).view(1, 3, 1, 1), persistent=False)
 
-    def tokens(self, images: torch.Tensor) -> torch.Tensor:
-        """The encoder's input: the class token and one token per patch, positions added (N, 1 + P, dim)."""
-        if self.input_pool > 1:  # block means: the same as pooling after the per-channel normalisation
+    def tokens(self, images: torch.Tensor, pooled: bool = False) -> torch.Tensor:
+        """The encoder's input: the class token and one token per patch, positions added (N, 1 + P, dim).
+        `pooled`: `images` are already the input_pool x input_pool block means (the student's view)."""
+        if self.input_pool > 1 and not pooled:  # the same as pooling after the per-channel normalisation
             images = nn.functional.avg_pool2d(images, self.input_pool)
         x = self.patch((images - self.mean) / self.std).flatten(2).transpose(1, 2)
         return torch.cat([self.cls.expand(x.shape[0], -1, -1), x], dim=1) + self.pos

@@ -47,6 +47,14 @@ def test_the_student_flies_with_its_own_weights_threshold_and_frame_graph(pair):
         assert policy.p_close(image, "bring me the red cup") == pytest.approx(
             reference.p_close(image, "bring me the red cup"), abs=1e-5
         )
+    # Its graph reads the 112 x 112 block means, made from the uint8 frames it is handed, batch or one.
+    assert policy._frame._pooled and policy._frame._view_px == 112
+    images = rng.integers(0, 256, (3, 224, 224, 3), dtype=np.uint8)
+    latent = rng.standard_normal((3, 64)).astype(np.float32)
+    logits = policy._frame(images, latent)
+    for i in range(3):
+        p = policy._frame.p_close(images[i], latent[i])
+        assert p == pytest.approx(1.0 / (1.0 + np.exp(logits[i, 0] - logits[i, 1])), abs=1e-6)
 
 
 def test_a_student_is_refused_for_another_checkpoint_and_without_its_graph(pair, tmp_path):
