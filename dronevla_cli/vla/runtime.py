@@ -1,18 +1,19 @@
 """Which TinyVLA runtime `auto` means on this machine, and why.
 
-    runtime, why = resolve_runtime("auto")      # e.g. ("openvino-bf16", "auto: ... AMX ...")
+    runtime, why = resolve_runtime("auto")      # e.g. ("openvino-student", "auto: ... no bfloat16 units ...")
 
 `auto` chooses by the CPU it finds. With bfloat16 units (AMX, or AVX-512 BF16) and OpenVINO
 installed it is `openvino-bf16` (`openvino_frame.py`): the float32 frame graph of the checkpoint run
 in bfloat16, which compiles in about a second and measured the fastest grasp frame there (about 6 ms
-of CPU against int8's 10). Without them it is the int8 frame model on onnxruntime (`int8.py`),
-wherever one was built for the checkpoint: int8 products pay on any x86 CPU with AVX2 / VNNI, while
-bfloat16 without AMX or AVX-512 BF16 is emulated and slower than float32. The student distilled from
-the checkpoint (`openvino-student`, `student.py`: the same sizes over a 112 x 112 view, a third of
-int8's time a frame on an AVX2 CPU) is not `auto`'s choice yet: it is 0.2 points less accurate on
-the held-out frames and was flown in three seeded missions only; name it in the config. The compiled
-torch-bf16 runtime is never `auto`'s choice (it compiles for 20-30 s when a mission starts). Without either
-model for the checkpoint, or without onnxruntime, `auto` is float32 torch.
+of CPU against int8's 10). Without them it is `openvino-student` (`student.py`) where the student
+distilled from the checkpoint ships: the same sizes over a 112 x 112 view, in float32 on OpenVINO,
+a third of int8's time a frame on an AVX2 CPU (under 5 ms on the AMD EPYC of the README) and within
+0.2 points of the teacher's held-out accuracy; bfloat16 without AMX or AVX-512 BF16 is emulated and
+slower than float32. Without a student it is the int8 frame model on onnxruntime (`int8.py`),
+wherever one was built for the checkpoint (int8 products pay on any x86 CPU with AVX2 / VNNI). The
+checkpoint stays the reference: name `torch` for it. The compiled torch-bf16 runtime is never
+`auto`'s choice (it compiles for 20-30 s when a mission starts). Without any of these for the
+checkpoint, or without onnxruntime, `auto` is float32 torch.
 """
 
 from __future__ import annotations
@@ -69,6 +70,16 @@ def resolve_runtime(runtime: str, checkpoint: Path | str | None = None,
         why = _openvino_unusable(checkpoint)
         if why is None:
             return "openvino-bf16", f"auto: {cpu} has bfloat16 units ({', '.join(sorted(bf16_flags()))})"
+        units = f"has bfloat16 units but {why}"
+    else:
+        why = student_unusable(checkpoint)
+        if why is None:
+            return "openvino-student", (
+                f"auto: the student distilled from this checkpoint ({cpu} has no bfloat16 units: its "
+                "112 x 112 frame in float32 costs about a third of the teacher's in int8, and it scores "
+                "within 0.2 points of the teacher on the held-out frames, README)"
+            )
+        units = f"has no bfloat16 units; no student: {why}"
     try:
         import onnxruntime  # noqa: F401
     except ImportError:
@@ -76,8 +87,7 @@ def resolve_runtime(runtime: str, checkpoint: Path | str | None = None,
     try:
         check_int8_model(int8_path or SHIPPED_INT8, checkpoint)
     except Int8ModelError as exc:
-        return "torch", f"auto: {exc}"
-    units = f"has bfloat16 units but {why}" if bf16_units() else "has no bfloat16 units"
+        return "torch", f"auto: {exc} ({cpu} {units})"
     return "onnx-int8", f"auto: the int8 frame model of this checkpoint ({cpu} {units})"
 
 

@@ -29,15 +29,16 @@ def test_int8_decides_as_float32_on_approach_frames(approach_scene, shipped_poli
         assert abs(a.details["vla_p_close"] - b.details["vla_p_close"]) < 0.15
 
 
-def test_auto_is_the_int8_frame_without_bfloat16_units_and_torch_for_another_checkpoint(
+def test_auto_is_the_int8_frame_without_bfloat16_units_or_a_student_and_torch_for_another_checkpoint(
     tmp_path, shipped_policy, monkeypatch
 ):
     from dronevla_cli.vla import runtime as rt
     from dronevla_cli.vla.checkpoint import save_checkpoint
 
     monkeypatch.setattr(rt, "cpu_flags", lambda: {"avx2", "avx512f", "avx512_vnni"})  # no bf16 units
+    monkeypatch.setattr(rt, "student_unusable", lambda checkpoint: "openvino is not installed")
     runtime, why = rt.resolve_runtime("auto")
-    assert runtime == "onnx-int8" and "has no bfloat16 units" in why
+    assert runtime == "onnx-int8" and "has no bfloat16 units; no student: openvino is not installed" in why
     assert rt.resolve_runtime("torch") == ("torch", "named in the config")
     other = save_checkpoint(shipped_policy.model, tmp_path / "other.safetensors")  # another file
     runtime, why = rt.resolve_runtime("auto", other)

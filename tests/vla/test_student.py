@@ -73,13 +73,30 @@ def test_a_student_is_refused_for_another_checkpoint_and_without_its_graph(pair,
 
 def test_the_shipped_student_stands_in_for_the_shipped_checkpoint(approach_scene, shipped_policy):
     from dronevla_cli.vla.policy import TinyVLAGraspPolicy
-    from dronevla_cli.vla.runtime import resolve_runtime
+    from dronevla_cli.vla.runtime import bf16_units, resolve_runtime
 
     assert SHIPPED_STUDENT.is_file()  # it ships in the package (its graph beside it: check_student)
     policy = TinyVLAGraspPolicy(runtime="openvino-student")
     assert policy.model.cfg.input_pool == 2 and policy.threshold == pytest.approx(0.701, abs=1e-3)
-    assert resolve_runtime("auto")[0] != "openvino-student"  # named in the config, not auto's (README)
+    # auto picks it without bfloat16 units (README: under 5 ms a frame on the AMD EPYC); with them, the teacher.
+    runtime, why = resolve_runtime("auto")
+    assert runtime == ("openvino-bf16" if bf16_units() else "openvino-student")
+    assert bf16_units() or "the student distilled from this checkpoint" in why
     # On real approach frames it decides as the teacher does.
     for target, along, prompt, expected in APPROACH_CASES:
         frame, _ = approach_scene.frame_at(target, along)
         assert policy.act(frame, prompt).command == shipped_policy.act(frame, prompt).command == expected
+
+
+def test_auto_is_the_student_without_bfloat16_units_and_never_for_another_teacher(pair, monkeypatch):
+    from dronevla_cli.vla import runtime as rt
+
+    teacher, _ = pair
+    monkeypatch.setattr(rt, "cpu_flags", lambda: {"avx2", "fma"})  # the AMD EPYC: no bfloat16 units
+    runtime, why = rt.resolve_runtime("auto")
+    assert runtime == "openvino-student" and "has no bfloat16 units" in why
+    monkeypatch.setattr(rt, "cpu_flags", lambda: {"avx512f", "amx_bf16", "amx_tile"})
+    assert rt.resolve_runtime("auto")[0] == "openvino-bf16"  # the teacher itself, in bfloat16
+    monkeypatch.setattr(rt, "cpu_flags", lambda: {"avx2", "fma"})
+    runtime, why = rt.resolve_runtime("auto", teacher)  # the shipped student is not this teacher's
+    assert runtime == "torch" and "no student: " in why and "distilled from another checkpoint" in why
