@@ -47,6 +47,14 @@ def test_the_student_flies_with_its_own_weights_threshold_and_frame_graph(pair):
         assert policy.p_close(image, "bring me the red cup") == pytest.approx(
             reference.p_close(image, "bring me the red cup"), abs=1e-5
         )
+    # Its graph reads the 112 x 112 block means, made from the uint8 frames it is handed, batch or one.
+    assert policy._frame._pooled and policy._frame._view_px == 112
+    images = rng.integers(0, 256, (3, 224, 224, 3), dtype=np.uint8)
+    latent = rng.standard_normal((3, 64)).astype(np.float32)
+    logits = policy._frame(images, latent)
+    for i in range(3):
+        p = policy._frame.p_close(images[i], latent[i])
+        assert p == pytest.approx(1.0 / (1.0 + np.exp(logits[i, 0] - logits[i, 1])), abs=1e-6)
 
 
 def test_a_student_is_refused_for_another_checkpoint_and_without_its_graph(pair, tmp_path):
@@ -65,13 +73,30 @@ def test_a_student_is_refused_for_another_checkpoint_and_without_its_graph(pair,
 
 def test_the_shipped_student_stands_in_for_the_shipped_checkpoint(approach_scene, shipped_policy):
     from dronevla_cli.vla.policy import TinyVLAGraspPolicy
-    from dronevla_cli.vla.runtime import resolve_runtime
+    from dronevla_cli.vla.runtime import bf16_units, resolve_runtime
 
     assert SHIPPED_STUDENT.is_file()  # it ships in the package (its graph beside it: check_student)
     policy = TinyVLAGraspPolicy(runtime="openvino-student")
     assert policy.model.cfg.input_pool == 2 and policy.threshold == pytest.approx(0.701, abs=1e-3)
-    assert resolve_runtime("auto")[0] != "openvino-student"  # named in the config, not auto's (README)
+    # auto picks it without bfloat16 units (README: 4.2-4.6 ms on the quiet AMD EPYC); with them the teacher.
+    runtime, why = resolve_runtime("auto")
+    assert runtime == ("openvino-bf16" if bf16_units() else "openvino-student")
+    assert bf16_units() or "the student distilled from this checkpoint" in why
     # On real approach frames it decides as the teacher does.
     for target, along, prompt, expected in APPROACH_CASES:
         frame, _ = approach_scene.frame_at(target, along)
         assert policy.act(frame, prompt).command == shipped_policy.act(frame, prompt).command == expected
+
+
+def test_auto_is_the_student_without_bfloat16_units_and_never_for_another_teacher(pair, monkeypatch):
+    from dronevla_cli.vla import runtime as rt
+
+    teacher, _ = pair
+    monkeypatch.setattr(rt, "cpu_flags", lambda: {"avx2", "fma"})  # the AMD EPYC: no bfloat16 units
+    runtime, why = rt.resolve_runtime("auto")
+    assert runtime == "openvino-student" and "has no bfloat16 units" in why
+    monkeypatch.setattr(rt, "cpu_flags", lambda: {"avx512f", "amx_bf16", "amx_tile"})
+    assert rt.resolve_runtime("auto")[0] == "openvino-bf16"  # the teacher itself, in bfloat16
+    monkeypatch.setattr(rt, "cpu_flags", lambda: {"avx2", "fma"})
+    runtime, why = rt.resolve_runtime("auto", teacher)  # the shipped student is not this teacher's
+    assert runtime == "torch" and "no student: " in why and "distilled from another checkpoint" in why
