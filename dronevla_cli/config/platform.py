@@ -194,8 +194,8 @@ PoseEstimatorConfig = Annotated[
 # a CPU with bfloat16 units, e.g. AMX), onnx (onnxruntime, float32), onnx-int8 (the grasp frame in int8
 # on onnxruntime, vla/int8.py), openvino-bf16 (the grasp frame in bfloat16 on OpenVINO,
 # vla/openvino_frame.py), openvino-student (the distilled 112 x 112 student's frame in float32 on
-# OpenVINO, vla/student.py; named only), auto (vla/runtime.py: openvino-bf16 on a CPU with bfloat16
-# units, else onnx-int8, where built for the checkpoint)
+# OpenVINO, vla/student.py), auto (vla/runtime.py: openvino-bf16 on a CPU with bfloat16 units, else
+# openvino-student where it ships for the checkpoint, else onnx-int8 where built for it, else torch)
 GraspRuntime = Literal["auto", "torch", "torch-bf16", "onnx", "onnx-int8", "openvino-bf16", "openvino-student"]
 
 
