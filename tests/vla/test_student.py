@@ -78,7 +78,7 @@ def test_the_shipped_student_stands_in_for_the_shipped_checkpoint(approach_scene
     assert SHIPPED_STUDENT.is_file()  # it ships in the package (its graph beside it: check_student)
     policy = TinyVLAGraspPolicy(runtime="openvino-student")
     assert policy.model.cfg.input_pool == 2 and policy.threshold == pytest.approx(0.701, abs=1e-3)
-    # auto picks it without bfloat16 units (README: 4.2-4.6 ms on the quiet AMD EPYC); with them the teacher.
+    # auto picks it without bfloat16 units (README: 4.2-8.8 ms p50 on the AMD EPYC); with them the teacher.
     runtime, why = resolve_runtime("auto")
     assert runtime == ("openvino-bf16" if bf16_units() else "openvino-student")
     assert bf16_units() or "the student distilled from this checkpoint" in why
