@@ -36,3 +36,36 @@ def renderer() -> None:
         check_renderer()
     except RenderBackendError as exc:
         pytest.skip(str(exc))
+
+
+# Two MAVLink flight tests (tests/mission/test_mission_mavlink.py and
+# tests/cli/test_vehicle_check_link_failsafe.py)
+# fly this survey over `sim serve` with the camera replayed from its dry-run.
+MAVLINK_SURVEY = "what is on the table"
+MAVLINK_SURVEY_SEED = 3
+
+
+@pytest.fixture(scope="module")
+def fast_survey(tmp_path_factory):
+    """One survey view, flown fast and low: about 14 s from take-off to landed."""
+    data = yaml.safe_load((MISSIONS_DIR / "survey.yaml").read_text())
+    data.update(
+        survey_views=1,
+        altitudes={"takeoff_m": 1.0, "survey_m": 1.5, "transit_m": 1.0},
+        speeds={"cruise_m_s": 1.2, "climb_m_s": 1.0, "survey_yaw_rate_rad_s": 1.5},
+    )
+    path = tmp_path_factory.mktemp("missions") / "fast_survey.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+@pytest.fixture(scope="module")
+def survey_log(fast_survey, tmp_path_factory):
+    """The same survey dry-run through the PX4 bridge (lockstep, ~4 s): its frames carry segmentation, and
+    its timing matches the real-time flight, so the log camera shows the table when the mission scans."""
+    from dronevla_cli.mission.launch import launch
+
+    r = launch(MAVLINK_SURVEY, seed=MAVLINK_SURVEY_SEED, backend="sitl", autopilot="px4",
+               mission_path=fast_survey, log_dir=tmp_path_factory.mktemp("dryrun"))  # fmt: skip
+    assert r.outcome == "surveyed"
+    return r.log

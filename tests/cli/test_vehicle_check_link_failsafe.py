@@ -12,14 +12,11 @@ import subprocess
 import sys
 
 import pytest
-import yaml
 from typer.testing import CliRunner
 
 from dronevla_cli.cli import app
 from dronevla_cli.config import PROJECT_ROOT
-from dronevla_cli.mission.launch import launch
 from dronevla_cli.record.reader import read_log
-from dronevla_cli.resources import MISSIONS_DIR
 
 pytestmark = pytest.mark.timeout(120)
 runner = CliRunner()
@@ -71,26 +68,6 @@ def test_vehicle_check_fails_a_stock_failsafe_and_never_sets_it(stock, value):
         assert code == 3
         assert (item["value"], item["ok"]) == (value, False)
         assert "`dronevla run` sets it from the mission's failsafe" in item["why"]
-
-
-@pytest.fixture(scope="module")
-def fast_survey(tmp_path_factory):
-    """One survey view, flown fast and low (as tests/mission/test_mission_mavlink.py): about 14 s."""
-    data = yaml.safe_load((MISSIONS_DIR / "survey.yaml").read_text())
-    data.update(survey_views=1, altitudes={"takeoff_m": 1.0, "survey_m": 1.5, "transit_m": 1.0},
-                speeds={"cruise_m_s": 1.2, "climb_m_s": 1.0, "survey_yaw_rate_rad_s": 1.5})  # fmt: skip
-    path = tmp_path_factory.mktemp("missions") / "fast_survey.yaml"
-    path.write_text(yaml.safe_dump(data))
-    return path
-
-
-@pytest.fixture(scope="module")
-def survey_log(fast_survey, tmp_path_factory):
-    """The same survey dry-run through the PX4 bridge (lockstep, a few s): the camera of the real flight."""
-    r = launch(SURVEY, seed=SEED, backend="sitl", autopilot="px4", mission_path=fast_survey,
-               log_dir=tmp_path_factory.mktemp("dryrun"))  # fmt: skip
-    assert r.outcome == "surveyed"
-    return r.log
 
 
 def _run(port: int, survey_log, fast_survey, log_dir):

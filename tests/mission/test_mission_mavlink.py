@@ -12,14 +12,11 @@ import sys
 
 import numpy as np
 import pytest
-import yaml
 from typer.testing import CliRunner
 
 from dronevla_cli.cli import app
 from dronevla_cli.config import PROJECT_ROOT
-from dronevla_cli.mission.launch import launch
 from dronevla_cli.record.reader import read_log
-from dronevla_cli.resources import MISSIONS_DIR
 
 pytestmark = pytest.mark.timeout(90)
 runner = CliRunner()
@@ -33,20 +30,6 @@ def _free_udp_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
-
-
-@pytest.fixture(scope="module")
-def fast_survey(tmp_path_factory):
-    """One survey view, flown fast and low: about 14 s from take-off to landed."""
-    data = yaml.safe_load((MISSIONS_DIR / "survey.yaml").read_text())
-    data.update(
-        survey_views=1,
-        altitudes={"takeoff_m": 1.0, "survey_m": 1.5, "transit_m": 1.0},
-        speeds={"cruise_m_s": 1.2, "climb_m_s": 1.0, "survey_yaw_rate_rad_s": 1.5},
-    )
-    path = tmp_path_factory.mktemp("missions") / "fast_survey.yaml"
-    path.write_text(yaml.safe_dump(data))
-    return path
 
 
 @pytest.fixture(scope="module")
@@ -65,16 +48,6 @@ def served_px4():
         except subprocess.TimeoutExpired:
             proc.kill()
             proc.wait(timeout=5)
-
-
-@pytest.fixture(scope="module")
-def survey_log(fast_survey, tmp_path_factory):
-    """The same survey dry-run through the PX4 bridge (lockstep, ~4 s): its frames carry segmentation, and
-    its timing matches the real-time flight, so the log camera shows the table when the mission scans."""
-    r = launch(SURVEY, seed=SEED, backend="sitl", autopilot="px4", mission_path=fast_survey,
-               log_dir=tmp_path_factory.mktemp("dryrun"))  # fmt: skip
-    assert r.outcome == "surveyed"
-    return r.log
 
 
 def _run_mavlink(port: int, *args: str):
