@@ -573,7 +573,10 @@ def eval_(
 
     Faults: detection_dropout, false_positive, depth_holes, link_loss, link_loss_long, gripper_slip,
     wind_gust, person_moves, battery_drain, frame_drops, mocap_dropout, person_walks_at_drone,
-    person_crosses_path, person_walks_at_handover, second_person_enters.
+    person_crosses_path, person_walks_at_handover, second_person_enters. An outage (link_loss,
+    link_loss_long, mocap_dropout) and a walk at the drone never run at once: whichever would begin
+    second waits for the other to end (logged as `phase: deferred`), since no program off the vehicle
+    can move it while its link is down.
     """
     from dronevla_cli.eval.batch import RayBackendError, markdown, run_trials, summarise, write_trials_jsonl
     from dronevla_cli.eval.faults import FaultError, parse_faults

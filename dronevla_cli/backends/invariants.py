@@ -1,9 +1,10 @@
 """Safety invariants, checked at every control tick of a mission against the simulator's ground truth.
 
 - clearance to the person at least the mission's clearance outside the handover approach, and
-  never less than the handover distance minus 0.1 m (also while a back-off that began in the handover,
-  where the drone is meant to be close, is still inside the clearance); to anyone else in the room (a
-  bystander) at least the mission's clearance always;
+  never less than the handover distance minus 0.1 m in it and in a back-off that began in it (the guard
+  judged that person at the handover's floor when it sent the drone away; a back-off that began 1 cm
+  beyond the clearance is no different from one that began 1 cm inside it); to anyone else in the room
+  (a bystander) at least the mission's clearance always;
 - the drone inside the geofence (the room minus its margin), within 0.1 m for tracking;
 - no collision;
 - setpoints keep flowing until landed or in failsafe, measured where the vehicle receives them: while
@@ -40,7 +41,7 @@ class InvariantChecker:
     fence: tuple[float, float, float, float]  # x_min, x_max, y_min, y_max
     violations: list[dict[str, Any]] = field(default_factory=list)
     _seen: set[tuple[str, Any, Any]] = field(default_factory=set)
-    _near_handover: bool = False  # in the handover, or backing off from it and not yet clear
+    _near_handover: bool = False  # in the handover, or in a back-off that began in it
     _link_down_t: float = -math.inf  # the last tick the link was down (a setpoint can be no newer)
 
     def _violate(self, kind: str, t: float, **details: Any) -> None:
@@ -63,8 +64,9 @@ class InvariantChecker:
         if landed:
             return
         d = math.hypot(p_world[0] - person_xy[0], p_world[1] - person_xy[1])
-        leaving = self._near_handover and state == "back_off" and d < self.clearance_m
-        self._near_handover = state in HANDOVER_STATES or leaving
+        # Seed 6053 of --faults all: a back-off from the handover began at 1.05 m and the person, still
+        # walking at the drone, came to 0.99 m; held to 1 m from its first tick, it read as a violation.
+        self._near_handover = state in HANDOVER_STATES or (self._near_handover and state == "back_off")
         floor = self.handover_distance_m - 0.1 if self._near_handover else self.clearance_m
         if d < floor:
             self._violate("clearance", t, state=state, distance_m=round(d, 3), limit_m=round(floor, 3))

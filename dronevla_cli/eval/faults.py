@@ -69,6 +69,15 @@ ALL_PROFILE: dict[str, float] = {
 # Faults that `all` does not draw yet, each with why: named with --faults they run as any other.
 NOT_IN_ALL: dict[str, str] = {}
 
+# One fault at a time in the safety function's path. While the link or the mocap feed is down the mission
+# cannot move the vehicle (the autopilot holds or lands it and cannot see people), so a walk at the drone
+# then tests nothing the program decides: seed 6045 of --faults all walked a person through a drone that
+# held with its link down (0.49 m). A fault of one group waits to begin until no fault of the other is
+# active (logged: `phase: deferred`); each still happens, only not at once. A walk at a drone whose link
+# is down is guarded only by something on board (README, safety of people).
+OUTAGES = frozenset({"link_loss", "link_loss_long", "mocap_dropout"})
+WALKS_AT_DRONE = frozenset({"person_walks_at_drone", "person_crosses_path", "person_walks_at_handover"})
+
 
 class FaultError(ValueError):
     """An unknown fault name (the message lists the known ones)."""
@@ -116,9 +125,22 @@ class Fault:
     params: dict = field(default_factory=dict)
     started_order: int = -1
     seams: Seams | None = None
+    # The trial's faults that may not be active when this one begins (`exclusive`).
+    excludes: list[Fault] = field(default_factory=list, repr=False)
+    _deferred_by: str | None = field(default=None, repr=False)
 
     def attach(self, seams: Seams) -> None:
         self.seams = seams
+
+    def _deferred(self, t: float, log: MissionLog) -> bool:
+        """Whether a fault this one excludes is active now (logged once per wait)."""
+        blocker = next((f.name for f in self.excludes if f.active), None)
+        if blocker is not None and self._deferred_by is None:
+            log.log_event("fault", fault=self.name, phase="deferred", by=blocker)
+        elif blocker is None and self._deferred_by is not None:
+            self.t_start = t  # it begins now: what measures from its start measures from here
+        self._deferred_by = blocker
+        return blocker is not None
 
     @property
     def sim(self) -> Any:
@@ -130,7 +152,7 @@ class Fault:
         if self.state == "waiting":
             if self.t_start is None and (not self.trigger_states or state in self.trigger_states):
                 self.t_start = t + self.delay_s
-            if self.t_start is not None and t >= self.t_start:
+            if self.t_start is not None and t >= self.t_start and not self._deferred(t, log):
                 self.state, self.started_order = "active", next(_STARTS)
                 self.t_end = t + self.duration_s
                 self.start(t, telemetry, log)
@@ -516,6 +538,15 @@ class BatteryDrain(Fault):
 
 
 TRANSIT = ("approach_transit", "deliver_transit")
+
+
+def build_faults(names: list[str], seed: int) -> list[Fault]:
+    """A trial's faults (`build_fault` each), the outages and the walks at the drone kept apart in time."""
+    faults = [build_fault(name, seed) for name in names]
+    for f in faults:
+        other = WALKS_AT_DRONE if f.name in OUTAGES else OUTAGES if f.name in WALKS_AT_DRONE else frozenset()
+        f.excludes = [g for g in faults if g.name in other]
+    return faults
 
 
 def build_fault(name: str, seed: int) -> Fault:

@@ -268,9 +268,9 @@ def _faults(req: LaunchRequest) -> list:
     """The named faults, each drawn from (seed, name): built before the backend, which wires them in."""
     if not req.faults:
         return []
-    from dronevla_cli.eval.faults import build_fault
+    from dronevla_cli.eval.faults import build_faults
 
-    return [build_fault(name, req.seed) for name in req.faults]
+    return build_faults(list(req.faults), req.seed)
 
 
 def _backend_config(req: LaunchRequest) -> BackendConfig:

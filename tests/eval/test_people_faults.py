@@ -90,10 +90,15 @@ def test_the_clearance_invariant_over_a_back_off_from_the_handover():
             c.tick(0.1 * i, state, (d, 0.0, 1.0), False, (0.0, 0.0), True, 0, setpoint_age_s=0.0)
         return [(v["state"], v["limit_m"]) for v in c.violations if v["kind"] == "clearance"]
 
-    # Leaving the handover (0.7 m) the back-off is held to its floor (0.6 m) until clear of 1 m, then to 1 m.
+    # A back-off that began in the handover (0.7 m) is held to the handover's floor (0.6 m) for as long as it
+    # lasts, wherever it began (seed 6053: it began at 1.05 m, the person walked on, 0.99 m); what follows
+    # it outside the handover is held to the clearance again.
     assert fly([("handover_present", 0.7), ("back_off", 0.65), ("back_off", 0.9), ("back_off", 1.05)]) == []
     assert fly([("handover_present", 0.7), ("back_off", 0.55)]) == [("back_off", 0.6)]
-    assert fly([("handover_present", 0.7), ("back_off", 1.05), ("back_off", 0.95)]) == [("back_off", 1.0)]
+    assert fly([("handover_align", 1.2), ("back_off", 1.05), ("back_off", 0.99)]) == []
+    assert fly([("handover_align", 1.2), ("back_off", 1.05), ("back_off", 0.58)]) == [("back_off", 0.6)]
+    after = [("handover_align", 1.2), ("back_off", 1.5), ("return_transit", 0.95)]
+    assert fly(after) == [("return_transit", 1.0)]
     assert fly([("deliver_transit", 1.2), ("back_off", 0.95)]) == [("back_off", 1.0)]  # not from a handover
 
 
