@@ -21,6 +21,9 @@ REAL32, INT32, INT16, INT8 = (M.MAV_PARAM_TYPE_REAL32, M.MAV_PARAM_TYPE_INT32, M
 # 3 is "SmartRTL or RTL" (what the bridge's SMART_RTL flies); 4 "SmartRTL or Land", 6 and 7 are not modelled:
 # set, they are refused (the old value echoed back).
 PX4_DLL_ACT = {0: "NONE", 2: "RTL", 3: "LAND"}
+# PX4 COM_OBL_RC_ACT (the offboard-loss action, commander params): 0 Position, 1 Altitude, 2 Stabilized,
+# 3 Return, 4 Land, 5 Hold; 6 Terminate and 7 Disarm are not modelled (set, they are refused).
+PX4_OBL_ACT = {0: "POSITION", 1: "ALTITUDE", 2: "STABILIZED", 3: "RTL", 4: "LAND", 5: "HOLD"}
 AP_FS_GCS = {0: "NONE", 1: "RTL", 3: "SMART_RTL", 5: "LAND"}
 
 
@@ -38,6 +41,8 @@ TABLES = {
         Param("COM_OF_LOSS_T", "com_of_loss_t", REAL32),
         Param("COM_DL_LOSS_T", "com_dl_loss_t", INT32),
         Param("NAV_DLL_ACT", "nav_dll_act", INT32, PX4_DLL_ACT),
+        Param("COM_OBL_RC_ACT", "com_obl_rc_act", INT32, PX4_OBL_ACT),
+        Param("COM_DLL_EXCEPT", "com_dll_except", INT32),
     ),
     "ardupilot": (
         Param("FS_GCS_ENABLE", "fs_gcs_enable", INT8, AP_FS_GCS),

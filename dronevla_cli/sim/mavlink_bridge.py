@@ -20,7 +20,9 @@ What it imitates, with each autopilot's numbers (see NOTES.md):
   mode that is not armable; no disarming in flight unless forced;
 - PX4: OFFBOARD refused unless a SET_POSITION_TARGET_LOCAL_NED came within COM_OF_LOSS_T (PX4's
   offboardCheck.cpp: one recent setpoint is enough); COM_OF_LOSS_T (1 s) without setpoints in
-  OFFBOARD -> Hold; COM_DL_LOSS_T without a GCS heartbeat -> NAV_DLL_ACT (RTL or Land); on disarming,
+  OFFBOARD -> COM_OBL_RC_ACT (stock 0, Position mode: with no RC, as here, Hold; Return or Land);
+  COM_DL_LOSS_T without a GCS heartbeat -> NAV_DLL_ACT (RTL or Land), unless COM_DLL_EXCEPT's bit 2
+  exempts the Offboard mode the user chose (an offboard-loss Hold keeps that intention); on disarming,
   back to the last armable mode asked for (the next arm works);
 - the PARAM protocol for the parameters modelled (sim/autopilot_params.py);
 - ArduCopter: GUIDED holds a single target; a velocity target stops after GUID_TIMEOUT (3 s);
@@ -135,6 +137,8 @@ class BridgeParams:
     com_of_loss_t: float = 1.0  # PX4: offboard setpoints missing this long -> Hold
     com_dl_loss_t: float = 10.0  # PX4: no GCS heartbeat this long -> NAV_DLL_ACT
     nav_dll_act: str = "RTL"  # PX4: RTL (NAV_DLL_ACT 2), LAND (3) or NONE (0, PX4's own default: disabled)
+    com_obl_rc_act: str = "POSITION"  # PX4: the offboard-loss action (autopilot_params.PX4_OBL_ACT), stock 0
+    com_dll_except: int = 0  # PX4: modes exempt from the data-link-loss failsafe (bit 2: Offboard), stock 0
     fs_gcs_timeout: float = 5.0  # ArduCopter: no GCS heartbeat this long -> FS_GCS_ENABLE
     # ArduCopter: RTL (FS_GCS_ENABLE 1), SMART_RTL (3: SmartRTL or RTL; ArduCopter/Parameters.cpp), LAND (5),
     # or NONE (0, the stock value). The real firmware flies plain RTL for 1 (tests/ardupilot/test_contract).
@@ -186,6 +190,7 @@ class MavlinkBridge:
         self._mode_after_disarm = self.mode  # PX4 leaves a landing mode on disarm; ArduPilot stays
         self._was_armed = False
         self._failsafe_rtl = False
+        self._user_mode = self.mode
         self.intervals: dict[int, float | None] = {
             k: (1.0 / v[autopilot] if v[autopilot] else None) for k, v in TELEMETRY.items()
         }
@@ -372,6 +377,7 @@ class MavlinkBridge:
         self._failsafe_rtl = False
         if name not in ("LAND", "RTL", "TAKEOFF"):  # PX4's _nav_state_after_disarming (UserModeIntention)
             self._mode_after_disarm = name
+        self._user_mode = name  # what a failsafe's own mode change leaves as the user's intention
         self._set_mode(name)
         return M.MAV_RESULT_ACCEPTED
 
@@ -568,10 +574,15 @@ class MavlinkBridge:
             return
         if self.autopilot == "px4":
             if self.mode == "OFFBOARD" and t - self._last_sp_t > p.com_of_loss_t:
-                self._say(M.MAV_SEVERITY_CRITICAL, "Failsafe: offboard control lost, holding")
-                self._set_mode("LOITER")
+                # Position, Altitude and Stabilized need sticks: with no RC PX4 holds instead.
+                action = p.com_obl_rc_act if p.com_obl_rc_act in ("RTL", "LAND") else "LOITER"
+                said = {"LOITER": "holding", "RTL": "returning", "LAND": "landing"}[action]
+                self._say(M.MAV_SEVERITY_CRITICAL, f"Failsafe: offboard control lost, {said}")
+                self._set_mode(action)
             gcs_lost = self._last_gcs_t is not None and t - self._last_gcs_t > p.com_dl_loss_t
-            if gcs_lost and p.nav_dll_act != "NONE" and self.mode not in ("LAND", "RTL") and self._in_air():
+            exempt = bool(int(p.com_dll_except) & (1 << 2)) and self._user_mode == "OFFBOARD"
+            if gcs_lost and p.nav_dll_act != "NONE" and not exempt and self.mode not in ("LAND", "RTL") \
+                    and self._in_air():
                 self._say(
                     M.MAV_SEVERITY_CRITICAL, f"Failsafe: no connection to ground station, {p.nav_dll_act}"
                 )

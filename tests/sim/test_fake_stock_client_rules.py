@@ -85,8 +85,10 @@ def _bytewise(number: int) -> float:
 def test_px4_param_protocol_floats_and_bytewise_integers(px4):
     px4.mav.param_request_list_send(1, 1)
     listed = _values(px4.run(0.1))
-    assert set(listed) == {"MIS_TAKEOFF_ALT", "COM_OF_LOSS_T", "COM_DL_LOSS_T", "NAV_DLL_ACT"}
-    assert all(m.param_count == 4 for m in listed.values())
+    assert set(listed) == {"MIS_TAKEOFF_ALT", "COM_OF_LOSS_T", "COM_DL_LOSS_T", "NAV_DLL_ACT", "COM_OBL_RC_ACT",
+                           "COM_DLL_EXCEPT"}  # fmt: skip
+    assert all(m.param_count == 6 for m in listed.values())
+    assert listed["COM_OBL_RC_ACT"].param_value == listed["COM_DLL_EXCEPT"].param_value == _bytewise(0)  # stock
     assert listed["MIS_TAKEOFF_ALT"].param_value == pytest.approx(2.5)  # PX4's default
     # An INT32 travels bytewise in PX4's float (10 s as an int, not 10.0).
     assert listed["COM_DL_LOSS_T"].param_value == pytest.approx(_bytewise(10), abs=0)

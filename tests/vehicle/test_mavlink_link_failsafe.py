@@ -11,6 +11,7 @@ import pytest
 from dronevla_cli.backends.mavlink import MavlinkBackend, MavlinkBackendError, preflight
 from dronevla_cli.backends.sitl import build_sitl_backend
 from dronevla_cli.config import SafetySpec
+from dronevla_cli.sim.autopilot_params import INT32
 from dronevla_cli.vehicle.check import LINK_FAILSAFE, CheckReport, check_vehicle
 from dronevla_cli.vehicle.mavlink_failsafe import (
     FailsafeError,
@@ -18,6 +19,7 @@ from dronevla_cli.vehicle.mavlink_failsafe import (
     LinkFailsafeReading,
     gcs_failsafe_for,
     read_params,
+    set_params_confirmed,
 )
 
 pytestmark = pytest.mark.timeout(60)
@@ -127,7 +129,8 @@ def test_px4_stock_fails_the_check_then_preflight_sets_land_and_confirms_it(px4)
     item = next(i for i in report.items if i.name == LINK_FAILSAFE)
     assert (item.value, item.ok) == ("NAV_DLL_ACT 0 (disabled)", False)
     assert [i for i in report.items if i.ok is False] == [item]
-    assert "offboard-loss action" not in [i.name for i in report.items]  # the fake has no COM_OBL_RC_ACT
+    offboard = next(i for i in report.items if i.name == "offboard-loss action")  # reported, not judged
+    assert (offboard.value, offboard.ok) == ("COM_OBL_RC_ACT 0 (Position mode) after COM_OF_LOSS_T 1 s", None)
     report, used, was_set = preflight(backend.vehicle, "fake px4", mission.safety, listen_s=LISTEN_S)
     assert was_set and report.passed
     said = "NAV_DLL_ACT 3 (Land mode), COM_DL_LOSS_T 5 s, from the mission's failsafe: land"
@@ -177,3 +180,41 @@ def test_px4_after_preflight_a_stalled_loop_lands_by_its_own_failsafe(px4):
     v.set_position_target(v.telemetry().p_world + np.array([0.5, 0.0, 0.0]), 0.0)
     clock.sleep_until(clock.now() + 8.0)  # our loop stalls: no heartbeat for more than COM_DL_LOSS_T 5 s
     assert v.telemetry().mode == "LAND" and v.takeover_mode == "LAND"
+
+
+def _fly_then_stall(backend, stall_s: float):
+    """Take off in Offboard, then our loop stalls (no setpoint, no heartbeat) for `stall_s`; the modes."""
+    v, clock = backend.vehicle, backend.clock
+    v.arm()
+    v.takeoff(1.2)
+    t_end = clock.now() + 12.0
+    while clock.now() < t_end and v.telemetry().p_world[2] < 1.1:
+        clock.sleep_until(clock.now() + 0.02)
+    v.set_position_target(v.telemetry().p_world, 0.0)
+    assert backend.bridge.mode == "OFFBOARD"
+    clock.sleep_until(clock.now() + stall_s)
+    return [e for _, e in backend.bridge.events if e.startswith("mode ")]
+
+
+def test_px4_told_to_ignore_the_link_loss_in_offboard_holds_armed_which_is_why_it_is_refused(px4):
+    backend, mission = px4
+    backend.bridge.params.nav_dll_act, backend.bridge.params.com_dll_except = "LAND", 4
+    with pytest.raises(MavlinkBackendError, match=r"COM_DLL_EXCEPT 4 ignores the link loss in Offboard"):
+        preflight(backend.vehicle, "fake px4", mission.safety, listen_s=LISTEN_S)
+    # What the refusal spares: the offboard loss holds, and with bit 2 the link loss is never acted on.
+    modes = _fly_then_stall(backend, 14.0)  # past COM_OF_LOSS_T 1 s and COM_DL_LOSS_T 10 s
+    assert modes[1:] == ["mode OFFBOARD -> LOITER"] and backend.vehicle.telemetry().armed
+    assert backend.sim.drone_state().p_world[2] > 1.0
+
+
+@pytest.mark.parametrize(("obl_act", "modes"), [
+    (0, ["mode OFFBOARD -> LOITER", "mode LOITER -> LAND"]),  # stock: hold, then NAV_DLL_ACT 3 at 10 s
+    (4, ["mode OFFBOARD -> LAND"]),  # COM_OBL_RC_ACT 4: Land on the offboard loss itself
+])  # fmt: skip
+def test_px4s_offboard_loss_action_then_its_link_loss_action(px4, obl_act, modes):
+    backend, _ = px4
+    backend.bridge.params.nav_dll_act = "LAND"
+    set_params_confirmed(backend.vehicle, {"COM_OBL_RC_ACT": (obl_act, INT32)})  # packed bytewise, echoed
+    after_takeoff = _fly_then_stall(backend, 16.0)[1:]  # after the take-off's LOITER -> OFFBOARD
+    assert after_takeoff[: len(modes)] == modes
+    assert backend.sim.drone_state().landed and not backend.vehicle.telemetry().armed
