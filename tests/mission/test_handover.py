@@ -61,3 +61,38 @@ def test_a_provisional_facing_into_the_wall_is_turned_round_for_the_pre_handover
     assert math.radians(10) < abs(off) < math.radians(65)  # turned off the facing, not flipped
     to_person = math.atan2(1.22 - p[1], 0.22 - p[0])
     assert math.remainder(yaw - to_person, math.tau) == pytest.approx(0.0, abs=1e-6)  # faces them
+
+
+def test_the_handover_pose_in_a_wall_turns_round_the_person_to_where_the_fence_has_room():
+    from types import SimpleNamespace
+
+    from dronevla_cli.config import load_mission, load_platform, load_world
+    from dronevla_cli.control.grasp_geometry import TableGeometry
+    from dronevla_cli.geometry import Geofence
+    from dronevla_cli.mission.phases.base import handover_target
+    from dronevla_cli.mission.world_model import PersonEstimate
+
+    platform, path = load_platform()
+    world, mission = load_world(platform, path), load_mission("fetch_and_handover")
+    fence = Geofence.from_world(world, mission)
+    # Seed 7018 of --faults all: a walk across the path left the person 0.74 m from the east wall, facing it.
+    # The pose straight in front is in the wall; flown at, the fence held the drone 0.48 m from them.
+    person = PersonEstimate(p_xy=np.array([2.263, 0.949]), facing_yaw=math.radians(-24), t=0.0,
+                            facing_square=True)  # fmt: skip
+    wm = SimpleNamespace(person=person, people=[person])
+    ctx = SimpleNamespace(mission=mission, world=world, platform=platform,
+                          parts=SimpleNamespace(table=TableGeometry.from_world(world)),
+                          beliefs=SimpleNamespace(wm=wm))  # fmt: skip
+    p, yaw = handover_target(ctx)
+    assert fence.contains_xy(p[:2])
+    assert np.hypot(*(p[:2] - person.p_xy)) == pytest.approx(mission.handover.distance_m, abs=1e-6)
+    off = math.remainder(math.atan2(p[1] - 0.949, p[0] - 2.263) - math.radians(-24), math.tau)
+    assert off == pytest.approx(math.radians(-45), abs=1e-6)  # the first of the tried bearings with room
+    to_person = math.atan2(0.949 - p[1], 2.263 - p[0])
+    assert math.remainder(yaw - to_person, math.tau) == pytest.approx(0.0, abs=1e-6)  # faces them
+    # In the middle of the room it is the paper's pose, straight in front; boxed in by walls, none.
+    person.p_xy = np.array([-1.5, 1.8])
+    p, _ = handover_target(ctx)
+    assert math.atan2(p[1] - 1.8, p[0] + 1.5) == pytest.approx(math.radians(-24), abs=1e-6)
+    person.p_xy, person.facing_yaw = np.array([2.55, 2.55]), math.radians(45)  # in the corner, facing it
+    assert handover_target(ctx) is None

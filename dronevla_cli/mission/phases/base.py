@@ -14,7 +14,7 @@ from typing import cast
 import numpy as np
 
 from dronevla_cli.control.grasp_geometry import grasp_pose, pre_grasp_position
-from dronevla_cli.geometry import quat_to_rotmat, wrap_angle
+from dronevla_cli.geometry import Geofence, quat_to_rotmat, wrap_angle
 from dronevla_cli.mission.context import MissionContext
 from dronevla_cli.perception.human import handover_pose
 from dronevla_cli.planning.grid import OccupancyGrid
@@ -104,12 +104,22 @@ def pre_grasp(ctx: MissionContext) -> tuple[np.ndarray, float] | None:
 
 
 def handover_target(ctx: MissionContext) -> tuple[np.ndarray, float] | None:
-    """The paper's handover pose in front of the person, or None while their facing is unknown."""
+    """The paper's handover pose in front of the person, or where a wall leaves no room for it there, at the
+    nearest bearing around them that has room; None while their facing is unknown or no bearing has room.
+
+    The fence would otherwise hold the drone short of a pose in the wall, beside the person and nearer than
+    the handover distance: with the person 0.7 m from a wall and facing it, the fence held the drone 0.48 m
+    from them, its rotors in them (seed 7018 of --faults all)."""
     person = ctx.beliefs.wm.person
     if person is None or person.facing_yaw is None:
         return None
     h = ctx.mission.handover
-    return handover_pose(person.p_xy, person.facing_yaw, h.distance_m, h.chest_height_m)
+    fence = Geofence.from_world(ctx.world, ctx.mission)
+    for yaw in _bearings(person.facing_yaw, person.facing_square):
+        pose = handover_pose(person.p_xy, yaw, h.distance_m, h.chest_height_m)
+        if fence.contains_xy(pose[0][:2]):
+            return pose
+    return None
 
 
 def pre_handover(ctx: MissionContext) -> tuple[np.ndarray, float] | None:
@@ -119,24 +129,23 @@ def pre_handover(ctx: MissionContext) -> tuple[np.ndarray, float] | None:
         return None
     d = ctx.mission.safety.clearance_m + ctx.mission.safety.plan_margin_m + PRE_HANDOVER_EXTRA_M
     alt = ctx.mission.altitudes.transit_m
-    pre = handover_pose(person.p_xy, person.facing_yaw, d, alt)
-    if _reachable(ctx, pre[0]):
-        return pre
-    if not person.facing_square:
-        # The facing is provisional (only side-on views so far: its sign is the doubtful part) and puts the
-        # point in the wall or the table: the person faces the other way. Flying there, the drone sees them
-        # from the front, and the facing (and this point) follow.
-        flipped = handover_pose(person.p_xy, float(wrap_angle(person.facing_yaw + math.pi)), d, alt)
-        if _reachable(ctx, flipped[0]):
-            return flipped
     # No room straight in front of them (the table, a wall): the nearest free bearing around them at the
     # same distance. Else the planner would end the leg at the nearest free cell, the handover would find
     # the drone short of this point and plan the leg again, to the same cell, forever (seed 4).
-    for off_deg in PRE_HANDOVER_OFFSETS_DEG:
-        around = handover_pose(person.p_xy, float(wrap_angle(person.facing_yaw + math.radians(off_deg))), d, alt)
-        if _reachable(ctx, around[0]):
-            return around
-    return pre
+    for yaw in _bearings(person.facing_yaw, person.facing_square):
+        pre = handover_pose(person.p_xy, yaw, d, alt)
+        if _reachable(ctx, pre[0]):
+            return pre
+    return handover_pose(person.p_xy, person.facing_yaw, d, alt)
+
+
+def _bearings(facing_yaw: float, facing_square: bool) -> list[float]:
+    """Bearings from the person to hand over at, in order: their facing; turned round where the facing is
+    provisional (only side-on views so far: its sign is the doubtful part; flying there, the drone sees
+    them from the front, and the facing follows); then PRE_HANDOVER_OFFSETS_DEG around it."""
+    flipped = [] if facing_square else [float(wrap_angle(facing_yaw + math.pi))]
+    around = [float(wrap_angle(facing_yaw + math.radians(off))) for off in PRE_HANDOVER_OFFSETS_DEG]
+    return [float(facing_yaw), *flipped, *around]
 
 
 def _reachable(ctx: MissionContext, p_xy: np.ndarray) -> bool:

@@ -76,6 +76,10 @@ class HandoverAlign(Behaviour):
                 return "person_moved"
         target = handover_target(ctx)
         if target is None:
+            person = ctx.beliefs.wm.person
+            if person is not None and person.facing_yaw is not None:
+                ctx.model.reason = ctx.model.reason or (
+                    "no room to hand over: a wall or the table in front of the person and 60 degrees round")
             return "abort"
         p_goal, yaw_goal = target
         yaw_cmd = yaw_goal + self.torso_yaw()
