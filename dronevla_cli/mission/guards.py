@@ -73,7 +73,12 @@ def _person_guard_for(ctx: MissionContext, person: Any, bystander: bool) -> tupl
     sep = separation.for_context(ctx, GUARD_MARGIN_M, clearance_m, person)
     comes_on = separation.walking(ctx, person) or separation.closing_in(ctx, person)
     if handover and (sep is None or sep.v_person_m_s <= 0.0 or not comes_on):
-        return None
+        # Someone who stands is the handover's to approach, down to its floor and no nearer (seed 7018: a
+        # fence held the drone short of a pose in a wall, 0.48 m from the person, and nothing tripped).
+        if d >= clearance_m:
+            return None
+        return "person_too_close", {"distance_m": round(d, 3), "clearance_m": round(clearance_m, 3),
+                                    "floor": "handover"}  # fmt: skip
     s_m = clearance_m + GUARD_MARGIN_M if sep is None else sep.s_m
     if d >= s_m:
         return None

@@ -317,3 +317,30 @@ def test_seed_35s_walk_through_dropped_frames_is_guarded_in_time(tmp_path):
               and m["state"] == "deliver_transit"]  # fmt: skip
     assert walk["speed_m_s"] == pytest.approx(0.657, abs=1e-3)
     assert any(g["unseen_m"] > 0.0 for g in guards)  # S counted what the walker may have done unseen
+
+
+def test_in_the_handover_a_standing_person_trips_the_guard_only_inside_the_handover_floor(monkeypatch):
+    from types import SimpleNamespace
+
+    from dronevla_cli.mission import guards, separation
+
+    # A person who stands (no walk, no closing in): the handover may come to them, to its floor and no
+    # nearer (seed 7018: a fence held the drone 0.48 m from a person facing a wall, and nothing tripped).
+    standing = SimpleNamespace(v_person_m_s=0.0, s_m=0.68, as_dict=lambda: {})
+    monkeypatch.setattr(separation, "for_context", lambda *a, **k: standing)
+    monkeypatch.setattr(separation, "walking", lambda *a, **k: False)
+    monkeypatch.setattr(separation, "closing_in", lambda *a, **k: False)
+    person = object()
+
+    def guard(state: str, d: float):
+        mission = SimpleNamespace(handover=SimpleNamespace(distance_m=0.7),
+                                  safety=SimpleNamespace(clearance_m=1.0))  # fmt: skip
+        ctx = SimpleNamespace(person_distance=lambda person=None: d, model=SimpleNamespace(state=state),
+                              mission=mission)  # fmt: skip
+        return guards._person_guard_for(ctx, person, bystander=False)
+
+    assert guard("handover_align", 0.64) is None and guard("handover_present", 0.61) is None
+    event, details = guard("handover_align", 0.58)
+    assert event == "person_too_close"
+    assert details == {"distance_m": 0.58, "clearance_m": 0.6, "floor": "handover"}
+    assert guard("deliver_transit", 0.64)[1]["clearance_m"] == 1.0  # outside the handover: at S, over 1 m
