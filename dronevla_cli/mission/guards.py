@@ -74,8 +74,10 @@ def _person_guard_for(ctx: MissionContext, person: Any, bystander: bool) -> tupl
     comes_on = separation.walking(ctx, person) or separation.closing_in(ctx, person)
     if handover and (sep is None or sep.v_person_m_s <= 0.0 or not comes_on):
         # Someone who stands is the handover's to approach, down to its floor and no nearer (seed 7018: a
-        # fence held the drone short of a pose in a wall, 0.48 m from the person, and nothing tripped).
-        if d >= clearance_m:
+        # fence held the drone short of a pose in a wall, 0.48 m from the person, and nothing tripped). Only
+        # while the drone comes to them: presenting, it holds still, and the hand that reaches for the object
+        # pulls the torso's estimate 0.15-0.18 m nearer (seeds 7046, 7067, 7074 backed off from a release).
+        if d >= clearance_m or state != "handover_align":
             return None
         return "person_too_close", {"distance_m": round(d, 3), "clearance_m": round(clearance_m, 3),
                                     "floor": "handover"}  # fmt: skip

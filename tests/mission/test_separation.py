@@ -340,6 +340,8 @@ def test_in_the_handover_a_standing_person_trips_the_guard_only_inside_the_hando
         return guards._person_guard_for(ctx, person, bystander=False)
 
     assert guard("handover_align", 0.64) is None and guard("handover_present", 0.61) is None
+    # Presenting, the drone holds still: a reaching hand reads the person nearer, and that is no reason.
+    assert guard("handover_release", 0.56) is None and guard("handover_present", 0.55) is None
     event, details = guard("handover_align", 0.58)
     assert event == "person_too_close"
     assert details == {"distance_m": 0.58, "clearance_m": 0.6, "floor": "handover"}
