@@ -82,6 +82,15 @@ def dataset(
             "(5000-5099, `vla/splits.py`).",
         ),
     ] = None,
+    random_objects: Annotated[
+        float,
+        typer.Option(
+            min=0.0, max=1.0,
+            help="Share of scenes whose objects are drawn at random (kinds, shapes, sizes, colours and "
+            "names, none of config/worlds/unseen.yaml's; vla/random_objects.py); the rest keep the "
+            "world's objects. Training data only: refused for a frozen test seed.",
+        ),
+    ] = 0.0,
     config: Annotated[
         Path | None, typer.Option(help="Platform config; default: config/default.yaml.")
     ] = None,
@@ -122,7 +131,8 @@ def dataset(
     if boundary_band is None:
         boundary_band = 0.0 if is_frozen_dataset_seed(seed) else DatasetSpec.boundary_band_m
     spec = DatasetSpec(episodes=episodes, seed=seed, frames_per_episode=frames_per_episode,
-                       edge_share=edge_share, kind_weights=weights, boundary_band_m=boundary_band)
+                       edge_share=edge_share, kind_weights=weights, boundary_band_m=boundary_band,
+                       random_objects=random_objects)
     _render_dataset(spec, out, platform, world_spec)
 
 

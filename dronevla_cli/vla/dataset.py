@@ -67,6 +67,9 @@ class DatasetSpec:
     boundary_band_m: float = 0.01  # frames with the target inside the zone by less than this are left out
     edge_share: float = 0.0  # share of each episode's frames drawn within 3 cm of the zone's far face
     kind_weights: tuple[float, ...] = KIND_WEIGHTS  # how often each of EPISODE_KINDS is drawn
+    # Share of scenes whose objects are drawn at random (`random_objects.py`: kinds, shapes, sizes,
+    # colours and names none of the held-out world's); the rest keep the world's own objects.
+    random_objects: float = 0.0
 
 
 def parse_kind_weights(text: str) -> tuple[float, ...]:
@@ -314,20 +317,34 @@ def generate(
     w = spec.kind_weights
     if len(w) != len(EPISODE_KINDS) or min(w) < 0 or not math.isclose(sum(w), 1.0, abs_tol=1e-6):
         raise DatasetError(f"kind_weights: one weight >= 0 per kind of {EPISODE_KINDS}, summing to 1")
+    if not 0.0 <= spec.random_objects <= 1.0:
+        raise DatasetError(f"the random-object share is a fraction of the scenes (0 to 1), not "
+                           f"{spec.random_objects}")  # fmt: skip
+    if spec.random_objects > 0 and is_frozen_dataset_seed(spec.seed):
+        raise DatasetError(f"random objects make training data; seed {spec.seed} is of the frozen test split "
+                           "(vla/splits.py)")  # fmt: skip
     writer = EpisodeWriter(out)
-    descriptions = unique_descriptions(world.objects)
+    world_descriptions = unique_descriptions(world.objects)
+    descriptions = dict(world_descriptions)  # every scene's objects: what info.json lists
     rng = np.random.default_rng(spec.seed)
     n_scenes = math.ceil(spec.episodes / spec.episodes_per_scene)
     seeds = scene_seeds(spec.seed, n_scenes)
     kinds = dict.fromkeys(EPISODE_KINDS, 0)
+    random_scenes = 0
     ep = 0
     for scene_seed in seeds:
-        scene = _Scene(platform, world, scene_seed)
+        # Its own stream, so that the share changes no other draw of the episodes.
+        obj_rng = np.random.default_rng([spec.seed, scene_seed, 0x4F424A])
+        if spec.random_objects > 0 and obj_rng.random() < spec.random_objects:
+            scene, scene_desc = _random_scene(platform, world, scene_seed, obj_rng, descriptions)
+            random_scenes += 1
+        else:
+            scene, scene_desc = _Scene(platform, world, scene_seed), world_descriptions
         try:
             for _ in range(min(spec.episodes_per_scene, spec.episodes - ep)):
                 kind = EPISODE_KINDS[int(rng.choice(len(EPISODE_KINDS), p=spec.kind_weights))]
                 target, named, prompt, frames = _episode(
-                    scene, rng, kind, descriptions, spec.frames_per_episode, spec.boundary_band_m,
+                    scene, rng, kind, scene_desc, spec.frames_per_episode, spec.boundary_band_m,
                     spec.edge_share,
                 )
                 writer.add(prompt, frames, kind=kind, target=target, named=named, scene_seed=scene_seed)
@@ -343,8 +360,30 @@ def generate(
                           "kind_weights": dict(zip(EPISODE_KINDS, spec.kind_weights, strict=True)),
                           "descriptions": descriptions,
                           "episode_kinds": kinds,
+                          **({"random_objects": spec.random_objects, "random_object_scenes": random_scenes}
+                             if spec.random_objects > 0 else {}),
                           "capture_zone": platform.gripper.capture_zone.model_dump(mode="json")},
                          dataset_card)  # fmt: skip
+
+
+def _random_scene(platform, world, scene_seed: int, rng: np.random.Generator,
+                  descriptions: dict[str, list[str]]) -> tuple[_Scene, dict[str, list[str]]]:  # fmt: skip
+    """(the scene with random objects, the descriptions its prompts use); adds to `descriptions` (the
+    dataset's) each new object's "<colour> <kind>", which fits it alone in any scene: the only
+    description prompt swaps may draw for it."""
+    from dronevla_cli.sim.layout import LayoutError
+    from dronevla_cli.vla.random_objects import random_world
+
+    for _ in range(20):
+        scene_world = random_world(world, rng)
+        try:  # a draw the table cannot hold (too many long objects) is drawn again
+            scene = _Scene(platform, scene_world, scene_seed)
+        except LayoutError:
+            continue
+        for o in scene_world.objects:
+            descriptions.setdefault(o.name, [f"{o.color} {o.category}"])
+        return scene, unique_descriptions(scene_world.objects)
+    raise DatasetError("20 random object draws in a row did not fit the table")
 
 
 def _label_text(band_m: float) -> str:
@@ -366,12 +405,16 @@ def dataset_card(info: dict) -> str:
     options = f" --edge-share {d['edge_share']}" if d.get("edge_share") else ""
     if d["boundary_band_m"] != (0.0 if is_frozen_dataset_seed(d["seed"]) else DatasetSpec.boundary_band_m):
         options += f" --boundary-band {d['boundary_band_m']:g}"
+    if d.get("random_objects"):
+        options += f" --random-objects {d['random_objects']:g}"
     if not np.allclose(list(weights.values()), KIND_WEIGHTS):
         options += " --kinds " + ",".join(f"{k}={w:g}" for k, w in weights.items() if w > 0)
     drawn = ", ".join(f"{k} {w:.0%}" for k, w in weights.items())
     edge = (f", {n_edge} within {EDGE_WINDOW_M * 100:.0f} cm of the zone's far face, where the label flips "
             f"(`--edge-share {d['edge_share']}`)" if n_edge else "")  # fmt: skip
     band_text = _label_text(d["boundary_band_m"])
+    rand = (f",\n  {d['random_object_scenes']} of them with random objects (`vla/random_objects.py`)"
+            if d.get("random_objects") else "")  # fmt: skip
     split = describe_split([d["seed"]], d["scene_seeds"])
     frozen = "\n- Split: the frozen test split (`vla/splits.py`): never train or calibrate on it."
     frozen *= split == "frozen"
@@ -386,7 +429,8 @@ the operator's prompt and the gripper action the frame calls for. Made in the Mu
 - Prompts: {info["total_tasks"]} distinct, naming an object by name, colour + category, category or synonym
   (only descriptions that fit a single object of the world), in templates such as "bring me the ...".
 - Poses per episode: {n_whole} over the whole approach, {n_near} near the zone{edge}.
-- Scenes: {len(d["scene_seeds"])} layouts of the lab world (`Simulation(seed)`, seeds in meta/info.json),
+- Scenes: {len(d["scene_seeds"])} layouts of the lab world (`Simulation(seed)`, seeds in
+  meta/info.json){rand},
   {d["episodes_per_scene"]} episodes per layout; the world's other objects are in view as distractors.
 - Label (`action`): 1 (Close) when the named object's centre is inside the capture zone
   {d["capture_zone"]} (gripper frame, m) by the simulator's ground truth{band_text}
