@@ -30,6 +30,10 @@ def save_checkpoint(model, path: Path | str, train_info: dict | None = None, fp1
                for k, v in model.state_dict().items()}  # fmt: skip
     meta = {"format": "dronevla-tinyvla-1", "config": json.dumps(model.cfg.to_dict()),
             "train": json.dumps(train_info or {})}  # fmt: skip
+    if model.cfg.text_encoder == "minilm":  # its frozen sentence encoder is not in the file: say which
+        from dronevla_cli.vla.text_minilm import MINILM_NAME
+
+        meta["text_model"] = MINILM_NAME
     save_file(tensors, str(path), metadata=meta)
     return path
 
@@ -57,4 +61,7 @@ def load_checkpoint(path: Path | str | None = None):
     model = TinyVLA(cfg)
     model.load_state_dict({k: v.to(torch.float32) if v.is_floating_point() else v for k, v in state.items()})
     model.eval()
-    return model, {"config": cfg.to_dict(), "train": json.loads(meta.get("train", "{}")), "path": str(path)}
+    out = {"config": cfg.to_dict(), "train": json.loads(meta.get("train", "{}")), "path": str(path)}
+    if "text_model" in meta:
+        out["text_model"] = meta["text_model"]
+    return model, out

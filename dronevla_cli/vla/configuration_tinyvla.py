@@ -9,6 +9,8 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, fields
 
+TEXT_ENCODERS = ("bytes", "minilm")
+
 
 @dataclass(frozen=True)
 class TinyVLAConfig:
@@ -29,10 +31,15 @@ class TinyVLAConfig:
     text_heads: int = 8
     text_mlp_ratio: float = 4.0
     max_prompt_tokens: int = 64
+    # "bytes": the 4-layer byte transformer above, learnt from the training prompts (the default);
+    # "minilm": a frozen all-MiniLM-L6-v2 sentence embedding, projected (vla/text_minilm.py).
+    text_encoder: str = "bytes"
     head_hidden: int = 256
     dropout: float = 0.0
 
     def __post_init__(self):
+        if self.text_encoder not in TEXT_ENCODERS:
+            raise ValueError(f"text_encoder is one of {', '.join(TEXT_ENCODERS)}, not {self.text_encoder!r}")
         if self.input_pool < 1 or self.image_size % (self.input_pool * self.patch_size):
             raise ValueError(
                 f"image_size {self.image_size} must be a multiple of input_pool x patch_size "

@@ -136,7 +136,12 @@ class TinyVLA(nn.Module):
         super().__init__()
         self.cfg = cfg or TinyVLAConfig()
         self.vision = VisionEncoder(self.cfg)
-        self.text = TextEncoder(self.cfg)
+        if self.cfg.text_encoder == "minilm":
+            from dronevla_cli.vla.text_minilm import MiniLMTextEncoder
+
+            self.text = MiniLMTextEncoder(self.cfg)
+        else:
+            self.text = TextEncoder(self.cfg)
         self.head = ActionHead(self.cfg)
         self.apply(_init)
 

@@ -324,10 +324,16 @@ def _initial_model(cfg: TrainConfig, log: Callable[[str], None]):
         from dronevla_cli.vla.distill import resize_positions
 
         start, start_meta = load_checkpoint(cfg.init)
-        if replace(start.cfg, input_pool=model_cfg.input_pool) != model_cfg:
+        same = dict(input_pool=model_cfg.input_pool, text_encoder=model_cfg.text_encoder)
+        if replace(start.cfg, **same) != model_cfg:
             raise ValueError(f"{cfg.init}: its model config differs from this training config's")
         # Another input_pool (the student from its teacher): the same weights, positions resized.
-        model.load_state_dict(resize_positions(start.state_dict(), model_cfg.grid))
+        state = resize_positions(start.state_dict(), model_cfg.grid)
+        if start.cfg.text_encoder != model_cfg.text_encoder:  # a new text pathway: image and head kept
+            state = {k: v for k, v in state.items() if not k.startswith("text.")}
+            state |= {k: v for k, v in model.state_dict().items() if k.startswith("text.")}
+            log(f"text encoder {start.cfg.text_encoder} -> {model_cfg.text_encoder}: a fresh text pathway")
+        model.load_state_dict(state)
         log(f"starting from {cfg.init} (trained {start_meta['train'].get('wall_s')} s)")
         return model, start_meta["train"]
     return model, None
