@@ -26,10 +26,13 @@ What is kept apart from the held-out world (checked by tests/vla/test_random_obj
 from __future__ import annotations
 
 import colorsys
+from typing import Literal, cast
 
 import numpy as np
 
 from dronevla_cli.config import ObjectSpec, WorldSpec
+
+Shape = Literal["cylinder", "box", "sphere"]  # config/world.py's ObjectSpec.shape
 
 # Hue windows in degrees ([lo, hi], lo > hi wraps through 0), saturation and value ranges, per word.
 COLOURS: dict[str, tuple[tuple[float, float], tuple[float, float], tuple[float, float]]] = {
@@ -117,7 +120,7 @@ def random_objects(rng: np.random.Generator) -> list[ObjectSpec]:
         size = _size(rng, shape, large)
         mass = float(rng.uniform(0.2, 0.5)) if large else round(float(rng.uniform(0.03, 0.12)), 3)
         rgba = random_colour(rng, colour)
-        out.append(ObjectSpec(name=name, category=kind, color=colour, shape=shape, size_m=size,
+        out.append(ObjectSpec(name=name, category=kind, color=colour, shape=cast(Shape, shape), size_m=size,
                               mass_kg=mass, rgba=rgba, graspable=not large))  # fmt: skip
     return out
 

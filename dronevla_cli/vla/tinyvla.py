@@ -136,6 +136,7 @@ class TinyVLA(nn.Module):
         super().__init__()
         self.cfg = cfg or TinyVLAConfig()
         self.vision = VisionEncoder(self.cfg)
+        self.text: nn.Module
         if self.cfg.text_encoder == "minilm":
             from dronevla_cli.vla.text_minilm import MiniLMTextEncoder
 
