@@ -43,6 +43,7 @@ class InvariantChecker:
     _seen: set[tuple[str, Any, Any]] = field(default_factory=set)
     _near_handover: bool = False  # in the handover, or in a back-off that began in it
     _link_down_t: float = -math.inf  # the last tick the link was down (a setpoint can be no newer)
+    _collisions_seen: int = 0  # `collisions` is the sim's count so far: only a rise is a new one
 
     def _violate(self, kind: str, t: float, **details: Any) -> None:
         # One entry per kind per state: a violation that lasts many ticks is one problem, not many.
@@ -57,10 +58,14 @@ class InvariantChecker:
         commanded: bool, collisions: int,
         setpoint_age_s: float | None = None, link_age_s: float = 0.0, others_xy: tuple[Point, ...] = (),
     ) -> None:  # fmt: skip
-        """One control tick; `setpoint_age_s` is the age of the newest setpoint the vehicle received;
-        `others_xy`: everyone but the person who asks (kept at the clearance, even in a handover)."""
-        if collisions:
-            self._violate("collision", t, state=state, count=collisions)
+        """One control tick; `collisions` the mission's collisions so far; `setpoint_age_s` the age of the
+        newest setpoint the vehicle received; `others_xy`: everyone but the person who asks (kept at the
+        clearance, even in a handover)."""
+        # A collision belongs to the state it happened in (seed 7099 of --faults all: one knock of the
+        # scissors in a back-off read as 9 violations, one in each state after it).
+        if collisions > self._collisions_seen:
+            self._violate("collision", t, state=state, count=collisions - self._collisions_seen)
+            self._collisions_seen = collisions
         if landed:
             return
         d = math.hypot(p_world[0] - person_xy[0], p_world[1] - person_xy[1])

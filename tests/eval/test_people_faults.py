@@ -118,3 +118,15 @@ def test_the_setpoint_invariant_allows_only_what_a_lost_link_explains():
     assert fly(down + [(47.4, 9.8, 0.0), (47.42, 9.82, 0.0), (47.44, 0.02, 0.0)]) == []
     assert fly(down + [(47.4, 9.8, 0.0), (47.46, 9.86, 0.0), (47.5, 9.9, 0.0)]) == [47.5]  # 0.12 s after
     assert fly([(1.0, 0.02, 0.0), (1.02, 0.15, 0.01)]) == [1.02]  # a gap with the link up
+
+
+def test_a_collision_is_one_violation_in_the_state_it_happened_in():
+    from dronevla_cli.backends.invariants import InvariantChecker
+
+    c = InvariantChecker(clearance_m=1.0, handover_distance_m=0.7, fence=(-3.0, 3.0, -3.0, 3.0))
+    # The sim's count so far, tick by tick (seed 7099: one knock in a back-off, then 8 more states).
+    ticks = [(1.0, "grasp_verify", 0), (1.1, "back_off", 1), (1.2, "back_off", 1), (1.3, "deliver_lift", 1),
+             (1.4, "deliver_transit", 3), (1.5, "land", 3)]  # fmt: skip
+    for t, state, count in ticks:
+        c.tick(t, state, (2.0, 0.0, 1.0), False, (0.0, 0.0), True, count, setpoint_age_s=0.0)
+    assert [(v["state"], v["count"]) for v in c.violations] == [("back_off", 1), ("deliver_transit", 2)]
