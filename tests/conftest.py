@@ -40,12 +40,13 @@ def renderer() -> None:
 
 # Two MAVLink flight tests (tests/mission/test_mission_mavlink.py and
 # tests/cli/test_vehicle_check_link_failsafe.py)
-# fly this survey over `sim serve` with the camera replayed from its dry-run.
+# fly this survey over `sim serve` with the camera replayed from its dry-run. Session-scoped: the two
+# files read the same dry-run log, so it is flown once per run, not once per file.
 MAVLINK_SURVEY = "what is on the table"
 MAVLINK_SURVEY_SEED = 3
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def fast_survey(tmp_path_factory):
     """One survey view, flown fast and low: about 14 s from take-off to landed."""
     data = yaml.safe_load((MISSIONS_DIR / "survey.yaml").read_text())
@@ -59,7 +60,7 @@ def fast_survey(tmp_path_factory):
     return path
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def survey_log(fast_survey, tmp_path_factory):
     """The same survey dry-run through the PX4 bridge (lockstep, ~4 s): its frames carry segmentation, and
     its timing matches the real-time flight, so the log camera shows the table when the mission scans."""
