@@ -1,5 +1,6 @@
 """Shared fixtures."""
 
+import json
 from pathlib import Path
 
 import pytest
@@ -70,3 +71,30 @@ def survey_log(fast_survey, tmp_path_factory):
                mission_path=fast_survey, log_dir=tmp_path_factory.mktemp("dryrun"))  # fmt: skip
     assert r.outcome == "surveyed"
     return r.log
+
+
+
+# `dronevla run "bring me the red cup" --seed N --json --policy geometric --mission <quick_mission>`, each
+# seed flown at most once per session, all logs in one folder. Seeds 0, 1 and 3 are read by
+# tests/record/* (seed 0 alone, and the three as LeRobot episodes) and seed 3 by
+# tests/vla/test_flight_data.py (its frames labelled by the truth): the same command, so one flight.
+@pytest.fixture(scope="session")
+def red_cup_flight(tmp_path_factory, quick_mission):
+    """fly(seed) -> the MCAP log of that seed's geometric-policy, one-view dry-run (flown on first ask)."""
+    from typer.testing import CliRunner
+
+    from dronevla_cli.cli import app
+
+    folder = tmp_path_factory.mktemp("flights")
+    logs: dict[int, Path] = {}
+
+    def fly(seed: int) -> Path:
+        if seed not in logs:
+            args = ["run", "bring me the red cup", "--seed", str(seed), "--json", "--policy", "geometric",
+                    "--mission", str(quick_mission), "--log-dir", str(folder)]  # fmt: skip
+            r = CliRunner().invoke(app, args)
+            assert r.exit_code == 0, r.output
+            logs[seed] = Path(json.loads(r.stdout)["log"])
+        return logs[seed]
+
+    return fly
