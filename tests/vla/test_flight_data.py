@@ -24,8 +24,8 @@ runner = CliRunner()
 
 @pytest.fixture(scope="module")
 def mission_log(red_cup_flight) -> str:
-    """One real dry-run with the geometric policy (single survey view), seed 3, and its log: tests/conftest.py's
-    red_cup_flight, the same flight tests/record/test_lerobot_export.py exports as its third episode."""
+    """One real dry-run with the geometric policy (single survey view), seed 3, and its log: the
+    session's red_cup_flight (tests/conftest.py), which tests/record exports as its third episode."""
     return str(red_cup_flight(3))
 
 
