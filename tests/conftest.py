@@ -29,6 +29,17 @@ def quick_mission(tmp_path_factory) -> Path:
 
 
 @pytest.fixture(scope="session")
+def quick_survey(tmp_path_factory) -> Path:
+    """The survey mission with a single view (not three): tests/cameras/test_log_camera.py plays its frames
+    back and tests/mission/test_mission_sim.py flies it twice for determinism; neither needs three views."""
+    data = yaml.safe_load((MISSIONS_DIR / "survey.yaml").read_text())
+    data["survey_views"] = 1
+    path = tmp_path_factory.mktemp("missions") / "quick_survey.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+@pytest.fixture(scope="session")
 def renderer() -> None:
     """MuJoCo's offscreen renderer works here (MUJOCO_GL=egl, Mesa), else the test is skipped with why."""
     from dronevla_cli.sim.gl import RenderBackendError, check_renderer
@@ -71,7 +82,6 @@ def survey_log(fast_survey, tmp_path_factory):
                mission_path=fast_survey, log_dir=tmp_path_factory.mktemp("dryrun"))  # fmt: skip
     assert r.outcome == "surveyed"
     return r.log
-
 
 
 # `dronevla run "bring me the red cup" --seed N --json --policy geometric --mission <quick_mission>`, each

@@ -2,13 +2,11 @@
 
 import numpy as np
 import pytest
-import yaml
 
 from dronevla_cli.cameras.log_camera import LogCamera
 from dronevla_cli.perception.errors import UnavailableError
 from dronevla_cli.perception.oracle import OracleDetector
 from dronevla_cli.record.reader import read_log
-from dronevla_cli.resources import MISSIONS_DIR
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -31,14 +29,11 @@ def _us(t: float) -> int:
 
 
 @pytest.fixture(scope="module")
-def flown(tmp_path_factory):
+def flown(tmp_path_factory, quick_survey):
     """(the read log, frames the mission perceived): a one-view survey, about 3 s of wall time."""
     from dronevla_cli.mission.launch import launch
 
-    data = yaml.safe_load((MISSIONS_DIR / "survey.yaml").read_text())
-    data["survey_views"] = 1
-    mission = tmp_path_factory.mktemp("missions") / "quick_survey.yaml"
-    mission.write_text(yaml.safe_dump(data))
+    mission = quick_survey
     seen = {}
 
     def capture(runner):  # hooks run before perception: ctx.frame is the previous tick's frame
