@@ -85,9 +85,9 @@ def survey_log(fast_survey, tmp_path_factory):
 
 
 # `dronevla run "bring me the red cup" --seed N --json --policy geometric --mission <quick_mission>`, each
-# seed flown at most once per session, all logs in one folder. Seeds 0, 1 and 3 are read by
-# tests/record/* (seed 0 alone, and the three as LeRobot episodes) and seed 3 by
-# tests/vla/test_flight_data.py (its frames labelled by the truth): the same command, so one flight.
+# seed flown at most once per session, all logs in one folder. tests/record/* reads seeds 0, 1 and 3 (seed 0
+# alone, and the three as LeRobot episodes). Seed 3 is also the flight tests/vla/test_flight_data.py flies
+# with the same command; its `mission_log` fixture can return `str(red_cup_flight(3))` and fly one fewer.
 @pytest.fixture(scope="session")
 def red_cup_flight(tmp_path_factory, quick_mission):
     """fly(seed) -> the MCAP log of that seed's geometric-policy, one-view dry-run (flown on first ask)."""

@@ -1,5 +1,5 @@
 """Real dry-run logs shared by the exporter tests (geometric policy, a single survey view: a few s each).
-They are tests/conftest.py's red_cup_flight, which tests/vla/test_flight_data.py's seed 3 shares."""
+They are tests/conftest.py's red_cup_flight, one flight per seed per session."""
 
 from __future__ import annotations
 
