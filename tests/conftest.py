@@ -1,5 +1,6 @@
 """Shared fixtures."""
 
+import json
 from pathlib import Path
 
 import pytest
@@ -28,6 +29,17 @@ def quick_mission(tmp_path_factory) -> Path:
 
 
 @pytest.fixture(scope="session")
+def quick_survey(tmp_path_factory) -> Path:
+    """The survey mission with a single view (not three): tests/cameras/test_log_camera.py plays its frames
+    back and tests/mission/test_mission_sim.py flies it twice for determinism; neither needs three views."""
+    data = yaml.safe_load((MISSIONS_DIR / "survey.yaml").read_text())
+    data["survey_views"] = 1
+    path = tmp_path_factory.mktemp("missions") / "quick_survey.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+@pytest.fixture(scope="session")
 def renderer() -> None:
     """MuJoCo's offscreen renderer works here (MUJOCO_GL=egl, Mesa), else the test is skipped with why."""
     from dronevla_cli.sim.gl import RenderBackendError, check_renderer
@@ -40,12 +52,13 @@ def renderer() -> None:
 
 # Two MAVLink flight tests (tests/mission/test_mission_mavlink.py and
 # tests/cli/test_vehicle_check_link_failsafe.py)
-# fly this survey over `sim serve` with the camera replayed from its dry-run.
+# fly this survey over `sim serve` with the camera replayed from its dry-run. Session-scoped: the two
+# files read the same dry-run log, so it is flown once per run, not once per file.
 MAVLINK_SURVEY = "what is on the table"
 MAVLINK_SURVEY_SEED = 3
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def fast_survey(tmp_path_factory):
     """One survey view, flown fast and low: about 14 s from take-off to landed."""
     data = yaml.safe_load((MISSIONS_DIR / "survey.yaml").read_text())
@@ -59,7 +72,7 @@ def fast_survey(tmp_path_factory):
     return path
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def survey_log(fast_survey, tmp_path_factory):
     """The same survey dry-run through the PX4 bridge (lockstep, ~4 s): its frames carry segmentation, and
     its timing matches the real-time flight, so the log camera shows the table when the mission scans."""
@@ -69,3 +82,29 @@ def survey_log(fast_survey, tmp_path_factory):
                mission_path=fast_survey, log_dir=tmp_path_factory.mktemp("dryrun"))  # fmt: skip
     assert r.outcome == "surveyed"
     return r.log
+
+
+# `dronevla run "bring me the red cup" --seed N --json --policy geometric --mission <quick_mission>`, each
+# seed flown at most once per session, all logs in one folder. tests/record/* reads seeds 0, 1 and 3 (seed 0
+# alone, and the three as LeRobot episodes). Seed 3 is also the flight tests/vla/test_flight_data.py flies
+# with the same command; its `mission_log` fixture can return `str(red_cup_flight(3))` and fly one fewer.
+@pytest.fixture(scope="session")
+def red_cup_flight(tmp_path_factory, quick_mission):
+    """fly(seed) -> the MCAP log of that seed's geometric-policy, one-view dry-run (flown on first ask)."""
+    from typer.testing import CliRunner
+
+    from dronevla_cli.cli import app
+
+    folder = tmp_path_factory.mktemp("flights")
+    logs: dict[int, Path] = {}
+
+    def fly(seed: int) -> Path:
+        if seed not in logs:
+            args = ["run", "bring me the red cup", "--seed", str(seed), "--json", "--policy", "geometric",
+                    "--mission", str(quick_mission), "--log-dir", str(folder)]  # fmt: skip
+            r = CliRunner().invoke(app, args)
+            assert r.exit_code == 0, r.output
+            logs[seed] = Path(json.loads(r.stdout)["log"])
+        return logs[seed]
+
+    return fly
