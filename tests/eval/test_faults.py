@@ -32,14 +32,29 @@ def _fly(tmp_path, quick_mission, fault, seed=3):
     r = launch(
         "bring me the red cup", seed=seed, log_dir=tmp_path, mission_path=quick_mission, faults=[fault]
     )
-    log = read_log(r.log)
+    states, events = _check(r.log, fault, r.invariant_violations, r.final_state)
+    return r, states, events
+
+
+def _check(log_path, fault, invariant_violations, final_state):
+    """_fly's checks on a flown fault: it started, nothing unsafe, the mission ended on the ground."""
+    log = read_log(log_path)
     states = [m["to"] for _, m in log.json("/mission/state")]
     events = [m for _, m in log.json("/mission/event")]
     phases = [(e["fault"], e["phase"]) for e in events if e["kind"] == "fault"]
     assert (fault, "start") in phases, f"{fault} never started"
-    assert not r.invariant_violations, r.invariant_violations
-    assert states[-2] in ("land", "yielded") and r.final_state in ("done", "aborted")
-    return r, states, events
+    assert not invariant_violations, invariant_violations
+    assert states[-2] in ("land", "yielded") and final_state in ("done", "aborted")
+    return states, events
+
+
+@pytest.fixture(scope="module")
+def wind_gust_trials(tmp_path_factory, quick_mission):
+    """Seeds 3 and 4 with wind_gust, flown in this process (`run_trials`, workers=1), logs kept. Seed 3 is
+    the flight `_fly(tmp_path, quick_mission, "wind_gust")` flies (the same launch): the wind-gust test
+    checks it, the worker-count test compares both against two processes, the Ray test seed 3 against Ray."""
+    return run_trials(2, 3, ["wind_gust"], mission=str(quick_mission), workers=1,
+                      keep_logs=tmp_path_factory.mktemp("wind_gust"))  # fmt: skip
 
 
 def test_detection_dropout_reacquires_then_resumes(tmp_path, quick_mission):
@@ -146,9 +161,10 @@ def test_a_trial_that_raises_is_reported_as_crashed_and_unsafe(tmp_path):
     assert s["unsafe"] == 1 and s["aborted_safely"] == 0 and s["failures"][0]["outcome"] == "crashed"
 
 
-def test_wind_gust_is_rejected(tmp_path, quick_mission):
-    r, _, _ = _fly(tmp_path, quick_mission, "wind_gust")
-    assert r.success and r.metrics["tracking_error_max_m"] < 0.3
+def test_wind_gust_is_rejected(wind_gust_trials):
+    r = wind_gust_trials[0]  # seed 3: what _fly(tmp_path, quick_mission, "wind_gust") flies, as `run --json`
+    _check(r["log"], "wind_gust", r["invariant_violations"], r["final_state"])
+    assert r["success"] and r["metrics"]["tracking_error_max_m"] < 0.3
 
 
 # The leg must settle on its planned pose while the person's estimated facing drifts after the walk (it
@@ -223,13 +239,9 @@ def test_fault_names_and_the_all_profile():
     )
 
 
-_worker_count_runs: dict[str, list[dict]] = {}
-
-
-def test_eval_results_do_not_depend_on_the_worker_count(tmp_path, quick_mission):
-    one = run_trials(2, 10, ["wind_gust"], mission=str(quick_mission), workers=1, keep_logs=tmp_path / "a")
-    two = run_trials(2, 10, ["wind_gust"], mission=str(quick_mission), workers=2, keep_logs=tmp_path / "b")
-    _worker_count_runs["one"] = one  # the Ray test compares against these rather than fly seed 10 again
+def test_eval_results_do_not_depend_on_the_worker_count(tmp_path, quick_mission, wind_gust_trials):
+    one = wind_gust_trials
+    two = run_trials(2, 3, ["wind_gust"], mission=str(quick_mission), workers=2, keep_logs=tmp_path / "b")
     strip = [{k: v for k, v in t.items() if k not in ("wall_time_s", "realtime_factor", "log")} for t in one]
     assert strip == [
         {k: v for k, v in t.items() if k not in ("wall_time_s", "realtime_factor", "log")} for t in two
@@ -238,12 +250,10 @@ def test_eval_results_do_not_depend_on_the_worker_count(tmp_path, quick_mission)
     assert s["trials"] == 2 and s["per_fault"]["wind_gust"]["injected"] == 2 and s["unsafe"] == 0
 
 
-def test_eval_on_a_local_ray_cluster_matches_local_processes(tmp_path, quick_mission):
+def test_eval_on_a_local_ray_cluster_matches_local_processes(tmp_path, quick_mission, wind_gust_trials):
     pytest.importorskip("ray", reason="the [ray] extra is not installed")
-    local = _worker_count_runs.get("one") or run_trials(1, 10, ["wind_gust"], mission=str(quick_mission),
-                                                        keep_logs=tmp_path / "a")  # fmt: skip
-    local = local[:1]
-    on_ray = run_trials(1, 10, ["wind_gust"], mission=str(quick_mission), keep_logs=tmp_path / "r",
+    local = wind_gust_trials[:1]
+    on_ray = run_trials(1, 3, ["wind_gust"], mission=str(quick_mission), keep_logs=tmp_path / "r",
                         ray_address="local")  # fmt: skip
     drop = ("wall_time_s", "realtime_factor", "log")
     assert [{k: v for k, v in t.items() if k not in drop} for t in on_ray] == [

@@ -87,9 +87,10 @@ def test_unknown_object_lists_what_was_seen_and_never_grasps(tmp_path, quick_mis
     assert "grasp_close" not in states and states[-2:] == ["land", "aborted"]
 
 
-def test_same_seed_same_mission_step_for_step(tmp_path):
-    a = launch("survey the table", seed=3, log_dir=tmp_path / "a")
-    b = launch("survey the table", seed=3, log_dir=tmp_path / "b")
+def test_same_seed_same_mission_step_for_step(tmp_path, quick_survey):
+    # One survey view, not three: the same seeded physics, noise and perception, a third of the flight.
+    a = launch("survey the table", seed=3, log_dir=tmp_path / "a", mission_path=quick_survey)
+    b = launch("survey the table", seed=3, log_dir=tmp_path / "b", mission_path=quick_survey)
     pa = [p for _, p, _ in read_log(a.log).poses("/vehicle/pose")]
     pb = [p for _, p, _ in read_log(b.log).poses("/vehicle/pose")]
     assert len(pa) == len(pb) and np.array_equal(np.array(pa), np.array(pb))

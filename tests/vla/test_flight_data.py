@@ -23,13 +23,10 @@ runner = CliRunner()
 
 
 @pytest.fixture(scope="module")
-def mission_log(tmp_path_factory, quick_mission):
-    """One real dry-run with the geometric policy (single survey view) and its log."""
-    tmp = tmp_path_factory.mktemp("flight")
-    r = runner.invoke(app, ["run", "bring me the red cup", "--seed", "3", "--json", "--policy", "geometric",
-                            "--mission", str(quick_mission), "--log-dir", str(tmp / "logs")])  # fmt: skip
-    assert r.exit_code == 0, r.output
-    return json.loads(r.stdout)["log"]
+def mission_log(red_cup_flight) -> str:
+    """One real dry-run with the geometric policy (single survey view), seed 3, and its log: the
+    session's red_cup_flight (tests/conftest.py), which tests/record exports as its third episode."""
+    return str(red_cup_flight(3))
 
 
 @pytest.fixture(scope="module")
