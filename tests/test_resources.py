@@ -66,7 +66,8 @@ def test_init_copies_and_never_overwrites(tmp_path):
     assert "config/worlds/unseen.yaml" in copied  # the held-out world (issue 23)
     assert "config/vla/train_student.yaml" in copied  # the distilled student's recipe (issue 22)
     assert "config/vla/train_student_stage2.yaml" in copied
-    assert len(copied) == 17  # stage 6 (train_stage6.yaml): tried, not shipped, its recipe kept
+    assert "config/vla/train_unseen_minilm.yaml" in copied  # issue 23's fine-tune: tried, not shipped
+    assert len(copied) == 18  # stage 6 (train_stage6.yaml): tried, not shipped, its recipe kept
     edited = tmp_path / "mine" / "config" / "default.yaml"
     edited.write_text("backend: sim\n")
     r = runner.invoke(app, ["init", str(tmp_path / "mine")])

@@ -49,6 +49,26 @@ def _bar(what: str):
                     TimeRemainingColumn(), console=err)  # fmt: skip
 
 
+DatasetBoundaryBand = Annotated[
+    float | None,
+    typer.Option(
+        min=0.0, max=0.05,
+        help="Leave out frames with the target inside the zone by less than this (m). Default: 0.01 "
+        "for training data; 0 (every frame kept, the band measured) for a frozen test seed "
+        "(5000-5099, `vla/splits.py`).",
+    ),
+]
+DatasetRandomObjects = Annotated[
+    float,
+    typer.Option(
+        min=0.0, max=1.0,
+        help="Share of scenes whose objects are drawn at random (kinds, shapes, sizes, colours and "
+        "names, none of config/worlds/unseen.yaml's; vla/random_objects.py); the rest keep the "
+        "world's objects. Training data only: refused for a frozen test seed.",
+    ),
+]
+
+
 @app.command()
 def dataset(
     out: Annotated[Path, typer.Option(help="Folder to write (must not hold a dataset yet).")],
@@ -73,24 +93,8 @@ def dataset(
             "near misses. Default: the standard mix (a dataset's card lists it). Unused with --from-logs.",
         ),
     ] = None,
-    boundary_band: Annotated[
-        float | None,
-        typer.Option(
-            min=0.0, max=0.05,
-            help="Leave out frames with the target inside the zone by less than this (m). Default: 0.01 "
-            "for training data; 0 (every frame kept, the band measured) for a frozen test seed "
-            "(5000-5099, `vla/splits.py`).",
-        ),
-    ] = None,
-    random_objects: Annotated[
-        float,
-        typer.Option(
-            min=0.0, max=1.0,
-            help="Share of scenes whose objects are drawn at random (kinds, shapes, sizes, colours and "
-            "names, none of config/worlds/unseen.yaml's; vla/random_objects.py); the rest keep the "
-            "world's objects. Training data only: refused for a frozen test seed.",
-        ),
-    ] = 0.0,
+    boundary_band: DatasetBoundaryBand = None,
+    random_objects: DatasetRandomObjects = 0.0,
     config: Annotated[
         Path | None, typer.Option(help="Platform config; default: config/default.yaml.")
     ] = None,
@@ -137,7 +141,7 @@ def dataset(
 
 
 def _render_dataset(spec, out: Path, platform, world) -> None:
-    """`vla dataset` without --from-logs: render the episodes with a progress bar, then say what was written."""
+    """`vla dataset` without --from-logs: render the episodes with a progress bar, then say what it wrote."""
     from dronevla_cli.vla.dataset import DatasetError, generate
 
     try:
