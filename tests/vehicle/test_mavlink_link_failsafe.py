@@ -172,24 +172,26 @@ def test_px4_after_preflight_a_stalled_loop_lands_by_its_own_failsafe(px4):
     backend, mission = px4
     preflight(backend.vehicle, "fake px4", mission.safety, listen_s=LISTEN_S)
     v, clock = backend.vehicle, backend.clock
-    v.arm()
-    v.takeoff(1.2)
-    t_end = clock.now() + 12.0
-    while clock.now() < t_end and v.telemetry().p_world[2] < 1.1:
-        clock.sleep_until(clock.now() + 0.02)
+    _take_off(backend)
     v.set_position_target(v.telemetry().p_world + np.array([0.5, 0.0, 0.0]), 0.0)
     clock.sleep_until(clock.now() + 8.0)  # our loop stalls: no heartbeat for more than COM_DL_LOSS_T 5 s
     assert v.telemetry().mode == "LAND" and v.takeover_mode == "LAND"
 
 
-def _fly_then_stall(backend, stall_s: float):
-    """Take off in Offboard, then our loop stalls (no setpoint, no heartbeat) for `stall_s`; the modes."""
+def _take_off(backend) -> None:
+    """Arm and climb to 1.1 m (12 s at most)."""
     v, clock = backend.vehicle, backend.clock
     v.arm()
     v.takeoff(1.2)
     t_end = clock.now() + 12.0
     while clock.now() < t_end and v.telemetry().p_world[2] < 1.1:
         clock.sleep_until(clock.now() + 0.02)
+
+
+def _fly_then_stall(backend, stall_s: float):
+    """Take off in Offboard, then our loop stalls (no setpoint, no heartbeat) for `stall_s`; the modes."""
+    v, clock = backend.vehicle, backend.clock
+    _take_off(backend)
     v.set_position_target(v.telemetry().p_world, 0.0)
     assert backend.bridge.mode == "OFFBOARD"
     clock.sleep_until(clock.now() + stall_s)
