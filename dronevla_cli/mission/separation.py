@@ -134,12 +134,14 @@ BACK_OFF_OTHERS_MARGIN_M = 0.3  # a back-off's end this far beyond the clearance
 BACK_OFF_ROOM_S = 1.5  # fleeing, prefer ways still inside the geofence this long at top speed
 
 
-def back_off_velocity(ctx: MissionContext, where_xy: np.ndarray, fleeing: bool = False) -> np.ndarray:
-    """(2,) the back-off's horizontal velocity: from a person who stands, at BACK_OFF_MIN_M_S; from one who
-    walks at the drone (`walking`, or `fleeing`: the back-off saw them come on), at the vehicle's top speed;
-    along the direction (within 90 degrees of straight away) that ends furthest from the person, inside
-    the geofence and, when low, clear of the table."""
-    person = ctx.nearest_person()
+def back_off_velocity(ctx: MissionContext, where_xy: np.ndarray, fleeing: bool = False,
+                      person: PersonEstimate | None = None) -> np.ndarray:  # fmt: skip
+    """(2,) the back-off's horizontal velocity away from `person` (default: the nearest) at `where_xy`: from
+    a person who stands, at BACK_OFF_MIN_M_S; from one who walks at the drone (`walking`, or `fleeing`: the
+    back-off saw them come on), at the vehicle's top speed; along the direction (within 90 degrees of
+    straight away) that ends furthest from the person, inside the geofence and, when low, clear of the
+    table."""
+    person = ctx.nearest_person() if person is None else person
     v_person = np.zeros(2) if person is None else np.asarray(person.v_xy, dtype=float)
     away = ctx.p[:2] - where_xy
     d = max(float(np.linalg.norm(away)), 1e-6)
@@ -147,7 +149,7 @@ def back_off_velocity(ctx: MissionContext, where_xy: np.ndarray, fleeing: bool =
     v_max = ctx.platform.vehicle.max_speed_m_s
     # A walk at the drone read from two views counts too where the track has too few for `walking`: with
     # frames dropped a 0.66 m/s walker was backed away from at 0.5 m/s (seed 35, 0.986 m).
-    walks = fleeing or (v_h > 0.0 and (walking(ctx) or closing_in(ctx, person)))
+    walks = fleeing or (v_h > 0.0 and (walking(ctx, person) or closing_in(ctx, person)))
     speed = v_max if walks else min(BACK_OFF_MIN_M_S, v_max)
     # Scored against where a swaying person will be, or, for one who walks at the drone, where they are:
     # they follow it (their straight-line continuation passes the drone and favours crossing their path).

@@ -346,3 +346,43 @@ def test_in_the_handover_a_standing_person_trips_the_guard_only_inside_the_hando
     assert event == "person_too_close"
     assert details == {"distance_m": 0.58, "clearance_m": 0.6, "floor": "handover"}
     assert guard("deliver_transit", 0.64)[1]["clearance_m"] == 1.0  # outside the handover: at S, over 1 m
+
+
+def test_a_back_off_is_judged_against_everyone_not_only_the_nearest(specs):
+    from dronevla_cli.mission.context import Components, MissionContext, MissionLog
+    from dronevla_cli.mission.phases.safety import BackOff
+    from dronevla_cli.mission.states import MissionModel
+    from dronevla_cli.mission.world_model import PersonEstimate
+    from dronevla_cli.planning.planner import GridPlanner
+    from dronevla_cli.types import Telemetry
+
+    platform, world, mission = specs
+    parts = Components(vehicle=None, detector=None, pose_estimator=None, grasp_policy=None,  # type: ignore[arg-type]
+                       planner=GridPlanner(), T_body_cam=np.eye(4), table=None)  # type: ignore[arg-type]  # fmt: skip
+    log = MissionLog(event=lambda kind, **kw: None, path=lambda p: None, message=lambda topic, m: None)
+    ctx = MissionContext(mission, platform, world, task=None, parts=parts, log=log, model=MissionModel())  # type: ignore[arg-type]
+    ctx.t = 10.0
+    ctx.tel = Telemetry(t=ctx.t, p_world=np.array([0.0, 0.0, 1.3]), v_world=np.zeros(3),
+                        q_world_body=np.array([1.0, 0.0, 0.0, 0.0]), yaw_rad=0.0, armed=True, mode="GUIDED",
+                        landed=False, battery_frac=1.0, link_age_s=0.0, gripper_closed=False)  # fmt: skip
+    # Seed 7372: the guard fired for a walker 2.1 m east, coming on at 0.85 m/s and last seen 0.6 s ago
+    # (S 2.4 m); a bystander stands 1.6 m north, nearer, and well outside their own S (1.08 m).
+    walk = [(9.0 + 0.1 * i, np.array([2.6 - 0.085 * i, 0.0])) for i in range(5)]
+    walker = PersonEstimate(p_xy=walk[-1][1], facing_yaw=np.pi, t=9.4, n_views=5, last_xy=walk[-1][1],
+                            last_t=9.4, v_xy=np.array([-0.85, 0.0]), track=walk)  # fmt: skip
+    still = [(9.0 + 0.1 * i, np.array([0.0, 1.6])) for i in range(5)]
+    bystander = PersonEstimate(p_xy=still[-1][1], facing_yaw=0.0, t=9.4, n_views=5, last_xy=still[-1][1],
+                               last_t=9.4, track=still)  # fmt: skip
+    ctx.beliefs.wm.person, ctx.beliefs.wm.bystanders = walker, [bystander]
+    assert ctx.nearest_person() is bystander
+    back_off = BackOff(ctx)
+    back_off.enter()
+    assert back_off.tick() is None  # not "clear": the walker is inside their S
+    v = ctx.velocity_cmd[0][:2]
+    # Away from the walker at top speed (it reads their walk), and not toward the bystander.
+    assert np.linalg.norm(v) == pytest.approx(platform.vehicle.max_speed_m_s)
+    end = v * 1.0
+    assert np.linalg.norm(end - walk[-1][1]) > 2.1 + 0.5 and np.linalg.norm(end - still[-1][1]) > 1.6 + 0.5
+    # With the walker gone off, the bystander alone is clear.
+    ctx.beliefs.wm.person = None
+    assert back_off.tick() == "clear"
