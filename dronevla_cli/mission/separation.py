@@ -134,6 +134,18 @@ BACK_OFF_OTHERS_MARGIN_M = 0.3  # a back-off's end this far beyond the clearance
 BACK_OFF_ROOM_S = 1.5  # fleeing, prefer ways still inside the geofence this long at top speed
 
 
+def fingers_among_objects(ctx: MissionContext) -> bool:
+    """Whether the fingers may be among the table's objects: over the table (within the fingers' reach
+    ahead of the body) and below the objects' tops (and always below where the back-off's climb stops:
+    else it would hover there). Moving sideways or turning there drags the fingers through them."""
+    t = ctx.parts.table
+    if t is None:
+        return False
+    m = float(ctx.platform.gripper.offset_m[0]) + BACK_OFF_TABLE_M  # the fingers' reach ahead of the body
+    below = ctx.p[2] < min(t.top_z + BACK_OFF_CLIMB_CLEAR_M, ctx.mission.altitudes.transit_m - 0.2)
+    return bool(below and t.x_min - m < ctx.p[0] < t.x_max + m and t.y_min - m < ctx.p[1] < t.y_max + m)
+
+
 def back_off_velocity(ctx: MissionContext, where_xy: np.ndarray, fleeing: bool = False,
                       person: PersonEstimate | None = None) -> np.ndarray:  # fmt: skip
     """(2,) the back-off's horizontal velocity away from `person` (default: the nearest) at `where_xy`: from
@@ -157,10 +169,7 @@ def back_off_velocity(ctx: MissionContext, where_xy: np.ndarray, fleeing: bool =
     fence = Geofence.from_world(ctx.world, ctx.mission)
     t = ctx.parts.table
     low = t is not None and ctx.p[2] < t.top_z + 0.5
-    m = float(ctx.platform.gripper.offset_m[0]) + BACK_OFF_TABLE_M  # the fingers' reach ahead of the body
-    # Below the objects' tops (and always below where the back-off's climb stops: else it hovers there).
-    among = t is not None and ctx.p[2] < min(t.top_z + BACK_OFF_CLIMB_CLEAR_M, ctx.mission.altitudes.transit_m - 0.2)
-    if among and not walks and t.x_min - m < ctx.p[0] < t.x_max + m and t.y_min - m < ctx.p[1] < t.y_max + m:
+    if not walks and fingers_among_objects(ctx):
         # The fingers are among the table's objects (aligning, grasping) and the person stands: climb clear
         # first (the back-off's climb), then back away; sideways now would drag the fingers through them.
         return np.zeros(2)

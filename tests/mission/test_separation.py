@@ -348,23 +348,31 @@ def test_in_the_handover_a_standing_person_trips_the_guard_only_inside_the_hando
     assert guard("deliver_transit", 0.64)[1]["clearance_m"] == 1.0  # outside the handover: at S, over 1 m
 
 
-def test_a_back_off_is_judged_against_everyone_not_only_the_nearest(specs):
+def _back_off_ctx(specs, p_world, table=None):
+    """A real MissionContext hovering still at `p_world` (at t = 10 s), for BackOff to tick on."""
     from dronevla_cli.mission.context import Components, MissionContext, MissionLog
-    from dronevla_cli.mission.phases.safety import BackOff
     from dronevla_cli.mission.states import MissionModel
-    from dronevla_cli.mission.world_model import PersonEstimate
     from dronevla_cli.planning.planner import GridPlanner
     from dronevla_cli.types import Telemetry
 
     platform, world, mission = specs
     parts = Components(vehicle=None, detector=None, pose_estimator=None, grasp_policy=None,  # type: ignore[arg-type]
-                       planner=GridPlanner(), T_body_cam=np.eye(4), table=None)  # type: ignore[arg-type]  # fmt: skip
+                       planner=GridPlanner(), T_body_cam=np.eye(4), table=table)  # type: ignore[arg-type]  # fmt: skip
     log = MissionLog(event=lambda kind, **kw: None, path=lambda p: None, message=lambda topic, m: None)
     ctx = MissionContext(mission, platform, world, task=None, parts=parts, log=log, model=MissionModel())  # type: ignore[arg-type]
     ctx.t = 10.0
-    ctx.tel = Telemetry(t=ctx.t, p_world=np.array([0.0, 0.0, 1.3]), v_world=np.zeros(3),
+    ctx.tel = Telemetry(t=ctx.t, p_world=np.asarray(p_world, dtype=float), v_world=np.zeros(3),
                         q_world_body=np.array([1.0, 0.0, 0.0, 0.0]), yaw_rad=0.0, armed=True, mode="GUIDED",
                         landed=False, battery_frac=1.0, link_age_s=0.0, gripper_closed=False)  # fmt: skip
+    return ctx
+
+
+def test_a_back_off_is_judged_against_everyone_not_only_the_nearest(specs):
+    from dronevla_cli.mission.phases.safety import BackOff
+    from dronevla_cli.mission.world_model import PersonEstimate
+
+    platform = specs[0]
+    ctx = _back_off_ctx(specs, [0.0, 0.0, 1.3])
     # Seed 7372: the guard fired for a walker 2.1 m east, coming on at 0.85 m/s and last seen 0.6 s ago
     # (S 2.4 m); a bystander stands 1.6 m north, nearer, and well outside their own S (1.08 m).
     walk = [(9.0 + 0.1 * i, np.array([2.6 - 0.085 * i, 0.0])) for i in range(5)]
@@ -386,3 +394,29 @@ def test_a_back_off_is_judged_against_everyone_not_only_the_nearest(specs):
     # With the walker gone off, the bystander alone is clear.
     ctx.beliefs.wm.person = None
     assert back_off.tick() == "clear"
+
+
+def test_backing_off_at_the_table_from_a_standing_person_the_drone_does_not_turn(specs):
+    from dronevla_cli.control.grasp_geometry import TableGeometry
+    from dronevla_cli.mission.phases.safety import BackOff
+    from dronevla_cli.mission.world_model import PersonEstimate
+
+    table = TableGeometry.from_world(specs[1])
+    # Seed 7099: the grasp verified, the fingers round the cup, a person standing 1.09 m off (within the
+    # watch range) to the side: the back-off climbed and turned 0.5 rad to face them, and a finger knocked
+    # the scissors beside the cup.
+    drone = np.array([table.x_max - 0.2, 0.5 * (table.y_min + table.y_max), table.top_z + 0.12])
+    ctx = _back_off_ctx(specs, drone, table)
+    where = drone[:2] + np.array([0.3, 1.05])
+    still = [(9.0 + 0.1 * i, where) for i in range(5)]
+    ctx.beliefs.wm.person = PersonEstimate(p_xy=where, facing_yaw=0.0, t=9.4, n_views=5, last_xy=where,
+                                           last_t=9.4, track=still)  # fmt: skip
+    back_off = BackOff(ctx)
+    back_off.enter()
+    assert back_off.tick() is None
+    v, yaw_rate = ctx.velocity_cmd
+    assert np.all(v[:2] == 0.0) and v[2] == pytest.approx(0.3) and yaw_rate == 0.0  # straight up, no turn
+    # Climbed clear of the objects' tops, it turns to watch them again.
+    ctx.tel.p_world[2] = table.top_z + 0.35
+    back_off.tick()
+    assert ctx.velocity_cmd[1] == pytest.approx(1.5)  # FACE_MAX_RAD_S, toward them (to the left)

@@ -12,7 +12,7 @@ from dronevla_cli.geometry import wrap_angle
 from dronevla_cli.mission.guards import GUARD_MARGIN_M
 from dronevla_cli.mission.phases.base import Behaviour
 from dronevla_cli.mission.phases.transit import watch_walker_yaw
-from dronevla_cli.mission.separation import back_off_velocity, walking
+from dronevla_cli.mission.separation import back_off_velocity, fingers_among_objects, walking
 from dronevla_cli.mission.separation import for_context as separation_for
 
 if TYPE_CHECKING:
@@ -72,9 +72,13 @@ class BackOff(Behaviour):
         v_xy = back_off_velocity(ctx, where, self.fleeing, person)  # faster than they close, the safest way
         climb = 0.3 if ctx.p[2] < ctx.mission.altitudes.transit_m - 0.1 else 0.0
         # Keep the (forward) camera on a person seen walking while backing away: an unseen walker cannot be
-        # guarded against (one who stands stays where the drone last saw them).
+        # guarded against (one who stands stays where the drone last saw them). Not while the fingers are
+        # among the table's objects and nobody walks: turning swings them sideways (seed 7099: a 0.5 rad turn
+        # in the climb knocked the scissors beside the cup).
         yaw_rate = 0.0
-        if self.fleeing or walking(ctx, person) or watch_walker_yaw(ctx) is not None:
+        walks = self.fleeing or walking(ctx, person)
+        watch = watch_walker_yaw(ctx) is not None  # (and it keeps the book of whom the legs watch)
+        if walks or (watch and not fingers_among_objects(ctx)):
             bearing = math.atan2(where[1] - ctx.p[1], where[0] - ctx.p[0])
             yaw_rate = float(np.clip(FACE_GAIN_1_S * wrap_angle(bearing - ctx.yaw), -FACE_MAX_RAD_S,
                                      FACE_MAX_RAD_S))  # fmt: skip
