@@ -105,6 +105,10 @@ def print_summary(console: Console, result) -> None:
     t.add_row("localisation error", f(m["localization_error_m"]), "")
     t.add_row("min clearance to person", f(m["min_human_clearance_m"]), ">= 1.000 m")
     t.add_row("handover pose error", f(m["handover_error_m"]), "")
+    if m.get("handover_bearing_deg") is not None and abs(m["handover_bearing_deg"]) >= 1.0:
+        # Handed over round the person (a wall in front): the error against the pose at that bearing.
+        label = f"  at its bearing ({m['handover_bearing_deg']:+.0f} deg)"
+        t.add_row(label, f(m["handover_error_at_bearing_m"]), "")
     t.add_row("collisions", str(m["collisions"]), "0")
     t.add_row("grasp attempts", str(m["grasp_attempts"]), "")
     console.print(t)

@@ -162,6 +162,31 @@ class MissionMetrics:
             else:
                 self.min_clearance_m = min(self.min_clearance_m, d)
 
+    def _handover_errors(self) -> dict[str, float | None]:
+        """The release pose against the paper's, in front of the person (`handover_error_m`, the paper's
+        figure) and against the same pose turned round the person to the bearing the drone handed over at
+        (`handover_error_at_bearing_m`: where a wall leaves no room in front, the mission hands over at a
+        bearing 15-60 degrees round them, and the first error would score that choice as a miss)."""
+        keys = ("handover_error_m", "handover_yaw_error_deg", "handover_bearing_deg",
+                "handover_error_at_bearing_m", "handover_yaw_error_at_bearing_deg")  # fmt: skip
+        out: dict[str, float | None] = dict.fromkeys(keys)
+        if self._release is None or self._person_at_release is None:
+            return out
+        truth = self._person_at_release  # and the vehicle's true pose there, where the log has it
+        p_rel = np.asarray(truth.get("drone_p_world", self._release["p_world"]), dtype=float)
+        yaw_rel = float(truth.get("drone_yaw", self._release["yaw"]))
+        person_xy, facing = np.asarray(truth["p_xy"], dtype=float), float(truth["yaw"])
+        to_drone = p_rel[:2] - person_xy
+        bearing = math.atan2(to_drone[1], to_drone[0]) - facing
+        bearing = math.atan2(math.sin(bearing), math.cos(bearing))
+        for suffix, yaw in (("", facing), ("_at_bearing", facing + bearing)):
+            ideal, yaw_ideal = handover_target(person_xy, yaw, self.handover_distance_m, self.chest_height_m)
+            out[f"handover_error{suffix}_m"] = float(np.linalg.norm(p_rel - ideal))
+            dyaw = math.atan2(math.sin(yaw_rel - yaw_ideal), math.cos(yaw_rel - yaw_ideal))
+            out[f"handover_yaw_error{suffix}_deg"] = abs(math.degrees(dyaw))
+        out["handover_bearing_deg"] = math.degrees(bearing)
+        return out
+
     def as_dict(self) -> dict:
         overall = error_stats([e for errs in self.tracking.values() for e in errs])
         cross = error_stats([e for errs in self.cross_track.values() for e in errs])
@@ -173,15 +198,7 @@ class MissionMetrics:
         loc = None
         if self._target_estimate is not None and self._target_truth is not None:
             loc = float(np.linalg.norm(self._target_estimate - self._target_truth))
-        handover, handover_yaw = None, None
-        if self._release is not None and self._person_at_release is not None:
-            truth = self._person_at_release  # and the vehicle's true pose there, where the log has it
-            ideal, yaw_ideal = handover_target(truth["p_xy"], truth["yaw"], self.handover_distance_m,
-                                               self.chest_height_m)  # fmt: skip
-            p_rel = truth.get("drone_p_world", self._release["p_world"])
-            handover = float(np.linalg.norm(np.asarray(p_rel, dtype=float) - ideal))
-            dyaw = float(truth.get("drone_yaw", self._release["yaw"])) - yaw_ideal
-            handover_yaw = abs(math.degrees(math.atan2(math.sin(dyaw), math.cos(dyaw))))
+        handover = self._handover_errors()
         return {
             "tracking_error_max_m": overall["max"],
             "tracking_error_mean_m": overall["mean"],
@@ -198,8 +215,7 @@ class MissionMetrics:
             "localization_error_m": loc,
             "min_human_clearance_m": finite(self.min_clearance_m),
             "min_human_clearance_handover_m": finite(self.min_clearance_handover_m),
-            "handover_error_m": handover,
-            "handover_yaw_error_deg": handover_yaw,
+            **handover,
             "collisions": self.collisions,
             "grasp_attempts": self.grasp_attempts,
             "setpoint_clamps": self.clamps,

@@ -108,6 +108,10 @@ def _metrics_table(m: dict) -> Table:
     mt.add_row("min clearance during handover", _m(m["min_human_clearance_handover_m"]), "")
     mt.add_row("handover pose error (position / facing)",
                f"{_m(m['handover_error_m'])} / {_m(m['handover_yaw_error_deg'], 'deg')}", "")  # fmt: skip
+    if m.get("handover_bearing_deg") is not None:
+        mt.add_row(f"  at its bearing round the person ({m['handover_bearing_deg']:+.0f} deg)",
+                   f"{_m(m['handover_error_at_bearing_m'])} / "
+                   f"{_m(m['handover_yaw_error_at_bearing_deg'], 'deg')}", "")  # fmt: skip
     mt.add_row("collisions", str(m["collisions"]), "0")
     mt.add_row("grasp attempts", str(m["grasp_attempts"]), "")
     return mt

@@ -135,7 +135,10 @@ SCHEMAS: dict[str, dict[str, Any]] = {
         "cross_track_error_rmse_m": _num("m"),
         "state_estimation_error_m": _num("m, mean"), "state_estimation_error_max_m": _num("m"),
         "localization_error_m": _num("m"), "min_human_clearance_m": _num("m"), "handover_error_m": _num("m"),
-        "handover_yaw_error_deg": _num("deg"), "collisions": {"type": "integer"},
+        "handover_yaw_error_deg": _num("deg"),
+        "handover_bearing_deg": _num("deg round the person from their facing"),
+        "handover_error_at_bearing_m": _num("m, against the handover pose at that bearing"),
+        "handover_yaw_error_at_bearing_deg": _num("deg"), "collisions": {"type": "integer"},
         "grasp_attempts": {"type": "integer"}}),  # fmt: skip
     tp.SUMMARY: _obj("dronevla.Summary", "The mission's result", {
         "outcome": _str("delivered, or why not"), "success": _bool("delivered"),

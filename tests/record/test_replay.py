@@ -21,9 +21,10 @@ runner = CliRunner()
 MISSION_META = {"handover": {"distance_m": 0.7, "chest_height_m": 1.15}}
 
 
-def _synthetic_log(path: Path, offset_m: float = 0.1) -> Path:
+def _synthetic_log(path: Path, offset_m: float = 0.1, handover_bearing_deg: float = 0.0) -> Path:
     """A mission flying a 4 m straight leg at a known offset from its plan, 0.3 m behind its reference,
-    its estimate 0.02 m ahead of the truth, with known truths."""
+    its estimate 0.02 m ahead of the truth, with known truths; it releases 0.8 m from the person at
+    `handover_bearing_deg` round them from their facing, facing them."""
     with McapRecorder(path, {"prompt": "bring me the red cup", "seed": 5, "backend": "sim",
                              "mission": MISSION_META}) as rec:  # fmt: skip
         rec.log("/mission/state", {"from": None, "to": "approach_transit", "event": "start"}, 0.0)
@@ -46,8 +47,10 @@ def _synthetic_log(path: Path, offset_m: float = 0.1) -> Path:
         # The estimate says 0.85; the vehicle truly is at 0.8, which the handover error is measured on.
         rec.log("/mission/event", {"kind": "released", "where": "person", "p_world": [0.85, 0.0, 1.15],
                                    "yaw": math.pi}, t)  # fmt: skip
-        rec.log("/truth/handover", {"p_xy": [0.0, 0.0], "yaw": 0.0, "drone_p_world": [0.8, 0.0, 1.15],
-                                    "drone_yaw": math.pi}, t)  # fmt: skip
+        b = math.radians(handover_bearing_deg)
+        rec.log("/truth/handover", {"p_xy": [0.0, 0.0], "yaw": 0.0,
+                                    "drone_p_world": [0.8 * math.cos(b), 0.8 * math.sin(b), 1.15],
+                                    "drone_yaw": b + math.pi}, t)  # fmt: skip
         rec.log("/vehicle/telemetry", {"p_world": [0.8, 0.0, 1.15], "state": "handover_release", "leg": None,
                                        "landed": False}, t)  # fmt: skip
         rec.log("/truth/person", {"p_xy": [0.0, 0.0], "yaw": 0.0}, t)
@@ -73,6 +76,8 @@ def test_metrics_on_a_synthetic_log_have_the_known_answers(tmp_path):
     assert m["localization_error_m"] == pytest.approx(0.05)
     assert m["handover_error_m"] == pytest.approx(0.1)
     assert m["handover_yaw_error_deg"] == pytest.approx(0.0, abs=1e-9)
+    assert m["handover_bearing_deg"] == pytest.approx(0.0, abs=1e-9)
+    assert m["handover_error_at_bearing_m"] == pytest.approx(0.1)
     assert m["collisions"] == 1 and m["grasp_attempts"] == 1
     m2 = metrics_from_log(open_log(_synthetic_log(tmp_path / "s2.mcap", offset_m=0.25)))
     assert m2["cross_track_error_max_m"] == pytest.approx(0.25, abs=1e-12)
@@ -194,3 +199,15 @@ def test_logs_list_shows_good_logs_and_says_why_a_broken_one_is(mission_run, tmp
 def test_replay_of_a_folder_says_to_use_logs_list(tmp_path):
     r = runner.invoke(app, ["replay", str(tmp_path)])
     assert r.exit_code == 2 and "logs list" in r.stderr
+
+
+def test_a_handover_at_a_bearing_round_the_person_is_scored_at_that_bearing_too(tmp_path):
+    # Seeds 7018 and 7024: a wall in front of the person, the drone handed over 30 degrees round them; the
+    # paper's error (against the pose straight in front) counts the choice as a 0.4 m miss.
+    m = metrics_from_log(open_log(_synthetic_log(tmp_path / "b.mcap", handover_bearing_deg=30.0)))
+    assert m["handover_bearing_deg"] == pytest.approx(30.0)
+    assert m["handover_error_at_bearing_m"] == pytest.approx(0.1)
+    assert m["handover_yaw_error_at_bearing_deg"] == pytest.approx(0.0, abs=1e-9)
+    # Against straight in front: the chord from (0.7, 0) to 0.8 m at 30 degrees, and the 30 degrees turned.
+    assert m["handover_error_m"] == pytest.approx(math.hypot(0.8 * math.cos(math.pi / 6) - 0.7, 0.4))
+    assert m["handover_yaw_error_deg"] == pytest.approx(30.0)
