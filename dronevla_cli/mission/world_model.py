@@ -82,6 +82,10 @@ FACING_AGREE_RAD = math.pi / 4
 # A person whose track moved this far since a view saw them square on has a provisional facing again.
 FACING_MOVED_M = 0.5
 STANDING_M_S = 0.45
+# A view that shows none of the torso (at the handover the drone is too close for it) still shows that the
+# person is there when its joints lie this near the track: an arm's reach (~0.75 m) and the views' error.
+# Seed 7317: views of only a foot and a finger of the person, 1.6 m from their stale track, are no such view.
+HANDS_NEAR_M = 1.0
 
 # Association by position (`associate_by="position"`): a view joins the nearest track within
 # max(ASSOC_K * sigma, ASSOC_MIN_M), sigma combining the view's and the track's; a view near no track
@@ -175,6 +179,12 @@ class PersonEstimate:
     facing_doubt: float | None = None  # a side-on view's facing far off the track's, until the next agrees
     empty_looks: int = 0  # frames that looked at where the track stands and saw no one, since its last view
     views_at_look: int = 0  # n_views when the last frame looked: a view joined since if n_views grew
+    near_view_t: float = -math.inf  # the last view of only their limbs, by the track (`HANDS_NEAR_M`)
+
+    @property
+    def seen_t(self) -> float:
+        """When a view last showed them where the track is: one fused into it, or one of their limbs by it."""
+        return max(self.t, self.near_view_t)
 
     @property
     def v_recent_xy(self) -> np.ndarray:
@@ -421,7 +431,7 @@ class WorldModel:
             self._add_requester_view(poses[0], p_camera_xy)  # one person, as it always was
             return
         if hands is not None and self.person is not None:
-            self.person.pose = hands  # too close to see the torso: keep the pose for its hands
+            self._keep_limbs_view(self.person, hands)  # too close to see the torso: keep it for its hands
         first = self._requester_view(views, p_camera_xy)
         if first is not None:
             self._add_requester_view(views[first][0], p_camera_xy)
@@ -567,7 +577,7 @@ class WorldModel:
         if p_xy is None:
             # Too close to see the torso (at the handover): keep the pose for its hands, not its position.
             if self.person is not None:
-                self.person.pose = pose
+                self._keep_limbs_view(self.person, pose)
             return
         yaw, square = self._view_facing(pose, p_camera_xy)
         if self.person is None:
@@ -596,6 +606,17 @@ class WorldModel:
         self._fuse_facing(est, yaw, square)
         if provisional and walks:
             est.facing_square = False
+
+    @staticmethod
+    def _keep_limbs_view(est: PersonEstimate, pose: HumanPose) -> None:
+        """A view without the torso: kept for its hands; it shows them where the track is (`seen_t`) only
+        when its visible joints lie within HANDS_NEAR_M of it."""
+        est.pose = pose
+        seen = pose.visibility >= 0.5
+        joints = pose.keypoints_world[seen, :2]
+        joints = joints[np.all(np.isfinite(joints), axis=1)]
+        if len(joints) and float(np.linalg.norm(joints.mean(axis=0) - est.p_xy)) <= HANDS_NEAR_M:
+            est.near_view_t = max(est.near_view_t, pose.t)
 
     def _fuse_view(self, est: PersonEstimate, p_xy: np.ndarray, pose: HumanPose) -> None:
         """A plausible view into a track: its velocity, smoothed position and colours."""

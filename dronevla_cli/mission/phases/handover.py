@@ -17,6 +17,7 @@ from dronevla_cli.mission.phases.base import (
     pre_handover,
     settled,
 )
+from dronevla_cli.mission.phases.handover_search import PersonSearch
 from dronevla_cli.perception.human import torso_center
 from dronevla_cli.types import GripperCommand, Setpoint
 
@@ -54,26 +55,30 @@ class HandoverAlign(Behaviour):
     """PBVS to the paper's handover pose; IBVS on the torso keeps the person centred in yaw.
 
     If the person has moved since the delivery leg was planned (the approach no longer starts
-    from in front of them), plan the leg again rather than cut across to them."""
+    from in front of them), plan the leg again rather than cut across to them. Only towards a person
+    seen within PERSON_FRESH_S: else it holds where it is and looks for them (`PersonSearch`), and a
+    whole turn without a view of them ends the handover."""
 
     def __init__(self, ctx: MissionContext) -> None:
         super().__init__(ctx)
         self.torso_yaw = TorsoYaw(ctx)
+        self.search = PersonSearch(ctx)
 
     def enter(self) -> None:
         self.torso_yaw.reset()
+        self.search.reset()
 
     def tick(self) -> str | None:
         ctx = self.ctx
-        pre = pre_handover(ctx)
-        if pre is not None and ctx.in_state_s < 0.5 and np.linalg.norm(ctx.p[:2] - pre[0][:2]) > 0.4:
-            last = ctx.book.handover_replan_xy
-            # Planned again for this same point already: the leg cannot end nearer (a goal the planner moved
-            # to a free cell). Align from here rather than plan the same leg forever.
-            if last is None or np.linalg.norm(pre[0][:2] - last) > HANDOVER_REPLAN_MOVED_M:
-                ctx.book.handover_replan_xy = pre[0][:2].copy()
-                ctx.log.event("replan", leg="object_to_person", reason="the person moved")
-                return "person_moved"
+        seen = self.search.tick()
+        if seen == "searching":
+            return None
+        if seen == "lost":
+            return self._lost()
+        if seen == "found" or ctx.in_state_s < 0.5:
+            moved = self._replan_for_moved_person()
+            if moved is not None:
+                return moved
         target = handover_target(ctx)
         if target is None:
             person = ctx.beliefs.wm.person
@@ -86,6 +91,32 @@ class HandoverAlign(Behaviour):
         ctx.velocity_cmd = pbvs_velocity(ctx.p, ctx.yaw, p_goal, yaw_cmd, gain=1.0,
                                          max_speed_m_s=ctx.mission.speeds.approach_m_s)  # fmt: skip
         return "next" if settled(ctx, p_goal, yaw_goal, tol_m=0.06) else None
+
+    def _replan_for_moved_person(self) -> str | None:
+        """The event "person_moved" when the drone is not at the pre-handover point in front of the person as
+        they now stand, unless the leg was planned for this same point already (see below)."""
+        ctx = self.ctx
+        pre = pre_handover(ctx)
+        if pre is None or np.linalg.norm(ctx.p[:2] - pre[0][:2]) <= 0.4:
+            return None
+        last = ctx.book.handover_replan_xy
+        # Planned again for this same point already: the leg cannot end nearer (a goal the planner moved
+        # to a free cell). Align from here rather than plan the same leg forever.
+        if last is not None and np.linalg.norm(pre[0][:2] - last) <= HANDOVER_REPLAN_MOVED_M:
+            return None
+        ctx.book.handover_replan_xy = pre[0][:2].copy()
+        ctx.log.event("replan", leg="object_to_person", reason="the person moved")
+        return "person_moved"
+
+    def _lost(self) -> str:
+        """No view of the person who asks, and none in a whole turn: hand over to no one (their old spot
+        may be empty, and the drone must not fly at where they might stand unseen); take the object home."""
+        ctx = self.ctx
+        unseen = self.search.unseen_s
+        ctx.model.reason = ctx.model.reason or (
+            f"lost sight of the person: not seen for {unseen:.0f} s, nor in a turn on the spot")
+        ctx.log.event("person_lost", unseen_s=round(unseen, 2))
+        return "abort"
 
 
 class HandoverPresent(Behaviour):
