@@ -278,3 +278,24 @@ def test_a_lone_side_on_view_reading_the_body_reversed_does_not_turn_the_facing(
         wm.add_person([_pose(2.0 + 0.1 * k, (1.0, 2.0), 2.0 + np.pi)], p_camera_xy=cam)
         assert not wm.person.facing_square
     assert abs(wrap_angle(wm.person.facing_yaw - (2.0 + np.pi))) < 0.2
+
+
+def test_a_view_of_only_limbs_shows_the_person_there_only_by_their_track():
+    # At the handover the drone is too close for the torso: a hand by the track shows them there. Seed 7317:
+    # views of only a foot and a finger, 1.6 m from the track the person had left unseen, do not.
+    wm = WorldModel()
+    for k in range(10):
+        wm.add_person([_pose(k * 0.1, (1.14, -2.50), 0.5)])
+    assert wm.person.seen_t == pytest.approx(0.9)
+    elsewhere = _pose(59.56, (1.14, -2.50), 0.5)
+    elsewhere.visibility[:] = 0.0
+    elsewhere.visibility[[20, 28, 31]] = 1.0  # right index, right ankle, left foot index
+    elsewhere.keypoints_world[[20, 28, 31]] = [[-0.11, -1.64, 0.82], [-0.14, -1.47, 0.11], [0.07, -1.29, 0.0]]
+    wm.add_person([elsewhere])
+    assert wm.person.pose is elsewhere and wm.person.seen_t == pytest.approx(0.9)  # kept for its hands only
+    hand = _pose(60.0, (1.14, -2.50), 0.5)
+    hand.visibility[:] = 0.0
+    hand.visibility[16] = 1.0  # a wrist reaching out, 0.6 m in front of them
+    hand.keypoints_world[16] = [1.44, -1.98, 1.1]
+    wm.add_person([hand])
+    assert wm.person.seen_t == pytest.approx(60.0) and wm.person.t == pytest.approx(0.9)

@@ -29,6 +29,10 @@ LOOK_TURNED_RAD = math.radians(6)  # turned to a look's bearing within this
 LOOK_APART_RAD = math.radians(20)  # a second look this near the first adds nothing (the image is 60 deg wide)
 WALK_AHEAD_MAX_S = 3.0  # how far along their last walk to look: at most this long at its pace
 SWEEP_RATE_RAD_S = 0.5  # all round, slowly enough that a person stays in the image for two seconds
+# Found, it holds this long facing them before the handover goes on: the track is smoothed over the views
+# (each one moves it 30% of the way), so its first view after the search leaves it 70% back at the old
+# spot; a dozen views bring it to within 2%, and the handover then plans from where they stand.
+SETTLE_S = 1.0
 
 Search = Literal["fresh", "searching", "found", "lost"]
 
@@ -64,6 +68,7 @@ class SearchState:
     turn_sign: float  # the sweep's way round: towards where the last walk led, else anticlockwise
     turned_t: float | None = None  # when the drone had turned to the current look
     sweep: tuple[float, float] | None = None  # (t, yaw) the sweep began at
+    found_t: float | None = None  # when the first view of them since the search began came
 
 
 class PersonSearch:
@@ -83,23 +88,33 @@ class PersonSearch:
 
     def tick(self) -> Search:
         """Where the search stands: "fresh" (seen, no search), "searching" (it set the setpoint), "found" (a
-        search just saw them) or "lost" (a whole turn saw no one)."""
+        search saw them, and held facing them for SETTLE_S) or "lost" (a whole turn saw no one)."""
         ctx = self.ctx
         person = ctx.beliefs.wm.person
-        if person_fresh(ctx, person):
-            if self.s is None:
-                return "fresh"
-            ctx.log.event("person_found", searched_s=round(ctx.t - self.s.t0, 2))
-            self.s = None
-            return "found"
         if person is None:
             return "lost"
+        if person_fresh(ctx, person):
+            return "fresh" if self.s is None else self._settle(self.s, person)
         s = self.s if self.s is not None else self._start(person)
+        s.found_t = None
         yaw_cmd = self._look_yaw(s)
         if yaw_cmd is None:
             return "lost"
         ctx.setpoint = Setpoint(s.p_hold.copy(), yaw_cmd)
         return "searching"
+
+    def _settle(self, s: SearchState, person: PersonEstimate) -> Search:
+        """Seen again: hold facing them until their track has settled (SETTLE_S), then "found"."""
+        ctx = self.ctx
+        if s.found_t is None:
+            s.found_t = ctx.t
+            ctx.log.event("person_found", searched_s=round(ctx.t - s.t0, 2),
+                          at_xy=person.p_xy.round(3).tolist())  # fmt: skip
+        if ctx.t - s.found_t < SETTLE_S:
+            ctx.setpoint = Setpoint(s.p_hold.copy(), _bearing(s.p_hold, person.p_xy))
+            return "searching"
+        self.s = None
+        return "found"
 
     def _start(self, person: PersonEstimate) -> SearchState:
         ctx = self.ctx

@@ -1,0 +1,126 @@
+"""The handover needs a fresh view of the person who asks: unseen, the drone holds, looks for them, and
+hands over only once it sees them (seed 7317 of `person_moves`: the cup presented to the spot they had left
+while the camera looked away, and the return leg flown past them, unseen, at 0.995 m)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from dronevla_cli.geometry import wrap_angle
+from dronevla_cli.mission.context import Components, MissionContext, MissionLog
+from dronevla_cli.mission.phases.handover import HandoverAlign
+from dronevla_cli.mission.phases.handover_search import LOOK_DWELL_S, SETTLE_S, SWEEP_RATE_RAD_S
+from dronevla_cli.mission.states import MissionModel
+from dronevla_cli.mission.world_model import WorldModel
+from dronevla_cli.planning.planner import GridPlanner
+from dronevla_cli.types import HumanPose, Telemetry
+
+DT_S = 0.02  # the control tick
+FRAME_EVERY = 4  # a perceived frame every 4 ticks (12.5 Hz under `full` perception)
+HALF_FOV_RAD = math.radians(30)  # the camera's half width (fx 277 px over 160 px)
+YAW_RATE_MAX = 1.0  # rad/s the simulated vehicle turns at, at most
+
+# Seed 7317 at the start of handover_align: the drone at the pre-handover point facing the track, the track
+# last fed 10.6 s before, and the person standing 1.7 m aside from it, 71 degrees right of the camera.
+DRONE = np.array([1.33, -1.08, 1.3])
+TRACK_XY = np.array([1.14, -2.50])
+MOVED_XY = np.array([-0.18, -1.40])
+MOVED_FACING = math.pi / 2  # and facing north: the pre-handover point in front of them is 1.9 m off
+
+
+def _pose(t: float, center_xy, facing: float) -> HumanPose:
+    """A view of a standing person: both shoulders and hips seen (colours unseen)."""
+    kp = np.zeros((33, 3))
+    left = np.array([-np.sin(facing), np.cos(facing)]) * 0.2
+    for i, off in ((11, left), (12, -left), (23, left * 0.8), (24, -left * 0.8)):
+        kp[i, :2] = np.asarray(center_xy) + off
+        kp[i, 2] = 1.4 if i < 20 else 0.95
+    vis = np.zeros(33)
+    vis[[11, 12, 23, 24]] = 1.0
+    return HumanPose(t=t, keypoints_px=np.zeros((33, 2)), keypoints_world=kp, visibility=vis)
+
+
+def _ctx(specs, events) -> MissionContext:
+    platform, world, mission = specs
+    parts = Components(vehicle=None, detector=None, pose_estimator=None, grasp_policy=None,  # type: ignore[arg-type]
+                       planner=GridPlanner(), T_body_cam=np.eye(4), table=None)  # type: ignore[arg-type]  # fmt: skip
+    log = MissionLog(event=lambda kind, **kw: events.append((kind, kw)), path=lambda p: None,
+                     message=lambda topic, m: None)  # fmt: skip
+    ctx = MissionContext(mission, platform, world, task=None, parts=parts, log=log, model=MissionModel())  # type: ignore[arg-type]
+    wm = ctx.beliefs.wm = WorldModel(pose_hidden_joints_placed=False)
+    facing = math.atan2(*(DRONE[:2] - TRACK_XY)[::-1])  # they faced the drone's way when last seen
+    for k in range(10):
+        wm.add_person([_pose(-11.0 + 0.08 * k, TRACK_XY, facing)])
+    yaw = math.atan2(*(TRACK_XY - DRONE[:2])[::-1])
+    ctx.tel = Telemetry(t=0.0, p_world=DRONE.copy(), v_world=np.zeros(3),
+                        q_world_body=np.array([1.0, 0, 0, 0]), yaw_rad=yaw, armed=True, mode="GUIDED",
+                        landed=False, battery_frac=1.0, link_age_s=0.0, gripper_closed=True)  # fmt: skip
+    return ctx
+
+
+def _fly(ctx: MissionContext, align: HandoverAlign, until_s: float, person_xy=None):
+    """Tick `align` until an event or `until_s`, the vehicle turning to the setpoint's yaw (it holds its
+    place: the test checks the setpoint's position), the camera seeing `person_xy` while it lies in the
+    image. Returns (event, t, the setpoints' farthest position from the start)."""
+    drift = 0.0
+    for k in range(int(until_s / DT_S)):
+        ctx.t = k * DT_S
+        ctx.setpoint, ctx.velocity_cmd = None, None
+        bearing = None if person_xy is None else math.atan2(*(person_xy - ctx.p[:2])[::-1])
+        if bearing is not None and k % FRAME_EVERY == 0 and abs(wrap_angle(bearing - ctx.yaw)) < HALF_FOV_RAD:
+            ctx.beliefs.wm.add_person([_pose(ctx.t, person_xy, MOVED_FACING)], p_camera_xy=ctx.p[:2])
+        event = align.tick()
+        if event is not None:
+            return event, ctx.t, drift
+        assert ctx.velocity_cmd is None and ctx.setpoint is not None  # it holds, never flies at the old spot
+        drift = max(drift, float(np.linalg.norm(ctx.setpoint.p_world - DRONE)))
+        step = YAW_RATE_MAX * DT_S
+        turn = float(np.clip(wrap_angle(ctx.setpoint.yaw_rad - ctx.yaw), -step, step))
+        ctx.tel = dataclasses.replace(ctx.tel, t=ctx.t, yaw_rad=float(wrap_angle(ctx.yaw + turn)))  # type: ignore[arg-type]
+    return None, ctx.t, drift
+
+
+def test_a_person_unseen_since_the_leg_is_looked_for_and_the_leg_planned_again_to_where_they_are(specs):
+    events: list = []
+    ctx = _ctx(specs, events)
+    align = HandoverAlign(ctx)
+    align.enter()
+    event, t, drift = _fly(ctx, align, 20.0, person_xy=MOVED_XY)
+    assert event == "person_moved" and drift == 0.0
+    # A look at the track (1 s), then anticlockwise round to the person's side: 4.53 rad to where they enter
+    # the image at 0.5 rad/s, 9.1 s (seed 7317 in the sim found them after 10.08 s); then it holds, facing
+    # them, while their track settles (1 s).
+    assert t == pytest.approx(LOOK_DWELL_S + 4.53 / SWEEP_RATE_RAD_S + SETTLE_S, abs=0.15)
+    kinds = [k for k, _ in events]
+    assert kinds[:3] == ["person_search", "person_found", "replan"]
+    assert events[0][1]["unseen_s"] == pytest.approx(10.28, abs=0.01)
+    # The leg is planned again from their track once settled: 13 views left it 1.7 cm short of them.
+    assert np.linalg.norm(ctx.beliefs.wm.person.p_xy - MOVED_XY) < 0.02
+
+
+def test_a_person_not_found_in_a_whole_turn_ends_the_handover_with_its_reason(specs):
+    events: list = []
+    ctx = _ctx(specs, events)
+    align = HandoverAlign(ctx)
+    align.enter()
+    event, t, drift = _fly(ctx, align, 30.0)  # no one in view: they left the room, or stand hidden
+    assert event == "abort" and drift == 0.0
+    assert t == pytest.approx(LOOK_DWELL_S + 2 * math.pi / SWEEP_RATE_RAD_S, abs=0.1)  # 13.6 s
+    assert ctx.model.reason.startswith("lost sight of the person: not seen for 24 s")
+    assert [k for k, _ in events] == ["person_search", "person_lost"]
+
+
+def test_a_person_seen_now_is_aligned_on_at_once_without_a_search(specs):
+    events: list = []
+    ctx = _ctx(specs, events)
+    facing = math.atan2(*(DRONE[:2] - TRACK_XY)[::-1])
+    ctx.beliefs.wm.add_person([_pose(0.0, TRACK_XY, facing)])
+    align = HandoverAlign(ctx)
+    align.enter()
+    assert align.tick() is None
+    assert ctx.velocity_cmd is not None and np.linalg.norm(ctx.velocity_cmd[0]) > 0.1  # on its way in
+    assert events == []
