@@ -63,7 +63,7 @@ def test_a_provisional_facing_into_the_wall_is_turned_round_for_the_pre_handover
     assert math.remainder(yaw - to_person, math.tau) == pytest.approx(0.0, abs=1e-6)  # faces them
 
 
-def test_the_handover_pose_in_a_wall_turns_round_the_person_to_where_the_fence_has_room():
+def test_the_handover_pose_turns_round_the_person_to_where_the_fence_and_bystanders_leave_room():
     from types import SimpleNamespace
 
     from dronevla_cli.config import load_mission, load_platform, load_world
@@ -96,3 +96,16 @@ def test_the_handover_pose_in_a_wall_turns_round_the_person_to_where_the_fence_h
     assert math.atan2(p[1] - 1.8, p[0] + 1.5) == pytest.approx(math.radians(-24), abs=1e-6)
     person.p_xy, person.facing_yaw = np.array([2.55, 2.55]), math.radians(45)  # in the corner, facing it
     assert handover_target(ctx) is None
+    # Seed 7508: a bystander 1.12 m from the pose in front (S 1.08 m for one who stands); the guard backed off
+    # from it four times and the mission gave up. The pose turns round the person to the first bearing clear
+    # of them by the clearance and 0.15 m; with every bearing near them, the one in front, as before.
+    person.p_xy, person.facing_yaw = np.array([-1.5, 1.8]), 0.0
+    bystander = PersonEstimate(p_xy=np.array([-0.8 + 0.2, 1.8 + 1.1]), facing_yaw=None, t=0.0)
+    wm.people = [person, bystander]
+    p, _ = handover_target(ctx)
+    assert np.hypot(*(p[:2] - bystander.p_xy)) >= 1.15
+    bearing = math.degrees(math.atan2(p[1] - 1.8, p[0] + 1.5))
+    assert bearing == pytest.approx(-15.0, abs=1e-6)  # in front: 1.118 m from them; +15: 0.946 m; -15: 1.30 m
+    bystander.p_xy = person.p_xy.copy()  # where the person stands: no bearing is clear of them
+    p, _ = handover_target(ctx)
+    assert math.atan2(p[1] - 1.8, p[0] + 1.5) == pytest.approx(0.0, abs=1e-6)

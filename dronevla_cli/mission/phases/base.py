@@ -25,6 +25,9 @@ POS_TOL_M = 0.05
 YAW_TOL_RAD = math.radians(6)
 PRE_HANDOVER_EXTRA_M = 0.3  # deliver leg ends this far beyond the clearance, in front of the person
 PRE_HANDOVER_OFFSETS_DEG = (15, -15, 30, -30, 45, -45, 60, -60)  # bearings tried when in front is taken
+# A handover pose this far beyond the clearance from every bystander: the guard's S for a bystander who
+# stands (the clearance and its 0.08 m margin) and 0.07 m for the hover's drift and the estimate's jitter.
+BYSTANDER_HANDOVER_MARGIN_M = 0.15
 
 
 class Behaviour:
@@ -104,8 +107,9 @@ def pre_grasp(ctx: MissionContext) -> tuple[np.ndarray, float] | None:
 
 
 def handover_target(ctx: MissionContext) -> tuple[np.ndarray, float] | None:
-    """The paper's handover pose in front of the person, or where a wall leaves no room for it there, at the
-    nearest bearing around them that has room; None while their facing is unknown or no bearing has room.
+    """The paper's handover pose in front of the person, or where a wall or a bystander leaves no room for it
+    there, at the nearest bearing around them that has room; None while their facing is unknown or no
+    bearing has room inside the fence (one with room only near a bystander: the nearest such).
 
     The fence would otherwise hold the drone short of a pose in the wall, beside the person and nearer than
     the handover distance: with the person 0.7 m from a wall and facing it, the fence held the drone 0.48 m
@@ -115,11 +119,16 @@ def handover_target(ctx: MissionContext) -> tuple[np.ndarray, float] | None:
         return None
     h = ctx.mission.handover
     fence = Geofence.from_world(ctx.world, ctx.mission)
-    for yaw in _bearings(person.facing_yaw, person.facing_square):
-        pose = handover_pose(person.p_xy, yaw, h.distance_m, h.chest_height_m)
-        if fence.contains_xy(pose[0][:2]):
-            return pose
-    return None
+    poses = [handover_pose(person.p_xy, yaw, h.distance_m, h.chest_height_m)
+             for yaw in _bearings(person.facing_yaw, person.facing_square)]  # fmt: skip
+    in_fence = [pose for pose in poses if fence.contains_xy(pose[0][:2])]
+    # Of those, first one clear of everyone else: a bystander beside the person who asks is kept at the full
+    # clearance, and a pose inside their S has the guard back off from it again and again until the mission
+    # gives up (seed 7508: a bystander 1.12 m from the pose in front, four back-offs, then abort).
+    keep_m = ctx.mission.safety.clearance_m + BYSTANDER_HANDOVER_MARGIN_M
+    others = [b.p_xy for b in ctx.beliefs.wm.people if b is not person]
+    clear = [pose for pose in in_fence if all(np.hypot(*(pose[0][:2] - q)) >= keep_m for q in others)]
+    return clear[0] if clear else (in_fence[0] if in_fence else None)
 
 
 def pre_handover(ctx: MissionContext) -> tuple[np.ndarray, float] | None:
