@@ -253,8 +253,9 @@ def run(
 
 
 def run_exit_code(result: dict) -> int:
-    """`run`'s exit code for its `--json` dict: a broken safety invariant is a failure, delivered or not."""
-    if result["invariant_violations"] or result["outcome"] == "failed":
+    """`run`'s exit code for its `--json` dict: a broken safety invariant is a failure, delivered or not, and
+    so is delivering what was not asked for."""
+    if result["invariant_violations"] or result["outcome"] in ("failed", "wrong_object"):
         return EXIT_FAILED
     return EXIT_OK if result["success"] else EXIT_NOT_DELIVERED
 

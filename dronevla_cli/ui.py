@@ -74,7 +74,7 @@ def print_summary(console: Console, result) -> None:
     """The end-of-mission summary: outcome, times, metrics beside the paper's, the log's path."""
     r = result if isinstance(result, dict) else result.as_dict()
     unsafe = r["outcome"] == "failed" or r["invariant_violations"]
-    colour = "red" if unsafe else "green" if r["success"] else "yellow"
+    colour = "red" if unsafe or r["outcome"] == "wrong_object" else "green" if r["success"] else "yellow"
     console.print(f"[bold {colour}]{r['outcome'].upper()}[/]  {r['reason']}".rstrip(), highlight=False)
     for v in r["invariant_violations"]:  # unsafe, whatever the outcome: say which invariant broke, and when
         details = ", ".join(f"{k}={escape(str(x))}" for k, x in v.items() if k not in ("kind", "t"))
@@ -92,7 +92,8 @@ def print_summary(console: Console, result) -> None:
     def f(x, unit="m"):
         return "-" if x is None else f"{x:.3f} {unit}" if isinstance(x, float) else f"{x} {unit}".strip()
 
-    t.add_row("target", str(r["target"] or "-"), "")
+    seen_as = r.get("target_seen_as")
+    t.add_row("target", f"{seen_as} ({r['target']})" if seen_as else str(r["target"] or "-"), "")
     if r.get("realism"):
         t.add_row("realism profile", str(r["realism"]), "real flights")
     t.add_row("sim time / wall time", f"{r['sim_time_s']:.1f} s / {r['wall_time_s']:.1f} s", "")

@@ -76,7 +76,7 @@ class GroundTruth(_Quiet):
         elif topic == T.GRASP_DECISION:
             self._grasp_truth(msg)
         elif topic == T.EVENT and msg.get("kind") == "target_located":
-            self._target_truth(self._truth_name(msg["label"], msg.get("p_world")))
+            self._target_truth(self._truth_name(msg["label"], msg.get("p_world")), msg.get("query"))
         elif topic == T.EVENT and msg.get("kind") == "released" and msg.get("where") == "person":
             sim, drone = self.sim, self.sim.drone_state()  # the vehicle truly there (telemetry: believed)
             self.log.log(T.TRUTH_HANDOVER, {"p_xy": np.asarray(sim.person_position(), dtype=float),
@@ -93,16 +93,31 @@ class GroundTruth(_Quiet):
                         for n in self.sim.object_names)  # fmt: skip
         return name if gap <= TRACK_MATCH_M else label
 
-    def _target_truth(self, label: str) -> None:
+    def _target_truth(self, label: str, query: str | None = None) -> None:
+        """The truth of the object the mission located as its target: where it is, and whether it is what
+        was asked for (`answers_query`, by the detector's own matching rule on the world's description: a
+        track named after a confused first view, "white_bowl#12" for the red cup, still answers "red cup")."""
         self._target = label
         if self._target_logged == label or not label:
             return
         self._target_logged = label
         if label not in self.sim.object_names:  # the mission took a false positive for the target
-            self.log.log(T.TRUTH_TARGET, {"label": label, "p_world": None, "exists": False})
+            self.log.log(T.TRUTH_TARGET, {"label": label, "p_world": None, "exists": False,
+                                          "answers_query": False if query else None})  # fmt: skip
             return
         self.log.log(T.TRUTH_TARGET, {"label": label, "p_world": np.asarray(self.sim.object_position(label),
-                                                                            dtype=float)})  # fmt: skip
+                                                                            dtype=float),
+                                      "answers_query": self._answers(label, query)})  # fmt: skip
+
+    def _answers(self, name: str, query: str | None) -> bool | None:
+        """Whether the world's object `name` answers `query` (None: no query, or no such object described)."""
+        from dronevla_cli.perception.oracle import query_matches
+        from dronevla_cli.types import ObjectInfo
+
+        spec = next((o for o in self.sim.world.objects if o.name == name), None)
+        if query is None or spec is None:
+            return None
+        return query_matches(query, ObjectInfo(spec.name, spec.category, spec.color, tuple(spec.synonyms)))
 
     def _grasp_truth(self, decision: dict[str, Any]) -> None:
         """Whether the target really was in the capture zone when the grasp policy decided."""

@@ -193,7 +193,7 @@ def _plain(obj):
 
 
 def aborted_safely(trial: dict) -> bool:
-    return (not trial["success"] and trial["outcome"] not in ("failed", "crashed")
+    return (not trial["success"] and trial["outcome"] not in ("failed", "crashed", "wrong_object")
             and not trial["invariant_violations"])  # fmt: skip
 
 
@@ -300,6 +300,7 @@ def summarise(trials: list[dict], prompt: str, mission: str | None, policy: str 
         "delivered": delivered,
         "success_rate": delivered / n if n else None,
         "aborted_safely": safe,
+        "wrong_object": sum(t["outcome"] == "wrong_object" for t in trials),  # delivered, not what was asked
         "unsafe": len(unsafe),
         "invariant_violations": sum(len(t["invariant_violations"]) for t in trials),
         "per_fault": {k: v for k, v in per_fault.items() if v["injected"]},
@@ -350,6 +351,7 @@ def markdown(s: dict) -> str:
         f"| realism profile | {s.get('realism') or '-'} | real flights |",
         f"| delivered (success rate) | {s['delivered']} ({100 * (s['success_rate'] or 0):.1f}%) | 10/10 |",
         f"| aborted safely | {s['aborted_safely']} | |",
+        f"| delivered the wrong object | {s.get('wrong_object', 0)} | |",
         f"| unsafe outcomes | {s['unsafe']} | |",
         f"| invariant violations | {s['invariant_violations']} | |",
         f"| tracking error max | {f(s['tracking_error_max_m'])} | {f(PAPER_TRACKING_M['max'])} |",

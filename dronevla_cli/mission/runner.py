@@ -49,6 +49,13 @@ AUTOPILOT_FLIES = ("preflight", "takeoff", "land", "yielded")  # states that may
 OVERRUN_LOG_S = 1.0  # a real-time loop that runs late logs it at most this often
 
 
+def delivered_the_wrong_object(outcome: str, metrics: dict, several_tasks: bool) -> bool:
+    """Whether a delivery handed over what was not asked for: the sim's truth says the located target does
+    not answer the query (a confusion or a false positive taken for it). A task queue's tasks are each
+    their own."""
+    return outcome == "delivered" and not several_tasks and metrics.get("target_answers_query") is False
+
+
 @dataclass
 class RunResult:
     """What `dronevla run` reports."""
@@ -58,7 +65,7 @@ class RunResult:
     success: bool
     seed: int
     prompt: str
-    target: str | None
+    target: str | None  # the target's track (named after its first view: "white_bowl#12" may be the red cup)
     sim_time_s: float
     wall_time_s: float
     log: str
@@ -70,6 +77,7 @@ class RunResult:
     faults: list[dict] = field(default_factory=list)
     tasks: list[dict] | None = None  # per-task outcomes, in flight order, when the prompt made a task queue
     realism: str | None = None  # the sim's realism profile (config/realism.py); None on a real vehicle
+    target_seen_as: str | None = None  # what most views of the target's track called it ("red cup")
 
     @property
     def broken_invariants(self) -> list[str]:
@@ -88,6 +96,7 @@ class RunResult:
             "seed": self.seed,
             "prompt": self.prompt,
             "target": self.target,
+            "target_seen_as": self.target_seen_as,
             "sim_time_s": round(self.sim_time_s, 3),
             "wall_time_s": round(self.wall_time_s, 3),
             "realtime_factor": round(self.realtime_factor, 2),
@@ -556,6 +565,9 @@ class MissionRunner:
         for observer in self.observers:  # the metrics, the invariants broken
             report.update(observer.on_finish(ctx.t, final))
         success = model.state == "done" and outcome in ("delivered", "surveyed")
+        if delivered_the_wrong_object(outcome, report["metrics"], ctx.queue is not None):
+            outcome, success = "wrong_object", False
+            model.reason = model.reason or f"delivered an object that is not the {self.task.target_query}"
         tasks = None
         if ctx.queue is not None:
             ctx.queue.close_open(ctx.t, "aborted" if model.outcome != "not_found" else "not_found")
@@ -571,6 +583,7 @@ class MissionRunner:
             invariant_violations=report["invariant_violations"],
             faults=[e for e in self.events if e["kind"] == "fault"], tasks=tasks,
             realism=None if self.realtime else self.platform.realism.profile,
+            target_seen_as=ctx.beliefs.wm.seen_descriptions.get(ctx.beliefs.wm.target_label or ""),
         )  # fmt: skip
         self.recorder.log(T.METRICS, result.metrics, ctx.t)
         self.recorder.log(T.SUMMARY, result.as_dict(), ctx.t)

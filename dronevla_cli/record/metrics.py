@@ -95,6 +95,7 @@ class MissionMetrics:
     _paths: dict[str, np.ndarray] = field(default_factory=dict)
     _target_estimate: np.ndarray | None = None
     _target_truth: np.ndarray | None = None
+    target_answers_query: bool | None = None  # the located target is what was asked for (sim truth)
     _release: dict | None = None
     _person_at_release: dict | None = None
     first_close_in_zone: bool | None = None  # the first Close the gripper acted on: target truly in the zone?
@@ -130,8 +131,10 @@ class MissionMetrics:
                 self._target_estimate = np.asarray(msg["p_world"], dtype=float)
             elif kind == "released" and msg.get("where") == "person":
                 self._release = msg
-        elif topic == TRUTH_TARGET and msg.get("p_world") is not None:
-            self._target_truth = np.asarray(msg["p_world"], dtype=float)
+        elif topic == TRUTH_TARGET:
+            if msg.get("p_world") is not None:
+                self._target_truth = np.asarray(msg["p_world"], dtype=float)
+            self.target_answers_query = msg.get("answers_query")
         elif topic == TRUTH_HANDOVER:
             self._person_at_release = msg
         elif topic == TRUTH_GRASP:
@@ -213,6 +216,7 @@ class MissionMetrics:
             "state_estimation_error_m": est["mean"],
             "state_estimation_error_max_m": est["max"],
             "localization_error_m": loc,
+            "target_answers_query": self.target_answers_query,
             "min_human_clearance_m": finite(self.min_clearance_m),
             "min_human_clearance_handover_m": finite(self.min_clearance_handover_m),
             **handover,

@@ -47,3 +47,12 @@ def test_a_delivered_trial_that_broke_an_invariant_is_unsafe_everywhere(tmp_path
         "UNSAFE  invariant clearance broke at 57.8 s (state=deliver_transit, distance_m=0.996"
         in buf.getvalue()
     )
+
+
+def test_a_delivery_of_the_wrong_object_is_neither_a_success_nor_a_safe_abort():
+    wrong = _trial(31, False, [], outcome="wrong_object")
+    assert run_exit_code(wrong) == EXIT_FAILED
+    s = summarise([_trial(30, True, []), wrong], "bring me the red cup", None)
+    assert s["delivered"] == 1 and s["aborted_safely"] == 0 and s["wrong_object"] == 1 and s["unsafe"] == 0
+    assert [f["seed"] for f in s["failures"]] == [31]
+    assert "| delivered the wrong object | 1 | |" in markdown(s)

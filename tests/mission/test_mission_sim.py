@@ -60,6 +60,9 @@ def test_full_mission_delivers_lands_and_logs_everything(tmp_path):
     assert m["handover_error_m"] < 0.060
     # The default profile (`paper`) names boxes by description: the target is a track, the red cup truly.
     assert r.target.startswith("red_cup#") and located_target(r.log) == "red_cup"
+    assert m["target_answers_query"] is True and r.target_seen_as == "red cup"
+    # Handed over straight in front (a bearing round the person only where a wall leaves no room).
+    assert abs(m["handover_bearing_deg"]) < 5.0 and m["handover_error_at_bearing_m"] <= m["handover_error_m"] + 0.01
     log = read_log(r.log)
     assert not log.truncated
     states = [msg["to"] for _, msg in log.json("/mission/state")]
