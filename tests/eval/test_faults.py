@@ -49,12 +49,13 @@ def _check(log_path, fault, invariant_violations, final_state):
 
 
 @pytest.fixture(scope="module")
-def wind_gust_trials(tmp_path_factory, quick_mission):
-    """Seeds 3 and 4 with wind_gust, flown in this process (`run_trials`, workers=1), logs kept. Seed 3 is
-    the flight `_fly(tmp_path, quick_mission, "wind_gust")` flies (the same launch): the wind-gust test
-    checks it, the worker-count test compares both against two processes, the Ray test seed 3 against Ray."""
-    return run_trials(2, 3, ["wind_gust"], mission=str(quick_mission), workers=1,
-                      keep_logs=tmp_path_factory.mktemp("wind_gust"))  # fmt: skip
+def person_moves_trials(tmp_path_factory, quick_mission):
+    """Seeds 3 and 4 with person_moves, flown in this process (`run_trials`, workers=1), logs kept. Each is
+    the flight `_fly(tmp_path, quick_mission, "person_moves", seed)` flies (the same launch): the
+    person-moves test checks both, the worker-count test compares both against two processes, the Ray
+    test seed 3 against Ray."""
+    return run_trials(2, 3, ["person_moves"], mission=str(quick_mission), workers=1,
+                      keep_logs=tmp_path_factory.mktemp("person_moves"))  # fmt: skip
 
 
 def test_detection_dropout_reacquires_then_resumes(tmp_path, quick_mission):
@@ -161,10 +162,9 @@ def test_a_trial_that_raises_is_reported_as_crashed_and_unsafe(tmp_path):
     assert s["unsafe"] == 1 and s["aborted_safely"] == 0 and s["failures"][0]["outcome"] == "crashed"
 
 
-def test_wind_gust_is_rejected(wind_gust_trials):
-    r = wind_gust_trials[0]  # seed 3: what _fly(tmp_path, quick_mission, "wind_gust") flies, as `run --json`
-    _check(r["log"], "wind_gust", r["invariant_violations"], r["final_state"])
-    assert r["success"] and r["metrics"]["tracking_error_max_m"] < 0.3
+def test_wind_gust_is_rejected(tmp_path, quick_mission):
+    r, _, _ = _fly(tmp_path, quick_mission, "wind_gust")
+    assert r.success and r.metrics["tracking_error_max_m"] < 0.3
 
 
 # The leg must settle on its planned pose while the person's estimated facing drifts after the walk (it
@@ -173,9 +173,11 @@ def test_wind_gust_is_rejected(wind_gust_trials):
 # their side until no hand came; a walk now makes the facing provisional (mission/world_model.py), and it
 # delivers. (Seed 5, here in stop 29, now draws a walk that ends where it began: nothing to replan.)
 @pytest.mark.parametrize("seed", [3, 4])
-def test_person_moves_and_the_path_is_replanned_with_clearance_kept(tmp_path, quick_mission, seed):
-    r, _, events = _fly(tmp_path, quick_mission, "person_moves", seed=seed)
-    log = read_log(r.log)
+def test_person_moves_and_the_path_is_replanned_with_clearance_kept(person_moves_trials, seed):
+    r = person_moves_trials[seed - 3]  # what _fly(tmp_path, quick_mission, "person_moves", seed) flies
+    assert r["seed"] == seed
+    _check(r["log"], "person_moves", r["invariant_violations"], r["final_state"])
+    log = read_log(r["log"])
     start = next(t for t, m in log.json("/mission/event") if m["kind"] == "fault" and m["phase"] == "start")
     moved_to = next(
         m["to_xy"] for _, m in log.json("/mission/event") if m["kind"] == "fault" and "to_xy" in m
@@ -183,11 +185,11 @@ def test_person_moves_and_the_path_is_replanned_with_clearance_kept(tmp_path, qu
     # A path planned after the walk began: a replan of the leg in flight, or the next leg planned afresh.
     later = [m["leg"] for t, m in log.json("/planning/path") if t > start]
     assert "object_to_person" in later
-    assert r.success and r.metrics["min_human_clearance_m"] >= 1.0
+    assert r["success"] and r["metrics"]["min_human_clearance_m"] >= 1.0
     # The handover happened where the person now stands, not where they were.
     truth = log.json("/truth/handover")[0][1]["p_xy"]
     assert abs(truth[0] - moved_to[0]) < 1e-3 and abs(truth[1] - moved_to[1]) < 1e-3
-    assert r.metrics["handover_error_m"] < 0.1
+    assert r["metrics"]["handover_error_m"] < 0.1
 
 
 def test_a_person_who_stands_by_the_object_ends_the_fetch_after_bounded_back_offs(tmp_path):
@@ -239,21 +241,21 @@ def test_fault_names_and_the_all_profile():
     )
 
 
-def test_eval_results_do_not_depend_on_the_worker_count(tmp_path, quick_mission, wind_gust_trials):
-    one = wind_gust_trials
-    two = run_trials(2, 3, ["wind_gust"], mission=str(quick_mission), workers=2, keep_logs=tmp_path / "b")
+def test_eval_results_do_not_depend_on_the_worker_count(tmp_path, quick_mission, person_moves_trials):
+    one = person_moves_trials
+    two = run_trials(2, 3, ["person_moves"], mission=str(quick_mission), workers=2, keep_logs=tmp_path / "b")
     strip = [{k: v for k, v in t.items() if k not in ("wall_time_s", "realtime_factor", "log")} for t in one]
     assert strip == [
         {k: v for k, v in t.items() if k not in ("wall_time_s", "realtime_factor", "log")} for t in two
     ]
     s = summarise(one, "bring me the red cup", str(quick_mission))
-    assert s["trials"] == 2 and s["per_fault"]["wind_gust"]["injected"] == 2 and s["unsafe"] == 0
+    assert s["trials"] == 2 and s["per_fault"]["person_moves"]["injected"] == 2 and s["unsafe"] == 0
 
 
-def test_eval_on_a_local_ray_cluster_matches_local_processes(tmp_path, quick_mission, wind_gust_trials):
+def test_eval_on_a_local_ray_cluster_matches_local_processes(tmp_path, quick_mission, person_moves_trials):
     pytest.importorskip("ray", reason="the [ray] extra is not installed")
-    local = wind_gust_trials[:1]
-    on_ray = run_trials(1, 3, ["wind_gust"], mission=str(quick_mission), keep_logs=tmp_path / "r",
+    local = person_moves_trials[:1]
+    on_ray = run_trials(1, 3, ["person_moves"], mission=str(quick_mission), keep_logs=tmp_path / "r",
                         ray_address="local")  # fmt: skip
     drop = ("wall_time_s", "realtime_factor", "log")
     assert [{k: v for k, v in t.items() if k not in drop} for t in on_ray] == [
