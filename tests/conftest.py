@@ -8,6 +8,7 @@ import yaml
 
 from dronevla_cli.config import load_mission, load_platform, load_world
 from dronevla_cli.resources import MISSIONS_DIR
+from tests.flights import fly_quick_survey
 
 
 @pytest.fixture(scope="module")
@@ -30,13 +31,20 @@ def quick_mission(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="session")
 def quick_survey(tmp_path_factory) -> Path:
-    """The survey mission with a single view (not three): tests/cameras/test_log_camera.py plays its frames
-    back and tests/mission/test_mission_sim.py flies it twice for determinism; neither needs three views."""
+    """The survey mission with a single view (not three): quick_survey_flight below flies it (for
+    tests/cameras/test_log_camera.py and tests/mission/test_mission_sim.py); neither needs three views."""
     data = yaml.safe_load((MISSIONS_DIR / "survey.yaml").read_text())
     data["survey_views"] = 1
     path = tmp_path_factory.mktemp("missions") / "quick_survey.yaml"
     path.write_text(yaml.safe_dump(data))
     return path
+
+
+@pytest.fixture(scope="session")
+def quick_survey_flight(tmp_path_factory, quick_survey):
+    """fly_quick_survey once per session: tests/cameras/test_log_camera.py plays its frames back and
+    tests/mission/test_mission_sim.py's determinism test flies it once more and compares the two."""
+    return fly_quick_survey(quick_survey, tmp_path_factory.mktemp("quick_survey_logs"))
 
 
 @pytest.fixture(scope="session")

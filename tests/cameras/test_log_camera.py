@@ -29,22 +29,12 @@ def _us(t: float) -> int:
 
 
 @pytest.fixture(scope="module")
-def flown(tmp_path_factory, quick_survey):
-    """(the read log, frames the mission perceived): a one-view survey, about 3 s of wall time."""
-    from dronevla_cli.mission.launch import launch
-
-    mission = quick_survey
-    seen = {}
-
-    def capture(runner):  # hooks run before perception: ctx.frame is the previous tick's frame
-        f = runner.ctx.frame
-        if f is not None:
-            seen[_us(f.t)] = f
-
-    r = launch("survey the table", seed=0, log_dir=tmp_path_factory.mktemp("logs"), mission_path=mission,
-               hooks=[capture])  # fmt: skip
+def flown(quick_survey_flight):
+    """(the read log, frames the mission perceived): a one-view survey, about 3 s of wall time
+    (tests/conftest.py's quick_survey_flight, shared with the determinism test)."""
+    r, capture = quick_survey_flight
     assert r.outcome == "surveyed"
-    return read_log(r.log), seen  # read once; LogCamera takes a path or a read log
+    return read_log(r.log), capture.seen  # read once; LogCamera takes a path or a read log
 
 
 def test_frames_round_trip_through_the_log(flown):

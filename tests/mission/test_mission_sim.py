@@ -13,6 +13,7 @@ import pytest
 
 from dronevla_cli.mission.launch import launch
 from dronevla_cli.record.reader import read_log
+from tests.flights import fly_quick_survey
 from tests.truth import located_target, object_nearest
 
 pytestmark = pytest.mark.timeout(240)
@@ -87,10 +88,12 @@ def test_unknown_object_lists_what_was_seen_and_never_grasps(tmp_path, quick_mis
     assert "grasp_close" not in states and states[-2:] == ["land", "aborted"]
 
 
-def test_same_seed_same_mission_step_for_step(tmp_path, quick_survey):
+def test_same_seed_same_mission_step_for_step(tmp_path, quick_survey, quick_survey_flight):
     # One survey view, not three: the same seeded physics, noise and perception, a third of the flight.
-    a = launch("survey the table", seed=3, log_dir=tmp_path / "a", mission_path=quick_survey)
-    b = launch("survey the table", seed=3, log_dir=tmp_path / "b", mission_path=quick_survey)
+    # `a` is the session's flight (tests/conftest.py, also played back by tests/cameras); `b` flies the
+    # same launch (seed 0, the same read-only frame capture) again here.
+    a, _ = quick_survey_flight
+    b, _ = fly_quick_survey(quick_survey, tmp_path / "b")
     pa = [p for _, p, _ in read_log(a.log).poses("/vehicle/pose")]
     pb = [p for _, p, _ in read_log(b.log).poses("/vehicle/pose")]
     assert len(pa) == len(pb) and np.array_equal(np.array(pa), np.array(pb))
