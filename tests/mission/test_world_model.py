@@ -299,3 +299,27 @@ def test_a_view_of_only_limbs_shows_the_person_there_only_by_their_track():
     hand.keypoints_world[16] = [1.44, -1.98, 1.1]
     wm.add_person([hand])
     assert wm.person.seen_t == pytest.approx(60.0) and wm.person.t == pytest.approx(0.9)
+
+
+def test_a_track_read_walking_slowly_is_no_standing_person_its_next_views_on_are_theirs():
+    # Seed 7757 (`person_crosses_path`): a 0.87 m/s walker, read at 0.375 m/s (the track lags), left the
+    # camera's view; 1.4 s later their next three views, 2.0 m on along the walk and chest colours unseen,
+    # were a stranger's (the rule for a person who stands), and the back-off judged itself clear of where
+    # they had been and flew back at them. A track that stands still keeps the rule.
+    red = np.full(72, 1.0 / 72, dtype=np.float32)
+    cam = np.array([0.3, 0.9])
+    heading = np.array([0.75, -0.66])  # the walk's direction
+    for speed, theirs in ((0.4, True), (0.0, False)):
+        wm = WorldModel(pose_hidden_joints_placed=True)
+        for k in range(10):
+            at = np.array([-1.6, 2.7]) + heading * speed * 0.1 * k
+            wm.add_person([dataclasses.replace(_pose(0.1 * k, at, -0.7), appearance=red)], p_camera_xy=cam)
+        last = wm.person.p_xy.copy()
+        assert (np.linalg.norm(wm.person.v_xy) > 0.2) == theirs  # read walking (under 0.45 m/s), or not
+        on = last + heading * 2.0
+        for k in range(3):
+            wm.add_person([_pose(2.3 + 0.08 * k, on, -0.7)], p_camera_xy=cam)
+        if theirs:
+            assert np.allclose(wm.person.last_xy, on) and not wm.bystanders and not wm.tentative
+        else:
+            assert np.allclose(wm.person.last_xy, last, atol=0.05)
