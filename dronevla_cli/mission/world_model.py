@@ -491,8 +491,9 @@ class WorldModel:
         if est is None or est.appearance is None or pose.appearance is not None:
             return False
         # Standing: the track reads no motion at all (under the deadband). One read walking slowly may be a
-        # walk the track lags (seed 7757: a 0.87 m/s walker read 0.375 m/s left the camera's view; its next
-        # three views, 2.0 m on, were a stranger's, and the back-off judged itself clear of where they had been).
+        # walk the track lags (seed 7757: a 0.87 m/s walker read 0.375 m/s left the camera's view; their
+        # next three views, 2.0 m on, were a stranger's, and the back-off judged itself clear of where they
+        # had been).
         standing = float(np.linalg.norm(est.v_xy)) < PERSON_V_DEADBAND_M_S
         # ... unless they went unseen long enough to have walked there: seed 1026's person walked 1.3 m while
         # the drone looked away, and every later view of them, colours unseen, was a stranger's; the drone
