@@ -124,3 +124,21 @@ def test_a_person_seen_now_is_aligned_on_at_once_without_a_search(specs):
     assert align.tick() is None
     assert ctx.velocity_cmd is not None and np.linalg.norm(ctx.velocity_cmd[0]) > 0.1  # on its way in
     assert events == []
+
+
+def test_a_person_walking_at_the_drone_is_not_a_moved_person_to_plan_the_leg_again_for(specs):
+    # Seed 7767 (`person_walks_at_handover`): the walk began 0.46 s before handover_align planned the leg
+    # again ("the person moved"); the leg's guard, at the full clearance, fired at once, and the back-off began
+    # 1.08 m from them as they came on (0.992 m). The handover's own guard acts on a walk, over its floor.
+    ctx = _ctx(specs, [])
+    drone = np.array([1.5, 2.0, 1.3])  # north of the table, in the open
+    ctx.tel = dataclasses.replace(ctx.tel, p_world=drone, yaw_rad=math.pi)
+    for walks, event in ((True, None), (False, "person_moved")):
+        wm = ctx.beliefs.wm = WorldModel(pose_hidden_joints_placed=False)
+        for k in range(10):
+            step = 0.08 * k * (0.9 if walks else 0.0)  # 0.9 m/s at the drone, or standing
+            wm.add_person([_pose(-0.72 + 0.08 * k, drone[:2] - np.array([3.0 - step, 0.0]), 0.0)])
+        ctx.t, ctx.entry.t0, ctx.book.handover_replan_xy = 0.1, 0.0, None
+        align = HandoverAlign(ctx)
+        align.enter()
+        assert align.tick() == event

@@ -8,6 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from dronevla_cli.control.pbvs import pbvs_velocity
+from dronevla_cli.mission import separation
 from dronevla_cli.mission.context import MissionContext, Release
 from dronevla_cli.mission.phases.base import (
     Behaviour,
@@ -94,10 +95,17 @@ class HandoverAlign(Behaviour):
 
     def _replan_for_moved_person(self) -> str | None:
         """The event "person_moved" when the drone is not at the pre-handover point in front of the person as
-        they now stand, unless the leg was planned for this same point already (see below)."""
+        they now stand, unless the leg was planned for this same point already (see below), or they are
+        walking at the drone: the handover's guard acts on that, at S over its floor, and a leg flown again
+        holds them to the full clearance from a spot they are already inside of (seed 7767: a walk at the
+        handover began 0.46 s before the replan; the leg's guard fired at once, and the back-off began 1.08 m
+        from them, coming on: 0.992 m)."""
         ctx = self.ctx
         pre = pre_handover(ctx)
         if pre is None or np.linalg.norm(ctx.p[:2] - pre[0][:2]) <= 0.4:
+            return None
+        person = ctx.beliefs.wm.person
+        if person is not None and (separation.walking(ctx, person) or separation.closing_in(ctx, person)):
             return None
         last = ctx.book.handover_replan_xy
         # Planned again for this same point already: the leg cannot end nearer (a goal the planner moved
