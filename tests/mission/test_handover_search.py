@@ -128,8 +128,9 @@ def test_a_person_seen_now_is_aligned_on_at_once_without_a_search(specs):
 
 def test_a_person_walking_at_the_drone_is_not_a_moved_person_to_plan_the_leg_again_for(specs):
     # Seed 7767 (`person_walks_at_handover`): the walk began 0.46 s before handover_align planned the leg
-    # again ("the person moved"); the leg's guard, at the full clearance, fired at once, and the back-off began
-    # 1.08 m from them as they came on (0.992 m). The handover's own guard acts on a walk, over its floor.
+    # again ("the person moved"); the leg's guard, at the full clearance, fired at once, and the back-off
+    # began 1.08 m from them as they came on (0.992 m). The handover's own guard acts on a walk, over its
+    # floor.
     ctx = _ctx(specs, [])
     drone = np.array([1.5, 2.0, 1.3])  # north of the table, in the open
     ctx.tel = dataclasses.replace(ctx.tel, p_world=drone, yaw_rad=math.pi)
