@@ -15,9 +15,10 @@ from dronevla_cli.backends.base import MissionLog, Observer
 from dronevla_cli.backends.invariants import InvariantChecker
 from dronevla_cli.config import MissionSpec, WorldSpec
 from dronevla_cli.geometry import Geofence
+from dronevla_cli.perception.oracle import query_matches
 from dronevla_cli.record import topics as T  # noqa: N812 - the project's name for it
 from dronevla_cli.record.metrics import MetricsCapture, MissionMetrics
-from dronevla_cli.types import Telemetry
+from dronevla_cli.types import ObjectInfo, Telemetry
 
 if TYPE_CHECKING:
     from dronevla_cli.backends.base import Backend
@@ -111,9 +112,6 @@ class GroundTruth(_Quiet):
 
     def _answers(self, name: str, query: str | None) -> bool | None:
         """Whether the world's object `name` answers `query` (None: no query, or no such object described)."""
-        from dronevla_cli.perception.oracle import query_matches
-        from dronevla_cli.types import ObjectInfo
-
         spec = next((o for o in self.sim.world.objects if o.name == name), None)
         if query is None or spec is None:
             return None

@@ -71,8 +71,7 @@ def _person_guard_for(ctx: MissionContext, person: Any, bystander: bool) -> tupl
         ctx.mission.handover.distance_m - HANDOVER_FLOOR_GAP_M if handover else ctx.mission.safety.clearance_m
     )
     sep = separation.for_context(ctx, GUARD_MARGIN_M, clearance_m, person)
-    comes_on = separation.walking(ctx, person) or separation.closing_in(ctx, person)
-    if handover and (sep is None or sep.v_person_m_s <= 0.0 or not comes_on):
+    if handover and (sep is None or sep.v_person_m_s <= 0.0 or not separation.comes_on(ctx, person)):
         # Someone who stands is the handover's to approach, down to its floor and no nearer (seed 7018: a
         # fence held the drone short of a pose in a wall, 0.48 m from the person, and nothing tripped). Only
         # while the drone comes to them: presenting, it holds still, and the hand that reaches for the object

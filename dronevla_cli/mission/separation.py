@@ -161,7 +161,7 @@ def back_off_velocity(ctx: MissionContext, where_xy: np.ndarray, fleeing: bool =
     v_max = ctx.platform.vehicle.max_speed_m_s
     # A walk at the drone read from two views counts too where the track has too few for `walking`: with
     # frames dropped a 0.66 m/s walker was backed away from at 0.5 m/s (seed 35, 0.986 m).
-    walks = fleeing or (v_h > 0.0 and (walking(ctx, person) or closing_in(ctx, person)))
+    walks = fleeing or (v_h > 0.0 and comes_on(ctx, person))
     speed = v_max if walks else min(BACK_OFF_MIN_M_S, v_max)
     # Scored against where a swaying person will be, or, for one who walks at the drone, where they are:
     # they follow it (their straight-line continuation passes the drone and favours crossing their path).
@@ -353,6 +353,12 @@ def closing_in(ctx: MissionContext, person: PersonEstimate | None = None) -> boo
     to_drone = ctx.p[:2] - p_last
     d = float(np.hypot(*to_drone))
     return d > 1e-6 and float(np.dot(p_last - recent[0], to_drone / d)) >= CLOSING_MIN_M
+
+
+def comes_on(ctx: MissionContext, person: PersonEstimate | None = None) -> bool:
+    """Whether the person (default: the nearest) walks at the drone: the track reads a walk (`walking`) or
+    their own position came nearer it over the last views (`closing_in`)."""
+    return walking(ctx, person) or closing_in(ctx, person)
 
 
 def footprint_gap_m(footprint_xy: np.ndarray, path_xy: np.ndarray) -> float:

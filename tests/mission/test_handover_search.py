@@ -11,13 +11,12 @@ import numpy as np
 import pytest
 
 from dronevla_cli.geometry import wrap_angle
-from dronevla_cli.mission.context import Components, MissionContext, MissionLog
+from dronevla_cli.mission.context import MissionContext
 from dronevla_cli.mission.phases.handover import HandoverAlign
 from dronevla_cli.mission.phases.handover_search import LOOK_DWELL_S, SETTLE_S, SWEEP_RATE_RAD_S
-from dronevla_cli.mission.states import MissionModel
 from dronevla_cli.mission.world_model import WorldModel
-from dronevla_cli.planning.planner import GridPlanner
-from dronevla_cli.types import HumanPose, Telemetry
+from tests.contexts import bare_context
+from tests.contexts import standing_pose as _pose
 
 DT_S = 0.02  # the control tick
 FRAME_EVERY = 4  # a perceived frame every 4 ticks (12.5 Hz under `full` perception)
@@ -32,33 +31,13 @@ MOVED_XY = np.array([-0.18, -1.40])
 MOVED_FACING = math.pi / 2  # and facing north: the pre-handover point in front of them is 1.9 m off
 
 
-def _pose(t: float, center_xy, facing: float) -> HumanPose:
-    """A view of a standing person: both shoulders and hips seen (colours unseen)."""
-    kp = np.zeros((33, 3))
-    left = np.array([-np.sin(facing), np.cos(facing)]) * 0.2
-    for i, off in ((11, left), (12, -left), (23, left * 0.8), (24, -left * 0.8)):
-        kp[i, :2] = np.asarray(center_xy) + off
-        kp[i, 2] = 1.4 if i < 20 else 0.95
-    vis = np.zeros(33)
-    vis[[11, 12, 23, 24]] = 1.0
-    return HumanPose(t=t, keypoints_px=np.zeros((33, 2)), keypoints_world=kp, visibility=vis)
-
-
 def _ctx(specs, events) -> MissionContext:
-    platform, world, mission = specs
-    parts = Components(vehicle=None, detector=None, pose_estimator=None, grasp_policy=None,  # type: ignore[arg-type]
-                       planner=GridPlanner(), T_body_cam=np.eye(4), table=None)  # type: ignore[arg-type]  # fmt: skip
-    log = MissionLog(event=lambda kind, **kw: events.append((kind, kw)), path=lambda p: None,
-                     message=lambda topic, m: None)  # fmt: skip
-    ctx = MissionContext(mission, platform, world, task=None, parts=parts, log=log, model=MissionModel())  # type: ignore[arg-type]
+    yaw = math.atan2(*(TRACK_XY - DRONE[:2])[::-1])
+    ctx = bare_context(specs, DRONE, events, yaw_rad=yaw, gripper_closed=True)
     wm = ctx.beliefs.wm = WorldModel(pose_hidden_joints_placed=False)
     facing = math.atan2(*(DRONE[:2] - TRACK_XY)[::-1])  # they faced the drone's way when last seen
     for k in range(10):
         wm.add_person([_pose(-11.0 + 0.08 * k, TRACK_XY, facing)])
-    yaw = math.atan2(*(TRACK_XY - DRONE[:2])[::-1])
-    ctx.tel = Telemetry(t=0.0, p_world=DRONE.copy(), v_world=np.zeros(3),
-                        q_world_body=np.array([1.0, 0, 0, 0]), yaw_rad=yaw, armed=True, mode="GUIDED",
-                        landed=False, battery_frac=1.0, link_age_s=0.0, gripper_closed=True)  # fmt: skip
     return ctx
 
 

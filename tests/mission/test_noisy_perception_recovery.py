@@ -5,12 +5,10 @@ missed (seed 81) and one object fused as two."""
 import numpy as np
 
 from dronevla_cli.geometry import Geofence
-from dronevla_cli.mission.context import Components, MissionContext, MissionLog
 from dronevla_cli.mission.phases.survey import SurveyMove
-from dronevla_cli.mission.states import MissionModel
 from dronevla_cli.mission.world_model import PersonEstimate, WorldModel
-from dronevla_cli.planning.planner import GridPlanner
-from dronevla_cli.types import CameraIntrinsics, Detection, Frame, Telemetry
+from dronevla_cli.types import CameraIntrinsics, Detection, Frame
+from tests.contexts import bare_context
 
 K = CameraIntrinsics(fx=277.0, fy=277.0, cx=160.0, cy=120.0, width=320, height=240)
 
@@ -19,16 +17,8 @@ K = CameraIntrinsics(fx=277.0, fy=277.0, cx=160.0, cy=120.0, width=320, height=2
 
 
 def _survey_ctx(specs, events):
-    platform, world, mission = specs
-    parts = Components(vehicle=None, detector=None, pose_estimator=None, grasp_policy=None,  # type: ignore[arg-type]
-                       planner=GridPlanner(), T_body_cam=np.eye(4), table=None)  # type: ignore[arg-type]  # fmt: skip
-    log = MissionLog(event=lambda kind, **kw: events.append((kind, kw)), path=lambda p: None,
-                     message=lambda topic, m: None)  # fmt: skip
-    ctx = MissionContext(mission, platform, world, task=None, parts=parts, log=log, model=MissionModel())  # type: ignore[arg-type]
+    ctx = bare_context(specs, [-1.7, -0.65, 1.3], events)
     ctx.beliefs.home_xy = np.array([-2.2, -2.2])
-    ctx.tel = Telemetry(t=0.0, p_world=np.array([-1.7, -0.65, 1.3]), v_world=np.zeros(3),
-                        q_world_body=np.array([1.0, 0.0, 0.0, 0.0]), yaw_rad=0.0, armed=True, mode="GUIDED",
-                        landed=False, battery_frac=1.0, link_age_s=0.0, gripper_closed=False)  # fmt: skip
     return ctx
 
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -350,20 +352,11 @@ def test_in_the_handover_a_standing_person_trips_the_guard_only_inside_the_hando
 
 def _back_off_ctx(specs, p_world, table=None):
     """A real MissionContext hovering still at `p_world` (at t = 10 s), for BackOff to tick on."""
-    from dronevla_cli.mission.context import Components, MissionContext, MissionLog
-    from dronevla_cli.mission.states import MissionModel
-    from dronevla_cli.planning.planner import GridPlanner
-    from dronevla_cli.types import Telemetry
+    from tests.contexts import bare_context
 
-    platform, world, mission = specs
-    parts = Components(vehicle=None, detector=None, pose_estimator=None, grasp_policy=None,  # type: ignore[arg-type]
-                       planner=GridPlanner(), T_body_cam=np.eye(4), table=table)  # type: ignore[arg-type]  # fmt: skip
-    log = MissionLog(event=lambda kind, **kw: None, path=lambda p: None, message=lambda topic, m: None)
-    ctx = MissionContext(mission, platform, world, task=None, parts=parts, log=log, model=MissionModel())  # type: ignore[arg-type]
+    ctx = bare_context(specs, p_world, table=table)
     ctx.t = 10.0
-    ctx.tel = Telemetry(t=ctx.t, p_world=np.asarray(p_world, dtype=float), v_world=np.zeros(3),
-                        q_world_body=np.array([1.0, 0.0, 0.0, 0.0]), yaw_rad=0.0, armed=True, mode="GUIDED",
-                        landed=False, battery_frac=1.0, link_age_s=0.0, gripper_closed=False)  # fmt: skip
+    ctx.tel = dataclasses.replace(ctx.tel, t=ctx.t)
     return ctx
 
 

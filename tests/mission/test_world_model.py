@@ -7,7 +7,8 @@ import pytest
 
 from dronevla_cli.geometry import wrap_angle
 from dronevla_cli.mission.world_model import WorldModel
-from dronevla_cli.types import CameraIntrinsics, Frame, HumanPose
+from dronevla_cli.types import CameraIntrinsics, Frame
+from tests.contexts import standing_pose as _pose
 
 
 def test_seen_needs_two_views_and_target_is_the_most_frequent_answer():
@@ -22,17 +23,6 @@ def test_seen_needs_two_views_and_target_is_the_most_frequent_answer():
     assert wm.seen_summary() == ["red cup"]
     assert wm.choose_target() == "red_cup"
     assert WorldModel().choose_target() is None
-
-
-def _pose(t, center_xy, facing):
-    kp = np.zeros((33, 3))
-    left = np.array([-np.sin(facing), np.cos(facing)]) * 0.2
-    for i, off in ((11, left), (12, -left), (23, left * 0.8), (24, -left * 0.8)):
-        kp[i, :2] = np.asarray(center_xy) + off
-        kp[i, 2] = 1.4 if i < 20 else 0.95
-    vis = np.zeros(33)
-    vis[[11, 12, 23, 24]] = 1.0
-    return HumanPose(t=t, keypoints_px=np.zeros((33, 2)), keypoints_world=kp, visibility=vis)
 
 
 def test_person_estimate_converges_and_keeps_hands_when_torso_unseen():

@@ -105,7 +105,7 @@ class HandoverAlign(Behaviour):
         if pre is None or np.linalg.norm(ctx.p[:2] - pre[0][:2]) <= 0.4:
             return None
         person = ctx.beliefs.wm.person
-        if person is not None and (separation.walking(ctx, person) or separation.closing_in(ctx, person)):
+        if person is not None and separation.comes_on(ctx, person):
             return None
         last = ctx.book.handover_replan_xy
         # Planned again for this same point already: the leg cannot end nearer (a goal the planner moved
