@@ -18,6 +18,7 @@ import numpy as np
 
 from dronevla_cli.config import MissionSpec, PlatformConfig, WorldSpec
 from dronevla_cli.control.grasp_geometry import TableGeometry
+from dronevla_cli.mission import separation
 from dronevla_cli.mission.world_model import PersonEstimate, WorldModel
 from dronevla_cli.planning.grid import OccupancyGrid
 from dronevla_cli.types import Detection, Frame, GraspAction, HumanPose, Path, Setpoint, Task, Telemetry
@@ -184,7 +185,8 @@ class MissionContext:
     def person_xy_nearest(self, p_xy: np.ndarray | None = None,
                           person: PersonEstimate | None = None) -> np.ndarray | None:  # fmt: skip
         """The position to keep clear of, of `person` (default: the nearest person): the smoothed estimate
-        or, if nearer, the latest view."""
+        or, if nearer, the latest view, or, for someone who walked out of view, the nearest point of the line
+        they may have walked along since (separation.unseen_walk)."""
         p_xy = self.p[:2] if p_xy is None else p_xy
         person = self.nearest_person(p_xy) if person is None else person
         if person is None:
@@ -197,4 +199,9 @@ class MissionContext:
             and np.hypot(*(p_xy - person.last_xy)) < np.hypot(*(p_xy - best))
         ):
             best = person.last_xy
+        walk = separation.unseen_walk(person, self.t)
+        if walk is not None:
+            on_walk = separation.nearest_on_segment(p_xy, *walk)
+            if np.hypot(*(p_xy - on_walk)) < np.hypot(*(p_xy - best)):
+                best = on_walk
         return best

@@ -161,7 +161,9 @@ def back_off_velocity(ctx: MissionContext, where_xy: np.ndarray, fleeing: bool =
     v_max = ctx.platform.vehicle.max_speed_m_s
     # A walk at the drone read from two views counts too where the track has too few for `walking`: with
     # frames dropped a 0.66 m/s walker was backed away from at 0.5 m/s (seed 35, 0.986 m).
-    walks = fleeing or (v_h > 0.0 and comes_on(ctx, person))
+    # One who walked out of view may come on at ISO pace (`unseen_walk`).
+    walks = (fleeing or (person is not None and unseen_walk(person, ctx.t) is not None)
+             or (v_h > 0.0 and comes_on(ctx, person)))  # fmt: skip
     speed = v_max if walks else min(BACK_OFF_MIN_M_S, v_max)
     # Scored against where a swaying person will be, or, for one who walks at the drone, where they are:
     # they follow it (their straight-line continuation passes the drone and favours crossing their path).
@@ -359,6 +361,53 @@ def comes_on(ctx: MissionContext, person: PersonEstimate | None = None) -> bool:
     """Whether the person (default: the nearest) walks at the drone: the track reads a walk (`walking`) or
     their own position came nearer it over the last views (`closing_in`)."""
     return walking(ctx, person) or closing_in(ctx, person)
+
+
+# An unseen walk is kept clear of until a view finds the person, or for this long without one: the drone
+# looked for them meanwhile (BackOff faces the walk), and a walk not found there by then did not go on.
+UNSEEN_WALK_FORGET_S = 8.0
+
+
+def walk_heading(person: PersonEstimate) -> np.ndarray | None:
+    """(2,) unit vector of the way the person's last views walked: their last half second's slope
+    (`v_recent_xy`) where it reads past the deadband and the views came CLOSING_MIN_M on along it over the
+    last CLOSING_WINDOW_S; None for someone who stands or sways. Read from the views alone, so a walk that
+    just began counts where `walking` (the 1 s slope over five views) does not yet (seed 7743: four views of a
+    0.89 m/s walk, a 1 s slope under 0.3 m/s)."""
+    v = person.v_recent_xy
+    speed = float(np.hypot(*v))
+    if speed <= 0.0 or len(person.track) < 2:
+        return None
+    u = v / speed
+    t_last, p_last = person.track[-1]
+    first = next(p for t, p in person.track if t_last - t <= CLOSING_WINDOW_S)
+    return u if float(np.dot(p_last - first, u)) >= CLOSING_MIN_M else None
+
+
+def unseen_walk(person: PersonEstimate, t: float) -> tuple[np.ndarray, np.ndarray] | None:
+    """(start, end) of the line a person last seen walking may have walked along since, unseen: from
+    their last view on along their heading (`walk_heading`) at ISO_WALKING_M_S, for the time beyond S's
+    window on a view (MAX_OBSERVATION_AGE_S: within it, S's own terms and U cover the walk) and up to
+    FOOTPRINT_HORIZON_S unseen in all. None while a view is that recent, for someone who stood, and after
+    UNSEEN_WALK_FORGET_S. Without it a walker who left the view was kept clear of where they had last been
+    seen, however long ago (seed 7743: read coming at the drone, then unseen as it turned to the table;
+    they stopped 0.75 m from it and the rotor struck them as it lifted the cup)."""
+    age_s = t - person.last_t
+    if person.last_xy is None or not MAX_OBSERVATION_AGE_S < age_s <= UNSEEN_WALK_FORGET_S:
+        return None
+    u = walk_heading(person)
+    if u is None:
+        return None
+    walked_m = ISO_WALKING_M_S * (min(age_s, FOOTPRINT_HORIZON_S) - MAX_OBSERVATION_AGE_S)
+    start = np.asarray(person.last_xy, dtype=float)
+    return start, start + u * walked_m
+
+
+def nearest_on_segment(p_xy: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(2,) the point of the segment a-b nearest `p_xy`."""
+    ab = b - a
+    s = float(np.clip(np.dot(p_xy - a, ab) / max(float(np.dot(ab, ab)), 1e-12), 0.0, 1.0))
+    return a + s * ab
 
 
 def footprint_gap_m(footprint_xy: np.ndarray, path_xy: np.ndarray) -> float:

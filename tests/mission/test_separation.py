@@ -114,7 +114,7 @@ def test_fleeing_a_walker_the_back_off_avoids_a_corner(specs):
     drone = np.array([fence.x_min + 1.2, 1.5, 1.3])
     walker = drone[:2] + np.array([1.1, 0.2])
     person = SimpleNamespace(v_xy=np.array([-1.29, -0.2]), track=[(0.1 * i, walker) for i in range(8)])
-    ctx = SimpleNamespace(p=drone, nearest_person=lambda: person, platform=platform, world=world,
+    ctx = SimpleNamespace(t=0.0, p=drone, nearest_person=lambda: person, platform=platform, world=world,
                           mission=mission, parts=SimpleNamespace(table=None))  # fmt: skip
     v = back_off_velocity(ctx, walker, fleeing=True)
     assert np.linalg.norm(v) == pytest.approx(platform.vehicle.max_speed_m_s)
@@ -186,8 +186,9 @@ def test_backing_off_from_the_table_a_standing_person_the_drone_climbs_before_it
     # backing away sideways dragged the fingers through the banana and the apple.
     drone = np.array([table.x_min - 0.1, 0.5 * (table.y_min + table.y_max), table.top_z + 0.1])
     where = drone[:2] + np.array([-0.6, 0.9])
-    standing = SimpleNamespace(v_xy=np.zeros(2), track=[(0.1 * i, where) for i in range(8)])
-    ctx = SimpleNamespace(p=drone, nearest_person=lambda: standing, platform=platform, world=world,
+    standing = SimpleNamespace(v_xy=np.zeros(2), last_xy=where, last_t=0.0,
+                               track=[(0.1 * i, where) for i in range(8)])
+    ctx = SimpleNamespace(t=0.0, p=drone, nearest_person=lambda: standing, platform=platform, world=world,
                           mission=mission, parts=SimpleNamespace(table=table))  # fmt: skip
     assert np.all(back_off_velocity(ctx, where) == 0.0)
     # From one who walks at it, it flees at once; and up at transit height it backs away as before.
@@ -207,9 +208,10 @@ def test_backing_off_from_one_person_keeps_clear_of_another(specs):
     # (0.996 m). The person 0.9 m east; the bystander 1.6 m west, a little south.
     drone = np.array([0.0, 0.0, 1.2])
     where, bystander = np.array([0.9, 0.0]), np.array([-1.6, -0.3])
-    person = SimpleNamespace(v_xy=np.zeros(2), p_xy=where, track=[(0.1 * i, where) for i in range(8)])
+    person = SimpleNamespace(v_xy=np.zeros(2), p_xy=where, last_xy=where, last_t=0.0,
+                             track=[(0.1 * i, where) for i in range(8)])
     other = SimpleNamespace(p_xy=bystander)
-    ctx = SimpleNamespace(p=drone, nearest_person=lambda: person, platform=platform, world=world,
+    ctx = SimpleNamespace(t=0.0, p=drone, nearest_person=lambda: person, platform=platform, world=world,
                           mission=mission, parts=SimpleNamespace(table=None),
                           beliefs=SimpleNamespace(wm=SimpleNamespace(people=[person, other])))  # fmt: skip
     v = back_off_velocity(ctx, where)
@@ -255,7 +257,7 @@ def test_a_back_off_near_the_fence_turns_along_it_and_the_fence_brakes_what_is_l
     where = drone[:2] + np.array([-0.43, 0.1])
     track = [(0.1 * i, where) for i in range(8)]
     person = SimpleNamespace(v_xy=np.array([1.2, -0.3]), p_xy=where, track=track)
-    ctx = SimpleNamespace(p=drone, nearest_person=lambda: person, platform=platform, world=world,
+    ctx = SimpleNamespace(t=0.0, p=drone, nearest_person=lambda: person, platform=platform, world=world,
                           mission=mission, parts=SimpleNamespace(table=None))  # fmt: skip
     v = back_off_velocity(ctx, where, fleeing=True)
     speed = platform.vehicle.max_speed_m_s
@@ -413,3 +415,96 @@ def test_backing_off_at_the_table_from_a_standing_person_the_drone_does_not_turn
     ctx.tel.p_world[2] = table.top_z + 0.35
     back_off.tick()
     assert ctx.velocity_cmd[1] == pytest.approx(1.5)  # FACE_MAX_RAD_S, toward them (to the left)
+
+
+def _walker_seen_until(t_last: float, v_m_s: float, x0: float = 2.6, views: int = 7, dt: float = 0.08):
+    """A person standing at x0 (on the x axis), then walking toward -x at `v_m_s` over their last four views
+    (seed 7743's reading: the walk began 0.35 s before the drone turned away), the last at `t_last`."""
+    from dronevla_cli.mission.world_model import PersonEstimate
+
+    ts = [t_last - dt * (views - 1 - i) for i in range(views)]
+    walk_from = ts[-4]
+    track = [(t, np.array([x0 - v_m_s * max(0.0, t - walk_from), 0.0])) for t in ts]
+    person = PersonEstimate(p_xy=track[-1][1], facing_yaw=np.pi, t=t_last, n_views=views,
+                            last_xy=track[-1][1], last_t=t_last, track=track)  # fmt: skip
+    person.v_xy = track_velocity(track)
+    return person
+
+
+def test_a_walker_out_of_view_is_kept_clear_of_along_their_walk():
+    from dronevla_cli.mission.separation import (
+        FOOTPRINT_HORIZON_S,
+        ISO_WALKING_M_S,
+        MAX_OBSERVATION_AGE_S,
+        UNSEEN_WALK_FORGET_S,
+        unseen_walk,
+        walk_heading,
+    )
+
+    person = _walker_seen_until(10.0, 0.89)
+    assert np.linalg.norm(person.v_xy) < 0.45  # the 1 s slope lags: `walking` would not read it
+    assert walk_heading(person) == pytest.approx([-1.0, 0.0], abs=1e-6)
+    assert unseen_walk(person, 10.0 + MAX_OBSERVATION_AGE_S) is None  # within S's window on a view
+    start, end = unseen_walk(person, 11.5)
+    assert start == pytest.approx(person.last_xy)
+    assert end == pytest.approx(person.last_xy + [-ISO_WALKING_M_S * 0.5, 0.0])
+    _, end = unseen_walk(person, 10.0 + FOOTPRINT_HORIZON_S + 2.0)  # the horizon caps the walk
+    assert end == pytest.approx(person.last_xy + [-ISO_WALKING_M_S * (FOOTPRINT_HORIZON_S - 1.0), 0.0])
+    assert unseen_walk(person, 10.0 + UNSEEN_WALK_FORGET_S + 0.1) is None
+    # Someone who stands, their views jittering a few centimetres, walks nowhere.
+    swaying = _walker_seen_until(10.0, 0.0)
+    swaying.track = [(t, p + 0.03 * (-1) ** i) for i, (t, p) in enumerate(swaying.track)]
+    assert walk_heading(swaying) is None and unseen_walk(swaying, 12.0) is None
+
+
+def test_seed_7743s_walker_out_of_view_trips_the_guard(specs):
+    """Seed 7743 (`person_crosses_path`): a walker read coming at the drone for four views, then out of view
+    as it turned to the table and descended to grasp. On their last view the drone was 2.9 m off and outside
+    S; 1.3 s later, unseen, the prediction of their walk is inside it (they were 1.6 m off by then)."""
+    from dronevla_cli.mission import guards
+
+    ctx = _back_off_ctx(specs, [-0.53, 0.98, 1.2])
+    ctx.model.state = "approach_align"
+    person = _walker_seen_until(43.22, 0.89, x0=2.56)
+    person.track = [(t, p + np.array([0.0, 1.44])) for t, p in person.track]
+    person.last_xy = person.p_xy = person.track[-1][1]
+    ctx.beliefs.wm.person = person
+    accepted = {"person_too_close"}
+
+    def guard_at(t):
+        ctx.t = t
+        ctx.tel = dataclasses.replace(ctx.tel, t=t)
+        return guards.check_guards(ctx, accepted)
+
+    assert guard_at(43.3) is None and guard_at(44.2) is None
+    event, details = guard_at(44.5)
+    assert event == "person_too_close" and details["distance_m"] < details["s_m"]
+    # Kept clear of 0.28 s of ISO pace on from the last view, along their walk: 2.47 m off, S 2.7 m.
+    assert ctx.person_xy_nearest() == pytest.approx(person.last_xy + [-1.6 * 0.28, 0.0])
+    # The same views of someone standing there: nothing trips, then or later.
+    person.track = [(t, person.last_xy.copy()) for t, _ in person.track]
+    assert guard_at(44.5) is None and guard_at(52.0) is None
+
+
+def test_backing_off_from_a_walker_out_of_view_looks_for_them(specs):
+    from dronevla_cli.mission.phases.safety import BackOff
+
+    platform = specs[0]
+    ctx = _back_off_ctx(specs, [0.0, 0.0, 1.3])
+    person = _walker_seen_until(8.5, 0.89, x0=3.3)  # seen 1.5 s ago walking west, 3.0 m east of the drone
+    person.track = [(t, p + np.array([0.0, 0.4])) for t, p in person.track]
+    person.last_xy = person.p_xy = person.track[-1][1]
+    ctx.beliefs.wm.person = person
+    ctx.tel = dataclasses.replace(ctx.tel, yaw_rad=-np.pi / 2)  # facing south, away from them
+    back_off = BackOff(ctx)
+    back_off.enter()
+    assert back_off.tick() is None
+    v, yaw_rate = ctx.velocity_cmd
+    assert np.linalg.norm(v[:2]) == pytest.approx(platform.vehicle.max_speed_m_s)  # they may come at ISO pace
+    assert yaw_rate > 1.0  # turning left, toward where their walk led (north-east of south)
+    # A view of them standing where they stopped ends the prediction: they are clear.
+    person.last_t = person.t = ctx.t
+    person.track = [(ctx.t - 0.08 * (4 - i), np.array([2.5, 0.4])) for i in range(5)]
+    person.last_xy = person.p_xy = np.array([2.5, 0.4])
+    person.v_xy = track_velocity(person.track)
+    assert back_off.tick() == "clear"

@@ -12,7 +12,7 @@ from dronevla_cli.geometry import wrap_angle
 from dronevla_cli.mission.guards import GUARD_MARGIN_M
 from dronevla_cli.mission.phases.base import Behaviour
 from dronevla_cli.mission.phases.transit import watch_walker_yaw
-from dronevla_cli.mission.separation import back_off_velocity, fingers_among_objects, walking
+from dronevla_cli.mission.separation import back_off_velocity, fingers_among_objects, unseen_walk, walking
 from dronevla_cli.mission.separation import for_context as separation_for
 
 if TYPE_CHECKING:
@@ -76,7 +76,9 @@ class BackOff(Behaviour):
         # among the table's objects and nobody walks: turning swings them sideways (seed 7099: a 0.5 rad turn
         # in the climb knocked the scissors beside the cup).
         yaw_rate = 0.0
-        walks = self.fleeing or walking(ctx, person)
+        # A walker out of view is looked for where their walk led (`where` lies on it): a view ends the
+        # prediction, and only a view can show them clear.
+        walks = self.fleeing or walking(ctx, person) or unseen_walk(person, ctx.t) is not None
         watch = watch_walker_yaw(ctx) is not None  # (and it keeps the book of whom the legs watch)
         if walks or (watch and not fingers_among_objects(ctx)):
             bearing = math.atan2(where[1] - ctx.p[1], where[0] - ctx.p[0])
