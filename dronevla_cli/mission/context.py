@@ -192,7 +192,7 @@ class MissionContext:
         if person is None:
             return None
         best = person.p_xy
-        fresh = person.last_xy is not None and self.t - person.last_t < 1.0
+        fresh = person.last_xy is not None and self.t - person.last_t < separation.MAX_OBSERVATION_AGE_S
         if (
             fresh
             and person.last_xy is not None

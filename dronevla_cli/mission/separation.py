@@ -161,9 +161,9 @@ def back_off_velocity(ctx: MissionContext, where_xy: np.ndarray, fleeing: bool =
     v_max = ctx.platform.vehicle.max_speed_m_s
     # A walk at the drone read from two views counts too where the track has too few for `walking`: with
     # frames dropped a 0.66 m/s walker was backed away from at 0.5 m/s (seed 35, 0.986 m).
+    seen_walk = fleeing or (v_h > 0.0 and comes_on(ctx, person))
     # One who walked out of view may come on at ISO pace (`unseen_walk`).
-    walks = (fleeing or (person is not None and unseen_walk(person, ctx.t) is not None)
-             or (v_h > 0.0 and comes_on(ctx, person)))  # fmt: skip
+    walks = seen_walk or (person is not None and unseen_walk(person, ctx.t) is not None)
     speed = v_max if walks else min(BACK_OFF_MIN_M_S, v_max)
     # Scored against where a swaying person will be, or, for one who walks at the drone, where they are:
     # they follow it (their straight-line continuation passes the drone and favours crossing their path).
@@ -171,9 +171,10 @@ def back_off_velocity(ctx: MissionContext, where_xy: np.ndarray, fleeing: bool =
     fence = Geofence.from_world(ctx.world, ctx.mission)
     t = ctx.parts.table
     low = t is not None and ctx.p[2] < t.top_z + 0.5
-    if not walks and fingers_among_objects(ctx):
-        # The fingers are among the table's objects (aligning, grasping) and the person stands: climb clear
-        # first (the back-off's climb), then back away; sideways now would drag the fingers through them.
+    if not seen_walk and fingers_among_objects(ctx):
+        # The fingers are among the table's objects (aligning, grasping) and no view shows the person walk at
+        # the drone (they stand, or a walk is only predicted): climb clear first (the back-off's climb), then
+        # back away; sideways now would drag the fingers through them.
         return np.zeros(2)
     # Everyone else tracked (a bystander): the way out must not lead to them (seed 14: backing away from the
     # person who stepped up at the handover took the drone within 0.996 m of a second person).
@@ -368,20 +369,28 @@ def comes_on(ctx: MissionContext, person: PersonEstimate | None = None) -> bool:
 UNSEEN_WALK_FORGET_S = 8.0
 
 
+# A walk, for the unseen walk's heading: the last WALK_HEADING_STEPS steps between views each went on along
+# it by WALK_HEADING_STEP_M or more, WALK_HEADING_MIN_M in all. A standing person's views jitter 2-4 cm, a
+# half-seen torso's ~0.1 m at once: neither goes on step after step (seed 7743's walker: 5-7 cm a step).
+WALK_HEADING_STEPS = 3
+WALK_HEADING_STEP_M = 0.02
+WALK_HEADING_MIN_M = 0.15
+
+
 def walk_heading(person: PersonEstimate) -> np.ndarray | None:
     """(2,) unit vector of the way the person's last views walked: their last half second's slope
-    (`v_recent_xy`) where it reads past the deadband and the views came CLOSING_MIN_M on along it over the
-    last CLOSING_WINDOW_S; None for someone who stands or sways. Read from the views alone, so a walk that
-    just began counts where `walking` (the 1 s slope over five views) does not yet (seed 7743: four views of a
-    0.89 m/s walk, a 1 s slope under 0.3 m/s)."""
+    (`v_recent_xy`, past the deadband), where each of the last WALK_HEADING_STEPS steps between views went on
+    along it (WALK_HEADING_STEP_M, WALK_HEADING_MIN_M in all); None for someone who stands or sways. Read from
+    the views alone, so a walk that just began counts where `walking` (the 1 s slope over five views) does
+    not yet (seed 7743: four views of a 0.89 m/s walk, a 1 s slope under 0.3 m/s)."""
     v = person.v_recent_xy
     speed = float(np.hypot(*v))
-    if speed <= 0.0 or len(person.track) < 2:
+    if speed <= 0.0 or len(person.track) <= WALK_HEADING_STEPS:
         return None
     u = v / speed
-    t_last, p_last = person.track[-1]
-    first = next(p for t, p in person.track if t_last - t <= CLOSING_WINDOW_S)
-    return u if float(np.dot(p_last - first, u)) >= CLOSING_MIN_M else None
+    last = [p for _, p in person.track[-(WALK_HEADING_STEPS + 1):]]
+    steps = [float(np.dot(b - a, u)) for a, b in zip(last, last[1:], strict=False)]
+    return u if min(steps) >= WALK_HEADING_STEP_M and sum(steps) >= WALK_HEADING_MIN_M else None
 
 
 def unseen_walk(person: PersonEstimate, t: float) -> tuple[np.ndarray, np.ndarray] | None:
@@ -392,8 +401,11 @@ def unseen_walk(person: PersonEstimate, t: float) -> tuple[np.ndarray, np.ndarra
     UNSEEN_WALK_FORGET_S. Without it a walker who left the view was kept clear of where they had last been
     seen, however long ago (seed 7743: read coming at the drone, then unseen as it turned to the table;
     they stopped 0.75 m from it and the rotor struck them as it lifted the cup)."""
-    age_s = t - person.last_t
-    if person.last_xy is None or not MAX_OBSERVATION_AGE_S < age_s <= UNSEEN_WALK_FORGET_S:
+    if person.last_xy is None or t - person.last_t < MAX_OBSERVATION_AGE_S:
+        return None
+    # A view of only their limbs by the track (at the handover) shows them there too (`near_view_t`).
+    age_s = t - max(person.last_t, person.near_view_t)
+    if not MAX_OBSERVATION_AGE_S <= age_s <= UNSEEN_WALK_FORGET_S:
         return None
     u = walk_heading(person)
     if u is None:

@@ -444,17 +444,35 @@ def test_a_walker_out_of_view_is_kept_clear_of_along_their_walk():
     person = _walker_seen_until(10.0, 0.89)
     assert np.linalg.norm(person.v_xy) < 0.45  # the 1 s slope lags: `walking` would not read it
     assert walk_heading(person) == pytest.approx([-1.0, 0.0], abs=1e-6)
-    assert unseen_walk(person, 10.0 + MAX_OBSERVATION_AGE_S) is None  # within S's window on a view
+    assert unseen_walk(person, 10.0 + MAX_OBSERVATION_AGE_S - 0.01) is None  # within S's window on a view
     start, end = unseen_walk(person, 11.5)
     assert start == pytest.approx(person.last_xy)
     assert end == pytest.approx(person.last_xy + [-ISO_WALKING_M_S * 0.5, 0.0])
     _, end = unseen_walk(person, 10.0 + FOOTPRINT_HORIZON_S + 2.0)  # the horizon caps the walk
     assert end == pytest.approx(person.last_xy + [-ISO_WALKING_M_S * (FOOTPRINT_HORIZON_S - 1.0), 0.0])
     assert unseen_walk(person, 10.0 + UNSEEN_WALK_FORGET_S + 0.1) is None
-    # Someone who stands, their views jittering a few centimetres, walks nowhere.
-    swaying = _walker_seen_until(10.0, 0.0)
-    swaying.track = [(t, p + 0.03 * (-1) ** i) for i, (t, p) in enumerate(swaying.track)]
-    assert walk_heading(swaying) is None and unseen_walk(swaying, 12.0) is None
+    # A half-seen torso leaving the image: the last two views 0.1 m off one way, then the same.
+    leaving = _walker_seen_until(10.0, 0.0)
+    leaving.track = [(t, p + [-0.1 * (i >= 5), 0.0]) for i, (t, p) in enumerate(leaving.track)]
+    assert walk_heading(leaving) is None and unseen_walk(leaving, 12.0) is None
+
+
+def test_a_standing_persons_jittering_views_seldom_read_an_unseen_walk():
+    from dronevla_cli.mission.separation import walk_heading
+
+    # Eight views at 12.5 Hz of someone standing, each off by Gaussian noise per axis: 3 cm (a pose seen
+    # whole) and 6 cm (worse than a half-seen torso's usual). Measured: 0 and 48 of 4000 read a walk.
+    rng = np.random.default_rng(7)
+    person = _walker_seen_until(10.0, 0.0, views=8)
+    rates = []
+    for sigma in (0.03, 0.06):
+        hits = 0
+        for _ in range(4000):
+            person.track = [(t, p + rng.normal(0.0, sigma, 2)) for t, p in person.track]
+            hits += walk_heading(person) is not None
+            person.track = [(t, np.array([2.6, 0.0])) for t, _ in person.track]
+        rates.append(hits / 4000)
+    assert rates[0] <= 0.001 and rates[1] <= 0.015, rates
 
 
 def test_seed_7743s_walker_out_of_view_trips_the_guard(specs):
@@ -508,3 +526,40 @@ def test_backing_off_from_a_walker_out_of_view_looks_for_them(specs):
     person.last_xy = person.p_xy = np.array([2.5, 0.4])
     person.v_xy = track_velocity(person.track)
     assert back_off.tick() == "clear"
+
+
+def test_a_walk_only_predicted_does_not_drag_the_fingers_through_the_table(specs):
+    from dronevla_cli.control.grasp_geometry import TableGeometry
+    from dronevla_cli.mission.phases.safety import BackOff
+    from dronevla_cli.mission.separation import unseen_walk
+
+    table = TableGeometry.from_world(specs[1])
+    # Grasping, the fingers among the objects; a walker seen 1.4 s ago 1.3 m off, walking 62 degrees off
+    # their bearing to the drone (so no view reads them closing in): only the prediction brings them nearer.
+    from dronevla_cli.mission.separation import closing_in
+
+    drone = np.array([table.x_max - 0.2, 0.5 * (table.y_min + table.y_max), table.top_z + 0.12])
+    ctx = _back_off_ctx(specs, drone, table)
+    a = np.radians(180.0 - 62.0)
+    rot = np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
+    person = _walker_seen_until(8.6, 0.89, x0=0.0)
+    person.track = [(t, drone[:2] + [1.3, 0.0] + rot @ (p * [-1.0, 1.0])) for t, p in person.track]
+    person.last_xy = person.p_xy = person.track[-1][1]
+    person.v_xy = track_velocity(person.track)
+    ctx.beliefs.wm.person = person
+    assert not closing_in(ctx, person) and unseen_walk(person, ctx.t) is not None
+    back_off = BackOff(ctx)
+    back_off.enter()
+    assert back_off.tick() is None
+    v, yaw_rate = ctx.velocity_cmd
+    assert np.all(v[:2] == 0.0) and v[2] == pytest.approx(0.3) and yaw_rate == 0.0  # straight up first
+
+
+def test_at_the_handover_a_view_of_only_their_hands_keeps_them_seen():
+    from dronevla_cli.mission.separation import unseen_walk
+
+    # They stepped up to take the cup (a walk at the drone) and then only their hands were in view.
+    person = _walker_seen_until(10.0, 0.89)
+    assert unseen_walk(person, 11.5) is not None
+    person.near_view_t = 11.4
+    assert unseen_walk(person, 11.5) is None

@@ -76,11 +76,11 @@ class BackOff(Behaviour):
         # among the table's objects and nobody walks: turning swings them sideways (seed 7099: a 0.5 rad turn
         # in the climb knocked the scissors beside the cup).
         yaw_rate = 0.0
-        # A walker out of view is looked for where their walk led (`where` lies on it): a view ends the
-        # prediction, and only a view can show them clear.
-        walks = self.fleeing or walking(ctx, person) or unseen_walk(person, ctx.t) is not None
-        watch = watch_walker_yaw(ctx) is not None  # (and it keeps the book of whom the legs watch)
-        if walks or (watch and not fingers_among_objects(ctx)):
+        # A walker out of view is looked for where their walk may have led (`where` lies on it): a view ends
+        # the prediction.
+        walks = self.fleeing or walking(ctx, person)
+        look = watch_walker_yaw(ctx) is not None or unseen_walk(person, ctx.t) is not None
+        if walks or (look and not fingers_among_objects(ctx)):
             bearing = math.atan2(where[1] - ctx.p[1], where[0] - ctx.p[0])
             yaw_rate = float(np.clip(FACE_GAIN_1_S * wrap_angle(bearing - ctx.yaw), -FACE_MAX_RAD_S,
                                      FACE_MAX_RAD_S))  # fmt: skip
