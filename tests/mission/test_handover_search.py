@@ -122,3 +122,35 @@ def test_a_person_walking_at_the_drone_is_not_a_moved_person_to_plan_the_leg_aga
         align = HandoverAlign(ctx)
         align.enter()
         assert align.tick() == event
+
+
+def test_found_again_the_align_plans_the_leg_again_only_if_they_moved_and_not_from_inside_the_clearance(
+    specs, monkeypatch
+):
+    # Seed 7976 (`detection_dropout,depth_holes,link_loss`): aligning, the drone had come in to 0.905 m of the
+    # person, lost them for 2 s and found them where they stood; "the person moved" (the drone was no longer
+    # at the pre-handover point, 1.3 m out) sent it back to the delivery leg, which holds a person to the full
+    # 1.0 m clearance: two violations at 0.905 m.
+    person_xy, facing = np.array([-0.50, 2.30]), -0.72  # facing the drone's way
+    u = np.array([math.cos(facing), math.sin(facing)])
+
+    def align_found(drone_xy, person_now_xy):
+        events: list = []
+        ctx = bare_context(specs, [*drone_xy, 1.2], events, yaw_rad=facing + math.pi, gripper_closed=True)
+        wm = ctx.beliefs.wm = WorldModel(pose_hidden_joints_placed=False)
+        for k in range(10):
+            wm.add_person([_pose(-0.72 + 0.08 * k, person_xy, facing)])
+        align = HandoverAlign(ctx)
+        align.enter()
+        for k in range(10):  # the views after the search
+            wm.add_person([_pose(4.28 + 0.08 * k, person_now_xy, facing)])
+        ctx.t = 5.0
+        monkeypatch.setattr(align.search, "tick", lambda: "found")
+        return align.tick(), [k for k, _ in events]
+
+    inside = person_xy + 0.905 * u
+    assert align_found(inside, person_xy) == (None, [])  # where they stood: align on from here
+    # They walked 0.8 m aside while unseen: plan the leg again, from outside the clearance only.
+    moved = person_xy + 0.8 * np.array([-u[1], u[0]])
+    assert align_found(inside, moved) == ("person_moved", ["replan"])  # 1.2 m off them now
+    assert align_found(moved + 0.95 * u, moved) == (None, [])  # inside 1.08 m of where they stand now

@@ -10,6 +10,7 @@ import numpy as np
 from dronevla_cli.control.pbvs import pbvs_velocity
 from dronevla_cli.mission import separation
 from dronevla_cli.mission.context import MissionContext, Release
+from dronevla_cli.mission.guards import GUARD_MARGIN_M
 from dronevla_cli.mission.phases.base import (
     Behaviour,
     after_delivery,
@@ -68,6 +69,8 @@ class HandoverAlign(Behaviour):
     def enter(self) -> None:
         self.torso_yaw.reset()
         self.search.reset()
+        pre = pre_handover(self.ctx)
+        self.entry_pre_xy = None if pre is None else pre[0][:2].copy()  # the point the leg ended at
 
     def tick(self) -> str | None:
         ctx = self.ctx
@@ -107,6 +110,8 @@ class HandoverAlign(Behaviour):
         person = ctx.beliefs.wm.person
         if person is not None and separation.comes_on(ctx, person):
             return None
+        if ctx.in_state_s >= 0.5 and not self._moved_while_searched(pre[0][:2]):
+            return None
         last = ctx.book.handover_replan_xy
         # Planned again for this same point already: the leg cannot end nearer (a goal the planner moved
         # to a free cell). Align from here rather than plan the same leg forever.
@@ -115,6 +120,19 @@ class HandoverAlign(Behaviour):
         ctx.book.handover_replan_xy = pre[0][:2].copy()
         ctx.log.event("replan", leg="object_to_person", reason="the person moved")
         return "person_moved"
+
+    def _moved_while_searched(self, pre_xy: np.ndarray) -> bool:
+        """Found again after a search: whether to plan the leg again. The align had carried the drone in
+        from the pre-handover point, so being away from it says nothing: only a point that moved
+        (HANDOVER_REPLAN_MOVED_M: they walked or turned unseen) does, and only outside the clearance the
+        leg holds the person to; inside it, the leg would begin in breach, and the align goes on from here
+        under the handover's own floor (seed 7976: found where they had stood, 0.905 m off; "the person
+        moved" sent the drone back to the leg, inside its 1.0 m: two violations)."""
+        ctx, start = self.ctx, self.entry_pre_xy
+        if start is not None and np.linalg.norm(pre_xy - start) <= HANDOVER_REPLAN_MOVED_M:
+            return False
+        d = ctx.person_distance(person=ctx.beliefs.wm.person)
+        return d >= ctx.mission.safety.clearance_m + GUARD_MARGIN_M
 
     def _lost(self) -> str:
         """No view of the person who asks, and none in a whole turn: hand over to no one (their old spot
