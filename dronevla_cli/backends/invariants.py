@@ -27,7 +27,10 @@ Point = tuple[float, ...] | np.ndarray[Any, Any]  # (x, y[, z]) m, world frame
 
 GEOFENCE_TOLERANCE_M = 0.1
 SETPOINT_GAP_MAX_S = 0.1  # five 50 Hz control periods
-HANDOVER_STATES = ("handover_align", "handover_present", "handover_release", "handover_retreat")
+# Where the drone is at the person who asks by design, held to the handover's floor: the mission's states
+# with `clearance="handover"` (tests/mission/test_state_table.py holds the two lists equal).
+HANDOVER_STATES = ("handover_align", "handover_present", "handover_release", "handover_retreat",
+                   "handover_step_back")  # fmt: skip
 # States in which the autopilot, not the mission's setpoint stream, flies the vehicle.
 AUTOPILOT_STATES = ("preflight", "takeoff", "land", "failsafe", "yielded", "done", "aborted")
 

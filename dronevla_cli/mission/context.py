@@ -106,6 +106,7 @@ class Bookkeeping:
     person_watched: bool = False  # the legs keep the camera on the near person (transit.watch_walker_yaw)
     ahead_seen_t: float = -math.inf  # when a leg's camera last looked the way it flies (glance_ahead_yaw)
     handover_replan_xy: np.ndarray | None = None  # the pre-handover point the last "person moved" replanned to
+    handovers_presented: int = 0  # presentations of the object that no hand took (bounded: HANDOVER_TRIES)
 
 
 @dataclass

@@ -106,6 +106,9 @@ _ROWS: tuple[StateSpec, ...] = (
            resume_as="deliver_transit"),
     _phase("handover_release", "handover", "full", timeout_event="next", clearance="handover"),
     _phase("handover_retreat", "handover", "watch", timeout_event="next", clearance="handover"),
+    # No hand came and a try is left: back away with the object, look, align again (or, timed out, give up).
+    _phase("handover_step_back", "handover", "full", timeout_event="no_hand", clearance="handover",
+           resume_as="deliver_transit", in_sequence=False),
     _phase("return_transit", "return", "watch", timeout_event="land_now", resumable=True, transit=True),
     _phase("land", "land", timeout_event="fail", clearance="exempt"),
     # Reacquiring hovers at the pre-grasp pose and holding keeps its place: a person may walk up to either,
@@ -132,8 +135,9 @@ PHASE_STATES = tuple(s.name for s in _ROWS if s.kind == "phase")
 HOMEWARD = ("takeoff", "return_transit", "land")
 _CLEARANCE_GUARDED = tuple(s.name for s in _ROWS if s.clearance != "exempt")
 # Finger feedback can tell the object slipped out: states that carry it towards the person or place.
-_HOLDING = ("deliver_lift", "deliver_transit", "handover_align", "handover_present")
-_AT_THE_PERSON = ("handover_align", "handover_present", "handover_release", "handover_retreat")
+_HOLDING = ("deliver_lift", "deliver_transit", "handover_align", "handover_present", "handover_step_back")
+_AT_THE_PERSON = ("handover_align", "handover_present", "handover_release", "handover_retreat",
+                  "handover_step_back")
 
 RETURN = "<return>"  # return_transit when the mission has a return phase, else land
 RESUME = "<resume>"  # the interrupted state if resumable (model.resume_state), else RETURN
@@ -187,7 +191,10 @@ TRANSITIONS: tuple[Transition, ...] = (
     # Finger feedback says the object is gone: it slipped. Never go on to the person without it.
     _t("object_dropped", _HOLDING, RETURN, before="mark_dropped"),
     _t("person_moved", "handover_align", "deliver_transit"),
-    _t("no_hand", "handover_present", "handover_retreat", before="mark_no_hand"),
+    _t("no_hand", ("handover_present", "handover_step_back"), "handover_retreat", before="mark_no_hand"),
+    # No hand yet, a try left: back away with the object, look at the person again, and align once more.
+    _t("hand_not_taken", "handover_present", "handover_step_back"),
+    _t("hand_over_again", "handover_step_back", "handover_align"),
     # Safety guards and recoveries.
     _t("person_too_close", _CLEARANCE_GUARDED, "back_off"),
     _t("clear", "back_off", RESUME),
@@ -197,7 +204,8 @@ TRANSITIONS: tuple[Transition, ...] = (
     # At the person the drone is inside the clearance by design: it backs away to the pre-handover pose first
     # (with the object), not straight into the return leg within their clearance (seed 1064: 0.964 m). A
     # release or retreat under way finishes (seconds, each bounded by its timeout) and then returns.
-    _t("battery_low", ("handover_align", "handover_present"), "handover_retreat", before="mark_battery_low"),
+    _t("battery_low", ("handover_align", "handover_present", "handover_step_back"), "handover_retreat",
+       before="mark_battery_low"),
     # A back-off or hold that resumes the way home already goes there: sending it home again would end the
     # back-off at once, and the person guard start it again, every tick (seeds 1064, 1080: 5,589 times).
     _t("battery_low", ("back_off", "hold"), RETURN, before="mark_battery_low", unless="resumes_homeward"),

@@ -327,6 +327,14 @@ class WorldModel:
         label it is found wherever it is)."""
         self.target_moved = self.associate_by == "position"
 
+    def doubt_facing(self) -> None:
+        """The facing of the person who asks is in doubt (no hand came where it put their front): side-on
+        views set it again, as for a facing only side-on views gave, until a view sees them square on. A
+        view wrongly taken for square sets a facing that views from its "front", side-on by then, never
+        correct (seed 7976: 92 degrees off, through two presentations at their side)."""
+        if self.person is not None:
+            self.person.facing_square = False
+
     def clear_target(self) -> None:
         """Forget the chosen target (delivered, or given up): the next one is located afresh."""
         self.target_label, self.target_detection, self.target_frame = None, None, None

@@ -222,7 +222,10 @@ def test_no_hand_keeps_the_object_and_returns(tmp_path, quick_mission):
                policy="geometric", hooks=[OnceInState("preflight", unwilling)])  # fmt: skip
     assert r.outcome == "aborted" and "no hand" in r.reason
     states = _states(r.log)
-    assert "handover_present" in states and "handover_release" not in states
+    # Presented twice (HANDOVER_TRIES), backing away to the pre-handover pose between, never released.
+    assert states.count("handover_present") == 2 and "handover_release" not in states
+    i = states.index("handover_present")
+    assert states[i + 1 : i + 4] == ["handover_step_back", "handover_align", "handover_present"]
     assert states[-2:] == ["land", "aborted"]
     assert r.metrics["collisions"] == 0
 

@@ -53,3 +53,10 @@ def test_a_task_selects_rows_too():
     place = build_machine_spec(load_mission(MISSIONS_DIR / "fetch_to_dropzone.yaml")).leaves
     person = build_machine_spec(load_mission(MISSIONS_DIR / "fetch_and_handover.yaml")).leaves
     assert "deliver_place" in place and "deliver_place" not in person
+
+
+def test_the_invariant_checker_holds_to_the_handover_floor_exactly_the_handover_states():
+    from dronevla_cli.backends.invariants import HANDOVER_STATES
+    from dronevla_cli.mission.state_table import STATE_TABLE
+
+    assert set(HANDOVER_STATES) == {name for name, spec in STATE_TABLE.items() if spec.clearance == "handover"}

@@ -161,6 +161,15 @@ def test_handover_timeout_retreats_with_the_object():
     assert "no hand" in model.reason
 
 
+def test_a_hand_not_taken_backs_away_with_the_object_and_aligns_again():
+    _, model, _ = _machine()
+    _walk(model, HAPPY[:13])  # up to handover_present
+    model.trigger("hand_not_taken")
+    assert model.state == "handover_step_back" and model.outcome != "aborted" and not model.reason
+    model.trigger("hand_over_again")
+    assert model.state == "handover_align"
+
+
 def test_object_not_found_returns_home():
     _, model, _ = _machine()
     _walk(model, ["next", "next", "next", "surveyed"])

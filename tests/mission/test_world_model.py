@@ -313,3 +313,18 @@ def test_a_track_read_walking_slowly_is_no_standing_person_its_next_views_on_are
             assert np.allclose(wm.person.last_xy, on) and not wm.bystanders and not wm.tentative
         else:
             assert np.allclose(wm.person.last_xy, last, atol=0.05)
+
+
+def test_a_facing_in_doubt_follows_side_on_views_again():
+    # Seed 7976: a facing taken from a view read square was 92 degrees off; from the "front" it set, the
+    # person was seen side-on, and side-on views never overrule a square one: two presentations at their
+    # side, no hand. After a hand not taken the facing is in doubt, and the side-on views set it again.
+    bearing = 0.5 - np.radians(75)
+    for doubt in (False, True):
+        wm = WorldModel(pose_hidden_joints_placed=True)
+        _views(wm, facing=0.5, camera_bearing=0.5 + 0.4)  # square on
+        if doubt:
+            wm.doubt_facing()
+        _views(wm, facing=bearing - 0.5, camera_bearing=bearing, n=15, t0=1.0, span=0.3)  # side-on, 1.5 s
+        assert (wm.person.facing_yaw == pytest.approx(0.5)) is not doubt
+    assert wm.person.facing_yaw == pytest.approx(bearing - 0.5, abs=0.02)  # smoothed over the views

@@ -23,6 +23,7 @@ from dronevla_cli.mission.phases.handover import (
     HandoverPresent,
     HandoverRelease,
     HandoverRetreat,
+    HandoverStepBack,
 )
 from dronevla_cli.mission.phases.landing import Land, ReturnTransit, Yielded
 from dronevla_cli.mission.phases.locate import Locate, Plan
@@ -53,6 +54,7 @@ BEHAVIOURS: dict[str, type[Behaviour]] = {
     "handover_present": HandoverPresent,
     "handover_release": HandoverRelease,
     "handover_retreat": HandoverRetreat,
+    "handover_step_back": HandoverStepBack,
     "return_transit": ReturnTransit,
     "land": Land,
     "reacquire": Reacquire,

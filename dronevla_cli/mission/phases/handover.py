@@ -24,6 +24,8 @@ from dronevla_cli.perception.human import torso_center
 from dronevla_cli.types import GripperCommand, Setpoint
 
 HANDOVER_REPLAN_MOVED_M = 0.2  # the pre-handover point moved this far since the last replan: plan again
+HANDOVER_TRIES = 2  # presentations before "no hand" ends the handover
+RETRY_LOOK_S = 1.5  # before another try, the retreat looks at the person this long from the pre-handover pose
 PRESENT_REAIM_M = 0.15  # presenting, the pose follows the person only once they stand this far from before
 HAND_KEYPOINTS = tuple(
     f"{side}_{part}" for side in ("left", "right") for part in ("wrist", "index", "pinky", "thumb")
@@ -201,8 +203,20 @@ class HandoverPresent(Behaviour):
         if self._hand_at_object():
             return "next"
         if ctx.in_state_s > ctx.mission.timeouts_s.handover_release:
-            return "no_hand"
+            return self._no_hand()
         return None
+
+    def _no_hand(self) -> str:
+        """No hand took the object in time: back away and try once more (HANDOVER_TRIES), else give up. At
+        the handover pose the torso is too near for the camera to show it square on, so a facing read wrong
+        from further out stays wrong: the drone presents at the person's side, where no hand comes (seed 7976:
+        92 degrees off). From the pre-handover pose the views see them whole, and the facing follows."""
+        ctx = self.ctx
+        ctx.book.handovers_presented += 1
+        if ctx.book.handovers_presented >= HANDOVER_TRIES:
+            return "no_hand"
+        ctx.log.event("hand_not_taken", tries_left=HANDOVER_TRIES - ctx.book.handovers_presented)
+        return "hand_not_taken"
 
 
 class HandoverRelease(Behaviour):
@@ -239,8 +253,26 @@ class HandoverRetreat(Behaviour):
         self.s = RetreatState(pre[0], pre[1]) if pre else RetreatState(ctx.p + np.array([0, 0, 0.2]), ctx.yaw)
 
     def tick(self) -> str | None:
+        return after_delivery(self.ctx) if self._back_at_pre_handover() else None
+
+    def _back_at_pre_handover(self) -> bool:
         ctx = self.ctx
         ctx.velocity_cmd = pbvs_velocity(ctx.p, ctx.yaw, self.s.goal, self.s.yaw, max_speed_m_s=0.3)
-        if not settled(ctx, self.s.goal, None, tol_m=0.1):
+        return settled(ctx, self.s.goal, None, tol_m=0.1)
+
+
+class HandoverStepBack(HandoverRetreat):
+    """No hand took the object and a try is left: back away with it to the pre-handover pose, look at the
+    person from there for RETRY_LOOK_S (whole views: their facing follows), then align again."""
+
+    def enter(self) -> None:
+        super().enter()
+        self.settled_t: float | None = None
+        self.ctx.beliefs.wm.doubt_facing()
+
+    def tick(self) -> str | None:
+        ctx = self.ctx
+        if not self._back_at_pre_handover():
             return None
-        return after_delivery(ctx)
+        self.settled_t = ctx.t if self.settled_t is None else self.settled_t
+        return "hand_over_again" if ctx.t - self.settled_t >= RETRY_LOOK_S else None
