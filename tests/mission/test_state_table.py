@@ -59,4 +59,5 @@ def test_the_invariant_checker_holds_to_the_handover_floor_exactly_the_handover_
     from dronevla_cli.backends.invariants import HANDOVER_STATES
     from dronevla_cli.mission.state_table import STATE_TABLE
 
-    assert set(HANDOVER_STATES) == {name for name, spec in STATE_TABLE.items() if spec.clearance == "handover"}
+    handover = {name for name, spec in STATE_TABLE.items() if spec.clearance == "handover"}
+    assert set(HANDOVER_STATES) == handover
