@@ -95,7 +95,9 @@ _ROWS: tuple[StateSpec, ...] = (
     _phase("grasp_close", "grasp", "full", detects_target=True, timeout_event="grasp_missed"),
     _phase("grasp_verify", "grasp", "full", detects_target=True, timeout_event="grasp_missed",
            resumable=True),
-    _phase("grasp_back_off", "grasp", timeout_event="give_up", in_sequence=False),
+    # A person who comes too close while it backs off from a miss: the drone backs away from them, then
+    # this back-off goes on to its retry (it returned home: seeds 7921, 8044 of --faults all).
+    _phase("grasp_back_off", "grasp", timeout_event="give_up", in_sequence=False, resumable=True),
     # A back-off from the lift holds the object: it goes on to the delivery leg, not home.
     _phase("deliver_lift", "deliver", "watch", resume_as="deliver_transit"),
     _phase("deliver_transit", "deliver", "watch", resumable=True, transit=True),

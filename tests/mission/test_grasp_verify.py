@@ -46,3 +46,30 @@ def test_a_verify_a_person_interrupted_resumes_with_the_reference_the_fingers_cl
     ctx.entry = SimpleNamespace(resumed=False)
     verify.enter()
     assert verify.s.ref_px == (120.0, 90.0)
+
+
+def test_a_back_off_from_a_person_resumes_the_grasp_back_off_as_the_same_miss(specs):
+    # Seeds 7921 and 8044 of `eval --faults all`: a person came too close while the drone backed off from a
+    # missed grasp, which could not be resumed: the mission went home with a retry left.
+    import dataclasses
+
+    from dronevla_cli.mission.context import StateEntry
+    from dronevla_cli.mission.phases.grasp import GraspBackOff
+    from tests.contexts import bare_context
+
+    assert "grasp_back_off" in RESUMABLE
+    ctx = bare_context(specs, [0.0, 0.0, 1.0])
+    opened = []
+    ctx.parts = dataclasses.replace(ctx.parts, vehicle=SimpleNamespace(gripper=opened.append))
+    back_off = GraspBackOff(ctx)
+    ctx.entry = StateEntry(t0=0.0)
+    back_off.enter()
+    goal = back_off.s.goal.copy()
+    ctx.tel = dataclasses.replace(ctx.tel, p_world=np.array([0.5, 0.3, 1.2]))  # where the person sent it
+    ctx.entry = StateEntry(t0=4.0, resumed=True)
+    back_off.enter()
+    assert ctx.book.grasp_failures == 1 and len(opened) == 1  # one miss, counted and opened once
+    assert np.array_equal(back_off.s.goal, goal)  # to the same goal, then retry or give up as before
+    ctx.entry = StateEntry(t0=9.0)  # a second miss, entered afresh
+    back_off.enter()
+    assert ctx.book.grasp_failures == 2

@@ -215,8 +215,12 @@ class BackOffState:
 class GraspBackOff(Behaviour):
     """After a miss: open, back off above the pre-grasp pose, then `retry` or `give_up`."""
 
+    s: BackOffState | None = None
+
     def enter(self) -> None:
         ctx = self.ctx
+        if ctx.entry.resumed and self.s is not None:
+            return  # after a back-off from a person: the same miss, to the same goal, then retry or give up
         ctx.book.grasp_failures += 1
         wm = ctx.beliefs.wm
         wm.release_target()
@@ -234,9 +238,10 @@ class GraspBackOff(Behaviour):
         ctx.parts.vehicle.gripper(GripperCommand.OPEN)
 
     def tick(self) -> str | None:
-        ctx = self.ctx
-        ctx.setpoint = Setpoint(self.s.goal, self.s.yaw)
-        if ctx.in_state_s > 1.0 and settled(ctx, self.s.goal, None, tol_m=0.1):
+        ctx, s = self.ctx, self.s
+        assert s is not None, "entered first"
+        ctx.setpoint = Setpoint(s.goal, s.yaw)
+        if ctx.in_state_s > 1.0 and settled(ctx, s.goal, None, tol_m=0.1):
             if ctx.book.grasp_failures > ctx.mission.retries.grasp:
                 ctx.model.reason = f"grasp missed {ctx.book.grasp_failures} times"
                 return "give_up"
