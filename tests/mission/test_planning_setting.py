@@ -41,7 +41,8 @@ def test_a_resolution_out_of_range_or_an_unknown_search_is_reported_with_its_lin
 def test_a_leg_with_no_path_hovers_and_tries_again_before_it_gives_up():
     """Seed 179: a way between the person who asks and a bystander shut for one view (their estimates
     jitter) and the delivery aborted at once; now the leg hovers, plans again every 0.5 s, and gives up
-    with the reason after 5 s (first at the planning margin, then at the tight one)."""
+    with the reason after 5 s (first at the planning margin, then at the tight one, then beside the table at
+    both: `test_plan_beside_table.py`)."""
     from dronevla_cli.mission.phases.transit import PLAN_RETRY_S, LegFollower
     from dronevla_cli.planning.planner import PlanningError
 
@@ -66,6 +67,6 @@ def test_a_leg_with_no_path_hovers_and_tries_again_before_it_gives_up():
         out = leg.tick("object_to_person", np.array([1.8, -2.2]))
         ctx.t = round(ctx.t + 0.02, 2)
     assert out == "abort" and ctx.t == pytest.approx(PLAN_RETRY_S + 0.02)
-    assert len(calls) == 2 * 11  # every 0.5 s over 5 s, each at both margins
+    assert len(calls) == 4 * 11  # every 0.5 s over 5 s: the planning margin, the tight one, both by the table
     assert events.count("planning_failed") == 11 and len(holds) == 250
     assert ctx.model.reason.startswith("no safe path for the object_to_person leg")

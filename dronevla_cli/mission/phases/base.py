@@ -28,6 +28,10 @@ PRE_HANDOVER_OFFSETS_DEG = (15, -15, 30, -30, 45, -45, 60, -60)  # bearings trie
 # A handover pose this far beyond the clearance from every bystander: the guard's S for a bystander who
 # stands (the clearance and its 0.08 m margin) and 0.07 m for the hover's drift and the estimate's jitter.
 BYSTANDER_HANDOVER_MARGIN_M = 0.15
+# A leg that flies with what hangs below the drone this far above the tops of the table's objects may pass
+# beside the table nearer than the table margin (`table_inflate_above_m`): the largest tracking error of
+# the flown legs, 0.098 m (seed 7473's home_to_object leg), so the load never dips to the objects' tops.
+OBJECTS_CLEAR_M = 0.1
 
 
 class Behaviour:
@@ -60,10 +64,12 @@ def settled(
 
 
 def room_grid(ctx: MissionContext, footprint_xy: np.ndarray | None = None,
-              people_margin_m: float | None = None) -> OccupancyGrid:  # fmt: skip
-    """The occupancy grid every leg is planned on: room, table (inflated by the body) and every person
-    (and, given, where the walking person is predicted to be: `separation.predicted_footprint`), each
-    inflated by the clearance plus `people_margin_m` (default: the mission's planning margin)."""
+              people_margin_m: float | None = None,
+              table_inflate_m: float | None = None) -> OccupancyGrid:  # fmt: skip
+    """The occupancy grid every leg is planned on: room, table (inflated by the table margin and the body, or
+    by `table_inflate_m` where given: `table_inflate_above_m`) and every person (and, given, where the
+    walking person is predicted to be: `separation.predicted_footprint`), each inflated by the clearance plus
+    `people_margin_m` (default: the mission's planning margin)."""
     m = ctx.mission.safety
     room = ctx.world.room.size_m
     bounds = (-room[0] / 2, room[0] / 2, -room[1] / 2, room[1] / 2)
@@ -74,9 +80,28 @@ def room_grid(ctx: MissionContext, footprint_xy: np.ndarray | None = None,
     for q in () if footprint_xy is None else footprint_xy:
         people.append((cast("Sequence[float]", q), keep_m))
     t = ctx.world.table
-    inflate = m.table_margin_m + ctx.platform.vehicle.body_radius_m
+    inflate = table_inflate_m
+    if inflate is None:
+        inflate = m.table_margin_m + ctx.platform.vehicle.body_radius_m
     table = (t.center_m, t.size_m, 0.0, inflate)
     return build_room_grid(bounds, ctx.mission.planning.grid_resolution_m, m.geofence_margin_m, table, people)
+
+
+def table_inflate_above_m(ctx: MissionContext, altitude_m: float) -> float | None:
+    """How far from the table a leg at `altitude_m` may pass: the body radius (the rotors never over its top,
+    whose light objects their wake would blow over: the paper's downwash), when the lowest thing the drone
+    carries clears the tallest object's top by OBJECTS_CLEAR_M; None (the full table margin) when lower.
+
+    The table margin keeps the body off the table's edge at the table's height; at transit altitude the
+    body flies 0.55 m above its top, and the margin with the people's discs closed every way round the
+    table (seeds 7473 and 7707 of --faults all: a bystander at one end, the person who asks by a side).
+    What hangs lowest: the fingers, or the held object, gripped at its centre (`grasp_pose`), half its
+    height below the grasp point; objects poke over the edge only by the gripper's reach past the body."""
+    w, g = ctx.world, ctx.platform.gripper
+    tops_z = w.table.height_m + max(o.height_m for o in w.objects)
+    hang_m = max(g.finger_length_m, max((o.height_m for o in w.objects if o.graspable), default=0.0) / 2.0)
+    lowest_z = altitude_m + float(g.offset_m[2]) - hang_m
+    return ctx.platform.vehicle.body_radius_m if lowest_z - tops_z >= OBJECTS_CLEAR_M else None
 
 
 def target_seen_recently(ctx: MissionContext, within_s: float | None = None) -> bool:

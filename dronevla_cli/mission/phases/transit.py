@@ -15,7 +15,7 @@ from dronevla_cli.control.trajectory import PathFollower
 from dronevla_cli.geometry import wrap_angle
 from dronevla_cli.mission.context import MissionContext
 from dronevla_cli.mission.guards import GUARD_MARGIN_M
-from dronevla_cli.mission.phases.base import Behaviour, room_grid, settled, yaw_to
+from dronevla_cli.mission.phases.base import Behaviour, room_grid, settled, table_inflate_above_m, yaw_to
 from dronevla_cli.mission.separation import (
     FOOTPRINT_HORIZON_S,
     footprint_gap_m,
@@ -96,18 +96,28 @@ class LegFollower:
         """With every way closed at the planning margin (a bystander and the person who asks, their
         discs and the table walling off the goal: seeds 136 and 179), plan at TIGHT_PEOPLE_MARGIN_M:
         still beyond where the guard would act on people who stand; the slowing near S and the guard
-        keep the clearance in flight. None (the reason logged) when that fails too."""
+        keep the clearance in flight. Still closed, and the leg's altitude high enough above the table's
+        objects (`table_inflate_above_m`), beside the table within its margin, the people at the planning
+        margin, then at the tight one (seeds 7473, 7707). None (the reason logged) when every one fails."""
         ctx = self.ctx
-        try:
-            path = ctx.parts.planner.plan(room_grid(ctx, people_margin_m=TIGHT_PEOPLE_MARGIN_M), start, goal,
-                                          alt, leg)  # fmt: skip
-        except PlanningError:
-            ctx.log.event("planning_failed", leg=leg, reason=str(exc))
-            self.s.failed_reason = f"no safe path for the {leg} leg: {exc}"
-            return None
-        ctx.log.event("planned_tight", leg=leg, people_margin_m=TIGHT_PEOPLE_MARGIN_M, reason=str(exc))
-        self.s.footprint_end = None
-        return path
+        beside = table_inflate_above_m(ctx, alt)
+        tries: list[tuple[float | None, float | None]] = [(TIGHT_PEOPLE_MARGIN_M, None)]
+        if beside is not None:
+            tries += [(None, beside), (TIGHT_PEOPLE_MARGIN_M, beside)]
+        for margin_m, table_m in tries:
+            grid = room_grid(ctx, people_margin_m=margin_m, table_inflate_m=table_m)
+            try:
+                path = ctx.parts.planner.plan(grid, start, goal, alt, leg)
+            except PlanningError:
+                continue
+            people_m = ctx.mission.safety.plan_margin_m if margin_m is None else margin_m
+            ctx.log.event("planned_tight", leg=leg, people_margin_m=people_m, table_inflate_m=table_m,
+                          reason=str(exc))  # fmt: skip
+            self.s.footprint_end = None
+            return path
+        ctx.log.event("planning_failed", leg=leg, reason=str(exc))
+        self.s.failed_reason = f"no safe path for the {leg} leg: {exc}"
+        return None
 
     def _follow(self, leg: str, path: Path, final_yaw: float | None) -> PathFollower:
         """Start following a planned leg."""
