@@ -28,6 +28,11 @@ PRE_HANDOVER_OFFSETS_DEG = (15, -15, 30, -30, 45, -45, 60, -60)  # bearings trie
 # A handover pose this far beyond the clearance from every bystander: the guard's S for a bystander who
 # stands (the clearance and its 0.08 m margin) and 0.07 m for the hover's drift and the estimate's jitter.
 BYSTANDER_HANDOVER_MARGIN_M = 0.15
+# The delivery leg's end, where the drone hovers and turns to the person, this far beyond the clearance from
+# every bystander, where a bearing has room: seed 7473's bystander views read them 0.12-0.33 m nearer the
+# drone than they stood (five back-offs at S = 1.08 m, hovering 1.19 m from their track, 1.20-1.27 m from
+# them). As the back-off's end keeps from anyone else (separation.BACK_OFF_OTHERS_MARGIN_M).
+BYSTANDER_PRE_HANDOVER_MARGIN_M = 0.3
 # A leg that flies with what hangs below the drone this far above the tops of the table's objects may pass
 # beside the table nearer than the table margin (`table_inflate_above_m`): the largest tracking error of
 # the flown legs, 0.098 m (seed 7473's home_to_object leg), so the load never dips to the objects' tops.
@@ -161,15 +166,21 @@ def pre_handover(ctx: MissionContext) -> tuple[np.ndarray, float] | None:
     person = ctx.beliefs.wm.person
     if person is None or person.facing_yaw is None:
         return None
-    d = ctx.mission.safety.clearance_m + ctx.mission.safety.plan_margin_m + PRE_HANDOVER_EXTRA_M
+    safety = ctx.mission.safety
+    d = safety.clearance_m + safety.plan_margin_m + PRE_HANDOVER_EXTRA_M
     alt = ctx.mission.altitudes.transit_m
     # No room straight in front of them (the table, a wall): the nearest free bearing around them at the
     # same distance. Else the planner would end the leg at the nearest free cell, the handover would find
     # the drone short of this point and plan the leg again, to the same cell, forever (seed 4).
-    for yaw in _bearings(person.facing_yaw, person.facing_square):
-        pre = handover_pose(person.p_xy, yaw, d, alt)
-        if _reachable(ctx, pre[0]):
-            return pre
+    bearings = _bearings(person.facing_yaw, person.facing_square)
+    poses = [handover_pose(person.p_xy, yaw, d, alt) for yaw in bearings]
+    free = [pre for pre in poses if _reachable(ctx, pre[0])]
+    # Of those, the first well clear of every bystander, where one is.
+    keep_m = safety.clearance_m + BYSTANDER_PRE_HANDOVER_MARGIN_M
+    others = [b.p_xy for b in ctx.beliefs.wm.people if b is not person]
+    clear = [pre for pre in free if all(np.hypot(*(pre[0][:2] - q)) >= keep_m for q in others)]
+    if clear or free:
+        return clear[0] if clear else free[0]
     return handover_pose(person.p_xy, person.facing_yaw, d, alt)
 
 

@@ -171,19 +171,23 @@ class LegFollower:
             return None
         return {"footprint_gap_m": round(gap, 3), "horizon_s": round(min(left_s, FOOTPRINT_HORIZON_S), 2)}
 
-    def _no_plan(self, goal_xy: np.ndarray) -> str | None:
-        """No path now: hover facing the bystander nearest the goal and try again every PLAN_RETRY_EVERY_S
-        for PLAN_RETRY_S, then "abort" with the reason. The people's estimates jitter, and a way between two
-        of them shut for one view opens again (seed 136); a bystander's estimate seen once, 0.8 m off and
-        nearer the person who asks, shut every way until fresh views moved it (seed 179)."""
+    def _no_plan(self) -> str | None:
+        """No path now: hover facing whoever of the people was seen longest ago (a bystander first) and try
+        again every PLAN_RETRY_EVERY_S for PLAN_RETRY_S, then "abort" with the reason. The people's estimates
+        jitter, and a way between two of them shut for one view opens again (seed 136); a bystander's
+        estimate seen once, 0.8 m off and nearer the person who asks, shut every way until fresh views moved
+        it (seed 179); the first view of a bystander, taken for the person who asks, pulled their track
+        0.92 m toward the bystander, and the hover, facing the bystander, never saw them again (seed 7682)."""
         ctx, s = self.ctx, self.s
         s.follower = None
         if s.unplanned_since is None:
             s.unplanned_since = ctx.t
             ctx.entry.hold = None  # hover here, not where an earlier hold of this state was
         if ctx.t - s.unplanned_since < PLAN_RETRY_S:
-            bystanders = ctx.beliefs.wm.bystanders
-            look = min(bystanders, key=lambda b: float(np.linalg.norm(b.p_xy - goal_xy)), default=None)
+            wm = ctx.beliefs.wm
+            look = None
+            if wm.bystanders:  # of two seen as long ago, the bystander
+                look = min(wm.people, key=lambda b: (b.seen_t, b is wm.person))
             ctx.hold_here(None if look is None else yaw_to(ctx.p, look.p_xy))
             return None
         ctx.model.reason = ctx.model.reason or s.failed_reason
@@ -208,7 +212,7 @@ class LegFollower:
             s.planned_try_t = ctx.t
             follower = self.plan(leg, goal_xy, final_yaw)
             if follower is None:
-                return self._no_plan(np.asarray(goal_xy, dtype=float))
+                return self._no_plan()
             s.follower, s.lag_s, s.last_t, s.unplanned_since = follower, 0.0, ctx.t, None
         follower = s.follower
         # The leg's own clock runs slower near the separation distance: the drone slows rather than trip it.
