@@ -28,6 +28,15 @@ PRE_HANDOVER_OFFSETS_DEG = (15, -15, 30, -30, 45, -45, 60, -60)  # bearings trie
 # A handover pose this far beyond the clearance from every bystander: the guard's S for a bystander who
 # stands (the clearance and its 0.08 m margin) and 0.07 m for the hover's drift and the estimate's jitter.
 BYSTANDER_HANDOVER_MARGIN_M = 0.15
+# The delivery leg's end, where the drone hovers and turns to the person, this far beyond the clearance from
+# every bystander, where a bearing has room: seed 7473's bystander views read them 0.12-0.33 m nearer the
+# drone than they stood (five back-offs at S = 1.08 m, hovering 1.19 m from their track, 1.20-1.27 m from
+# them). As the back-off's end keeps from anyone else (separation.BACK_OFF_OTHERS_MARGIN_M).
+BYSTANDER_PRE_HANDOVER_MARGIN_M = 0.3
+# A leg that flies with what hangs below the drone this far above the tops of the table's objects may pass
+# beside the table nearer than the table margin (`table_inflate_above_m`): the largest tracking error of
+# the flown legs, 0.098 m (seed 7473's home_to_object leg), so the load never dips to the objects' tops.
+OBJECTS_CLEAR_M = 0.1
 
 
 class Behaviour:
@@ -60,10 +69,12 @@ def settled(
 
 
 def room_grid(ctx: MissionContext, footprint_xy: np.ndarray | None = None,
-              people_margin_m: float | None = None) -> OccupancyGrid:  # fmt: skip
-    """The occupancy grid every leg is planned on: room, table (inflated by the body) and every person
-    (and, given, where the walking person is predicted to be: `separation.predicted_footprint`), each
-    inflated by the clearance plus `people_margin_m` (default: the mission's planning margin)."""
+              people_margin_m: float | None = None,
+              table_inflate_m: float | None = None) -> OccupancyGrid:  # fmt: skip
+    """The occupancy grid every leg is planned on: room, table (inflated by the table margin and the body, or
+    by `table_inflate_m` where given: `table_inflate_above_m`) and every person (and, given, where the
+    walking person is predicted to be: `separation.predicted_footprint`), each inflated by the clearance plus
+    `people_margin_m` (default: the mission's planning margin)."""
     m = ctx.mission.safety
     room = ctx.world.room.size_m
     bounds = (-room[0] / 2, room[0] / 2, -room[1] / 2, room[1] / 2)
@@ -74,9 +85,28 @@ def room_grid(ctx: MissionContext, footprint_xy: np.ndarray | None = None,
     for q in () if footprint_xy is None else footprint_xy:
         people.append((cast("Sequence[float]", q), keep_m))
     t = ctx.world.table
-    inflate = m.table_margin_m + ctx.platform.vehicle.body_radius_m
+    inflate = table_inflate_m
+    if inflate is None:
+        inflate = m.table_margin_m + ctx.platform.vehicle.body_radius_m
     table = (t.center_m, t.size_m, 0.0, inflate)
     return build_room_grid(bounds, ctx.mission.planning.grid_resolution_m, m.geofence_margin_m, table, people)
+
+
+def table_inflate_above_m(ctx: MissionContext, altitude_m: float) -> float | None:
+    """How far from the table a leg at `altitude_m` may pass: the body radius (the rotors never over its top,
+    whose light objects their wake would blow over: the paper's downwash), when the lowest thing the drone
+    carries clears the tallest object's top by OBJECTS_CLEAR_M; None (the full table margin) when lower.
+
+    The table margin keeps the body off the table's edge at the table's height; at transit altitude the
+    body flies 0.55 m above its top, and the margin with the people's discs closed every way round the
+    table (seeds 7473 and 7707 of --faults all: a bystander at one end, the person who asks by a side).
+    What hangs lowest: the fingers, or the held object, gripped at its centre (`grasp_pose`), half its
+    height below the grasp point; objects poke over the edge only by the gripper's reach past the body."""
+    w, g = ctx.world, ctx.platform.gripper
+    tops_z = w.table.height_m + max(o.height_m for o in w.objects)
+    hang_m = max(g.finger_length_m, max((o.height_m for o in w.objects if o.graspable), default=0.0) / 2.0)
+    lowest_z = altitude_m + float(g.offset_m[2]) - hang_m
+    return ctx.platform.vehicle.body_radius_m if lowest_z - tops_z >= OBJECTS_CLEAR_M else None
 
 
 def target_seen_recently(ctx: MissionContext, within_s: float | None = None) -> bool:
@@ -136,15 +166,21 @@ def pre_handover(ctx: MissionContext) -> tuple[np.ndarray, float] | None:
     person = ctx.beliefs.wm.person
     if person is None or person.facing_yaw is None:
         return None
-    d = ctx.mission.safety.clearance_m + ctx.mission.safety.plan_margin_m + PRE_HANDOVER_EXTRA_M
+    safety = ctx.mission.safety
+    d = safety.clearance_m + safety.plan_margin_m + PRE_HANDOVER_EXTRA_M
     alt = ctx.mission.altitudes.transit_m
     # No room straight in front of them (the table, a wall): the nearest free bearing around them at the
     # same distance. Else the planner would end the leg at the nearest free cell, the handover would find
     # the drone short of this point and plan the leg again, to the same cell, forever (seed 4).
-    for yaw in _bearings(person.facing_yaw, person.facing_square):
-        pre = handover_pose(person.p_xy, yaw, d, alt)
-        if _reachable(ctx, pre[0]):
-            return pre
+    bearings = _bearings(person.facing_yaw, person.facing_square)
+    poses = [handover_pose(person.p_xy, yaw, d, alt) for yaw in bearings]
+    free = [pre for pre in poses if _reachable(ctx, pre[0])]
+    # Of those, the first well clear of every bystander, where one is.
+    keep_m = safety.clearance_m + BYSTANDER_PRE_HANDOVER_MARGIN_M
+    others = [b.p_xy for b in ctx.beliefs.wm.people if b is not person]
+    clear = [pre for pre in free if all(np.hypot(*(pre[0][:2] - q)) >= keep_m for q in others)]
+    if clear or free:
+        return clear[0] if clear else free[0]
     return handover_pose(person.p_xy, person.facing_yaw, d, alt)
 
 

@@ -15,7 +15,7 @@ from dronevla_cli.control.trajectory import PathFollower
 from dronevla_cli.geometry import wrap_angle
 from dronevla_cli.mission.context import MissionContext
 from dronevla_cli.mission.guards import GUARD_MARGIN_M
-from dronevla_cli.mission.phases.base import Behaviour, room_grid, settled, yaw_to
+from dronevla_cli.mission.phases.base import Behaviour, room_grid, settled, table_inflate_above_m, yaw_to
 from dronevla_cli.mission.separation import (
     FOOTPRINT_HORIZON_S,
     footprint_gap_m,
@@ -96,18 +96,28 @@ class LegFollower:
         """With every way closed at the planning margin (a bystander and the person who asks, their
         discs and the table walling off the goal: seeds 136 and 179), plan at TIGHT_PEOPLE_MARGIN_M:
         still beyond where the guard would act on people who stand; the slowing near S and the guard
-        keep the clearance in flight. None (the reason logged) when that fails too."""
+        keep the clearance in flight. Still closed, and the leg's altitude high enough above the table's
+        objects (`table_inflate_above_m`), beside the table within its margin, the people at the planning
+        margin, then at the tight one (seeds 7473, 7707). None (the reason logged) when every one fails."""
         ctx = self.ctx
-        try:
-            path = ctx.parts.planner.plan(room_grid(ctx, people_margin_m=TIGHT_PEOPLE_MARGIN_M), start, goal,
-                                          alt, leg)  # fmt: skip
-        except PlanningError:
-            ctx.log.event("planning_failed", leg=leg, reason=str(exc))
-            self.s.failed_reason = f"no safe path for the {leg} leg: {exc}"
-            return None
-        ctx.log.event("planned_tight", leg=leg, people_margin_m=TIGHT_PEOPLE_MARGIN_M, reason=str(exc))
-        self.s.footprint_end = None
-        return path
+        beside = table_inflate_above_m(ctx, alt)
+        tries: list[tuple[float | None, float | None]] = [(TIGHT_PEOPLE_MARGIN_M, None)]
+        if beside is not None:
+            tries += [(None, beside), (TIGHT_PEOPLE_MARGIN_M, beside)]
+        for margin_m, table_m in tries:
+            grid = room_grid(ctx, people_margin_m=margin_m, table_inflate_m=table_m)
+            try:
+                path = ctx.parts.planner.plan(grid, start, goal, alt, leg)
+            except PlanningError:
+                continue
+            people_m = ctx.mission.safety.plan_margin_m if margin_m is None else margin_m
+            ctx.log.event("planned_tight", leg=leg, people_margin_m=people_m, table_inflate_m=table_m,
+                          reason=str(exc))  # fmt: skip
+            self.s.footprint_end = None
+            return path
+        ctx.log.event("planning_failed", leg=leg, reason=str(exc))
+        self.s.failed_reason = f"no safe path for the {leg} leg: {exc}"
+        return None
 
     def _follow(self, leg: str, path: Path, final_yaw: float | None) -> PathFollower:
         """Start following a planned leg."""
@@ -161,19 +171,23 @@ class LegFollower:
             return None
         return {"footprint_gap_m": round(gap, 3), "horizon_s": round(min(left_s, FOOTPRINT_HORIZON_S), 2)}
 
-    def _no_plan(self, goal_xy: np.ndarray) -> str | None:
-        """No path now: hover facing the bystander nearest the goal and try again every PLAN_RETRY_EVERY_S
-        for PLAN_RETRY_S, then "abort" with the reason. The people's estimates jitter, and a way between two
-        of them shut for one view opens again (seed 136); a bystander's estimate seen once, 0.8 m off and
-        nearer the person who asks, shut every way until fresh views moved it (seed 179)."""
+    def _no_plan(self) -> str | None:
+        """No path now: hover facing whoever of the people was seen longest ago (a bystander first) and try
+        again every PLAN_RETRY_EVERY_S for PLAN_RETRY_S, then "abort" with the reason. The people's estimates
+        jitter, and a way between two of them shut for one view opens again (seed 136); a bystander's
+        estimate seen once, 0.8 m off and nearer the person who asks, shut every way until fresh views moved
+        it (seed 179); the first view of a bystander, taken for the person who asks, pulled their track
+        0.92 m toward the bystander, and the hover, facing the bystander, never saw them again (seed 7682)."""
         ctx, s = self.ctx, self.s
         s.follower = None
         if s.unplanned_since is None:
             s.unplanned_since = ctx.t
             ctx.entry.hold = None  # hover here, not where an earlier hold of this state was
         if ctx.t - s.unplanned_since < PLAN_RETRY_S:
-            bystanders = ctx.beliefs.wm.bystanders
-            look = min(bystanders, key=lambda b: float(np.linalg.norm(b.p_xy - goal_xy)), default=None)
+            wm = ctx.beliefs.wm
+            look = None
+            if wm.bystanders:  # of two seen as long ago, the bystander
+                look = min(wm.people, key=lambda b: (b.seen_t, b is wm.person))
             ctx.hold_here(None if look is None else yaw_to(ctx.p, look.p_xy))
             return None
         ctx.model.reason = ctx.model.reason or s.failed_reason
@@ -198,7 +212,7 @@ class LegFollower:
             s.planned_try_t = ctx.t
             follower = self.plan(leg, goal_xy, final_yaw)
             if follower is None:
-                return self._no_plan(np.asarray(goal_xy, dtype=float))
+                return self._no_plan()
             s.follower, s.lag_s, s.last_t, s.unplanned_since = follower, 0.0, ctx.t, None
         follower = s.follower
         # The leg's own clock runs slower near the separation distance: the drone slows rather than trip it.
