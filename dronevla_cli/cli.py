@@ -569,8 +569,8 @@ def eval_(
     realism: RunRealism = None,
 ) -> None:
     """Randomised seeded missions with faults: success rate, safe aborts, deliveries of the wrong object
-    (by the sim's truth), unsafe outcomes (must be 0), per-fault recovery, tracking error beside the paper's, clearance, mission time, and a command
-    that reproduces every failed trial.
+    (by the sim's truth), unsafe outcomes (must be 0), per-fault recovery, tracking error beside the
+    paper's, clearance, mission time, and a command that reproduces every failed trial.
 
     Faults: detection_dropout, false_positive, depth_holes, link_loss, link_loss_long, gripper_slip,
     wind_gust, person_moves, battery_drain, frame_drops, mocap_dropout, person_walks_at_drone,

@@ -18,7 +18,7 @@ from dronevla_cli.geometry import Geofence
 from dronevla_cli.perception.oracle import query_matches
 from dronevla_cli.record import topics as T  # noqa: N812 - the project's name for it
 from dronevla_cli.record.metrics import MetricsCapture, MissionMetrics
-from dronevla_cli.types import ObjectInfo, Telemetry
+from dronevla_cli.types import Telemetry
 
 if TYPE_CHECKING:
     from dronevla_cli.backends.base import Backend
@@ -115,7 +115,7 @@ class GroundTruth(_Quiet):
         spec = next((o for o in self.sim.world.objects if o.name == name), None)
         if query is None or spec is None:
             return None
-        return query_matches(query, ObjectInfo(spec.name, spec.category, spec.color, tuple(spec.synonyms)))
+        return query_matches(query, spec.info())
 
     def _grasp_truth(self, decision: dict[str, Any]) -> None:
         """Whether the target really was in the capture zone when the grasp policy decided."""

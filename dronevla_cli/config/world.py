@@ -11,6 +11,7 @@ from typing import Annotated, Literal
 from pydantic import Field, model_validator
 
 from dronevla_cli.config.base import NonNegFloat, PositiveFloat, Strict, Unit, Vec2
+from dronevla_cli.types import ObjectInfo
 
 
 class ObjectSpec(Strict):
@@ -25,6 +26,10 @@ class ObjectSpec(Strict):
     mass_kg: Annotated[float, Field(gt=0, le=100)] = 0.1
     rgba: tuple[Unit, Unit, Unit, Unit] = (0.5, 0.5, 0.5, 1.0)
     graspable: bool = True
+
+    def info(self) -> ObjectInfo:
+        """What a detector may know of it: the name and what an open-vocabulary query matches."""
+        return ObjectInfo(self.name, self.category, self.color, tuple(self.synonyms))
 
     @model_validator(mode="after")
     def _size_matches_shape(self) -> ObjectSpec:

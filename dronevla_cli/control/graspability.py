@@ -15,7 +15,6 @@ from __future__ import annotations
 
 from dronevla_cli.config import ObjectSpec, PlatformConfig, WorldSpec
 from dronevla_cli.perception.oracle import query_matches
-from dronevla_cli.types import ObjectInfo
 
 G_M_S2 = 9.81
 MIN_THRUST_TO_WEIGHT = 2.0
@@ -59,7 +58,7 @@ def refusal_for_query(query: str, world: WorldSpec, platform: PlatformConfig) ->
     """Before take-off, from the world's layout: why `query` cannot be fetched when every object it
     names is one the gripper cannot take; None when one of them can be (or none is known)."""
     named = [o for o in world.objects
-             if query_matches(query, ObjectInfo(o.name, o.category, o.color, tuple(o.synonyms)))]  # fmt: skip
+             if query_matches(query, o.info())]  # fmt: skip
     reasons = [refusal_for_label(o.name, world, platform) for o in named]
     if not named or any(r is None for r in reasons):
         return None

@@ -143,7 +143,7 @@ def _describe(info: ObjectInfo) -> str:
 def catalogue(world: WorldSpec) -> dict[str, tuple[ObjectInfo, bool]]:
     """The world file's objects by label: what a seen label is (category, colour, synonyms)."""
     return {
-        o.name: (ObjectInfo(o.name, o.category, o.color, tuple(o.synonyms)), o.graspable)
+        o.name: (o.info(), o.graspable)
         for o in world.objects
     }
 

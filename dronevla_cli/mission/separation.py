@@ -403,8 +403,8 @@ def unseen_walk(person: PersonEstimate, t: float) -> tuple[np.ndarray, np.ndarra
     they stopped 0.75 m from it and the rotor struck them as it lifted the cup)."""
     if person.last_xy is None or t - person.last_t < MAX_OBSERVATION_AGE_S:
         return None
-    # A view of only their limbs by the track (at the handover) shows them there too (`near_view_t`).
-    age_s = t - max(person.last_t, person.near_view_t)
+    # A view of only their limbs by the track (at the handover) shows them there too (`seen_t`).
+    age_s = t - person.seen_t
     if not MAX_OBSERVATION_AGE_S <= age_s <= UNSEEN_WALK_FORGET_S:
         return None
     u = walk_heading(person)

@@ -40,7 +40,7 @@ import numpy as np  # noqa: E402
 from dronevla_cli.config import CameraConfig, DepthRealism, ObjectSpec  # noqa: E402
 from dronevla_cli.sim.depth_model import dark_holes, stereo_shadow  # noqa: E402
 from dronevla_cli.sim.mjcf import CAMERA, object_body  # noqa: E402
-from dronevla_cli.types import CameraIntrinsics, Frame, ObjectInfo  # noqa: E402
+from dronevla_cli.types import CameraIntrinsics, Frame  # noqa: E402
 
 _OBJ_GEOM = int(mujoco.mjtObj.mjOBJ_GEOM)  # a plain int: comparing an array with the enum is slow
 # Optical axes expressed in MuJoCo camera axes: x stays, y and z flip.
@@ -159,10 +159,7 @@ class SimCamera:
 
         f = 0.5 * h / math.tan(0.5 * math.radians(float(model.cam_fovy[self._cam_id])))
         self.intrinsics = CameraIntrinsics(width=w, height=h, fx=f, fy=f, cx=0.5 * (w - 1), cy=0.5 * (h - 1))
-        self.objects = tuple(
-            ObjectInfo(name=o.name, category=o.category, color=o.color, synonyms=tuple(o.synonyms))
-            for o in objects
-        )
+        self.objects = tuple(o.info() for o in objects)
         # Per geom id: the index into `objects` (-1: none) and whether it is the person.
         self._geom_object = np.full(model.ngeom, -1, dtype=np.int32)
         for i, spec in enumerate(objects):

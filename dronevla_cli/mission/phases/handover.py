@@ -82,7 +82,7 @@ class HandoverAlign(Behaviour):
         if seen == "lost":
             return self._lost()
         if seen == "found" or ctx.in_state_s < 0.5:
-            moved = self._replan_for_moved_person()
+            moved = self._replan_for_moved_person(after_search=seen == "found")
             if moved is not None:
                 return moved
         target = handover_target(ctx)
@@ -98,7 +98,7 @@ class HandoverAlign(Behaviour):
                                          max_speed_m_s=ctx.mission.speeds.approach_m_s)  # fmt: skip
         return "next" if settled(ctx, p_goal, yaw_goal, tol_m=0.06) else None
 
-    def _replan_for_moved_person(self) -> str | None:
+    def _replan_for_moved_person(self, after_search: bool) -> str | None:
         """The event "person_moved" when the drone is not at the pre-handover point in front of the person as
         they now stand, unless the leg was planned for this same point already (see below), or they are
         walking at the drone: the handover's guard acts on that, at S over its floor, and a leg flown again
@@ -112,7 +112,7 @@ class HandoverAlign(Behaviour):
         person = ctx.beliefs.wm.person
         if person is not None and separation.comes_on(ctx, person):
             return None
-        if ctx.in_state_s >= 0.5 and not self._moved_while_searched(pre[0][:2]):
+        if after_search and not self._moved_while_searched(pre[0][:2]):
             return None
         last = ctx.book.handover_replan_xy
         # Planned again for this same point already: the leg cannot end nearer (a goal the planner moved
